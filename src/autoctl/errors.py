@@ -1,0 +1,91 @@
+"""The exceptions autoctl raises, in one place.
+
+Two kinds of failure are kept apart on purpose:
+
+* a *user's* mistake (a malformed plant, a bad argument, a controller spec that does not fit the
+  plant) raises a :class:`UserInputError` that names the offending field and says how to fix it;
+* *generated* code that fails a check is not a user error: it is repair feedback
+  (:class:`ArtifactRejected`) that goes back to the backend, and only when the repair budget is spent
+  does it surface as a :class:`GenerationError`.
+
+Simulation failures (blow-ups, guard violations) are neither: they are results
+(``SimulationResult.failed``), never exceptions.
+"""
+
+from __future__ import annotations
+
+
+class AutoctlError(Exception):
+    """Base class of every error autoctl raises on purpose."""
+
+
+class UserInputError(AutoctlError, ValueError):
+    """A value supplied by the user is wrong.
+
+    Args:
+        field: dotted path of the offending field, e.g. ``"MODEL_METADATA.mvs[1].bounds"``.
+        problem: what is wrong with it.
+        fix: what the user should do instead (optional but strongly encouraged).
+    """
+
+    def __init__(self, field: str, problem: str, fix: str | None = None) -> None:
+        self.field = field
+        self.problem = problem
+        self.fix = fix
+        message = f"{field}: {problem}"
+        if fix:
+            message += f" Fix: {fix}"
+        super().__init__(message)
+
+    def __reduce__(self):  # keep the error picklable across process boundaries
+        return (type(self), (self.field, self.problem, self.fix))
+
+
+class PlantContractError(UserInputError):
+    """The source model or its ``MODEL_METADATA`` violates the plant contract."""
+
+
+class SpecError(UserInputError):
+    """A controller specification or scenario does not fit the plant."""
+
+
+class ExpressionError(SpecError):
+    """A feedforward expression uses something outside the safe expression language."""
+
+
+class ScenarioError(AutoctlError):
+    """A scenario cannot be built, e.g. a controlled variable never settles within the horizon."""
+
+
+class ArtifactRejected(AutoctlError):
+    """A generated artifact failed one validation stage; the message is repair feedback.
+
+    Args:
+        stage: the check that failed (``"syntax"``, ``"policy"``, ``"exports"``, ``"sandbox"``,
+            ``"timeout"``, ``"memory"``, ``"schema"``, ``"semantics"``).
+        reason: a human-readable explanation that is sent back to the backend.
+    """
+
+    def __init__(self, stage: str, reason: str) -> None:
+        self.stage = stage
+        self.reason = reason
+        super().__init__(f"[{stage}] {reason}")
+
+    def __reduce__(self):
+        return (type(self), (self.stage, self.reason))
+
+
+class GenerationError(AutoctlError):
+    """A generation task exhausted its repair budget without a valid artifact."""
+
+
+class BackendError(AutoctlError):
+    """A backend failed to answer (transport error, provider error, exhausted retries)."""
+
+
+class BackendUnavailable(BackendError, ImportError):
+    """A backend needs an optional dependency that is not installed."""
+
+
+class NetworkBlockedError(BackendError):
+    """A network request was attempted while requests are disabled (tests)."""
