@@ -1,1 +1,40 @@
+"""Backends: where generated modules come from (an LLM via LiteLLM, offline templates, a script).
 
+Everything here is light to import; provider modules (and LiteLLM) load only when a backend that
+needs them is resolved or used.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Any
+
+from autoctl.backends.base import Backend, GenerationRequest, GenerationResponse, TokenUsage
+from autoctl.backends.network import block_network, install_guard, uninstall_guard
+from autoctl.backends.registry import resolve_backend
+from autoctl.backends.scripted import ScriptedBackend
+
+if TYPE_CHECKING:
+    from autoctl.backends.litellm_backend import LiteLLMBackend
+
+__all__ = [
+    "Backend",
+    "GenerationRequest",
+    "GenerationResponse",
+    "LiteLLMBackend",
+    "ScriptedBackend",
+    "TokenUsage",
+    "block_network",
+    "install_guard",
+    "resolve_backend",
+    "uninstall_guard",
+]
+
+
+def __getattr__(name: str) -> Any:
+    # LiteLLMBackend's module is itself light (LiteLLM loads on first request), but keeping it
+    # lazy here means `import autoctl.backends` touches no provider module at all.
+    if name == "LiteLLMBackend":
+        from autoctl.backends.litellm_backend import LiteLLMBackend
+
+        return LiteLLMBackend
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

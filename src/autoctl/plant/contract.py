@@ -1,0 +1,385 @@
+"""The plant contract: the formal, validated representation of a dynamic plant.
+
+A :class:`PlantContract` holds the physics (a right-hand side ``f(t, x, u, d)`` and an output map
+``h(t, x, u, d)``) and the metadata every later stage needs (named channels with roles, units,
+nominal values, bounds and normalization rules). It is checked completely when it is built, so that
+nothing downstream has to second-guess it; each violation raises one :class:`PlantContractError`
+naming the field and the fix.
+
+Coordinates, as the source model sees them:
+
+* ``x``: the state in the model's own basis (physical = ``StateInfo.scale * x``);
+* ``u``: MVs in physical units;
+* ``d``: measured disturbances in the model's *source* coordinates (physical =
+  ``Channel.source_map.to_physical(d)``), the identity unless the model takes them normalized;
+* ``h`` returns the CVs in physical units.
+"""
+
+from __future__ import annotations
+
+import inspect
+import keyword
+import math
+import warnings
+from dataclasses import dataclass, field
+from typing import Any, Callable, Literal, Mapping
+
+import casadi as ca
+import numpy as np
+
+from ..errors import PlantContractError
+from .channels import Channel, StateInfo
+
+#: Names the feedforward expression language reserves for its functions.
+RESERVED_NAMES = frozenset({"sqrt", "exp", "log", "sin", "cos", "tanh", "abs", "min", "max", "clip", "t"})
+
+
+@dataclass(frozen=True)
+class PlantContract:
+    """A validated plant.
+
+    Attributes:
+        name: short identifier of the plant.
+        states, mvs, cvs, disturbances: the channels, in the order the model's vectors use.
+        rhs: ``f(t, x, u, d) -> dx/dt`` (model state basis per time unit).
+        outputs: ``h(t, x, u, d) -> y`` (CVs, physical units).
+        constants: named plant constants (usable in feedforward expressions).
+        time_unit: the model's time unit (``"s"``); all ``*_s`` quantities in autoctl use it.
+        symbolic: ``"auto"`` traces ``rhs``/``outputs`` with CasADi symbols; ``"callback"`` wraps a
+            NumPy-only model in a CasADi callback (slower, no JIT).
+        steady_state_tolerance: largest admissible ``|dx_i/dt| / max(|x_i|, 1)`` at the nominal point.
+        source_path, source_sha256: where the model came from (for the evidence record).
+    """
+
+    name: str
+    states: tuple[StateInfo, ...]
+    mvs: tuple[Channel, ...]
+    cvs: tuple[Channel, ...]
+    disturbances: tuple[Channel, ...]
+    rhs: Callable[..., Any]
+    outputs: Callable[..., Any]
+    constants: Mapping[str, float] = field(default_factory=dict)
+    description: str = ""
+    time_unit: str = "s"
+    symbolic: Literal["auto", "callback"] = "auto"
+    steady_state_tolerance: float = 1e-6
+    source_path: str | None = None
+    source_sha256: str | None = None
+    rhs_name: str = "rhs"
+    outputs_name: str = "outputs"
+    # Derived in __post_init__: CasADi functions (t, x, u, d) -> dx/dt and -> y.
+    rhs_function: ca.Function = field(init=False, repr=False, compare=False)
+    output_function: ca.Function = field(init=False, repr=False, compare=False)
+    _callbacks: tuple = field(init=False, repr=False, compare=False, default=())
+
+    # ------------------------------------------------------------------ sizes and nominal values
+    @property
+    def n_states(self) -> int:
+        return len(self.states)
+
+    @property
+    def n_mvs(self) -> int:
+        return len(self.mvs)
+
+    @property
+    def n_cvs(self) -> int:
+        return len(self.cvs)
+
+    @property
+    def n_disturbances(self) -> int:
+        return len(self.disturbances)
+
+    @property
+    def is_traceable(self) -> bool:
+        """True when the CasADi functions are symbolic expressions (JIT and SX compilation possible)."""
+        return not self._callbacks
+
+    @property
+    def x_nominal(self) -> np.ndarray:
+        """Nominal state in the model's basis, shape ``(n_states,)``."""
+        return np.array([s.nominal / s.scale for s in self.states], dtype=float)
+
+    @property
+    def u_nominal(self) -> np.ndarray:
+        """Nominal MVs, physical, shape ``(n_mvs,)``."""
+        return np.array([c.nominal for c in self.mvs], dtype=float)
+
+    @property
+    def d_nominal(self) -> np.ndarray:
+        """Nominal disturbances, physical, shape ``(n_disturbances,)``."""
+        return np.array([c.nominal for c in self.disturbances], dtype=float)
+
+    @property
+    def d_nominal_source(self) -> np.ndarray:
+        """Nominal disturbances in the model's source coordinates."""
+        return self.disturbances_to_source(self.d_nominal)
+
+    @property
+    def y_nominal(self) -> np.ndarray:
+        """Nominal CVs, physical, shape ``(n_cvs,)``."""
+        return np.array([c.nominal for c in self.cvs], dtype=float)
+
+    @property
+    def channels(self) -> tuple[Channel, ...]:
+        return self.mvs + self.cvs + self.disturbances
+
+    def channel(self, name: str) -> Channel:
+        """The channel called ``name`` (MV, CV or disturbance)."""
+        for c in self.channels:
+            if c.name == name:
+                return c
+        raise KeyError(f"plant {self.name!r} has no channel {name!r}; channels: {[c.name for c in self.channels]}")
+
+    def disturbances_to_source(self, d_physical):
+        return np.array(
+            [c.source_map.to_source(v) for c, v in zip(self.disturbances, np.asarray(d_physical, float))], dtype=float
+        )
+
+    def disturbances_to_physical(self, d_source):
+        return np.array(
+            [c.source_map.to_physical(v) for c, v in zip(self.disturbances, np.asarray(d_source, float))], dtype=float
+        )
+
+    # ------------------------------------------------------------------ numeric evaluation
+    def evaluate_rhs(self, x, u, d_source, t: float = 0.0) -> np.ndarray:
+        """``f`` evaluated numerically through the user's function, shape ``(n_states,)``."""
+        return _as_vector(self.rhs(t, np.asarray(x, float), np.asarray(u, float), np.asarray(d_source, float)))
+
+    def evaluate_outputs(self, x, u, d_source, t: float = 0.0) -> np.ndarray:
+        """``h`` evaluated numerically through the user's function, shape ``(n_cvs,)``."""
+        return _as_vector(self.outputs(t, np.asarray(x, float), np.asarray(u, float), np.asarray(d_source, float)))
+
+    def steady_state_residual(self) -> np.ndarray:
+        """``|dx_i/dt| / max(|x_i|, 1)`` at the nominal point (the quantity the tolerance bounds)."""
+        xdot = self.evaluate_rhs(self.x_nominal, self.u_nominal, self.d_nominal_source)
+        return np.abs(xdot) / np.maximum(np.abs(self.x_nominal), 1.0)
+
+    # ------------------------------------------------------------------ validation
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "states", tuple(self.states))
+        object.__setattr__(self, "mvs", tuple(self.mvs))
+        object.__setattr__(self, "cvs", tuple(self.cvs))
+        object.__setattr__(self, "disturbances", tuple(self.disturbances))
+        object.__setattr__(self, "constants", dict(self.constants))
+        self._check_names()
+        self._check_dimensions()
+        self._check_states()
+        self._check_channels()
+        self._check_callables()
+        self._check_nominal_point()
+        self._build_casadi_functions()
+
+    def _check_names(self) -> None:
+        seen: dict[str, str] = {}
+        groups = [("states", self.states), ("mvs", self.mvs), ("cvs", self.cvs), ("disturbances", self.disturbances)]
+        entries = [(f"{g}[{i}].name", item.name) for g, items in groups for i, item in enumerate(items)]
+        entries += [(f"constants.{k}", k) for k in self.constants]
+        for where, name in entries:
+            if not isinstance(name, str) or not name.isidentifier() or keyword.iskeyword(name):
+                raise PlantContractError(where, f"{name!r} is not a valid identifier.", "use letters, digits and '_'.")
+            if name in RESERVED_NAMES or name.endswith("_sp") or name.endswith("_nom"):
+                raise PlantContractError(
+                    where,
+                    f"{name!r} is reserved by the feedforward expression language.",
+                    "rename it (names may not be a function name or end in '_sp'/'_nom').",
+                )
+            if where.startswith("states"):
+                continue  # states live in their own namespace; they never appear in expressions
+            if name in seen:
+                raise PlantContractError(where, f"name {name!r} is already used by {seen[name]}.", "give it a unique name.")
+            seen[name] = where
+
+    def _check_dimensions(self) -> None:
+        if self.n_mvs != self.n_cvs:
+            raise PlantContractError(
+                "cvs",
+                f"{self.n_cvs} controlled variables but {self.n_mvs} manipulated variables; decentralized "
+                "pairing needs a square system.",
+                "declare as many CVs as MVs (move extra measurements out of the output function).",
+            )
+
+    def _check_states(self) -> None:
+        for i, s in enumerate(self.states):
+            where = f"states[{i}] ({s.name})"
+            if not (math.isfinite(s.scale) and s.scale != 0):
+                raise PlantContractError(f"{where}.scale", f"must be finite and non-zero, got {s.scale!r}.")
+            _check_range(f"{where}", s.nominal, s.lower, s.upper, bounded=False)
+
+    def _check_channels(self) -> None:
+        for group, items in (("mvs", self.mvs), ("cvs", self.cvs), ("disturbances", self.disturbances)):
+            for i, c in enumerate(items):
+                where = f"{group}[{i}] ({c.name})"
+                _check_range(where, c.nominal, c.lower, c.upper, bounded=group == "mvs")
+                if group == "disturbances" and not (math.isfinite(c.source_map.scale) and c.source_map.scale != 0):
+                    raise PlantContractError(f"{where}.source_map.scale", "must be finite and non-zero.")
+
+    def _check_callables(self) -> None:
+        for label, fn in (("rhs", self.rhs), ("outputs", self.outputs)):
+            name = self.rhs_name if label == "rhs" else self.outputs_name
+            if not callable(fn):
+                raise PlantContractError(f"functions.{label}", f"{name!r} is not callable.")
+            try:
+                inspect.signature(fn).bind(0.0, None, None, None)
+            except TypeError:
+                raise PlantContractError(
+                    f"functions.{label}",
+                    f"{name}{inspect.signature(fn)} does not accept the four arguments (t, x, u, d).",
+                    f"define it as def {name}(t, x, u, d).",
+                ) from None
+            except ValueError:
+                pass  # builtins without a signature: tried for real below
+
+    def _check_nominal_point(self) -> None:
+        x, u, d = self.x_nominal, self.u_nominal, self.d_nominal_source
+        xdot = _evaluate_checked("functions.rhs", self.rhs_name, self.rhs, x, u, d, self.n_states, "states")
+        y = _evaluate_checked("functions.outputs", self.outputs_name, self.outputs, x, u, d, self.n_cvs, "cvs")
+        for i, c in enumerate(self.cvs):
+            scale = max(abs(c.nominal), c.normalization.span or 0.0, 1e-12)
+            if abs(y[i] - c.nominal) > 1e-6 * scale:
+                raise PlantContractError(
+                    f"cvs[{i}] ({c.name}).nominal",
+                    f"declared {c.nominal!r} {c.unit} but {self.outputs_name} gives {y[i]!r} at the nominal point.",
+                    "make the CV nominal equal the output at the nominal state and inputs.",
+                )
+        residual = np.abs(xdot) / np.maximum(np.abs(x), 1.0)
+        worst = int(np.argmax(residual))
+        if residual[worst] > self.steady_state_tolerance:
+            raise PlantContractError(
+                "states.nominal",
+                f"the nominal point is not a steady state: d({self.states[worst].name})/dt = {xdot[worst]:.4g} "
+                f"(relative {residual[worst]:.3g} > tolerance {self.steady_state_tolerance:g}).",
+                "correct the nominal state/inputs, or load with solve_steady_state=True to solve for it.",
+            )
+
+    def _build_casadi_functions(self) -> None:
+        nx, nu, nd = self.n_states, self.n_mvs, self.n_disturbances
+        if self.symbolic == "auto":
+            t, x, u, d = ca.SX.sym("t"), ca.SX.sym("x", nx), ca.SX.sym("u", nu), ca.SX.sym("d", nd)
+            xdot = _trace("functions.rhs", self.rhs_name, self.rhs, t, x, u, d, nx)
+            y = _trace("functions.outputs", self.outputs_name, self.outputs, t, x, u, d, self.n_cvs)
+            rhs_fn = ca.Function("plant_rhs", [t, x, u, d], [xdot], ["t", "x", "u", "d"], ["xdot"])
+            out_fn = ca.Function("plant_outputs", [t, x, u, d], [y], ["t", "x", "u", "d"], ["y"])
+            callbacks: tuple = ()
+        else:
+            rhs_cb = _NumericCallback("plant_rhs_cb", self.rhs, (nx, nu, nd), nx)
+            out_cb = _NumericCallback("plant_outputs_cb", self.outputs, (nx, nu, nd), self.n_cvs)
+            rhs_fn, out_fn, callbacks = rhs_cb, out_cb, (rhs_cb, out_cb)
+        object.__setattr__(self, "rhs_function", rhs_fn)
+        object.__setattr__(self, "output_function", out_fn)
+        object.__setattr__(self, "_callbacks", callbacks)
+        # The traced expression must agree with the user's function: catches branches on values.
+        args = (0.0, self.x_nominal, self.u_nominal, self.d_nominal_source)
+        traced = np.asarray(rhs_fn(*args), float).ravel()
+        direct = self.evaluate_rhs(self.x_nominal, self.u_nominal, self.d_nominal_source)
+        if not np.allclose(traced, direct, rtol=1e-9, atol=1e-12):
+            raise PlantContractError(
+                "functions.rhs",
+                f"the CasADi trace of {self.rhs_name} differs from its numeric value at the nominal point.",
+                "avoid Python branches on states/inputs (use autoctl.plant.symbolic_math.if_else).",
+            )
+
+
+# ---------------------------------------------------------------------- helpers
+
+
+def _check_range(where: str, nominal, lower, upper, *, bounded: bool) -> None:
+    if not isinstance(nominal, (int, float)) or not math.isfinite(nominal):
+        raise PlantContractError(f"{where}.nominal", f"must be a finite number, got {nominal!r}.")
+    if bounded and (lower is None or upper is None):
+        raise PlantContractError(f"{where}.bounds", "actuator bounds are required.", "give bounds: [lower, upper].")
+    for label, value in (("lower", lower), ("upper", upper)):
+        if value is not None and not math.isfinite(value):
+            raise PlantContractError(f"{where}.bounds", f"{label} bound must be finite, got {value!r}.")
+    if lower is not None and upper is not None and not lower < upper:
+        raise PlantContractError(
+            f"{where}.bounds", f"bounds are not ordered: lower {lower!r} >= upper {upper!r}.", "write them as [lower, upper]."
+        )
+    if (lower is not None and nominal < lower) or (upper is not None and nominal > upper):
+        raise PlantContractError(
+            f"{where}.nominal",
+            f"nominal {nominal!r} lies outside the bounds [{lower}, {upper}].",
+            "move the nominal inside the bounds or widen them.",
+        )
+
+
+def _as_vector(value) -> np.ndarray:
+    if isinstance(value, (ca.DM,)):
+        return np.asarray(value, dtype=float).ravel()
+    return np.asarray(value, dtype=float).reshape(-1)
+
+
+def _evaluate_checked(field_name, fn_name, fn, x, u, d, expected: int, what: str) -> np.ndarray:
+    try:
+        with np.errstate(all="ignore"):
+            raw = fn(0.0, x.copy(), u.copy(), d.copy())
+        value = np.asarray(raw, dtype=float)
+    except Exception as exc:  # the user's model raised: report it as a contract violation
+        raise PlantContractError(
+            field_name, f"{fn_name} raised {type(exc).__name__}: {exc} at the nominal point."
+        ) from exc
+    if value.ndim > 1 and value.size == value.shape[0]:
+        value = value.reshape(-1)
+    if value.shape != (expected,):
+        raise PlantContractError(
+            field_name,
+            f"{fn_name} returned shape {value.shape}, expected ({expected},) (one entry per declared {what}).",
+            f"return a sequence of {expected} numbers in the order of MODEL_METADATA['{what}'].",
+        )
+    bad = np.flatnonzero(~np.isfinite(value))
+    if bad.size:
+        raise PlantContractError(
+            field_name,
+            f"{fn_name} returned a non-finite value ({value[bad[0]]}) at entry {int(bad[0])} at the nominal point.",
+            "check the nominal values and the equations for divisions by zero or logs of negatives.",
+        )
+    return value
+
+
+def _trace(field_name, fn_name, fn, t, x, u, d, expected: int):
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # CasADi's notice about NumPy ufuncs on symbols
+            raw = fn(t, x, u, d)
+        if isinstance(raw, (ca.SX, ca.MX)):
+            expr = ca.reshape(raw, -1, 1) if raw.numel() else raw
+        else:
+            expr = ca.vertcat(*[ca.SX(e) if not isinstance(e, ca.SX) else e for e in np.asarray(raw, dtype=object).ravel()])
+    except Exception as exc:
+        raise PlantContractError(
+            field_name,
+            f"{fn_name} cannot be traced with CasADi symbols ({type(exc).__name__}: {exc}).",
+            "write it with arithmetic, NumPy ufuncs or autoctl.plant.symbolic_math (no in-place array writes, "
+            "no Python 'if' on values), or set MODEL_METADATA['symbolic'] = 'callback' for a NumPy-only model.",
+        ) from None
+    if expr.shape != (expected, 1):
+        raise PlantContractError(field_name, f"{fn_name} traced to shape {expr.shape}, expected ({expected}, 1).")
+    return expr
+
+
+class _NumericCallback(ca.Callback):
+    """Wraps a NumPy-only model function ``fn(t, x, u, d)`` as a CasADi function (no derivatives)."""
+
+    def __init__(self, name: str, fn, sizes: tuple[int, int, int], n_out: int) -> None:
+        ca.Callback.__init__(self)
+        self._fn = fn
+        self._sizes = (1,) + tuple(sizes)
+        self._n_out = n_out
+        self.construct(name, {"enable_fd": True})
+
+    def get_n_in(self):
+        return 4
+
+    def get_n_out(self):
+        return 1
+
+    def get_sparsity_in(self, i):
+        return ca.Sparsity.dense(self._sizes[i], 1)
+
+    def get_sparsity_out(self, i):
+        return ca.Sparsity.dense(self._n_out, 1)
+
+    def eval(self, args):
+        t, x, u, d = (np.asarray(a, float).ravel() for a in args)
+        with np.errstate(all="ignore"):
+            out = np.asarray(self._fn(float(t[0]), x, u, d), dtype=float).reshape(-1)
+        return [ca.DM(out)]

@@ -1,0 +1,137 @@
+"""The schema of a source model's ``MODEL_METADATA`` dict (see docs/source-model.md).
+
+The metadata is parsed with pydantic so that every malformed entry is reported with its location,
+then :func:`first_error` turns pydantic's report into one :class:`PlantContractError` that names the
+field the way the user wrote it (``MODEL_METADATA.mvs[1].bounds``) and says how to fix it.
+"""
+
+from __future__ import annotations
+
+from typing import Literal
+
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
+
+from ..errors import PlantContractError
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class NormalizationSpec(_Strict):
+    """How a channel is normalized: ``nominal_centered`` (needs ``span``), ``minmax`` or ``identity``."""
+
+    kind: Literal["nominal_centered", "minmax", "identity"]
+    span: float | None = Field(default=None, description="half-width s of the nominal-centered map, in the channel's unit")
+    lower: float | None = Field(default=None, description="minmax lower end; defaults to the channel's lower bound")
+    upper: float | None = Field(default=None, description="minmax upper end; defaults to the channel's upper bound")
+
+
+class SourceMapSpec(_Strict):
+    """Model input coordinate -> physical value: ``physical = offset + scale * source``."""
+
+    offset: float = 0.0
+    scale: float = 1.0
+
+
+class StateSpec(_Strict):
+    name: str
+    unit: str = ""
+    scale: float = Field(default=1.0, description="physical = scale * state as the model stores it")
+    nominal: float = Field(description="nominal physical value")
+    lower: float | None = Field(default=None, description="physical lower bound of the domain (guard)")
+    upper: float | None = Field(default=None, description="physical upper bound of the domain (guard)")
+    description: str = ""
+
+
+class MVSpec(_Strict):
+    name: str
+    unit: str = ""
+    nominal: float
+    bounds: tuple[float, float] = Field(description="actuator bounds [lower, upper] in physical units")
+    normalization: NormalizationSpec = NormalizationSpec(kind="minmax")
+    description: str = ""
+
+
+class CVSpec(_Strict):
+    name: str
+    unit: str = ""
+    nominal: float
+    normalization: NormalizationSpec
+    description: str = ""
+
+
+class DisturbanceSpec(_Strict):
+    name: str
+    unit: str = ""
+    nominal: float = Field(description="nominal physical value")
+    bounds: tuple[float, float] | None = Field(
+        default=None, description="physical range; defaults to the image of source coordinates [0, 1]"
+    )
+    source_map: SourceMapSpec = SourceMapSpec()
+    normalization: NormalizationSpec
+    description: str = ""
+
+
+class FunctionNames(_Strict):
+    rhs: str = Field(description="name of f(t, x, u, d) -> dx/dt in the model's state basis")
+    outputs: str = Field(description="name of h(t, x, u, d) -> controlled variables, physical units")
+
+
+class ModelMetadata(_Strict):
+    """The whole ``MODEL_METADATA`` dict."""
+
+    name: str
+    description: str = ""
+    functions: FunctionNames
+    time_unit: str = "s"
+    states: list[StateSpec] = Field(min_length=1)
+    mvs: list[MVSpec] = Field(min_length=1)
+    cvs: list[CVSpec] = Field(min_length=1)
+    disturbances: list[DisturbanceSpec] = []
+    constants: dict[str, float] = {}
+    symbolic: Literal["auto", "callback"] = Field(
+        default="auto",
+        description="'auto' traces the model with CasADi symbols; 'callback' wraps a NumPy-only model",
+    )
+    steady_state_tolerance: float = Field(default=1e-6, gt=0)
+
+    @field_validator("states", "mvs", "cvs", "disturbances")
+    @classmethod
+    def _names_unique(cls, entries):
+        names = [entry.name for entry in entries]
+        duplicates = sorted({n for n in names if names.count(n) > 1})
+        if duplicates:
+            raise ValueError(f"duplicate names {duplicates}; every entry needs its own name")
+        return entries
+
+
+_FIXES = {
+    "missing": "add this key.",
+    "extra_forbidden": "remove it, or check its spelling against docs/source-model.md.",
+    "float_parsing": "give a number.",
+    "float_type": "give a number.",
+    "too_short": "declare at least one entry.",
+}
+
+
+def _dotted(loc: tuple) -> str:
+    path = "MODEL_METADATA"
+    for part in loc:
+        path += f"[{part}]" if isinstance(part, int) else f".{part}"
+    return path
+
+
+def parse_metadata(raw: object) -> ModelMetadata:
+    """Validate a raw ``MODEL_METADATA`` dict, raising one PlantContractError for the first problem."""
+    if not isinstance(raw, dict):
+        raise PlantContractError(
+            "MODEL_METADATA", f"must be a dict, got {type(raw).__name__}.", "see docs/source-model.md for the format."
+        )
+    try:
+        return ModelMetadata.model_validate(raw)
+    except ValidationError as exc:
+        err = exc.errors()[0]
+        loc = tuple(part for part in err["loc"] if part not in ("function-after",))
+        fix = _FIXES.get(err["type"], "see docs/source-model.md for the expected form.")
+        raise PlantContractError(_dotted(loc), err["msg"] + ".", fix) from None

@@ -1,0 +1,462 @@
+"""Bayesian-optimization tuning of controller parameters over a box.
+
+:func:`tune` minimizes a black-box objective ``J(theta)`` over a :class:`ParameterBox`,
+following the schedule of :mod:`autoctl.tuning.schedule` (initial point, single-parameter seed
+points, startup mesh, then expected-improvement steps). It sees nothing but the objective and
+the box: the plant, the controller and the scenario live behind ``objective``.
+
+The objective contract:
+    ``objective(thetas)`` takes a ``q x d`` array of parameters in physical units and returns
+    ``q`` values of ``J``. A failed simulation is a number (the penalty, ``1e3`` by default),
+    never an exception. ``q`` is 1 except in batch mode (``TuningConfig.q > 1``).
+
+The surrogate:
+    a :class:`botorch.models.SingleTaskGP` in double precision on unit-cube inputs (``Normalize``
+    with the unit bounds, so the transform is the identity but the model knows its domain), with a
+    ``Standardize`` outcome transform, fitted on ``-log J``: a product of error norms varies over
+    decades, and its logarithm is far closer to the smooth, stationary function a GP assumes.
+    Penalized values (``J >= penalty_threshold``) would put a cliff of ~15 log units into the data
+    and wreck the length scales, so in the *training targets only* they are replaced by the worst
+    successful value less half the spread of the successful values; the record keeps them as
+    returned. The acquisition is LogEI (qLogEI for ``q > 1``), maximized with ``optimize_acqf``
+    over the unit cube.
+
+Speed (why the defaults are what they are; numbers from ``bench/bench_tuning_speed.py``):
+    a from-scratch ``fit_gpytorch_mll`` per step dominates a plain BoTorch loop. Here each fit
+    starts from the previous step's hyperparameters (``warm_start``), so L-BFGS-B needs few
+    iterations, capped by ``fit_maxiter``; the acquisition uses a few restarts from a few hundred
+    raw samples, ample for ``d <= ~8``; and torch runs single-threaded, as 55 x 55 matrices only
+    pay for thread hand-offs.
+
+Determinism and resuming:
+    every random draw (fit restarts, raw samples, QMC base samples) happens inside
+    ``torch.random.fork_rng`` under a seed derived from ``(config.seed, step)``, so the global RNG
+    is neither read nor changed and a run is a pure function of ``(objective values, box,
+    config)``. Passing the records of an interrupted run as ``history`` replays them: each step
+    recomputes its proposal, checks that it equals the recorded ``theta`` and reuses the recorded
+    ``J`` instead of calling the objective, so the resumed run ends with exactly the sequence the
+    uninterrupted one would have produced.
+
+Example:
+    >>> import numpy as np
+    >>> from autoctl.tuning import ParameterBox, TuningConfig, tune
+    >>> box = ParameterBox(("Kp", "Ki"), (0.5, 2.5e-4), (1.5, 4e-3), (1.0, 1e-3), (False, True))
+    >>> def objective(thetas):                       # q x 2 -> q
+    ...     return (thetas[:, 0] - 1.2) ** 2 + np.log(thetas[:, 1] / 6e-4) ** 2 + 1e-3
+    >>> result = tune(objective, box, TuningConfig(n_mesh=2, n_bo_evaluations=3))
+    >>> len(result.records), result.best_J <= result.records[0].J
+    (10, True)
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import time
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
+from dataclasses import asdict, dataclass
+from typing import Any
+
+import numpy as np
+
+from autoctl.errors import UserInputError
+from autoctl.tuning.box import ParameterBox
+from autoctl.tuning.schedule import PHASES, TuningConfig, design_points
+
+__all__ = ["EvaluationRecord", "TuningResult", "evaluate_objective", "tune"]
+
+Objective = Callable[[np.ndarray], np.ndarray]
+
+#: Relative tolerance when checking a replayed proposal against the recorded ``theta``.
+HISTORY_RTOL = 1e-9
+
+# Hyperparameters carried from one fit to the next; data-dependent buffers (the outcome
+# transform's mean and scale, the training data) are rebuilt for each model.
+_HYPERPARAMETER_PREFIXES = ("covar_module.", "likelihood.", "mean_module.")
+
+
+@dataclass(frozen=True)
+class EvaluationRecord:
+    """One objective evaluation, as handed to ``on_evaluation`` and stored in the result.
+
+    Attributes:
+        index: position in the run, from 0.
+        phase: ``"initial"``, ``"seed"``, ``"mesh"`` or ``"bo"``.
+        theta: the parameters, length ``d``, physical units.
+        J: the objective value as returned (penalties included).
+        z: the same point in the unit cube, length ``d``.
+        wall_time_s: wall time of the objective call that produced it, divided by the number of
+            rows in that call; for a replayed record, the recorded value (0.0 if none was given).
+        incumbent_J: best ``J`` up to and including this evaluation.
+        replayed: True if ``J`` came from ``history`` rather than from calling the objective.
+    """
+
+    index: int
+    phase: str
+    theta: tuple[float, ...]
+    J: float
+    z: tuple[float, ...]
+    wall_time_s: float
+    incumbent_J: float
+    replayed: bool = False
+
+    def to_dict(self) -> dict[str, Any]:
+        """A JSON-ready dict (tuples become lists)."""
+        out = asdict(self)
+        out["theta"], out["z"] = list(self.theta), list(self.z)
+        return out
+
+
+@dataclass(frozen=True)
+class TuningResult:
+    """Everything a tuning run produced.
+
+    Attributes:
+        records: every evaluation in order (replayed ones included).
+        best_index: index of the lowest ``J`` (first one on ties; non-finite values never win).
+        best_theta: its parameters, shape ``d``, physical units.
+        best_J: its objective value.
+        incumbent_trace: best-so-far ``J`` after each evaluation, shape ``n``.
+        wall_time_s: wall time of this ``tune`` call.
+        fit_time_s: of which spent building and fitting surrogates.
+        acquisition_time_s: of which spent maximizing the acquisition function.
+        objective_time_s: of which spent inside objective calls.
+    """
+
+    records: tuple[EvaluationRecord, ...]
+    best_index: int
+    best_theta: np.ndarray
+    best_J: float
+    incumbent_trace: np.ndarray
+    wall_time_s: float
+    fit_time_s: float
+    acquisition_time_s: float
+    objective_time_s: float
+
+    @property
+    def thetas(self) -> np.ndarray:
+        """``n x d`` array of all evaluated parameters."""
+        return np.array([r.theta for r in self.records], dtype=float)
+
+    @property
+    def J_values(self) -> np.ndarray:
+        """``n`` objective values, as returned."""
+        return np.array([r.J for r in self.records], dtype=float)
+
+
+def evaluate_objective(objective: Objective, thetas: np.ndarray) -> np.ndarray:
+    """Call ``objective`` on a ``q x d`` array and check that ``q`` numbers came back.
+
+    The objective gets a copy, so it cannot disturb the tuner's state by writing into it.
+    """
+    thetas = np.atleast_2d(np.asarray(thetas, dtype=float))
+    out = np.asarray(objective(thetas.copy()), dtype=float)
+    if out.size != thetas.shape[0] or out.ndim > 2:
+        raise UserInputError(
+            "objective",
+            f"was called with {thetas.shape[0]} row(s) and returned shape {out.shape}.",
+            "return one J value per row, as an array of shape (q,).",
+        )
+    return out.reshape(-1)
+
+
+def _sanitized(J: np.ndarray) -> np.ndarray:
+    """``J`` with NaN replaced by +inf, so that minima never pick a NaN."""
+    return np.where(np.isnan(J), np.inf, J)
+
+
+def tune(
+    objective: Objective,
+    box: ParameterBox,
+    config: TuningConfig = TuningConfig(),
+    *,
+    history: Iterable[Any] = (),
+    on_evaluation: Callable[[EvaluationRecord], None] | None = None,
+) -> TuningResult:
+    """Minimize ``objective`` over ``box`` with the schedule and settings in ``config``.
+
+    Args:
+        objective: ``q x d`` physical parameters -> ``q`` values of ``J`` (see module docstring).
+        box: the search box; the initial point is ``box.initial``.
+        config: schedule, seed and optimizer settings.
+        history: the evaluations of an interrupted run with the same box and config, in order:
+            :class:`EvaluationRecord` objects, mappings with ``"theta"`` and ``"J"``, or
+            ``(theta, J)`` pairs. They are replayed instead of re-evaluated.
+        on_evaluation: called with each *new* :class:`EvaluationRecord` right after its objective
+            call returns (replayed records are not reported again; they are on file already).
+
+    Returns:
+        a :class:`TuningResult` with ``config.total_evaluations(box.dim)`` records.
+
+    Raises:
+        UserInputError: a bad argument, a ``history`` that this box and config would not have
+            produced, or an objective that returns the wrong number of values (or a negative
+            ``J`` while ``config.log_objective`` is set).
+    """
+    if not isinstance(box, ParameterBox):
+        raise UserInputError("box", f"must be a ParameterBox, got {type(box).__name__}.")
+    if not isinstance(config, TuningConfig):
+        raise UserInputError("config", f"must be a TuningConfig, got {type(config).__name__}.")
+    if not callable(objective):
+        raise UserInputError("objective", "must be callable: objective(thetas: q x d) -> q values.")
+    if on_evaluation is not None and not callable(on_evaluation):
+        raise UserInputError("on_evaluation", "must be callable or None.")
+    past = _parse_history(history, box.dim)
+    total = config.total_evaluations(box.dim)
+    if len(past) > total:
+        raise UserInputError(
+            "history", f"has {len(past)} evaluations but this configuration runs only {total}.",
+            "pass the history of a run with the same box and TuningConfig.",
+        )
+
+    run = _Run(objective, box, config, past, on_evaluation)
+    with _torch_threads(config.n_threads):
+        run.execute()
+    return run.result()
+
+
+def _parse_history(history: Iterable[Any], dim: int) -> list[tuple[np.ndarray, float, float]]:
+    """Normalize history items to ``(theta, J, wall_time_s)``."""
+    if history is None:
+        return []
+    parsed = []
+    for i, item in enumerate(history):
+        wall = 0.0
+        if isinstance(item, EvaluationRecord):
+            theta, J, wall = item.theta, item.J, item.wall_time_s
+        elif isinstance(item, Mapping):
+            if "theta" not in item or "J" not in item:
+                raise UserInputError(f"history[{i}]", "a mapping needs 'theta' and 'J' keys.")
+            theta, J = item["theta"], item["J"]
+            wall = float(item.get("wall_time_s", 0.0))
+        elif isinstance(item, Sequence) and len(item) == 2:
+            theta, J = item
+        else:
+            raise UserInputError(
+                f"history[{i}]", f"must be an EvaluationRecord, a mapping or a (theta, J) pair, got {item!r}."
+            )
+        try:
+            theta_arr = np.asarray(theta, dtype=float).reshape(-1)
+            J_val = float(J)
+        except (TypeError, ValueError) as exc:
+            raise UserInputError(f"history[{i}]", f"theta and J must be numeric, got {item!r}.") from exc
+        if theta_arr.shape != (dim,):
+            raise UserInputError(f"history[{i}].theta", f"has {theta_arr.size} entries, the box has {dim}.")
+        parsed.append((theta_arr, J_val, wall))
+    return parsed
+
+
+@contextlib.contextmanager
+def _torch_threads(n_threads: int | None) -> Iterator[None]:
+    """Run with ``n_threads`` torch intra-op threads, restoring the caller's setting afterwards."""
+    import torch
+
+    previous = torch.get_num_threads()
+    if n_threads is not None:
+        torch.set_num_threads(n_threads)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(previous)
+
+
+def _step_seed(seed: int, step: int) -> int:
+    """A seed for BO step ``step`` that does not collide across steps or nearby run seeds."""
+    return int(np.random.SeedSequence([seed, step]).generate_state(1)[0])
+
+
+class _Run:
+    """The state of one :func:`tune` call: data so far, replay cursor, timers."""
+
+    def __init__(self, objective, box, config, past, on_evaluation) -> None:
+        self.objective = objective
+        self.box = box
+        self.config = config
+        self.past = past
+        self.on_evaluation = on_evaluation
+        self.records: list[EvaluationRecord] = []
+        self.fit_time_s = 0.0
+        self.acquisition_time_s = 0.0
+        self.objective_time_s = 0.0
+        self.hyperparameters: dict | None = None  # warm start for the next fit
+        self.started = time.perf_counter()
+
+    # -- evaluation -----------------------------------------------------------------------------
+
+    def evaluate(self, z: np.ndarray, phase: str) -> None:
+        """Evaluate the ``m x d`` unit-cube points ``z``, replaying any that are in the history."""
+        z = np.clip(z, 0.0, 1.0)
+        thetas = self.box.from_unit(z)
+        start = len(self.records)
+        values = np.empty(len(z))
+        walls = np.empty(len(z))
+        fresh = []
+        for row, theta in enumerate(thetas):
+            index = start + row
+            if index < len(self.past):
+                recorded_theta, recorded_J, recorded_wall = self.past[index]
+                self._check_replay(index, theta, recorded_theta)
+                values[row], walls[row] = recorded_J, recorded_wall
+            else:
+                fresh.append(row)
+        if fresh:
+            t0 = time.perf_counter()
+            out = evaluate_objective(self.objective, thetas[fresh])
+            elapsed = time.perf_counter() - t0
+            self.objective_time_s += elapsed
+            values[fresh] = out
+            walls[fresh] = elapsed / len(fresh)
+        fresh_rows = set(fresh)
+        for row in range(len(z)):
+            J = float(values[row])
+            if self.config.log_objective and J < 0:
+                raise UserInputError(
+                    "objective",
+                    f"returned J = {J} < 0 at theta = {thetas[row].tolist()}; log_objective needs J >= 0.",
+                    "return a nonnegative J or set TuningConfig(log_objective=False).",
+                )
+            previous = self.records[-1].incumbent_J if self.records else math.inf
+            record = EvaluationRecord(
+                index=start + row,
+                phase=phase,
+                theta=tuple(float(v) for v in thetas[row]),
+                J=J,
+                z=tuple(float(v) for v in z[row]),
+                wall_time_s=float(walls[row]),
+                incumbent_J=float(min(previous, _sanitized(np.array([J]))[0])),
+                replayed=row not in fresh_rows,
+            )
+            self.records.append(record)
+            if row in fresh_rows and self.on_evaluation is not None:
+                self.on_evaluation(record)
+
+    def _check_replay(self, index: int, proposed: np.ndarray, recorded: np.ndarray) -> None:
+        scale = np.maximum(np.maximum(np.abs(proposed), np.abs(recorded)), np.finfo(float).tiny)
+        if np.any(np.abs(proposed - recorded) > HISTORY_RTOL * scale):
+            raise UserInputError(
+                f"history[{index}].theta",
+                f"this box and configuration propose theta = {proposed.tolist()} at evaluation {index}, "
+                f"but the history recorded {recorded.tolist()}: the history does not belong to this "
+                "configuration.",
+                "resume with the same box, TuningConfig (seed included) and objective as the interrupted run.",
+            )
+
+    # -- the schedule ---------------------------------------------------------------------------
+
+    def execute(self) -> None:
+        cfg = self.config
+        z_design, phases = design_points(self.box, cfg)
+        for phase in PHASES[:3]:
+            rows = z_design[np.array(phases) == phase] if phases else z_design[:0]
+            for chunk in range(0, len(rows), cfg.q):
+                self.evaluate(rows[chunk:chunk + cfg.q], phase)
+        total = cfg.total_evaluations(self.box.dim)
+        step = 0
+        while len(self.records) < total:
+            q = min(cfg.q, total - len(self.records))
+            self.evaluate(self._propose(q, step), "bo")
+            step += 1
+
+    # -- the surrogate and the acquisition --------------------------------------------------------
+
+    def _training_targets(self) -> np.ndarray:
+        """``n`` targets to *maximize*: ``-log J`` (or ``-J``), with penalties filled in."""
+        J = _sanitized(np.array([r.J for r in self.records]))
+        ok = np.isfinite(J) & (J < self.config.penalty_threshold)
+        if self.config.log_objective:
+            positive = J[ok & (J > 0)]
+            # J = 0 exactly would be log 0; a decade below the smallest positive J ranks it best
+            # without putting an infinite value into the GP.
+            floor = positive.min() / 10.0 if positive.size else 1e-300
+            y = -np.log(np.maximum(np.where(ok, J, self.config.penalty_threshold), floor))
+        else:
+            y = -np.where(ok, J, self.config.penalty_threshold)
+        if ok.any() and not ok.all():
+            worst, best = y[ok].min(), y[ok].max()
+            margin = 0.5 * (best - worst) if best > worst else 1.0
+            y = np.where(ok, y, worst - margin)
+        return y
+
+    def _propose(self, q: int, step: int) -> np.ndarray:
+        """The next ``q x d`` unit-cube candidates of BO step ``step``."""
+        import torch
+
+        cfg = self.config
+        with torch.random.fork_rng():
+            torch.manual_seed(_step_seed(cfg.seed, step))
+            t0 = time.perf_counter()
+            model, best_f = self._fit(fit=step % cfg.refit_every == 0)
+            t1 = time.perf_counter()
+            candidates = self._maximize_acquisition(model, best_f, q, step)
+            self.fit_time_s += t1 - t0
+            self.acquisition_time_s += time.perf_counter() - t1
+        return candidates
+
+    def _fit(self, fit: bool):
+        import torch
+        from botorch.exceptions.errors import ModelFittingError
+        from botorch.fit import fit_gpytorch_mll
+        from botorch.models import SingleTaskGP
+        from botorch.models.transforms.input import Normalize
+        from botorch.models.transforms.outcome import Standardize
+        from gpytorch.mlls import ExactMarginalLogLikelihood
+
+        d = self.box.dim
+        X = torch.tensor(np.array([r.z for r in self.records]), dtype=torch.double)
+        y = self._training_targets()
+        Y = torch.tensor(y, dtype=torch.double).unsqueeze(-1)
+        unit = torch.stack([torch.zeros(d, dtype=torch.double), torch.ones(d, dtype=torch.double)])
+        model = SingleTaskGP(X, Y, input_transform=Normalize(d, bounds=unit), outcome_transform=Standardize(m=1))
+        if self.config.warm_start and self.hyperparameters is not None:
+            model.load_state_dict(self.hyperparameters, strict=False)
+        if fit:
+            mll = ExactMarginalLogLikelihood(model.likelihood, model)
+            try:
+                fit_gpytorch_mll(mll, optimizer_kwargs={"options": {"maxiter": self.config.fit_maxiter}})
+            except ModelFittingError:
+                # All attempts failed (rare, e.g. a degenerate data set): keep the start values,
+                # which are the previous fit's or the priors' defaults. A stale surrogate costs one
+                # less informed proposal; aborting would cost the run.
+                pass
+        model.eval()
+        self.hyperparameters = {
+            k: v.detach().clone() for k, v in model.state_dict().items() if k.startswith(_HYPERPARAMETER_PREFIXES)
+        }
+        return model, float(y.max())
+
+    def _maximize_acquisition(self, model, best_f: float, q: int, step: int) -> np.ndarray:
+        import torch
+        from botorch.acquisition import LogExpectedImprovement, qLogExpectedImprovement
+        from botorch.optim import optimize_acqf
+        from botorch.sampling import SobolQMCNormalSampler
+
+        cfg = self.config
+        d = self.box.dim
+        if q == 1:
+            acq = LogExpectedImprovement(model, best_f=best_f)
+        else:
+            sampler = SobolQMCNormalSampler(torch.Size([cfg.mc_samples]), seed=_step_seed(cfg.seed, step))
+            acq = qLogExpectedImprovement(model, best_f=best_f, sampler=sampler)
+        unit = torch.stack([torch.zeros(d, dtype=torch.double), torch.ones(d, dtype=torch.double)])
+        candidates, _ = optimize_acqf(
+            acq, bounds=unit, q=q, num_restarts=cfg.num_restarts, raw_samples=cfg.raw_samples,
+            options={"maxiter": cfg.acq_maxiter},
+        )
+        return candidates.detach().numpy().reshape(q, d)
+
+    # -- the result -----------------------------------------------------------------------------
+
+    def result(self) -> TuningResult:
+        J = _sanitized(np.array([r.J for r in self.records]))
+        best = int(np.argmin(J))
+        return TuningResult(
+            records=tuple(self.records),
+            best_index=best,
+            best_theta=np.array(self.records[best].theta),
+            best_J=float(self.records[best].J),
+            incumbent_trace=np.array([r.incumbent_J for r in self.records]),
+            wall_time_s=time.perf_counter() - self.started,
+            fit_time_s=self.fit_time_s,
+            acquisition_time_s=self.acquisition_time_s,
+            objective_time_s=self.objective_time_s,
+        )
