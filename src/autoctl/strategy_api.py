@@ -1,17 +1,229 @@
-"""The API that generated strategy modules may call (imported inside the sandbox).
+"""The API that strategy modules (generated or hand-written) call.
 
-Placeholder: the lead engineer fills this in with the plant-analysis tools (held-step responses,
-steady-state gains, RGA, closed-loop step probes, settling times). ``make_context`` turns the JSON
-context spec sent to the sandbox worker into the object passed as the first argument of a strategy's
-entry function.
+A strategy's entry function receives a :class:`StrategyContext` as its first argument. The context
+describes the plant (channel names, units, nominal values, normalized ranges) and offers the library's
+analysis tools, all running through the one closed-loop engine, all taking and returning plain Python
+data (floats, lists, dicts) so that strategy code stays small and needs no NumPy:
+
+* ``probe_gains(...)``: finite-horizon held-step gain matrices ``G_u`` (CV × MV) and ``G_d`` (CV × disturbance);
+* ``held_step_response(channel, step_n, horizon_s)``: an open-loop response;
+* ``relative_gain_array(G)``, ``niederlinski_index(G, pairing)``, ``rga_pairing(G)``;
+* ``static_feedforward(G_u, G_d, pairs)``: steady-state inversion rules ``u_ff = u_nom - G_u^-1 G_d (d - d_nom)``;
+* ``simc_pi(cv, mv, ...)``: SIMC PI gains fitted from the probe response of one pair;
+* ``closed_loop_step_probe(spec, cv, step_n, horizon_s)`` and ``settling_time(spec, cv, ...)``;
+* ``step_test_scenario(t_block_s, ...)``: the paper's scenario as a dict.
+
+Inside the sandbox the context is built by :func:`make_context` from a JSON spec naming the plant's
+source file; in-process (hand-written strategies) use :meth:`StrategyContext.from_plant`.
 """
 
 from __future__ import annotations
 
-from types import SimpleNamespace
 from typing import Any, Mapping
+
+import numpy as np
+
+from .analysis.interaction import niederlinski_index as _ni
+from .analysis.interaction import relative_gain_array as _rga
+from .analysis.interaction import rga_pairing as _rga_pairing
+from .analysis.probes import ProbeSettings, closed_loop_step_probe, held_step_response, step_gain_matrix
+from .analysis.settling import measure_settling_time
+from .analysis.simc import fit_step_response, simc_pi
+from .controller.spec import ControllerSpec
+from .simulation.scenario import step_test_scenario
+
+__all__ = ["StrategyContext", "make_context"]
+
+
+def _plain(value):
+    """NumPy containers and scalars -> plain lists and floats."""
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, (np.floating, np.integer, np.bool_)):
+        return value.item()
+    if isinstance(value, dict):
+        return {k: _plain(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_plain(v) for v in value]
+    return value
+
+
+class StrategyContext:
+    """What a strategy sees of the plant, and the tools it may call (see the module docstring)."""
+
+    def __init__(self, plant, *, dt_control_s: float = 0.25) -> None:
+        self._plant = plant
+        self._dt = float(dt_control_s)
+        self._probe_cache: dict = {}
+
+    @classmethod
+    def from_plant(cls, plant, *, dt_control_s: float = 0.25) -> "StrategyContext":
+        return cls(plant, dt_control_s=dt_control_s)
+
+    # ------------------------------------------------------------------ description
+    @property
+    def name(self) -> str:
+        return self._plant.name
+
+    @property
+    def cv_names(self) -> list[str]:
+        return [c.name for c in self._plant.cvs]
+
+    @property
+    def mv_names(self) -> list[str]:
+        return [c.name for c in self._plant.mvs]
+
+    @property
+    def disturbance_names(self) -> list[str]:
+        return [c.name for c in self._plant.disturbances]
+
+    @property
+    def dt_control_s(self) -> float:
+        return self._dt
+
+    @property
+    def constants(self) -> dict[str, float]:
+        return dict(self._plant.constants)
+
+    def describe(self) -> dict:
+        """Every channel with role, unit, nominal (physical and normalized) and normalized range."""
+        out = {}
+        for c in self._plant.channels:
+            out[c.name] = {
+                "role": c.role,
+                "unit": c.unit,
+                "nominal": c.nominal,
+                "nominal_n": c.nominal_n,
+                "range_n": list(c.bounds_n) if c.bounds_n is not None else [0.0, 1.0],
+                "description": c.description,
+            }
+        return out
+
+    # ------------------------------------------------------------------ open-loop analysis
+    def probe_gains(
+        self, step_n: float = 0.01, max_horizon_s: float = 600.0, max_excursion_n: float = 0.2, settle_fraction: float = 0.02
+    ) -> dict:
+        """Finite-horizon held-step gains (normalized): ``{"G_u", "G_d", "horizon_s", "integrating", "settings"}``."""
+        settings = ProbeSettings(step_n, max_horizon_s, max_excursion_n, settle_fraction, self._dt)
+        probe = self._probe(settings)
+        return {
+            "G_u": _plain(probe.G_u),
+            "G_d": _plain(probe.G_d),
+            "horizon_s": probe.horizon_s,
+            "integrating": _plain(probe.integrating_u),
+            "settings": settings.as_dict(),
+        }
+
+    def _probe(self, settings: ProbeSettings):
+        if settings not in self._probe_cache:
+            self._probe_cache[settings] = step_gain_matrix(self._plant, settings)
+        return self._probe_cache[settings]
+
+    def held_step_response(self, channel: str, step_n: float, horizon_s: float) -> dict:
+        """Open-loop response to a held step on an MV or disturbance: ``{"t", "y_n": {cv: [...]}}``."""
+        r = held_step_response(self._plant, channel, step_n, horizon_s, dt_control_s=self._dt)
+        return {"t": _plain(r.t), "y_n": {n: _plain(r.y_n[:, i]) for i, n in enumerate(r.cv_names)}}
+
+    def relative_gain_array(self, G) -> list[list[float]]:
+        return _plain(_rga(np.asarray(G, float)))
+
+    def niederlinski_index(self, G, pairing) -> float:
+        return float(_ni(np.asarray(G, float), list(pairing)))
+
+    def rga_pairing(self, G) -> dict:
+        """``{"pairing": [mv index per cv], "rga", "score", "niederlinski_index"}``."""
+        pairing, evidence = _rga_pairing(np.asarray(G, float))
+        return _plain({"pairing": pairing, **evidence})
+
+    # ------------------------------------------------------------------ controller design helpers
+    def static_feedforward(self, G_u, G_d, pairs) -> list[dict]:
+        """Steady-state-inversion feedforward rules, one per MV, as normalized-coordinate expressions.
+
+        ``u_ff = u_nom - G_u^-1 G_d (d - d_nom)``; ``pairs`` (the pairing, ``[{"cv", "mv"}]``) fixes
+        the order of rules. Returns ``[]`` for a plant without measured disturbances.
+        """
+        if not self._plant.disturbances:
+            return []
+        F = -np.linalg.solve(np.asarray(G_u, float), np.asarray(G_d, float))
+        rules = []
+        mv_order = [p["mv"] for p in pairs]
+        for mv in mv_order:
+            j = self.mv_names.index(mv)
+            terms = [f"{mv}_nom"]
+            for k, d in enumerate(self.disturbance_names):
+                if abs(F[j, k]) > 1e-12:
+                    terms.append(f"({float(F[j, k])!r})*({d} - {d}_nom)")
+            rules.append({
+                "mv": mv,
+                "expression": " + ".join(terms),
+                "coordinates": "normalized",
+                "description": "static feedforward by steady-state inversion of the probed gains",
+            })
+        return rules
+
+    def simc_pi(self, cv: str, mv: str, step_n: float = 0.01, max_horizon_s: float = 600.0, tau_c_s: float | None = None) -> dict:
+        """SIMC PI gains for the pair (cv, mv) from its held-step probe: ``{"kp", "ki", "model", ...}``."""
+        probe = self._probe(ProbeSettings(step_n=step_n, max_horizon_s=max_horizon_s, dt_control_s=self._dt))
+        i, j = self.cv_names.index(cv), self.mv_names.index(mv)
+        up, down = probe.responses[mv]
+        k_end = int(round(probe.horizon_s / self._dt))
+        y = (up.y_n[: k_end + 1, i] - down.y_n[: k_end + 1, i]) / 2
+        fit = fit_step_response(up.t[: k_end + 1], y, step_n, integrating=bool(probe.integrating_u[i, j]), dt_s=self._dt)
+        gains = simc_pi(fit, dt_control_s=self._dt, tau_c_s=tau_c_s)
+        gains["model"] = {"kind": fit.kind, "gain": fit.gain, "time_constant_s": fit.time_constant_s, "dead_time_s": fit.dead_time_s}
+        return gains
+
+    # ------------------------------------------------------------------ closed-loop analysis
+    def closed_loop_step_probe(self, spec, cv: str, step_n: float = 0.1, horizon_s: float = 200.0) -> dict:
+        """Closed-loop set-point step on ``cv`` under ``spec`` (dict): ``{"t", "y_n", "u_n", "failed"}``."""
+        s = spec if isinstance(spec, ControllerSpec) else ControllerSpec.model_validate(spec)
+        r = closed_loop_step_probe(self._plant, s, cv, step_n, horizon_s, dt_control_s=self._dt)
+        return {
+            "t": _plain(r.t),
+            "y_n": {n: _plain(r.y_n[:, i]) for i, n in enumerate(r.cv_names)},
+            "u_n": {n: _plain(r.u_n[:, i]) for i, n in enumerate(r.mv_names)},
+            "failed": r.failed,
+            "failure_reason": r.failure_reason,
+        }
+
+    def settling_time(
+        self, spec, cv: str, step_n: float = 0.1, band_fraction: float = 0.02,
+        initial_horizon_s: float = 50.0, max_horizon_s: float = 2000.0,
+    ) -> dict:
+        """The paper's settling probe: departure-then-settle of ``cv`` after a ``step_n`` set-point step.
+
+        Raises ScenarioError if ``cv`` never settles within ``max_horizon_s``.
+        """
+        s = spec if isinstance(spec, ControllerSpec) else ControllerSpec.model_validate(spec)
+        i = self.cv_names.index(cv)
+
+        def probe(horizon_s):
+            r = closed_loop_step_probe(self._plant, s, cv, step_n, horizon_s, dt_control_s=self._dt)
+            return r.t, r.y_n[:, i]
+
+        ev = measure_settling_time(probe, step_n, channel=cv, band_fraction=band_fraction,
+                                   initial_horizon_s=initial_horizon_s, max_horizon_s=max_horizon_s)
+        return {"departed_s": ev.departed_s, "settled_s": ev.settled_s, "band": ev.band,
+                "horizon_s": ev.horizon_s, "final_level_n": ev.final_level}
+
+    def step_test_scenario(self, t_block_s: float, step_n: float = 0.1, settling_times_s: dict | None = None) -> dict:
+        """The paper's scenario (each set-point and disturbance +step, back, -step, back) as a dict."""
+        sc = step_test_scenario(self._plant, t_block_s, step_n=step_n, dt_control_s=self._dt,
+                                settling_times_s=settling_times_s)
+        return sc.model_dump(mode="json")
 
 
 def make_context(spec: Mapping[str, Any]) -> Any:
-    """Build the strategy context from a JSON-compatible spec (placeholder)."""
-    return SimpleNamespace(**dict(spec))
+    """Build the strategy context from the JSON spec sent to the sandbox worker.
+
+    ``{"plant_path": str, "solve_steady_state": bool, "dt_control_s": float}``; an empty spec gives
+    an empty namespace (used by tests of the sandbox itself).
+    """
+    if not spec:
+        from types import SimpleNamespace
+
+        return SimpleNamespace()
+    from .plant.adapter import load_plant
+
+    plant = load_plant(spec["plant_path"], solve_steady_state=bool(spec.get("solve_steady_state", False)))
+    return StrategyContext(plant, dt_control_s=float(spec.get("dt_control_s", 0.25)))

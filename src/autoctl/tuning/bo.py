@@ -53,6 +53,7 @@ from __future__ import annotations
 import contextlib
 import math
 import time
+import warnings
 from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from dataclasses import asdict, dataclass
 from typing import Any
@@ -427,6 +428,7 @@ class _Run:
     def _maximize_acquisition(self, model, best_f: float, q: int, step: int) -> np.ndarray:
         import torch
         from botorch.acquisition import LogExpectedImprovement, qLogExpectedImprovement
+        from botorch.exceptions.warnings import OptimizationWarning
         from botorch.optim import optimize_acqf
         from botorch.sampling import SobolQMCNormalSampler
 
@@ -438,10 +440,16 @@ class _Run:
             sampler = SobolQMCNormalSampler(torch.Size([cfg.mc_samples]), seed=_step_seed(cfg.seed, step))
             acq = qLogExpectedImprovement(model, best_f=best_f, sampler=sampler)
         unit = torch.stack([torch.zeros(d, dtype=torch.double), torch.ones(d, dtype=torch.double)])
-        candidates, _ = optimize_acqf(
-            acq, bounds=unit, q=q, num_restarts=cfg.num_restarts, raw_samples=cfg.raw_samples,
-            options={"maxiter": cfg.acq_maxiter},
-        )
+        with warnings.catch_warnings():
+            # L-BFGS-B sometimes ends a restart with an ABNORMAL line search on LogEI's flat
+            # regions; the point it stops at is still a valid candidate, so BoTorch's default
+            # (warn, then redo the whole optimization from new starts) only costs time.
+            warnings.simplefilter("ignore", OptimizationWarning)
+            warnings.filterwarnings("ignore", message="Optimization failed", category=RuntimeWarning)
+            candidates, _ = optimize_acqf(
+                acq, bounds=unit, q=q, num_restarts=cfg.num_restarts, raw_samples=cfg.raw_samples,
+                options={"maxiter": cfg.acq_maxiter}, retry_on_optimization_warning=False,
+            )
         return candidates.detach().numpy().reshape(q, d)
 
     # -- the result -----------------------------------------------------------------------------

@@ -93,12 +93,12 @@ class TuningConfig:
     penalty_threshold: float = 1e3
     log_objective: bool = True
     warm_start: bool = True
-    fit_maxiter: int = 50
-    refit_every: int = 1
+    fit_maxiter: int = 20
+    refit_every: int = 2
     n_threads: int | None = 1
     num_restarts: int = 4
     raw_samples: int = 256
-    acq_maxiter: int = 100
+    acq_maxiter: int = 20
     mc_samples: int = 256
 
     def __post_init__(self) -> None:

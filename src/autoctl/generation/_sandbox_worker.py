@@ -1,0 +1,400 @@
+"""Child side of the sandbox: execute one generated module under RestrictedPython guards.
+
+Run only by :mod:`autoctl.generation.sandbox`, as
+``python -I -B -m autoctl.generation._sandbox_worker --result-fd N``, inside a process that the
+parent has already limited (rlimits, network namespace, unprivileged user, scrubbed environment).
+
+Protocol:
+
+* stdin: one JSON job ``{"source", "filename", "entry", "context_spec", "args", "max_result_bytes"}``;
+* fd ``N`` (the *result channel*, never stdout, because generated code may print): newline-
+  separated JSON events, first ``{"event": "ready", ...}`` once the worker is initialised and
+  before any generated code runs, then ``{"event": "done", "status": "ok", "result": ...}`` or
+  ``{"event": "done", "status": "rejected", "stage": ..., "reason": ...}`` or
+  ``{"event": "done", "status": "internal", "reason": ...}`` (a fault of ours, not of the module);
+* stdout/stderr: whatever the module prints; the parent keeps a tail.
+
+The guards here are the *runtime* half of the policy; the process limits are the wall behind them.
+Nothing in this file trusts the module: every object it returns is re-checked by exact type.
+"""
+
+from __future__ import annotations
+
+import argparse
+import builtins
+import json
+import math
+import operator
+import os
+import sys
+import traceback
+from collections.abc import Callable
+from types import ModuleType
+from typing import Any
+
+import numpy as np
+from RestrictedPython.Guards import guarded_iter_unpack_sequence, guarded_unpack_sequence
+
+from autoctl.errors import ArtifactRejected
+from autoctl.generation.policy import (
+    ALLOWED_IMPORTS,
+    REACHABLE_MODULES,
+    check_policy,
+    denied_attribute_reason,
+    restricted_compile,
+)
+
+# Exact types the result may be built from (subclasses are refused: their methods are generated
+# code and would run while we encode).
+_NDARRAY = np.ndarray
+_NUMPY_SCALAR = np.generic
+_MAX_RESULT_DEPTH = 64
+_MAX_REASON_CHARS = 3000
+
+
+class _ResultError(Exception):
+    """The entry function's return value cannot be turned into finite JSON."""
+
+
+# --- runtime guards ---------------------------------------------------------------------------
+
+
+def guarded_getattr(obj: Any, name: str, *default: Any) -> Any:
+    """``getattr`` that refuses the names the static policy refuses, and foreign modules.
+
+    The module check catches what no name list can: ``numpy.version`` or any module an allowed
+    module happens to hold is not reachable unless it is itself allowed.
+    """
+    if not isinstance(name, str):
+        raise TypeError("attribute name must be a string")
+    reason = denied_attribute_reason(name)
+    if reason:
+        raise AttributeError(f"attribute {name!r} is not allowed in generated code: {reason}")
+    value = getattr(obj, name, *default)
+    if isinstance(value, ModuleType) and value.__name__ not in REACHABLE_MODULES:
+        raise AttributeError(f"module {value.__name__!r} is not reachable from generated code")
+    return value
+
+
+def guarded_hasattr(obj: Any, name: str) -> bool:
+    try:
+        guarded_getattr(obj, name)
+    except AttributeError:
+        return False
+    return True
+
+
+def make_write_guard(module_name: str) -> Callable[[Any], Any]:
+    """``_write_``: which objects generated code may assign attributes or items on.
+
+    Containers and arrays it builds itself, and instances of classes it defined; never modules,
+    classes, functions or the context (a module must not patch ``numpy`` or ``math`` under the
+    worker's own feet).
+    """
+    writable = (dict, list, set, _NDARRAY)
+
+    def guard(obj: Any) -> Any:
+        kind = type(obj)
+        if kind in writable or (getattr(kind, "__module__", None) == module_name and not isinstance(obj, type)):
+            return obj
+        raise TypeError(f"generated code may not modify attributes or items of a {kind.__name__} object")
+
+    return guard
+
+
+def make_attribute_writers(write_guard: Callable[[Any], Any]) -> tuple[Callable[..., None], Callable[..., None]]:
+    """The ``setattr``/``delattr`` builtins: the same name check as reads, the same write guard as ``x.a = v``."""
+
+    def checked(name: Any, verb: str) -> None:
+        reason = denied_attribute_reason(name) if isinstance(name, str) else "the name must be a string"
+        if reason:
+            raise AttributeError(f"{verb} attribute {name!r} is not allowed in generated code: {reason}")
+
+    def guarded_setattr(obj: Any, name: str, value: Any) -> None:
+        checked(name, "setting")
+        setattr(write_guard(obj), name, value)
+
+    def guarded_delattr(obj: Any, name: str) -> None:
+        checked(name, "deleting")
+        delattr(write_guard(obj), name)
+
+    return guarded_setattr, guarded_delattr
+
+
+def guarded_type(*args: Any, **kwargs: Any) -> type:
+    """``type(x)`` only; the three-argument form would build classes from a dict of dunders."""
+    if len(args) != 1 or kwargs:
+        raise TypeError("type() takes exactly one argument in generated code")
+    return type(args[0])
+
+
+def guarded_import(
+    name: str, globals: Any = None, locals: Any = None, fromlist: Any = (), level: int = 0
+) -> ModuleType:
+    """``__import__`` honouring the allowlist, also for what ``from m import x`` pulls out of ``m``."""
+    if level != 0:
+        raise ImportError("relative imports are not allowed in generated code")
+    if name not in ALLOWED_IMPORTS:
+        raise ImportError(f"import of module {name!r} is not allowed in generated code")
+    module = builtins.__import__(name, None, None, fromlist or (), 0)
+    for item in fromlist or ():
+        if item == "*":
+            raise ImportError("star imports are not allowed in generated code")
+        guarded_getattr(module, item)
+    return module
+
+
+_INPLACE_OPERATORS: dict[str, Callable[[Any, Any], Any]] = {
+    "+=": operator.iadd, "-=": operator.isub, "*=": operator.imul, "/=": operator.itruediv,
+    "//=": operator.ifloordiv, "%=": operator.imod, "**=": operator.ipow, "@=": operator.imatmul,
+    "<<=": operator.ilshift, ">>=": operator.irshift, "&=": operator.iand, "|=": operator.ior,
+    "^=": operator.ixor,
+}
+
+
+def inplace_var(op: str, target: Any, value: Any) -> Any:
+    """``_inplacevar_``: RestrictedPython rewrites ``x += y`` into ``x = _inplacevar_("+=", x, y)``."""
+    return _INPLACE_OPERATORS[op](target, value)
+
+
+class _StdoutPrinter:
+    """``_print_`` target: ``print`` in generated code goes to the real stdout (the parent keeps a tail).
+
+    Only ``sep``, ``end`` and ``flush`` are honoured; ``file=`` is ignored so output cannot be
+    pointed at an object of the module's choosing.
+    """
+
+    def __init__(self, _getattr_: Any = None) -> None:
+        self._written: list[str] = []
+
+    def _call_print(self, *objects: Any, sep: str | None = " ", end: str | None = "\n", **_ignored: Any) -> None:
+        print(*objects, sep=sep, end=end, file=sys.stdout)
+
+    def __call__(self) -> str:
+        # ``printed`` in RestrictedPython returns the text printed so far; output is streamed
+        # instead, so there is nothing to give back.
+        return ""
+
+
+_CURATED_BUILTINS = (
+    "abs", "all", "any", "bool", "callable", "chr", "classmethod", "complex", "dict", "divmod",
+    "enumerate", "filter", "float", "frozenset", "hash", "hex", "int", "isinstance", "issubclass",
+    "iter", "len", "list", "map", "max", "min", "next", "object", "oct", "ord", "pow", "property",
+    "range", "repr", "reversed", "round", "set", "slice", "sorted", "staticmethod", "str", "sum",
+    "super", "tuple", "zip", "None", "True", "False", "Ellipsis", "NotImplemented",
+    "__build_class__",
+    # Exceptions a strategy may raise or catch.
+    "ArithmeticError", "AssertionError", "AttributeError", "Exception", "FloatingPointError",
+    "IndexError", "KeyError", "LookupError", "MemoryError", "NameError", "NotImplementedError",
+    "OverflowError", "RecursionError", "RuntimeError", "RuntimeWarning", "StopIteration",
+    "TypeError", "UserWarning", "ValueError", "Warning", "ZeroDivisionError", "ImportError",
+)
+
+
+def build_globals(module_name: str) -> dict[str, Any]:
+    """The global namespace a generated module executes in: curated builtins plus RestrictedPython hooks."""
+    write_guard = make_write_guard(module_name)
+    guarded_setattr, guarded_delattr = make_attribute_writers(write_guard)
+    safe = {name: getattr(builtins, name) for name in _CURATED_BUILTINS}
+    safe.update(
+        getattr=guarded_getattr,
+        hasattr=guarded_hasattr,
+        setattr=guarded_setattr,
+        delattr=guarded_delattr,
+        type=guarded_type,
+        __import__=guarded_import,
+    )
+    return {
+        "__builtins__": safe,
+        "__name__": module_name,
+        "__metaclass__": type,
+        "_getattr_": guarded_getattr,
+        "_getitem_": lambda obj, key: obj[key],
+        "_getiter_": iter,
+        "_iter_unpack_sequence_": guarded_iter_unpack_sequence,
+        "_unpack_sequence_": guarded_unpack_sequence,
+        "_write_": write_guard,
+        "_inplacevar_": inplace_var,
+        "_apply_": lambda function, *args, **kwargs: function(*args, **kwargs),
+        "_print_": _StdoutPrinter,
+    }
+
+
+# --- result conversion ------------------------------------------------------------------------
+
+
+def to_json_compatible(value: Any, path: str = "result", depth: int = 0) -> Any:
+    """Plain JSON data from the entry's return value; numpy arrays/scalars become lists/numbers.
+
+    Raises:
+        _ResultError: naming the path of the first offending element, e.g.
+            ``result["gain_matrix"][1][0] is NaN``.
+    """
+    if depth > _MAX_RESULT_DEPTH:
+        raise _ResultError(f"{path} is nested deeper than {_MAX_RESULT_DEPTH} levels")
+    kind = type(value)
+    if value is None or kind in (bool, str, int):
+        return value
+    if kind is float:
+        if math.isnan(value):
+            raise _ResultError(f"{path} is NaN")
+        if math.isinf(value):
+            raise _ResultError(f"{path} is {'+' if value > 0 else '-'}inf")
+        return value
+    if isinstance(value, _NUMPY_SCALAR) and kind.__module__ == "numpy":
+        return to_json_compatible(value.item(), path, depth)
+    if kind is _NDARRAY:
+        if value.dtype.kind not in "biuf":
+            raise _ResultError(f"{path} is a numpy array of dtype {value.dtype}; only bool/int/float arrays are allowed")
+        return to_json_compatible(value.tolist(), path, depth)
+    if kind in (list, tuple):
+        return [to_json_compatible(item, f"{path}[{index}]", depth + 1) for index, item in enumerate(value)]
+    if kind is dict:
+        converted = {}
+        for key, item in value.items():
+            if type(key) is not str:
+                raise _ResultError(f"{path} has a key {key!r} of type {type(key).__name__}; keys must be str")
+            converted[key] = to_json_compatible(item, f"{path}[{key!r}]", depth + 1)
+        return converted
+    raise _ResultError(
+        f"{path} has type {kind.__name__}, which is not JSON data; return dict/list/str/int/float/bool/None "
+        "(numpy arrays and scalars are converted)"
+    )
+
+
+# --- running the job --------------------------------------------------------------------------
+
+
+def _module_name(filename: str) -> str:
+    """A ``__name__`` that cannot shadow a real module (a file called ``numpy.py`` must not)."""
+    stem = os.path.splitext(os.path.basename(filename))[0]
+    return "autoctl_generated_" + "".join(ch if ch.isalnum() else "_" for ch in stem)
+
+
+def _register_placeholder_module(module_name: str) -> None:
+    """Put an *empty* module under the generated module's name in ``sys.modules``.
+
+    ``dataclasses`` looks its class's module up there (for string annotations and as globals of
+    the methods it writes). An empty placeholder satisfies it without handing the real, guarded
+    namespace to code that runs outside RestrictedPython.
+    """
+    sys.modules[module_name] = ModuleType(module_name)
+
+
+def _truncate(text: str, limit: int = _MAX_REASON_CHARS) -> str:
+    return text if len(text) <= limit else text[: limit - 20] + " ...[truncated]"
+
+
+def describe_exception(error: BaseException, filename: str, source_lines: list[str]) -> str:
+    """``Type: message`` plus the traceback frames that lie in the generated file (ours are noise)."""
+    try:
+        message = str(error)
+    except Exception:  # a module-defined exception with a broken __str__
+        message = "<message could not be rendered>"
+    header = f"{type(error).__name__}: {_truncate(message, 1000)}"
+    frames = [frame for frame in traceback.extract_tb(error.__traceback__) if frame.filename == filename]
+    lines: list[str] = []
+    repeats = 0
+    for frame in frames:
+        text = source_lines[frame.lineno - 1].strip() if frame.lineno and 0 < frame.lineno <= len(source_lines) else ""
+        line = f"  {filename}, line {frame.lineno}, in {frame.name}: {text}"
+        if lines and line == lines[-1]:
+            repeats += 1  # deep recursion: one line says it all
+            continue
+        if repeats:
+            lines.append(f"  [previous line repeated {repeats} more times]")
+            repeats = 0
+        lines.append(line)
+    if repeats:
+        lines.append(f"  [previous line repeated {repeats} more times]")
+    lines = lines[:4] + ["  ..."] + lines[-8:] if len(lines) > 12 else lines
+    return header + ("\nTraceback (generated code only):\n" + "\n".join(lines) if lines else "")
+
+
+def run_job(job: dict[str, Any]) -> dict[str, Any]:
+    """Execute one job and return the ``done`` event (never raises for faults of the module)."""
+    source, filename, entry = job["source"], job["filename"], job["entry"]
+    source_lines = source.splitlines()
+    try:
+        check_policy(source, filename=filename, required_exports=[entry])
+    except ArtifactRejected as rejection:
+        return _rejected(rejection.stage, rejection.reason)
+    compiled = restricted_compile(source, filename)
+    if compiled.errors or compiled.code is None:
+        return _rejected("policy", "; ".join(compiled.errors) or "RestrictedPython produced no code")
+
+    try:
+        from autoctl.strategy_api import make_context
+
+        context = make_context(job["context_spec"])
+    except Exception as error:  # the spec is ours, not the module's
+        return {"event": "done", "status": "internal", "reason": f"make_context failed: {type(error).__name__}: {error}"}
+
+    module_name = _module_name(filename)
+    _register_placeholder_module(module_name)
+    namespace = build_globals(module_name)
+    stage_note = "while executing the module's top level"
+    try:
+        exec(compiled.code, namespace)  # noqa: S102 - RestrictedPython-compiled, guarded namespace
+        function = namespace.get(entry)
+        if not callable(function):
+            return _rejected("exports", f"`{entry}` is not a function after executing {filename}")
+        stage_note = f"in {entry}()"
+        result = function(context, **job["args"])
+    except MemoryError:
+        return _rejected("memory", f"{filename} ran out of memory {stage_note} (MemoryError)")
+    except BaseException as error:  # SystemExit, KeyboardInterrupt... are the module's doing too
+        return _rejected("sandbox", f"{filename} raised {stage_note}: " + describe_exception(error, filename, source_lines))
+
+    try:
+        text = json.dumps(to_json_compatible(result), allow_nan=False, separators=(",", ":"))
+    except _ResultError as error:
+        return _rejected("result", str(error))
+    except (RecursionError, ValueError, TypeError) as error:
+        return _rejected("result", f"the result cannot be encoded as JSON: {type(error).__name__}: {error}")
+    except MemoryError:
+        return _rejected("memory", "ran out of memory while encoding the result")
+    limit = int(job["max_result_bytes"])
+    if len(text.encode()) > limit:
+        return _rejected("result", f"the JSON result is {len(text.encode())} bytes; the limit is {limit} bytes")
+    return {"event": "done", "status": "ok", "result_json": text}
+
+
+def _rejected(stage: str, reason: str) -> dict[str, Any]:
+    return {"event": "done", "status": "rejected", "stage": stage, "reason": _truncate(reason)}
+
+
+def _isolation_facts() -> dict[str, Any]:
+    """What the worker can observe about its own confinement (the parent compares and reports)."""
+    try:
+        netns = os.readlink("/proc/self/ns/net")
+    except OSError:
+        netns = None
+    capabilities = None
+    try:
+        with open("/proc/self/status", encoding="ascii") as status:
+            capabilities = next((line.split()[1] for line in status if line.startswith("CapEff:")), None)
+    except OSError:
+        pass
+    try:
+        read_only = all(os.statvfs(path).f_flag & os.ST_RDONLY for path in ("/", ".", "/tmp"))
+    except OSError:
+        read_only = False
+    return {"uid": os.getuid(), "netns": netns, "capabilities": capabilities, "read_only_filesystem": bool(read_only)}
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--result-fd", type=int, required=True)
+    options = parser.parse_args(argv)
+    with os.fdopen(options.result_fd, "w", encoding="utf-8") as channel:
+        job = json.loads(sys.stdin.buffer.read().decode("utf-8"))
+        channel.write(json.dumps({"event": "ready", **_isolation_facts()}) + "\n")
+        channel.flush()
+        done = run_job(job)
+        channel.write(json.dumps(done) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
