@@ -1,3 +1,49 @@
-"""autoctl: from a dynamic process model to a tuned, validated multi-loop controller."""
+"""autoctl: from a dynamic process model to a tuned, validated multi-loop controller.
+
+    >>> import autoctl
+    >>> plant = autoctl.load_plant("examples/gas_preheater/gas_preheater_model.py")   # doctest: +SKIP
+    >>> result = autoctl.design(plant, backend="template", out_dir="runs/gas")          # doctest: +SKIP
+    >>> result.write_report()                                                            # doctest: +SKIP
+
+The public names are imported on first use, so ``import autoctl`` stays light (no CasADi, torch,
+botorch, litellm or matplotlib until they are needed).
+"""
+
+from __future__ import annotations
+
+import importlib
 
 __version__ = "0.1.0"
+
+_EXPORTS = {
+    "load_plant": "autoctl.plant.adapter",
+    "PlantContract": "autoctl.plant.contract",
+    "NormalizedPlant": "autoctl.plant.normalized",
+    "ControllerSpec": "autoctl.controller.spec",
+    "Scenario": "autoctl.simulation.scenario",
+    "step_test_scenario": "autoctl.simulation.scenario",
+    "ClosedLoopEngine": "autoctl.simulation.engine",
+    "EngineSettings": "autoctl.simulation.engine",
+    "compute_metrics": "autoctl.simulation.metrics",
+    "design": "autoctl.orchestration.design",
+    "DesignResult": "autoctl.orchestration.design",
+    "EvidenceRecord": "autoctl.orchestration.evidence",
+    "write_report": "autoctl.report.writer",
+    "resolve_backend": "autoctl.backends.registry",
+    "StrategyContext": "autoctl.strategy_api",
+}
+
+__all__ = sorted(_EXPORTS) + ["__version__"]
+
+
+def __getattr__(name: str):
+    module = _EXPORTS.get(name)
+    if module is None:
+        raise AttributeError(f"module 'autoctl' has no attribute {name!r}")
+    value = getattr(importlib.import_module(module), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__():
+    return __all__

@@ -350,9 +350,14 @@ def _top_level_violations(body: list[ast.stmt], *, where: str) -> Iterator[tuple
                         yield line, f"base classes of `{statement.name}` must be plain names"
                 yield from _top_level_violations(statement.body, where=f"the body of class `{statement.name}`")
             continue
+        in_class = where.startswith("the body of class")
         if isinstance(statement, ast.Assign) and _is_constant_expression(statement.value):
             continue
-        if isinstance(statement, ast.AnnAssign) and (statement.value is None or _is_constant_expression(statement.value)):
+        if isinstance(statement, ast.AnnAssign) and (
+            statement.value is None
+            or _is_constant_expression(statement.value)
+            or (in_class and _is_dataclass_field(statement.value))
+        ):
             continue
         if isinstance(statement, (ast.Assign, ast.AnnAssign)):
             yield line, f"assignments at {where} must be constants (literals and arithmetic on them); a call or comprehension would run at import time, compute it inside a function"
@@ -367,6 +372,18 @@ def _decorator_violations(definition: ast.FunctionDef | ast.ClassDef) -> Iterato
         simple = isinstance(target, (ast.Name, ast.Attribute)) and _is_constant_expression(target)
         if not simple or not all(_is_constant_expression(argument) for argument in arguments):
             yield decorator.lineno, f"decorator of `{definition.name}` must be a name (optionally called with constant arguments), e.g. `@dataclass(frozen=True)`"
+
+
+def _is_dataclass_field(node: ast.AST) -> bool:
+    """``field(default_factory=list)``: the one call a class body needs, with constant arguments."""
+    if not isinstance(node, ast.Call):
+        return False
+    callee = node.func
+    named_field = (isinstance(callee, ast.Name) and callee.id == "field") or (
+        isinstance(callee, ast.Attribute) and callee.attr == "field" and isinstance(callee.value, ast.Name) and callee.value.id == "dataclasses"
+    )
+    arguments = [*node.args, *(keyword.value for keyword in node.keywords)]
+    return named_field and all(_is_constant_expression(argument) for argument in arguments)
 
 
 def _is_constant_expression(node: ast.AST) -> bool:

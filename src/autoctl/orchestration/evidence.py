@@ -1,0 +1,173 @@
+"""The evidence record: one versioned JSON document per design run (schema defined with pydantic).
+
+A run folder holds:
+
+* ``evidence.json``: the :class:`EvidenceRecord` (configuration, hashes, generation attempts,
+  pairing diagnostics, every evaluation, incumbent trace, final comparison, stage summaries);
+* ``evaluations.jsonl``: one :class:`EvaluationRecord` per line, appended and flushed as each
+  evaluation happens, so an interrupted run loses nothing and can resume;
+* ``trajectories.npz``: baseline and optimized replays (see :func:`save_trajectories`);
+* ``stages/<name>.json``: the machine-readable summary of each stage;
+* ``generated/``: the validated modules and every attempt.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field
+
+from ..generation.atomic import atomic_write_text
+
+EVIDENCE_SCHEMA = "autoctl.evidence/1"
+TRAJECTORY_FIELDS = ("t", "y_n", "r_n", "e_n", "u_n", "u_cmd_n", "d_n", "y", "r", "u", "d", "x_physical")
+
+
+class _Model(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+
+class EvaluationRecord(_Model):
+    """One objective evaluation during tuning."""
+
+    index: int
+    phase: str = Field(description="initial | seed | mesh | bo")
+    theta: list[float]
+    z: list[float] = Field(default_factory=list, description="position in the unit cube")
+    objective: float
+    mae_n: float | None = None
+    max_abs_n: float | None = None
+    failed: bool = False
+    failure_reason: str | None = None
+    wall_time_s: float = 0.0
+    incumbent: float
+
+
+class StageSummary(_Model):
+    name: str
+    status: Literal["completed", "failed", "skipped"]
+    wall_time_s: float
+    summary: dict[str, Any] = Field(default_factory=dict)
+
+
+class ControllerRun(_Model):
+    """A replay of one parameter vector on the fixed scenario."""
+
+    label: str
+    theta: dict[str, float]
+    metrics: dict[str, Any]
+
+
+class Comparison(_Model):
+    baseline: ControllerRun
+    optimized: ControllerRun
+    objective_change_percent: float
+
+
+class TuningRecord(_Model):
+    parameter_names: list[str]
+    box_lower: list[float]
+    box_upper: list[float]
+    log_scale: list[bool]
+    config: dict[str, Any]
+    evaluations: list[EvaluationRecord]
+    incumbent_trace: list[float]
+    best_index: int
+    best_theta: list[float]
+    best_objective: float
+    status: Literal["completed", "interrupted"]
+    wall_time_s: float
+    surrogate_fit_time_s: float | None = None
+
+
+class EvidenceRecord(_Model):
+    """Everything a design run did and found (schema ``autoctl.evidence/1``)."""
+
+    schema_id: Literal["autoctl.evidence/1"] = EVIDENCE_SCHEMA
+    autoctl_version: str
+    created_utc: str
+    plant: dict[str, Any]
+    configuration: dict[str, Any]
+    prompts: dict[str, Any]
+    generation_attempts: list[dict[str, Any]]
+    modules: dict[str, str]
+    module_hashes: dict[str, str]
+    pairing: dict[str, Any]
+    controller_spec: dict[str, Any]
+    scenario: dict[str, Any]
+    tuning: TuningRecord
+    comparison: Comparison
+    stages: list[StageSummary]
+
+    def write(self, folder: str | Path) -> Path:
+        return atomic_write_text(Path(folder) / "evidence.json", self.model_dump_json(indent=1))
+
+    @classmethod
+    def read(cls, folder_or_file: str | Path) -> "EvidenceRecord":
+        path = Path(folder_or_file)
+        if path.is_dir():
+            path = path / "evidence.json"
+        return cls.model_validate_json(path.read_text(encoding="utf-8"))
+
+
+class EvaluationLog:
+    """Append-only JSON-lines log of evaluations, flushed to disk after every line."""
+
+    def __init__(self, path: str | Path) -> None:
+        self.path = Path(path)
+
+    def read(self) -> list[EvaluationRecord]:
+        if not self.path.is_file():
+            return []
+        records = []
+        for line in self.path.read_text(encoding="utf-8").splitlines():
+            line = line.strip()
+            if not line:
+                continue
+            try:
+                records.append(EvaluationRecord.model_validate_json(line))
+            except ValueError:
+                break  # a torn last line from an interrupted write: everything before it stands
+        return records
+
+    def append(self, record: EvaluationRecord) -> None:
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        with open(self.path, "a", encoding="utf-8") as handle:
+            handle.write(record.model_dump_json() + "\n")
+            handle.flush()
+            os.fsync(handle.fileno())
+
+    def rewrite(self, records: list[EvaluationRecord]) -> None:
+        atomic_write_text(self.path, "".join(r.model_dump_json() + "\n" for r in records))
+
+
+def save_trajectories(path: str | Path, runs: dict[str, Any]) -> Path:
+    """Save replays as ``<label>__<field>`` arrays plus ``<label>__names`` (JSON of channel names)."""
+    arrays: dict[str, np.ndarray] = {}
+    for label, result in runs.items():
+        for name in TRAJECTORY_FIELDS:
+            arrays[f"{label}__{name}"] = np.asarray(getattr(result, name))
+        names = {"cv": list(result.cv_names), "mv": list(result.mv_names),
+                 "disturbance": list(result.disturbance_names), "state": list(result.state_names)}
+        arrays[f"{label}__names"] = np.array(json.dumps(names))
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(".tmp.npz")
+    np.savez_compressed(tmp, **arrays)
+    os.replace(tmp, path)
+    return path
+
+
+def load_trajectories(path: str | Path) -> dict[str, dict[str, Any]]:
+    """Inverse of :func:`save_trajectories`: ``{label: {field: array, "names": {...}}}``."""
+    out: dict[str, dict[str, Any]] = {}
+    with np.load(path, allow_pickle=False) as data:
+        for key in data.files:
+            label, name = key.split("__", 1)
+            value = data[key]
+            out.setdefault(label, {})[name] = json.loads(str(value)) if name == "names" else value
+    return out
