@@ -1,0 +1,137 @@
+"""The ``autoctl`` command line.
+
+    autoctl design MODEL.py --backend template --out DIR [--budget N] [--preset paper|simc] [--seed S]
+    autoctl report DIR
+
+Exit codes: 0 success; 2 user error (bad arguments, malformed model, bad option values);
+3 the design failed (no valid generated artifact within the repair budget, a CV that never
+settles); 1 anything unexpected.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+
+EXIT_OK, EXIT_UNEXPECTED, EXIT_USER_ERROR, EXIT_DESIGN_FAILED = 0, 1, 2, 3
+
+
+class _ArgumentParser(argparse.ArgumentParser):
+    def error(self, message):  # argparse exits with 2 too; keep its message, add the hint
+        self.print_usage(sys.stderr)
+        self.exit(EXIT_USER_ERROR, f"autoctl: error: {message}\n")
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = _ArgumentParser(
+        prog="autoctl",
+        description="Turn a dynamic process model into a tuned, validated multi-loop PI controller.",
+        epilog="Exit codes: 0 ok, 2 user error, 3 design failed, 1 unexpected error. "
+        "Docs: docs/quickstart.md.",
+    )
+    sub = p.add_subparsers(dest="command", metavar="COMMAND")
+    d = sub.add_parser("design", help="design and tune a controller for a source model, write the report",
+                       description="Generate pairing, controller spec and scenario, tune the PI gains with "
+                       "Bayesian optimization, replay baseline and best, write evidence and report.")
+    d.add_argument("model", help="the source-model file (.py with MODEL_METADATA)")
+    d.add_argument("--out", required=True, metavar="DIR", help="run folder (resumes if it holds an interrupted run)")
+    d.add_argument("--backend", default="template",
+                   help="'template' (offline, default) or 'litellm:<provider/model>', e.g. litellm:openai/gpt-4o-mini")
+    d.add_argument("--api-base", default=None, help="LiteLLM: base URL of an OpenAI-compatible server")
+    d.add_argument("--budget", type=int, default=None, help="tuning evaluations (default 55 for 2 loops)")
+    d.add_argument("--preset", choices=("paper", "simc"), default="paper",
+                   help="initial gains: the paper's Kp=1, Ki=0.001, or SIMC from probe fits")
+    d.add_argument("--anti-windup", choices=("clamping", "back_calculation", "none"), default="clamping")
+    d.add_argument("--seed", type=int, default=0, help="tuning seed (default 0)")
+    d.add_argument("--no-jit", action="store_true", help="do not JIT-compile the closed loop")
+    d.add_argument("--no-cache", action="store_true", help="do not replay cached generated artifacts")
+    d.add_argument("--fresh", action="store_true", help="ignore an interrupted run in DIR and start over")
+    d.add_argument("--no-report", action="store_true", help="skip writing report.md/report.html")
+    d.add_argument("--quiet", action="store_true", help="no progress bar")
+    r = sub.add_parser("report", help="regenerate the report of a finished run from its evidence record")
+    r.add_argument("run_dir", help="a run folder written by 'autoctl design'")
+    return p
+
+
+class _Progress:
+    """A one-line progress bar on stderr with the incumbent objective."""
+
+    def __init__(self, stream=sys.stderr, width: int = 28) -> None:
+        self.stream, self.width, self.t0 = stream, width, time.perf_counter()
+
+    def __call__(self, record, total: int) -> None:
+        done = record.index + 1
+        filled = int(self.width * done / max(total, 1))
+        bar = "#" * filled + "-" * (self.width - filled)
+        fail = " (failed)" if record.failed else ""
+        self.stream.write(f"\rtuning [{bar}] {done}/{total}  best J {record.incumbent:.4e}  "
+                          f"{record.phase:<7}{fail}  {time.perf_counter() - self.t0:5.1f} s")
+        if done >= total:
+            self.stream.write("\n")
+        self.stream.flush()
+
+
+def _design(args) -> int:
+    from .orchestration.design import design
+
+    options = {
+        "out_dir": args.out, "preset": args.preset, "seed": args.seed, "anti_windup": args.anti_windup,
+        "jit": not args.no_jit, "resume": not args.fresh,
+    }
+    if args.budget is not None:
+        options["budget"] = args.budget
+    if args.no_cache:
+        options["cache_dir"] = False
+    if args.api_base:
+        options["backend_options"] = {"api_base": args.api_base}
+    if not args.quiet:
+        options["progress"] = _Progress()
+    print(f"autoctl: designing a controller for {args.model} with the {args.backend} backend", file=sys.stderr)
+    result = design(args.model, args.backend, **options)
+    rows = result.summary_rows()
+    widths = [max(len(r[i]) for r in rows + [("", "baseline", "optimized", "change")]) for i in range(4)]
+    header = ("", "baseline", "optimized", "change")
+    for row in [header] + rows:
+        print("  ".join(cell.ljust(w) for cell, w in zip(row, widths)))
+    pairs = ", ".join(f"{p.cv}<->{p.mv}" for p in result.pairing.pairs)
+    print(f"pairing: {pairs}; evaluations: {len(result.tuning.records)}; evidence: {result.out_dir / 'evidence.json'}")
+    if not args.no_report:
+        files = result.write_report()
+        print(f"report: {getattr(files, 'markdown', files)}")
+    return EXIT_OK
+
+
+def _report(args) -> int:
+    from .report.writer import write_report
+
+    files = write_report(args.run_dir)
+    print(f"report: {getattr(files, 'markdown', files)}")
+    return EXIT_OK
+
+
+def main(argv: list[str] | None = None) -> int:
+    from .errors import AutoctlError, GenerationError, ScenarioError, UserInputError
+
+    args = _parser().parse_args(argv)
+    if args.command is None:
+        _parser().print_help()
+        return EXIT_USER_ERROR
+    try:
+        return _design(args) if args.command == "design" else _report(args)
+    except UserInputError as exc:
+        print(f"autoctl: error: {exc}", file=sys.stderr)
+        return EXIT_USER_ERROR
+    except (GenerationError, ScenarioError) as exc:
+        print(f"autoctl: design failed: {exc}", file=sys.stderr)
+        return EXIT_DESIGN_FAILED
+    except AutoctlError as exc:
+        print(f"autoctl: design failed: {exc}", file=sys.stderr)
+        return EXIT_DESIGN_FAILED
+    except KeyboardInterrupt:
+        print("\nautoctl: interrupted; run the same command again to resume.", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())
