@@ -37,6 +37,7 @@ _BINARY = {ast.Add: lambda a, b: a + b, ast.Sub: lambda a, b: a - b, ast.Mult: l
            ast.Div: lambda a, b: a / b, ast.Pow: lambda a, b: a**b}
 _UNARY = {ast.USub: lambda a: -a, ast.UAdd: lambda a: a}
 MAX_EXPRESSION_LENGTH = 2000
+MAX_NESTING = 100
 
 
 def parse_expression(text: str, allowed_names: Iterable[str], *, field: str = "expression") -> ast.Expression:
@@ -54,9 +55,30 @@ def parse_expression(text: str, allowed_names: Iterable[str], *, field: str = "e
     except SyntaxError as exc:
         raise ExpressionError(field, f"{text!r} is not a valid expression ({exc.msg}).") from None
     allowed = frozenset(allowed_names)
+    if _depth(tree) > MAX_NESTING:
+        raise ExpressionError(field, f"is nested too deeply (limit {MAX_NESTING} levels).", "simplify the expression.")
+    callees = {id(n.func) for n in ast.walk(tree) if isinstance(n, ast.Call)}
     for node in ast.walk(tree):
+        if isinstance(node, ast.Name) and node.id in FUNCTIONS and node.id not in allowed and id(node) not in callees:
+            raise ExpressionError(field, f"function {node.id!r} must be called, e.g. {node.id}(x), in {text!r}.")
         _check_node(node, allowed, field, text)
+    # A trial translation over symbols turns constant-arithmetic failures (1/0, 10**10**10) into a
+    # clear error now rather than a crash when the controller is compiled.
+    try:
+        to_casadi(tree, {name: ca.SX.sym(name) for name in allowed})
+    except (ZeroDivisionError, OverflowError, ValueError) as exc:
+        raise ExpressionError(field, f"constant arithmetic in {text!r} fails ({exc}).") from None
     return tree
+
+
+def _depth(node: ast.AST) -> int:
+    """Nesting depth of the tree (iterative: a deep tree must not overflow our own recursion)."""
+    deepest, stack = 0, [(node, 1)]
+    while stack:
+        current, depth = stack.pop()
+        deepest = max(deepest, depth)
+        stack.extend((child, depth + 1) for child in ast.iter_child_nodes(current))
+    return deepest
 
 
 def _check_node(node: ast.AST, allowed: frozenset[str], field: str, text: str) -> None:

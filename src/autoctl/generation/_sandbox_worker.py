@@ -160,19 +160,19 @@ def inplace_var(op: str, target: Any, value: Any) -> Any:
 class _StdoutPrinter:
     """``_print_`` target: ``print`` in generated code goes to the real stdout (the parent keeps a tail).
 
-    Only ``sep``, ``end`` and ``flush`` are honoured; ``file=`` is ignored so output cannot be
-    pointed at an object of the module's choosing.
+    Only ``sep`` and ``end`` are honoured; ``file=`` is ignored so output cannot be pointed at an
+    object of the module's choosing. (RestrictedPython instantiates this once per function.)
     """
 
     def __init__(self, _getattr_: Any = None) -> None:
-        self._written: list[str] = []
+        pass
 
     def _call_print(self, *objects: Any, sep: str | None = " ", end: str | None = "\n", **_ignored: Any) -> None:
         print(*objects, sep=sep, end=end, file=sys.stdout)
 
     def __call__(self) -> str:
-        # ``printed`` in RestrictedPython returns the text printed so far; output is streamed
-        # instead, so there is nothing to give back.
+        # RestrictedPython's ``printed`` (text printed so far) calls this; the policy forbids that
+        # name and output is streamed, so there is nothing to give back.
         return ""
 
 
@@ -223,43 +223,79 @@ def build_globals(module_name: str) -> dict[str, Any]:
 # --- result conversion ------------------------------------------------------------------------
 
 
-def to_json_compatible(value: Any, path: str = "result", depth: int = 0) -> Any:
+def to_json_compatible(value: Any, *, max_items: int | None = None) -> Any:
     """Plain JSON data from the entry's return value; numpy arrays/scalars become lists/numbers.
+
+    Args:
+        value: what the entry function returned.
+        max_items: stop early once more leaves than this have been seen (every JSON value takes at
+            least one byte, so a byte limit bounds the leaf count); ``None`` for no bound.
 
     Raises:
         _ResultError: naming the path of the first offending element, e.g.
-            ``result["gain_matrix"][1][0] is NaN``.
+            ``result['gain_matrix'][1][0] is NaN``.
     """
-    if depth > _MAX_RESULT_DEPTH:
-        raise _ResultError(f"{path} is nested deeper than {_MAX_RESULT_DEPTH} levels")
-    kind = type(value)
-    if value is None or kind in (bool, str, int):
-        return value
-    if kind is float:
-        if math.isnan(value):
-            raise _ResultError(f"{path} is NaN")
-        if math.isinf(value):
-            raise _ResultError(f"{path} is {'+' if value > 0 else '-'}inf")
-        return value
-    if isinstance(value, _NUMPY_SCALAR) and kind.__module__ == "numpy":
-        return to_json_compatible(value.item(), path, depth)
-    if kind is _NDARRAY:
-        if value.dtype.kind not in "biuf":
-            raise _ResultError(f"{path} is a numpy array of dtype {value.dtype}; only bool/int/float arrays are allowed")
-        return to_json_compatible(value.tolist(), path, depth)
-    if kind in (list, tuple):
-        return [to_json_compatible(item, f"{path}[{index}]", depth + 1) for index, item in enumerate(value)]
-    if kind is dict:
-        converted = {}
-        for key, item in value.items():
-            if type(key) is not str:
-                raise _ResultError(f"{path} has a key {key!r} of type {type(key).__name__}; keys must be str")
-            converted[key] = to_json_compatible(item, f"{path}[{key!r}]", depth + 1)
-        return converted
-    raise _ResultError(
-        f"{path} has type {kind.__name__}, which is not JSON data; return dict/list/str/int/float/bool/None "
-        "(numpy arrays and scalars are converted)"
-    )
+    path: list[str] = []  # built up and torn down as we descend; rendered only on error
+    budget = [max_items if max_items is not None else math.inf]
+
+    def fail(problem: str) -> None:
+        raise _ResultError("result" + "".join(path) + " " + problem)
+
+    def convert(item: Any) -> Any:
+        if len(path) > _MAX_RESULT_DEPTH:
+            fail(f"is nested deeper than {_MAX_RESULT_DEPTH} levels")
+        budget[0] -= 1
+        if budget[0] < 0:
+            raise _ResultError(f"the result has more than {max_items} elements, which exceeds the result limit of {max_items} bytes; return less")
+        kind = type(item)
+        if item is None or kind in (bool, str, int):
+            return item
+        if kind is float:
+            if math.isnan(item):
+                fail("is NaN")
+            if math.isinf(item):
+                fail(f"is {'+' if item > 0 else '-'}inf")
+            return item
+        if isinstance(item, _NUMPY_SCALAR) and kind.__module__ == "numpy":
+            budget[0] += 1  # the same leaf is counted again below
+            return convert(item.item())
+        if kind is _NDARRAY:
+            return convert_array(item)
+        if kind in (list, tuple):
+            converted = []
+            for index, element in enumerate(item):
+                path.append(f"[{index}]")
+                converted.append(convert(element))
+                path.pop()
+            return converted
+        if kind is dict:
+            mapping = {}
+            for key, element in item.items():
+                if type(key) is not str:
+                    fail(f"has a key {key!r} of type {type(key).__name__}; keys must be str")
+                path.append(f"[{key!r}]")
+                mapping[key] = convert(element)
+                path.pop()
+            return mapping
+        fail(
+            f"has type {kind.__name__}, which is not JSON data; return dict/list/str/int/float/bool/None "
+            "(numpy arrays and scalars are converted)"
+        )
+
+    def convert_array(array: Any) -> Any:
+        if array.dtype.kind not in "biuf":
+            fail(f"is a numpy array of dtype {array.dtype}; only bool/int/float arrays are allowed")
+        budget[0] -= array.size - 1
+        if budget[0] < 0:
+            raise _ResultError(f"the result has more than {max_items} elements, which exceeds the result limit of {max_items} bytes; return less")
+        if array.dtype.kind == "f" and not np.isfinite(array).all():
+            index = tuple(int(i) for i in np.argwhere(~np.isfinite(array))[0])
+            element = float(array[index])
+            path.extend(f"[{i}]" for i in index)
+            fail("is NaN" if math.isnan(element) else f"is {'+' if element > 0 else '-'}inf")
+        return array.tolist()
+
+    return convert(value)
 
 
 # --- running the job --------------------------------------------------------------------------
@@ -311,7 +347,7 @@ def describe_exception(error: BaseException, filename: str, source_lines: list[s
     return header + ("\nTraceback (generated code only):\n" + "\n".join(lines) if lines else "")
 
 
-def run_job(job: dict[str, Any]) -> dict[str, Any]:
+def run_job(job: dict[str, Any], make_context: Callable[[Any], Any]) -> dict[str, Any]:
     """Execute one job and return the ``done`` event (never raises for faults of the module)."""
     source, filename, entry = job["source"], job["filename"], job["entry"]
     source_lines = source.splitlines()
@@ -324,8 +360,6 @@ def run_job(job: dict[str, Any]) -> dict[str, Any]:
         return _rejected("policy", "; ".join(compiled.errors) or "RestrictedPython produced no code")
 
     try:
-        from autoctl.strategy_api import make_context
-
         context = make_context(job["context_spec"])
     except Exception as error:  # the spec is ours, not the module's
         return {"event": "done", "status": "internal", "reason": f"make_context failed: {type(error).__name__}: {error}"}
@@ -347,16 +381,16 @@ def run_job(job: dict[str, Any]) -> dict[str, Any]:
         return _rejected("sandbox", f"{filename} raised {stage_note}: " + describe_exception(error, filename, source_lines))
 
     try:
-        text = json.dumps(to_json_compatible(result), allow_nan=False, separators=(",", ":"))
+        limit = int(job["max_result_bytes"])
+        text = json.dumps(to_json_compatible(result, max_items=limit), allow_nan=False, separators=(",", ":"))
     except _ResultError as error:
         return _rejected("result", str(error))
     except (RecursionError, ValueError, TypeError) as error:
         return _rejected("result", f"the result cannot be encoded as JSON: {type(error).__name__}: {error}")
     except MemoryError:
         return _rejected("memory", "ran out of memory while encoding the result")
-    limit = int(job["max_result_bytes"])
     if len(text.encode()) > limit:
-        return _rejected("result", f"the JSON result is {len(text.encode())} bytes; the limit is {limit} bytes")
+        return _rejected("result", f"the JSON result is {len(text.encode())} bytes, which exceeds the result limit of {limit} bytes; return less")
     return {"event": "done", "status": "ok", "result_json": text}
 
 
@@ -387,11 +421,18 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--result-fd", type=int, required=True)
     options = parser.parse_args(argv)
+    # Line-buffered, so that what a module printed before being killed on timeout still reaches
+    # the parent as evidence.
+    sys.stdout.reconfigure(line_buffering=True)
     with os.fdopen(options.result_fd, "w", encoding="utf-8") as channel:
+        # Imported here, before "ready", so that a broken or too-large import is reported as a
+        # start-up failure of the sandbox rather than blamed on the module.
+        from autoctl.strategy_api import make_context
+
         job = json.loads(sys.stdin.buffer.read().decode("utf-8"))
         channel.write(json.dumps({"event": "ready", **_isolation_facts()}) + "\n")
         channel.flush()
-        done = run_job(job)
+        done = run_job(job, make_context)
         channel.write(json.dumps(done) + "\n")
     return 0
 

@@ -34,6 +34,7 @@ __all__ = [
     "DENIED_ATTRIBUTES",
     "DENIED_NAMES",
     "MAX_SOURCE_CHARS",
+    "REACHABLE_MODULES",
     "check_policy",
     "denied_attribute_reason",
     "restricted_compile",
@@ -156,6 +157,9 @@ _DENIED_STATEMENTS: dict[type[ast.AST], str] = {
     ast.AsyncFor: "`async for` is not allowed",
     ast.AsyncWith: "`async with` is not allowed",
     ast.Await: "`await` is not allowed",
+    # Class patterns read attributes by name inside the interpreter, behind every guard
+    # (``case object(__class__=c)``); RestrictedPython refuses match statements altogether.
+    ast.Match: "`match` statements are not supported in generated code; use if/elif",
 }
 
 # Expression nodes that may appear in a top-level constant, a default value, a decorator argument
@@ -234,7 +238,7 @@ def _parse(source: str, filename: str) -> ast.Module:
 
 
 def _find_violations(tree: ast.Module) -> Iterator[tuple[int, str]]:
-    """Every policy violation as ``(line, message)``, top-level structure first."""
+    """Every policy violation as ``(line, message)``, in no particular order."""
     yield from _top_level_violations(tree.body, where="module top level")
     # `getattr`, `type`, ... are checked at their call sites; any other use of them (``g = getattr``)
     # would dodge that check, so remember which Name nodes are direct callees.

@@ -146,6 +146,8 @@ def _normalization(where: str, spec: NormalizationSpec, nominal: float, lower, u
                 )
             return NormalizationMap.minmax(lo, hi)
         return NormalizationMap.identity()
+    except PlantContractError:
+        raise
     except ValueError as exc:
         raise PlantContractError(f"{where}.normalization", f"{exc}.") from None
 
@@ -194,8 +196,18 @@ def _solve_steady_state(meta: ModelMetadata, states, cvs, rhs, outputs):
         with np.errstate(all="ignore"):
             return np.asarray(rhs(0.0, x, u, d), float).reshape(-1)
 
-    sol = root(residual, x0, method="hybr", tol=1e-14)
-    if not sol.success or not np.all(np.isfinite(sol.x)):
+    try:
+        r0 = residual(x0)
+        if r0.shape != (len(states),):
+            raise ValueError(f"returned shape {r0.shape}, expected ({len(states)},)")
+        sol = root(residual, x0, method="hybr", tol=1e-14)
+    except Exception as exc:  # the user's rhs: report it as a contract violation, not a traceback
+        raise PlantContractError(
+            "functions.rhs", f"{meta.functions.rhs} failed while solving for the steady state: {type(exc).__name__}: {exc}."
+        ) from exc
+    # hybr may report "xtol too small" at a machine-precision root: judge the residual instead.
+    rel = np.abs(residual(sol.x)) / np.maximum(np.abs(sol.x), 1.0) if np.all(np.isfinite(sol.x)) else np.array([np.inf])
+    if not np.all(np.isfinite(sol.x)) or rel.max() > meta.steady_state_tolerance:
         raise PlantContractError(
             "states.nominal",
             f"no steady state found near the declared nominal state ({sol.message}).",

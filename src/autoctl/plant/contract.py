@@ -238,7 +238,7 @@ class PlantContract:
             if abs(y[i] - c.nominal) > 1e-6 * scale:
                 raise PlantContractError(
                     f"cvs[{i}] ({c.name}).nominal",
-                    f"declared {c.nominal!r} {c.unit} but {self.outputs_name} gives {y[i]!r} at the nominal point.",
+                    f"declared {c.nominal!r} {c.unit} but {self.outputs_name} gives {float(y[i])!r} at the nominal point.",
                     "make the CV nominal equal the output at the nominal state and inputs.",
                 )
         residual = np.abs(xdot) / np.maximum(np.abs(x), 1.0)
@@ -267,16 +267,26 @@ class PlantContract:
         object.__setattr__(self, "rhs_function", rhs_fn)
         object.__setattr__(self, "output_function", out_fn)
         object.__setattr__(self, "_callbacks", callbacks)
-        # The traced expression must agree with the user's function: catches branches on values.
+        # The traced expressions must agree with the user's functions at the nominal point: CasADi
+        # turns some untraceable code (in-place writes into float arrays, math.* or float() on a
+        # symbol) into NaN silently, and Python branches on values trace only one side.
         args = (0.0, self.x_nominal, self.u_nominal, self.d_nominal_source)
-        traced = np.asarray(rhs_fn(*args), float).ravel()
-        direct = self.evaluate_rhs(self.x_nominal, self.u_nominal, self.d_nominal_source)
-        if not np.allclose(traced, direct, rtol=1e-9, atol=1e-12):
-            raise PlantContractError(
-                "functions.rhs",
-                f"the CasADi trace of {self.rhs_name} differs from its numeric value at the nominal point.",
-                "avoid Python branches on states/inputs (use autoctl.plant.symbolic_math.if_else).",
-            )
+        checks = (
+            ("functions.rhs", self.rhs_name, rhs_fn, self.evaluate_rhs),
+            ("functions.outputs", self.outputs_name, out_fn, self.evaluate_outputs),
+        )
+        for field_name, fn_name, fn, direct_fn in checks:
+            traced = np.asarray(fn(*args), float).ravel()
+            direct = direct_fn(self.x_nominal, self.u_nominal, self.d_nominal_source)
+            if not np.allclose(traced, direct, rtol=1e-9, atol=1e-12):
+                raise PlantContractError(
+                    field_name,
+                    f"the CasADi trace of {fn_name} differs from its numeric value at the nominal point "
+                    f"({traced.tolist()} vs {direct.tolist()}).",
+                    "typical causes: in-place writes into NumPy arrays, math.* or float() on inputs, Python branches "
+                    "on values. Use arithmetic, NumPy ufuncs or autoctl.plant.symbolic_math.if_else, or set "
+                    "MODEL_METADATA['symbolic'] = 'callback' for a NumPy-only model.",
+                )
 
 
 # ---------------------------------------------------------------------- helpers

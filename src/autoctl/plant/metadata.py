@@ -131,7 +131,9 @@ def parse_metadata(raw: object) -> ModelMetadata:
     try:
         return ModelMetadata.model_validate(raw)
     except ValidationError as exc:
-        err = exc.errors()[0]
+        errors = exc.errors()
+        # A misspelt key shows up twice (unknown + missing); the unknown one names the typo.
+        err = next((e for e in errors if e["type"] == "extra_forbidden"), errors[0])
         loc = tuple(part for part in err["loc"] if part not in ("function-after",))
         fix = _FIXES.get(err["type"], "see docs/source-model.md for the expected form.")
         raise PlantContractError(_dotted(loc), err["msg"] + ".", fix) from None

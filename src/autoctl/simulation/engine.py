@@ -20,6 +20,8 @@ output maps that depend on ``u`` free of algebraic loops.
 from __future__ import annotations
 
 import math
+import os
+import tempfile
 from dataclasses import dataclass
 from functools import cached_property
 
@@ -152,8 +154,9 @@ class ClosedLoopEngine:
     def _compile(self, name: str, inputs, outputs, in_names, out_names) -> ca.Function:
         opts = {}
         if self.settings.jit:
+            # Object files go to the temp folder, not the caller's working directory.
             opts = {"jit": True, "compiler": "shell", "jit_cleanup": True,
-                    "jit_options": {"flags": ["-O2"], "verbose": False}}
+                    "jit_options": {"flags": ["-O2"], "verbose": False, "directory": tempfile.gettempdir() + os.sep}}
         return ca.Function(name, inputs, outputs, in_names, out_names, opts)
 
     @cached_property
@@ -184,9 +187,10 @@ class ClosedLoopEngine:
         abs_err = ca.fabs(err)
         mae = ca.sum2(ca.sum1(abs_err)) / (ny * self.n_steps)
         max_abs = ca.mmax(abs_err)
-        # NaN != NaN, and |inf| - |inf| is NaN: one test catches both.
+        # |v| < 1e300 is false for NaN and for +-inf alike; a comparison with a constant is not
+        # simplified away by CasADi (x - x == 0 would be).
         everything = ca.vertcat(Z, OUT)
-        nonfinite = ca.sum2(ca.sum1(ca.logic_not((everything - everything) == 0)))
+        nonfinite = ca.sum2(ca.sum1(ca.logic_not(ca.fabs(everything) < 1e300)))
         domain = 0
         for i, s in enumerate(p.states):
             xi = Z[i, :] * s.scale
@@ -231,6 +235,15 @@ class ClosedLoopEngine:
             raise UserInputError("theta", "contains non-finite values.")
         return arr
 
+    def _single_theta(self, theta) -> np.ndarray:
+        arr = np.asarray(theta, dtype=float)
+        if arr.ndim != 1:
+            raise UserInputError(
+                "theta", f"expected one parameter vector of shape ({self.n_theta},), got shape {arr.shape}.",
+                "use simulate_batch/evaluate_batch for several vectors.",
+            )
+        return self._theta_matrix(arr)[0]
+
     def _theta_names(self) -> list[str]:
         return [] if self.controller is None else self.controller.parameter_names
 
@@ -239,7 +252,7 @@ class ClosedLoopEngine:
         """One simulation for parameter vector ``theta`` (shape ``(n_theta,)``; default: the spec's initial)."""
         if theta is None:
             theta = np.zeros(0) if self.controller is None else self.controller.theta_initial
-        th = self._theta_matrix(theta)[0]
+        th = self._single_theta(theta)
         with np.errstate(all="ignore"):
             Z, OUT = self.horizon_function(self._z0, self._W, th)
         return self._result(np.asarray(Z), np.asarray(OUT), th)
@@ -248,6 +261,8 @@ class ClosedLoopEngine:
         """Simulations for many parameter vectors (rows of ``thetas``, shape ``(B, n_theta)``) in one call."""
         th = self._theta_matrix(thetas)
         batch = th.shape[0]
+        if batch == 0:
+            return []
         if batch == 1:
             return [self.simulate(th[0])]
         Z, OUT = self._batch_function(self.horizon_function, batch)(self._z0, self._W, th.T)
@@ -257,11 +272,13 @@ class ClosedLoopEngine:
 
     def evaluate(self, theta) -> "Evaluation":
         """The objective of one parameter vector (fast path: no trajectories leave CasADi)."""
-        return self.evaluate_batch(self._theta_matrix(theta))[0]
+        return self.evaluate_batch(self._single_theta(theta)[None, :])[0]
 
     def evaluate_batch(self, thetas) -> list["Evaluation"]:
         """Objectives of many parameter vectors (rows of ``thetas``) in one compiled call."""
         th = self._theta_matrix(thetas)
+        if th.shape[0] == 0:
+            return []
         fn = self.summary_function if th.shape[0] == 1 else self._batch_function(self.summary_function, th.shape[0])
         with np.errstate(all="ignore"):
             stats = np.asarray(fn(th.T), float).reshape(3, -1)
@@ -285,7 +302,7 @@ class ClosedLoopEngine:
         sig = self.signals
         scales = np.array([s.scale for s in p.states])
         x_phys = x * scales
-        failed, reason, when = self._guard(x_all * scales, y_n, u_n)
+        failed, reason, when = self._guard(x_all * scales, y_n, np.hstack([u_n, u_cmd]))
         lower_n, upper_n = nplant.u_bounds_n
         with np.errstate(all="ignore"):
             return SimulationResult(

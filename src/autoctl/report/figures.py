@@ -1,0 +1,363 @@
+"""The report's figures (PNG, 150 dpi), the paper's five in the paper's order.
+
+1. :func:`objective_trace_figure`: best-so-far objective over the evaluations (log scale), every
+   evaluation marked by its phase (initial, seed, mesh, bo), failed evaluations marked at the top;
+2. :func:`cv_tracking_figure`: normalized CVs of the baseline and optimized controllers with the
+   set-point, one panel per CV;
+3. :func:`tracking_error_figure`: normalized tracking errors ``e_n = r_n − y_n`` per CV;
+4. :func:`mv_figure`: normalized MVs per MV, with the actuator bounds when they are known;
+5. :func:`disturbance_figure`: the measured-disturbance replay (``None`` when the plant has none).
+
+Trajectories are the dicts :func:`~autoctl.orchestration.evidence.load_trajectories` returns
+(``{"baseline": {field: array, "names": {...}}, "optimized": {...}}``). Panels are titled with the
+channel name, its description and its physical unit from ``plant["channels"]``; the y axes are
+normalized (dimensionless) and time is in seconds. Scenario segment boundaries are drawn as faint
+vertical lines. matplotlib is imported inside the functions (Agg backend), so importing this module
+costs nothing.
+
+Example:
+    >>> paths = write_figures(evidence, load_trajectories(run / "trajectories.npz"), run / "report" / "figures")
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+
+DPI = 150
+PANEL_WIDTH_IN = 9.0
+PANEL_HEIGHT_IN = 2.5
+
+#: File names, in the paper's order.
+FIGURE_FILES: dict[str, str] = {
+    "objective": "objective_trace.png",
+    "cv_tracking": "cv_tracking.png",
+    "tracking_error": "tracking_errors.png",
+    "mv": "mv_trajectories.png",
+    "disturbance": "disturbances.png",
+}
+
+#: Captions (the paper's, generalized to any plant).
+FIGURE_CAPTIONS: dict[str, str] = {
+    "objective": "Best-so-far objective value during tuning (every evaluation marked by its phase).",
+    "cv_tracking": "Normalized controlled-variable tracking for the baseline and optimized controllers.",
+    "tracking_error": "Normalized tracking errors for the baseline and optimized controllers.",
+    "mv": "Normalized manipulated-variable trajectories for the baseline and optimized controllers.",
+    "disturbance": "Normalized measured-disturbance replay applied to both controllers.",
+}
+
+_PHASE_STYLE = {  # phase -> (marker, colour, label)
+    "initial": ("D", "tab:green", "initial"),
+    "seed": ("s", "tab:orange", "seed"),
+    "mesh": ("^", "tab:purple", "mesh"),
+    "bo": ("o", "tab:blue", "BO (expected improvement)"),
+}
+_BASELINE = {"color": "tab:gray", "lw": 1.3, "label": "baseline"}
+_OPTIMIZED = {"color": "tab:blue", "lw": 1.3, "label": "optimized"}
+_SETPOINT = {"color": "black", "lw": 1.0, "ls": "--", "label": "set-point", "drawstyle": "steps-post"}
+_BOUND = {"color": "tab:red", "lw": 1.0, "ls": ":", "label": "actuator bound"}
+
+
+@dataclass(frozen=True)
+class FigureSet:
+    """The PNGs written for one report; ``disturbance`` is ``None`` when the plant has no disturbances."""
+
+    objective: Path
+    cv_tracking: Path
+    tracking_error: Path
+    mv: Path
+    disturbance: Path | None
+
+    def items(self) -> list[tuple[str, Path | None]]:
+        return [(key, getattr(self, key)) for key in FIGURE_FILES]
+
+
+def _pyplot():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _save(fig, path: Path) -> Path:
+    """tight_layout, then write ``path`` atomically (a half-written PNG never replaces a good one)."""
+    plt = _pyplot()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.stem}.tmp.png")
+    try:
+        fig.savefig(tmp, dpi=DPI)
+        os.replace(tmp, path)
+    finally:
+        plt.close(fig)
+        if tmp.exists():
+            tmp.unlink()
+    return path
+
+
+# --------------------------------------------------------------------------- labels
+def channel_title(name: str, plant: dict[str, Any] | None) -> str:
+    """``"P — header pressure [Pa]"`` from ``plant["channels"]``; just the name when unknown."""
+    info = ((plant or {}).get("channels") or {}).get(name) or {}
+    text = name
+    if info.get("description"):
+        text += f" — {info['description']}"
+    if info.get("unit"):
+        text += f" [{info['unit']}]"
+    return text
+
+
+def _segment_boundaries(scenario: dict[str, Any] | None, t_end: float) -> list[float]:
+    starts = {float(s.get("start_s", 0.0)) for s in (scenario or {}).get("segments", []) or []}
+    return sorted(t for t in starts if 0.0 < t < t_end)
+
+
+def _decorate_time_axis(axes, t: np.ndarray, boundaries: Sequence[float]) -> None:
+    for i, ax in enumerate(axes):
+        for k, tb in enumerate(boundaries):
+            ax.axvline(tb, color="0.45", lw=0.7, ls=(0, (4, 3)), alpha=0.35, zorder=0,
+                       label="scenario segment boundary" if i == 0 and k == 0 else "_nolegend_")
+        ax.grid(True, alpha=0.3, lw=0.5)
+        ax.set_xlim(float(t[0]), float(t[-1]))
+    axes[-1].set_xlabel("time [s]")
+
+
+def _panels(n: int, *, title: str):
+    plt = _pyplot()
+    fig, axes = plt.subplots(n, 1, figsize=(PANEL_WIDTH_IN, PANEL_HEIGHT_IN * n + 0.9), sharex=True, squeeze=False)
+    # A plain text, not suptitle: tight_layout makes its own room for a suptitle and would double the gap.
+    fig.text(0.5, 1.0 - 0.12 / fig.get_figheight(), title, ha="center", va="top", fontsize=12)
+    return fig, list(axes[:, 0])
+
+
+def _finish(fig, axes, path: Path, n_legend_cols: int) -> Path:
+    """A single figure legend under the title (one entry per label), then tight_layout."""
+    handles, labels = [], []
+    for ax in axes:
+        for h, lab in zip(*ax.get_legend_handles_labels()):
+            if lab not in labels:
+                handles.append(h)
+                labels.append(lab)
+    height = fig.get_figheight()
+    ncol = max(1, min(n_legend_cols, len(labels)))
+    rows = math.ceil(len(labels) / ncol)
+    fig.legend(handles, labels, loc="upper center", ncol=ncol, bbox_to_anchor=(0.5, 1.0 - 0.38 / height),
+               frameon=False, fontsize=9)
+    top = 1.0 - (0.42 + 0.24 * rows) / height  # inches kept for the title and the legend rows
+    fig.tight_layout(rect=(0, 0, 1, top), h_pad=0.8)
+    return _save(fig, path)
+
+
+def _names(trajectories: dict[str, Any], kind: str) -> list[str]:
+    names = trajectories["optimized"].get("names", {}).get(kind)
+    if names is None:
+        names = trajectories["baseline"].get("names", {}).get(kind, [])
+    return list(names)
+
+
+def _mathtext_number(value: float) -> str:
+    """``2.643×10⁻⁴`` as mathtext, for legends."""
+    mantissa, exponent = f"{value:.3e}".split("e")
+    exponent = int(exponent)
+    if -3 <= exponent <= 3:
+        return f"{value:.4g}"
+    return rf"${mantissa}\times10^{{{exponent}}}$"
+
+
+def _column(run: dict[str, Any], field: str, j: int) -> np.ndarray:
+    data = np.asarray(run[field], float)
+    return data[:, j] if data.ndim == 2 else data
+
+
+# --------------------------------------------------------------------------- 1. objective
+def objective_trace_figure(evidence, path: str | Path) -> Path:
+    """Best-so-far objective (step line, log y) with every evaluation marked by phase."""
+    plt = _pyplot()
+    tuning = evidence.tuning
+    evals = list(tuning.evaluations)
+    index = np.arange(1, len(evals) + 1)
+    values = np.array([e.objective for e in evals], float)
+    failed = np.array([bool(e.failed) or not np.isfinite(e.objective) for e in evals], bool)
+    trace = np.array(tuning.incumbent_trace if tuning.incumbent_trace else [e.incumbent for e in evals], float)
+    fig, ax = plt.subplots(figsize=(PANEL_WIDTH_IN, 4.8))
+    positive = np.concatenate([values[~failed], trace])
+    positive = positive[np.isfinite(positive) & (positive > 0)]
+    log = positive.size > 0 and np.all(trace[np.isfinite(trace)] > 0)
+    if log:
+        ax.set_yscale("log")
+    if trace.size:
+        ax.step(np.arange(1, len(trace) + 1), trace, where="post", color="black", lw=1.6, label="best so far", zorder=3)
+    for phase, (marker, colour, label) in _PHASE_STYLE.items():
+        mask = np.array([e.phase == phase for e in evals], bool) & ~failed
+        if mask.any():
+            ax.scatter(index[mask], values[mask], marker=marker, s=26, facecolor="none", edgecolor=colour,
+                       lw=1.1, label=f"{label} ({int(mask.sum())})", zorder=4)
+    others = np.array([e.phase not in _PHASE_STYLE for e in evals], bool) & ~failed
+    if others.any():
+        ax.scatter(index[others], values[others], marker="x", s=22, color="0.4", label="other phase", zorder=4)
+    if failed.any():
+        # Failed runs carry a penalty far above every real objective: mark them on the top edge instead.
+        import matplotlib.transforms as mtransforms
+
+        blend = mtransforms.blended_transform_factory(ax.transData, ax.transAxes)
+        ax.scatter(index[failed], np.full(int(failed.sum()), 0.96), transform=blend, marker="X", s=40,
+                   color="tab:red", label=f"failed ({int(failed.sum())}, penalty off scale)", zorder=5, clip_on=False)
+    if positive.size and log:
+        lo, hi = float(positive.min()), float(positive.max())
+        ax.set_ylim(lo / 1.6, hi * 2.5 if failed.any() else hi * 1.6)
+    if 0 <= tuning.best_index < len(evals) and np.isfinite(tuning.best_objective):
+        ax.scatter([tuning.best_index + 1], [tuning.best_objective], marker="*", s=160, color="gold",
+                   edgecolor="black", lw=0.7, label=f"best: J = {_mathtext_number(tuning.best_objective)} (#{tuning.best_index + 1})", zorder=6)
+    # Phase boundaries help to read the schedule: the fixed design first, then the surrogate.
+    phases = [e.phase for e in evals]
+    for k in range(1, len(phases)):
+        if phases[k] != phases[k - 1]:
+            ax.axvline(k + 0.5, color="0.7", lw=0.7, ls="--", zorder=0)
+    ax.set_xlabel("evaluation")
+    ax.set_ylabel("objective J = MAE$_n$ · max|e$_n$|  [normalized]")
+    ax.set_title(f"Tuning progress — {len(evals)} evaluations, {int(failed.sum())} failed")
+    ax.set_xlim(0.5, max(len(evals), 1) + 0.5)
+    ax.grid(True, which="major", alpha=0.35, lw=0.5)
+    ax.grid(True, which="minor", alpha=0.12, lw=0.4)
+    # Below the axes: the points can fill any corner of the plot.
+    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.14), fontsize=8.5, frameon=False, ncol=4)
+    fig.tight_layout()
+    return _save(fig, Path(path))
+
+
+# --------------------------------------------------------------------------- 2.-5. trajectories
+def _compare_panels(trajectories, kind: str, field: str, *, title: str, ylabel: str, path: Path, plant,
+                    scenario, setpoint_field: str | None = None, bounds: list[tuple[float, float] | None] | None = None,
+                    zero_line: bool = False, show_command: bool = False, held: bool = False) -> Path:
+    """One panel per channel of ``kind``: baseline and optimized ``field``; ``held`` draws zero-order holds."""
+    hold = {"drawstyle": "steps-post"} if held else {}
+    base, opt = trajectories["baseline"], trajectories["optimized"]
+    names = _names(trajectories, kind)
+    t = np.asarray(opt["t"], float)
+    fig, axes = _panels(max(len(names), 1), title=title)
+    for j, (name, ax) in enumerate(zip(names, axes)):
+        if zero_line:
+            ax.axhline(0.0, color="black", lw=0.7, alpha=0.6)
+        ax.plot(np.asarray(base["t"], float), _column(base, field, j), **_BASELINE, **hold)
+        ax.plot(t, _column(opt, field, j), **_OPTIMIZED, **hold, alpha=0.9)
+        if show_command and "u_cmd_n" in opt:
+            for run, style in ((base, _BASELINE), (opt, _OPTIMIZED)):
+                cmd, applied = _column(run, "u_cmd_n", j), _column(run, field, j)
+                if np.nanmax(np.abs(cmd - applied), initial=0.0) > 1e-9:  # only where clipping happened
+                    ax.plot(np.asarray(run["t"], float), cmd, color=style["color"], lw=0.9, ls="-.",
+                            alpha=0.75, label=f"{style['label']} command (before clipping)", **hold)
+        if setpoint_field:
+            ax.plot(t, _column(opt, setpoint_field, j), **_SETPOINT)
+        if bounds and j < len(bounds) and bounds[j] is not None:
+            lo, hi = bounds[j]
+            ax.axhline(lo, **_BOUND)
+            ax.axhline(hi, **{**_BOUND, "label": "_nolegend_"})
+            ax.set_ylim(*_bounded_limits(ax.get_ylim(), lo, hi))
+        ax.set_title(channel_title(name, plant), fontsize=10, loc="left")
+        ax.set_ylabel(ylabel)
+    _decorate_time_axis(axes, t, _segment_boundaries(scenario, float(t[-1]) if t.size else 0.0))
+    return _finish(fig, axes, path, n_legend_cols=5)
+
+
+def _bounded_limits(current: tuple[float, float], lo: float, hi: float) -> tuple[float, float]:
+    """Show both bounds, but do not squash a trajectory that moves in a small part of the range."""
+    ymin, ymax = min(current[0], lo), max(current[1], hi)
+    pad = 0.04 * (ymax - ymin or 1.0)
+    return ymin - pad, ymax + pad
+
+
+def cv_tracking_figure(trajectories, path: str | Path, *, plant=None, scenario=None) -> Path:
+    """Normalized CVs, baseline vs optimized, with the set-point; one panel per CV."""
+    return _compare_panels(trajectories, "cv", "y_n", title="Controlled variables (normalized)",
+                           ylabel="normalized [–]", path=Path(path), plant=plant, scenario=scenario,
+                           setpoint_field="r_n")
+
+
+def tracking_error_figure(trajectories, path: str | Path, *, plant=None, scenario=None) -> Path:
+    """Normalized tracking errors ``e_n = r_n − y_n``, baseline vs optimized; one panel per CV."""
+    return _compare_panels(trajectories, "cv", "e_n", title="Tracking errors e = r − y (normalized)",
+                           ylabel="error, normalized [–]", path=Path(path), plant=plant, scenario=scenario,
+                           zero_line=True)
+
+
+def mv_bounds_n(trajectories, plant=None) -> list[tuple[float, float] | None]:
+    """Normalized actuator bounds per MV, or ``None`` per MV where unknown.
+
+    Looked up, in order: ``u_lower_n``/``u_upper_n`` arrays stored with the trajectories, then
+    ``bounds_n`` (or ``lower_n``/``upper_n``) in ``plant["channels"][mv]``.
+    """
+    names = _names(trajectories, "mv")
+    out: list[tuple[float, float] | None] = [None] * len(names)
+    for run in (trajectories["optimized"], trajectories["baseline"]):
+        lo, hi = run.get("u_lower_n"), run.get("u_upper_n")
+        if lo is not None and hi is not None and np.size(lo) == len(names) == np.size(hi):
+            lo, hi = np.asarray(lo, float).ravel(), np.asarray(hi, float).ravel()
+            return [(float(a), float(b)) if np.isfinite(a) and np.isfinite(b) else None for a, b in zip(lo, hi)]
+    channels = (plant or {}).get("channels") or {}
+    for j, name in enumerate(names):
+        info = channels.get(name) or {}
+        pair = info.get("bounds_n")
+        if pair is None and info.get("lower_n") is not None and info.get("upper_n") is not None:
+            pair = (info["lower_n"], info["upper_n"])
+        if pair is not None and len(pair) == 2 and all(v is not None and math.isfinite(float(v)) for v in pair):
+            out[j] = (min(map(float, pair)), max(map(float, pair)))
+    return out
+
+
+def mv_figure(trajectories, path: str | Path, *, plant=None, scenario=None) -> Path:
+    """Normalized MVs, baseline vs optimized, with the actuator bounds when known; one panel per MV."""
+    return _compare_panels(trajectories, "mv", "u_n", title="Manipulated variables (normalized)",
+                           ylabel="normalized [–]", path=Path(path), plant=plant, scenario=scenario,
+                           bounds=mv_bounds_n(trajectories, plant), show_command=True, held=True)
+
+
+def disturbance_figure(trajectories, path: str | Path, *, plant=None, scenario=None) -> Path | None:
+    """The measured-disturbance replay, one panel per disturbance; ``None`` (no file) without any."""
+    names = _names(trajectories, "disturbance")
+    opt, base = trajectories["optimized"], trajectories["baseline"]
+    d_opt = np.asarray(opt.get("d_n", np.zeros((0, 0))), float)
+    if not names or d_opt.ndim != 2 or d_opt.shape[1] == 0:
+        return None
+    t = np.asarray(opt["t"], float)
+    d_base = np.asarray(base.get("d_n", d_opt), float)
+    same = d_base.shape == d_opt.shape and np.allclose(d_base, d_opt, equal_nan=True)
+    fig, axes = _panels(len(names), title="Measured-disturbance replay (normalized)"
+                        + (" — identical for both controllers" if same else ""))
+    for j, (name, ax) in enumerate(zip(names, axes)):
+        if same:
+            ax.plot(t, d_opt[:, j], color="tab:brown", lw=1.3, label="disturbance (both runs)", drawstyle="steps-post")
+        else:
+            ax.plot(np.asarray(base["t"], float), d_base[:, j], **{**_BASELINE, "label": "baseline run"},
+                    drawstyle="steps-post")
+            ax.plot(t, d_opt[:, j], **{**_OPTIMIZED, "label": "optimized run"}, drawstyle="steps-post")
+        ax.set_title(channel_title(name, plant), fontsize=10, loc="left")
+        ax.set_ylabel("normalized [–]")
+    _decorate_time_axis(axes, t, _segment_boundaries(scenario, float(t[-1]) if t.size else 0.0))
+    return _finish(fig, axes, Path(path), n_legend_cols=4)
+
+
+# --------------------------------------------------------------------------- all of them
+def write_figures(evidence, trajectories: dict[str, Any], out_dir: str | Path) -> FigureSet:
+    """Write the five figures (four without disturbances) into ``out_dir``; returns their paths."""
+    out_dir = Path(out_dir)
+    plant, scenario = evidence.plant, evidence.scenario
+    disturbance_path = out_dir / FIGURE_FILES["disturbance"]
+    written = disturbance_figure(trajectories, disturbance_path, plant=plant, scenario=scenario)
+    if written is None and disturbance_path.exists():
+        disturbance_path.unlink()  # a stale figure from an earlier report would contradict this one
+    return FigureSet(
+        objective=objective_trace_figure(evidence, out_dir / FIGURE_FILES["objective"]),
+        cv_tracking=cv_tracking_figure(trajectories, out_dir / FIGURE_FILES["cv_tracking"], plant=plant,
+                                       scenario=scenario),
+        tracking_error=tracking_error_figure(trajectories, out_dir / FIGURE_FILES["tracking_error"], plant=plant,
+                                             scenario=scenario),
+        mv=mv_figure(trajectories, out_dir / FIGURE_FILES["mv"], plant=plant, scenario=scenario),
+        disturbance=written,
+    )

@@ -1,0 +1,446 @@
+"""The design report: Markdown and self-contained HTML from a run folder's evidence.
+
+:func:`write_report` reads ``evidence.json`` and ``trajectories.npz`` from a run folder, draws the
+figures (:mod:`autoctl.report.figures`), builds Tables I and II (:mod:`autoctl.report.tables`) and
+writes ``report.md`` and ``report.html`` next to a ``figures/`` folder. The report is one list of
+blocks rendered twice, so the Markdown and the HTML always say the same thing. The HTML embeds the
+PNGs (base64) and links each to its file, so it can be mailed on its own.
+
+Example:
+    >>> files = write_report("runs/gas_preheater")
+    >>> files.markdown, files.html, files.figures["objective"]
+"""
+
+from __future__ import annotations
+
+import base64
+import html
+import re
+from collections import Counter
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Sequence
+
+from pydantic import ValidationError
+
+from ..errors import UserInputError
+from ..generation.atomic import atomic_write_text
+from ..orchestration.evidence import EvidenceRecord, load_trajectories
+from . import tables
+from .figures import FIGURE_CAPTIONS, write_figures
+from .tables import format_number, format_percent, html_table, markdown_escape, markdown_table
+
+FORMATS = ("md", "html")
+EVIDENCE_FILE = "evidence.json"
+TRAJECTORIES_FILE = "trajectories.npz"
+REASON_CHARS = 120  # generation errors are truncated to this in the attempts table
+
+
+@dataclass(frozen=True)
+class ReportFiles:
+    """What :func:`write_report` wrote. ``markdown``/``html`` are ``None`` for a format not asked for."""
+
+    out_dir: Path
+    markdown: Path | None
+    html: Path | None
+    figures: dict[str, Path] = field(default_factory=dict)  # key (see figures.FIGURE_FILES) -> PNG
+    skipped_figures: dict[str, str] = field(default_factory=dict)  # key -> why it was not drawn
+
+
+# --------------------------------------------------------------------------- document blocks
+@dataclass(frozen=True)
+class _Heading:
+    level: int
+    text: str
+
+
+@dataclass(frozen=True)
+class _Paragraph:
+    text: str  # inline `code` spans and **bold** are the only markup
+
+
+@dataclass(frozen=True)
+class _Bullets:
+    items: tuple[str, ...]
+
+
+@dataclass(frozen=True)
+class _Table:
+    columns: tuple[str, ...]
+    rows: tuple[tuple[str, ...], ...]
+    numeric_from: int = 1
+
+
+@dataclass(frozen=True)
+class _RawTable:
+    markdown: str
+    html: str
+
+
+@dataclass(frozen=True)
+class _Figure:
+    key: str
+    relpath: str
+    path: Path
+    caption: str
+
+
+_INLINE = re.compile(r"`([^`]+)`|\*\*([^*]+)\*\*")
+
+
+def _inline_html(text: str) -> str:
+    out, pos = [], 0
+    for m in _INLINE.finditer(text):
+        out.append(html.escape(text[pos:m.start()]))
+        out.append(f"<code>{html.escape(m.group(1))}</code>" if m.group(1) is not None
+                   else f"<strong>{html.escape(m.group(2))}</strong>")
+        pos = m.end()
+    out.append(html.escape(text[pos:]))
+    return "".join(out).replace("\n", "<br>")
+
+
+def _render_markdown(blocks: Sequence[Any]) -> str:
+    parts = []
+    for b in blocks:
+        if isinstance(b, _Heading):
+            parts.append("#" * b.level + " " + b.text)
+        elif isinstance(b, _Paragraph):
+            parts.append(b.text)
+        elif isinstance(b, _Bullets):
+            parts.append("\n".join(f"- {item}" for item in b.items))
+        elif isinstance(b, _Table):
+            parts.append(markdown_table(b.columns, b.rows, numeric_from=b.numeric_from))
+        elif isinstance(b, _RawTable):
+            parts.append(b.markdown)
+        elif isinstance(b, _Figure):
+            parts.append(f"![{b.caption}]({b.relpath})\n\n*{b.caption}*")
+    return "\n\n".join(parts) + "\n"
+
+
+_CSS = """
+body{font-family:-apple-system,"Segoe UI",Helvetica,Arial,sans-serif;max-width:1100px;margin:2em auto;
+padding:0 1em;color:#222;line-height:1.45}
+h1{border-bottom:2px solid #444;padding-bottom:.2em}h2{border-bottom:1px solid #ccc;margin-top:1.8em}
+table.data{border-collapse:collapse;margin:.8em 0;font-size:.92em}
+table.data th,table.data td{border:1px solid #ccc;padding:.25em .6em;vertical-align:top}
+table.data thead th{background:#f0f0f0}td.num{text-align:right;font-variant-numeric:tabular-nums;white-space:nowrap}
+table.metrics tr.group-start td,table.metrics tr.group-start th{border-top:2px solid #888}
+th[scope=rowgroup]{text-align:left;background:#fafafa}
+figure{margin:1.5em 0}figure img{max-width:100%;border:1px solid #ddd}
+figcaption{font-style:italic;color:#444;margin-top:.3em}code{background:#f4f4f4;padding:0 .2em}
+"""
+
+
+def _render_html(blocks: Sequence[Any], title: str, *, embed: bool = True) -> str:
+    parts = []
+    for b in blocks:
+        if isinstance(b, _Heading):
+            parts.append(f"<h{b.level}>{html.escape(b.text)}</h{b.level}>")
+        elif isinstance(b, _Paragraph):
+            parts.append(f"<p>{_inline_html(b.text)}</p>")
+        elif isinstance(b, _Bullets):
+            parts.append("<ul>" + "".join(f"<li>{_inline_html(i)}</li>" for i in b.items) + "</ul>")
+        elif isinstance(b, _Table):
+            parts.append(html_table(b.columns, b.rows, numeric_from=b.numeric_from))
+        elif isinstance(b, _RawTable):
+            parts.append(b.html)
+        elif isinstance(b, _Figure):
+            src = b.relpath
+            if embed:
+                src = "data:image/png;base64," + base64.b64encode(b.path.read_bytes()).decode("ascii")
+            parts.append(
+                f'<figure id="fig-{b.key}"><a href="{html.escape(b.relpath)}">'
+                f'<img src="{src}" alt="{html.escape(b.caption)}" data-file="{html.escape(b.relpath)}"></a>'
+                f"<figcaption>{html.escape(b.caption)}</figcaption></figure>"
+            )
+    return (
+        '<!DOCTYPE html>\n<html lang="en"><head><meta charset="utf-8">'
+        f"<title>{html.escape(title)}</title><style>{_CSS}</style></head><body>\n"
+        + "\n".join(parts) + "\n</body></html>\n"
+    )
+
+
+# --------------------------------------------------------------------------- loading
+def load_run(run_dir: str | Path) -> tuple[EvidenceRecord, dict[str, dict[str, Any]]]:
+    """The evidence record and trajectories of a run folder; raises UserInputError naming what is wrong."""
+    run_dir = Path(run_dir)
+    fix = ("pass the run folder a design run wrote (it holds evidence.json and trajectories.npz), "
+           "or rerun the design to produce it.")
+    if not run_dir.is_dir():
+        raise UserInputError("run_dir", f"{run_dir} is not a folder.", fix)
+    for name in (EVIDENCE_FILE, TRAJECTORIES_FILE):
+        if not (run_dir / name).is_file():
+            raise UserInputError("run_dir", f"{run_dir / name} is missing.", fix)
+    try:
+        evidence = EvidenceRecord.read(run_dir)
+    except ValidationError as exc:
+        raise UserInputError(f"{EVIDENCE_FILE}", f"not a valid {EvidenceRecord.__name__} "
+                             f"({exc.error_count()} problems, first: {exc.errors()[0]['msg']} at "
+                             f"{'.'.join(map(str, exc.errors()[0]['loc']))}).",
+                             "rerun the design with this autoctl version; the file may be from another "
+                             "version or damaged.") from None
+    except ValueError as exc:  # not JSON at all
+        raise UserInputError(EVIDENCE_FILE, f"cannot be read ({exc}).", "rerun the design.") from None
+    try:
+        trajectories = load_trajectories(run_dir / TRAJECTORIES_FILE)
+    except (OSError, ValueError, KeyError) as exc:
+        raise UserInputError(TRAJECTORIES_FILE, f"cannot be read ({exc}).", "rerun the design.") from None
+    for label in ("baseline", "optimized"):
+        missing = [f for f in ("t", "y_n", "r_n", "e_n", "u_n", "names") if f not in trajectories.get(label, {})]
+        if missing:
+            raise UserInputError(f"{TRAJECTORIES_FILE}:{label}",
+                                 f"the {label} replay is missing {missing}.", "rerun the design.")
+    return evidence, trajectories
+
+
+# --------------------------------------------------------------------------- sections
+def _n(value: Any) -> str:
+    try:
+        return format_number(float(value))
+    except (TypeError, ValueError):
+        return tables.NOT_AVAILABLE
+
+
+def _seconds(value: Any) -> str:
+    try:
+        value = float(value)
+    except (TypeError, ValueError):
+        return tables.NOT_AVAILABLE
+    if value >= 120:
+        return f"{value:.1f} s ({value / 60:.1f} min)"
+    return f"{value:.3g} s"
+
+
+def _channel(evidence: EvidenceRecord, name: str) -> str:
+    """``P (header pressure, Pa)`` from the plant's channel table; the bare name when unknown."""
+    info = (evidence.plant.get("channels") or {}).get(name) or {}
+    extra = ", ".join(x for x in (info.get("description"), info.get("unit")) if x)
+    return f"{name} ({extra})" if extra else name
+
+
+def _summary(evidence: EvidenceRecord) -> list[Any]:
+    cmp, tuning = evidence.comparison, evidence.tuning
+    j0, j1 = cmp.baseline.metrics.get("objective"), cmp.optimized.metrics.get("objective")
+    phases = Counter(e.phase for e in tuning.evaluations)
+    phase_text = ", ".join(f"{phases[p]} {p}" for p in ("initial", "seed", "mesh", "bo") if phases[p])
+    other = sorted(set(phases) - {"initial", "seed", "mesh", "bo"})
+    if other:
+        phase_text += ", " + ", ".join(f"{phases[p]} {p}" for p in other)
+    failures = sum(1 for e in tuning.evaluations if e.failed)
+    items = [
+        f"**Objective** J: {_n(j0)} (baseline) → {_n(j1)} (optimized), "
+        f"change {format_percent(cmp.objective_change_percent)} %.",
+        f"**Evaluations:** {len(tuning.evaluations)} ({phase_text or 'none'}); **failures:** {failures}; "
+        f"tuning status `{tuning.status}`.",
+        f"**Best evaluation:** #{tuning.best_index + 1} with J = {_n(tuning.best_objective)}.",
+        f"**Tuning wall time:** {_seconds(tuning.wall_time_s)}"
+        + (f" (surrogate fitting {_seconds(tuning.surrogate_fit_time_s)})"
+           if tuning.surrogate_fit_time_s is not None else "") + ".",
+    ]
+    for label, run in (("baseline", cmp.baseline), ("optimized", cmp.optimized)):
+        if run.metrics.get("failed"):
+            items.append(f"**The {label} replay failed:** {run.metrics.get('failure_reason') or 'no reason given'}.")
+    return [_Heading(2, "Summary"), _Bullets(tuple(items))]
+
+
+def _matrix_table(matrix: Any, rows: Sequence[str], cols: Sequence[str]) -> _Table | None:
+    if not isinstance(matrix, list) or not matrix:
+        return None
+    body = []
+    for i, line in enumerate(matrix):
+        name = rows[i] if i < len(rows) else f"row {i}"
+        body.append((name, *(_n(v) for v in line)))
+    ncols = max(len(line) for line in matrix)
+    header = ["CV \\ MV", *(cols[j] if j < len(cols) else f"col {j}" for j in range(ncols))]
+    return _Table(tuple(header), tuple(body))
+
+
+def _roles(evidence: EvidenceRecord, role: str) -> list[str]:
+    return [n for n, info in (evidence.plant.get("channels") or {}).items() if (info or {}).get("role") == role]
+
+
+def _pairing(evidence: EvidenceRecord) -> list[Any]:
+    p = evidence.pairing or {}
+    blocks: list[Any] = [_Heading(2, "Pairing")]
+    pairs = p.get("pairs") or []
+    if pairs:
+        blocks.append(_Table(("CV", "MV"), tuple((_channel(evidence, x.get("cv", "?")), _channel(evidence, x.get("mv", "?")))
+                                                 for x in pairs), numeric_from=2))
+    cvs = _roles(evidence, "cv") or [x.get("cv", "?") for x in pairs]
+    mvs = _roles(evidence, "mv") or [x.get("mv", "?") for x in pairs]
+    for key, title in (("gain_matrix", "Steady-state gain matrix G (normalized, held-step probe)"),
+                       ("rga", "Relative gain array (RGA)")):
+        table = _matrix_table(p.get(key), cvs, mvs)
+        if table is not None:
+            blocks += [_Paragraph(f"**{title}:**"), table]
+    facts = []
+    if p.get("niederlinski_index") is not None:
+        ni = float(p["niederlinski_index"])
+        facts.append(f"Niederlinski index NI = {_n(ni)}" + (" (> 0: no instability from closing the loops "
+                                                           "with integral action)" if ni > 0 else
+                                                           " (≤ 0: this pairing is unstable under integral action)"))
+    if p.get("probe_horizon_s") is not None:
+        facts.append(f"probe horizon {_seconds(p['probe_horizon_s'])}")
+    if facts:
+        blocks.append(_Paragraph("; ".join(facts) + "."))
+    if p.get("rationale"):
+        blocks.append(_Paragraph(f"**Rationale:** {p['rationale']}"))
+    return blocks
+
+
+def _controller(evidence: EvidenceRecord) -> list[Any]:
+    spec = evidence.controller_spec or {}
+    blocks: list[Any] = [_Heading(2, "Controller structure")]
+    blocks.append(_Paragraph(f"Kind `{spec.get('kind', 'decentralized_pi')}`, in normalized coordinates: "
+                             "`u = u_ff + sign · (Kp · e + Ki · ∫e dt)`, clipped to the actuator bounds."))
+    loops = spec.get("loops") or []
+    if loops:
+        blocks.append(_Table(("Loop", "CV", "MV", "Sign"), tuple(
+            (str(i), lp.get("cv", "?"), lp.get("mv", "?"), f"{int(lp.get('sign', 1)):+d}")
+            for i, lp in enumerate(loops)), numeric_from=3))
+    ff = spec.get("feedforward") or []
+    if ff:
+        blocks.append(_Paragraph("**Feedforward rules:**"))
+        blocks.append(_Table(("MV", "Expression", "Coordinates", "Description"), tuple(
+            (r.get("mv", "?"), f"`{r.get('expression', '')}`", r.get("coordinates", "physical"), r.get("description", ""))
+            for r in ff), numeric_from=4))
+    else:
+        blocks.append(_Paragraph("**Feedforward:** none."))
+    aw = spec.get("anti_windup") or {}
+    kind = aw.get("kind", "none") if isinstance(aw, dict) else str(aw)
+    text = f"**Anti-windup:** `{kind}`"
+    if isinstance(aw, dict) and aw.get("tracking_time_s") is not None:
+        text += f", tracking time {_seconds(aw['tracking_time_s'])}"
+    elif kind == "back_calculation":
+        text += ", tracking time Ti = Kp/Ki per loop"
+    blocks.append(_Paragraph(text + "."))
+    if spec.get("rationale"):
+        blocks.append(_Paragraph(f"**Rationale:** {spec['rationale']}"))
+    return blocks
+
+
+def _scenario(evidence: EvidenceRecord) -> list[Any]:
+    s = evidence.scenario or {}
+    items = []
+    if s.get("name"):
+        items.append(f"Name: `{s['name']}`.")
+    if s.get("duration_s") is not None:
+        items.append(f"Duration: {_seconds(s['duration_s'])}.")
+    items.append(f"Segment length T_block: {_seconds(s.get('t_block_s')) if s.get('t_block_s') else 'not block-built'}.")
+    settle = s.get("settling_times_s") or {}
+    if settle:
+        items.append("Settling times: " + ", ".join(f"`{k}` {_seconds(v)}" for k, v in settle.items()) + ".")
+    items.append(f"Segments: {len(s.get('segments') or [])}; events: {len(s.get('events') or [])}.")
+    return [_Heading(2, "Scenario"), _Bullets(tuple(items))]
+
+
+def _attempts(evidence: EvidenceRecord) -> list[Any]:
+    attempts = evidence.generation_attempts
+    blocks: list[Any] = [_Heading(2, "Generation attempts")]
+    if not attempts:
+        return blocks + [_Paragraph("No generation attempts were recorded.")]
+    rows, tokens_in, tokens_out, cost = [], 0, 0, 0.0
+    for a in attempts:
+        if a.get("ok"):
+            result = "ok"
+        else:
+            reason = " ".join(str(a.get("error_reason") or "").split())
+            if len(reason) > REASON_CHARS:
+                reason = reason[:REASON_CHARS - 1] + "…"
+            result = f"{a.get('error_stage') or 'error'}: {reason}" if reason else str(a.get("error_stage") or "error")
+        pt, ct, usd = a.get("prompt_tokens"), a.get("completion_tokens"), a.get("cost_usd")
+        tokens_in += int(pt or 0)
+        tokens_out += int(ct or 0)
+        cost += float(usd or 0.0)
+        rows.append((str(a.get("task", "?")), str(a.get("attempt", "")), str(a.get("backend", "")), result,
+                     "" if pt is None else str(pt), "" if ct is None else str(ct),
+                     "" if usd is None else f"{float(usd):.4f}", "yes" if a.get("cached") else "no"))
+    ok = sum(1 for a in attempts if a.get("ok"))
+    rows.append(("total", str(len(attempts)), "", f"{ok} ok, {len(attempts) - ok} rejected",
+                 str(tokens_in), str(tokens_out), f"{cost:.4f}", ""))
+    blocks.append(_Table(("Task", "Attempt", "Backend", "Result", "Prompt tokens", "Completion tokens",
+                          "Cost (USD)", "Cached"), tuple(rows), numeric_from=4))
+    return blocks
+
+
+def _stages(evidence: EvidenceRecord) -> list[Any]:
+    if not evidence.stages:
+        return []
+    return [_Heading(2, "Stages"), _Table(("Stage", "Status", "Wall time"), tuple(
+        (s.name, s.status, _seconds(s.wall_time_s)) for s in evidence.stages), numeric_from=2)]
+
+
+def _figures(figures: dict[str, Path], skipped: dict[str, str], out_dir: Path) -> list[Any]:
+    blocks: list[Any] = [_Heading(2, "Figures")]
+    for n, (key, path) in enumerate(figures.items(), start=1):
+        rel = path.relative_to(out_dir).as_posix() if path.is_relative_to(out_dir) else str(path)
+        blocks.append(_Figure(key, rel, path, f"Figure {n}. {FIGURE_CAPTIONS[key]}"))
+    for key, why in skipped.items():
+        blocks.append(_Paragraph(f"*{FIGURE_CAPTIONS[key].rstrip('.')}: not drawn — {why}*"))
+    return blocks
+
+
+def build_blocks(evidence: EvidenceRecord, figures: dict[str, Path], skipped: dict[str, str], out_dir: Path,
+                 run_dir: Path) -> list[Any]:
+    name = evidence.plant.get("name", "unnamed plant")
+    blocks: list[Any] = [_Heading(1, f"Control design report — {name}")]
+    meta = f"autoctl {evidence.autoctl_version}, run created {evidence.created_utc}."
+    if evidence.plant.get("description"):
+        meta = f"{evidence.plant['description']} — {meta}"
+    blocks.append(_Paragraph(meta))
+    blocks += _summary(evidence) + _pairing(evidence) + _controller(evidence) + _scenario(evidence)
+    base, opt = evidence.comparison.baseline.metrics, evidence.comparison.optimized.metrics
+    tail = base.get("tail_fraction", opt.get("tail_fraction"))
+    blocks += [
+        _Heading(2, "Table I — Normalized error and actuation metrics"),
+        _Paragraph("Lower is better. Errors are on the normalized tracking error e = r − y"
+                   + (f"; the tail is the last {float(tail) * 100:.3g} % of the scenario" if tail is not None else "")
+                   + ". % Change = (optimized − baseline) / |baseline| · 100 (— where the baseline is 0)."),
+    ]
+    rows_i = tables.error_metrics_table(evidence)
+    blocks.append(_RawTable(tables.to_markdown(rows_i), tables.to_html(rows_i)))
+    rows_ii = tables.parameter_table(evidence)
+    blocks += [
+        _Heading(2, "Table II — Controller parameters"),
+        _Paragraph("Baseline: the parameters the controller generation proposed. Optimized: the tuner's best. "
+                   "The local box is the region the tuner searched."),
+        _RawTable(tables.to_markdown(rows_ii), tables.to_html(rows_ii)),
+    ]
+    blocks += _figures(figures, skipped, out_dir) + _attempts(evidence) + _stages(evidence)
+    blocks += [_Heading(2, "How to reproduce"),
+               _Paragraph(f"Regenerate this report with `autoctl report {run_dir}`; the evidence it reads is "
+                          f"`{run_dir / EVIDENCE_FILE}` (schema `{evidence.schema_id}`).")]
+    return blocks
+
+
+# --------------------------------------------------------------------------- entry point
+def write_report(run_dir: str | Path, *, out_dir: str | Path | None = None,
+                 formats: Sequence[str] = FORMATS) -> ReportFiles:
+    """Write the report of the run in ``run_dir``.
+
+    Args:
+        run_dir: a run folder holding ``evidence.json`` and ``trajectories.npz``.
+        out_dir: where to write ``report.md``, ``report.html`` and ``figures/``; default ``run_dir/report``.
+        formats: any of ``"md"`` and ``"html"``.
+
+    Returns:
+        The paths written.
+
+    Raises:
+        UserInputError: ``run_dir`` lacks a file or holds an unreadable one, or a format is unknown.
+    """
+    formats = tuple(formats)
+    unknown = [f for f in formats if f not in FORMATS]
+    if unknown or not formats:
+        raise UserInputError("formats", f"{unknown or 'nothing'} requested.", f"use one or more of {list(FORMATS)}.")
+    run_dir = Path(run_dir)
+    evidence, trajectories = load_run(run_dir)
+    out_dir = Path(out_dir) if out_dir is not None else run_dir / "report"
+    figure_set = write_figures(evidence, trajectories, out_dir / "figures")
+    figures = {k: p for k, p in figure_set.items() if p is not None}
+    skipped = {k: "the plant has no measured disturbances." for k, p in figure_set.items() if p is None}
+    blocks = build_blocks(evidence, figures, skipped, out_dir, run_dir)
+    title = f"Control design report — {evidence.plant.get('name', 'unnamed plant')}"
+    md_path = atomic_write_text(out_dir / "report.md", _render_markdown(blocks)) if "md" in formats else None
+    html_path = atomic_write_text(out_dir / "report.html", _render_html(blocks, title)) if "html" in formats else None
+    return ReportFiles(out_dir=out_dir, markdown=md_path, html=html_path, figures=figures, skipped_figures=skipped)

@@ -1,0 +1,209 @@
+"""Toy plants and source-model writers shared by the tests.
+
+Every toy plant is a real source-model *file* (written into a test's ``tmp_path``), so the tests go
+through the same path a user's model does: import, metadata parsing, contract checks, tracing.
+
+* :func:`write_model` writes any metadata dict and function bodies; malformed-metadata tests start
+  from a valid metadata dict (:func:`first_order_metadata`), break one entry and write it.
+* :func:`write_first_order` — a 1x1 first-order lag with one measured disturbance, where every
+  number is known analytically (steady state ``x = K u + d``).
+* :func:`write_linear_plant` — an N x N linear plant (decoupled or coupled) with *no* disturbances.
+* :func:`write_numpy_only_plant` — a model that only works on NumPy arrays (in-place writes), so it
+  cannot be traced with CasADi symbols; it needs ``"symbolic": "callback"``.
+
+Example:
+    >>> path = write_first_order(tmp_path)                     # doctest: +SKIP
+    >>> plant = load_plant(path)                               # doctest: +SKIP
+"""
+
+from __future__ import annotations
+
+import copy
+import importlib.util
+import textwrap
+from pathlib import Path
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parents[2]
+EXAMPLES = REPO / "examples"
+GAS_PREHEATER = EXAMPLES / "gas_preheater" / "gas_preheater_model.py"
+QUADRUPLE_TANK = EXAMPLES / "quadruple_tank" / "quadruple_tank_model.py"
+
+_HEADER = """\
+# Written by tests/support/plants.py.
+from math import inf, nan
+import numpy as np
+from autoctl.plant import symbolic_math as sm
+"""
+
+
+def write_model(
+    directory: Path,
+    metadata: dict | None,
+    *,
+    rhs: str,
+    outputs: str,
+    filename: str = "model.py",
+    rhs_args: str = "t, x, u, d",
+    outputs_args: str = "t, x, u, d",
+    preamble: str = "",
+) -> Path:
+    """Write a source-model file and return its path.
+
+    Args:
+        directory: where to write (a test's ``tmp_path``).
+        metadata: the ``MODEL_METADATA`` dict (written with ``repr``; ``nan``/``inf`` are defined in
+            the file); ``None`` writes a module without ``MODEL_METADATA``.
+        rhs, outputs: bodies of ``rhs(...)`` and ``outputs(...)`` (any indentation).
+        rhs_args, outputs_args: their parameter lists, to write a wrong signature on purpose.
+        preamble: module-level code placed before the functions (constants, helpers).
+    """
+    parts = [_HEADER, textwrap.dedent(preamble)]
+    parts.append(f"def rhs({rhs_args}):\n" + textwrap.indent(textwrap.dedent(rhs).strip(), "    ") + "\n")
+    parts.append(f"def outputs({outputs_args}):\n" + textwrap.indent(textwrap.dedent(outputs).strip(), "    ") + "\n")
+    if metadata is not None:
+        parts.append(f"MODEL_METADATA = {metadata!r}\n")
+    path = Path(directory) / filename
+    path.write_text("\n\n".join(parts))
+    return path
+
+
+# ---------------------------------------------------------------------- 1x1 first-order lag
+#: dx/dt = (K u + d - x) / tau, y = x; gain K, time constant tau (s).
+FIRST_ORDER_GAIN = 2.0
+FIRST_ORDER_TAU_S = 5.0
+FIRST_ORDER_U_NOM = 3.0
+FIRST_ORDER_D_NOM = 1.0
+FIRST_ORDER_X_NOM = FIRST_ORDER_GAIN * FIRST_ORDER_U_NOM + FIRST_ORDER_D_NOM  # 7.0, the steady state
+
+FIRST_ORDER_RHS = f"return [({FIRST_ORDER_GAIN} * u[0] + d[0] - x[0]) / {FIRST_ORDER_TAU_S}]"
+FIRST_ORDER_OUTPUTS = "return [x[0]]"
+
+
+def first_order_metadata(**top_level) -> dict:
+    """A valid MODEL_METADATA of the 1x1 lag (a fresh dict; ``top_level`` overrides top-level keys)."""
+    meta = {
+        "name": "first_order",
+        "description": "1x1 first-order lag with an additive measured disturbance.",
+        "functions": {"rhs": "rhs", "outputs": "outputs"},
+        "time_unit": "s",
+        "states": [{"name": "x", "unit": "m", "nominal": FIRST_ORDER_X_NOM, "lower": 0.0}],
+        "mvs": [
+            {"name": "u", "unit": "m", "nominal": FIRST_ORDER_U_NOM, "bounds": [0.0, 10.0],
+             "normalization": {"kind": "minmax"}},
+        ],
+        "cvs": [
+            {"name": "y", "unit": "m", "nominal": FIRST_ORDER_X_NOM,
+             "normalization": {"kind": "nominal_centered", "span": 2.0}},
+        ],
+        "disturbances": [
+            {"name": "w", "unit": "m", "nominal": FIRST_ORDER_D_NOM, "bounds": [-5.0, 5.0],
+             "normalization": {"kind": "nominal_centered", "span": 1.0}},
+        ],
+        "constants": {"gain": FIRST_ORDER_GAIN, "tau": FIRST_ORDER_TAU_S},
+    }
+    meta.update(copy.deepcopy(top_level))
+    return meta
+
+
+def write_first_order(directory: Path, metadata: dict | None = None, **kwargs) -> Path:
+    """Write the 1x1 lag (optionally with changed metadata or function bodies) and return its path."""
+    kwargs.setdefault("rhs", FIRST_ORDER_RHS)
+    kwargs.setdefault("outputs", FIRST_ORDER_OUTPUTS)
+    return write_model(directory, first_order_metadata() if metadata is None else metadata, **kwargs)
+
+
+# ---------------------------------------------------------------------- N x N linear plant
+def linear_plant_matrices(n: int = 3, coupling: float = 0.2) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``A`` (stable, diagonal ``-(i+1)`` plus ``coupling`` off the diagonal), ``u_nom`` and ``x_nom``.
+
+    ``dx/dt = A x + u``; the steady state is ``x_nom = -A^{-1} u_nom``. ``coupling=0`` is decoupled.
+    """
+    a = coupling * (np.ones((n, n)) - np.eye(n)) - np.diag(np.arange(1.0, n + 1.0))
+    u_nom = np.arange(1.0, n + 1.0)
+    x_nom = np.linalg.solve(-a, u_nom)
+    return a, u_nom, x_nom
+
+
+def write_linear_plant(directory: Path, n: int = 3, coupling: float = 0.2, filename: str = "linear.py") -> Path:
+    """An n x n plant ``dx/dt = A x + u``, ``y = x`` with no disturbances (``d`` is empty)."""
+    a, u_nom, x_nom = linear_plant_matrices(n, coupling)
+    meta = {
+        "name": f"linear_{n}x{n}",
+        "functions": {"rhs": "rhs", "outputs": "outputs"},
+        "states": [{"name": f"x{i}", "nominal": float(x_nom[i])} for i in range(n)],
+        "mvs": [{"name": f"u{i}", "nominal": float(u_nom[i]), "bounds": [-20.0, 20.0]} for i in range(n)],
+        "cvs": [
+            {"name": f"y{i}", "nominal": float(x_nom[i]), "normalization": {"kind": "nominal_centered", "span": 1.0}}
+            for i in range(n)
+        ],
+        "disturbances": [],
+    }
+    return write_model(
+        directory,
+        meta,
+        preamble=f"A = {a.tolist()!r}\nN = {n}\n",
+        # Plain sums over list entries: traces with CasADi symbols and runs on NumPy arrays.
+        rhs="return [sum(A[i][j] * x[j] for j in range(N)) + u[i] for i in range(N)]",
+        outputs="return [x[i] for i in range(N)]",
+        filename=filename,
+    )
+
+
+# ---------------------------------------------------------------------- NumPy-only (not traceable)
+NUMPY_ONLY_RHS = """
+dx = np.zeros(1)
+dx[0] = (2.0 * u[0] + d[0] - x[0]) / 5.0   # in-place write: a CasADi symbol cannot go in a float array
+return dx
+"""
+NUMPY_ONLY_OUTPUTS = """
+y = np.empty(1)
+y[0] = x[0]
+return y
+"""
+
+
+def write_numpy_only_plant(directory: Path, symbolic: str | None = None, filename: str = "numpy_only.py") -> Path:
+    """The 1x1 lag written with in-place array writes; ``symbolic="callback"`` makes it loadable."""
+    meta = first_order_metadata(name="numpy_only")
+    if symbolic is not None:
+        meta["symbolic"] = symbolic
+    return write_model(directory, meta, rhs=NUMPY_ONLY_RHS, outputs=NUMPY_ONLY_OUTPUTS, filename=filename)
+
+
+# ---------------------------------------------------------------------- example modules and specs
+def import_fresh(path: Path):
+    """Import a source-model file as a new, private module object (not registered in sys.modules).
+
+    Tests may change the returned module's ``MODEL_METADATA`` without affecting any other test.
+    """
+    spec = importlib.util.spec_from_file_location(f"fresh_{Path(path).stem}", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def gas_preheater_spec_dict(**top_level) -> dict:
+    """A valid decentralized PI spec of the gas preheater (a fresh dict).
+
+    Loops P <- m_out (sign -1: more outflow, less pressure) and T <- Q (sign +1), the paper's initial
+    gains (Kp, Ki) = (1.0, 0.001), and the steady-state feedforward rules ``m_out = m_in`` and
+    ``Q = m_in c_p (T_sp - T_in)``, which reproduce the nominal MVs at the nominal point.
+    """
+    spec = {
+        "loops": [{"cv": "P", "mv": "m_out", "sign": -1}, {"cv": "T", "mv": "Q", "sign": 1}],
+        "parameters": [
+            {"name": "kp_P", "loop": 0, "kind": "kp", "initial": 1.0, "lower": 0.0, "upper": 10.0},
+            {"name": "ki_P", "loop": 0, "kind": "ki", "initial": 0.001, "lower": 0.0, "upper": 1.0},
+            {"name": "kp_T", "loop": 1, "kind": "kp", "initial": 1.0, "lower": 0.0, "upper": 10.0},
+            {"name": "ki_T", "loop": 1, "kind": "ki", "initial": 0.001, "lower": 0.0, "upper": 1.0},
+        ],
+        "feedforward": [
+            {"mv": "m_out", "expression": "m_in", "description": "outflow follows inflow"},
+            {"mv": "Q", "expression": "m_in*c_p*(T_sp - T_in)", "description": "steady-state energy balance"},
+        ],
+        "anti_windup": {"kind": "clamping"},
+    }
+    spec.update(copy.deepcopy(top_level))
+    return spec
