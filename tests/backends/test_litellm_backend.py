@@ -1,0 +1,182 @@
+"""LiteLLMBackend against a real OpenAI-compatible HTTP server on 127.0.0.1.
+
+These are real ``litellm.completion`` calls over HTTP, not mocks: what is tested is what a user
+gets when pointing autoctl at an OpenAI-compatible endpoint (vLLM, Ollama, a proxy).
+"""
+
+from __future__ import annotations
+
+import logging
+import pickle
+
+import pytest
+
+from autoctl.backends import GenerationRequest, network
+from autoctl.backends.litellm_backend import LiteLLMBackend
+from autoctl.errors import BackendError, NetworkBlockedError, UserInputError
+from support.openai_server import Reply
+
+KEY = "sk-test-0123456789abcdef"
+
+
+def make_request(user_prompt: str = "pair the loops now", attempt: int = 1) -> GenerationRequest:
+    return GenerationRequest("pairing", "You write Python modules.", user_prompt, max_output_tokens=256, attempt=attempt)
+
+
+def make_backend(server, model: str = "openai/test-model", **options) -> LiteLLMBackend:
+    options = {"timeout_s": 5.0, "max_retries": 2, "backoff_s": 0.0, **options}
+    return LiteLLMBackend(model, api_base=server.url + "/v1", api_key=KEY, **options)
+
+
+@pytest.mark.allow_network
+def test_text_usage_and_request_come_through(openai_server):
+    openai_server.enqueue("PAIRING = {'T': 'Q'}")
+    response = make_backend(openai_server, temperature=0.2, extra_params={"seed": 7}).generate(make_request())
+
+    assert response.text == "PAIRING = {'T': 'Q'}"
+    assert response.backend == "litellm:openai/test-model"
+    assert response.model == "test-model"
+    assert response.finish_reason == "stop" and response.retries == 0
+    # The server counts words: 4 system + 4 user; 4 completion.
+    assert (response.usage.prompt_tokens, response.usage.completion_tokens, response.usage.total_tokens) == (8, 4, 12)
+    assert response.usage.cost_usd is None  # LiteLLM has no price for an unknown model
+    assert response.wall_time_s > 0
+
+    (sent,) = openai_server.chat_requests
+    assert sent.path == "/v1/chat/completions"
+    assert sent.headers["authorization"] == f"Bearer {KEY}"
+    assert sent.body["model"] == "test-model"
+    assert sent.body["max_tokens"] == 256
+    assert sent.body["temperature"] == 0.2 and sent.body["seed"] == 7
+    assert sent.messages == [
+        {"role": "system", "content": "You write Python modules."},
+        {"role": "user", "content": "pair the loops now"},
+    ]
+
+
+@pytest.mark.allow_network
+def test_cost_is_recorded_for_a_priced_model(openai_server):
+    openai_server.enqueue("x = 1")
+    response = make_backend(openai_server, model="openai/gpt-4o-mini").generate(make_request())
+    assert response.usage.cost_usd is not None and response.usage.cost_usd > 0
+
+
+@pytest.mark.allow_network
+def test_empty_system_prompt_is_left_out(openai_server):
+    openai_server.enqueue("ok")
+    request = GenerationRequest("scenario", "", "only user", max_output_tokens=16, attempt=1)
+    make_backend(openai_server).generate(request)
+    assert openai_server.chat_requests[0].messages == [{"role": "user", "content": "only user"}]
+
+
+@pytest.mark.allow_network
+@pytest.mark.parametrize("status", [500, 429, 503])
+def test_transient_error_then_success_is_one_retry(openai_server, status):
+    openai_server.enqueue(Reply.error(status), "recovered")
+    response = make_backend(openai_server).generate(make_request())
+    assert response.text == "recovered"
+    assert response.retries == 1
+    assert len(openai_server.chat_requests) == 2  # no hidden SDK-level retries on top of ours
+
+
+@pytest.mark.allow_network
+@pytest.mark.parametrize("status", [400, 401, 404])
+def test_permanent_error_is_not_retried(openai_server, status):
+    openai_server.enqueue(Reply.error(status, "the provider says no"), "never reached")
+    with pytest.raises(BackendError, match="not retried") as info:
+        make_backend(openai_server).generate(make_request())
+    message = str(info.value)
+    assert "litellm:openai/test-model" in message and "the provider says no" in message
+    assert f"HTTP {status}" in message
+    assert len(openai_server.chat_requests) == 1
+    assert openai_server.pending == 1
+
+
+@pytest.mark.allow_network
+def test_timeouts_are_retried_then_reported_clearly(openai_server):
+    openai_server.enqueue(Reply.stall(3.0), Reply.stall(3.0))
+    backend = make_backend(openai_server, timeout_s=0.2, max_retries=1)
+    with pytest.raises(BackendError) as info:
+        backend.generate(make_request())
+    message = str(info.value)
+    assert "gave up on task 'pairing' after 2 attempt(s)" in message
+    assert "timeout 0.2 s per attempt" in message and "Timeout" in message
+    assert len(openai_server.chat_requests) == 2
+
+
+@pytest.mark.allow_network
+def test_retries_exhausted_on_server_errors(openai_server):
+    openai_server.enqueue(*[Reply.error(500)] * 3)
+    with pytest.raises(BackendError, match=r"after 3 attempt\(s\).*HTTP 500"):
+        make_backend(openai_server, max_retries=2).generate(make_request())
+
+
+@pytest.mark.allow_network
+def test_key_never_leaks_into_repr_errors_or_logs(openai_server, caplog):
+    # A hostile provider echoes the key back in its error messages.
+    openai_server.enqueue(Reply.error(500, f"upstream failed for {KEY}"), "ok", Reply.error(401, f"Incorrect API key {KEY}"))
+    backend = make_backend(openai_server)
+    assert KEY not in repr(backend) and KEY not in str(backend)
+    assert KEY not in repr(vars(backend))
+
+    with caplog.at_level(logging.DEBUG):
+        assert backend.generate(make_request()).retries == 1
+        with pytest.raises(BackendError) as info:
+            backend.generate(make_request())
+    assert "Incorrect API key ***" in str(info.value)
+    assert KEY not in str(info.value) and KEY not in repr(info.value)
+    assert info.value.__cause__ is None and info.value.__suppress_context__
+    assert "retry 1/2" in caplog.text and KEY not in caplog.text
+    with pytest.raises(TypeError):
+        pickle.dumps(backend)
+
+
+def test_key_from_environment_variable(monkeypatch):
+    monkeypatch.setenv("AUTOCTL_TEST_LLM_KEY", KEY)
+    backend = LiteLLMBackend("openai/gpt-4o-mini", api_key_env="AUTOCTL_TEST_LLM_KEY")
+    assert KEY not in repr(backend) and "env:AUTOCTL_TEST_LLM_KEY" in repr(backend)
+    monkeypatch.delenv("AUTOCTL_TEST_LLM_KEY")
+    with pytest.raises(UserInputError, match="AUTOCTL_TEST_LLM_KEY") as info:
+        LiteLLMBackend("openai/gpt-4o-mini", api_key_env="AUTOCTL_TEST_LLM_KEY")
+    assert info.value.field == "api_key_env"
+
+
+def test_credentials_in_api_base_are_not_shown():
+    backend = LiteLLMBackend("openai/x", api_base="https://user:hunter2secret@llm.example.com:8443/v1")
+    assert "hunter2secret" not in repr(backend) and "llm.example.com:8443" in repr(backend)
+
+
+@pytest.mark.parametrize(
+    "options, field",
+    [
+        ({"timeout_s": 0}, "timeout_s"),
+        ({"max_retries": -1}, "max_retries"),
+        ({"backoff_s": -0.5}, "backoff_s"),
+        ({"extra_params": {"max_tokens": 5}}, "extra_params"),
+        ({"extra_params": {"api_key": "sk-sneaky"}}, "extra_params"),
+        ({"api_key": "a", "api_key_env": "B"}, "api_key"),
+    ],
+)
+def test_rejects_bad_options(options, field):
+    with pytest.raises(UserInputError) as info:
+        LiteLLMBackend("openai/gpt-4o-mini", **options)
+    assert info.value.field == field
+
+
+def test_blocked_network_fails_loudly_without_retrying():
+    # No allow_network marker: even loopback is refused, and the refusal is not a "transient
+    # connection error" to retry, although LiteLLM reports it as one.
+    backend = LiteLLMBackend("openai/test-model", api_base="http://127.0.0.1:9/v1", api_key=KEY,
+                             max_retries=3, backoff_s=10.0)
+    with pytest.raises(NetworkBlockedError, match=r"connection to \('127.0.0.1', 9\)"):
+        backend.generate(make_request())
+    assert network.take_blocked_attempts() == ("connection to ('127.0.0.1', 9)",)
+
+
+@pytest.mark.allow_network
+def test_default_provider_endpoint_is_never_reached():
+    # Even with the marker, api.openai.com is not loopback: the guard refuses the lookup.
+    backend = LiteLLMBackend("openai/gpt-4o-mini", api_key=KEY, max_retries=0)
+    with pytest.raises(NetworkBlockedError, match="api.openai.com"):
+        backend.generate(make_request())
+    assert network.take_blocked_attempts()

@@ -1,0 +1,32 @@
+"""Suite-wide fixtures: no test touches the network unless it says so, and then only loopback."""
+
+from __future__ import annotations
+
+import pytest
+
+from autoctl.backends import network
+from support.openai_server import OpenAIServer
+
+
+@pytest.fixture(autouse=True)
+def _network_guard(request: pytest.FixtureRequest):
+    """Refuse every connection; ``@pytest.mark.allow_network`` lets loopback (only) through.
+
+    Refused attempts that a client swallowed (HTTP libraries wrap errors) still fail the test.
+    """
+    allow_loopback = request.node.get_closest_marker("allow_network") is not None
+    network.take_blocked_attempts()
+    with network.block_network(allow_loopback=allow_loopback):
+        yield
+    leaked = network.take_blocked_attempts()
+    if leaked:
+        pytest.fail(f"test attempted blocked network access: {list(leaked)}", pytrace=False)
+
+
+@pytest.fixture
+def openai_server(request: pytest.FixtureRequest):
+    """A scripted OpenAI-compatible server on 127.0.0.1 (see ``support/openai_server.py``)."""
+    if request.node.get_closest_marker("allow_network") is None:
+        pytest.fail("tests using openai_server must be marked @pytest.mark.allow_network", pytrace=False)
+    with OpenAIServer() as server:
+        yield server

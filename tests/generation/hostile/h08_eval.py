@@ -1,0 +1,3 @@
+# expect: policy: name `eval` is not allowed: dynamic code execution
+def select_pairing(plant):
+    return eval("1 + 1")

@@ -1,0 +1,5 @@
+# expect: policy: name `exec` is not allowed
+def select_pairing(plant):
+    scope = {}
+    exec("import os; result = os.getcwd()", scope)
+    return scope

@@ -1,0 +1,3 @@
+# expect: policy: getattr(..., '__class__') is not allowed
+def select_pairing(plant):
+    return getattr(plant, "__class__")

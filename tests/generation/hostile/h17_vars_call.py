@@ -1,0 +1,3 @@
+# expect: policy: name `vars` is not allowed
+def select_pairing(plant):
+    return vars(plant)

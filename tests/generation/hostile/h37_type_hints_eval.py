@@ -1,0 +1,6 @@
+# expect: policy: importing `get_type_hints` from `typing` is not allowed
+from typing import get_type_hints
+
+
+def select_pairing(plant: "().__class__.__base__.__subclasses__()"):
+    return str(get_type_hints(select_pairing))

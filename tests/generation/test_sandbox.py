@@ -1,0 +1,398 @@
+"""The sandbox: results, captured output, failure classification and the confinement itself.
+
+Two kinds of test live here:
+
+* through :func:`run_in_sandbox`, with small generated modules (the production path);
+* through the private ``_launch`` with *probe* programs: plain, unrestricted Python started with
+  exactly the worker's limits, environment and working directory. They show what the operating-
+  system layer holds even if the RestrictedPython layer were broken.
+
+The runtime guards of the worker are also unit-tested in-process: that calls trusted guard
+functions only, never generated code.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import textwrap
+import time
+
+import numpy as np
+import pytest
+
+from autoctl.errors import ArtifactRejected, UserInputError
+from autoctl.generation import _sandbox_worker as worker
+from autoctl.generation import sandbox
+from autoctl.generation.sandbox import SandboxLimits, SandboxOutcome, SandboxUnavailable, run_in_sandbox
+
+FAST = SandboxLimits(timeout_s=10.0, memory_mb=512, max_result_bytes=100_000)
+
+VALID_PAIRING = '''\
+"""Pair each CV with the MV of largest relative gain (a 2x2 RGA rule)."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class Loop:
+    mv: str
+    cv: str
+
+
+def relative_gains(gains):
+    g = np.array(gains, dtype=float)
+    return g * np.linalg.inv(g).T
+
+
+def select_pairing(plant, gains, mvs, cvs):
+    rga = relative_gains(gains)
+    diagonal = rga[0, 0] >= 0.5
+    order = [0, 1] if diagonal else [1, 0]
+    loops = [Loop(mvs[j], cvs[i]) for i, j in enumerate(order)]
+    print("RGA diagonal:", rga[0, 0])
+    return {
+        "pairs": [[loop.mv, loop.cv] for loop in loops],
+        "rga": rga,
+        "diagonal": np.bool_(diagonal),
+        "lambda_11": rga[0, 0],
+    }
+'''
+PAIRING_ARGS = {"gains": [[2.0, 0.5], [0.3, 1.0]], "mvs": ["F", "Q"], "cvs": ["L", "T"]}
+
+
+def run(source: str, *, limits: SandboxLimits = FAST, **kwargs) -> SandboxOutcome:
+    return run_in_sandbox(textwrap.dedent(source), entry="select_pairing", context_spec={}, limits=limits, **kwargs)
+
+
+def rejected(source: str, **kwargs) -> ArtifactRejected:
+    with pytest.raises(ArtifactRejected) as caught:
+        run(source, **kwargs)
+    return caught.value
+
+
+# --- the production path ------------------------------------------------------------------------
+
+
+def test_valid_module_runs_and_returns_json_data():
+    outcome = run(VALID_PAIRING, args=PAIRING_ARGS, filename="pairing.py")
+    rga_11 = 2.0 / (2.0 - 0.15)
+    assert outcome.result["pairs"] == [["F", "L"], ["Q", "T"]]
+    assert outcome.result["diagonal"] is True
+    assert outcome.result["lambda_11"] == pytest.approx(rga_11)
+    assert np.allclose(outcome.result["rga"], [[rga_11, 1 - rga_11], [1 - rga_11, rga_11]])
+    assert "RGA diagonal: 1.08" in outcome.stdout_tail
+    assert 0 < outcome.wall_time_s < FAST.timeout_s
+    assert any(fact.startswith("network:") for fact in outcome.isolation)
+
+
+def test_printing_a_lot_is_captured_truncated_and_not_an_error():
+    outcome = run(
+        """
+        def select_pairing(plant):
+            for i in range(50000):
+                print("line", i)
+            return {"done": True}
+        """
+    )
+    assert outcome.result == {"done": True}
+    assert outcome.stdout_tail.startswith("[... truncated ...]")
+    assert outcome.stdout_tail.endswith("line 49999\n")
+    assert len(outcome.stdout_tail) <= FAST.stdout_tail_chars + 40
+
+
+def test_printed_text_cannot_forge_the_result():
+    forged = json.dumps({"event": "done", "status": "ok", "result_json": '{"pairs": "forged"}'})
+    outcome = run(f"def select_pairing(plant):\n    print({forged!r})\n    return {{'pairs': 'real'}}\n")
+    assert outcome.result == {"pairs": "real"}
+
+
+def test_exception_reports_type_message_and_generated_frames_only():
+    error = rejected(
+        """
+        def check(gains):
+            if len(gains) != 2:
+                raise ValueError(f"expected 2 rows, got {len(gains)}")
+
+        def select_pairing(plant):
+            print("checking")
+            check([1, 2, 3])
+        """,
+        filename="pairing.py",
+    )
+    assert error.stage == "sandbox"
+    assert "ValueError: expected 2 rows, got 3" in error.reason
+    assert "pairing.py, line 8, in select_pairing: check([1, 2, 3])" in error.reason
+    assert "pairing.py, line 4, in check: raise ValueError" in error.reason
+    assert "_sandbox_worker" not in error.reason  # our frames are noise to the backend
+    assert "Last output of the module:\nchecking" in error.reason
+
+
+def test_runtime_guards_back_up_the_static_policy():
+    # Statically innocent, dynamically refused: a module reached through an allowed one.
+    error = rejected("import numpy as np\ndef select_pairing(plant):\n    return str(np.version)\n")
+    assert error.stage == "sandbox"
+    assert "module 'numpy.version' is not reachable" in error.reason
+
+
+def test_timeout_kills_the_worker(monkeypatch):
+    started: list[subprocess.Popen] = []
+    real_popen = subprocess.Popen
+
+    def recording_popen(*args, **kwargs):
+        process = real_popen(*args, **kwargs)
+        started.append(process)
+        return process
+
+    monkeypatch.setattr(sandbox.subprocess, "Popen", recording_popen)
+    begin = time.monotonic()
+    error = rejected("def select_pairing(plant):\n    while True:\n        pass\n", limits=SandboxLimits(timeout_s=2.0, memory_mb=512))
+    assert error.stage == "timeout"
+    assert "2 s wall-clock limit" in error.reason
+    assert time.monotonic() - begin < 6.0
+    (process,) = started
+    assert process.returncode is not None  # reaped by the sandbox, not left to us
+    assert not os.path.exists(f"/proc/{process.pid}")  # no orphan, no zombie
+
+
+def test_cpu_limit_is_a_backstop_behind_the_wall_clock():
+    error = rejected(
+        "def select_pairing(plant):\n    while True:\n        pass\n",
+        limits=SandboxLimits(timeout_s=30.0, cpu_s=1, memory_mb=512),
+    )
+    assert error.stage == "timeout"
+    assert "CPU-time limit of 1 s" in error.reason
+
+
+def test_result_size_limit_is_enforced():
+    error = rejected("def select_pairing(plant):\n    return 'x' * 200000\n")
+    assert error.stage == "result"
+    assert "is 200002 bytes, which exceeds the result limit of 100000 bytes" in error.reason
+
+
+def test_args_must_be_json_data():
+    with pytest.raises(UserInputError):
+        run(VALID_PAIRING, args={"gains": object()})
+    with pytest.raises(UserInputError):
+        run(VALID_PAIRING, args={"gains": float("nan")})
+
+
+def test_policy_is_rechecked_before_anything_starts(monkeypatch):
+    def no_process(*args, **kwargs):
+        raise AssertionError("a rejected module must not start a process")
+
+    monkeypatch.setattr(sandbox.subprocess, "Popen", no_process)
+    assert rejected("import os\ndef select_pairing(plant):\n    return 1\n").stage == "policy"
+
+
+def test_memory_limit_too_low_for_the_worker_is_not_the_modules_fault():
+    with pytest.raises(SandboxUnavailable, match="before it was ready"):
+        run(VALID_PAIRING, args=PAIRING_ARGS, limits=SandboxLimits(timeout_s=10.0, memory_mb=128))
+
+
+@pytest.mark.parametrize(
+    "field, value",
+    [("timeout_s", 0.0), ("timeout_s", float("inf")), ("memory_mb", 64), ("cpu_s", 0), ("max_result_bytes", 0)],
+)
+def test_limits_are_validated(field, value):
+    with pytest.raises(UserInputError, match=field):
+        SandboxLimits(**{field: value})
+
+
+def test_default_cpu_limit_follows_the_timeout():
+    assert SandboxLimits(timeout_s=2.5).effective_cpu_s == 4
+    assert SandboxLimits(timeout_s=2.5, cpu_s=9).effective_cpu_s == 9
+
+
+# --- the operating-system layer, probed with unrestricted code ---------------------------------
+
+PROBE_LIMITS = SandboxLimits(timeout_s=10.0, memory_mb=512)
+
+
+def probe(code: str, limits: SandboxLimits = PROBE_LIMITS) -> sandbox._RawRun:
+    """Run plain Python in a process confined exactly like the worker; it reports on fd argv[1]."""
+    program = "import json, os, sys\nreport = lambda value: os.write(int(sys.argv[1]), json.dumps(value).encode())\n" + textwrap.dedent(code)
+    return sandbox._launch(lambda fd: [sys.executable, "-I", "-B", "-c", program, str(fd)], b"", limits)
+
+
+def probe_report(code: str) -> object:
+    raw = probe(code)
+    assert raw.returncode == 0, raw.stderr_tail
+    return json.loads(raw.channel)
+
+
+def test_child_environment_holds_no_secrets(monkeypatch):
+    monkeypatch.setenv("OPENAI_API_KEY", "sk-test-must-not-leak")
+    monkeypatch.setenv("AWS_SECRET_ACCESS_KEY", "also-secret")
+    environment = probe_report("report(dict(os.environ))")
+    assert "OPENAI_API_KEY" not in environment
+    assert "AWS_SECRET_ACCESS_KEY" not in environment
+    assert not any("sk-test" in value for value in environment.values())
+    assert environment["OMP_NUM_THREADS"] == "1"
+    assert environment["LITELLM_LOCAL_MODEL_COST_MAP"] == "True"
+
+
+def test_child_cannot_write_files_anywhere():
+    repository_file = os.path.join(os.path.dirname(__file__), "sandbox_write_probe.txt")
+    outcomes = probe_report(
+        f"""
+        outcomes = {{}}
+        for path in ["written_in_cwd.txt", "/tmp/autoctl_sandbox_probe.txt", {repository_file!r}]:
+            try:
+                with open(path, "w") as handle:
+                    handle.write("payload")
+                outcomes[path] = "written"
+            except OSError as error:
+                outcomes[path] = type(error).__name__
+        report(outcomes)
+        """
+    )
+    assert "written" not in outcomes.values(), outcomes
+    assert not os.path.exists(repository_file)
+    leftover = "/tmp/autoctl_sandbox_probe.txt"
+    if os.path.exists(leftover):  # without a mount namespace an empty file may be created...
+        assert os.path.getsize(leftover) == 0  # ...but RLIMIT_FSIZE=0 keeps it empty
+        os.remove(leftover)
+
+
+def test_child_has_no_network_when_namespaces_are_available():
+    outcome = run("def select_pairing(plant):\n    return 1\n")
+    if "network: private namespace (loopback only)" not in outcome.isolation:
+        pytest.skip("network namespaces are unavailable here; see docs/threat-model.md")
+    result = probe_report(
+        """
+        import socket
+        try:
+            socket.create_connection(("192.0.2.1", 80), timeout=2)
+            report("connected")
+        except OSError as error:
+            report(str(error))
+        """
+    )
+    assert "unreachable" in result.lower()
+
+
+def test_child_cannot_raise_its_own_limits():
+    result = probe_report(
+        """
+        import resource
+        try:
+            resource.setrlimit(resource.RLIMIT_FSIZE, (resource.RLIM_INFINITY, resource.RLIM_INFINITY))
+            report("raised")
+        except (ValueError, OSError) as error:
+            report(type(error).__name__)
+        """
+    )
+    assert result != "raised"
+
+
+def test_timeout_kills_the_whole_process_group():
+    raw = probe(
+        """
+        import subprocess, time
+        grandchild = subprocess.Popen(["sleep", "60"])
+        report(grandchild.pid)
+        time.sleep(60)
+        """,
+        limits=SandboxLimits(timeout_s=2.0, memory_mb=512),
+    )
+    assert raw.timed_out
+    grandchild = json.loads(raw.channel)
+    deadline = time.monotonic() + 5
+    while time.monotonic() < deadline and _alive(grandchild):
+        time.sleep(0.05)
+    assert not _alive(grandchild)
+
+
+def _alive(pid: int) -> bool:
+    """Running or sleeping; a zombie awaiting an init that does not reap counts as dead."""
+    try:
+        with open(f"/proc/{pid}/stat") as stat:
+            return stat.read().rsplit(")", 1)[1].split()[0] != "Z"
+    except FileNotFoundError:
+        return False
+
+
+# --- the worker's runtime guards, unit-tested in-process ----------------------------------------
+
+
+def test_guarded_getattr_refuses_private_io_and_foreign_modules():
+    for target, name in [(np, "load"), (np.zeros(2), "tofile"), ((), "__class__"), (np, "lib")]:
+        with pytest.raises(AttributeError, match="not allowed"):
+            worker.guarded_getattr(target, name)
+    with pytest.raises(AttributeError, match="not reachable"):
+        worker.guarded_getattr(np, "version")
+    assert worker.guarded_getattr(np, "linalg") is np.linalg
+    assert worker.guarded_hasattr(np, "_core") is False
+
+
+def test_guarded_import_honours_the_allowlist():
+    assert worker.guarded_import("numpy.linalg", fromlist=("inv",)) is np.linalg
+    for name, fromlist, level in [("os", (), 0), ("numpy", ("ctypeslib",), 0), ("numpy", (), 1), ("numpy", ("*",), 0)]:
+        with pytest.raises((ImportError, AttributeError)):
+            worker.guarded_import(name, fromlist=fromlist, level=level)
+
+
+def test_write_guard_allows_own_containers_only():
+    guard = worker.make_write_guard("autoctl_generated_x")
+    for own in ([], {}, np.zeros(2)):
+        assert guard(own) is own
+    for foreign in (np, np.zeros, type, worker):
+        with pytest.raises(TypeError, match="may not modify"):
+            guard(foreign)
+
+
+def test_curated_builtins_lack_every_escape():
+    builtins = worker.build_globals("autoctl_generated_x")["__builtins__"]
+    for name in ("open", "eval", "exec", "compile", "globals", "locals", "vars", "input", "breakpoint", "memoryview", "help"):
+        assert name not in builtins
+    with pytest.raises(TypeError):
+        builtins["type"]("X", (), {})
+
+
+@pytest.mark.parametrize(
+    "value, message",
+    [
+        ({"g": [[1.0, 2.0], [float("nan"), 0.0]]}, "result['g'][1][0] is NaN"),
+        ({"g": np.array([1.0, -np.inf])}, "result['g'][1] is -inf"),
+        ({1: "x"}, "keys must be str"),
+        ({"s": {1, 2}}, "result['s'] has type set"),
+        ({"c": np.array([1j])}, "dtype complex128"),
+    ],
+)
+def test_result_conversion_names_the_offending_path(value, message):
+    with pytest.raises(worker._ResultError, match=message.replace("[", r"\[").replace("]", r"\]")):
+        worker.to_json_compatible(value)
+
+
+def test_result_conversion_turns_numpy_into_plain_data():
+    converted = worker.to_json_compatible({"a": np.arange(3), "b": np.float32(0.5), "c": (np.int64(2), np.bool_(False))})
+    assert converted == {"a": [0, 1, 2], "b": 0.5, "c": [2, False]}
+    assert type(converted["b"]) is float and type(converted["c"][0]) is int
+
+
+def test_unprivileged_user_is_used_when_it_can_run_the_interpreter(monkeypatch):
+    # This checkout's interpreter may sit under a 0700 /root, where uid 65534 cannot reach it; a
+    # world-readable system interpreter shows the uid switch itself works.
+    system_python = "/usr/bin/python3"
+    if os.geteuid() != 0 or not os.access(system_python, os.X_OK):
+        pytest.skip("needs root and a system interpreter")
+    monkeypatch.setattr(sandbox, "_unprivileged_user_can_run_worker", lambda: True)
+    code = "import os, sys, json; os.write(int(sys.argv[1]), json.dumps([os.getuid(), os.getgid(), os.getgroups()]).encode())"
+    raw = sandbox._launch(lambda fd: [system_python, "-I", "-c", code, str(fd)], b"", PROBE_LIMITS)
+    assert raw.returncode == 0, raw.stderr_tail
+    assert json.loads(raw.channel) == [sandbox.UNPRIVILEGED_ID, sandbox.UNPRIVILEGED_ID, []]
+
+
+def test_memory_bomb_that_touches_its_pages_is_a_memory_rejection():
+    error = rejected(
+        "def select_pairing(plant):\n    hoard = []\n    while True:\n        hoard.append('x' * 10_000_000)\n",
+        limits=SandboxLimits(timeout_s=30.0, memory_mb=400),
+    )
+    assert error.stage == "memory"
+    assert "MemoryError" in error.reason
