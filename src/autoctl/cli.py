@@ -40,6 +40,7 @@ def _parser() -> argparse.ArgumentParser:
                    help="'template' (offline, default) or 'litellm:<provider/model>', e.g. litellm:openai/gpt-4o-mini")
     d.add_argument("--api-base", default=None, help="LiteLLM: base URL of an OpenAI-compatible server")
     d.add_argument("--budget", type=int, default=None, help="tuning evaluations (default 55 for 2 loops)")
+    d.add_argument("--n-mesh", type=int, default=6, help="startup-mesh size (default 6)")
     d.add_argument("--preset", choices=("paper", "simc"), default="paper",
                    help="initial gains: the paper's Kp=1, Ki=0.001, or SIMC from probe fits")
     d.add_argument("--anti-windup", choices=("clamping", "back_calculation", "none"), default="clamping")
@@ -77,7 +78,7 @@ def _design(args) -> int:
 
     options = {
         "out_dir": args.out, "preset": args.preset, "seed": args.seed, "anti_windup": args.anti_windup,
-        "jit": not args.no_jit, "resume": not args.fresh,
+        "jit": not args.no_jit, "resume": not args.fresh, "n_mesh": args.n_mesh,
     }
     if args.budget is not None:
         options["budget"] = args.budget

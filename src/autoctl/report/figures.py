@@ -57,8 +57,10 @@ _PHASE_STYLE = {  # phase -> (marker, colour, label)
     "mesh": ("^", "tab:purple", "mesh"),
     "bo": ("o", "tab:blue", "BO (expected improvement)"),
 }
-_BASELINE = {"color": "tab:gray", "lw": 1.3, "label": "baseline"}
-_OPTIMIZED = {"color": "tab:blue", "lw": 1.3, "label": "optimized"}
+# Long scenarios put both controllers on top of each other: the baseline is drawn wide and light
+# underneath, the optimized run thin on top, so both stay visible where they coincide.
+_BASELINE = {"color": "0.62", "lw": 2.4, "label": "baseline", "solid_capstyle": "butt"}
+_OPTIMIZED = {"color": "tab:blue", "lw": 1.0, "label": "optimized"}
 _SETPOINT = {"color": "black", "lw": 1.0, "ls": "--", "label": "set-point", "drawstyle": "steps-post"}
 _BOUND = {"color": "tab:red", "lw": 1.0, "ls": ":", "label": "actuator bound"}
 
@@ -125,7 +127,9 @@ def _decorate_time_axis(axes, t: np.ndarray, boundaries: Sequence[float]) -> Non
             ax.axvline(tb, color="0.45", lw=0.7, ls=(0, (4, 3)), alpha=0.35, zorder=0,
                        label="scenario segment boundary" if i == 0 and k == 0 else "_nolegend_")
         ax.grid(True, alpha=0.3, lw=0.5)
-        ax.set_xlim(float(t[0]), float(t[-1]))
+        if t.size:  # a small left margin keeps a step at t = 0 off the axis spine
+            span = float(t[-1] - t[0]) or 1.0
+            ax.set_xlim(float(t[0]) - 0.01 * span, float(t[-1]))
     axes[-1].set_xlabel("time [s]")
 
 
@@ -187,7 +191,9 @@ def objective_trace_figure(evidence, path: str | Path) -> Path:
     failed = np.array([bool(e.failed) or not np.isfinite(e.objective) for e in evals], bool)
     trace = np.array(tuning.incumbent_trace if tuning.incumbent_trace else [e.incumbent for e in evals], float)
     fig, ax = plt.subplots(figsize=(PANEL_WIDTH_IN, 4.8))
-    positive = np.concatenate([values[~failed], trace])
+    # The axis range comes from real objectives: a penalty in the trace (a failed first run) stays off scale.
+    ceiling = float(np.nanmin(values[failed])) if failed.any() else np.inf
+    positive = np.concatenate([values[~failed], trace[trace < ceiling]])
     positive = positive[np.isfinite(positive) & (positive > 0)]
     log = positive.size > 0 and np.all(trace[np.isfinite(trace)] > 0)
     if log:
@@ -213,8 +219,9 @@ def objective_trace_figure(evidence, path: str | Path) -> Path:
         lo, hi = float(positive.min()), float(positive.max())
         ax.set_ylim(lo / 1.6, hi * 2.5 if failed.any() else hi * 1.6)
     if 0 <= tuning.best_index < len(evals) and np.isfinite(tuning.best_objective):
+        best = f"best: J = {_mathtext_number(tuning.best_objective)} (#{tuning.best_index + 1})"
         ax.scatter([tuning.best_index + 1], [tuning.best_objective], marker="*", s=160, color="gold",
-                   edgecolor="black", lw=0.7, label=f"best: J = {_mathtext_number(tuning.best_objective)} (#{tuning.best_index + 1})", zorder=6)
+                   edgecolor="black", lw=0.7, label=best, zorder=6)
     # Phase boundaries help to read the schedule: the fixed design first, then the surrogate.
     phases = [e.phase for e in evals]
     for k in range(1, len(phases)):
@@ -227,7 +234,8 @@ def objective_trace_figure(evidence, path: str | Path) -> Path:
     ax.grid(True, which="major", alpha=0.35, lw=0.5)
     ax.grid(True, which="minor", alpha=0.12, lw=0.4)
     # Below the axes: the points can fill any corner of the plot.
-    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.14), fontsize=8.5, frameon=False, ncol=4)
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.14), fontsize=8.5, frameon=False, ncol=4)
     fig.tight_layout()
     return _save(fig, Path(path))
 
@@ -246,9 +254,11 @@ def _compare_panels(trajectories, kind: str, field: str, *, title: str, ylabel: 
         if zero_line:
             ax.axhline(0.0, color="black", lw=0.7, alpha=0.6)
         ax.plot(np.asarray(base["t"], float), _column(base, field, j), **_BASELINE, **hold)
-        ax.plot(t, _column(opt, field, j), **_OPTIMIZED, **hold, alpha=0.9)
-        if show_command and "u_cmd_n" in opt:
+        ax.plot(t, _column(opt, field, j), **_OPTIMIZED, **hold)
+        if show_command:
             for run, style in ((base, _BASELINE), (opt, _OPTIMIZED)):
+                if "u_cmd_n" not in run:
+                    continue
                 cmd, applied = _column(run, "u_cmd_n", j), _column(run, field, j)
                 if np.nanmax(np.abs(cmd - applied), initial=0.0) > 1e-9:  # only where clipping happened
                     ax.plot(np.asarray(run["t"], float), cmd, color=style["color"], lw=0.9, ls="-.",
@@ -263,7 +273,7 @@ def _compare_panels(trajectories, kind: str, field: str, *, title: str, ylabel: 
         ax.set_title(channel_title(name, plant), fontsize=10, loc="left")
         ax.set_ylabel(ylabel)
     _decorate_time_axis(axes, t, _segment_boundaries(scenario, float(t[-1]) if t.size else 0.0))
-    return _finish(fig, axes, path, n_legend_cols=5)
+    return _finish(fig, axes, path, n_legend_cols=4)
 
 
 def _bounded_limits(current: tuple[float, float], lo: float, hi: float) -> tuple[float, float]:

@@ -20,7 +20,7 @@ from __future__ import annotations
 import html
 import math
 from dataclasses import dataclass
-from typing import Any, ClassVar, Literal, Sequence
+from typing import Any, ClassVar, Collection, Literal, Sequence
 
 #: Error metrics in the paper's order: key in the metrics dict -> row label.
 ERROR_METRICS: tuple[tuple[str, str], ...] = (
@@ -109,6 +109,7 @@ class MetricRow:
     """One row of Table I: a metric of one channel (or of the aggregate) for both controllers."""
 
     columns: ClassVar[tuple[str, ...]] = ("Channel", "Metric", "Baseline", "Optimized", "% Change")
+    numeric_columns: ClassVar[tuple[int, ...]] = (2, 3, 4)
 
     group: str  # "error" (normalized tracking error of CVs) or "actuation" (normalized MV movement)
     channel: str  # CV or MV name, AGGREGATE_CV_LABEL or AGGREGATE_MV_LABEL
@@ -116,13 +117,19 @@ class MetricRow:
     label: str  # e.g. "MAE"
     baseline: float | None
     optimized: float | None
+    description: str = ""  # the channel's description from the plant, for the rendered label
 
     @property
     def change_percent(self) -> float | None:
         return percent_change(self.baseline, self.optimized)
 
+    @property
+    def channel_label(self) -> str:
+        """``P (header pressure)``; the bare name without a description."""
+        return f"{self.channel} ({self.description})" if self.description else self.channel
+
     def cells(self, style: Style) -> list[str]:
-        return [self.channel, self.label, format_number(self.baseline, style=style),
+        return [self.channel_label, self.label, format_number(self.baseline, style=style),
                 format_number(self.optimized, style=style), format_percent(self.change_percent)]
 
 
@@ -133,6 +140,7 @@ class ParameterRow:
     columns: ClassVar[tuple[str, ...]] = (
         "Parameter", "Loop", "Baseline", "Optimized", "% Change", "Local lower", "Local upper", "Note",
     )
+    numeric_columns: ClassVar[tuple[int, ...]] = (2, 3, 4, 5, 6)
 
     name: str
     loop: str  # "P → m_out, Kp" or "" when the controller spec does not say
@@ -181,16 +189,22 @@ def error_metrics_table(evidence) -> list[MetricRow]:
     """
     base = evidence.comparison.baseline.metrics
     opt = evidence.comparison.optimized.metrics
+    channels = (evidence.plant or {}).get("channels") or {}
+
+    def about(name: str) -> str:
+        return str((channels.get(name) or {}).get("description") or "")
+
     rows: list[MetricRow] = []
     cvs = list(dict.fromkeys([*base.get("per_cv", {}), *opt.get("per_cv", {})]))
     for channel, path in [(AGGREGATE_CV_LABEL, ("aggregate",))] + [(cv, ("per_cv", cv)) for cv in cvs]:
         for key, label in ERROR_METRICS:
-            rows.append(MetricRow("error", channel, key, label, _metric(base, *path, key), _metric(opt, *path, key)))
+            rows.append(MetricRow("error", channel, key, label, _metric(base, *path, key), _metric(opt, *path, key),
+                                  about(channel) if channel in cvs else ""))
     mvs = list(dict.fromkeys([*base.get("per_mv", {}), *opt.get("per_mv", {})]))
     for channel, path in [(AGGREGATE_MV_LABEL, ("actuation_aggregate",))] + [(mv, ("per_mv", mv)) for mv in mvs]:
         for key, label in ACTUATION_METRICS:
-            rows.append(MetricRow("actuation", channel, key, label,
-                                  _metric(base, *path, key), _metric(opt, *path, key)))
+            rows.append(MetricRow("actuation", channel, key, label, _metric(base, *path, key),
+                                  _metric(opt, *path, key), about(channel) if channel in mvs else ""))
     return rows
 
 
@@ -224,24 +238,31 @@ def markdown_escape(text: str) -> str:
     return " ".join(str(text).split()).replace("|", "\\|")
 
 
-def markdown_table(columns: Sequence[str], rows: Sequence[Sequence[str]], *, numeric_from: int = 1) -> str:
-    """A GitHub-flavoured Markdown table; columns from ``numeric_from`` on are right-aligned."""
-    align = ["---" if i < numeric_from else "---:" for i in range(len(columns))]
+def _numeric(columns: Sequence[str], numeric: Collection[int] | None) -> set[int]:
+    return set(range(1, len(columns))) if numeric is None else set(numeric)
+
+
+def markdown_table(columns: Sequence[str], rows: Sequence[Sequence[str]], *,
+                   numeric: Collection[int] | None = None) -> str:
+    """A GitHub-flavoured Markdown table; the ``numeric`` columns (default: all but the first) align right."""
+    right = _numeric(columns, numeric)
+    align = ["---:" if i in right else "---" for i in range(len(columns))]
     lines = ["| " + " | ".join(markdown_escape(c) for c in columns) + " |", "| " + " | ".join(align) + " |"]
     lines += ["| " + " | ".join(markdown_escape(c) for c in row) + " |" for row in rows]
     return "\n".join(lines)
 
 
-def html_table(columns: Sequence[str], rows: Sequence[Sequence[str]], *, numeric_from: int = 1,
+def html_table(columns: Sequence[str], rows: Sequence[Sequence[str]], *, numeric: Collection[int] | None = None,
                escape_cells: bool = True, css_class: str = "data") -> str:
     """An HTML table; cells are escaped unless ``escape_cells`` is False (pre-rendered HTML)."""
+    right = _numeric(columns, numeric)
     head = "".join(f"<th>{html.escape(c)}</th>" for c in columns)
     body = []
     for row in rows:
         cells = []
         for i, cell in enumerate(row):
             text = html.escape(str(cell)) if escape_cells else str(cell)
-            cls = ' class="num"' if i >= numeric_from else ""
+            cls = ' class="num"' if i in right else ""
             cells.append(f"<td{cls}>{text}</td>")
         body.append("<tr>" + "".join(cells) + "</tr>")
     return f'<table class="{css_class}"><thead><tr>{head}</tr></thead><tbody>' + "".join(body) + "</tbody></table>"
@@ -257,9 +278,9 @@ def to_markdown(rows: Sequence[MetricRow] | Sequence[ParameterRow]) -> str:
         previous = None
         for row, cell in zip(rows, cells):
             key = (row.group, row.channel)
-            cell[0] = row.channel if key != previous else ""
+            cell[0] = row.channel_label if key != previous else ""
             previous = key
-    return markdown_table(columns, cells, numeric_from=2)
+    return markdown_table(columns, cells, numeric=type(rows[0]).numeric_columns)
 
 
 def to_html(rows: Sequence[MetricRow] | Sequence[ParameterRow]) -> str:
@@ -273,7 +294,7 @@ def to_html(rows: Sequence[MetricRow] | Sequence[ParameterRow]) -> str:
             cell = row.cells("html")
             cell[0], cell[1], cell[-1] = html.escape(cell[0]), html.escape(cell[1]), html.escape(cell[-1])
             cells.append(cell)
-        return html_table(columns, cells, numeric_from=2, escape_cells=False)
+        return html_table(columns, cells, numeric=type(rows[0]).numeric_columns, escape_cells=False)
     head = "".join(f"<th>{html.escape(c)}</th>" for c in columns)
     body, i = [], 0
     while i < len(rows):
@@ -282,7 +303,7 @@ def to_html(rows: Sequence[MetricRow] | Sequence[ParameterRow]) -> str:
             j += 1
         for k in range(i, j):
             cell = rows[k].cells("html")
-            first = (f'<th scope="rowgroup" rowspan="{j - i}">{html.escape(rows[k].channel)}</th>'
+            first = (f'<th scope="rowgroup" rowspan="{j - i}">{html.escape(rows[k].channel_label)}</th>'
                      if k == i else "")
             sep = ' class="group-start"' if k == i else ""
             body.append(f"<tr{sep}>{first}<td>{html.escape(cell[1])}</td>"

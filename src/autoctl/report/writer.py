@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import base64
 import html
+import os
 import re
 from collections import Counter
 from dataclasses import dataclass, field
@@ -28,7 +29,7 @@ from ..generation.atomic import atomic_write_text
 from ..orchestration.evidence import EvidenceRecord, load_trajectories
 from . import tables
 from .figures import FIGURE_CAPTIONS, write_figures
-from .tables import format_number, format_percent, html_table, markdown_escape, markdown_table
+from .tables import format_number, format_percent, html_table, markdown_table
 
 FORMATS = ("md", "html")
 EVIDENCE_FILE = "evidence.json"
@@ -68,7 +69,7 @@ class _Bullets:
 class _Table:
     columns: tuple[str, ...]
     rows: tuple[tuple[str, ...], ...]
-    numeric_from: int = 1
+    numeric: tuple[int, ...] | None = None  # right-aligned columns; default all but the first
 
 
 @dataclass(frozen=True)
@@ -109,7 +110,7 @@ def _render_markdown(blocks: Sequence[Any]) -> str:
         elif isinstance(b, _Bullets):
             parts.append("\n".join(f"- {item}" for item in b.items))
         elif isinstance(b, _Table):
-            parts.append(markdown_table(b.columns, b.rows, numeric_from=b.numeric_from))
+            parts.append(markdown_table(b.columns, b.rows, numeric=b.numeric))
         elif isinstance(b, _RawTable):
             parts.append(b.markdown)
         elif isinstance(b, _Figure):
@@ -141,7 +142,8 @@ def _render_html(blocks: Sequence[Any], title: str, *, embed: bool = True) -> st
         elif isinstance(b, _Bullets):
             parts.append("<ul>" + "".join(f"<li>{_inline_html(i)}</li>" for i in b.items) + "</ul>")
         elif isinstance(b, _Table):
-            parts.append(html_table(b.columns, b.rows, numeric_from=b.numeric_from))
+            rows = [[_inline_html(str(c)) for c in row] for row in b.rows]
+            parts.append(html_table(b.columns, rows, numeric=b.numeric, escape_cells=False))
         elif isinstance(b, _RawTable):
             parts.append(b.html)
         elif isinstance(b, _Figure):
@@ -206,6 +208,8 @@ def _seconds(value: Any) -> str:
         value = float(value)
     except (TypeError, ValueError):
         return tables.NOT_AVAILABLE
+    if value >= 7200:
+        return f"{value:.1f} s ({value / 3600:.2f} h)"
     if value >= 120:
         return f"{value:.1f} s ({value / 60:.1f} min)"
     return f"{value:.3g} s"
@@ -264,8 +268,8 @@ def _pairing(evidence: EvidenceRecord) -> list[Any]:
     blocks: list[Any] = [_Heading(2, "Pairing")]
     pairs = p.get("pairs") or []
     if pairs:
-        blocks.append(_Table(("CV", "MV"), tuple((_channel(evidence, x.get("cv", "?")), _channel(evidence, x.get("mv", "?")))
-                                                 for x in pairs), numeric_from=2))
+        rows = tuple((_channel(evidence, x.get("cv", "?")), _channel(evidence, x.get("mv", "?"))) for x in pairs)
+        blocks.append(_Table(("CV", "MV"), rows, numeric=()))
     cvs = _roles(evidence, "cv") or [x.get("cv", "?") for x in pairs]
     mvs = _roles(evidence, "mv") or [x.get("mv", "?") for x in pairs]
     for key, title in (("gain_matrix", "Steady-state gain matrix G (normalized, held-step probe)"),
@@ -297,13 +301,13 @@ def _controller(evidence: EvidenceRecord) -> list[Any]:
     if loops:
         blocks.append(_Table(("Loop", "CV", "MV", "Sign"), tuple(
             (str(i), lp.get("cv", "?"), lp.get("mv", "?"), f"{int(lp.get('sign', 1)):+d}")
-            for i, lp in enumerate(loops)), numeric_from=3))
+            for i, lp in enumerate(loops)), numeric=(0, 3)))
     ff = spec.get("feedforward") or []
     if ff:
         blocks.append(_Paragraph("**Feedforward rules:**"))
-        blocks.append(_Table(("MV", "Expression", "Coordinates", "Description"), tuple(
-            (r.get("mv", "?"), f"`{r.get('expression', '')}`", r.get("coordinates", "physical"), r.get("description", ""))
-            for r in ff), numeric_from=4))
+        rows = tuple((r.get("mv", "?"), f"`{r.get('expression', '')}`", r.get("coordinates", "physical"),
+                      r.get("description", "")) for r in ff)
+        blocks.append(_Table(("MV", "Expression", "Coordinates", "Description"), rows, numeric=()))
     else:
         blocks.append(_Paragraph("**Feedforward:** none."))
     aw = spec.get("anti_windup") or {}
@@ -326,11 +330,15 @@ def _scenario(evidence: EvidenceRecord) -> list[Any]:
         items.append(f"Name: `{s['name']}`.")
     if s.get("duration_s") is not None:
         items.append(f"Duration: {_seconds(s['duration_s'])}.")
-    items.append(f"Segment length T_block: {_seconds(s.get('t_block_s')) if s.get('t_block_s') else 'not block-built'}.")
+    block = _seconds(s["t_block_s"]) if s.get("t_block_s") else "not block-built"
+    items.append(f"Segment length T_block: {block}.")
     settle = s.get("settling_times_s") or {}
     if settle:
         items.append("Settling times: " + ", ".join(f"`{k}` {_seconds(v)}" for k, v in settle.items()) + ".")
-    items.append(f"Segments: {len(s.get('segments') or [])}; events: {len(s.get('events') or [])}.")
+    text = f"Segments: {len(s.get('segments') or [])}"
+    if "events" in s:
+        text += f"; events: {len(s.get('events') or [])}"
+    items.append(text + ".")
     return [_Heading(2, "Scenario"), _Bullets(tuple(items))]
 
 
@@ -359,7 +367,7 @@ def _attempts(evidence: EvidenceRecord) -> list[Any]:
     rows.append(("total", str(len(attempts)), "", f"{ok} ok, {len(attempts) - ok} rejected",
                  str(tokens_in), str(tokens_out), f"{cost:.4f}", ""))
     blocks.append(_Table(("Task", "Attempt", "Backend", "Result", "Prompt tokens", "Completion tokens",
-                          "Cost (USD)", "Cached"), tuple(rows), numeric_from=4))
+                          "Cost (USD)", "Cached"), tuple(rows), numeric=(1, 4, 5, 6)))
     return blocks
 
 
@@ -367,7 +375,7 @@ def _stages(evidence: EvidenceRecord) -> list[Any]:
     if not evidence.stages:
         return []
     return [_Heading(2, "Stages"), _Table(("Stage", "Status", "Wall time"), tuple(
-        (s.name, s.status, _seconds(s.wall_time_s)) for s in evidence.stages), numeric_from=2)]
+        (s.name, s.status, _seconds(s.wall_time_s)) for s in evidence.stages), numeric=(2,))]
 
 
 def _figures(figures: dict[str, Path], skipped: dict[str, str], out_dir: Path) -> list[Any]:
@@ -376,11 +384,11 @@ def _figures(figures: dict[str, Path], skipped: dict[str, str], out_dir: Path) -
         rel = path.relative_to(out_dir).as_posix() if path.is_relative_to(out_dir) else str(path)
         blocks.append(_Figure(key, rel, path, f"Figure {n}. {FIGURE_CAPTIONS[key]}"))
     for key, why in skipped.items():
-        blocks.append(_Paragraph(f"*{FIGURE_CAPTIONS[key].rstrip('.')}: not drawn — {why}*"))
+        blocks.append(_Paragraph(f"{FIGURE_CAPTIONS[key].rstrip('.')}: not drawn — {why}"))
     return blocks
 
 
-def build_blocks(evidence: EvidenceRecord, figures: dict[str, Path], skipped: dict[str, str], out_dir: Path,
+def _build_blocks(evidence: EvidenceRecord, figures: dict[str, Path], skipped: dict[str, str], out_dir: Path,
                  run_dir: Path) -> list[Any]:
     name = evidence.plant.get("name", "unnamed plant")
     blocks: list[Any] = [_Heading(1, f"Control design report — {name}")]
@@ -414,6 +422,14 @@ def build_blocks(evidence: EvidenceRecord, figures: dict[str, Path], skipped: di
 
 
 # --------------------------------------------------------------------------- entry point
+def _write_shared(path: Path, text: str) -> Path:
+    """Atomic write, then mode 0644: a report is made to be read by others, and the temporary file
+    behind the atomic write is private (0600). (Reading the umask would mean setting it: not thread-safe.)"""
+    atomic_write_text(path, text)
+    os.chmod(path, 0o644)
+    return path
+
+
 def write_report(run_dir: str | Path, *, out_dir: str | Path | None = None,
                  formats: Sequence[str] = FORMATS) -> ReportFiles:
     """Write the report of the run in ``run_dir``.
@@ -429,7 +445,7 @@ def write_report(run_dir: str | Path, *, out_dir: str | Path | None = None,
     Raises:
         UserInputError: ``run_dir`` lacks a file or holds an unreadable one, or a format is unknown.
     """
-    formats = tuple(formats)
+    formats = (formats,) if isinstance(formats, str) else tuple(formats)
     unknown = [f for f in formats if f not in FORMATS]
     if unknown or not formats:
         raise UserInputError("formats", f"{unknown or 'nothing'} requested.", f"use one or more of {list(FORMATS)}.")
@@ -439,8 +455,8 @@ def write_report(run_dir: str | Path, *, out_dir: str | Path | None = None,
     figure_set = write_figures(evidence, trajectories, out_dir / "figures")
     figures = {k: p for k, p in figure_set.items() if p is not None}
     skipped = {k: "the plant has no measured disturbances." for k, p in figure_set.items() if p is None}
-    blocks = build_blocks(evidence, figures, skipped, out_dir, run_dir)
+    blocks = _build_blocks(evidence, figures, skipped, out_dir, run_dir)
     title = f"Control design report — {evidence.plant.get('name', 'unnamed plant')}"
-    md_path = atomic_write_text(out_dir / "report.md", _render_markdown(blocks)) if "md" in formats else None
-    html_path = atomic_write_text(out_dir / "report.html", _render_html(blocks, title)) if "html" in formats else None
+    md_path = _write_shared(out_dir / "report.md", _render_markdown(blocks)) if "md" in formats else None
+    html_path = _write_shared(out_dir / "report.html", _render_html(blocks, title)) if "html" in formats else None
     return ReportFiles(out_dir=out_dir, markdown=md_path, html=html_path, figures=figures, skipped_figures=skipped)
