@@ -61,7 +61,7 @@ def rga_pairing(G: np.ndarray) -> tuple[list[int], dict]:
 
         finite_cost = np.where(np.isfinite(cost), cost, 1e9)
         rows, cols = linear_sum_assignment(finite_cost)
-        best = [int(c) for _, c in sorted(zip(rows, cols))]
+        best = [int(c) for _, c in sorted(zip(rows, cols))] if np.all(np.isfinite(cost[rows, cols])) else None
         best_key = (float(finite_cost[rows, cols].sum()), 0)
     if best is None:
         raise ValueError("every pairing uses a negative relative gain; decentralized control is not advisable")

@@ -72,9 +72,9 @@ def measure_settling_time(
         t, y = probe(horizon)
         event = settling_time(t, y, step, band_fraction=band_fraction)
         last = event
-        if event.departed_s is None and np.all(np.isfinite(y)):
+        if event.departed_s is None and np.all(np.isfinite(y)) and horizon >= max_horizon_s:
             raise ScenarioError(
-                f"{channel} does not respond to a {step:+g} set-point step within {horizon:g} s "
+                f"{channel} does not respond to a {step:+g} set-point step within {max_horizon_s:g} s "
                 "(it never leaves the settling band); check the pairing and the controller gains."
             )
         if event.settled_s is not None and event.settled_s <= horizon / 2:

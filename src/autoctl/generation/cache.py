@@ -15,9 +15,12 @@ from pathlib import Path
 from .atomic import atomic_write_text
 
 
-def cache_key(*, task: str, prompt_hash: str, backend: str, upstream_hashes: dict[str, str], plant_hash: str) -> str:
+def cache_key(
+    *, task: str, prompt_hash: str, backend: str, upstream_hashes: dict[str, str], plant_hash: str, context_hash: str = ""
+) -> str:
     material = json.dumps(
-        {"task": task, "prompt": prompt_hash, "backend": backend, "upstream": upstream_hashes, "plant": plant_hash},
+        {"task": task, "prompt": prompt_hash, "backend": backend, "upstream": upstream_hashes, "plant": plant_hash,
+         "context": context_hash},
         sort_keys=True,
     )
     return hashlib.sha256(material.encode()).hexdigest()

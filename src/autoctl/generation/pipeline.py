@@ -184,6 +184,10 @@ def run_design_generation(
     """
     if plant.source_path is None:
         raise UserInputError("plant", "generation needs a plant loaded from a source file.", "use load_plant(path).")
+    names = [t.name for t in tasks]
+    if names != [t.name for t in DESIGN_TASKS]:
+        raise UserInputError("tasks", f"got tasks {names}; a design needs {[t.name for t in DESIGN_TASKS]} in this order.",
+                             "pass hand-written strategies instead of leaving tasks out.")
     strategies = dict(strategies or {})
     unknown = sorted(set(strategies) - {t.name for t in tasks})
     if unknown:
@@ -218,8 +222,12 @@ def run_design_generation(
         first_prompt = prompts.task_prompt(task, ctx)
         prompt_hash = prompts.sha256_text(system + first_prompt)
         prompt_hashes[task.name] = prompt_hash
+        # The task values are hashed too: a template backend reads them directly, so a changed
+        # design option must miss even if no prompt wording depends on it.
+        values_hash = prompts.sha256_text(json.dumps(ctx["task_values"], sort_keys=True, default=str))
         key = cache_key(task=task.name, prompt_hash=prompt_hash, backend=backend.name,
-                        upstream_hashes={k: upstream_hashes[k] for k in task.reads}, plant_hash=plant.source_sha256 or "")
+                        upstream_hashes={k: upstream_hashes[k] for k in task.reads}, plant_hash=plant.source_sha256 or "",
+                        context_hash=values_hash)
         target = workdir / task.target_module
         cached = cache.get(key) if cache is not None else None
         if cached is not None:
@@ -236,11 +244,11 @@ def run_design_generation(
                                      prompts.sha256_text(cached["source"]), None, True,
                                      validation_time_s=time.perf_counter() - t0, cached=True, module_path=str(target)))
                 outcome_values[task.name] = value
-                upstream_modules[task.target_module] = cached["source"]
+                upstream_modules[task.name] = cached["source"]
                 upstream_hashes[task.name] = prompts.sha256_text(cached["source"])
                 modules[task.name] = str(target)
                 continue
-        user_prompt, last_error = first_prompt, None
+        user_prompt, last_error, last_failed_hash = first_prompt, None, None
         for attempt in range(1, task.max_attempts + 1):
             request = GenerationRequest(
                 task_name=task.name, system_prompt=system, user_prompt=user_prompt,
@@ -250,6 +258,13 @@ def run_design_generation(
             )
             response = backend.generate(request)
             source = strip_code_fence(response.text)
+            if last_error is not None and prompts.sha256_text(source) == last_failed_hash:
+                # A deterministic backend answering a repair with the same failed module will not
+                # converge: stop now rather than spend the remaining attempts.
+                raise GenerationError(
+                    f"task {task.name!r}: attempt {attempt} repeated the module that failed attempt {attempt - 1} "
+                    f"([{last_error.stage}] {last_error.reason}); the backend does not repair it."
+                )
             attempt_path = workdir / "attempts" / f"{Path(task.target_module).stem}.attempt{attempt}.py"
             atomic_write_text(attempt_path, source)
             t0 = time.perf_counter()
@@ -266,7 +281,7 @@ def run_design_generation(
                 rec.error_stage, rec.error_reason = exc.stage, exc.reason
                 rec.validation_time_s = time.perf_counter() - t0
                 record(rec)
-                last_error = exc
+                last_error, last_failed_hash = exc, prompts.sha256_text(source)
                 user_prompt = prompts.repair_prompt(task, ctx, stage=exc.stage, reason=exc.reason, failed_source=source)
                 continue
             rec.ok, rec.validation_time_s = True, time.perf_counter() - t0
@@ -274,7 +289,7 @@ def run_design_generation(
             rec.module_path = str(target)
             record(rec)
             outcome_values[task.name] = value
-            upstream_modules[task.target_module] = source
+            upstream_modules[task.name] = source
             upstream_hashes[task.name] = prompts.sha256_text(source)
             modules[task.name] = str(target)
             if cache is not None:

@@ -63,7 +63,7 @@ def api_reference() -> str:
         if isinstance(member, property):
             lines.append(f"plant.{name}  (property) {inspect.getdoc(member) or ''}".rstrip())
         elif callable(member):
-            sig = str(inspect.signature(member)).replace("(self, ", "(").replace("(self)", "()")
+            sig = str(inspect.signature(member, eval_str=True)).replace("(self, ", "(").replace("(self)", "()")
             lines.append(f"plant.{name}{sig}: {inspect.getdoc(member) or ''}")
     return "\n".join(lines)
 

@@ -227,6 +227,7 @@ def design(plant: str | Path | PlantContract, backend: str | Backend = "template
         "tuning": _jsonable(config.__dict__),
         "module_hashes": generation.module_hashes,
         "plant_sha256": contract.source_sha256,
+        "autoctl_version": __version__,
     }
     config_hash = hashlib.sha256(json.dumps(configuration, sort_keys=True).encode()).hexdigest()
     _stage(stages, out_dir, "configure", t0, {"configuration_sha256": config_hash, "evaluations": budget})

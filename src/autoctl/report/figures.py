@@ -16,7 +16,8 @@ vertical lines. matplotlib is imported inside the functions (Agg backend), so im
 costs nothing.
 
 Example:
-    >>> paths = write_figures(evidence, load_trajectories(run / "trajectories.npz"), run / "report" / "figures")
+    >>> trajectories = load_trajectories(run / "trajectories.npz")  # doctest: +SKIP
+    >>> paths = write_figures(evidence, trajectories, run / "report" / "figures")  # doctest: +SKIP
 """
 
 from __future__ import annotations
@@ -231,6 +232,9 @@ def objective_trace_figure(evidence, path: str | Path) -> Path:
     ax.set_ylabel("objective J = MAE$_n$ · max|e$_n$|  [normalized]")
     ax.set_title(f"Tuning progress — {len(evals)} evaluations, {int(failed.sum())} failed")
     ax.set_xlim(0.5, max(len(evals), 1) + 0.5)
+    from matplotlib.ticker import MaxNLocator
+
+    ax.xaxis.set_major_locator(MaxNLocator(integer=True))  # evaluations are counted, never halved
     ax.grid(True, which="major", alpha=0.35, lw=0.5)
     ax.grid(True, which="minor", alpha=0.12, lw=0.4)
     # Below the axes: the points can fill any corner of the plot.
@@ -301,7 +305,8 @@ def mv_bounds_n(trajectories, plant=None) -> list[tuple[float, float] | None]:
     """Normalized actuator bounds per MV, or ``None`` per MV where unknown.
 
     Looked up, in order: ``u_lower_n``/``u_upper_n`` arrays stored with the trajectories, then
-    ``bounds_n`` (or ``lower_n``/``upper_n``) in ``plant["channels"][mv]``.
+    ``bounds_n`` (or ``lower_n``/``upper_n``) in ``plant["channels"][mv]``, then the physical
+    ``lower``/``upper`` there mapped through its ``normalization`` (as the evidence stores channels).
     """
     names = _names(trajectories, "mv")
     out: list[tuple[float, float] | None] = [None] * len(names)
@@ -316,9 +321,33 @@ def mv_bounds_n(trajectories, plant=None) -> list[tuple[float, float] | None]:
         pair = info.get("bounds_n")
         if pair is None and info.get("lower_n") is not None and info.get("upper_n") is not None:
             pair = (info["lower_n"], info["upper_n"])
+        if pair is None:
+            pair = _normalized_physical_bounds(info)
         if pair is not None and len(pair) == 2 and all(v is not None and math.isfinite(float(v)) for v in pair):
             out[j] = (min(map(float, pair)), max(map(float, pair)))
     return out
+
+
+def _normalized_physical_bounds(info: dict[str, Any]) -> tuple[float, float] | None:
+    """``lower``/``upper`` (physical) through the channel's normalization dict, or ``None``."""
+    lower, upper, norm = info.get("lower"), info.get("upper"), info.get("normalization")
+    if lower is None or upper is None or not isinstance(norm, dict):
+        return None
+    from ..plant.channels import NormalizationMap  # the plant's own map, not a copy of its formula
+
+    try:
+        kind = norm.get("kind")
+        if kind == "minmax":
+            nmap = NormalizationMap.minmax(float(norm["lower"]), float(norm["upper"]))
+        elif kind == "nominal_centered":
+            nmap = NormalizationMap.nominal_centered(float(norm["nominal"]), float(norm["span"]))
+        elif kind == "identity":
+            nmap = NormalizationMap.identity()
+        else:
+            return None
+        return float(nmap.normalize(float(lower))), float(nmap.normalize(float(upper)))
+    except (KeyError, TypeError, ValueError):
+        return None
 
 
 def mv_figure(trajectories, path: str | Path, *, plant=None, scenario=None) -> Path:

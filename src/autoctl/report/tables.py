@@ -11,8 +11,8 @@ significant digits, scientific notation (``6.561×10⁻⁷``) below ``1e-4`` or 
 column is ``(optimized − baseline) / |baseline| · 100`` and shows ``—`` where the baseline is zero.
 
 Example:
-    >>> rows = error_metrics_table(EvidenceRecord.read("runs/gas"))
-    >>> print(to_markdown(rows))
+    >>> rows = error_metrics_table(EvidenceRecord.read("runs/gas"))  # doctest: +SKIP
+    >>> print(to_markdown(rows))  # doctest: +SKIP
 """
 
 from __future__ import annotations

@@ -7,8 +7,8 @@ blocks rendered twice, so the Markdown and the HTML always say the same thing. T
 PNGs (base64) and links each to its file, so it can be mailed on its own.
 
 Example:
-    >>> files = write_report("runs/gas_preheater")
-    >>> files.markdown, files.html, files.figures["objective"]
+    >>> files = write_report("runs/gas_preheater")  # doctest: +SKIP
+    >>> files.markdown, files.html, files.figures["objective"]  # doctest: +SKIP
 """
 
 from __future__ import annotations

@@ -1,0 +1,99 @@
+"""The figures: valid PNGs at report resolution, one panel set per channel kind, none without disturbances."""
+
+from __future__ import annotations
+
+import struct
+
+import numpy as np
+import pytest
+
+from autoctl.orchestration.evidence import EvidenceRecord, load_trajectories
+from autoctl.report.figures import (
+    DPI, FIGURE_FILES, PANEL_WIDTH_IN, FigureSet, channel_title, disturbance_figure, mv_bounds_n,
+    objective_trace_figure,
+)
+
+PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+
+
+def png_size(path) -> tuple[int, int]:
+    """(width, height) in pixels; asserts the file is a PNG."""
+    data = path.read_bytes()
+    assert data[:8] == PNG_SIGNATURE, f"{path} is not a PNG"
+    assert data[12:16] == b"IHDR"
+    return struct.unpack(">II", data[16:24])
+
+
+@pytest.fixture(scope="module")
+def loaded(run_dir):
+    return EvidenceRecord.read(run_dir), load_trajectories(run_dir / "trajectories.npz")
+
+
+@pytest.fixture(scope="module")
+def figure_set(report):
+    """The figures of the session's report (drawing them again would only cost time)."""
+    return FigureSet(**{key: report.figures.get(key) for key in FIGURE_FILES})
+
+
+def test_every_figure_is_a_png_at_report_resolution(figure_set):
+    assert [k for k, _ in figure_set.items()] == list(FIGURE_FILES)
+    for key, path in figure_set.items():
+        assert path is not None and path.name == FIGURE_FILES[key]
+        assert path.stat().st_size > 10_000  # a blank canvas compresses to far less
+        width, height = png_size(path)
+        assert width == round(PANEL_WIDTH_IN * DPI)
+        assert 500 < height < 3000
+    assert not list(figure_set.objective.parent.glob(".*tmp*"))  # atomic writes leave no temporaries
+
+
+def test_panel_figures_grow_with_the_number_of_channels(figure_set):
+    _, h_cv = png_size(figure_set.cv_tracking)
+    _, h_obj = png_size(figure_set.objective)
+    assert h_cv > h_obj  # two stacked panels are taller than the single objective plot
+
+
+def test_no_disturbances_no_figure(run_dir_no_disturbance, report_no_disturbance, tmp_path):
+    trajectories = load_trajectories(run_dir_no_disturbance / "trajectories.npz")
+    assert disturbance_figure(trajectories, tmp_path / "d.png") is None and not (tmp_path / "d.png").exists()
+    figures = report_no_disturbance.figures
+    assert set(figures) == set(FIGURE_FILES) - {"disturbance"}
+    # write_figures removed the stale PNG an earlier report had left in the folder
+    assert not (report_no_disturbance.out_dir / "figures" / FIGURE_FILES["disturbance"]).exists()
+    for path in figures.values():
+        png_size(path)
+
+
+def test_mv_bounds_prefer_trajectories_then_plant(loaded):
+    evidence, trajectories = loaded
+    assert mv_bounds_n(trajectories) == [None, None]  # not stored with the replays, no plant given
+    assert mv_bounds_n(trajectories, evidence.plant) == [(0.0, 1.0), (0.0, 1.0)]
+    stored = {label: {**run, "u_lower_n": np.array([0.1, 0.0]), "u_upper_n": np.array([0.9, 1.0])}
+              for label, run in trajectories.items()}
+    assert mv_bounds_n(stored, evidence.plant) == [(0.1, 0.9), (0.0, 1.0)]
+    # The evidence's own channel table: physical bounds and the normalization map
+    physical = {"channels": {
+        "m_out": {"lower": 0.0, "upper": 300.0, "normalization": {"kind": "minmax", "lower": 0.0, "upper": 300.0}},
+        "Q": {"lower": -2e8, "upper": 2e8, "normalization": {"kind": "nominal_centered", "nominal": 0.0, "span": 4e8}},
+    }}
+    assert mv_bounds_n(trajectories, physical) == [(0.0, 1.0), (0.25, 0.75)]
+    physical["channels"]["Q"]["normalization"] = {"kind": "unknown"}
+    assert mv_bounds_n(trajectories, physical) == [(0.0, 1.0), None]
+
+
+def test_objective_figure_survives_failures_and_zero_objectives(loaded, tmp_path):
+    evidence, _ = loaded
+    evals = [e.model_copy(update={"objective": 0.0, "incumbent": 0.0}) if e.index == 5 else e
+             for e in evidence.tuning.evaluations]
+    tuning = evidence.tuning.model_copy(update={"evaluations": evals, "incumbent_trace": [e.incumbent for e in evals]})
+    odd = evidence.model_copy(update={"tuning": tuning})
+    png_size(objective_trace_figure(odd, tmp_path / "zero.png"))  # linear axis instead of log, no crash
+    empty = evidence.model_copy(update={"tuning": evidence.tuning.model_copy(
+        update={"evaluations": [], "incumbent_trace": [], "best_index": -1})})
+    png_size(objective_trace_figure(empty, tmp_path / "empty.png"))
+
+
+def test_channel_titles_use_the_plant_table(loaded):
+    evidence, _ = loaded
+    assert channel_title("P", evidence.plant) == "P — header pressure [Pa]"
+    assert channel_title("unknown", evidence.plant) == "unknown"
+    assert channel_title("P", None) == "P"
