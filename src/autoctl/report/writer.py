@@ -272,7 +272,7 @@ def _pairing(evidence: EvidenceRecord) -> list[Any]:
         blocks.append(_Table(("CV", "MV"), rows, numeric=()))
     cvs = _roles(evidence, "cv") or [x.get("cv", "?") for x in pairs]
     mvs = _roles(evidence, "mv") or [x.get("mv", "?") for x in pairs]
-    for key, title in (("gain_matrix", "Steady-state gain matrix G (normalized, held-step probe)"),
+    for key, title in (("gain_matrix", "Finite-horizon gain matrix G (normalized, held-step probe)"),
                        ("rga", "Relative gain array (RGA)")):
         table = _matrix_table(p.get(key), cvs, mvs)
         if table is not None:

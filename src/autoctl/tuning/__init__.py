@@ -14,10 +14,11 @@ torch and botorch are imported only when a tuning run starts, so importing this 
 from autoctl.tuning.baselines import SearchResult, differential_evolution_reference, nelder_mead, random_search
 from autoctl.tuning.bo import EvaluationRecord, TuningResult, evaluate_objective, tune
 from autoctl.tuning.box import ParameterBox, local_box
-from autoctl.tuning.schedule import PHASES, TuningConfig, design_points
+from autoctl.tuning.schedule import PHASES, Design, TuningConfig, design_points
 
 __all__ = [
     "PHASES",
+    "Design",
     "EvaluationRecord",
     "ParameterBox",
     "SearchResult",

@@ -15,7 +15,7 @@ Example:
     >>> from autoctl.tuning import ParameterBox
     >>> box = ParameterBox(("a", "b"), (0.0, 0.0), (1.0, 1.0), (0.5, 0.5), (False, False))
     >>> res = random_search(lambda t: ((t - 0.2) ** 2).sum(axis=1), box, n_evaluations=20, seed=0)
-    >>> res.J.shape, res.best_J <= res.J[0]
+    >>> res.J.shape, bool(res.best_J <= res.J[0])
     ((20,), True)
 """
 

@@ -26,7 +26,11 @@ Speed (why the defaults are what they are; numbers from ``bench/bench_tuning_spe
     starts from the previous step's hyperparameters (``warm_start``), so L-BFGS-B needs few
     iterations, capped by ``fit_maxiter``; the acquisition uses a few restarts from a few hundred
     raw samples, ample for ``d <= ~8``; and torch runs single-threaded, as 55 x 55 matrices only
-    pay for thread hand-offs.
+    pay for thread hand-offs. Measured on the d = 4 stand-in (10 ms per evaluation, 2 shared
+    cores, seeds 0-4): 55 evaluations in 5-9 s wall including all fits, against 27-210 s for the
+    plain loop (its default fits sometimes run thousands of L-BFGS iterations and retries), with
+    the same median final J. What is left is per-call GPyTorch overhead (~3 ms per posterior or
+    MLL evaluation), so the cost scales with the number of optimizer iterations, not with ``n``.
 
 Determinism and resuming:
     every random draw (fit restarts, raw samples, QMC base samples) happens inside
@@ -284,10 +288,14 @@ class _Run:
 
     # -- evaluation -----------------------------------------------------------------------------
 
-    def evaluate(self, z: np.ndarray, phase: str) -> None:
-        """Evaluate the ``m x d`` unit-cube points ``z``, replaying any that are in the history."""
+    def evaluate(self, z: np.ndarray, phase: str, thetas: np.ndarray | None = None) -> None:
+        """Evaluate the ``m x d`` unit-cube points ``z``, replaying any that are in the history.
+
+        ``thetas`` (``m x d``, physical units) overrides ``box.from_unit(z)`` for design points
+        that are defined in physical units.
+        """
         z = np.clip(z, 0.0, 1.0)
-        thetas = self.box.from_unit(z)
+        thetas = self.box.from_unit(z) if thetas is None else thetas
         start = len(self.records)
         values = np.empty(len(z))
         walls = np.empty(len(z))
@@ -346,11 +354,12 @@ class _Run:
 
     def execute(self) -> None:
         cfg = self.config
-        z_design, phases = design_points(self.box, cfg)
+        design = design_points(self.box, cfg)
         for phase in PHASES[:3]:
-            rows = z_design[np.array(phases) == phase] if phases else z_design[:0]
-            for chunk in range(0, len(rows), cfg.q):
-                self.evaluate(rows[chunk:chunk + cfg.q], phase)
+            rows = np.flatnonzero(np.array(design.phases) == phase)
+            for chunk in range(0, len(rows), cfg.q):  # batch mode evaluates the design q at a time
+                take = rows[chunk:chunk + cfg.q]
+                self.evaluate(design.z[take], phase, design.thetas[take])
         total = cfg.total_evaluations(self.box.dim)
         step = 0
         while len(self.records) < total:

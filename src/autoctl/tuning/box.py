@@ -154,7 +154,10 @@ class ParameterBox:
         z = self._check_shape("z", z)
         log, lo, hi = self._unit_edges()
         t = lo + z * (hi - lo)
-        theta = np.where(log, np.exp(t), t)
+        theta = np.where(log, np.exp(np.where(log, t, 0.0)), t)
+        # exp(log(lower)) can land an ulp outside the box; a point of the cube must not.
+        inside = (z >= 0.0) & (z <= 1.0)
+        theta = np.where(inside, np.clip(theta, self.lower, self.upper), theta)
         theta = np.where(z == 0.0, np.asarray(self.lower), theta)
         return np.where(z == 1.0, np.asarray(self.upper), theta)
 

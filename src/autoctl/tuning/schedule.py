@@ -21,8 +21,8 @@ Example:
     >>> cfg = TuningConfig()
     >>> cfg.total_evaluations(box.dim)
     51
-    >>> z, phases = design_points(box, cfg)
-    >>> z.shape, phases[:3]
+    >>> design = design_points(box, cfg)
+    >>> design.z.shape, design.phases[:3]
     ((11, 2), ('initial', 'seed', 'seed'))
 """
 
@@ -31,13 +31,14 @@ from __future__ import annotations
 import math
 import warnings
 from dataclasses import dataclass, fields
+from typing import NamedTuple
 
 import numpy as np
 
 from autoctl.errors import UserInputError
 from autoctl.tuning.box import ParameterBox
 
-__all__ = ["PHASES", "TuningConfig", "design_points"]
+__all__ = ["PHASES", "Design", "TuningConfig", "design_points"]
 
 #: The phases of a run, in the order they happen.
 PHASES = ("initial", "seed", "mesh", "bo")
@@ -140,31 +141,36 @@ class TuningConfig:
         return self.n_design(dim) + self.n_bo_evaluations
 
 
-def design_points(box: ParameterBox, config: TuningConfig) -> tuple[np.ndarray, tuple[str, ...]]:
-    """The fixed part of the schedule, in evaluation order.
+class Design(NamedTuple):
+    """The fixed part of a schedule: ``n_design`` rows in evaluation order."""
 
-    Returns:
-        ``z``: ``n_design x d`` unit-cube points (map them with ``box.from_unit``), and the phase
-        (``"initial"``, ``"seed"`` or ``"mesh"``) of each row.
+    z: np.ndarray  #: ``n_design x d`` unit-cube points (the surrogate's inputs)
+    thetas: np.ndarray  #: ``n_design x d`` the same points in physical units (what is evaluated)
+    phases: tuple[str, ...]  #: ``"initial"``, ``"seed"`` or ``"mesh"`` per row
 
-    Seed points have exactly 0 or 1 in the varied coordinate, so ``box.from_unit`` puts them on
-    the box faces bit for bit. The mesh is the first ``n_mesh`` points of an Owen-scrambled
-    Sobol' sequence drawn with ``config.seed``: deterministic, and better spread than uniform
-    draws for so few points.
+
+def design_points(box: ParameterBox, config: TuningConfig) -> Design:
+    """The fixed part of the schedule, in evaluation order (see :class:`Design`).
+
+    The initial and seed points are built in physical units, so they are exactly
+    ``box.initial`` with one coordinate replaced by its bound -- no unit-cube round trip that
+    could turn ``0.001`` into ``0.0010000000000000002``. The mesh is the first ``n_mesh`` points
+    of an Owen-scrambled Sobol' sequence drawn with ``config.seed``: deterministic, and better
+    spread than uniform draws for so few points.
     """
     d = box.dim
-    z0 = np.clip(box.to_unit(np.asarray(box.initial)), 0.0, 1.0)
-    rows: list[np.ndarray] = []
+    initial = np.asarray(box.initial, dtype=float)
+    thetas: list[np.ndarray] = []
     phases: list[str] = []
     if config.include_initial:
-        rows.append(z0)
+        thetas.append(initial.copy())
         phases.append("initial")
     if config.seed_points:
         for i in range(d):
-            for bound in (0.0, 1.0):
-                z = z0.copy()
-                z[i] = bound
-                rows.append(z)
+            for bound in (box.lower[i], box.upper[i]):
+                theta = initial.copy()
+                theta[i] = bound
+                thetas.append(theta)
                 phases.append("seed")
     if config.n_mesh:
         from scipy.stats import qmc
@@ -175,6 +181,8 @@ def design_points(box: ParameterBox, config: TuningConfig) -> tuple[np.ndarray, 
             # mesh only needs spread, which the first n points of the sequence have.
             warnings.simplefilter("ignore", UserWarning)
             mesh = sobol.random(config.n_mesh)
-        rows.extend(mesh)
+        thetas.extend(box.from_unit(mesh))
         phases.extend(["mesh"] * config.n_mesh)
-    return np.array(rows, dtype=float).reshape(len(rows), d), tuple(phases)
+    theta_arr = np.array(thetas, dtype=float).reshape(len(thetas), d)
+    z = np.clip(box.to_unit(theta_arr), 0.0, 1.0)
+    return Design(z, theta_arr, tuple(phases))
