@@ -21,6 +21,8 @@ To time the real problem, replace :func:`make_objective` (keep its return contra
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
+import sys
 import time
 
 import numpy as np
@@ -29,32 +31,15 @@ from autoctl.tuning import ParameterBox, TuningConfig, design_points, local_box,
 
 
 def make_objective() -> tuple[callable, ParameterBox]:
-    """The objective ``thetas (q x d) -> J (q,)`` and its box. Replace with the real preheater.
+    """The gas preheater's fixed tuning problem: ``thetas (q x d) -> J (q,)`` and the paper's local box.
 
-    Stand-in: two PI loops ``(Kp1, Ki1, Kp2, Ki2)`` around ``(1, 1e-3, 1, 1e-3)`` in the paper's
-    local box. ``J`` is a product of a mean-error and a peak-error factor, about ``3e-4`` at the
-    initial point and ``2.3e-4`` near ``Kp1 = 1.45, Ki1 = 6.7e-4`` (pressure loop retuned,
-    temperature loop near baseline, as in the paper); aggressive ``Kp2`` with a large ``Ki2`` is
-    "unstable" and returns the 1e3 penalty. Each call sleeps 10 ms per row, like one closed-loop
-    simulation.
+    Template backend, paper preset, the fixed scenario, JIT-compiled closed loop (see
+    ``bench/gas_preheater_objective.py``); compiled before anything is timed.
     """
-    box = local_box(
-        initial=(1.0, 1e-3, 1.0, 1e-3), kinds=("kp", "ki", "kp", "ki"),
-        global_lower=(0.0, 0.0, 0.0, 0.0), global_upper=(10.0, 1.0, 10.0, 1.0),
-        names=("pressure.Kp", "pressure.Ki", "temperature.Kp", "temperature.Ki"),
-    )
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    from gas_preheater_objective import make_problem
 
-    def objective(thetas: np.ndarray) -> np.ndarray:
-        kp1, ki1, kp2, ki2 = np.atleast_2d(thetas).T
-        u1, u2 = np.log(ki1 / 6.7e-4), np.log(ki2 / 1.0e-3)
-        mae = 2.28e-3 * (1 + 1.6 * (kp1 - 1.45) ** 2 + 0.25 * u1**2 + 0.15 * (kp1 - 1.45) * u1) \
-            * (1 + 0.08 * (kp2 - 1.09) ** 2 + 0.04 * u2**2)
-        peak = 0.1 * (1 + 0.02 * (kp1 - 1.2) ** 2 + 0.01 * np.abs(u2))
-        J = mae * peak
-        J = np.where((kp2 > 1.35) & (ki2 > 2.5e-3), 1e3, J)
-        time.sleep(0.010 * len(J))
-        return J
-
+    objective, box, _spec = make_problem()
     return objective, box
 
 
