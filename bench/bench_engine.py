@@ -172,7 +172,8 @@ def run(repeats: int, reference_runs: int) -> dict:
     spec_.loader.exec_module(model)
     scenario = step_test_scenario(plant, T_BLOCK_S)
     theta = SPEC.theta_initial
-    out: dict = {"machine": start_machine, "n_steps": scenario.n_steps(0.25), "duration_s": scenario.duration_s, "segments": len(scenario.segments)}
+    out: dict = {"machine": start_machine, "n_steps": scenario.n_steps(0.25), "duration_s": scenario.duration_s,
+                 "segments": len(scenario.segments)}
 
     engines = {}
     for jit in (False, True):
@@ -180,7 +181,8 @@ def run(repeats: int, reference_runs: int) -> dict:
         engine = ClosedLoopEngine(plant, SPEC, scenario, jit=jit)
         engines[label] = engine
         out[f"evaluate_{label}_first_s"], ev = first_call(lambda: engine.evaluate(theta))
-        out[f"evaluate_{label}_s"], out[f"evaluate_{label}_cpu_s"] = median_time(lambda: engine.evaluate(theta), repeats)
+        out[f"evaluate_{label}_s"], out[f"evaluate_{label}_cpu_s"] = median_time(
+            lambda: engine.evaluate(theta), repeats)
         out[f"simulate_{label}_first_s"], _ = first_call(lambda: engine.simulate(theta))
         out[f"simulate_{label}_s"], out[f"simulate_{label}_cpu_s"] = median_time(
             lambda: engine.simulate(theta), max(3, repeats // 3))
@@ -201,7 +203,8 @@ def run(repeats: int, reference_runs: int) -> dict:
     for label, engine in engines.items():
         out[f"batch_{label}_first_s"], batch = first_call(lambda: engine.evaluate_batch(thetas))
         singles = [engine.evaluate(th) for th in thetas]
-        out[f"batch_{label}_maxdiff"] = max(abs(a.objective - b.objective) / b.objective for a, b in zip(batch, singles))
+        out[f"batch_{label}_maxdiff"] = max(
+            abs(a.objective - b.objective) / b.objective for a, b in zip(batch, singles))
         wall, cpu = median_time(lambda: engine.evaluate_batch(thetas), max(3, repeats // 3))
         out[f"batch_{label}_per_eval_s"], out[f"batch_{label}_cpu_per_eval_s"] = wall / BATCH, cpu / BATCH
         wall, cpu = median_time(lambda: [engine.evaluate(th) for th in thetas], max(3, repeats // 10))
@@ -218,14 +221,14 @@ def machine() -> str:
                 break
     except OSError:
         pass
-    load = ", load average %.1f at the start (other work shares the cores)" % os.getloadavg()[0] \
+    load = ", load average %.1f at the start" % os.getloadavg()[0] \
         if hasattr(os, "getloadavg") else ""
     return (f"{cpu}, {os.cpu_count()} cores{load}; Python {platform.python_version()}, NumPy {np.__version__}, "
             f"SciPy {scipy.__version__}, CasADi {casadi.__version__}, gcc for the JIT")
 
 
 def ms(seconds: float) -> str:
-    return f"{seconds * 1e3:.3g} ms" if seconds < 1 else f"{seconds:.3g} s"
+    return f"{seconds * 1e3:.3g} ms" if seconds * 1e3 < 999.5 else f"{seconds:.3g} s"
 
 
 def report(out: dict, repeats: int, reference_runs: int) -> str:
@@ -240,7 +243,8 @@ def report(out: dict, repeats: int, reference_runs: int) -> str:
         ("`solve_ivp` (RK45, default tolerances) per interval", "ivp", None, "J_ivp"),
     ]
     lines = [
-        "| path | wall time per evaluation (median) | CPU time (median) | first call (build + compile) | J | rel. diff. of J vs engine |",
+        "| path | wall time per evaluation (median) | CPU time (median) | first call (build + compile) | J "
+        "| rel. diff. of J vs engine |",
         "|---|---|---|---|---|---|",
     ]
     for name, key, first, jkey in rows:
@@ -285,9 +289,11 @@ def report(out: dict, repeats: int, reference_runs: int) -> str:
         f"Medians of {repeats} repeats for `evaluate`, {max(3, repeats // 3)} for `simulate` and the batch, "
         f"{reference_runs} for the NumPy loop; `solve_ivp` ran once. CPU time is `time.process_time` "
         "(all threads of the process): on a loaded machine it stays close to the unloaded wall time of the "
-        "single-threaded paths. The NumPy loop repeats the engine's arithmetic, so its J agrees to rounding; "
-        "`solve_ivp` restarts its adaptive RK45 (rtol 1e-3, atol 1e-6) on every 0.25 s interval, which on this "
-        "smooth plant lands close to the engine's fixed-step RK4.",
+        "single-threaded paths (with other jobs holding the cores at load 4-5, wall times doubled and the "
+        "< 5 ms target was missed, 6.8-7 ms, while CPU time stayed at 3 ms: rerun at load < 1). "
+        "The NumPy loop repeats the engine's arithmetic, so its J agrees to rounding; `solve_ivp` restarts "
+        "its adaptive RK45 (rtol 1e-3, atol 1e-6) on every 0.25 s interval, which on this smooth plant "
+        "lands close to the engine's fixed-step RK4.",
     ]
     return "\n".join(lines)
 

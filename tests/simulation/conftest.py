@@ -20,7 +20,9 @@ QUADRUPLE_TANK_MODEL = EXAMPLES / "quadruple_tank" / "quadruple_tank_model.py"
 NARROW_Q_UPPER_W = 8.5e7
 
 
-def gas_preheater_spec(*, pressure_sign: int = -1, anti_windup: str = "clamping", **anti_windup_options) -> ControllerSpec:
+def gas_preheater_spec(
+    *, pressure_sign: int = -1, anti_windup: str = "clamping", **anti_windup_options
+) -> ControllerSpec:
     """The paper's initial PI (Kp = 1, Ki = 1e-3 per loop) with its two feedforward rules."""
     return ControllerSpec(
         loops=[{"cv": "P", "mv": "m_out", "sign": pressure_sign}, {"cv": "T", "mv": "Q", "sign": 1}],

@@ -132,7 +132,8 @@ def test_pi_law_matches_a_numpy_reimplementation(gas_plant, gas_spec):
     m_in, T_in = r.d[:, 0], r.d[:, 1]
     m_in_nom, T_in_nom = gas_plant.d_nominal
     q_nom, T_nom = gas_plant.u_nominal[1], gas_plant.y_nominal[1]
-    u_ff_phys = np.column_stack([m_in, q_nom + m_in * c["c_p"] * (T_nom - T_in) - m_in_nom * c["c_p"] * (T_nom - T_in_nom)])
+    q_ff = q_nom + m_in * c["c_p"] * (T_nom - T_in) - m_in_nom * c["c_p"] * (T_nom - T_in_nom)
+    u_ff_phys = np.column_stack([m_in, q_ff])
     u_ff = nplant.normalize_u(u_ff_phys)
     e = r.r_n - r.y_n
     integral = np.vstack([np.zeros(2), np.cumsum(e * engine.settings.dt_control_s, axis=0)[:-1]])
@@ -180,7 +181,8 @@ def test_nominal_point_stays_put_under_zero_error(which, gas_plant, tank_plant, 
 )
 def test_setpoint_step_settles_under_the_papers_initial_pi(cv, duration_s, settles_by_s, gas_plant, gas_spec):
     step = 0.1
-    engine = ClosedLoopEngine(gas_plant, gas_spec, Scenario(duration_s=duration_s, events=[event(0.0, "setpoint", cv, 0.5 + step)]))
+    scenario = Scenario(duration_s=duration_s, events=[event(0.0, "setpoint", cv, 0.5 + step)])
+    engine = ClosedLoopEngine(gas_plant, gas_spec, scenario)
     r = engine.simulate()
     assert not r.failed
     i = r.cv_names.index(cv)

@@ -50,8 +50,11 @@ def test_step_test_scenario_rounds_the_block_up_to_the_grid(gas_plant):
 
 
 def test_step_test_scenario_options(gas_plant):
-    assert [e.channel for e in step_test_scenario(gas_plant, 5.0, include_disturbances=False).events[::4]] == ["P", "T"]
-    assert [e.channel for e in step_test_scenario(gas_plant, 5.0, include_setpoints=False).events[::4]] == ["m_in", "T_in"]
+    def stepped(**options):
+        return [e.channel for e in step_test_scenario(gas_plant, 5.0, **options).events[::4]]
+
+    assert stepped(include_disturbances=False) == ["P", "T"]
+    assert stepped(include_setpoints=False) == ["m_in", "T_in"]
     sc = step_test_scenario(gas_plant, 5.0, step_n=0.05, settling_times_s={"P": 2.5, "T": 5.0})
     assert {round(e.value_n - 0.5, 12) for e in sc.events} == {0.05, 0.0, -0.05}
     assert sc.settling_times_s == {"P": 2.5, "T": 5.0}
