@@ -27,7 +27,7 @@ import time
 
 import numpy as np
 
-from autoctl.tuning import ParameterBox, TuningConfig, design_points, local_box, tune
+from autoctl.tuning import ParameterBox, TuningConfig, design_points, tune
 
 
 def make_objective() -> tuple[callable, ParameterBox]:

@@ -16,7 +16,7 @@ from autoctl.backends.template import TemplateBackend
 from autoctl.generation.pipeline import DesignOptions, run_design_generation
 from autoctl.plant import load_plant
 from autoctl.simulation import ClosedLoopEngine
-from autoctl.tuning import local_box
+from autoctl.orchestration.design import tuning_box
 
 ROOT = Path(__file__).resolve().parents[1]
 MODEL = ROOT / "examples" / "gas_preheater" / "gas_preheater_model.py"
@@ -29,8 +29,7 @@ def make_problem(preset: str = "paper", jit: bool = True):
                                     options=DesignOptions(preset=preset))
     spec = gen.controller_spec
     engine = ClosedLoopEngine(plant, spec, gen.scenario, jit=jit)
-    box = local_box(spec.theta_initial, [p.kind for p in spec.parameters], spec.theta_lower, spec.theta_upper,
-                    spec.parameter_names)
+    box = tuning_box(spec)
 
     def objective(thetas: np.ndarray) -> np.ndarray:
         return np.array([ev.objective for ev in engine.evaluate_batch(thetas)])

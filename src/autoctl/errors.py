@@ -75,6 +75,14 @@ class ArtifactRejected(AutoctlError):
         return (type(self), (self.stage, self.reason))
 
 
+class SandboxUnavailable(AutoctlError):
+    """The sandbox could not run a module for reasons that are not the module's fault.
+
+    E.g. the worker failed to start (interpreter or import error, memory limit too low for numpy)
+    or ``make_context`` rejected the context spec. Not repair feedback: never sent to a backend.
+    """
+
+
 class GenerationError(AutoctlError):
     """A generation task exhausted its repair budget without a valid artifact."""
 

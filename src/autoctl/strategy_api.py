@@ -101,7 +101,11 @@ class StrategyContext:
 
     # ------------------------------------------------------------------ open-loop analysis
     def probe_gains(
-        self, step_n: float = 0.01, max_horizon_s: float = 600.0, max_excursion_n: float = 0.2, settle_fraction: float = 0.02
+        self,
+        step_n: float = ProbeSettings.step_n,
+        max_horizon_s: float = ProbeSettings.max_horizon_s,
+        max_excursion_n: float = ProbeSettings.max_excursion_n,
+        settle_fraction: float = ProbeSettings.settle_fraction,
     ) -> dict:
         """Finite-horizon held-step gains (normalized): ``{"G_u", "G_d", "horizon_s", "integrating", "settings"}``."""
         settings = ProbeSettings(step_n, max_horizon_s, max_excursion_n, settle_fraction, self._dt)
@@ -161,7 +165,10 @@ class StrategyContext:
             })
         return rules
 
-    def simc_pi(self, cv: str, mv: str, step_n: float = 0.01, max_horizon_s: float = 600.0, tau_c_s: float | None = None) -> dict:
+    def simc_pi(
+        self, cv: str, mv: str, step_n: float = ProbeSettings.step_n, max_horizon_s: float = ProbeSettings.max_horizon_s,
+        tau_c_s: float | None = None,
+    ) -> dict:
         """SIMC PI gains for the pair (cv, mv) from its held-step probe: ``{"kp", "ki", "model", ...}``."""
         probe = self._probe(ProbeSettings(step_n=step_n, max_horizon_s=max_horizon_s, dt_control_s=self._dt))
         i, j = self.cv_names.index(cv), self.mv_names.index(mv)

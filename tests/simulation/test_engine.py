@@ -391,6 +391,7 @@ def test_default_theta_is_the_specs_initial(gas_plant, gas_spec):
     ({"dt_control_s": 0.0}, "dt_control_s"),
     ({"dt_control_s": -0.25}, "dt_control_s"),
     ({"dt_control_s": float("nan")}, "dt_control_s"),
+    ({"dt_control_s": "0.25"}, "dt_control_s"),
     ({"rk4_substeps": 0}, "rk4_substeps"),
     ({"rk4_substeps": 2.5}, "rk4_substeps"),
     ({"batch_threads": 0}, "batch_threads"),
@@ -430,3 +431,11 @@ def test_empty_batch_gives_empty_results(gas_plant, gas_spec):
     engine = ClosedLoopEngine(gas_plant, gas_spec, BATCH_SCENARIO)
     assert engine.evaluate_batch(np.zeros((0, 4))) == []
     assert engine.simulate_batch(np.zeros((0, 4))) == []
+
+
+def test_manual_mv_events_are_refused_in_closed_loop(gas_plant, gas_spec):
+    scenario = Scenario(duration_s=5.0, events=[ScenarioEvent(time_s=0.0, signal="mv", channel="Q", value_n=0.8)])
+    with pytest.raises(SpecError) as info:
+        ClosedLoopEngine(gas_plant, gas_spec, scenario)
+    assert info.value.field == "scenario.events[0].signal"
+    ClosedLoopEngine(gas_plant, None, scenario).simulate()  # open loop: the event is what drives the MV

@@ -126,3 +126,10 @@ def test_scenario_round_trips_through_json(gas_plant):
     sc = step_test_scenario(gas_plant, 12.0, settling_times_s={"P": 3.0})
     assert Scenario.model_validate_json(sc.model_dump_json()) == sc
     assert sc.n_steps(DT) == 16 * 48
+
+
+def test_a_duration_off_the_control_grid_is_refused(gas_plant):
+    with pytest.raises(SpecError) as info:
+        Scenario(duration_s=10.1).check_against(gas_plant, 0.25)
+    assert info.value.field == "duration_s"
+    Scenario(duration_s=10.25).check_against(gas_plant, 0.25)

@@ -24,6 +24,7 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Mapping
 
+from ..analysis.probes import ProbeSettings
 from ..backends.base import Backend, GenerationRequest
 from ..controller.spec import ControllerSpec, feedforward_names
 from ..errors import ArtifactRejected, GenerationError, UserInputError
@@ -92,9 +93,9 @@ class DesignOptions:
     preset: str = "paper"
     anti_windup: str = "clamping"
     dt_control_s: float = 0.25
-    probe_step_n: float = 0.01
-    probe_max_horizon_s: float = 600.0
-    probe_max_excursion_n: float = 0.2
+    probe_step_n: float = ProbeSettings.step_n
+    probe_max_horizon_s: float = ProbeSettings.max_horizon_s
+    probe_max_excursion_n: float = ProbeSettings.max_excursion_n
     scenario_step_n: float = 0.1
     settling_band_fraction: float = 0.02
     settling_max_horizon_s: float = 2000.0

@@ -38,7 +38,7 @@ from dataclasses import dataclass, field
 from functools import lru_cache
 from typing import Any
 
-from autoctl.errors import ArtifactRejected, AutoctlError, UserInputError
+from autoctl.errors import ArtifactRejected, SandboxUnavailable, UserInputError
 from autoctl.generation.policy import check_policy
 
 __all__ = ["SandboxLimits", "SandboxOutcome", "SandboxUnavailable", "run_in_sandbox"]
@@ -72,14 +72,6 @@ _PR_SET_PDEATHSIG = 1
 _PR_CAPBSET_DROP = 24
 _PR_SET_NO_NEW_PRIVS = 38
 _HIGHEST_CAPABILITY = 63  # above the kernel's last capability; extra drops fail harmlessly
-
-
-class SandboxUnavailable(AutoctlError):
-    """The sandbox could not run a module for reasons that are not the module's fault.
-
-    E.g. the worker failed to start (interpreter or import error, memory limit too low for numpy)
-    or ``make_context`` rejected the context spec. Not repair feedback: do not send it to a backend.
-    """
 
 
 @dataclass(frozen=True)

@@ -21,7 +21,7 @@ import json
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Mapping
+from typing import Any, Callable
 
 import numpy as np
 
@@ -118,6 +118,14 @@ def _metadata_for_prompt(plant: PlantContract) -> dict:
     }
 
 
+def tuning_box(spec, *, kp_factors=(0.5, 1.5), ki_factors=(0.25, 4.0)):
+    """The paper's local box around ``spec``'s initial gains, clipped to its global ranges."""
+    from ..tuning import local_box
+
+    return local_box(spec.theta_initial, [p.kind for p in spec.parameters], spec.theta_lower, spec.theta_upper,
+                     spec.parameter_names, kp_factors=kp_factors, ki_factors=ki_factors)
+
+
 def design(plant: str | Path | PlantContract, backend: str | Backend = "template", **options) -> DesignResult:
     """Design, tune and validate a decentralized PI controller for ``plant``.
 
@@ -149,10 +157,9 @@ def design(plant: str | Path | PlantContract, backend: str | Backend = "template
     if unknown:
         raise UserInputError(f"design({unknown[0]}=...)", f"unknown option(s) {unknown}.",
                              f"valid options: {', '.join(_DESIGN_OPTIONS)}.")
-    from ..tuning import TuningConfig, local_box, tune
+    from ..tuning import TuningConfig, tune
 
     stages: list[StageSummary] = []
-    t_start = time.perf_counter()
     solve_ss = bool(options.get("solve_steady_state", False))
     if isinstance(plant, PlantContract):
         contract = plant
@@ -212,11 +219,8 @@ def design(plant: str | Path | PlantContract, backend: str | Backend = "template
                               **tuning_extra)
     except TypeError as exc:
         raise UserInputError("tuning_options", str(exc)) from None
-    box = local_box(
-        spec.theta_initial, [p.kind for p in spec.parameters], spec.theta_lower, spec.theta_upper,
-        spec.parameter_names, kp_factors=tuple(options.get("kp_factors", (0.5, 1.5))),
-        ki_factors=tuple(options.get("ki_factors", (0.25, 4.0))),
-    )
+    box = tuning_box(spec, kp_factors=tuple(options.get("kp_factors", (0.5, 1.5))),
+                     ki_factors=tuple(options.get("ki_factors", (0.25, 4.0))))
     configuration = {
         "backend": backend_obj.name, "preset": design_opts.preset, "anti_windup": design_opts.anti_windup,
         "seed": seed, "budget": budget, "n_mesh": n_mesh, "q": config.q,
@@ -235,7 +239,7 @@ def design(plant: str | Path | PlantContract, backend: str | Backend = "template
     # 3. scenario -----------------------------------------------------------------------------
     t0 = time.perf_counter()
     engine = ClosedLoopEngine(contract, spec, scenario, engine_settings)
-    engine.summary_function  # compile now, so the optimize stage times tuning only
+    _ = engine.summary_function  # compile now, so the optimize stage times tuning only
     _stage(stages, out_dir, "scenario", t0, {"duration_s": scenario.duration_s, "n_steps": engine.n_steps,
                                               "segments": len(scenario.segments), "jit": engine_settings.jit})
 

@@ -28,7 +28,7 @@ from functools import cached_property
 import casadi as ca
 import numpy as np
 
-from ..controller.pi import build_controller_step, build_open_loop_step
+from ..controller.pi import build_controller_step, build_open_loop_step, initial_controller_state
 from ..controller.spec import ControllerSpec
 from ..errors import SpecError, UserInputError
 from ..plant.contract import PlantContract
@@ -48,6 +48,8 @@ class EngineSettings:
     batch_threads: int = 2
 
     def __post_init__(self) -> None:
+        if isinstance(self.dt_control_s, bool) or not isinstance(self.dt_control_s, (int, float)):
+            raise UserInputError("dt_control_s", f"must be a number of seconds, got {self.dt_control_s!r}.")
         if not (math.isfinite(self.dt_control_s) and self.dt_control_s > 0):
             raise UserInputError("dt_control_s", f"must be a positive number of seconds, got {self.dt_control_s!r}.")
         if not (isinstance(self.rk4_substeps, int) and self.rk4_substeps >= 1):
@@ -114,6 +116,14 @@ class ClosedLoopEngine:
         self.controller = controller
         self.scenario = scenario
         scenario.check_against(self.plant, settings.dt_control_s)
+        if controller is not None:
+            manual = [i for i, ev in enumerate(scenario.events) if ev.signal == "mv"]
+            if manual:
+                raise SpecError(
+                    f"scenario.events[{manual[0]}].signal",
+                    "manual MV events have no effect while a controller sets the MVs.",
+                    "remove them, or simulate open loop (controller=None).",
+                )
         self.n_steps = scenario.n_steps(settings.dt_control_s)
         if self.n_steps < 1:
             raise SpecError("scenario.duration_s", "is shorter than one control interval.")
@@ -178,7 +188,7 @@ class ClosedLoopEngine:
         any violation makes the run a failure (its reason is then found by :meth:`simulate`).
         """
         p = self.plant
-        nx, ny = p.n_states, p.n_cvs
+        ny = p.n_cvs
         unrolled = self.step_function.mapaccum("closed_loop", self.n_steps)
         theta = ca.MX.sym("theta", self.n_theta)
         W = ca.DM(self._W)
@@ -219,8 +229,9 @@ class ClosedLoopEngine:
 
     @cached_property
     def _z0(self) -> np.ndarray:
-        u0 = self.nplant.u_nominal_n
-        return np.concatenate([self.plant.x_nominal, np.zeros(self.n_loops), u0])
+        return np.concatenate(
+            [self.plant.x_nominal, initial_controller_state(self.controller), self.nplant.u_nominal_n]
+        )
 
     def _theta_matrix(self, thetas) -> np.ndarray:
         arr = np.asarray(thetas, dtype=float)

@@ -66,6 +66,13 @@ class Scenario(_Model):
 
     def check_against(self, plant, dt_control_s: float | None = None) -> None:
         """Events name real channels of the right role and stay inside their ranges."""
+        if dt_control_s is not None:
+            steps = self.duration_s / dt_control_s
+            if abs(steps - round(steps)) > 1e-6:
+                raise SpecError(
+                    "duration_s", f"{self.duration_s} s is not a whole number of {dt_control_s} s control intervals.",
+                    f"use a multiple of {dt_control_s} s.",
+                )
         roles = {"setpoint": plant.cvs, "disturbance": plant.disturbances, "mv": plant.mvs}
         for i, e in enumerate(self.events):
             channels = {c.name: c for c in roles[e.signal]}

@@ -347,7 +347,8 @@ class _Run:
                 f"this box and configuration propose theta = {proposed.tolist()} at evaluation {index}, "
                 f"but the history recorded {recorded.tolist()}: the history does not belong to this "
                 "configuration.",
-                "resume with the same box, TuningConfig (seed included) and objective as the interrupted run.",
+                "resume with the same box, TuningConfig (seed included) and objective as the interrupted run, "
+                "or start over (design(..., resume=False) / autoctl design --fresh).",
             )
 
     # -- the schedule ---------------------------------------------------------------------------
