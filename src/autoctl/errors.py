@@ -91,6 +91,18 @@ class BackendError(AutoctlError):
     """A backend failed to answer (transport error, provider error, exhausted retries)."""
 
 
+class BackendAuthenticationError(BackendError):
+    """The provider refused the credentials (HTTP 401/403). Never retried: a retry cannot fix a key."""
+
+
+class BackendResponseError(BackendError):
+    """The provider answered, but not with a readable completion (e.g. HTTP 200 with a malformed body).
+
+    Never retried: a server that sends a broken body for a request tends to send it again, and each
+    try may be billed.
+    """
+
+
 class BackendUnavailable(BackendError, ImportError):
     """A backend needs an optional dependency that is not installed."""
 

@@ -13,7 +13,9 @@ import pytest
 
 from autoctl.backends import GenerationRequest, network
 from autoctl.backends.litellm_backend import LiteLLMBackend
-from autoctl.errors import BackendError, NetworkBlockedError, UserInputError
+from autoctl.errors import (
+    BackendAuthenticationError, BackendError, BackendResponseError, NetworkBlockedError, UserInputError,
+)
 from support.openai_server import Reply
 
 KEY = "sk-test-0123456789abcdef"
@@ -180,3 +182,63 @@ def test_default_provider_endpoint_is_never_reached():
     with pytest.raises(NetworkBlockedError, match="api.openai.com"):
         backend.generate(make_request())
     assert network.take_blocked_attempts()
+
+
+@pytest.mark.allow_network
+def test_retry_after_on_429_is_honoured(openai_server):
+    openai_server.enqueue(Reply.rate_limited(1), "after the wait")
+    # backoff_s=0: without the header the retry would follow at once.
+    response = make_backend(openai_server, backoff_s=0.0).generate(make_request())
+    assert response.text == "after the wait" and response.retries == 1
+    assert "RateLimitError (HTTP 429)" in response.transient_errors[0]
+    first, second = openai_server.chat_requests
+    gap_s = second.received_at - first.received_at
+    assert 1.0 <= gap_s < 2.5, f"retry came {gap_s:.3f} s after the 429 asking for 1 s"
+
+
+@pytest.mark.allow_network
+def test_retry_after_beyond_the_limit_gives_up_at_once(openai_server):
+    openai_server.enqueue(Reply.rate_limited(3600), "never reached")
+    with pytest.raises(BackendError, match=r"asks to wait 3600 s .*Retry-After"):
+        make_backend(openai_server).generate(make_request())
+    assert len(openai_server.chat_requests) == 1
+
+
+@pytest.mark.allow_network
+def test_401_is_an_authentication_error_and_not_retried(openai_server):
+    openai_server.enqueue(Reply.error(401, "Incorrect API key provided"), "never reached")
+    with pytest.raises(BackendAuthenticationError, match=r"refused the credentials.*not retried.*HTTP 401") as info:
+        make_backend(openai_server, max_retries=3).generate(make_request())
+    assert "Incorrect API key provided" in str(info.value) and "HTTP 500" not in str(info.value)
+    assert len(openai_server.chat_requests) == 1 and openai_server.pending == 1
+
+
+@pytest.mark.allow_network
+@pytest.mark.parametrize("body", [b'{"choices": [{"message": ', b'{"foo": 1}', b"<html>gateway page</html>"])
+def test_malformed_200_body_is_reported_as_such_and_not_retried(openai_server, body):
+    openai_server.enqueue(Reply.malformed(body), "never reached")
+    with pytest.raises(BackendResponseError, match="not a readable chat completion") as info:
+        make_backend(openai_server, max_retries=3).generate(make_request())
+    assert "HTTP 500" not in str(info.value)
+    assert len(openai_server.chat_requests) == 1 and openai_server.pending == 1
+
+
+@pytest.mark.allow_network
+def test_missing_key_is_refused_before_any_request(openai_server, monkeypatch):
+    monkeypatch.delenv("OPENAI_API_KEY", raising=False)
+    openai_server.enqueue("never reached")
+    backend = LiteLLMBackend("openai/test-model", api_base=openai_server.url + "/v1", max_retries=3)
+    with pytest.raises(UserInputError, match="OPENAI_API_KEY is not set; no request was sent") as info:
+        backend.generate(make_request())
+    assert info.value.field == "OPENAI_API_KEY" and "export OPENAI_API_KEY" in str(info.value)
+    assert openai_server.requests == []
+    monkeypatch.setenv("OPENAI_API_KEY", KEY)  # the provider's own variable is enough
+    assert backend.generate(make_request()).text == "never reached"
+
+
+@pytest.mark.allow_network
+def test_retries_are_logged_with_task_and_attempt(openai_server, caplog):
+    openai_server.enqueue(Reply.error(503), "ok")
+    with caplog.at_level(logging.WARNING, logger="autoctl.backends.litellm_backend"):
+        make_backend(openai_server).generate(make_request(attempt=2))
+    assert "task pairing attempt 2: transient failure" in caplog.text and "retry 1/2" in caplog.text

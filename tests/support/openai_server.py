@@ -34,6 +34,8 @@ class Reply:
         message: the error message for non-200 replies.
         delay_s: seconds to wait before answering (longer than the client timeout = a timeout).
         finish_reason: reported stop reason of a 200 answer.
+        headers: extra response headers (e.g. ``{"Retry-After": "1"}`` on a 429).
+        raw_body: if set, sent verbatim instead of a JSON answer (a malformed 200 body).
     """
 
     text: str = ""
@@ -41,10 +43,22 @@ class Reply:
     message: str = ""
     delay_s: float = 0.0
     finish_reason: str = "stop"
+    headers: tuple[tuple[str, str], ...] = ()
+    raw_body: bytes | None = None
 
     @classmethod
     def error(cls, status: int, message: str | None = None) -> Reply:
         return cls(status=status, message=message or f"scripted HTTP {status}")
+
+    @classmethod
+    def rate_limited(cls, retry_after_s: float | str) -> Reply:
+        """A 429 that asks the client to wait ``retry_after_s`` seconds (``Retry-After`` header)."""
+        return cls(status=429, message="scripted rate limit", headers=(("Retry-After", str(retry_after_s)),))
+
+    @classmethod
+    def malformed(cls, body: bytes = b'{"choices": [{"message": ') -> Reply:
+        """HTTP 200 whose body is not a chat completion (truncated JSON by default)."""
+        return cls(raw_body=body)
 
     @classmethod
     def stall(cls, delay_s: float, text: str = "too late") -> Reply:
@@ -59,6 +73,8 @@ class RecordedRequest:
     path: str
     headers: dict[str, str]
     body: dict[str, Any] = field(default_factory=dict)
+    received_at: float = field(default_factory=time.monotonic)
+    """``time.monotonic()`` when the request arrived (to measure client backoff)."""
 
     @property
     def messages(self) -> list[dict[str, Any]]:
@@ -76,11 +92,14 @@ class _Handler(BaseHTTPRequestHandler):
     def log_message(self, format: str, *args: Any) -> None:  # keep test output clean
         pass
 
-    def _send_json(self, status: int, payload: dict[str, Any]) -> None:
-        data = json.dumps(payload).encode()
+    def _send_json(self, status: int, payload: dict[str, Any] | bytes,
+                   headers: tuple[tuple[str, str], ...] = ()) -> None:
+        data = payload if isinstance(payload, bytes) else json.dumps(payload).encode()
         self.send_response(status)
         self.send_header("Content-Type", "application/json")
         self.send_header("Content-Length", str(len(data)))
+        for name, value in headers:
+            self.send_header(name, value)
         self.end_headers()
         self.wfile.write(data)
 
@@ -112,7 +131,9 @@ class _Handler(BaseHTTPRequestHandler):
         try:
             if reply.status != 200:
                 self._send_json(reply.status, {"error": {"message": reply.message, "type": "scripted_error",
-                                                         "code": reply.status}})
+                                                         "code": reply.status}}, reply.headers)
+            elif reply.raw_body is not None:
+                self._send_json(200, reply.raw_body, reply.headers)
             else:
                 self._send_json(200, owner._completion(body, reply))
         except (BrokenPipeError, ConnectionResetError):

@@ -12,12 +12,18 @@ from autoctl.backends.base import Backend, GenerationRequest, GenerationResponse
 from autoctl.backends.network import block_network, install_guard, uninstall_guard
 from autoctl.backends.registry import resolve_backend
 from autoctl.backends.scripted import ScriptedBackend
+from autoctl.errors import BackendAuthenticationError, BackendError, BackendResponseError
+
+# The backend errors are re-exported here because a backend's author and caller meet them here.
 
 if TYPE_CHECKING:
     from autoctl.backends.litellm_backend import LiteLLMBackend
 
 __all__ = [
     "Backend",
+    "BackendAuthenticationError",
+    "BackendError",
+    "BackendResponseError",
     "GenerationRequest",
     "GenerationResponse",
     "LiteLLMBackend",

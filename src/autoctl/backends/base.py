@@ -142,6 +142,7 @@ class GenerationResponse:
         wall_time_s: seconds spent in :meth:`Backend.generate`, including retries and backoff.
         finish_reason: the provider's stop reason (``"stop"``, ``"length"``, ...), if known.
         retries: transient failures that were retried before this answer (0 = first try).
+        transient_errors: one line per retried failure (key-free), oldest first.
     """
 
     text: str
@@ -151,6 +152,7 @@ class GenerationResponse:
     wall_time_s: float
     finish_reason: str | None = None
     retries: int = 0
+    transient_errors: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
         _require(isinstance(self.text, str), "GenerationResponse.text", f"must be a string, got {type(self.text).__name__}.")
@@ -178,6 +180,16 @@ class Backend(abc.ABC):
     """
 
     name: str
+
+    def preflight(self) -> None:
+        """Check the configuration (e.g. credentials) without sending anything; raise if it cannot work.
+
+        Called by :func:`autoctl.design` before generation starts, so a missing key costs nothing.
+        The default checks nothing.
+
+        Raises:
+            UserInputError: a setting the user must change, naming it.
+        """
 
     @abc.abstractmethod
     def generate(self, request: GenerationRequest) -> GenerationResponse:

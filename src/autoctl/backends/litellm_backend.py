@@ -5,14 +5,19 @@ first import must be preceded by environment settings that keep it offline: othe
 a price map from the internet at import time, from native (Rust) code that the test-suite network
 guard cannot see.
 
-Transient failures (timeouts, connection errors, HTTP 429 and 5xx) are retried here with
-exponential backoff; permanent ones (400, 401, 403, 404, 422, ...) raise a
-:class:`~autoctl.errors.BackendError` at once. API keys are held in a wrapper that never prints
+Transient failures (timeouts, connection errors, HTTP 429 and 5xx) are retried here by tenacity
+with exponential backoff, or after the wait a ``Retry-After`` header asks for; permanent ones raise
+at once: credentials refused (401, 403) as :class:`~autoctl.errors.BackendAuthenticationError`, an
+unreadable answer (a malformed 200 body) as :class:`~autoctl.errors.BackendResponseError`, other
+client errors (400, 404, 422, ...) as :class:`~autoctl.errors.BackendError`. A missing credential
+is refused before the first request (:meth:`LiteLLMBackend.preflight`). API keys are held in a wrapper that never prints
 and are scrubbed from every message this module produces.
 """
 
 from __future__ import annotations
 
+import datetime as _dt
+import email.utils
 import importlib.util
 import logging
 import os
@@ -25,7 +30,10 @@ from urllib.parse import urlsplit, urlunsplit
 
 from autoctl.backends import network
 from autoctl.backends.base import Backend, GenerationRequest, GenerationResponse, TokenUsage
-from autoctl.errors import BackendError, BackendUnavailable, NetworkBlockedError, UserInputError
+from autoctl.errors import (
+    BackendAuthenticationError, BackendError, BackendResponseError, BackendUnavailable, NetworkBlockedError,
+    UserInputError,
+)
 
 __all__ = ["LiteLLMBackend"]
 
@@ -145,6 +153,71 @@ def _status_code(exc: BaseException) -> int | None:
     return code if isinstance(code, int) else None
 
 
+def _types(litellm: ModuleType, *names: str) -> tuple[type, ...]:
+    return tuple(cls for cls in (getattr(litellm, n, None) for n in names) if isinstance(cls, type))
+
+
+def _chain(exc: BaseException):
+    seen: set[int] = set()
+    current: BaseException | None = exc
+    while current is not None and id(current) not in seen:
+        yield current
+        seen.add(id(current))
+        current = current.__cause__ or current.__context__
+
+
+def _server_sent_status(exc: BaseException) -> bool:
+    """Whether the status code came from the server's HTTP status line, not from LiteLLM's mapping.
+
+    LiteLLM raises its "HTTP 500" InternalServerError also for failures on the client side
+    (an unparsable 200 body, missing credentials); only a real error status carries the
+    response headers or an ``httpx.HTTPStatusError`` underneath.
+    """
+    if getattr(exc, "litellm_response_headers", None) is not None:
+        return True
+    return any(type(e).__name__ == "HTTPStatusError" for e in _chain(exc))
+
+
+def _retry_after_s(exc: BaseException) -> float | None:
+    """The ``Retry-After`` header of the failed response, in seconds (delta or HTTP date)."""
+    headers = None
+    for candidate in (getattr(exc, "response", None), exc):
+        headers = getattr(candidate, "headers", None)
+        if headers:
+            break
+    if not headers:
+        headers = getattr(exc, "litellm_response_headers", None)
+    if not headers:
+        return None
+    value = next((str(v) for k, v in dict(headers).items() if str(k).lower() == "retry-after"), None)
+    if value is None:
+        return None
+    try:
+        return max(0.0, float(value))
+    except ValueError:
+        pass
+    try:
+        when = email.utils.parsedate_to_datetime(value)
+    except (TypeError, ValueError):
+        return None
+    if when.tzinfo is None:
+        when = when.replace(tzinfo=_dt.timezone.utc)
+    return max(0.0, (when - _dt.datetime.now(_dt.timezone.utc)).total_seconds())
+
+
+def _key_hint(api_key_env: str | None) -> str:
+    return f" in ${api_key_env}" if api_key_env else " (api_key, api_key_env or the provider's variable)"
+
+
+class _Transient(Exception):
+    """A failure worth retrying; carries the server's requested wait, if any."""
+
+    def __init__(self, description: str, retry_after_s: float | None) -> None:
+        super().__init__(description)
+        self.description = description
+        self.retry_after_s = retry_after_s
+
+
 def _blocked_cause(exc: BaseException) -> NetworkBlockedError | None:
     """The guard's error, if it is anywhere in the cause/context chain (HTTP clients wrap it)."""
     seen: set[int] = set()
@@ -238,6 +311,7 @@ class LiteLLMBackend(Backend):
         self.temperature = temperature
         self.extra_params = extra
         self._api_key = _Secret(api_key) if api_key is not None else None
+        self._preflight_done = False
 
     # -- secrets ----------------------------------------------------------------------------------
 
@@ -281,46 +355,101 @@ class LiteLLMBackend(Backend):
             kwargs["temperature"] = self.temperature
         return kwargs
 
-    def _is_transient(self, litellm: ModuleType, exc: BaseException) -> bool:
-        transient_types = tuple(
-            cls
-            for cls in (
-                getattr(litellm, "Timeout", None),
-                getattr(litellm, "APIConnectionError", None),
-                getattr(litellm, "RateLimitError", None),
-                getattr(litellm, "InternalServerError", None),
-                getattr(litellm, "ServiceUnavailableError", None),
-                getattr(litellm, "BadGatewayError", None),
-            )
-            if isinstance(cls, type)
-        )
-        if isinstance(exc, transient_types):
-            return True
+    # -- credentials ------------------------------------------------------------------------------
+
+    def preflight(self) -> None:
+        """Refuse a missing credential before any request, naming the variable to set.
+
+        LiteLLM knows which environment variables each provider needs
+        (``litellm.validate_environment``); without this check the provider SDK's "missing
+        credentials" surfaces as an HTTP 500 after the request was prepared.
+
+        Raises:
+            UserInputError: no key was given and the provider's variable is not set.
+            BackendUnavailable: LiteLLM is not installed.
+        """
+        if self._preflight_done:
+            return
+        litellm = _load_litellm()
+        if self._api_key is None:
+            try:
+                found = litellm.validate_environment(model=self.model, api_base=self.api_base)
+            except Exception:  # noqa: BLE001 - a provider LiteLLM cannot check is left to the request
+                found = {"keys_in_environment": True}
+            missing = [str(k) for k in found.get("missing_keys", []) if k]
+            if not found.get("keys_in_environment", True) and missing:
+                variable = missing[0]
+                raise UserInputError(
+                    variable,
+                    f"the {self.name} backend needs a credential, and {', '.join(missing)} "
+                    f"{'is' if len(missing) == 1 else 'are'} not set; no request was sent.",
+                    f"export {variable}=<your key> (any non-empty value for a local server that takes no key), "
+                    "or pass api_key_env='<VARIABLE>' in the backend options.",
+                )
+        self._preflight_done = True
+
+    # -- classification ---------------------------------------------------------------------------
+
+    def _classify(self, litellm: ModuleType, exc: BaseException, task_name: str) -> BaseException:
+        """Turn a LiteLLM exception into ``_Transient`` (retry) or the final error (raise)."""
+        description = self._describe(exc)
         code = _status_code(exc)
-        return code is not None and (code in (408, 429) or code >= 500)
+        auth_types = _types(litellm, "AuthenticationError", "PermissionDeniedError")
+        if isinstance(exc, auth_types) or code in (401, 403):
+            return BackendAuthenticationError(
+                f"{self.name}: the provider refused the credentials for task {task_name!r} (not retried): "
+                f"{description}. Fix: check the API key{_key_hint(self.api_key_env)}."
+            )
+        if isinstance(exc, _types(litellm, "Timeout", "APIConnectionError")) or code == 408:
+            return _Transient(description, None)
+        if isinstance(exc, _types(litellm, "RateLimitError")) or code == 429:
+            return _Transient(description, _retry_after_s(exc))
+        if code is not None and code >= 500:
+            if _server_sent_status(exc):
+                return _Transient(description, _retry_after_s(exc))
+            # LiteLLM reports a 200 answer it could not parse (truncated JSON, no 'choices') as
+            # HTTP 500 without any HTTP error underneath; the server did answer, unreadably.
+            return BackendResponseError(
+                f"{self.name}: the provider's answer for task {task_name!r} is not a readable chat completion "
+                f"(not retried): {description}"
+            )
+        return BackendError(
+            f"{self.name}: the provider rejected the request for task {task_name!r} (not retried): {description}"
+        )
 
     def _describe(self, exc: BaseException) -> str:
         """A one-line, key-free description of a provider failure."""
         code = _status_code(exc)
-        kind = type(exc).__name__ + (f" (HTTP {code})" if code is not None else "")
+        kind = type(exc).__name__ + (f" (HTTP {code})" if code is not None and _server_sent_status(exc) else "")
         detail = str(getattr(exc, "message", None) or exc).strip() or "no message"
         return self._scrub(f"{kind}: {detail}")
 
     def generate(self, request: GenerationRequest) -> GenerationResponse:
-        """Ask the model once, retrying transient failures.
+        """Ask the model once, retrying transient failures (timeouts, connection errors, 429, 5xx).
+
+        The retry loop is tenacity's: exponential backoff from ``backoff_s``, except that a
+        ``Retry-After`` header (seconds or an HTTP date) on a 429/503 is honoured as the wait.
 
         Raises:
-            BackendError: a permanent provider error, or transient ones past ``max_retries``.
+            UserInputError: a missing credential (see :meth:`preflight`); nothing was sent.
+            BackendAuthenticationError: HTTP 401/403 (not retried).
+            BackendResponseError: an unreadable answer, e.g. HTTP 200 with a malformed body (not retried).
+            BackendError: another permanent provider error, or transient ones past ``max_retries``.
             NetworkBlockedError: the network guard refused the connection (never retried).
             BackendUnavailable: LiteLLM is not installed.
         """
+        from tenacity import RetryError, Retrying, retry_if_exception_type, stop_after_attempt
+
+        self.preflight()
         litellm = _load_litellm()
         kwargs = self._completion_kwargs(request)
         started = time.perf_counter()
-        for retry in range(self.max_retries + 1):
+        failures: list[str] = []
+
+        def one_try() -> Any:
             blocked_before = len(network.blocked_attempts())
             try:
-                response = litellm.completion(**kwargs)
+                return litellm.completion(**kwargs)
             except Exception as exc:  # noqa: BLE001 - every failure is classified below
                 blocked = _blocked_cause(exc)
                 if blocked is None and len(network.blocked_attempts()) > blocked_before:
@@ -329,32 +458,47 @@ class LiteLLMBackend(Backend):
                     blocked = NetworkBlockedError(network.blocked_attempts()[-1] + " (network access blocked)")
                 if blocked is not None:
                     raise NetworkBlockedError(f"{self.name}: {self._scrub(str(blocked))}") from None
-                description = self._describe(exc)
-                if not self._is_transient(litellm, exc):
-                    raise BackendError(
-                        f"{self.name}: the provider rejected the request for task {request.task_name!r} "
-                        f"(not retried): {description}"
-                    ) from None
-                if retry == self.max_retries:
-                    elapsed = time.perf_counter() - started
-                    raise BackendError(
-                        f"{self.name}: gave up on task {request.task_name!r} after {retry + 1} "
-                        f"attempt(s) in {elapsed:.1f} s (timeout {self.timeout_s:g} s per attempt); "
-                        f"last error: {description}"
-                    ) from None
-                delay_s = min(self.backoff_s * 2**retry, MAX_BACKOFF_S)
-                log.warning("%s: transient failure (%s); retry %d/%d in %.2f s",
-                            self.name, description, retry + 1, self.max_retries, delay_s)
-                time.sleep(delay_s)
-                continue
-            return self._to_response(litellm, response, retries=retry, started=started)
-        raise AssertionError("unreachable: the loop returns or raises")  # pragma: no cover
+                classified = self._classify(litellm, exc, request.task_name)
+                if isinstance(classified, _Transient):
+                    failures.append(classified.description)
+                    if classified.retry_after_s is not None and classified.retry_after_s > MAX_BACKOFF_S:
+                        raise BackendError(
+                            f"{self.name}: the provider asks to wait {classified.retry_after_s:.0f} s before retrying "
+                            f"task {request.task_name!r} (Retry-After), more than the {MAX_BACKOFF_S:.0f} s this "
+                            f"backend waits; last error: {classified.description}"
+                        ) from None
+                raise classified from None
 
-    def _to_response(self, litellm: ModuleType, response: Any, *, retries: int, started: float) -> GenerationResponse:
+        def wait_s(state) -> float:
+            error = state.outcome.exception() if state.outcome is not None else None
+            if isinstance(error, _Transient) and error.retry_after_s is not None:
+                return max(0.0, error.retry_after_s)
+            return min(self.backoff_s * 2 ** (state.attempt_number - 1), MAX_BACKOFF_S)
+
+        def before_sleep(state) -> None:
+            log.warning("%s: task %s attempt %d: transient failure (%s); retry %d/%d in %.2f s",
+                        self.name, request.task_name, request.attempt, failures[-1], state.attempt_number,
+                        self.max_retries, state.next_action.sleep if state.next_action else 0.0)
+
+        retrying = Retrying(stop=stop_after_attempt(self.max_retries + 1), wait=wait_s,
+                            retry=retry_if_exception_type(_Transient), before_sleep=before_sleep, reraise=False)
+        try:
+            response = retrying(one_try)
+        except RetryError:
+            elapsed = time.perf_counter() - started
+            raise BackendError(
+                f"{self.name}: gave up on task {request.task_name!r} after {len(failures)} attempt(s) in "
+                f"{elapsed:.1f} s (timeout {self.timeout_s:g} s per attempt); last error: {failures[-1]}"
+            ) from None
+        return self._to_response(litellm, response, retries=len(failures), started=started,
+                                 transient_errors=tuple(failures))
+
+    def _to_response(self, litellm: ModuleType, response: Any, *, retries: int, started: float,
+                     transient_errors: tuple[str, ...] = ()) -> GenerationResponse:
         try:
             choice = response.choices[0]
         except (AttributeError, IndexError, TypeError):
-            raise BackendError(f"{self.name}: the provider answered without any choice.") from None
+            raise BackendResponseError(f"{self.name}: the provider answered without any choice (not retried).") from None
         message = getattr(choice, "message", None)
         # None content happens (e.g. a reasoning model that spent max_tokens thinking); it is
         # returned as "" with its finish_reason so the caller can tell why.
@@ -373,6 +517,7 @@ class LiteLLMBackend(Backend):
             wall_time_s=time.perf_counter() - started,
             finish_reason=getattr(choice, "finish_reason", None),
             retries=retries,
+            transient_errors=transient_errors,
         )
 
     def _cost(self, litellm: ModuleType, response: Any) -> float | None:
