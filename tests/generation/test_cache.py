@@ -76,9 +76,14 @@ def test_rerun_with_cache_makes_no_backend_call_and_gives_identical_artifacts(de
     assert out.prompt_hashes == first.prompt_hashes  # prompts are stable across runs
     for task in TASK_NAMES:
         assert Path(out.modules[task]).read_text() == design.module_texts[task]
-    # Replays are recorded as attempt 0, cached, and still re-validated (in the sandbox).
-    assert [(a.task, a.attempt, a.ok, a.cached) for a in out.attempts] == [(t, 0, True, True) for t in TASK_NAMES]
+    # Replays keep the attempts that produced them (numbers, tokens, cost, hashes), marked cached;
+    # the module is still re-validated (in the sandbox).
+    assert [(a.task, a.attempt, a.ok, a.cached) for a in out.attempts] == [(t, 1, True, True) for t in TASK_NAMES]
     assert all(a.model == "template-v1" and a.validation_time_s > 0 for a in out.attempts)
+    accounting = [(a.task, a.attempt, a.prompt_sha256, a.response_sha256, a.prompt_tokens, a.completion_tokens,
+                   a.cost_usd) for a in out.attempts]
+    assert accounting == [(a.task, a.attempt, a.prompt_sha256, a.response_sha256, a.prompt_tokens,
+                           a.completion_tokens, a.cost_usd) for a in first.attempts]
     assert sorted(p.name for p in cache_copy.iterdir()) == sorted(p.name for p in design.cache_dir.iterdir())
 
 
@@ -119,7 +124,7 @@ def test_a_cached_module_that_fails_revalidation_is_regenerated(design, cache_co
     assert (first.task, first.attempt, first.cached, first.ok, first.error_stage) == ("pairing", 0, True, False, "syntax")
     assert first.error_reason.startswith("cached artifact failed re-validation: ")
     assert [(a.task, a.attempt, a.cached, a.ok) for a in out.attempts[1:]] == [
-        ("pairing", 1, False, True), ("controller_spec", 0, True, True), ("scenario", 0, True, True)]
+        ("pairing", 1, False, True), ("controller_spec", 1, True, True), ("scenario", 1, True, True)]
     assert out.pairing == design.outcome.pairing
     assert entries(cache_copy)["pairing"]["source"] == design.module_texts["pairing"]  # the entry is repaired
 

@@ -17,6 +17,7 @@ import pytest
 
 from autoctl.backends import network
 from autoctl.backends.litellm_backend import LiteLLMBackend
+from autoctl.backends.scripted import ScriptedBackend
 from autoctl.generation.pipeline import GenerationOutcome, run_design_generation
 from autoctl.generation.sandbox import SandboxLimits
 from support.modules import (
@@ -66,11 +67,26 @@ def run(tmp_path_factory) -> RepairRun:
         backend = LiteLLMBackend("openai/test-model", api_base=server.url + "/v1", api_key="sk-test",
                                  timeout_s=30.0, max_retries=0)
         outcome = run_design_generation(plant, backend, workdir=root / "work", metadata=prompt_metadata(plant),
-                                        limits=SandboxLimits(timeout_s=TIMEOUT_S))
+                                        limits=SandboxLimits(timeout_s=TIMEOUT_S), cache_dir=root / "cache")
         requests = server.chat_requests
         assert server.pending == 0
     assert network.take_blocked_attempts() == ()
     return RepairRun(outcome, requests, replies, marker, root / "work")
+
+
+def test_a_cached_rerun_keeps_the_original_accounting(run, tmp_path):
+    # Named like the LiteLLM backend (part of the cache key) but with nothing to say: any request fails.
+    silent = ScriptedBackend([], name="litellm:openai/test-model")
+    plant = example_plant("gas_preheater")
+    again = run_design_generation(plant, silent, workdir=tmp_path / "work", metadata=prompt_metadata(plant),
+                                  limits=SandboxLimits(timeout_s=TIMEOUT_S), cache_dir=run.workdir.parent / "cache")
+    assert silent.requests == []
+    fields = ("task", "attempt", "ok", "error_stage", "prompt_sha256", "response_sha256", "prompt_tokens",
+              "completion_tokens", "cost_usd", "generation_time_s")
+    assert [tuple(getattr(a, f) for f in fields) for a in again.attempts] == [
+        tuple(getattr(a, f) for f in fields) for a in run.outcome.attempts]
+    assert all(a.cached for a in again.attempts)
+    assert sum(a.completion_tokens for a in again.attempts) > 0
 
 
 def user_content(request: RecordedRequest) -> str:

@@ -27,7 +27,7 @@ from typing import Any, Callable, Mapping
 from ..analysis.probes import ProbeSettings
 from ..backends.base import Backend, GenerationRequest
 from ..controller.spec import ControllerSpec, feedforward_names
-from ..errors import ArtifactRejected, GenerationError, UserInputError
+from ..errors import ArtifactRejected, BackendError, GenerationError, UserInputError
 from ..simulation.scenario import Scenario
 from . import prompts
 from .artifacts import PairingResult, validate_controller_spec, validate_pairing, validate_scenario
@@ -67,9 +67,17 @@ class AttemptRecord:
     validation_time_s: float = 0.0
     cached: bool = False
     module_path: str | None = None
+    retries: int = 0
+    transient_errors: list[str] = field(default_factory=list)
 
     def as_dict(self) -> dict:
         return asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> AttemptRecord:
+        """Inverse of :meth:`as_dict`; unknown keys (a newer cache entry) are ignored."""
+        known = {f for f in cls.__dataclass_fields__}
+        return cls(**{k: v for k, v in data.items() if k in known})
 
 
 @dataclass
@@ -166,6 +174,7 @@ def run_design_generation(
     limits: SandboxLimits = SandboxLimits(),
     tasks: tuple[TaskSpec, ...] = DESIGN_TASKS,
     on_attempt: Callable[[AttemptRecord], None] | None = None,
+    on_request: Callable[[str, int], None] | None = None,
     solve_steady_state: bool = False,
 ) -> GenerationOutcome:
     """Produce validated pairing, controller spec and scenario for ``plant``.
@@ -179,6 +188,7 @@ def run_design_generation(
         strategies: hand-written strategies by task name (``{"pairing": select_pairing}``), called
             in-process as ``fn(StrategyContext, *upstream results)``.
         on_attempt: called after every attempt (for evidence written as it happens).
+        on_request: called as ``f(task_name, attempt)`` just before the backend is asked (progress).
 
     Raises:
         GenerationError: a task exhausted its attempts; the message holds the last error.
@@ -233,6 +243,8 @@ def run_design_generation(
         cached = cache.get(key) if cache is not None else None
         if cached is not None:
             t0 = time.perf_counter()
+            if on_request is not None:
+                on_request(task.name, 0)
             try:
                 value = _validate_module(task, cached["source"], plant, upstream_values, upstream_json, options,
                                          context_spec, limits)
@@ -241,9 +253,20 @@ def run_design_generation(
                                      f"cached artifact failed re-validation: {exc.reason}", cached=True))
             else:
                 atomic_write_text(target, cached["source"])
-                record(AttemptRecord(task.name, 0, backend.name, cached.get("model"), prompt_hash,
-                                     prompts.sha256_text(cached["source"]), None, True,
-                                     validation_time_s=time.perf_counter() - t0, cached=True, module_path=str(target)))
+                original = [AttemptRecord.from_dict(a) for a in cached.get("attempts") or []]
+                if original:
+                    # The attempts that produced the artifact, with their original tokens and
+                    # cost, marked cached: the accounting of the design does not vanish on a rerun.
+                    for rec in original:
+                        rec.cached = True
+                    original[-1].module_path = str(target)
+                    for rec in original:
+                        record(rec)
+                else:  # an entry written before attempts were cached
+                    record(AttemptRecord(task.name, 0, backend.name, cached.get("model"), prompt_hash,
+                                         prompts.sha256_text(cached["source"]), None, True,
+                                         validation_time_s=time.perf_counter() - t0, cached=True,
+                                         module_path=str(target)))
                 outcome_values[task.name] = value
                 upstream_modules[task.name] = cached["source"]
                 upstream_hashes[task.name] = prompts.sha256_text(cached["source"])
@@ -257,7 +280,17 @@ def run_design_generation(
                 context={"task": task.name, "plant_name": plant.name, "task_values": ctx["task_values"],
                          "exports": list(task.exports), "entry": task.entry},
             )
-            response = backend.generate(request)
+            if on_request is not None:
+                on_request(task.name, attempt)
+            t_request = time.perf_counter()
+            try:
+                response = backend.generate(request)
+            except BackendError as exc:
+                # Recorded before it propagates, so a failed design still says what the backend did.
+                record(AttemptRecord(task.name, attempt, backend.name, None, prompts.sha256_text(system + user_prompt),
+                                     None, None, False, "backend", str(exc),
+                                     generation_time_s=time.perf_counter() - t_request))
+                raise
             source = strip_code_fence(response.text)
             if last_error is not None and prompts.sha256_text(source) == last_failed_hash:
                 # A deterministic backend answering a repair with the same failed module will not
@@ -274,7 +307,8 @@ def run_design_generation(
                 prompts.sha256_text(source), response.text, False,
                 prompt_tokens=response.usage.prompt_tokens, completion_tokens=response.usage.completion_tokens,
                 cost_usd=response.usage.cost_usd, generation_time_s=response.wall_time_s,
-                module_path=str(attempt_path),
+                module_path=str(attempt_path), retries=response.retries,
+                transient_errors=list(response.transient_errors),
             )
             try:
                 value = _validate_module(task, source, plant, upstream_values, upstream_json, options, context_spec, limits)
@@ -294,8 +328,10 @@ def run_design_generation(
             upstream_hashes[task.name] = prompts.sha256_text(source)
             modules[task.name] = str(target)
             if cache is not None:
+                task_attempts = [a.as_dict() for a in attempts if a.task == task.name and not a.cached]
                 cache.put(key, {"task": task.name, "source": source, "backend": backend.name, "model": response.model,
-                                "prompt_sha256": prompt_hash, "prompt_version": prompts.PROMPT_VERSION})
+                                "prompt_sha256": prompt_hash, "prompt_version": prompts.PROMPT_VERSION,
+                                "attempts": task_attempts})
             break
         else:
             raise GenerationError(
