@@ -41,6 +41,10 @@ class UserInputError(AutoctlError, ValueError):
         return (type(self), (self.field, self.problem, self.fix))
 
 
+class RunFolderError(UserInputError):
+    """The run folder (``--out``) cannot be used as asked: not writable, busy, or holding another run."""
+
+
 class PlantContractError(UserInputError):
     """The source model or its ``MODEL_METADATA`` violates the plant contract."""
 

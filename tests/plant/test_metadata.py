@@ -97,6 +97,24 @@ def test_number_given_as_text_is_rejected():
     assert "give a number" in str(err)
 
 
+@pytest.mark.parametrize("where, value", [("nominal", "100"), ("nominal", True), ("bounds", ["0", 10.0])])
+def test_a_numeric_string_or_bool_is_not_a_number(where, value):
+    meta = first_order_metadata()
+    meta["mvs"][0][where] = value
+    err = parse_error(meta)
+    assert err.field.startswith(f"MODEL_METADATA.mvs[0].{where}")
+    assert "without quotes" in str(err)
+
+
+def test_integers_and_numpy_numbers_are_numbers():
+    import numpy as np
+
+    meta = first_order_metadata()
+    meta["mvs"][0]["nominal"] = np.float64(meta["mvs"][0]["nominal"])
+    meta["cvs"][0]["nominal"] = int(meta["cvs"][0]["nominal"])
+    assert parse_metadata(meta).cvs[0].nominal == int(meta["cvs"][0]["nominal"])
+
+
 def test_bounds_need_two_entries():
     meta = first_order_metadata()
     meta["mvs"][0]["bounds"] = [0.0]

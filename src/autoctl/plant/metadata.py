@@ -7,11 +7,16 @@ field the way the user wrote it (``MODEL_METADATA.mvs[1].bounds``) and says how 
 
 from __future__ import annotations
 
-from typing import Literal
+from typing import Annotated, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
+from pydantic import BaseModel, ConfigDict, Field, Strict, ValidationError, field_validator
 
 from ..errors import PlantContractError
+
+
+# A number must be written as a number: "100" (a string) is refused rather than read as 100.0,
+# since a quoted value is usually a mistake elsewhere too (a unit pasted in, a wrong column).
+Number = Annotated[float, Strict()]
 
 
 class _Strict(BaseModel):
@@ -22,33 +27,33 @@ class NormalizationSpec(_Strict):
     """How a channel is normalized: ``nominal_centered`` (needs ``span``), ``minmax`` or ``identity``."""
 
     kind: Literal["nominal_centered", "minmax", "identity"]
-    span: float | None = Field(default=None, description="half-width s of the nominal-centered map, in the channel's unit")
-    lower: float | None = Field(default=None, description="minmax lower end; defaults to the channel's lower bound")
-    upper: float | None = Field(default=None, description="minmax upper end; defaults to the channel's upper bound")
+    span: Number | None = Field(default=None, description="half-width s of the nominal-centered map, in the channel's unit")
+    lower: Number | None = Field(default=None, description="minmax lower end; defaults to the channel's lower bound")
+    upper: Number | None = Field(default=None, description="minmax upper end; defaults to the channel's upper bound")
 
 
 class SourceMapSpec(_Strict):
     """Model input coordinate -> physical value: ``physical = offset + scale * source``."""
 
-    offset: float = 0.0
-    scale: float = 1.0
+    offset: Number = 0.0
+    scale: Number = 1.0
 
 
 class StateSpec(_Strict):
     name: str
     unit: str = ""
-    scale: float = Field(default=1.0, description="physical = scale * state as the model stores it")
-    nominal: float = Field(description="nominal physical value")
-    lower: float | None = Field(default=None, description="physical lower bound of the domain (guard)")
-    upper: float | None = Field(default=None, description="physical upper bound of the domain (guard)")
+    scale: Number = Field(default=1.0, description="physical = scale * state as the model stores it")
+    nominal: Number = Field(description="nominal physical value")
+    lower: Number | None = Field(default=None, description="physical lower bound of the domain (guard)")
+    upper: Number | None = Field(default=None, description="physical upper bound of the domain (guard)")
     description: str = ""
 
 
 class MVSpec(_Strict):
     name: str
     unit: str = ""
-    nominal: float
-    bounds: tuple[float, float] = Field(description="actuator bounds [lower, upper] in physical units")
+    nominal: Number
+    bounds: tuple[Number, Number] = Field(description="actuator bounds [lower, upper] in physical units")
     normalization: NormalizationSpec = NormalizationSpec(kind="minmax")
     description: str = ""
 
@@ -56,7 +61,7 @@ class MVSpec(_Strict):
 class CVSpec(_Strict):
     name: str
     unit: str = ""
-    nominal: float
+    nominal: Number
     normalization: NormalizationSpec
     description: str = ""
 
@@ -64,8 +69,8 @@ class CVSpec(_Strict):
 class DisturbanceSpec(_Strict):
     name: str
     unit: str = ""
-    nominal: float = Field(description="nominal physical value")
-    bounds: tuple[float, float] | None = Field(
+    nominal: Number = Field(description="nominal physical value")
+    bounds: tuple[Number, Number] | None = Field(
         default=None, description="physical range; defaults to the image of source coordinates [0, 1]"
     )
     source_map: SourceMapSpec = SourceMapSpec()
@@ -89,12 +94,12 @@ class ModelMetadata(_Strict):
     mvs: list[MVSpec] = Field(min_length=1)
     cvs: list[CVSpec] = Field(min_length=1)
     disturbances: list[DisturbanceSpec] = []
-    constants: dict[str, float] = {}
+    constants: dict[str, Number] = {}
     symbolic: Literal["auto", "callback"] = Field(
         default="auto",
         description="'auto' traces the model with CasADi symbols; 'callback' wraps a NumPy-only model",
     )
-    steady_state_tolerance: float = Field(default=1e-6, gt=0)
+    steady_state_tolerance: Number = Field(default=1e-6, gt=0)
 
     @field_validator("states", "mvs", "cvs", "disturbances")
     @classmethod
@@ -110,7 +115,7 @@ _FIXES = {
     "missing": "add this key.",
     "extra_forbidden": "remove it, or check its spelling against docs/source-model.md.",
     "float_parsing": "give a number.",
-    "float_type": "give a number.",
+    "float_type": "give a number, without quotes (100, not \"100\").",
     "too_short": "declare at least one entry.",
 }
 
