@@ -9,7 +9,8 @@ import pytest
 
 import autoctl
 from autoctl.errors import UserInputError
-from autoctl.orchestration.evidence import EvaluationLog, EvidenceRecord
+from autoctl.orchestration.evidence import EvidenceRecord
+from autoctl.runfolder import EvaluationLog
 from support.plants import GAS_PREHEATER, QUADRUPLE_TANK, REPO
 
 FRAGILE_TANK = REPO / "tests" / "support" / "models" / "fragile_tank.py"

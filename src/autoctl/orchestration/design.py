@@ -21,14 +21,14 @@ import json
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 
 from .. import __version__
 from ..backends.base import Backend
 from ..backends.registry import resolve_backend
-from ..errors import UserInputError
+from ..errors import AutoctlError, RunFolderError, UserInputError
 from ..generation.atomic import atomic_write_text
 from ..generation.pipeline import DesignOptions, run_design_generation
 from ..generation.prompts import PROMPT_VERSION, templates_hash
@@ -37,9 +37,13 @@ from ..plant.adapter import load_plant
 from ..plant.contract import PlantContract
 from ..simulation.engine import ClosedLoopEngine, EngineSettings
 from ..simulation.metrics import compute_metrics
+from ..progress import ProgressSink, as_sink
+from ..runfolder import (
+    EvaluationLog, RunFolderLock, check_out_dir, clean_temporaries, configuration_differences, move_previous_run,
+)
+from ..runfolder.folder import FIELD as FOLDER_FIELD
 from .evidence import (
-    Comparison, ControllerRun, EvaluationLog, EvaluationRecord, EvidenceRecord, StageSummary, TuningRecord,
-    save_trajectories,
+    Comparison, ControllerRun, EvaluationRecord, EvidenceRecord, StageSummary, TuningRecord, save_trajectories,
 )
 
 _DESIGN_OPTIONS = (
@@ -145,21 +149,29 @@ def design(plant: str | Path | PlantContract, backend: str | Backend = "template
         dt_control_s, rk4_substeps: engine settings (0.25 s, 4).
         kp_factors, ki_factors: the local box (default (0.5, 1.5) and (0.25, 4.0)).
         tuning_options: further :class:`~autoctl.tuning.TuningConfig` fields.
-        resume: continue an interrupted run in ``out_dir`` (default True).
-        progress: callable ``f(record, total)`` called after every evaluation (the CLI's bar).
+        resume: continue an interrupted run in ``out_dir`` (default True). A folder holding a run
+            with other options is refused; ``resume=False`` (``--fresh``) moves that run to
+            ``out_dir/previous/<UTC>/`` and starts over.
+        progress: a :class:`~autoctl.progress.ProgressSink` (stages, requests, evaluations,
+            notices) or a callable ``f(record, total)`` called after every evaluation.
         sandbox_timeout_s: time limit of each sandboxed strategy run (default 120 s).
         solve_steady_state: solve for the nominal steady state when loading a path.
 
     Raises:
-        UserInputError: an unknown option or a bad value, naming it.
+        UserInputError: an unknown option or a bad value, naming it; checked before any request.
+        RunFolderError: ``out_dir`` is unusable, locked by another run, or holds another run.
     """
     unknown = sorted(set(options) - set(_DESIGN_OPTIONS))
     if unknown:
         raise UserInputError(f"design({unknown[0]}=...)", f"unknown option(s) {unknown}.",
                              f"valid options: {', '.join(_DESIGN_OPTIONS)}.")
-    from ..tuning import TuningConfig, tune
-
-    stages: list[StageSummary] = []
+    sink = as_sink(options.get("progress"))
+    # Everything that can be checked before spending anything is checked here: the folder, the
+    # numbers, the backend's credentials. Generation (paid requests) starts only after.
+    out_given = "out_dir" in options and options["out_dir"] is not None
+    out_dir = check_out_dir(options["out_dir"]) if out_given else None
+    t0 = time.perf_counter()
+    sink.stage_started("load", str(plant) if isinstance(plant, (str, Path)) else getattr(plant, "name", ""))
     solve_ss = bool(options.get("solve_steady_state", False))
     if isinstance(plant, PlantContract):
         contract = plant
@@ -167,9 +179,92 @@ def design(plant: str | Path | PlantContract, backend: str | Backend = "template
         contract = load_plant(plant, solve_steady_state=solve_ss)
     else:
         raise UserInputError("plant", f"expected a path or a PlantContract, got {type(plant).__name__}.")
-    out_dir = Path(options.get("out_dir") or Path("autoctl-runs") / contract.name)
-    out_dir.mkdir(parents=True, exist_ok=True)
+    if out_dir is None:
+        out_dir = check_out_dir(Path("autoctl-runs") / contract.name)
+    seed = options.get("seed", 0)
+    if not isinstance(seed, int) or isinstance(seed, bool) or seed < 0:
+        raise UserInputError("seed (--seed)", f"must be a non-negative integer, got {seed!r}.")
+    # Every CV gets one PI loop (the pairing validator requires it): 2 gains per CV.
+    budget, n_mesh = _checked_budget(options, n_parameters=2 * len(contract.cvs))
     backend_obj = resolve_backend(backend, **dict(options.get("backend_options") or {}))
+    backend_obj.preflight()
+    sink.stage_finished("load", time.perf_counter() - t0, contract.name)
+    with RunFolderLock(out_dir):
+        clean_temporaries(out_dir)
+        return _design_in_folder(contract, backend_obj, out_dir, options, sink, seed=seed, budget=budget,
+                                 n_mesh=n_mesh, solve_ss=solve_ss)
+
+
+def _checked_budget(options: dict, *, n_parameters: int) -> tuple[int, int]:
+    """``(budget, n_mesh)`` checked against the schedule before anything is spent."""
+    n_mesh = options.get("n_mesh", 6)
+    if not isinstance(n_mesh, int) or isinstance(n_mesh, bool) or n_mesh < 0:
+        raise UserInputError("n_mesh (--n-mesh)", f"must be an integer >= 0, got {n_mesh!r}.")
+    fixed = 1 + 2 * n_parameters + n_mesh
+    budget = options.get("budget", None)
+    if budget is None:
+        budget = fixed + 40
+    if not isinstance(budget, int) or isinstance(budget, bool) or budget < fixed + 1:
+        raise UserInputError("budget (--budget)", f"must be an integer of at least {fixed + 1} "
+                             f"(1 initial + {2 * n_parameters} seed points + {n_mesh} mesh + 1 BO), got {budget!r}.",
+                             f"raise --budget to {fixed + 1} or more, or lower --n-mesh.")
+    q = options.get("q", 1)
+    if not isinstance(q, int) or isinstance(q, bool) or q < 1:
+        raise UserInputError("q", f"must be an integer >= 1, got {q!r}.")
+    return budget, n_mesh
+
+
+def _run_options(contract: PlantContract, backend_name: str, options: dict, *, seed: int, budget: int,
+                 n_mesh: int) -> dict:
+    """The user's choices that shape a run, known before generation (compared on resume)."""
+    return _jsonable({
+        "plant_sha256": contract.source_sha256, "backend": backend_name,
+        "preset": options.get("preset", "paper"), "anti_windup": options.get("anti_windup", "clamping"),
+        "seed": seed, "budget": budget, "n_mesh": n_mesh, "q": options.get("q", 1),
+        "dt_control_s": options.get("dt_control_s", 0.25), "rk4_substeps": options.get("rk4_substeps", 4),
+        "jit": bool(options.get("jit", True)), "kp_factors": options.get("kp_factors", (0.5, 1.5)),
+        "ki_factors": options.get("ki_factors", (0.25, 4.0)), "tuning_options": options.get("tuning_options") or {},
+        "solve_steady_state": bool(options.get("solve_steady_state", False)),
+        "strategies": sorted(options.get("strategies") or {}), "autoctl_version": __version__,
+    })
+
+
+def _previous_run(out_dir: Path) -> dict | None:
+    try:
+        return json.loads((out_dir / "run.json").read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        return None
+    except ValueError:
+        return {}  # unreadable: treated as a run with an unknown configuration
+
+
+def _refuse_changed(out_dir: Path, what: str, differences: list[str]) -> RunFolderError:
+    shown = "; ".join(differences[:6]) + (f"; and {len(differences) - 6} more" if len(differences) > 6 else "")
+    return RunFolderError(
+        FOLDER_FIELD,
+        f"{out_dir} holds a run with a different {what} ({shown}); it was left untouched.",
+        "rerun with --fresh (design(..., resume=False)) to start over (the previous run is moved to "
+        f"{out_dir / 'previous'}/), or choose another --out folder.",
+    )
+
+
+def _design_in_folder(contract: PlantContract, backend_obj: Backend, out_dir: Path, options: dict,
+                      sink: ProgressSink, *, seed: int, budget: int, n_mesh: int, solve_ss: bool) -> DesignResult:
+    stages: list[StageSummary] = []
+    from ..tuning import TuningConfig, tune
+
+    run_options = _run_options(contract, backend_obj.name, options, seed=seed, budget=budget, n_mesh=n_mesh)
+    previous = _previous_run(out_dir)
+    resume = bool(options.get("resume", True))
+    if previous is not None and not resume:
+        moved = move_previous_run(out_dir)
+        if moved is not None:
+            sink.notice(f"--fresh: the previous run in {out_dir} was moved to {moved}.")
+        previous = None
+    elif previous is not None and previous.get("options") != run_options:
+        raise _refuse_changed(out_dir, "configuration",
+                              configuration_differences(previous.get("options") or {}, run_options)
+                              or ["written by an older autoctl"])
     design_opts = DesignOptions(
         preset=options.get("preset", "paper"),
         anti_windup=options.get("anti_windup", "clamping"),
@@ -180,39 +275,47 @@ def design(plant: str | Path | PlantContract, backend: str | Backend = "template
         rk4_substeps=int(options.get("rk4_substeps", 4)),
         jit=bool(options.get("jit", True)) and contract.is_traceable,
     )
-    seed = options.get("seed", 0)
-    if not isinstance(seed, int) or isinstance(seed, bool) or seed < 0:
-        raise UserInputError("seed", f"must be a non-negative integer, got {seed!r}.")
     cache_opt = options.get("cache_dir", None)
     cache_dir = None if cache_opt is False else Path(cache_opt) if cache_opt else out_dir / "cache"
     timeout = float(options.get("sandbox_timeout_s", 120.0))
 
     # 1. generate -----------------------------------------------------------------------------
     t0 = time.perf_counter()
-    generation = run_design_generation(
-        contract, backend_obj, workdir=out_dir / "generated", metadata=_metadata_for_prompt(contract),
-        options=design_opts, cache_dir=cache_dir, strategies=options.get("strategies"),
-        limits=SandboxLimits(timeout_s=timeout), solve_steady_state=solve_ss,
-    )
+    sink.stage_started("generate", backend_obj.name)
+    attempts_so_far: list = []
+
+    def on_attempt(record) -> None:
+        # Written after every attempt, so a failed or killed design still records what the
+        # backend was asked, answered, and cost.
+        attempts_so_far.append(_jsonable(record.as_dict()))
+        _write_generation_record(out_dir, "running", attempts_so_far)
+
+    try:
+        generation = run_design_generation(
+            contract, backend_obj, workdir=out_dir / "generated", metadata=_metadata_for_prompt(contract),
+            options=design_opts, cache_dir=cache_dir, strategies=options.get("strategies"),
+            limits=SandboxLimits(timeout_s=timeout), solve_steady_state=solve_ss,
+            on_attempt=on_attempt, on_request=sink.generation_request,
+        )
+    except AutoctlError as exc:
+        _write_generation_record(out_dir, "failed", attempts_so_far, error=f"{type(exc).__name__}: {exc}")
+        raise
+    _write_generation_record(out_dir, "completed", attempts_so_far)
     spec, scenario, pairing = generation.controller_spec, generation.scenario, generation.pairing
     _stage(stages, out_dir, "generate", t0, {
         "backend": backend_obj.name, "attempts": len(generation.attempts),
         "pairs": [p.model_dump() for p in pairing.pairs], "t_block_s": scenario.t_block_s,
         "cached": all(a.cached for a in generation.attempts if a.backend != "hand-written"),
     })
+    sink.stage_finished("generate", stages[-1].wall_time_s, f"{len(generation.attempts)} attempt(s)")
 
     # 2. configure ----------------------------------------------------------------------------
     t0 = time.perf_counter()
     dim = spec.n_parameters
-    budget = options.get("budget", None)
-    n_mesh = int(options.get("n_mesh", 6))
     fixed = 1 + 2 * dim + n_mesh
-    if budget is None:
-        budget = fixed + 40
-    if not isinstance(budget, int) or budget < fixed + 1:
-        raise UserInputError("budget", f"must be an integer of at least {fixed + 1} "
-                             f"(1 initial + {2 * dim} seed points + {n_mesh} mesh + 1 BO), got {budget!r}.",
-                             "raise the budget or lower n_mesh.")
+    if budget < fixed + 1:  # a spec with other than two gains per loop (a hand-written strategy)
+        raise UserInputError("budget (--budget)", f"must be at least {fixed + 1} for this controller's {dim} gains, "
+                             f"got {budget}.", "raise --budget or lower --n-mesh.")
     tuning_extra = dict(options.get("tuning_options") or {})
     try:
         config = TuningConfig(n_mesh=n_mesh, n_bo_evaluations=budget - fixed, q=int(options.get("q", 1)), seed=seed,
@@ -235,28 +338,27 @@ def design(plant: str | Path | PlantContract, backend: str | Backend = "template
     }
     config_hash = hashlib.sha256(json.dumps(configuration, sort_keys=True).encode()).hexdigest()
     _stage(stages, out_dir, "configure", t0, {"configuration_sha256": config_hash, "evaluations": budget})
+    if previous is not None and previous.get("configuration_sha256") != config_hash:
+        raise _refuse_changed(out_dir, "set of generated modules",
+                              configuration_differences(previous.get("configuration") or {}, configuration)
+                              or ["configuration hash differs"])
 
     # 3. scenario -----------------------------------------------------------------------------
     t0 = time.perf_counter()
+    sink.stage_started("scenario", f"{scenario.duration_s:g} s, {len(scenario.segments)} segments")
     engine = ClosedLoopEngine(contract, spec, scenario, engine_settings)
     _ = engine.summary_function  # compile now, so the optimize stage times tuning only
     _stage(stages, out_dir, "scenario", t0, {"duration_s": scenario.duration_s, "n_steps": engine.n_steps,
                                               "segments": len(scenario.segments), "jit": engine_settings.jit})
+    sink.stage_finished("scenario", stages[-1].wall_time_s)
 
     # 4. optimize -----------------------------------------------------------------------------
     t0 = time.perf_counter()
+    sink.stage_started("tuning", f"{budget} evaluations")
+    history, log_notices = _verified_history(out_dir, previous, config_hash, engine, sink)
     log = EvaluationLog(out_dir / "evaluations.jsonl")
-    run_file = out_dir / "run.json"
-    history: list[EvaluationRecord] = []
-    if run_file.is_file() and options.get("resume", True):
-        previous = json.loads(run_file.read_text())
-        if previous.get("configuration_sha256") == config_hash:
-            history = log.read()
-        else:
-            log.rewrite([])
-    else:
-        log.rewrite([])
-    atomic_write_text(run_file, json.dumps({"configuration_sha256": config_hash, "configuration": configuration}, indent=1))
+    atomic_write_text(out_dir / "run.json", json.dumps({"configuration_sha256": config_hash, "options": run_options,
+                                                         "configuration": configuration}, indent=1))
     details: dict[bytes, Any] = {}
 
     def objective(thetas: np.ndarray) -> np.ndarray:
@@ -265,7 +367,6 @@ def design(plant: str | Path | PlantContract, backend: str | Backend = "template
             details[np.asarray(th, float).tobytes()] = ev
         return np.array([ev.objective for ev in evaluations])
 
-    progress: Callable | None = options.get("progress")
     total = config.total_evaluations(dim)
     records: list[EvaluationRecord] = list(history)
 
@@ -280,8 +381,7 @@ def design(plant: str | Path | PlantContract, backend: str | Backend = "template
         )
         log.append(item)
         records.append(item)
-        if progress is not None:
-            progress(item, total)
+        sink.evaluation(item, total)
 
     result = tune(objective, box, config,
                   history=[{"theta": r.theta, "J": r.objective, "wall_time_s": r.wall_time_s} for r in history],
@@ -290,10 +390,13 @@ def design(plant: str | Path | PlantContract, backend: str | Backend = "template
         "evaluations": len(result.records), "resumed_from": len(history), "best_objective": result.best_J,
         "best_index": result.best_index, "failures": sum(r.failed for r in records),
         "tuning_wall_time_s": result.wall_time_s, "surrogate_fit_time_s": result.fit_time_s,
+        "log_notices": log_notices,
     })
+    sink.stage_finished("tuning", stages[-1].wall_time_s, f"best J {result.best_J:.4e}")
 
     # 5. replay -------------------------------------------------------------------------------
     t0 = time.perf_counter()
+    sink.stage_started("replay", "baseline and best")
     baseline = engine.simulate(spec.theta_initial)
     best = engine.simulate(result.best_theta)
     m_base, m_best = compute_metrics(baseline), compute_metrics(best)
@@ -308,6 +411,7 @@ def design(plant: str | Path | PlantContract, backend: str | Backend = "template
     )
     _stage(stages, out_dir, "replay", t0, {"baseline_objective": m_base.objective, "optimized_objective": m_best.objective,
                                             "objective_change_percent": change})
+    sink.stage_finished("replay", stages[-1].wall_time_s, f"J {change:+.2f} %")
 
     evidence = EvidenceRecord(
         autoctl_version=__version__,
@@ -338,6 +442,48 @@ def design(plant: str | Path | PlantContract, backend: str | Backend = "template
         baseline_metrics=m_base, best=best, best_metrics=m_best, best_theta=np.asarray(result.best_theta, float),
         tuning=result, evidence=evidence, out_dir=out_dir, engine=engine,
     )
+
+
+def _write_generation_record(out_dir: Path, status: str, attempts: list, error: str | None = None) -> None:
+    """``generation.json``: every generation attempt so far (hashes, latency, tokens, cost, reason)."""
+    usage = {key: sum(a.get(key) or 0 for a in attempts if not a.get("cached"))
+             for key in ("prompt_tokens", "completion_tokens", "cost_usd")}
+    atomic_write_text(out_dir / "generation.json", json.dumps(
+        {"status": status, "error": error, "new_request_totals": usage, "attempts": attempts}, indent=1))
+
+
+def _verified_history(out_dir: Path, previous: dict | None, config_hash: str, engine, sink: ProgressSink):
+    """The records of an interrupted run that can be trusted, and what was found on the way.
+
+    The log is read strictly (:class:`~autoctl.runfolder.EvaluationLog`); then the best record's
+    J is simulated again: checksums catch an edit, but not one whose author recomputed them.
+    A record that fails is not trusted, nor is anything after it; the log is rewritten with the
+    verified records, the file as found kept beside it.
+    """
+    log = EvaluationLog(out_dir / "evaluations.jsonl")
+    if previous is None:
+        log.start(config_hash, [])
+        return [], []
+    readout = log.inspect()
+    notices = list(readout.notices)
+    history = list(readout.records)
+    if readout.configuration_sha256 not in (None, config_hash):
+        notices.append("evaluations.jsonl belongs to another configuration; none of its records is used.")
+        history, readout.damaged = [], True
+    if history:
+        best = min(history, key=lambda r: r.objective)
+        replayed = float(engine.evaluate_batch(np.asarray([best.theta], float))[0].objective)
+        if not np.isclose(replayed, best.objective, rtol=1e-9, atol=0.0):
+            notices.append(f"evaluation #{best.index + 1} records J = {best.objective:.6g} but simulates to "
+                           f"{replayed:.6g}; it and the evaluations after it are run again.")
+            history, readout.damaged = history[:best.index], True
+    if readout.damaged or readout.needs_rewrite or len(history) != len(readout.records):
+        kept = log.start(config_hash, history, keep_damaged=readout.damaged)
+        if kept is not None:
+            notices.append(f"the log as found is kept in {kept.name}.")
+    for text in notices:
+        sink.notice(text)
+    return history, notices
 
 
 def _jsonable(value):

@@ -4,8 +4,9 @@ A run folder holds:
 
 * ``evidence.json``: the :class:`EvidenceRecord` (configuration, hashes, generation attempts,
   pairing diagnostics, every evaluation, incumbent trace, final comparison, stage summaries);
-* ``evaluations.jsonl``: one :class:`EvaluationRecord` per line, appended and flushed as each
-  evaluation happens, so an interrupted run loses nothing and can resume;
+* ``evaluations.jsonl``: one checksummed :class:`EvaluationRecord` per line, appended and flushed as
+  each evaluation happens, so an interrupted run loses nothing and can resume
+  (:class:`autoctl.runfolder.EvaluationLog`);
 * ``trajectories.npz``: baseline and optimized replays (see :func:`save_trajectories`);
 * ``stages/<name>.json``: the machine-readable summary of each stage;
 * ``generated/``: the validated modules and every attempt.
@@ -114,37 +115,6 @@ class EvidenceRecord(_Model):
         return cls.model_validate_json(path.read_text(encoding="utf-8"))
 
 
-class EvaluationLog:
-    """Append-only JSON-lines log of evaluations, flushed to disk after every line."""
-
-    def __init__(self, path: str | Path) -> None:
-        self.path = Path(path)
-
-    def read(self) -> list[EvaluationRecord]:
-        if not self.path.is_file():
-            return []
-        records = []
-        for line in self.path.read_text(encoding="utf-8").splitlines():
-            line = line.strip()
-            if not line:
-                continue
-            try:
-                records.append(EvaluationRecord.model_validate_json(line))
-            except ValueError:
-                break  # a torn last line from an interrupted write: everything before it stands
-        return records
-
-    def append(self, record: EvaluationRecord) -> None:
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        with open(self.path, "a", encoding="utf-8") as handle:
-            handle.write(record.model_dump_json() + "\n")
-            handle.flush()
-            os.fsync(handle.fileno())
-
-    def rewrite(self, records: list[EvaluationRecord]) -> None:
-        atomic_write_text(self.path, "".join(r.model_dump_json() + "\n" for r in records))
-
-
 def save_trajectories(path: str | Path, runs: dict[str, Any]) -> Path:
     """Save replays as ``<label>__<field>`` arrays plus ``<label>__names`` (JSON of channel names)."""
     arrays: dict[str, np.ndarray] = {}
@@ -156,9 +126,12 @@ def save_trajectories(path: str | Path, runs: dict[str, Any]) -> Path:
         arrays[f"{label}__names"] = np.array(json.dumps(names))
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(".tmp.npz")
-    np.savez_compressed(tmp, **arrays)
-    os.replace(tmp, path)
+    tmp = path.with_name(f".{path.stem}.tmp.npz")
+    try:
+        np.savez_compressed(tmp, **arrays)
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
     return path
 
 
