@@ -8,6 +8,8 @@ import numpy as np
 import pytest
 
 import autoctl
+import autoctl.progress
+from pathlib import Path
 from autoctl.errors import UserInputError
 from autoctl.orchestration.evidence import EvidenceRecord
 from autoctl.runfolder import EvaluationLog
@@ -148,3 +150,90 @@ def test_public_api_surface():
         autoctl.not_a_name  # noqa: B018
     plant = autoctl.load_plant(GAS_PREHEATER)
     assert np.isclose(plant.x_nominal[0] * plant.states[0].scale, 503.6267, atol=1e-4)
+
+
+# ---------------------------------------------------------------------- run-folder integrity
+def _log_lines(out) -> list[bytes]:
+    return (out / "evaluations.jsonl").read_bytes().split(b"\n")[:-1]
+
+
+def _corrupt(out, kind: str) -> None:
+    path = out / "evaluations.jsonl"
+    lines = _log_lines(out)
+    if kind == "torn":
+        path.write_bytes(b"\n".join(lines[:9]) + b"\n" + lines[9][:40])
+    elif kind == "garbage_mid_file":
+        path.write_bytes(b"\n".join(lines[:5] + [b"#### not json ####"] + lines[5:]) + b"\n")
+    elif kind == "duplicated_last_line":
+        path.write_bytes(b"\n".join(lines + [lines[-1]]) + b"\n")
+    elif kind == "edited_objective":
+        line = json.loads(lines[-1])
+        line["record"]["objective"] = 1e-9
+        path.write_bytes(b"\n".join(lines[:-1] + [json.dumps(line).encode()]) + b"\n")
+    elif kind == "edited_and_rechained":  # checksums recomputed: only the replay of the best J can tell
+        log = EvaluationLog(path)
+        readout = log.inspect()
+        records = list(readout.records)
+        records[-1] = records[-1].model_copy(update={"objective": 1e-9, "incumbent": 1e-9})
+        log.start(readout.configuration_sha256, records)
+    else:
+        raise AssertionError(kind)
+
+
+@pytest.mark.parametrize("kind", ["torn", "garbage_mid_file", "duplicated_last_line", "edited_objective",
+                                  "edited_and_rechained"])
+def test_a_damaged_log_resumes_to_the_uninterrupted_result(gas_run, tmp_path, cache_dir, kind):
+    import shutil
+
+    out = Path(shutil.copytree(gas_run.out_dir, tmp_path / "run"))
+    _corrupt(out, kind)
+    notices = []
+
+    class Notices(autoctl.progress.ProgressSink):
+        def notice(self, text):
+            notices.append(text)
+
+    again = autoctl.design(GAS_PREHEATER, out_dir=out, cache_dir=cache_dir, seed=3, progress=Notices(), **SHORT)
+    assert _sequence(again.evidence) == _sequence(gas_run.evidence)
+    assert again.evidence.tuning.best_objective == gas_run.evidence.tuning.best_objective
+    assert [r.index for r in EvaluationLog(out / "evaluations.jsonl").read()] == list(range(SHORT["budget"]))
+    assert notices, "a repaired log must be reported"
+    expected = {"torn": "cut off by an interrupted write", "garbage_mid_file": "line 6: not a log record",
+                "duplicated_last_line": "a repeat of line", "edited_objective": "checksum mismatch for evaluation #13",
+                "edited_and_rechained": "evaluation #14 records J = 1e-09 but simulates to"}[kind]
+    assert any(expected in n for n in notices), notices
+    if kind in ("garbage_mid_file", "edited_objective", "edited_and_rechained"):
+        assert list(out.glob("evaluations.jsonl.damaged-*")), "the log as found must be kept"
+    summary = again.evidence.stages[3].summary
+    assert summary["log_notices"] == notices
+    if kind == "garbage_mid_file":
+        assert summary["resumed_from"] == SHORT["budget"]  # the records after the garbage were kept
+
+
+def test_a_changed_configuration_is_refused_and_fresh_moves_the_old_run_aside(gas_run, tmp_path, cache_dir):
+    import shutil
+
+    from autoctl.errors import RunFolderError
+
+    out = Path(shutil.copytree(gas_run.out_dir, tmp_path / "run"))
+    before = (out / "evidence.json").read_bytes()
+    with pytest.raises(RunFolderError, match=r"holds a run with a different configuration \(budget: 14 -> 15\)") as info:
+        autoctl.design(GAS_PREHEATER, out_dir=out, cache_dir=cache_dir, seed=3, budget=15, n_mesh=2)
+    assert "--fresh" in str(info.value)
+    assert (out / "evidence.json").read_bytes() == before  # untouched
+    fresh = autoctl.design(GAS_PREHEATER, out_dir=out, cache_dir=cache_dir, seed=3, budget=15, n_mesh=2, resume=False)
+    assert len(fresh.evidence.tuning.evaluations) == 15
+    (previous,) = (out / "previous").iterdir()
+    assert (previous / "evidence.json").read_bytes() == before
+
+
+@pytest.mark.allow_network
+def test_a_budget_too_small_is_refused_before_any_backend_request(openai_server, tmp_path):
+    options = {"api_base": openai_server.url + "/v1", "api_key": "sk-test-budget"}
+    for bad in ({"budget": 3}, {"budget": "20"}, {"n_mesh": -1}, {"n_mesh": 2.5}, {"seed": "1"}):
+        with pytest.raises(UserInputError) as info:
+            autoctl.design(GAS_PREHEATER, "litellm:openai/test-model", out_dir=tmp_path / "o", backend_options=options,
+                           **bad)
+        assert "(--" in info.value.field  # the option is named as the CLI user typed it
+    assert openai_server.requests == []
+    assert not (tmp_path / "o" / "generated").exists()
