@@ -5,6 +5,8 @@ from __future__ import annotations
 import subprocess
 import sys
 
+import pytest
+
 from support.plants import GAS_PREHEATER, QUADRUPLE_TANK
 
 from autoctl.cli import EXIT_DESIGN_FAILED, EXIT_OK, EXIT_USER_ERROR, main
@@ -21,7 +23,12 @@ def test_design_then_report_through_the_cli(tmp_path):
     assert proc.returncode == EXIT_OK, proc.stderr
     assert "objective J" in proc.stdout and "P<->m_out" in proc.stdout
     assert (out / "evidence.json").is_file() and (out / "report" / "report.md").is_file()
-    assert "tuning [" in proc.stderr  # the progress bar
+    # Not a terminal: plain progress lines, one per event, no carriage returns or escape codes.
+    assert "\r" not in proc.stderr and "\x1b[" not in proc.stderr
+    for line in ("load: started", "generate pairing (probes the plant): attempt 1", "generate scenario: attempt 1",
+                 "scenario: done", "tuning eval 1/14", "tuning eval 14/14", "replay: done", "report: done"):
+        assert line in proc.stderr, line
+    assert all(len(line) < 200 for line in proc.stderr.splitlines())
     (out / "report" / "report.md").unlink()
     proc = _cli("report", out)
     assert proc.returncode == EXIT_OK, proc.stderr
@@ -63,3 +70,60 @@ def test_a_design_failure_has_its_own_exit_code(tmp_path, capsys, monkeypatch):
     monkeypatch.setattr(design_module, "design", failing_design)
     assert main(["design", str(GAS_PREHEATER), "--out", str(tmp_path / "o"), "--quiet"]) == EXIT_DESIGN_FAILED
     assert "design failed" in capsys.readouterr().err
+
+
+def test_json_summary_and_quiet(tmp_path):
+    import json
+
+    out = tmp_path / "run"
+    proc = _cli("design", GAS_PREHEATER, "--out", out, "--budget", "14", "--n-mesh", "2", "--quiet", "--json",
+                "--no-report")
+    assert proc.returncode == EXIT_OK, proc.stderr
+    assert proc.stderr == ""  # --quiet
+    summary = json.loads(proc.stdout)  # nothing but the JSON on stdout
+    evidence = json.loads((out / "evidence.json").read_text())
+    assert summary["evaluations"] == 14 and summary["best_index"] == evidence["tuning"]["best_index"]
+    assert summary["best_evaluation"] == summary["best_index"] + 1
+    assert summary["objective"]["optimized"] == evidence["comparison"]["optimized"]["metrics"]["objective"]
+    assert summary["pairing"] == [{"cv": "P", "mv": "m_out"}, {"cv": "T", "mv": "Q"}]
+
+
+def test_bad_out_folders_are_named_errors_without_a_traceback(tmp_path):
+    (tmp_path / "a_file").write_text("x")
+    cases = {"": "out_dir (--out): is empty",
+             str(tmp_path / "a_file"): "is a file, not a folder",
+             str(tmp_path / "a_file" / "run"): "which is a file",
+             "/sys/kernel/autoctl-run": "cannot be written"}
+    for out, expected in cases.items():
+        proc = _cli("design", GAS_PREHEATER, "--out", out, "--budget", "14", "--n-mesh", "2", "--quiet")
+        assert proc.returncode == EXIT_USER_ERROR, (out, proc.stderr)
+        assert expected in proc.stderr and "Traceback" not in proc.stderr, proc.stderr
+    assert not (tmp_path.parent / "autoctl-runs").exists()
+
+
+def test_two_concurrent_designs_into_one_folder_the_second_is_refused(tmp_path):
+    out = tmp_path / "shared"
+    args = [sys.executable, "-m", "autoctl.cli", "design", str(GAS_PREHEATER), "--out", str(out), "--budget", "14",
+            "--n-mesh", "2", "--quiet", "--no-report"]
+    first, second = (subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True) for _ in range(2))
+    results = sorted(((p.wait(timeout=300), p.stderr.read(), p.pid) for p in (first, second)), key=lambda r: r[0])
+    (ok_rc, _, winner), (refused_rc, refused_err, _) = results
+    assert (ok_rc, refused_rc) == (EXIT_OK, EXIT_USER_ERROR), refused_err
+    assert f"is in use by another autoctl run: pid {winner}" in refused_err and "--out" in refused_err
+    assert "Fix: pass the history" not in refused_err
+    from autoctl.runfolder import EvaluationLog
+
+    assert [r.index for r in EvaluationLog(out / "evaluations.jsonl").read()] == list(range(14))  # no index twice
+
+
+@pytest.mark.allow_network
+def test_a_budget_too_small_costs_no_request_through_the_cli(openai_server, tmp_path):
+    import os
+
+    env = {**os.environ, "OPENAI_API_KEY": "sk-test-cli"}
+    proc = subprocess.run([sys.executable, "-m", "autoctl.cli", "design", str(GAS_PREHEATER), "--backend",
+                           "litellm:openai/test-model", "--api-base", openai_server.url + "/v1", "--out",
+                           str(tmp_path / "o"), "--budget", "5"], capture_output=True, text=True, timeout=120, env=env)
+    assert proc.returncode == EXIT_USER_ERROR
+    assert "budget (--budget): must be an integer of at least" in proc.stderr and "TuningConfig" not in proc.stderr
+    assert openai_server.requests == []

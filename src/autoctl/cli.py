@@ -1,6 +1,7 @@
 """The ``autoctl`` command line.
 
     autoctl design MODEL.py --backend template --out DIR [--budget N] [--preset paper|simc] [--seed S]
+                   [--quiet] [--json]
     autoctl report DIR
 
 Exit codes: 0 success; 2 user error (bad arguments, malformed model, bad option values);
@@ -49,31 +50,19 @@ def _parser() -> argparse.ArgumentParser:
     d.add_argument("--no-cache", action="store_true", help="do not replay cached generated artifacts")
     d.add_argument("--fresh", action="store_true", help="ignore an interrupted run in DIR and start over")
     d.add_argument("--no-report", action="store_true", help="skip writing report.md/report.html")
-    d.add_argument("--quiet", action="store_true", help="no progress bar")
+    d.add_argument("--quiet", action="store_true", help="no progress display (errors are still shown)")
+    d.add_argument("--json", action="store_true",
+                   help="print a machine-readable summary (JSON) on stdout instead of the table")
     r = sub.add_parser("report", help="regenerate the report of a finished run from its evidence record")
     r.add_argument("run_dir", help="a run folder written by 'autoctl design'")
     return p
 
 
-class _Progress:
-    """A one-line progress bar on stderr with the incumbent objective."""
-
-    def __init__(self, stream=sys.stderr, width: int = 28) -> None:
-        self.stream, self.width, self.t0 = stream, width, time.perf_counter()
-
-    def __call__(self, record, total: int) -> None:
-        done = record.index + 1
-        filled = int(self.width * done / max(total, 1))
-        bar = "#" * filled + "-" * (self.width - filled)
-        fail = " (failed)" if record.failed else ""
-        self.stream.write(f"\rtuning [{bar}] {done}/{total}  best J {record.incumbent:.4e}  "
-                          f"{record.phase:<7}{fail}  {time.perf_counter() - self.t0:5.1f} s")
-        if done >= total:
-            self.stream.write("\n")
-        self.stream.flush()
-
-
 def _design(args) -> int:
+    import json
+    import logging
+
+    from .cli_progress import NoticeHandler, make_progress
     from .orchestration.design import design
 
     options = {
@@ -86,10 +75,32 @@ def _design(args) -> int:
         options["cache_dir"] = False
     if args.api_base:
         options["backend_options"] = {"api_base": args.api_base}
+    sink = None
+    handler = None
     if not args.quiet:
-        options["progress"] = _Progress()
-    print(f"autoctl: designing a controller for {args.model} with the {args.backend} backend", file=sys.stderr)
-    result = design(args.model, args.backend, **options)
+        sink = make_progress(sys.stderr)
+        options["progress"] = sink
+        handler = NoticeHandler(sink)
+        logging.getLogger("autoctl").addHandler(handler)
+        print(f"autoctl: designing a controller for {args.model} with the {args.backend} backend", file=sys.stderr)
+    try:
+        result = design(args.model, args.backend, **options)
+        files = None
+        if not args.no_report:
+            t0 = time.perf_counter()
+            if sink is not None:
+                sink.stage_started("report", str(result.out_dir / "report"))
+            files = result.write_report()
+            if sink is not None:
+                sink.stage_finished("report", time.perf_counter() - t0)
+    finally:
+        if sink is not None:
+            sink.close()
+        if handler is not None:
+            logging.getLogger("autoctl").removeHandler(handler)
+    if args.json:
+        print(json.dumps(_summary(result, files), indent=1))
+        return EXIT_OK
     rows = result.summary_rows()
     widths = [max(len(r[i]) for r in rows + [("", "baseline", "optimized", "change")]) for i in range(4)]
     header = ("", "baseline", "optimized", "change")
@@ -97,10 +108,31 @@ def _design(args) -> int:
         print("  ".join(cell.ljust(w) for cell, w in zip(row, widths)))
     pairs = ", ".join(f"{p.cv}<->{p.mv}" for p in result.pairing.pairs)
     print(f"pairing: {pairs}; evaluations: {len(result.tuning.records)}; evidence: {result.out_dir / 'evidence.json'}")
-    if not args.no_report:
-        files = result.write_report()
+    if files is not None:
         print(f"report: {getattr(files, 'markdown', files)}")
     return EXIT_OK
+
+
+def _summary(result, files) -> dict:
+    """The ``--json`` summary. Evaluation numbers are 1-based (``best_evaluation``), like the report;
+    ``best_index`` is the 0-based index of ``evidence.json``'s ``tuning.evaluations``."""
+    tuning = result.evidence.tuning
+    return {
+        "schema": "autoctl.design-summary/1",
+        "plant": result.plant.name,
+        "out_dir": str(result.out_dir),
+        "evidence": str(result.out_dir / "evidence.json"),
+        "report": None if files is None else str(getattr(files, "markdown", files)),
+        "pairing": [{"cv": p.cv, "mv": p.mv} for p in result.pairing.pairs],
+        "evaluations": len(tuning.evaluations),
+        "failed_evaluations": sum(e.failed for e in tuning.evaluations),
+        "best_evaluation": tuning.best_index + 1,
+        "best_index": tuning.best_index,
+        "objective": {"baseline": result.baseline_metrics.objective, "optimized": result.best_metrics.objective,
+                      "change_percent": result.improvement_percent},
+        "theta": {"baseline": result.evidence.comparison.baseline.theta,
+                  "optimized": result.evidence.comparison.optimized.theta},
+    }
 
 
 def _report(args) -> int:

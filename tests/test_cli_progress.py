@@ -1,0 +1,45 @@
+"""The CLI's progress sinks: plain lines off a terminal, a live rich display on one."""
+
+from __future__ import annotations
+
+import io
+from types import SimpleNamespace
+
+from autoctl.cli_progress import LiveProgress, PlainProgress, make_progress
+
+
+def rec(index, failed=False):
+    return SimpleNamespace(index=index, incumbent=1e-3 / (index + 1), phase="bo", failed=failed)
+
+
+def test_plain_progress_writes_whole_lines_every_nth_evaluation():
+    stream = io.StringIO()
+    sink = PlainProgress(stream)
+    sink.stage_started("tuning", "55 evaluations")
+    for i in range(55):
+        sink.evaluation(rec(i, failed=i == 9), 55)
+    sink.notice("the last line was cut off")
+    text = stream.getvalue()
+    assert "\r" not in text and text.endswith("\n")
+    evals = [line for line in text.splitlines() if "tuning eval" in line]
+    # the first, every 5th (a tenth of 55), and the last; numbered from 1
+    assert [int(line.split("eval ")[1].split("/")[0]) for line in evals] == [1, 5, 10, 15, 20, 25, 30, 35, 40, 45, 50, 55]
+    assert "eval 10/55" in evals[2] and "(failed)" in evals[2]
+    assert "note: the last line was cut off" in text
+
+
+def test_a_non_terminal_gets_plain_lines_and_a_terminal_the_live_display():
+    assert isinstance(make_progress(io.StringIO()), PlainProgress)
+
+    class Terminal(io.StringIO):
+        def isatty(self):
+            return True
+
+    live = make_progress(Terminal())
+    try:
+        assert isinstance(live, LiveProgress)
+        live.stage_finished("generate", 1.25, "3 attempt(s)")
+        live.evaluation(rec(0), 14)
+    finally:
+        live.close()
+    assert "generate in 1.2 s" in live.console.file.getvalue() or "generate in 1.3 s" in live.console.file.getvalue()
