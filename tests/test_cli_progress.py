@@ -42,4 +42,5 @@ def test_a_non_terminal_gets_plain_lines_and_a_terminal_the_live_display():
         live.evaluation(rec(0), 14)
     finally:
         live.close()
-    assert "generate in 1.2 s" in live.console.file.getvalue() or "generate in 1.3 s" in live.console.file.getvalue()
+    shown = live.console.file.getvalue()
+    assert "\x1b[" in shown and "done" in shown and "generate in" in shown and "1/14" in shown  # redrawn in place
