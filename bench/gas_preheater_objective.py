@@ -13,7 +13,8 @@ from pathlib import Path
 import numpy as np
 
 from autoctl.backends.template import TemplateBackend
-from autoctl.generation.pipeline import DesignOptions, run_design_generation
+from autoctl.generation.pipeline import run_design_generation
+from autoctl.strategies.base import DesignOptions
 from autoctl.plant import load_plant
 from autoctl.simulation import ClosedLoopEngine
 from autoctl.orchestration.design import tuning_box

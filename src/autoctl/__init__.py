@@ -27,10 +27,10 @@ _EXPORTS = {
     "compute_metrics": "autoctl.simulation.metrics",
     "design": "autoctl.orchestration.design",
     "DesignResult": "autoctl.orchestration.design",
-    "EvidenceRecord": "autoctl.orchestration.evidence",
+    "EvidenceRecord": "autoctl.evidence.record",
     "write_report": "autoctl.report.writer",
     "resolve_backend": "autoctl.backends.registry",
-    "StrategyContext": "autoctl.strategy_api",
+    "StrategyContext": "autoctl.strategies.context",
 }
 
 __all__ = sorted(_EXPORTS) + ["__version__"]

@@ -9,7 +9,7 @@ import pytest
 from scipy.linalg import block_diag
 
 from autoctl.analysis.interaction import niederlinski_index, relative_gain_array, rga_pairing
-from autoctl.strategy_api import StrategyContext
+from autoctl.strategies.context import StrategyContext
 
 #: A 3x3 gain matrix on which *every* pairing uses at least one negative relative gain.
 NO_POSITIVE_PAIRING = np.array([[0.602, 0.072, 0.153], [0.488, 0.937, 0.219], [0.34, 1.392, 0.318]])

@@ -9,7 +9,7 @@ from autoctl.analysis.interaction import relative_gain_array
 from autoctl.analysis.linear import linearize
 from autoctl.analysis.probes import ProbeSettings, closed_loop_step_probe, held_step_response, step_gain_matrix
 from autoctl.plant.adapter import load_plant
-from autoctl.strategy_api import StrategyContext
+from autoctl.strategies.context import StrategyContext
 from support.modules import example_plant, template_design
 from support.plants import FIRST_ORDER_TAU_S, write_first_order
 

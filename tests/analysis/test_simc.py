@@ -9,7 +9,7 @@ import pytest
 
 from autoctl.analysis.simc import FirstOrderFit, fit_step_response, simc_pi
 from autoctl.plant.adapter import load_plant
-from autoctl.strategy_api import StrategyContext
+from autoctl.strategies.context import StrategyContext
 from support.modules import example_plant, template_design
 from support.plants import FIRST_ORDER_TAU_S, write_first_order
 

@@ -12,7 +12,7 @@ from autoctl.backends.base import GenerationRequest
 from autoctl.backends.template import TEMPLATE_VERSION, TemplateBackend
 from autoctl.errors import BackendError
 from autoctl.generation.policy import check_policy
-from autoctl.generation.tasks import DESIGN_TASKS
+from autoctl.strategies import DESIGN_TASKS
 from support.modules import template_design
 
 TASKS = {t.name: t for t in DESIGN_TASKS}
@@ -60,7 +60,8 @@ def test_task_values_are_rendered_into_the_module(recorded):
     assert "PROBE_STEP_N = 0.02\n" in backend.generate(pairing).text
 
     spec_values = {**recorded["controller_spec"].context["task_values"], "preset": "simc", "anti_windup": "none"}
-    spec = backend.generate(replay(recorded["controller_spec"], context={"task_values": spec_values})).text
+    spec = backend.generate(replay(recorded["controller_spec"], context={**recorded["controller_spec"].context,
+                                                                     "task_values": spec_values})).text
     assert 'PRESET = "simc"\n' in spec and 'ANTI_WINDUP = "none"\n' in spec
 
     scenario = backend.generate(recorded["scenario"]).text
@@ -77,4 +78,5 @@ def test_missing_task_value_is_a_backend_error(recorded):
     values = dict(recorded["pairing"].context["task_values"])
     del values["probe_max_horizon_s"]
     with pytest.raises(BackendError, match=r"template for 'pairing' could not be rendered: .*probe_max_horizon_s"):
-        TemplateBackend().generate(replay(recorded["pairing"], context={"task_values": values}))
+        TemplateBackend().generate(replay(recorded["pairing"], context={**recorded["pairing"].context,
+                                                                         "task_values": values}))

@@ -15,10 +15,11 @@ from pathlib import Path
 import pytest
 
 from autoctl.backends.scripted import ScriptedBackend
-from autoctl.backends.template import TemplateBackend
+from autoctl.backends.template import TEMPLATE_VERSION, TemplateBackend
 from autoctl.errors import BackendError
 from autoctl.generation.cache import ArtifactCache, cache_key
-from autoctl.generation.pipeline import DesignOptions, run_design_generation
+from autoctl.generation.pipeline import run_design_generation
+from autoctl.strategies.base import DesignOptions
 from support.modules import SYNTAX_ERROR_PAIRING, TASK_NAMES, example_plant, template_design
 
 KEY_FIELDS = dict(task="pairing", prompt_hash="p" * 64, backend="template", upstream_hashes={}, plant_hash="h" * 64)
@@ -59,7 +60,7 @@ def test_cache_holds_one_validated_entry_per_task(design):
     assert sorted(cached) == sorted(TASK_NAMES)
     for task in TASK_NAMES:
         assert cached[task]["source"] == design.module_texts[task]
-        assert cached[task]["backend"] == "template" and cached[task]["model"] == "template-v1"
+        assert cached[task]["backend"] == "template" and cached[task]["model"] == f"template-v{TEMPLATE_VERSION}"
         assert cached[task]["prompt_sha256"] == design.outcome.prompt_hashes[task]
 
 
@@ -78,7 +79,7 @@ def test_rerun_with_cache_makes_no_backend_call_and_gives_identical_artifacts(de
         assert Path(out.modules[task]).read_text() == design.module_texts[task]
     # Replays are recorded as attempt 0, cached, and still re-validated (in the sandbox).
     assert [(a.task, a.attempt, a.ok, a.cached) for a in out.attempts] == [(t, 0, True, True) for t in TASK_NAMES]
-    assert all(a.model == "template-v1" and a.validation_time_s > 0 for a in out.attempts)
+    assert all(a.model == f"template-v{TEMPLATE_VERSION}" and a.validation_time_s > 0 for a in out.attempts)
     assert sorted(p.name for p in cache_copy.iterdir()) == sorted(p.name for p in design.cache_dir.iterdir())
 
 

@@ -19,11 +19,12 @@ from autoctl.backends.scripted import ScriptedBackend
 from autoctl.backends.template import TemplateBackend
 from autoctl.controller.spec import ControllerSpec
 from autoctl.errors import GenerationError, UserInputError
-from autoctl.generation.artifacts import PairingResult
-from autoctl.generation.pipeline import DesignOptions, run_design_generation, strip_code_fence
-from autoctl.generation.tasks import DESIGN_TASKS, PAIRING
+from autoctl.strategies.pairing import PairingResult
+from autoctl.generation.pipeline import run_design_generation, strip_code_fence
+from autoctl.strategies.base import DesignOptions
+from autoctl.strategies import DESIGN_TASKS, PairingStrategy
 from autoctl.simulation.scenario import Scenario
-from autoctl.strategy_api import StrategyContext
+from autoctl.strategies.context import StrategyContext
 from support.modules import (
     SYNTAX_ERROR_PAIRING,
     TASK_NAMES,
@@ -212,11 +213,12 @@ def test_a_plant_without_a_source_file_is_refused(tmp_path):
 def test_exhausted_attempts_raise_generation_error_with_the_last_error(tmp_path):
     plant = example_plant("gas_preheater")
     seen = []
-    tasks = (PAIRING.with_budget(max_attempts=2),) + DESIGN_TASKS[1:]
+    strategies = [PairingStrategy().with_budget(max_attempts=2)]
     backend = ScriptedBackend([SYNTAX_ERROR_PAIRING, "```python\ndef other(plant):\n    return {}\n```"])
 
     with pytest.raises(GenerationError, match=r"'pairing': no valid module after 2 attempts; last error \[exports\]"):
-        run_design_generation(plant, backend, workdir=tmp_path, metadata={}, tasks=tasks, on_attempt=seen.append)
+        run_design_generation(plant, backend, workdir=tmp_path, metadata={}, strategies=strategies,
+                              on_attempt=seen.append)
 
     assert [(a.attempt, a.ok, a.error_stage) for a in seen] == [(1, False, "syntax"), (2, False, "exports")]
     assert "select_pairing" in seen[1].error_reason

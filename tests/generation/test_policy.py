@@ -36,7 +36,7 @@ import numpy as np
 import numpy.linalg as la
 from numpy.linalg import inv
 
-import autoctl.strategy_api as api
+import autoctl.strategies.context as api
 
 TOLERANCE = 1e-9
 LIMITS: tuple[float, float] = (0.0, 2.0 * math.pi)

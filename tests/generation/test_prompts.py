@@ -10,11 +10,13 @@ import pytest
 
 from autoctl.generation import prompts
 from autoctl.generation.policy import ALLOWED_IMPORTS
-from autoctl.generation.tasks import CONTROLLER_SPEC, DESIGN_TASKS, PAIRING, SCENARIO
-from autoctl.strategy_api import StrategyContext
+from autoctl.strategies import ControllerSpecStrategy, PairingStrategy, ScenarioStrategy
+from autoctl.strategies.context import StrategyContext
 from support.modules import example_plant, template_design
 from support.plants import GAS_PREHEATER
 
+PAIRING, CONTROLLER_SPEC, SCENARIO = PairingStrategy(), ControllerSpecStrategy(), ScenarioStrategy()
+DESIGN_TASKS = (PAIRING, CONTROLLER_SPEC, SCENARIO)
 TASKS = {t.name: t for t in DESIGN_TASKS}
 
 
@@ -59,14 +61,14 @@ def test_system_prompt_holds_the_global_rules(requests):
 @pytest.mark.parametrize("task", DESIGN_TASKS, ids=lambda t: t.name)
 def test_task_rules_name_the_module_and_its_exports(requests, task):
     prompt = requests[task.name].user_prompt
-    assert prompt.startswith(f"Task: {task.name} -> module `{task.target_module}`.")
-    assert f"Export exactly: `{task.entry}`." in prompt
-    assert f"`{task.entry}(plant" in prompt
+    assert prompt.startswith(f"Task: {task.name} -> module `{task.task.target_module}`.")
+    assert f"Export exactly: `{task.task.entry}`." in prompt
+    assert f"`{task.task.entry}(ctx" in prompt
 
 
 def test_pairing_rules(requests):
     prompt = requests["pairing"].user_prompt
-    assert "plant.probe_gains(" in prompt and "the normalized wrapper is the source of truth" in prompt
+    assert "ctx.probe_gains(" in prompt and "the normalized wrapper is the source of truth" in prompt
     assert "Never pair a CV with an MV on a negative relative gain." in prompt
     assert "one-to-one (a permutation), covering every CV" in prompt
 
@@ -77,12 +79,12 @@ def test_controller_spec_rules_carry_the_preset_and_the_feedforward_names(reques
     for name in ("m_in", "T_in", "P_sp", "T_sp", "m_out_nom", "c_p", "R_s"):
         assert name in prompt
     simc = {r.task_name: r for r in template_design("gas_preheater", "simc").requests}
-    assert "SIMC PI gains fitted from the probe responses (plant.simc_pi)" in simc["controller_spec"].user_prompt
+    assert "SIMC PI gains fitted from the probe responses (ctx.simc_pi)" in simc["controller_spec"].user_prompt
 
 
 def test_scenario_rules(requests):
     prompt = requests["scenario"].user_prompt
-    assert "plant.settling_time(controller_spec, cv, step_n=0.1" in prompt
+    assert "ctx.settling_time(controller_spec, cv, step_n=0.1" in prompt
     assert "Every CV must settle; do not invent a default" in prompt
     assert "T_block = the slowest settling time" in prompt
 
@@ -101,10 +103,10 @@ def test_api_reference_covers_the_strategy_api():
     reference = prompts.api_reference()
     public = [n for n in dir(StrategyContext) if not n.startswith("_") and n != "from_plant"]
     for name in public:
-        assert f"plant.{name}" in reference
-    line = next(ln for ln in reference.splitlines() if ln.startswith("plant.probe_gains("))
+        assert f"ctx.{name}" in reference
+    line = next(ln for ln in reference.splitlines() if ln.startswith("ctx.probe_gains("))
     assert "step_n" in line and "= 0.01" in line and "self" not in line  # its signature, without self
-    assert "plant.cv_names  (property)" in reference
+    assert "ctx.cv_names  (property)" in reference
 
 
 def test_later_tasks_embed_validated_upstream_results(requests, design):
@@ -146,7 +148,7 @@ def test_design_options_reach_the_prompt(design, task, option, value):
 # ---------------------------------------------------------------------- repair and hashes
 def test_repair_prompt_is_task_plus_error_plus_failed_file(design):
     ctx = context_for(design, PAIRING)
-    failed = "def select_pairing(plant):\n    return {'pairs': []}\n"
+    failed = "def select_pairing(ctx):\n    return {'pairs': []}\n"
     repair = prompts.repair_prompt(PAIRING, ctx, stage="schema", reason="pairs: List should have at least 1 item",
                                    failed_source=failed)
     task_part = prompts.task_prompt(PAIRING, ctx)
@@ -182,11 +184,13 @@ def test_prompt_hashes_depend_only_on_what_the_prompt_says():
 
 
 def test_templates_hash_is_stable_and_versioned():
-    assert prompts.templates_hash() == prompts.templates_hash()
+    assert prompts.templates_hash(DESIGN_TASKS) == prompts.templates_hash(DESIGN_TASKS)
     assert len(prompts.templates_hash()) == 64
+    # The strategies' task rules are part of the hash.
+    assert prompts.templates_hash(DESIGN_TASKS) != prompts.templates_hash()
     assert prompts.PROMPT_VERSION
-    names = {Path(n).name for n in ("global_rules.md.j2", "context.md.j2", "repair.md.j2")}
-    names |= {f"{t}.md.j2" for t in TASKS}
-    for name in names:
+    for name in ("global_rules.md.j2", "context.md.j2", "repair.md.j2"):
         assert prompts.template_text(name)
+    for strategy in DESIGN_TASKS:
+        assert strategy.prompt_text() and strategy.offline_text()
     assert example_plant("gas_preheater").source_path == str(GAS_PREHEATER)

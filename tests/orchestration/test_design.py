@@ -9,7 +9,7 @@ import pytest
 
 import autoctl
 from autoctl.errors import UserInputError
-from autoctl.orchestration.evidence import EvaluationLog, EvidenceRecord
+from autoctl.evidence.record import EvaluationLog, EvidenceRecord
 from support.plants import GAS_PREHEATER, QUADRUPLE_TANK, REPO
 
 FRAGILE_TANK = REPO / "tests" / "support" / "models" / "fragile_tank.py"

@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from autoctl.orchestration.evidence import (
+from autoctl.evidence.record import (
     Comparison, ControllerRun, EvaluationRecord, EvidenceRecord, StageSummary, TuningRecord, save_trajectories,
 )
 from autoctl.simulation.metrics import compute_metrics

@@ -7,7 +7,7 @@ import struct
 import numpy as np
 import pytest
 
-from autoctl.orchestration.evidence import EvidenceRecord, load_trajectories
+from autoctl.evidence.record import EvidenceRecord, load_trajectories
 from autoctl.report.figures import (
     DPI, FIGURE_FILES, PANEL_WIDTH_IN, FigureSet, channel_title, disturbance_figure, mv_bounds_n,
     objective_trace_figure,

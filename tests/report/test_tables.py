@@ -8,7 +8,7 @@ from html.parser import HTMLParser
 
 import pytest
 
-from autoctl.orchestration.evidence import EvidenceRecord
+from autoctl.evidence.record import EvidenceRecord
 from autoctl.report import tables
 from autoctl.report.tables import (
     MetricRow, ParameterRow, error_metrics_table, format_number, format_percent, parameter_table, percent_change,

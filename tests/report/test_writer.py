@@ -9,7 +9,7 @@ from html.parser import HTMLParser
 import pytest
 
 from autoctl.errors import UserInputError
-from autoctl.orchestration.evidence import EvidenceRecord
+from autoctl.evidence.record import EvidenceRecord
 from autoctl.report import FIGURE_FILES, write_report
 from autoctl.report.writer import REASON_CHARS
 

@@ -24,7 +24,8 @@ from pathlib import Path
 
 from autoctl.backends.base import GenerationRequest
 from autoctl.backends.template import TemplateBackend
-from autoctl.generation.pipeline import DesignOptions, GenerationOutcome, run_design_generation
+from autoctl.generation.pipeline import GenerationOutcome, run_design_generation
+from autoctl.strategies.base import DesignOptions
 from autoctl.plant.adapter import load_plant
 from support.plants import GAS_PREHEATER, QUADRUPLE_TANK
 

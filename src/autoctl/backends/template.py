@@ -1,32 +1,28 @@
 """The template backend: deterministic, offline answers rendered from module templates.
 
-It answers each design task with a module rendered (Jinja2) from ``backends/templates/<task>.py.j2``
-for the given plant and design options: probe-based RGA pairing; decentralized PI with static
-disturbance feedforward by steady-state inversion of the probed gains and the paper's or a SIMC
-initial preset; the paper's scenario. It reads only the structured request context, never the prompt
-text, and its modules go through exactly the same validation path as an LLM's.
+It answers each task with a module rendered (Jinja2) from the offline template the task's strategy
+ships (``request.context["offline_template"]``, e.g. ``strategies/templates/pairing.py.j2``) with
+the request's task values: probe-based RGA pairing; decentralized PI with static disturbance
+feedforward by steady-state inversion of the probed gains and the paper's or a SIMC initial preset;
+the paper's scenario. It reads only the structured request context, never the prompt text, and its
+modules go through exactly the same validation path as an LLM's.
 """
 
 from __future__ import annotations
 
 import time
 from functools import lru_cache
-from importlib import resources
 
 from ..errors import BackendError
 from .base import Backend, GenerationRequest, GenerationResponse, TokenUsage
 
-TEMPLATE_VERSION = "1"
+TEMPLATE_VERSION = "2"
 
 
 @lru_cache(maxsize=None)
-def _template(task: str):
+def _template(text: str):
     import jinja2
 
-    try:
-        text = resources.files("autoctl.backends").joinpath("templates", f"{task}.py.j2").read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise BackendError(f"the template backend has no template for task {task!r}") from None
     env = jinja2.Environment(undefined=jinja2.StrictUndefined, keep_trailing_newline=True, autoescape=False)
     return env.from_string(text)
 
@@ -43,8 +39,12 @@ class TemplateBackend(Backend):
         t0 = time.perf_counter()
         self.requests.append(request)
         values = dict(request.context.get("task_values", {}))
+        source = request.context.get("offline_template")
+        if not source:
+            raise BackendError(f"the template backend has no template for task {request.task_name!r}: its strategy "
+                               "ships no offline_template; use an LLM backend or a hand-written strategy for it")
         try:
-            text = _template(request.task_name).render(**values)
+            text = _template(source).render(**values)
         except Exception as exc:  # jinja2 errors: a missing value is a bug in the caller's context
             if isinstance(exc, BackendError):
                 raise

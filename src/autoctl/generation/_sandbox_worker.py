@@ -427,7 +427,7 @@ def main(argv: list[str] | None = None) -> int:
     with os.fdopen(options.result_fd, "w", encoding="utf-8") as channel:
         # Imported here, before "ready", so that a broken or too-large import is reported as a
         # start-up failure of the sandbox rather than blamed on the module.
-        from autoctl.strategy_api import make_context
+        from autoctl.strategies.context import make_context
 
         job = json.loads(sys.stdin.buffer.read().decode("utf-8"))
         channel.write(json.dumps({"event": "ready", **_isolation_facts()}) + "\n")

@@ -12,7 +12,7 @@ import hashlib
 import json
 from pathlib import Path
 
-from .atomic import atomic_write_text
+from ..evidence.atomic import atomic_write_text
 
 
 def cache_key(

@@ -1,41 +1,40 @@
-"""The generation pipeline: prompt, generate, write, validate, repair; task after task.
+"""The generation pipeline: prompt, generate, write, validate, repair; strategy after strategy.
 
-For each task (pairing -> controller spec -> scenario):
+For each strategy (in dependency order; by default pairing -> controller spec -> scenario):
 
-1. render the prompt (global rules, task rules, embedded context of *validated* upstream artifacts);
+1. render the prompt (global rules, the strategy's task rules, embedded context of *validated*
+   upstream artifacts);
 2. unless the artifact cache has it, ask the backend; strip a wrapping markdown fence if any;
 3. write the module atomically (every attempt is kept under ``attempts/``);
 4. validate: syntax, policy, exports (static), then run the entry function in the sandbox (a separate
-   process with time and memory limits), then the result schema and the task's semantic rules;
+   process with time and memory limits), then the strategy's ``validate`` (schema, then semantics);
 5. on failure, build a repair prompt (original task + error + failed file in full) and try again,
    up to the task's attempt budget. Every attempt is recorded.
 
-Generated code never runs in this process. Hand-written strategies (trusted user code) may be passed
-instead of generating a task; they run in-process and their results go through the same schema and
-semantic validation.
+Generated code never runs in this process. Hand-written strategies (trusted user code, a
+:class:`~autoctl.strategies.Strategy` that defines ``run``) run in-process instead, and their
+results go through the same ``validate``. The pipeline knows no piece by name.
 """
 
 from __future__ import annotations
 
+import hashlib
 import json
 import re
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Mapping
+from typing import Any, Callable, Mapping, Sequence
 
-from ..analysis.probes import ProbeSettings
 from ..backends.base import Backend, GenerationRequest
-from ..controller.spec import ControllerSpec, feedforward_names
 from ..errors import ArtifactRejected, GenerationError, UserInputError
-from ..simulation.scenario import Scenario
+from ..evidence.atomic import atomic_write_text
+from ..strategies import default_strategies
+from ..strategies.base import DesignOptions, Strategy, merge_strategies
 from . import prompts
-from .artifacts import PairingResult, validate_controller_spec, validate_pairing, validate_scenario
-from .atomic import atomic_write_text
 from .cache import ArtifactCache, cache_key
 from .policy import check_policy
 from .sandbox import SandboxLimits, run_in_sandbox
-from .tasks import DESIGN_TASKS, TaskSpec
 
 _FENCE = re.compile(r"^\s*```[a-zA-Z0-9_+-]*\s*\n(?P<body>.*?)\n\s*```\s*$", re.DOTALL)
 
@@ -74,75 +73,36 @@ class AttemptRecord:
 
 @dataclass
 class GenerationOutcome:
-    """The validated artifacts of a design and how they were obtained."""
+    """The validated results of a design's strategies, by name, and how they were obtained."""
 
-    pairing: PairingResult
-    controller_spec: ControllerSpec
-    scenario: Scenario
+    results: dict[str, Any]
     attempts: list[AttemptRecord] = field(default_factory=list)
     modules: dict[str, str] = field(default_factory=dict)
     module_hashes: dict[str, str] = field(default_factory=dict)
     prompt_hashes: dict[str, str] = field(default_factory=dict)
     prompt_version: str = prompts.PROMPT_VERSION
 
+    def __getitem__(self, name: str) -> Any:
+        return self.results[name]
 
-@dataclass(frozen=True)
-class DesignOptions:
-    """Choices that shape the generated artifacts (they go to the backend as task values)."""
+    @property
+    def pairing(self):
+        return self.results["pairing"]
 
-    preset: str = "paper"
-    anti_windup: str = "clamping"
-    dt_control_s: float = 0.25
-    probe_step_n: float = ProbeSettings.step_n
-    probe_max_horizon_s: float = ProbeSettings.max_horizon_s
-    probe_max_excursion_n: float = ProbeSettings.max_excursion_n
-    scenario_step_n: float = 0.1
-    settling_band_fraction: float = 0.02
-    settling_max_horizon_s: float = 2000.0
+    @property
+    def controller_spec(self):
+        return self.results["controller_spec"]
 
-    def __post_init__(self) -> None:
-        if self.preset not in ("paper", "simc"):
-            raise UserInputError("preset", f"unknown preset {self.preset!r}.", "use 'paper' or 'simc'.")
-        if self.anti_windup not in ("none", "clamping", "back_calculation"):
-            raise UserInputError(
-                "anti_windup", f"unknown scheme {self.anti_windup!r}.", "use 'none', 'clamping' or 'back_calculation'."
-            )
-
-
-def _validate_result(task: TaskSpec, raw: Any, plant, upstream: dict, options: DesignOptions):
-    if task.name == "pairing":
-        return validate_pairing(raw, plant, dt_control_s=options.dt_control_s)
-    if task.name == "controller_spec":
-        return validate_controller_spec(raw, plant, upstream["pairing"])
-    if task.name == "scenario":
-        return validate_scenario(raw, plant, dt_control_s=options.dt_control_s)
-    raise UserInputError("task", f"unknown task {task.name!r}.")
+    @property
+    def scenario(self):
+        return self.results["scenario"]
 
 
 def _as_json(value) -> Any:
     return value.model_dump(mode="json") if hasattr(value, "model_dump") else value
 
 
-def _task_values(task: TaskSpec, plant, options: DesignOptions) -> dict:
-    values = {
-        "plant_name": plant.name,
-        "preset": options.preset,
-        "anti_windup": options.anti_windup,
-        "probe_step_n": options.probe_step_n,
-        "probe_max_horizon_s": options.probe_max_horizon_s,
-        "probe_max_excursion_n": options.probe_max_excursion_n,
-        "step_n": options.scenario_step_n,
-        "band_fraction": options.settling_band_fraction,
-        "max_horizon_s": options.settling_max_horizon_s,
-        "feedforward_names": ", ".join(feedforward_names(plant)),
-        "preset_text": "Kp = 1.0 and Ki = 0.001 per loop (the paper's conservative preset)"
-        if options.preset == "paper"
-        else "SIMC PI gains fitted from the probe responses (plant.simc_pi)",
-    }
-    return values
-
-
-def _prompt_context(plant, metadata: dict, upstream_modules: dict, upstream_results: dict, task, options) -> dict:
+def _prompt_context(plant, metadata: dict, upstream_modules: dict, upstream_results: dict, values: dict) -> dict:
     path = Path(plant.source_path)
     return {
         "model_filename": path.name,
@@ -150,7 +110,7 @@ def _prompt_context(plant, metadata: dict, upstream_modules: dict, upstream_resu
         "metadata": metadata,
         "upstream_modules": upstream_modules,
         "upstream_results": upstream_results,
-        "task_values": _task_values(task, plant, options),
+        "task_values": values,
     }
 
 
@@ -162,102 +122,153 @@ def run_design_generation(
     metadata: Mapping[str, Any],
     options: DesignOptions = DesignOptions(),
     cache_dir: str | Path | None = None,
-    strategies: Mapping[str, Callable] | None = None,
+    strategies: Sequence[Strategy] | Mapping[str, Callable] | None = None,
     limits: SandboxLimits = SandboxLimits(),
-    tasks: tuple[TaskSpec, ...] = DESIGN_TASKS,
     on_attempt: Callable[[AttemptRecord], None] | None = None,
     solve_steady_state: bool = False,
 ) -> GenerationOutcome:
-    """Produce validated pairing, controller spec and scenario for ``plant``.
+    """Produce the validated result of every strategy for ``plant``.
 
     Args:
         plant: a PlantContract loaded from a file (the sandbox reloads it from ``plant.source_path``).
-        backend: the backend that answers the tasks.
+        backend: the backend that answers the generated strategies.
         workdir: where generated modules and attempts are written.
         metadata: the plant description embedded in prompts (JSON-compatible).
         cache_dir: artifact cache folder; ``None`` disables caching.
-        strategies: hand-written strategies by task name (``{"pairing": select_pairing}``), called
-            in-process as ``fn(StrategyContext, *upstream results)``.
+        strategies: :class:`~autoctl.strategies.Strategy` objects that replace built-in pieces by
+            name or add pieces of their own (run in dependency order); or, the older form, trusted
+            functions by piece name (``{"pairing": select_pairing}``) called in-process as
+            ``fn(ctx, *upstream results)``.
         on_attempt: called after every attempt (for evidence written as it happens).
 
     Raises:
-        GenerationError: a task exhausted its attempts; the message holds the last error.
+        GenerationError: a strategy exhausted its attempts; the message holds the last error.
+        UserInputError: a hand-written strategy's result failed validation, or the strategies do not
+            fit together (names, reads).
     """
     if plant.source_path is None:
         raise UserInputError("plant", "generation needs a plant loaded from a source file.", "use load_plant(path).")
-    names = [t.name for t in tasks]
-    if names != [t.name for t in DESIGN_TASKS]:
-        raise UserInputError("tasks", f"got tasks {names}; a design needs {[t.name for t in DESIGN_TASKS]} in this order.",
-                             "pass hand-written strategies instead of leaving tasks out.")
-    strategies = dict(strategies or {})
-    unknown = sorted(set(strategies) - {t.name for t in tasks})
-    if unknown:
-        raise UserInputError("strategies", f"unknown task names {unknown}.", f"use {[t.name for t in tasks]}.")
-    workdir = Path(workdir)
-    cache = ArtifactCache(cache_dir) if cache_dir is not None else None
-    context_spec = {"plant_path": plant.source_path, "dt_control_s": options.dt_control_s,
-                    "solve_steady_state": solve_steady_state}
-    outcome_values: dict[str, Any] = {}
-    upstream_modules: dict[str, str] = {}
-    upstream_hashes: dict[str, str] = {}
-    attempts: list[AttemptRecord] = []
-    modules: dict[str, str] = {}
-    prompt_hashes: dict[str, str] = {}
-    system = prompts.system_prompt()
+    run = _GenerationRun(plant, backend, Path(workdir), dict(metadata), options,
+                         ArtifactCache(cache_dir) if cache_dir is not None else None, limits, on_attempt,
+                         {"plant_path": plant.source_path, "dt_control_s": options.dt_control_s,
+                          "solve_steady_state": solve_steady_state})
+    for strategy in merge_strategies(default_strategies(), strategies):
+        if strategy.hand_written:
+            run.hand_written(strategy)
+        elif not run.from_cache(strategy):
+            run.generate(strategy)
+    return GenerationOutcome(results=run.results, attempts=run.attempts, modules=run.modules,
+                             module_hashes=dict(run.hashes), prompt_hashes=run.prompt_hashes)
 
-    def record(rec: AttemptRecord) -> None:
-        attempts.append(rec)
-        if on_attempt is not None:
-            on_attempt(rec)
 
-    for task in tasks:
-        upstream_values = {name: outcome_values[name] for name in task.reads}
-        upstream_json = {name: _as_json(v) for name, v in upstream_values.items()}
-        if task.name in strategies:
-            value, source_hash = _run_hand_written(task, strategies[task.name], plant, upstream_values, options)
-            outcome_values[task.name] = value
-            upstream_hashes[task.name] = source_hash
-            record(AttemptRecord(task.name, 1, "hand-written", None, "", None, None, True))
-            continue
-        ctx = _prompt_context(plant, dict(metadata), upstream_modules, upstream_json, task, options)
-        first_prompt = prompts.task_prompt(task, ctx)
-        prompt_hash = prompts.sha256_text(system + first_prompt)
-        prompt_hashes[task.name] = prompt_hash
+class _GenerationRun:
+    """The state of one :func:`run_design_generation` call: results so far, records, cache."""
+
+    def __init__(self, plant, backend, workdir, metadata, options, cache, limits, on_attempt, context_spec):
+        self.plant, self.backend, self.workdir, self.metadata = plant, backend, workdir, metadata
+        self.options, self.cache, self.limits, self.on_attempt = options, cache, limits, on_attempt
+        self.context_spec = context_spec
+        self.results: dict[str, Any] = {}
+        self.sources: dict[str, str] = {}  # validated generated module text by strategy name
+        self.hashes: dict[str, str] = {}  # module (or hand-written source) hash by strategy name
+        self.attempts: list[AttemptRecord] = []
+        self.modules: dict[str, str] = {}
+        self.prompt_hashes: dict[str, str] = {}
+        self.system = prompts.system_prompt()
+
+    def record(self, rec: AttemptRecord) -> None:
+        self.attempts.append(rec)
+        if self.on_attempt is not None:
+            self.on_attempt(rec)
+
+    def upstream(self, strategy: Strategy) -> dict[str, Any]:
+        return {name: self.results[name] for name in strategy.reads}
+
+    def accept(self, strategy: Strategy, value, source: str, target: Path) -> None:
+        self.results[strategy.name] = value
+        self.sources[strategy.name] = source
+        self.hashes[strategy.name] = prompts.sha256_text(source)
+        self.modules[strategy.name] = str(target)
+
+    def validate(self, strategy: Strategy, source: str):
+        """Static policy, the sandbox, then the strategy's own validation; ArtifactRejected on failure."""
+        task, upstream = strategy.task, self.upstream(strategy)
+        check_policy(source, filename=task.target_module, required_exports=task.exports)
+        outcome = run_in_sandbox(source, entry=task.entry, context_spec=self.context_spec,
+                                 args={k: _as_json(v) for k, v in upstream.items()}, limits=self.limits,
+                                 filename=task.target_module)
+        return strategy.validate(outcome.result, self.plant, upstream, self.options)
+
+    def hand_written(self, strategy: Strategy) -> None:
+        """A trusted, user-supplied strategy: run in-process, validate its result like any other."""
+        from ..strategies.context import StrategyContext
+
+        ctx = StrategyContext.from_plant(self.plant, dt_control_s=self.options.dt_control_s)
+        upstream = self.upstream(strategy)
+        raw = strategy.run(ctx, *[_as_json(upstream[name]) for name in strategy.reads])
+        raw = json.loads(json.dumps(_as_json(raw), default=float))
+        try:
+            value = strategy.validate(raw, self.plant, upstream, self.options)
+        except ArtifactRejected as exc:
+            raise UserInputError(f"strategies[{strategy.name!r}]",
+                                 f"its result failed validation: [{exc.stage}] {exc.reason}") from None
+        self.results[strategy.name] = value
+        self.hashes[strategy.name] = hashlib.sha256(strategy.source_text().encode()).hexdigest()
+        self.record(AttemptRecord(strategy.name, 1, "hand-written", None, "", None, None, True))
+
+    def prompt(self, strategy: Strategy) -> tuple[dict, str, str, str]:
+        """Prompt context, first prompt, its hash and the cache key of ``strategy``."""
+        upstream_json = {name: _as_json(v) for name, v in self.upstream(strategy).items()}
+        ctx = _prompt_context(self.plant, dict(self.metadata), dict(self.sources), upstream_json,
+                              strategy.task_values(self.plant, self.options))
+        first_prompt = prompts.task_prompt(strategy, ctx)
+        prompt_hash = prompts.sha256_text(self.system + first_prompt)
+        self.prompt_hashes[strategy.name] = prompt_hash
         # The task values are hashed too: a template backend reads them directly, so a changed
         # design option must miss even if no prompt wording depends on it.
         values_hash = prompts.sha256_text(json.dumps(ctx["task_values"], sort_keys=True, default=str))
-        key = cache_key(task=task.name, prompt_hash=prompt_hash, backend=backend.name,
-                        upstream_hashes={k: upstream_hashes[k] for k in task.reads}, plant_hash=plant.source_sha256 or "",
-                        context_hash=values_hash)
-        target = workdir / task.target_module
-        cached = cache.get(key) if cache is not None else None
-        if cached is not None:
-            t0 = time.perf_counter()
-            try:
-                value = _validate_module(task, cached["source"], plant, upstream_values, upstream_json, options,
-                                         context_spec, limits)
-            except ArtifactRejected as exc:
-                record(AttemptRecord(task.name, 0, backend.name, None, prompt_hash, None, None, False, exc.stage,
-                                     f"cached artifact failed re-validation: {exc.reason}", cached=True))
-            else:
-                atomic_write_text(target, cached["source"])
-                record(AttemptRecord(task.name, 0, backend.name, cached.get("model"), prompt_hash,
-                                     prompts.sha256_text(cached["source"]), None, True,
-                                     validation_time_s=time.perf_counter() - t0, cached=True, module_path=str(target)))
-                outcome_values[task.name] = value
-                upstream_modules[task.name] = cached["source"]
-                upstream_hashes[task.name] = prompts.sha256_text(cached["source"])
-                modules[task.name] = str(target)
-                continue
-        user_prompt, last_error, last_failed_hash = first_prompt, None, None
+        key = cache_key(task=strategy.name, prompt_hash=prompt_hash, backend=self.backend.name,
+                        upstream_hashes={k: self.hashes[k] for k in strategy.reads},
+                        plant_hash=self.plant.source_sha256 or "", context_hash=values_hash)
+        return ctx, first_prompt, prompt_hash, key
+
+    def from_cache(self, strategy: Strategy) -> bool:
+        """Reuse a cached module if it still validates; False when there is none or it fails."""
+        if self.cache is None:
+            return False
+        _, _, prompt_hash, key = self.prompt(strategy)
+        cached = self.cache.get(key)
+        if cached is None:
+            return False
+        t0 = time.perf_counter()
+        target = self.workdir / strategy.task.target_module
+        try:
+            value = self.validate(strategy, cached["source"])
+        except ArtifactRejected as exc:
+            self.record(AttemptRecord(strategy.name, 0, self.backend.name, None, prompt_hash, None, None, False,
+                                      exc.stage, f"cached artifact failed re-validation: {exc.reason}", cached=True))
+            return False
+        atomic_write_text(target, cached["source"])
+        self.record(AttemptRecord(strategy.name, 0, self.backend.name, cached.get("model"), prompt_hash,
+                                  prompts.sha256_text(cached["source"]), None, True,
+                                  validation_time_s=time.perf_counter() - t0, cached=True, module_path=str(target)))
+        self.accept(strategy, value, cached["source"], target)
+        return True
+
+    def generate(self, strategy: Strategy) -> None:
+        """Ask the backend, validate, repair; up to the task's attempt budget."""
+        task = strategy.task
+        ctx, user_prompt, prompt_hash, key = self.prompt(strategy)
+        last_error, last_failed_hash = None, None
         for attempt in range(1, task.max_attempts + 1):
-            request = GenerationRequest(
-                task_name=task.name, system_prompt=system, user_prompt=user_prompt,
-                max_output_tokens=task.max_output_tokens, attempt=attempt,
-                context={"task": task.name, "plant_name": plant.name, "task_values": ctx["task_values"],
-                         "exports": list(task.exports), "entry": task.entry},
-            )
-            response = backend.generate(request)
+            context = {"task": task.name, "plant_name": self.plant.name, "task_values": ctx["task_values"],
+                       "exports": list(task.exports), "entry": task.entry}
+            offline = strategy.offline_text()
+            if offline is not None:
+                context["offline_template"] = offline
+            response = self.backend.generate(GenerationRequest(
+                task_name=task.name, system_prompt=self.system, user_prompt=user_prompt,
+                max_output_tokens=task.max_output_tokens, attempt=attempt, context=context))
             source = strip_code_fence(response.text)
             if last_error is not None and prompts.sha256_text(source) == last_failed_hash:
                 # A deterministic backend answering a repair with the same failed module will not
@@ -266,78 +277,38 @@ def run_design_generation(
                     f"task {task.name!r}: attempt {attempt} repeated the module that failed attempt {attempt - 1} "
                     f"([{last_error.stage}] {last_error.reason}); the backend does not repair it."
                 )
-            attempt_path = workdir / "attempts" / f"{Path(task.target_module).stem}.attempt{attempt}.py"
+            attempt_path = self.workdir / "attempts" / f"{Path(task.target_module).stem}.attempt{attempt}.py"
             atomic_write_text(attempt_path, source)
             t0 = time.perf_counter()
             rec = AttemptRecord(
-                task.name, attempt, backend.name, response.model, prompts.sha256_text(system + user_prompt),
+                task.name, attempt, self.backend.name, response.model, prompts.sha256_text(self.system + user_prompt),
                 prompts.sha256_text(source), response.text, False,
                 prompt_tokens=response.usage.prompt_tokens, completion_tokens=response.usage.completion_tokens,
                 cost_usd=response.usage.cost_usd, generation_time_s=response.wall_time_s,
                 module_path=str(attempt_path),
             )
             try:
-                value = _validate_module(task, source, plant, upstream_values, upstream_json, options, context_spec, limits)
+                value = self.validate(strategy, source)
             except ArtifactRejected as exc:
                 rec.error_stage, rec.error_reason = exc.stage, exc.reason
                 rec.validation_time_s = time.perf_counter() - t0
-                record(rec)
+                self.record(rec)
                 last_error, last_failed_hash = exc, prompts.sha256_text(source)
-                user_prompt = prompts.repair_prompt(task, ctx, stage=exc.stage, reason=exc.reason, failed_source=source)
+                user_prompt = prompts.repair_prompt(strategy, ctx, stage=exc.stage, reason=exc.reason,
+                                                    failed_source=source)
                 continue
+            target = self.workdir / task.target_module
             rec.ok, rec.validation_time_s = True, time.perf_counter() - t0
             atomic_write_text(target, source)
             rec.module_path = str(target)
-            record(rec)
-            outcome_values[task.name] = value
-            upstream_modules[task.name] = source
-            upstream_hashes[task.name] = prompts.sha256_text(source)
-            modules[task.name] = str(target)
-            if cache is not None:
-                cache.put(key, {"task": task.name, "source": source, "backend": backend.name, "model": response.model,
-                                "prompt_sha256": prompt_hash, "prompt_version": prompts.PROMPT_VERSION})
-            break
-        else:
-            raise GenerationError(
-                f"task {task.name!r}: no valid module after {task.max_attempts} attempts; last error "
-                f"[{last_error.stage}] {last_error.reason}"
-            )
-    return GenerationOutcome(
-        pairing=outcome_values["pairing"],
-        controller_spec=outcome_values["controller_spec"],
-        scenario=outcome_values["scenario"],
-        attempts=attempts,
-        modules=modules,
-        module_hashes=dict(upstream_hashes),
-        prompt_hashes=prompt_hashes,
-    )
-
-
-def _validate_module(task, source, plant, upstream_values, upstream_json, options, context_spec, limits):
-    check_policy(source, filename=task.target_module, required_exports=task.exports)
-    outcome = run_in_sandbox(source, entry=task.entry, context_spec=context_spec, args=upstream_json,
-                             limits=limits, filename=task.target_module)
-    return _validate_result(task, outcome.result, plant, upstream_values, options)
-
-
-def _run_hand_written(task, fn, plant, upstream_values, options):
-    """A trusted, user-supplied strategy: run in-process, validate its result like any other."""
-    import hashlib
-    import inspect
-
-    from ..strategy_api import StrategyContext
-
-    if not callable(fn):
-        raise UserInputError(f"strategies[{task.name!r}]", "must be a callable strategy function.")
-    ctx = StrategyContext.from_plant(plant, dt_control_s=options.dt_control_s)
-    raw = fn(ctx, *[_as_json(upstream_values[name]) for name in task.reads])
-    raw = json.loads(json.dumps(_as_json(raw), default=float))
-    try:
-        value = _validate_result(task, raw, plant, upstream_values, options)
-    except ArtifactRejected as exc:
-        raise UserInputError(f"strategies[{task.name!r}]", f"its result failed validation: [{exc.stage}] {exc.reason}") from None
-    try:
-        text = inspect.getsource(fn)
-    except (OSError, TypeError):
-        text = repr(fn)
-    return value, hashlib.sha256(text.encode()).hexdigest()
+            self.record(rec)
+            self.accept(strategy, value, source, target)
+            if self.cache is not None:
+                self.cache.put(key, {"task": task.name, "source": source, "backend": self.backend.name,
+                                     "model": response.model, "prompt_sha256": prompt_hash,
+                                     "prompt_version": prompts.PROMPT_VERSION})
+            return
+        raise GenerationError(
+            f"task {task.name!r}: no valid module after {task.max_attempts} attempts; last error "
+            f"[{last_error.stage}] {last_error.reason}"
+        )

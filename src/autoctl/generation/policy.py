@@ -46,7 +46,7 @@ __all__ = [
 ALLOWED_IMPORTS: frozenset[str] = frozenset(
     {
         "__future__",
-        "autoctl.strategy_api",
+        "autoctl.strategies.context",
         "dataclasses",
         "functools",
         "itertools",

@@ -3,8 +3,9 @@
 Every prompt is ``global rules`` (system message) + ``task rules`` + ``embedded upstream context``
 (the source model file, its validated metadata, the strategy API reference, earlier validated
 modules and their results). Repairs append the validation error and the failed module in full. The
-templates live in ``autoctl/generation/prompts/*.md.j2``; :data:`PROMPT_VERSION` and the hash of
-every rendered prompt are recorded in the evidence.
+generic templates live in ``autoctl/generation/prompts/*.md.j2``, each piece's task rules next to
+its strategy (``autoctl/strategies/templates/<piece>.md.j2``); :data:`PROMPT_VERSION` and the hash
+of every rendered prompt are recorded in the evidence.
 """
 
 from __future__ import annotations
@@ -15,10 +16,10 @@ import json
 from functools import lru_cache
 from importlib import resources
 
+from ..strategies.base import Strategy
 from .policy import ALLOWED_IMPORTS
-from .tasks import TaskSpec
 
-PROMPT_VERSION = "2026.12-1"
+PROMPT_VERSION = "2026.12-2"
 
 
 @lru_cache(maxsize=None)
@@ -37,13 +38,17 @@ def render(name: str, **values) -> str:
     return _environment().from_string(template_text(name)).render(**values)
 
 
-def templates_hash() -> str:
-    """Hash of every prompt template plus the version: changes whenever a prompt changes."""
+def templates_hash(strategies=()) -> str:
+    """Hash of every generic prompt template, the strategies' task rules and the version."""
     h = hashlib.sha256(PROMPT_VERSION.encode())
     for name in sorted(p.name for p in resources.files("autoctl.generation").joinpath("prompts").iterdir()):
         if name.endswith(".j2"):
             h.update(name.encode())
             h.update(template_text(name).encode())
+    for strategy in strategies:
+        if not strategy.hand_written:
+            h.update(strategy.name.encode())
+            h.update(strategy.prompt_text().encode())
     return h.hexdigest()
 
 
@@ -54,17 +59,17 @@ def sha256_text(text: str) -> str:
 @lru_cache(maxsize=1)
 def api_reference() -> str:
     """The strategy API, as the docstrings and signatures of :class:`StrategyContext`."""
-    from ..strategy_api import StrategyContext
+    from ..strategies.context import StrategyContext
 
     lines = [inspect.getdoc(StrategyContext) or ""]
     for name, member in inspect.getmembers(StrategyContext):
         if name.startswith("_") or name == "from_plant":
             continue
         if isinstance(member, property):
-            lines.append(f"plant.{name}  (property) {inspect.getdoc(member) or ''}".rstrip())
+            lines.append(f"ctx.{name}  (property) {inspect.getdoc(member) or ''}".rstrip())
         elif callable(member):
             sig = str(inspect.signature(member, eval_str=True)).replace("(self, ", "(").replace("(self)", "()")
-            lines.append(f"plant.{name}{sig}: {inspect.getdoc(member) or ''}")
+            lines.append(f"ctx.{name}{sig}: {inspect.getdoc(member) or ''}")
     return "\n".join(lines)
 
 
@@ -72,9 +77,10 @@ def system_prompt() -> str:
     return render("global_rules.md.j2", allowed_imports=", ".join(sorted(ALLOWED_IMPORTS)))
 
 
-def task_prompt(task: TaskSpec, context: dict) -> str:
+def task_prompt(strategy: Strategy, context: dict) -> str:
     """Task rules + embedded context for a first attempt."""
-    rules = render(f"{task.name}.md.j2", task=task, **context.get("task_values", {}))
+    task = strategy.task
+    rules = _environment().from_string(strategy.prompt_text()).render(task=task, **context.get("task_values", {}))
     embedded = render(
         "context.md.j2",
         model_filename=context["model_filename"],
@@ -89,8 +95,8 @@ def task_prompt(task: TaskSpec, context: dict) -> str:
     return rules + "\n" + embedded
 
 
-def repair_prompt(task: TaskSpec, context: dict, *, stage: str, reason: str, failed_source: str) -> str:
+def repair_prompt(strategy: Strategy, context: dict, *, stage: str, reason: str, failed_source: str) -> str:
     """The original task, the validation error and the failed file in full."""
-    return task_prompt(task, context) + "\n" + render(
-        "repair.md.j2", task=task, stage=stage, reason=reason, failed_source=failed_source
+    return task_prompt(strategy, context) + "\n" + render(
+        "repair.md.j2", task=strategy.task, stage=stage, reason=reason, failed_source=failed_source
     )

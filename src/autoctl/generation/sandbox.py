@@ -147,7 +147,7 @@ def run_in_sandbox(
     Args:
         source: the generated module's text.
         entry: name of the top-level function to call.
-        context_spec: JSON-compatible spec handed to ``autoctl.strategy_api.make_context``.
+        context_spec: JSON-compatible spec handed to ``autoctl.strategies.context.make_context``.
         args: JSON-compatible keyword arguments for the entry function.
         limits: resource limits.
         filename: the module's name in messages and tracebacks.

@@ -29,15 +29,17 @@ from .. import __version__
 from ..backends.base import Backend
 from ..backends.registry import resolve_backend
 from ..errors import UserInputError
-from ..generation.atomic import atomic_write_text
-from ..generation.pipeline import DesignOptions, run_design_generation
+from ..evidence.atomic import atomic_write_text
+from ..generation.pipeline import run_design_generation
 from ..generation.prompts import PROMPT_VERSION, templates_hash
 from ..generation.sandbox import SandboxLimits
 from ..plant.adapter import load_plant
+from ..strategies import default_strategies
+from ..strategies.base import DesignOptions, merge_strategies
 from ..plant.contract import PlantContract
 from ..simulation.engine import ClosedLoopEngine, EngineSettings
 from ..simulation.metrics import compute_metrics
-from .evidence import (
+from ..evidence.record import (
     Comparison, ControllerRun, EvaluationLog, EvaluationRecord, EvidenceRecord, StageSummary, TuningRecord,
     save_trajectories,
 )
@@ -315,7 +317,9 @@ def design(plant: str | Path | PlantContract, backend: str | Backend = "template
         plant={**_metadata_for_prompt(contract), "source_path": contract.source_path,
                "source_sha256": contract.source_sha256},
         configuration={**configuration, "configuration_sha256": config_hash},
-        prompts={"version": PROMPT_VERSION, "templates_sha256": templates_hash(), "task_prompt_sha256": generation.prompt_hashes},
+        prompts={"version": PROMPT_VERSION,
+                 "templates_sha256": templates_hash(merge_strategies(default_strategies(), options.get("strategies"))),
+                 "task_prompt_sha256": generation.prompt_hashes},
         generation_attempts=[_jsonable(a.as_dict()) for a in generation.attempts],
         modules=generation.modules,
         module_hashes=generation.module_hashes,

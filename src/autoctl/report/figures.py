@@ -8,7 +8,7 @@
 4. :func:`mv_figure`: normalized MVs per MV, with the actuator bounds when they are known;
 5. :func:`disturbance_figure`: the measured-disturbance replay (``None`` when the plant has none).
 
-Trajectories are the dicts :func:`~autoctl.orchestration.evidence.load_trajectories` returns
+Trajectories are the dicts :func:`~autoctl.evidence.record.load_trajectories` returns
 (``{"baseline": {field: array, "names": {...}}, "optimized": {...}}``). Panels are titled with the
 channel name, its description and its physical unit from ``plant["channels"]``; the y axes are
 normalized (dimensionless) and time is in seconds. Scenario segment boundaries are drawn as faint

@@ -182,7 +182,7 @@ def _metric(metrics: dict[str, Any], *path: str) -> float | None:
 
 
 def error_metrics_table(evidence) -> list[MetricRow]:
-    """Table I from an :class:`~autoctl.orchestration.evidence.EvidenceRecord`.
+    """Table I from an :class:`~autoctl.evidence.record.EvidenceRecord`.
 
     Rows: the aggregate and each CV × (MAE, RMSE, Final |e|, Max |e|, Tail MAE, Tail RMSE), then all
     MVs and each MV × (total variation, saturation fraction). CVs and MVs keep the evidence's order.

@@ -25,8 +25,8 @@ from typing import Any, Sequence
 from pydantic import ValidationError
 
 from ..errors import UserInputError
-from ..generation.atomic import atomic_write_text
-from ..orchestration.evidence import EvidenceRecord, load_trajectories
+from ..evidence.atomic import atomic_write_text
+from ..evidence.record import EvidenceRecord, load_trajectories
 from . import tables
 from .figures import FIGURE_CAPTIONS, write_figures
 from .tables import format_number, format_percent, html_table, markdown_table

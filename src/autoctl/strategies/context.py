@@ -23,14 +23,14 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from .analysis.interaction import niederlinski_index as _ni
-from .analysis.interaction import relative_gain_array as _rga
-from .analysis.interaction import rga_pairing as _rga_pairing
-from .analysis.probes import ProbeSettings, closed_loop_step_probe, held_step_response, step_gain_matrix
-from .analysis.settling import measure_settling_time
-from .analysis.simc import fit_step_response, simc_pi
-from .controller.spec import ControllerSpec
-from .simulation.scenario import step_test_scenario
+from ..analysis.interaction import niederlinski_index as _ni
+from ..analysis.interaction import relative_gain_array as _rga
+from ..analysis.interaction import rga_pairing as _rga_pairing
+from ..analysis.probes import ProbeSettings, closed_loop_step_probe, held_step_response, step_gain_matrix
+from ..analysis.settling import measure_settling_time
+from ..analysis.simc import fit_step_response, simc_pi
+from ..controller.spec import ControllerSpec
+from ..simulation.scenario import step_test_scenario
 
 __all__ = ["StrategyContext", "make_context"]
 
@@ -230,7 +230,7 @@ def make_context(spec: Mapping[str, Any]) -> Any:
         from types import SimpleNamespace
 
         return SimpleNamespace()
-    from .plant.adapter import load_plant
+    from ..plant.adapter import load_plant
 
     plant = load_plant(spec["plant_path"], solve_steady_state=bool(spec.get("solve_steady_state", False)))
     return StrategyContext(plant, dt_control_s=float(spec.get("dt_control_s", 0.25)))

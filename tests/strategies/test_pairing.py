@@ -12,7 +12,9 @@ import numpy as np
 import pytest
 
 from autoctl.errors import ArtifactRejected
-from autoctl.generation.artifacts import validate_controller_spec, validate_pairing, validate_scenario
+from autoctl.strategies.controller_spec import validate_controller_spec
+from autoctl.strategies.pairing import validate_pairing
+from autoctl.strategies.scenario import validate_scenario
 from support.modules import example_plant, template_design
 
 

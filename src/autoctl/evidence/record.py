@@ -21,7 +21,7 @@ from typing import Any, Literal
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
-from ..generation.atomic import atomic_write_text
+from .atomic import atomic_write_text
 
 EVIDENCE_SCHEMA = "autoctl.evidence/1"
 TRAJECTORY_FIELDS = ("t", "y_n", "r_n", "e_n", "u_n", "u_cmd_n", "d_n", "y", "r", "u", "d", "x_physical")

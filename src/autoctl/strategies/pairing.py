@@ -1,10 +1,15 @@
-"""Result schemas of the generated strategies and their semantic validation.
+"""The pairing strategy: which MV controls which CV, with its evidence.
 
-A strategy's return value (JSON data from the sandbox) is accepted only if it passes its schema and
-the semantic rules of its task; every failure is an :class:`ArtifactRejected` whose reason goes back
-to the backend as repair feedback. Evidence the strategy *reports* (probed gains) is not taken on
-trust: the pairing's gain matrix is recomputed here with the library's own probe at the settings the
-strategy declared, and the RGA and Niederlinski index are recomputed from it.
+Everything about the pairing piece lives here: the task (``pairing_strategy.py`` exporting
+``select_pairing(ctx)``), the result model :class:`PairingResult`, the semantic rules, and the
+templates ``templates/pairing.md.j2`` (task rules of the prompt) and ``templates/pairing.py.j2``
+(the offline template backend's module: probe-based RGA pairing).
+
+A result is accepted only if it passes its schema and these rules; every failure is an
+:class:`ArtifactRejected` whose reason goes back to the backend as repair feedback. Evidence the
+strategy *reports* (probed gains) is not taken on trust: the gain matrix is recomputed with the
+library's own probe at the settings the strategy declared, and the RGA and Niederlinski index are
+recomputed from it.
 """
 
 from __future__ import annotations
@@ -12,13 +17,12 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, ValidationError
+from pydantic import BaseModel, ConfigDict, Field
 
 from ..analysis.interaction import niederlinski_index, relative_gain_array
 from ..analysis.probes import ProbeSettings, step_gain_matrix
-from ..controller.spec import ControllerSpec
 from ..errors import ArtifactRejected, AutoctlError
-from ..simulation.scenario import Scenario
+from .base import DesignOptions, Strategy, TaskSpec
 
 
 class Pair(BaseModel):
@@ -45,15 +49,6 @@ class PairingResult(BaseModel):
         return next(p.mv for p in self.pairs if p.cv == cv)
 
 
-def _schema_error(what: str, exc: ValidationError) -> ArtifactRejected:
-    parts = []
-    for err in exc.errors()[:5]:
-        loc = ".".join(str(p) for p in err["loc"]) or "(top level)"
-        parts.append(f"{loc}: {err['msg']}")
-    more = f" (+{len(exc.errors()) - 5} more)" if len(exc.errors()) > 5 else ""
-    return ArtifactRejected("schema", f"the returned {what} does not match its schema: " + "; ".join(parts) + more)
-
-
 def _finite_matrix(name: str, M, shape) -> np.ndarray:
     arr = np.asarray(M, float) if len(M) else np.zeros(shape)
     if arr.shape != shape:
@@ -64,11 +59,12 @@ def _finite_matrix(name: str, M, shape) -> np.ndarray:
 
 
 def validate_pairing(raw: Any, plant, *, dt_control_s: float = 0.25) -> PairingResult:
-    """Schema, permutation, and evidence checks; returns the result with recomputed evidence."""
-    try:
-        result = PairingResult.model_validate(raw)
-    except ValidationError as exc:
-        raise _schema_error("pairing", exc) from None
+    """Schema, then :func:`check_pairing` (for direct calls and tests)."""
+    return PairingStrategy().validate(raw, plant, {}, DesignOptions(dt_control_s=dt_control_s))
+
+
+def check_pairing(result: PairingResult, plant, *, dt_control_s: float = 0.25) -> PairingResult:
+    """The semantic rules on a schema-valid pairing; returns it with recomputed evidence."""
     cvs, mvs = [c.name for c in plant.cvs], [c.name for c in plant.mvs]
     for p in result.pairs:
         if p.cv not in cvs:
@@ -130,49 +126,17 @@ def validate_pairing(raw: Any, plant, *, dt_control_s: float = 0.25) -> PairingR
     })
 
 
-def validate_controller_spec(raw: Any, plant, pairing: PairingResult) -> ControllerSpec:
-    """Schema, plant fit, pairing agreement and sign consistency with the probed gains."""
-    try:
-        spec = ControllerSpec.model_validate(raw)
-    except ValidationError as exc:
-        raise _schema_error("controller spec", exc) from None
-    try:
-        spec.check_against(plant)
-    except AutoctlError as exc:
-        raise ArtifactRejected("semantics", str(exc)) from None
-    cvs, mvs = [c.name for c in plant.cvs], [c.name for c in plant.mvs]
-    for i, lp in enumerate(spec.loops):
-        expected = pairing.mv_for(lp.cv)
-        if lp.mv != expected:
-            raise ArtifactRejected("semantics", f"loops[{i}]: {lp.cv} is paired with {expected}, not {lp.mv}.")
-        gain = pairing.gain_matrix[cvs.index(lp.cv)][mvs.index(lp.mv)]
-        if np.sign(gain) != lp.sign:
-            raise ArtifactRejected(
-                "semantics", f"loops[{i}].sign is {lp.sign} but the probed gain {lp.cv}/{lp.mv} is {gain:.4g}."
-            )
-    return spec
+PAIRING = TaskSpec("pairing", "pairing_strategy.py", "select_pairing", ("select_pairing",))
 
 
-def validate_scenario(raw: Any, plant, *, dt_control_s: float = 0.25) -> Scenario:
-    """Schema, channels and ranges, grid alignment, a settling time for every CV, coverage."""
-    try:
-        scenario = Scenario.model_validate(raw)
-    except ValidationError as exc:
-        raise _schema_error("scenario", exc) from None
-    try:
-        scenario.check_against(plant, dt_control_s)
-    except AutoctlError as exc:
-        raise ArtifactRejected("semantics", str(exc)) from None
-    cvs = [c.name for c in plant.cvs]
-    missing = [cv for cv in cvs if cv not in scenario.settling_times_s]
-    if missing:
-        raise ArtifactRejected("semantics", f"settling_times_s: no measured settling time for {missing}.")
-    bad = {k: v for k, v in scenario.settling_times_s.items() if not (np.isfinite(v) and v > 0)}
-    if bad:
-        raise ArtifactRejected("semantics", f"settling_times_s: not positive finite times: {bad}.")
-    stepped = {(e.signal, e.channel) for e in scenario.events}
-    uncovered = [cv for cv in cvs if ("setpoint", cv) not in stepped]
-    uncovered += [d.name for d in plant.disturbances if ("disturbance", d.name) not in stepped]
-    if uncovered:
-        raise ArtifactRejected("semantics", f"events: channels {uncovered} are never stepped; the scenario must cover them.")
-    return scenario
+class PairingStrategy(Strategy):
+    """The built-in pairing piece; subclass it and define ``run(self, ctx)`` for a hand-written one."""
+
+    task = PAIRING
+    result_model = PairingResult
+    what = "pairing"
+    prompt_template = "pairing.md.j2"
+    offline_template = "pairing.py.j2"
+
+    def check(self, result, plant, upstream, options: DesignOptions):
+        return check_pairing(result, plant, dt_control_s=options.dt_control_s)

@@ -1,0 +1,17 @@
+"""The evidence record and how it is written: below orchestration and report, which both use it.
+
+* :mod:`.record`: :class:`EvidenceRecord` (the versioned ``evidence.json`` schema), the JSON-lines
+  evaluation log and the trajectories ``.npz``;
+* :mod:`.atomic`: atomic file writes (temporary file + rename).
+"""
+
+from .atomic import atomic_write_text
+from .record import (
+    EVIDENCE_SCHEMA, Comparison, ControllerRun, EvaluationLog, EvaluationRecord, EvidenceRecord, StageSummary,
+    TuningRecord, load_trajectories, save_trajectories,
+)
+
+__all__ = [
+    "EVIDENCE_SCHEMA", "Comparison", "ControllerRun", "EvaluationLog", "EvaluationRecord", "EvidenceRecord",
+    "StageSummary", "TuningRecord", "atomic_write_text", "load_trajectories", "save_trajectories",
+]

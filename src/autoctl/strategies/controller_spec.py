@@ -1,0 +1,76 @@
+"""The controller-spec strategy: loops, signs, PI parameters, feedforward and anti-windup.
+
+Everything about the controller-spec piece lives here: the task (``controller_strategy.py``
+exporting ``build_controller_spec(ctx, pairing)``), the result model
+(:class:`~autoctl.controller.spec.ControllerSpec`), the semantic rules (fit to the plant, agreement
+with the validated pairing, loop signs consistent with the probed gains), and the templates
+``templates/controller_spec.md.j2`` and ``templates/controller_spec.py.j2`` (decentralized PI with
+static feedforward by steady-state inversion; the paper's or a SIMC initial preset).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from ..controller.spec import ControllerSpec
+from ..errors import ArtifactRejected, AutoctlError
+from .base import DesignOptions, Strategy, TaskSpec
+from .pairing import PairingResult
+
+CONTROLLER_SPEC = TaskSpec(
+    "controller_spec", "controller_strategy.py", "build_controller_spec", ("build_controller_spec",), ("pairing",)
+)
+
+
+def check_controller_spec(spec: ControllerSpec, plant, pairing: PairingResult) -> ControllerSpec:
+    """Plant fit, pairing agreement and sign consistency with the probed gains."""
+    try:
+        spec.check_against(plant)
+    except AutoctlError as exc:
+        raise ArtifactRejected("semantics", str(exc)) from None
+    cvs, mvs = [c.name for c in plant.cvs], [c.name for c in plant.mvs]
+    for i, lp in enumerate(spec.loops):
+        expected = pairing.mv_for(lp.cv)
+        if lp.mv != expected:
+            raise ArtifactRejected("semantics", f"loops[{i}]: {lp.cv} is paired with {expected}, not {lp.mv}.")
+        gain = pairing.gain_matrix[cvs.index(lp.cv)][mvs.index(lp.mv)]
+        if np.sign(gain) != lp.sign:
+            raise ArtifactRejected(
+                "semantics", f"loops[{i}].sign is {lp.sign} but the probed gain {lp.cv}/{lp.mv} is {gain:.4g}."
+            )
+    return spec
+
+
+class ControllerSpecStrategy(Strategy):
+    """The built-in controller-spec piece.
+
+    ``ControllerSpecStrategy(reads=("pairing", "my_piece"))`` makes it receive a piece of your own
+    as a further argument (the entry becomes ``build_controller_spec(ctx, pairing, my_piece)``).
+    """
+
+    task = CONTROLLER_SPEC
+    result_model = ControllerSpec
+    what = "controller spec"
+    prompt_template = "controller_spec.md.j2"
+    offline_template = "controller_spec.py.j2"
+
+    def __init__(self, *, reads: tuple[str, ...] | None = None) -> None:
+        if reads is not None:
+            if "pairing" not in reads:
+                from ..errors import UserInputError
+
+                raise UserInputError("ControllerSpecStrategy(reads=...)", "the controller spec must read 'pairing'.",
+                                     "keep 'pairing' in reads and add your pieces after it.")
+            from dataclasses import replace
+
+            self.task = replace(CONTROLLER_SPEC, reads=tuple(reads))
+
+    def check(self, result, plant, upstream: dict[str, Any], options: DesignOptions):
+        return check_controller_spec(result, plant, upstream["pairing"])
+
+
+def validate_controller_spec(raw: Any, plant, pairing: PairingResult) -> ControllerSpec:
+    """Schema, then :func:`check_controller_spec` (for direct calls and tests)."""
+    return ControllerSpecStrategy().validate(raw, plant, {"pairing": pairing})
