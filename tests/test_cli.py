@@ -102,18 +102,24 @@ def test_bad_out_folders_are_named_errors_without_a_traceback(tmp_path):
 
 
 def test_two_concurrent_designs_into_one_folder_the_second_is_refused(tmp_path):
-    out = tmp_path / "shared"
-    args = [sys.executable, "-m", "autoctl.cli", "design", str(GAS_PREHEATER), "--out", str(out), "--budget", "14",
-            "--n-mesh", "2", "--quiet", "--no-report"]
-    first, second = (subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True) for _ in range(2))
-    results = sorted(((p.wait(timeout=300), p.stderr.read(), p.pid) for p in (first, second)), key=lambda r: r[0])
-    (ok_rc, _, winner), (refused_rc, refused_err, _) = results
-    assert (ok_rc, refused_rc) == (EXIT_OK, EXIT_USER_ERROR), refused_err
-    assert f"is in use by another autoctl run: pid {winner}" in refused_err and "--out" in refused_err
-    assert "Fix: pass the history" not in refused_err
+    import time
+
     from autoctl.runfolder import EvaluationLog
 
-    assert [r.index for r in EvaluationLog(out / "evaluations.jsonl").read()] == list(range(14))  # no index twice
+    out = tmp_path / "shared"
+    args = [sys.executable, "-m", "autoctl.cli", "design", str(GAS_PREHEATER), "--out", str(out), "--budget", "30",
+            "--n-mesh", "2", "--quiet", "--no-report"]
+    first = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 120
+    while not (out / ".autoctl.lock.holder.json").exists():  # the first run holds the folder
+        assert first.poll() is None and time.monotonic() < deadline, first.stderr.read() if first.poll() else "slow"
+        time.sleep(0.05)
+    second = subprocess.run(args, capture_output=True, text=True, timeout=300)
+    assert first.wait(timeout=300) == EXIT_OK, first.stderr.read()
+    assert second.returncode == EXIT_USER_ERROR, second.stderr
+    assert f"is in use by another autoctl run: pid {first.pid}" in second.stderr and "--out" in second.stderr
+    assert "Fix: pass the history" not in second.stderr
+    assert [r.index for r in EvaluationLog(out / "evaluations.jsonl").read()] == list(range(30))  # no index twice
 
 
 @pytest.mark.allow_network

@@ -11,7 +11,7 @@ import autoctl
 import autoctl.progress
 from pathlib import Path
 from autoctl.errors import UserInputError
-from autoctl.orchestration.evidence import EvidenceRecord
+from autoctl.evidence.record import EvidenceRecord
 from autoctl.runfolder import EvaluationLog
 from support.plants import GAS_PREHEATER, QUADRUPLE_TANK, REPO
 

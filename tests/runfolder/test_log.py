@@ -6,7 +6,7 @@ import json
 
 import pytest
 
-from autoctl.orchestration.evidence import EvaluationRecord
+from autoctl.evidence.record import EvaluationRecord
 from autoctl.runfolder import EvaluationLog
 
 CONFIG = "c" * 64

@@ -29,22 +29,24 @@ from .. import __version__
 from ..backends.base import Backend
 from ..backends.registry import resolve_backend
 from ..errors import AutoctlError, RunFolderError, UserInputError
-from ..generation.atomic import atomic_write_text
-from ..generation.pipeline import DesignOptions, run_design_generation
+from ..evidence.atomic import atomic_write_text
+from ..generation.pipeline import run_design_generation
 from ..generation.prompts import PROMPT_VERSION, templates_hash
 from ..generation.sandbox import SandboxLimits
 from ..plant.adapter import load_plant
+from ..strategies import default_strategies
+from ..strategies.base import DesignOptions, merge_strategies
 from ..plant.contract import PlantContract
 from ..simulation.engine import ClosedLoopEngine, EngineSettings
 from ..simulation.metrics import compute_metrics
+from ..evidence.record import (
+    Comparison, ControllerRun, EvaluationRecord, EvidenceRecord, StageSummary, TuningRecord, save_trajectories,
+)
 from ..progress import ProgressSink, as_sink
 from ..runfolder import (
     EvaluationLog, RunFolderLock, check_out_dir, clean_temporaries, configuration_differences, move_previous_run,
 )
 from ..runfolder.folder import FIELD as FOLDER_FIELD
-from .evidence import (
-    Comparison, ControllerRun, EvaluationRecord, EvidenceRecord, StageSummary, TuningRecord, save_trajectories,
-)
 
 _DESIGN_OPTIONS = (
     "out_dir", "preset", "seed", "budget", "n_mesh", "q", "anti_windup", "jit", "cache_dir", "strategies",
@@ -225,8 +227,16 @@ def _run_options(contract: PlantContract, backend_name: str, options: dict, *, s
         "jit": bool(options.get("jit", True)), "kp_factors": options.get("kp_factors", (0.5, 1.5)),
         "ki_factors": options.get("ki_factors", (0.25, 4.0)), "tuning_options": options.get("tuning_options") or {},
         "solve_steady_state": bool(options.get("solve_steady_state", False)),
-        "strategies": sorted(options.get("strategies") or {}), "autoctl_version": __version__,
+        "strategies": _strategy_names(options.get("strategies")), "autoctl_version": __version__,
     })
+
+
+def _strategy_names(strategies) -> list[str]:
+    if not strategies:
+        return []
+    if isinstance(strategies, dict):
+        return sorted(map(str, strategies))
+    return sorted(str(getattr(s, "name", s)) for s in strategies)
 
 
 def _previous_run(out_dir: Path) -> dict | None:
@@ -419,7 +429,9 @@ def _design_in_folder(contract: PlantContract, backend_obj: Backend, out_dir: Pa
         plant={**_metadata_for_prompt(contract), "source_path": contract.source_path,
                "source_sha256": contract.source_sha256},
         configuration={**configuration, "configuration_sha256": config_hash},
-        prompts={"version": PROMPT_VERSION, "templates_sha256": templates_hash(), "task_prompt_sha256": generation.prompt_hashes},
+        prompts={"version": PROMPT_VERSION,
+                 "templates_sha256": templates_hash(merge_strategies(default_strategies(), options.get("strategies"))),
+                 "task_prompt_sha256": generation.prompt_hashes},
         generation_attempts=[_jsonable(a.as_dict()) for a in generation.attempts],
         modules=generation.modules,
         module_hashes=generation.module_hashes,

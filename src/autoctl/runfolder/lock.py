@@ -16,7 +16,7 @@ import sys
 from pathlib import Path
 
 from ..errors import RunFolderError
-from ..generation.atomic import atomic_write_text
+from ..evidence.atomic import atomic_write_text
 
 LOCK_NAME = ".autoctl.lock"
 HOLDER_NAME = ".autoctl.lock.holder.json"

@@ -35,7 +35,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from ..generation.atomic import atomic_write_text
+from ..evidence.atomic import atomic_write_text
 
 LOG_SCHEMA = "autoctl.evaluations/2"
 
@@ -79,7 +79,7 @@ class EvaluationLog:
 
     def __init__(self, path: str | Path, record_type: type | None = None) -> None:
         if record_type is None:
-            from ..orchestration.evidence import EvaluationRecord as record_type
+            from ..evidence.record import EvaluationRecord as record_type
         self.path = Path(path)
         self.record_type = record_type
         self._tail: str | None = None  # chain of the last line on disk, once known
