@@ -75,7 +75,7 @@ def test_report_sections_and_summary(report, run_dir):
     assert "**Evaluations:** 55 (1 initial, 8 seed, 6 mesh, 40 bo); **failures:** 2" in md
     assert "183.4 s" in md
     assert "Niederlinski index NI = 1.000" in md and "Relative gain array" in md
-    assert "| 0 | P | m_out | -1 |" in md and "`m_in`" in md and "**Anti-windup:** `none`." in md
+    assert "| 1 | P | m_out | -1 |" in md and "`m_in`" in md and "**Anti-windup:** `none`." in md
     assert "Segment length T_block: 60 s." in md and "`P` 40 s" in md and "Segments: 9." in md
     assert f"`autoctl report {run_dir}`" in md
 
@@ -153,3 +153,15 @@ def test_missing_folder_and_corrupt_evidence(tmp_path, run_dir):
     (copy / "evidence.json").write_text("not json", encoding="utf-8")
     with pytest.raises(UserInputError, match="evidence.json"):
         write_report(copy)
+
+
+def test_control_quality_section_and_failed_evaluations(report):
+    md = report.markdown.read_text(encoding="utf-8")
+    assert "## Control quality per set-point step" in md and "## Failed evaluations" in md
+    table_one = md.split("## Table I")[1].split("## Control quality")[0]
+    assert table_one.count("Worst end offset (% of step)") == 2  # one row per CV
+    steps = md.split("## Control quality per set-point step")[1].split("## Table II")[0]
+    assert "| Segment | Set-point | Step (normalized) | End offset % | Overshoot % | Settling time |" in steps
+    assert "**MV total variation**" in steps
+    failures = md.split("## Failed evaluations")[1].split("## Figures")[0]
+    assert "| Reason | Count | Evaluations |" in failures and "#" in failures

@@ -245,37 +245,78 @@ def objective_trace_figure(evidence, path: str | Path) -> Path:
 
 
 # --------------------------------------------------------------------------- 2.-5. trajectories
+_PHYSICAL_PAIRS = {"cv": ("y", "y_n"), "mv": ("u", "u_n")}
+
+
+def _physical_map(run: dict[str, Any], kind: str, j: int) -> tuple[float, float] | None:
+    """``(a, b)`` with ``physical = a + b · normalized`` for channel ``j``, read off the replay itself.
+
+    The normalization is affine, so two distinct samples fix it; a least-squares fit over all
+    samples is as cheap and shrugs off rounding. ``None`` when the replay lacks physical values or
+    the channel never moves (then the panel stays normalized).
+    """
+    phys_field, norm_field = _PHYSICAL_PAIRS[kind]
+    if phys_field not in run or norm_field not in run:
+        return None
+    p, n = _column(run, phys_field, j), _column(run, norm_field, j)
+    ok = np.isfinite(p) & np.isfinite(n)
+    if ok.sum() < 2 or np.ptp(n[ok]) < 1e-12:
+        return None
+    b, a = np.polyfit(n[ok], p[ok], 1)
+    if not (np.isfinite(a) and np.isfinite(b)) or abs(b) < 1e-300:
+        return None
+    return float(a), float(b)
+
+
 def _compare_panels(trajectories, kind: str, field: str, *, title: str, ylabel: str, path: Path, plant,
                     scenario, setpoint_field: str | None = None, bounds: list[tuple[float, float] | None] | None = None,
-                    zero_line: bool = False, show_command: bool = False, held: bool = False) -> Path:
-    """One panel per channel of ``kind``: baseline and optimized ``field``; ``held`` draws zero-order holds."""
+                    zero_line: bool = False, show_command: bool = False, held: bool = False,
+                    physical: bool = True, difference: bool = False) -> Path:
+    """One panel per channel of ``kind``: baseline and optimized ``field``; ``held`` draws zero-order holds.
+
+    With ``physical`` the left axis is in the channel's physical unit and the right axis gives the
+    normalized value; ``difference`` marks a difference of two values (an error), which has no offset.
+    """
     hold = {"drawstyle": "steps-post"} if held else {}
     base, opt = trajectories["baseline"], trajectories["optimized"]
     names = _names(trajectories, kind)
     t = np.asarray(opt["t"], float)
     fig, axes = _panels(max(len(names), 1), title=title)
     for j, (name, ax) in enumerate(zip(names, axes)):
+        affine = _physical_map(opt, kind, j) if physical else None
+        a, b = (0.0, 1.0) if affine is None else ((0.0 if difference else affine[0]), affine[1])
+
+        def conv(values, a=a, b=b):
+            return a + b * np.asarray(values, float)
+
         if zero_line:
             ax.axhline(0.0, color="black", lw=0.7, alpha=0.6)
-        ax.plot(np.asarray(base["t"], float), _column(base, field, j), **_BASELINE, **hold)
-        ax.plot(t, _column(opt, field, j), **_OPTIMIZED, **hold)
+        ax.plot(np.asarray(base["t"], float), conv(_column(base, field, j)), **_BASELINE, **hold)
+        ax.plot(t, conv(_column(opt, field, j)), **_OPTIMIZED, **hold)
         if show_command:
             for run, style in ((base, _BASELINE), (opt, _OPTIMIZED)):
                 if "u_cmd_n" not in run:
                     continue
                 cmd, applied = _column(run, "u_cmd_n", j), _column(run, field, j)
                 if np.nanmax(np.abs(cmd - applied), initial=0.0) > 1e-9:  # only where clipping happened
-                    ax.plot(np.asarray(run["t"], float), cmd, color=style["color"], lw=0.9, ls="-.",
+                    ax.plot(np.asarray(run["t"], float), conv(cmd), color=style["color"], lw=0.9, ls="-.",
                             alpha=0.75, label=f"{style['label']} command (before clipping)", **hold)
         if setpoint_field:
-            ax.plot(t, _column(opt, setpoint_field, j), **_SETPOINT)
+            ax.plot(t, conv(_column(opt, setpoint_field, j)), **_SETPOINT)
         if bounds and j < len(bounds) and bounds[j] is not None:
-            lo, hi = bounds[j]
+            lo, hi = sorted(float(v) for v in conv(bounds[j]))
             ax.axhline(lo, **_BOUND)
             ax.axhline(hi, **{**_BOUND, "label": "_nolegend_"})
             ax.set_ylim(*_bounded_limits(ax.get_ylim(), lo, hi))
         ax.set_title(channel_title(name, plant), fontsize=10, loc="left")
-        ax.set_ylabel(ylabel)
+        if affine is None:
+            ax.set_ylabel(ylabel)
+        else:
+            unit = (((plant or {}).get("channels") or {}).get(name) or {}).get("unit") or "physical"
+            ax.set_ylabel(f"{'error ' if difference else ''}[{unit}]")
+            right = ax.secondary_yaxis("right", functions=(lambda p, a=a, b=b: (p - a) / b,
+                                                            lambda n, a=a, b=b: a + b * n))
+            right.set_ylabel(ylabel, fontsize=8.5)
     _decorate_time_axis(axes, t, _segment_boundaries(scenario, float(t[-1]) if t.size else 0.0))
     return _finish(fig, axes, path, n_legend_cols=4)
 
@@ -288,17 +329,17 @@ def _bounded_limits(current: tuple[float, float], lo: float, hi: float) -> tuple
 
 
 def cv_tracking_figure(trajectories, path: str | Path, *, plant=None, scenario=None) -> Path:
-    """Normalized CVs, baseline vs optimized, with the set-point; one panel per CV."""
-    return _compare_panels(trajectories, "cv", "y_n", title="Controlled variables (normalized)",
+    """CVs, baseline vs optimized, with the set-point; physical units left, normalized right."""
+    return _compare_panels(trajectories, "cv", "y_n", title="Controlled variables (physical; normalized on the right)",
                            ylabel="normalized [–]", path=Path(path), plant=plant, scenario=scenario,
                            setpoint_field="r_n")
 
 
 def tracking_error_figure(trajectories, path: str | Path, *, plant=None, scenario=None) -> Path:
-    """Normalized tracking errors ``e_n = r_n − y_n``, baseline vs optimized; one panel per CV."""
-    return _compare_panels(trajectories, "cv", "e_n", title="Tracking errors e = r − y (normalized)",
+    """Tracking errors ``e = r − y``, baseline vs optimized; physical left, normalized right."""
+    return _compare_panels(trajectories, "cv", "e_n", title="Tracking errors e = r − y (physical; normalized on the right)",
                            ylabel="error, normalized [–]", path=Path(path), plant=plant, scenario=scenario,
-                           zero_line=True)
+                           zero_line=True, difference=True)
 
 
 def mv_bounds_n(trajectories, plant=None) -> list[tuple[float, float] | None]:
@@ -351,8 +392,8 @@ def _normalized_physical_bounds(info: dict[str, Any]) -> tuple[float, float] | N
 
 
 def mv_figure(trajectories, path: str | Path, *, plant=None, scenario=None) -> Path:
-    """Normalized MVs, baseline vs optimized, with the actuator bounds when known; one panel per MV."""
-    return _compare_panels(trajectories, "mv", "u_n", title="Manipulated variables (normalized)",
+    """MVs, baseline vs optimized, with the actuator bounds when known; physical left, normalized right."""
+    return _compare_panels(trajectories, "mv", "u_n", title="Manipulated variables (physical; normalized on the right)",
                            ylabel="normalized [–]", path=Path(path), plant=plant, scenario=scenario,
                            bounds=mv_bounds_n(trajectories, plant), show_command=True, held=True)
 

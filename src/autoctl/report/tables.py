@@ -208,6 +208,25 @@ def error_metrics_table(evidence) -> list[MetricRow]:
     return rows
 
 
+WORST_END_OFFSET = ("worst_end_offset_percent", "Worst end offset (% of step)")
+
+
+def with_worst_end_offsets(rows: list[MetricRow], worst: dict[str, tuple[float, float]]) -> list[MetricRow]:
+    """Table I with a "worst end offset" row after each CV's error rows (see report.control_quality).
+
+    ``worst`` maps a CV to its largest per-segment end offset (baseline, optimized), in % of the step.
+    """
+    out: list[MetricRow] = []
+    for i, row in enumerate(rows):
+        out.append(row)
+        last_of_cv = row.group == "error" and row.channel in worst and (
+            i + 1 == len(rows) or (rows[i + 1].group, rows[i + 1].channel) != (row.group, row.channel))
+        if last_of_cv:
+            b, o = worst[row.channel]
+            out.append(MetricRow("error", row.channel, WORST_END_OFFSET[0], WORST_END_OFFSET[1], b, o, row.description))
+    return out
+
+
 def parameter_table(evidence) -> list[ParameterRow]:
     """Table II: every tuned parameter (in ``tuning.parameter_names`` order) with its local box."""
     tuning = evidence.tuning

@@ -27,7 +27,7 @@ from pydantic import ValidationError
 from ..errors import UserInputError
 from ..evidence.atomic import atomic_write_text
 from ..evidence.record import EvidenceRecord, load_trajectories
-from . import tables
+from . import control_quality, tables
 from .figures import FIGURE_CAPTIONS, write_figures
 from .tables import format_number, format_percent, html_table, markdown_table
 
@@ -301,7 +301,7 @@ def _controller(evidence: EvidenceRecord) -> list[Any]:
     if loops:
         blocks.append(_Table(("Loop", "CV", "MV", "Sign"), tuple(
             (str(i), lp.get("cv", "?"), lp.get("mv", "?"), f"{int(lp.get('sign', 1)):+d}")
-            for i, lp in enumerate(loops)), numeric=(0, 3)))
+            for i, lp in enumerate(loops, start=1)), numeric=(0, 3)))
     ff = spec.get("feedforward") or []
     if ff:
         blocks.append(_Paragraph("**Feedforward rules:**"))
@@ -371,6 +371,49 @@ def _attempts(evidence: EvidenceRecord) -> list[Any]:
     return blocks
 
 
+def _control_quality(evidence: EvidenceRecord, trajectories: dict[str, Any]) -> list[Any]:
+    """Per set-point step: end offset and overshoot (% of the step), settling time; MV movement."""
+    pairs = control_quality.step_table(evidence.scenario or {}, trajectories)
+    blocks: list[Any] = [_Heading(2, "Control quality per set-point step")]
+    if not pairs:
+        return blocks + [_Paragraph("The scenario has no set-point step.")]
+    band = control_quality.SETTLING_BAND_FRACTION * 100
+    blocks.append(_Paragraph(
+        "Each set-point step judged on its own segment (baseline / optimized). End offset: |r − y| at the "
+        f"segment's end, % of the step. Overshoot: past the set-point in the step's direction, % of the step. "
+        f"Settling: until |r − y| stays within {band:g} % of the step to the segment's end."))
+
+    def pct(v: float) -> str:
+        return f"{v:.3g}"
+
+    def settle(v: float | None) -> str:
+        return "not settled" if v is None else _seconds(v)
+
+    rows = tuple((f"{b.segment}", f"{b.cv}: {b.label}" if b.cv not in b.label else b.label, f"{b.step_n:+.3g}", f"{pct(b.end_offset_percent)} / {pct(o.end_offset_percent)}",
+                  f"{pct(b.overshoot_percent)} / {pct(o.overshoot_percent)}",
+                  f"{settle(b.settling_time_s)} / {settle(o.settling_time_s)}") for b, o in pairs)
+    blocks.append(_Table(("Segment", "Set-point", "Step (normalized)", "End offset %", "Overshoot %", "Settling time"),
+                         rows, numeric=(0, 2, 3, 4, 5)))
+    tv = control_quality.physical_total_variation(trajectories)
+    if tv:
+        units = {n: (info or {}).get("unit", "") for n, info in (evidence.plant.get("channels") or {}).items()}
+        blocks.append(_Paragraph("**MV total variation** Σ|Δu| in physical units (Table I gives it normalized):"))
+        blocks.append(_Table(("MV", "Unit", "Baseline", "Optimized", "% Change"), tuple(
+            (mv, units.get(mv, ""), _n(b), _n(o), format_percent(tables.percent_change(b, o)))
+            for mv, (b, o) in tv.items()), numeric=(2, 3, 4)))
+    return blocks
+
+
+def _failures(evidence: EvidenceRecord) -> list[Any]:
+    groups = control_quality.failure_groups(evidence.tuning.evaluations)
+    if not groups:
+        return []
+    rows = tuple((reason, str(len(numbers)), ", ".join(f"#{n}" for n in numbers)) for reason, numbers in groups)
+    return [_Heading(2, "Failed evaluations"),
+            _Paragraph("Penalized with J = 1000; grouped by reason (numbers in a reason shown as …)."),
+            _Table(("Reason", "Count", "Evaluations"), rows, numeric=(1,))]
+
+
 def _stages(evidence: EvidenceRecord) -> list[Any]:
     if not evidence.stages:
         return []
@@ -389,7 +432,7 @@ def _figures(figures: dict[str, Path], skipped: dict[str, str], out_dir: Path) -
 
 
 def _build_blocks(evidence: EvidenceRecord, figures: dict[str, Path], skipped: dict[str, str], out_dir: Path,
-                 run_dir: Path) -> list[Any]:
+                 run_dir: Path, trajectories: dict[str, Any] | None = None) -> list[Any]:
     name = evidence.plant.get("name", "unnamed plant")
     blocks: list[Any] = [_Heading(1, f"Control design report — {name}")]
     meta = f"autoctl {evidence.autoctl_version}, run created {evidence.created_utc}."
@@ -403,10 +446,16 @@ def _build_blocks(evidence: EvidenceRecord, figures: dict[str, Path], skipped: d
         _Heading(2, "Table I — Normalized error and actuation metrics"),
         _Paragraph("Lower is better. Errors are on the normalized tracking error e = r − y"
                    + (f"; the tail is the last {float(tail) * 100:.3g} % of the scenario" if tail is not None else "")
-                   + ". % Change = (optimized − baseline) / |baseline| · 100 (— where the baseline is 0)."),
+                   + ". % Change = (optimized − baseline) / |baseline| · 100 (— where the baseline is 0). "
+                   "Final |e| and the tail are read at the end of the scenario, when every set-point is back at "
+                   "nominal; the worst end offset judges each set-point step on its own segment (next section)."),
     ]
     rows_i = tables.error_metrics_table(evidence)
+    pairs = control_quality.step_table(evidence.scenario or {}, trajectories) if trajectories else []
+    rows_i = tables.with_worst_end_offsets(rows_i, control_quality.worst_end_offsets(pairs))
     blocks.append(_RawTable(tables.to_markdown(rows_i), tables.to_html(rows_i)))
+    if trajectories:
+        blocks += _control_quality(evidence, trajectories)
     rows_ii = tables.parameter_table(evidence)
     blocks += [
         _Heading(2, "Table II — Controller parameters"),
@@ -414,7 +463,7 @@ def _build_blocks(evidence: EvidenceRecord, figures: dict[str, Path], skipped: d
                    "The local box is the region the tuner searched."),
         _RawTable(tables.to_markdown(rows_ii), tables.to_html(rows_ii)),
     ]
-    blocks += _figures(figures, skipped, out_dir) + _attempts(evidence) + _stages(evidence)
+    blocks += _failures(evidence) + _figures(figures, skipped, out_dir) + _attempts(evidence) + _stages(evidence)
     blocks += [_Heading(2, "How to reproduce"),
                _Paragraph(f"Regenerate this report with `autoctl report {run_dir}`; the evidence it reads is "
                           f"`{run_dir / EVIDENCE_FILE}` (schema `{evidence.schema_id}`).")]
@@ -455,7 +504,7 @@ def write_report(run_dir: str | Path, *, out_dir: str | Path | None = None,
     figure_set = write_figures(evidence, trajectories, out_dir / "figures")
     figures = {k: p for k, p in figure_set.items() if p is not None}
     skipped = {k: "the plant has no measured disturbances." for k, p in figure_set.items() if p is None}
-    blocks = _build_blocks(evidence, figures, skipped, out_dir, run_dir)
+    blocks = _build_blocks(evidence, figures, skipped, out_dir, run_dir, trajectories)
     title = f"Control design report — {evidence.plant.get('name', 'unnamed plant')}"
     md_path = _write_shared(out_dir / "report.md", _render_markdown(blocks)) if "md" in formats else None
     html_path = _write_shared(out_dir / "report.html", _render_html(blocks, title)) if "html" in formats else None
