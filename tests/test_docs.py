@@ -1,0 +1,66 @@
+"""Every code block of README.md and docs/*.md runs (see support/doc_blocks.py), so none can drift.
+
+A block that cannot run here (a real provider, a fragment) carries a skip marker with its reason;
+the test id shows it. Designs run with a short budget; identical blocks (the main job appears on
+three pages) run once.
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from support.doc_blocks import PYTHON_PRELUDE, REPO, Block, bash_commands, blocks, python_source
+
+BLOCKS = blocks()
+_done: dict[tuple[str, str], str] = {}
+_workdirs: dict[Path, Path] = {}
+
+
+def _workdir(block: Block, factory) -> Path:
+    """One working folder per page, shared by its blocks in order (a block may write a file)."""
+    if block.page not in _workdirs:
+        folder = factory.mktemp(block.page.stem.replace(".", "_"))
+        (folder / "examples").symlink_to(REPO / "examples")
+        _workdirs[block.page] = folder
+    return _workdirs[block.page]
+
+
+def _env() -> dict[str, str]:
+    env = {**os.environ, "MPLBACKEND": "Agg", "PYTHONPATH": str(REPO / "src")}
+    env.pop("OPENAI_API_KEY", None)  # nothing here may reach a provider
+    return env
+
+
+def test_the_pages_have_code_blocks_and_few_skips():
+    assert len(BLOCKS) >= 15
+    skipped = [b for b in BLOCKS if b.action == "skip"]
+    assert all(b.argument for b in skipped), "a skip needs its reason"
+    assert len(skipped) <= len(BLOCKS) // 2
+
+
+@pytest.mark.parametrize("block", BLOCKS, ids=[b.id for b in BLOCKS])
+def test_code_block_runs(block: Block, tmp_path_factory):
+    if block.action == "skip":
+        pytest.skip(block.argument)
+    work = _workdir(block, tmp_path_factory)
+    if block.action == "write":
+        (work / block.argument).write_text(block.code, encoding="utf-8")
+        return
+    key = (block.language, block.code)
+    if key in _done:
+        return  # the same snippet on another page already ran
+    if block.language == "python":
+        proc = subprocess.run([sys.executable, "-c", PYTHON_PRELUDE + python_source(block)], cwd=work, env=_env(),
+                              capture_output=True, text=True, timeout=600)
+        assert proc.returncode == 0, f"{block.id} failed:\n{proc.stderr[-3000:]}"
+    else:
+        for command in bash_commands(block, Path(sys.executable).parent):
+            proc = subprocess.run(["bash", "-c", command], cwd=work, env=_env(), capture_output=True, text=True,
+                                  timeout=600)
+            assert proc.returncode == 0, f"{block.id}: `{command}` failed:\n{proc.stderr[-3000:]}"
+    _done[key] = block.id
