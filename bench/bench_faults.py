@@ -82,7 +82,7 @@ def kill_when(proc: subprocess.Popen, out: Path, mode: str, rng: random.Random, 
             time.sleep(0.0005)
         where = f"log growth #{target}"
     else:
-        skip = rng.randint(0, 6)  # the n-th temporary seen, so later writes get their turn
+        skip = rng.randint(0, 30)  # the n-th temporary seen (a run makes about 30), so late writes get their turn
         seen: set[str] = set()
         found = ""
         while proc.poll() is None:
@@ -127,10 +127,13 @@ def main(argv=None) -> int:
     for trial in range(args.kills):
         mode = MODES[trial % len(MODES)]
         out = work / f"trial{trial:02d}"
-        shutil.rmtree(out, ignore_errors=True)
-        proc = subprocess.Popen(command(out, args.budget), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
-                                text=True)
-        where = kill_when(proc, out, mode, rng, reference_s, args.budget)
+        for _ in range(5):  # a point drawn past the end of the run is drawn again: every trial is a kill
+            shutil.rmtree(out, ignore_errors=True)
+            proc = subprocess.Popen(command(out, args.budget), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                                    text=True)
+            where = kill_when(proc, out, mode, rng, reference_s, args.budget)
+            if "too late" not in where:
+                break
         left = [p.name for p in temporaries(out)] if out.exists() else []
         rerun = subprocess.run(command(out, args.budget), capture_output=True, text=True)
         problems = []

@@ -38,7 +38,8 @@ print(repr(result))
 print("pairing:", ", ".join(f"{p.cv}<->{p.mv}" for p in result.pairing.pairs))
 for name, baseline, optimized, change in result.summary_rows():
     print(f"{name:<12} {baseline:>10} {optimized:>10} {change:>8}")
-print("evaluations:", len(result.tuning.records), " best at index", result.tuning.best_index)
+print("evaluations:", len(result.tuning.records), " best: evaluation #", result.tuning.best_index + 1,
+      "(index", result.tuning.best_index, "in evidence.json, 0-based)")
 
 # %% Plot one trajectory: the normalized temperature under the baseline and the optimized gains
 import sys
