@@ -44,3 +44,19 @@ def test_a_non_terminal_gets_plain_lines_and_a_terminal_the_live_display():
         live.close()
     shown = live.console.file.getvalue()
     assert "\x1b[" in shown and "done" in shown and "generate in" in shown and "1/14" in shown  # redrawn in place
+
+
+def test_a_long_backend_request_is_not_silent():
+    import time
+
+    stream = io.StringIO()
+    sink = PlainProgress(stream, heartbeat_s=0.05)
+    sink.generation_request("pairing", 1)
+    time.sleep(0.3)
+    sink.stage_finished("generate", 0.3)  # the answer came: the heartbeat stops
+    time.sleep(0.15)
+    lines = stream.getvalue().splitlines()
+    beats = [line for line in lines if "waiting for the backend" in line]
+    assert len(beats) >= 2 and "pairing (probes the plant): attempt 1: waiting for the backend" in beats[0]
+    assert "generate: done" in lines[-1]  # nothing after the stage ended
+    sink.close()

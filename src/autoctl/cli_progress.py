@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import logging
 import sys
+import threading
 import time
 from typing import IO, Any
 
@@ -27,16 +28,43 @@ def _request_text(task: str, attempt: int) -> str:
 
 
 class PlainProgress(ProgressSink):
-    """One line per event on ``stream``; evaluations every ``every`` (default a tenth of the run)."""
+    """One line per event on ``stream``; evaluations every ``every`` (default a tenth of the run).
 
-    def __init__(self, stream: IO[str] | None = None, every: int | None = None) -> None:
+    While the backend is asked (an LLM request can take minutes), a line every ``heartbeat_s``
+    says it is still waiting, so a log never goes silent.
+    """
+
+    def __init__(self, stream: IO[str] | None = None, every: int | None = None, heartbeat_s: float = 15.0) -> None:
         self.stream = stream or sys.stderr
         self.every = every
+        self.heartbeat_s = heartbeat_s
         self.t0 = time.perf_counter()
+        self._lock = threading.Lock()
+        self._waiting: threading.Event | None = None
 
-    def _line(self, text: str) -> None:
-        self.stream.write(f"[{time.perf_counter() - self.t0:7.1f} s] {text}\n")
-        self.stream.flush()
+    def _line(self, text: str, *, from_heartbeat: bool = False) -> None:
+        if not from_heartbeat:
+            self._stop_heartbeat()
+        with self._lock:
+            self.stream.write(f"[{time.perf_counter() - self.t0:7.1f} s] {text}\n")
+            self.stream.flush()
+
+    def _stop_heartbeat(self) -> None:
+        if self._waiting is not None:
+            self._waiting.set()
+            self._waiting = None
+
+    def _heartbeat(self, what: str) -> None:
+        stop = threading.Event()
+        self._waiting = stop
+        started = time.perf_counter()
+
+        def beat() -> None:
+            while not stop.wait(self.heartbeat_s):
+                self._line(f"generate {what}: waiting for the backend, {time.perf_counter() - started:.0f} s",
+                           from_heartbeat=True)
+
+        threading.Thread(target=beat, name="autoctl-progress-heartbeat", daemon=True).start()
 
     def stage_started(self, name: str, detail: str = "") -> None:
         self._line(f"{name}: started" + (f" ({detail})" if detail else ""))
@@ -46,6 +74,7 @@ class PlainProgress(ProgressSink):
 
     def generation_request(self, task: str, attempt: int) -> None:
         self._line("generate " + _request_text(task, attempt))
+        self._heartbeat(_request_text(task, attempt))
 
     def evaluation(self, record: Any, total: int) -> None:
         every = self.every or max(1, total // 10)
@@ -57,7 +86,7 @@ class PlainProgress(ProgressSink):
         self._line(f"note: {text}")
 
     def close(self) -> None:
-        pass
+        self._stop_heartbeat()
 
 
 class LiveProgress(ProgressSink):

@@ -493,6 +493,7 @@ def write_report(run_dir: str | Path, *, out_dir: str | Path | None = None,
 
     Raises:
         UserInputError: ``run_dir`` lacks a file or holds an unreadable one, or a format is unknown.
+        RunFolderError: a design is running in ``run_dir``.
     """
     formats = (formats,) if isinstance(formats, str) else tuple(formats)
     unknown = [f for f in formats if f not in FORMATS]
@@ -501,6 +502,18 @@ def write_report(run_dir: str | Path, *, out_dir: str | Path | None = None,
     run_dir = Path(run_dir)
     evidence, trajectories = load_run(run_dir)
     out_dir = Path(out_dir) if out_dir is not None else run_dir / "report"
+    from ..runfolder import RunFolderLock, clean_temporaries
+
+    if not out_dir.resolve().is_relative_to(run_dir.resolve()):  # elsewhere: the run folder is only read
+        return _write_report_files(evidence, trajectories, run_dir, out_dir, formats)
+    # Written into the run folder: not while a design is writing there.
+    with RunFolderLock(run_dir, purpose="report"):
+        if out_dir.is_dir():
+            clean_temporaries(out_dir)
+        return _write_report_files(evidence, trajectories, run_dir, out_dir, formats)
+
+
+def _write_report_files(evidence, trajectories, run_dir: Path, out_dir: Path, formats) -> ReportFiles:
     figure_set = write_figures(evidence, trajectories, out_dir / "figures")
     figures = {k: p for k, p in figure_set.items() if p is not None}
     skipped = {k: "the plant has no measured disturbances." for k, p in figure_set.items() if p is None}
