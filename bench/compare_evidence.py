@@ -60,11 +60,18 @@ def main(argv=None) -> int:
     parser.add_argument("before", type=Path)
     parser.add_argument("after", type=Path)
     parser.add_argument("--ignore-generated-text", action="store_true")
+    parser.add_argument("--allow-added", action="store_true",
+                        help="accept fields only the after run has (a schema addition), listing them")
     parser.add_argument("--show", type=int, default=20, help="differences to print")
     args = parser.parse_args(argv)
     ignored = TIME_KEYS | PATH_KEYS | (GENERATED_TEXT_KEYS if args.ignore_generated_text else set())
     before, after = load(args.before, ignored), load(args.after, ignored)
     diffs = differences(before, after)
+    if args.allow_added:
+        added = [d for d in diffs if d.endswith(": only in after")]
+        diffs = [d for d in diffs if d not in added]
+        if added:
+            print("added in after (accepted): " + ", ".join(d.split(":")[0] for d in added))
     n_eval = len(after["evaluations.jsonl"])
     if diffs:
         print(f"{len(diffs)} difference(s):")

@@ -36,8 +36,7 @@ result  # in a notebook this cell renders the baseline/optimized table (DesignRe
 # %% The result table (what the notebook shows, as text)
 print(repr(result))
 print("pairing:", ", ".join(f"{p.cv}<->{p.mv}" for p in result.pairing.pairs))
-for name, baseline, optimized, change in result.summary_rows():
-    print(f"{name:<12} {baseline:>10} {optimized:>10} {change:>8}")
+print(result.summary_table())
 print("evaluations:", len(result.tuning.records), " best at index", result.tuning.best_index)
 
 # %% Plot one trajectory: the normalized temperature under the baseline and the optimized gains

@@ -29,8 +29,7 @@ def main() -> None:
         budget=55,           # 1 initial + 8 seed + 6 mesh + 40 BO
     )
     print(result)
-    for name, baseline, optimized, change in result.summary_rows():
-        print(f"{name:<12} {baseline:>10} {optimized:>10} {change:>8}")
+    print(result.summary_table())
     files = result.write_report()
     print(f"report: {files.markdown}")
 

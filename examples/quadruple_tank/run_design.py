@@ -26,8 +26,7 @@ def main() -> None:
     print("pairing:", ", ".join(f"{p.cv}<->{p.mv}" for p in pairing.pairs),
           f"(Niederlinski index {pairing.niederlinski_index:.3f})")
     print("RGA:", [[round(v, 3) for v in row] for row in pairing.rga])
-    for name, baseline, optimized, change in result.summary_rows():
-        print(f"{name:<12} {baseline:>10} {optimized:>10} {change:>8}")
+    print(result.summary_table())
     files = result.write_report()
     print(f"report: {files.markdown}")
 

@@ -23,6 +23,19 @@ class _ArgumentParser(argparse.ArgumentParser):
         self.exit(EXIT_USER_ERROR, f"autoctl: error: {message}\n")
 
 
+def _default(name: str):
+    """A design option's default, read from DesignConfig (imported only when the parser is built)."""
+    from .orchestration.config import DesignConfig
+
+    return DesignConfig.model_fields[name].default
+
+
+def _help(name: str) -> str:
+    from .orchestration.config import DesignConfig
+
+    return DesignConfig.model_fields[name].description or ""
+
+
 def _parser() -> argparse.ArgumentParser:
     p = _ArgumentParser(
         prog="autoctl",
@@ -39,12 +52,13 @@ def _parser() -> argparse.ArgumentParser:
     d.add_argument("--backend", default="template",
                    help="'template' (offline, default) or 'litellm:<provider/model>', e.g. litellm:openai/gpt-4o-mini")
     d.add_argument("--api-base", default=None, help="LiteLLM: base URL of an OpenAI-compatible server")
-    d.add_argument("--budget", type=int, default=None, help="tuning evaluations (default 55 for 2 loops)")
-    d.add_argument("--n-mesh", type=int, default=6, help="startup-mesh size (default 6)")
-    d.add_argument("--preset", choices=("paper", "simc"), default="paper",
-                   help="initial gains: the paper's Kp=1, Ki=0.001, or SIMC from probe fits")
-    d.add_argument("--anti-windup", choices=("clamping", "back_calculation", "none"), default="clamping")
-    d.add_argument("--seed", type=int, default=0, help="tuning seed (default 0)")
+    d.add_argument("--budget", type=int, default=_default("budget"), help=_help("budget"))
+    d.add_argument("--n-mesh", type=int, default=_default("n_mesh"),
+                   help=f"{_help('n_mesh')} (default {_default('n_mesh')})")
+    d.add_argument("--preset", choices=("paper", "simc"), default=_default("preset"), help=_help("preset"))
+    d.add_argument("--anti-windup", choices=("clamping", "back_calculation", "none"), default=_default("anti_windup"),
+                   help=_help("anti_windup"))
+    d.add_argument("--seed", type=int, default=_default("seed"), help=f"{_help('seed')} (default {_default('seed')})")
     d.add_argument("--no-jit", action="store_true", help="do not JIT-compile the closed loop")
     d.add_argument("--no-cache", action="store_true", help="do not replay cached generated artifacts")
     d.add_argument("--fresh", action="store_true", help="ignore an interrupted run in DIR and start over")
@@ -74,27 +88,23 @@ class _Progress:
 
 
 def _design(args) -> int:
+    from .orchestration.config import DesignConfig
     from .orchestration.design import design
 
     options = {
         "out_dir": args.out, "preset": args.preset, "seed": args.seed, "anti_windup": args.anti_windup,
-        "jit": not args.no_jit, "resume": not args.fresh, "n_mesh": args.n_mesh,
+        "jit": not args.no_jit, "resume": not args.fresh, "n_mesh": args.n_mesh, "budget": args.budget,
     }
-    if args.budget is not None:
-        options["budget"] = args.budget
     if args.no_cache:
         options["cache_dir"] = False
     if args.api_base:
         options["backend_options"] = {"api_base": args.api_base}
     if not args.quiet:
         options["progress"] = _Progress()
+    config = DesignConfig.from_options(options)  # every value checked before any work starts
     print(f"autoctl: designing a controller for {args.model} with the {args.backend} backend", file=sys.stderr)
-    result = design(args.model, args.backend, **options)
-    rows = result.summary_rows()
-    widths = [max(len(r[i]) for r in rows + [("", "baseline", "optimized", "change")]) for i in range(4)]
-    header = ("", "baseline", "optimized", "change")
-    for row in [header] + rows:
-        print("  ".join(cell.ljust(w) for cell, w in zip(row, widths)))
+    result = design(args.model, args.backend, config=config)
+    print(result.summary_table())
     pairs = ", ".join(f"{p.cv}<->{p.mv}" for p in result.pairing.pairs)
     print(f"pairing: {pairs}; evaluations: {len(result.tuning.records)}; evidence: {result.out_dir / 'evidence.json'}")
     if not args.no_report:

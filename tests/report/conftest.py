@@ -13,7 +13,8 @@ import numpy as np
 import pytest
 
 from autoctl.evidence.record import (
-    Comparison, ControllerRun, EvaluationRecord, EvidenceRecord, StageSummary, TuningRecord, save_trajectories,
+    Comparison, ControllerRun, EvaluationRecord, EvidenceRecord, SignalInfo, StageSummary, TuningRecord,
+    save_trajectories,
 )
 from autoctl.simulation.metrics import compute_metrics
 from autoctl.simulation.result import SimulationResult
@@ -23,8 +24,8 @@ T_BLOCK_S = 60.0
 CHANNELS = {
     "P": {"role": "cv", "unit": "Pa", "description": "header pressure"},
     "T": {"role": "cv", "unit": "K", "description": "header temperature"},
-    "m_out": {"role": "mv", "unit": "kg/s", "description": "outlet mass flow", "bounds_n": [0.0, 1.0]},
-    "Q": {"role": "mv", "unit": "W", "description": "heat input", "bounds_n": [0.0, 1.0]},
+    "m_out": {"role": "mv", "unit": "kg/s", "description": "outlet mass flow", "lower_n": 0.0, "upper_n": 1.0},
+    "Q": {"role": "mv", "unit": "W", "description": "heat input", "lower_n": 0.0, "upper_n": 1.0},
     "m_in": {"role": "disturbance", "unit": "kg/s", "description": "inlet mass flow"},
     "T_in": {"role": "disturbance", "unit": "K", "description": "inlet temperature"},
 }
@@ -148,6 +149,8 @@ def build_run(folder: Path, *, disturbances: bool = True, n_failed: int = 2) -> 
             objective_change_percent=(m_opt["objective"] - m_base["objective"]) / abs(m_base["objective"]) * 100,
         ),
         stages=[StageSummary(name="tuning", status="completed", wall_time_s=183.4)],
+        signals=[SignalInfo(name=name, role=info["role"], unit=info["unit"], description=info["description"],
+                            lower_n=info.get("lower_n"), upper_n=info.get("upper_n")) for name, info in channels.items()],
     )
     folder.mkdir(parents=True, exist_ok=True)
     record.write(folder)

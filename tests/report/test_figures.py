@@ -63,21 +63,15 @@ def test_no_disturbances_no_figure(run_dir_no_disturbance, report_no_disturbance
         png_size(path)
 
 
-def test_mv_bounds_prefer_trajectories_then_plant(loaded):
+def test_mv_bounds_come_from_the_evidence_signals(loaded):
     evidence, trajectories = loaded
-    assert mv_bounds_n(trajectories) == [None, None]  # not stored with the replays, no plant given
-    assert mv_bounds_n(trajectories, evidence.plant) == [(0.0, 1.0), (0.0, 1.0)]
-    stored = {label: {**run, "u_lower_n": np.array([0.1, 0.0]), "u_upper_n": np.array([0.9, 1.0])}
-              for label, run in trajectories.items()}
-    assert mv_bounds_n(stored, evidence.plant) == [(0.1, 0.9), (0.0, 1.0)]
-    # The evidence's own channel table: physical bounds and the normalization map
-    physical = {"channels": {
-        "m_out": {"lower": 0.0, "upper": 300.0, "normalization": {"kind": "minmax", "lower": 0.0, "upper": 300.0}},
-        "Q": {"lower": -2e8, "upper": 2e8, "normalization": {"kind": "nominal_centered", "nominal": 0.0, "span": 4e8}},
-    }}
-    assert mv_bounds_n(trajectories, physical) == [(0.0, 1.0), (0.25, 0.75)]
-    physical["channels"]["Q"]["normalization"] = {"kind": "unknown"}
-    assert mv_bounds_n(trajectories, physical) == [(0.0, 1.0), None]
+    assert mv_bounds_n(trajectories) == [None, None]  # nothing stored, nothing reconstructed
+    assert mv_bounds_n(trajectories, evidence.signals) == [(0.0, 1.0), (0.0, 1.0)]
+    narrowed = [s.model_copy(update={"lower_n": 0.1, "upper_n": 0.9}) if s.name == "m_out" else s
+                for s in evidence.signals]
+    assert mv_bounds_n(trajectories, narrowed) == [(0.1, 0.9), (0.0, 1.0)]
+    unknown = [s.model_copy(update={"lower_n": None}) if s.name == "Q" else s for s in evidence.signals]
+    assert mv_bounds_n(trajectories, unknown) == [(0.0, 1.0), None]
 
 
 def test_objective_figure_survives_failures_and_zero_objectives(loaded, tmp_path):

@@ -2,16 +2,18 @@
 
 * :mod:`.record`: :class:`EvidenceRecord` (the versioned ``evidence.json`` schema), the JSON-lines
   evaluation log and the trajectories ``.npz``;
-* :mod:`.atomic`: atomic file writes (temporary file + rename).
+* :mod:`.atomic`: atomic file writes (temporary file + rename);
+* :mod:`.jsonable`: NumPy values to plain Python data and strict JSON.
 """
 
 from .atomic import atomic_write_text
+from .jsonable import jsonable, plain
 from .record import (
-    EVIDENCE_SCHEMA, Comparison, ControllerRun, EvaluationLog, EvaluationRecord, EvidenceRecord, StageSummary,
-    TuningRecord, load_trajectories, save_trajectories,
+    EVIDENCE_SCHEMA, Comparison, ControllerRun, EvaluationLog, EvaluationRecord, EvidenceRecord, SignalInfo,
+    StageSummary, TuningRecord, load_trajectories, save_trajectories,
 )
 
 __all__ = [
     "EVIDENCE_SCHEMA", "Comparison", "ControllerRun", "EvaluationLog", "EvaluationRecord", "EvidenceRecord",
-    "StageSummary", "TuningRecord", "atomic_write_text", "load_trajectories", "save_trajectories",
+    "SignalInfo", "StageSummary", "TuningRecord", "atomic_write_text", "jsonable", "load_trajectories", "plain", "save_trajectories",
 ]

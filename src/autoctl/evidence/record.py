@@ -19,7 +19,7 @@ from pathlib import Path
 from typing import Any, Literal
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import AliasChoices, BaseModel, ConfigDict, Field
 
 from .atomic import atomic_write_text
 
@@ -31,20 +31,48 @@ class _Model(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
 
-class EvaluationRecord(_Model):
-    """One objective evaluation during tuning."""
+class EvaluationRecord(BaseModel):
+    """One objective evaluation: what the tuner produced, what the simulation said, as stored.
 
-    index: int
+    The one record of an evaluation from the tuner (:func:`~autoctl.tuning.tune` creates it with
+    ``J`` and ``incumbent_J``) through the evaluation log and the evidence to the report; the design
+    adds the simulation's error norms and failure with :meth:`with_simulation`.
+    """
+
+    model_config = ConfigDict(extra="forbid", frozen=True, populate_by_name=True)
+
+    index: int = Field(description="position in the run, from 0")
     phase: str = Field(description="initial | seed | mesh | bo")
-    theta: list[float]
-    z: list[float] = Field(default_factory=list, description="position in the unit cube")
-    objective: float
+    theta: tuple[float, ...] = Field(description="the parameters, physical units")
+    z: tuple[float, ...] = Field((), description="position in the unit cube")
+    objective: float = Field(validation_alias=AliasChoices("objective", "J"), description="J as returned")
     mae_n: float | None = None
     max_abs_n: float | None = None
     failed: bool = False
     failure_reason: str | None = None
-    wall_time_s: float = 0.0
-    incumbent: float
+    wall_time_s: float = Field(0.0, description="objective wall time per row of its call; recorded value on replay")
+    incumbent: float = Field(validation_alias=AliasChoices("incumbent", "incumbent_J"),
+                             description="best J up to and including this evaluation")
+    replayed: bool = Field(False, exclude=True, description="J came from a resumed run's history (not stored)")
+
+    @property
+    def J(self) -> float:
+        """The tuner's name for :attr:`objective`."""
+        return self.objective
+
+    @property
+    def incumbent_J(self) -> float:
+        """The tuner's name for :attr:`incumbent`."""
+        return self.incumbent
+
+    def with_simulation(self, evaluation, *, penalty_threshold: float) -> "EvaluationRecord":
+        """This record with the simulation's error norms and failure (``evaluation`` may be ``None``)."""
+        if evaluation is None:
+            return self.model_copy(update={"failed": self.objective >= penalty_threshold})
+        ok = not evaluation.failed
+        return self.model_copy(update={
+            "mae_n": evaluation.mae_n if ok else None, "max_abs_n": evaluation.max_abs_n if ok else None,
+            "failed": bool(evaluation.failed), "failure_reason": evaluation.failure_reason})
 
 
 class StageSummary(_Model):
@@ -84,6 +112,19 @@ class TuningRecord(_Model):
     surrogate_fit_time_s: float | None = None
 
 
+class SignalInfo(_Model):
+    """One channel as the report shows it: unit, description, physical and normalized range."""
+
+    name: str
+    role: Literal["mv", "cv", "disturbance"]
+    unit: str = ""
+    description: str = ""
+    lower: float | None = None
+    upper: float | None = None
+    lower_n: float | None = Field(None, description="lower bound, normalized (MVs: the actuator bound)")
+    upper_n: float | None = Field(None, description="upper bound, normalized")
+
+
 class EvidenceRecord(_Model):
     """Everything a design run did and found (schema ``autoctl.evidence/1``)."""
 
@@ -102,6 +143,12 @@ class EvidenceRecord(_Model):
     tuning: TuningRecord
     comparison: Comparison
     stages: list[StageSummary]
+    time_unit: str = Field("s", description="unit of every time in the record and the trajectories")
+    signals: list[SignalInfo] = Field(default_factory=list, description="every channel, for the report")
+
+    def signal(self, name: str) -> SignalInfo | None:
+        """The stored description of channel ``name`` (``None`` in records written before it was stored)."""
+        return next((s for s in self.signals if s.name == name), None)
 
     def write(self, folder: str | Path) -> Path:
         return atomic_write_text(Path(folder) / "evidence.json", self.model_dump_json(indent=1))

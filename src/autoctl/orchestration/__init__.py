@@ -1,5 +1,7 @@
-"""Orchestration: the design entry point, :func:`design`, and what it returns."""
+"""Orchestration: :func:`design`, its options (:class:`DesignConfig`), its stages and its result."""
 
-from .design import DesignResult, design
+from .config import DesignConfig
+from .design import design
+from .result import DesignResult
 
-__all__ = ["DesignResult", "design"]
+__all__ = ["DesignConfig", "DesignResult", "design"]

@@ -82,6 +82,21 @@ class NormalizationMap:
                 out[key] = value
         return out
 
+    @classmethod
+    def from_dict(cls, data: dict) -> "NormalizationMap":
+        """The inverse of :meth:`to_dict` (``ValueError`` for an unknown kind or missing numbers)."""
+        kind = data.get("kind")
+        try:
+            if kind == "nominal_centered":
+                return cls.nominal_centered(float(data["nominal"]), float(data["span"]))
+            if kind == "minmax":
+                return cls.minmax(float(data["lower"]), float(data["upper"]))
+        except KeyError as exc:
+            raise ValueError(f"a {kind} normalization needs {exc.args[0]!r}, got {data!r}") from None
+        if kind == "identity":
+            return cls.identity()
+        raise ValueError(f"unknown normalization kind {kind!r}; expected nominal_centered, minmax or identity")
+
 
 @dataclass(frozen=True)
 class SourceMap:

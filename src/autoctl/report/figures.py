@@ -301,60 +301,22 @@ def tracking_error_figure(trajectories, path: str | Path, *, plant=None, scenari
                            zero_line=True)
 
 
-def mv_bounds_n(trajectories, plant=None) -> list[tuple[float, float] | None]:
-    """Normalized actuator bounds per MV, or ``None`` per MV where unknown.
-
-    Looked up, in order: ``u_lower_n``/``u_upper_n`` arrays stored with the trajectories, then
-    ``bounds_n`` (or ``lower_n``/``upper_n``) in ``plant["channels"][mv]``, then the physical
-    ``lower``/``upper`` there mapped through its ``normalization`` (as the evidence stores channels).
-    """
-    names = _names(trajectories, "mv")
-    out: list[tuple[float, float] | None] = [None] * len(names)
-    for run in (trajectories["optimized"], trajectories["baseline"]):
-        lo, hi = run.get("u_lower_n"), run.get("u_upper_n")
-        if lo is not None and hi is not None and np.size(lo) == len(names) == np.size(hi):
-            lo, hi = np.asarray(lo, float).ravel(), np.asarray(hi, float).ravel()
-            return [(float(a), float(b)) if np.isfinite(a) and np.isfinite(b) else None for a, b in zip(lo, hi)]
-    channels = (plant or {}).get("channels") or {}
-    for j, name in enumerate(names):
-        info = channels.get(name) or {}
-        pair = info.get("bounds_n")
-        if pair is None and info.get("lower_n") is not None and info.get("upper_n") is not None:
-            pair = (info["lower_n"], info["upper_n"])
-        if pair is None:
-            pair = _normalized_physical_bounds(info)
-        if pair is not None and len(pair) == 2 and all(v is not None and math.isfinite(float(v)) for v in pair):
-            out[j] = (min(map(float, pair)), max(map(float, pair)))
+def mv_bounds_n(trajectories, signals: Sequence[Any] = ()) -> list[tuple[float, float] | None]:
+    """Normalized actuator bounds per MV from the evidence's ``signals``; ``None`` where not stored."""
+    by_name = {s.name: s for s in signals}
+    out: list[tuple[float, float] | None] = []
+    for name in _names(trajectories, "mv"):
+        info = by_name.get(name)
+        known = info is not None and info.lower_n is not None and info.upper_n is not None
+        out.append((float(info.lower_n), float(info.upper_n)) if known else None)
     return out
 
 
-def _normalized_physical_bounds(info: dict[str, Any]) -> tuple[float, float] | None:
-    """``lower``/``upper`` (physical) through the channel's normalization dict, or ``None``."""
-    lower, upper, norm = info.get("lower"), info.get("upper"), info.get("normalization")
-    if lower is None or upper is None or not isinstance(norm, dict):
-        return None
-    from ..plant.channels import NormalizationMap  # the plant's own map, not a copy of its formula
-
-    try:
-        kind = norm.get("kind")
-        if kind == "minmax":
-            nmap = NormalizationMap.minmax(float(norm["lower"]), float(norm["upper"]))
-        elif kind == "nominal_centered":
-            nmap = NormalizationMap.nominal_centered(float(norm["nominal"]), float(norm["span"]))
-        elif kind == "identity":
-            nmap = NormalizationMap.identity()
-        else:
-            return None
-        return float(nmap.normalize(float(lower))), float(nmap.normalize(float(upper)))
-    except (KeyError, TypeError, ValueError):
-        return None
-
-
-def mv_figure(trajectories, path: str | Path, *, plant=None, scenario=None) -> Path:
+def mv_figure(trajectories, path: str | Path, *, plant=None, scenario=None, signals: Sequence[Any] = ()) -> Path:
     """Normalized MVs, baseline vs optimized, with the actuator bounds when known; one panel per MV."""
     return _compare_panels(trajectories, "mv", "u_n", title="Manipulated variables (normalized)",
                            ylabel="normalized [–]", path=Path(path), plant=plant, scenario=scenario,
-                           bounds=mv_bounds_n(trajectories, plant), show_command=True, held=True)
+                           bounds=mv_bounds_n(trajectories, signals), show_command=True, held=True)
 
 
 def disturbance_figure(trajectories, path: str | Path, *, plant=None, scenario=None) -> Path | None:
@@ -397,6 +359,7 @@ def write_figures(evidence, trajectories: dict[str, Any], out_dir: str | Path) -
                                        scenario=scenario),
         tracking_error=tracking_error_figure(trajectories, out_dir / FIGURE_FILES["tracking_error"], plant=plant,
                                              scenario=scenario),
-        mv=mv_figure(trajectories, out_dir / FIGURE_FILES["mv"], plant=plant, scenario=scenario),
+        mv=mv_figure(trajectories, out_dir / FIGURE_FILES["mv"], plant=plant, scenario=scenario,
+                     signals=evidence.signals),
         disturbance=written,
     )

@@ -21,6 +21,7 @@ from typing import Any, Callable, ClassVar, Mapping, Sequence
 from pydantic import BaseModel, ValidationError
 
 from ..analysis.probes import ProbeSettings
+from ..controller.spec import feedforward_names
 from ..errors import ArtifactRejected, UserInputError
 
 
@@ -101,8 +102,6 @@ def schema_error(what: str, exc: ValidationError) -> ArtifactRejected:
 
 def design_values(plant, options: DesignOptions) -> dict:
     """The task values every built-in template and prompt may use (plain JSON data)."""
-    from ..controller.spec import feedforward_names
-
     return {
         "plant_name": plant.name,
         "preset": options.preset,
@@ -114,9 +113,6 @@ def design_values(plant, options: DesignOptions) -> dict:
         "band_fraction": options.settling_band_fraction,
         "max_horizon_s": options.settling_max_horizon_s,
         "feedforward_names": ", ".join(feedforward_names(plant)),
-        "preset_text": "Kp = 1.0 and Ki = 0.001 per loop (the paper's conservative preset)"
-        if options.preset == "paper"
-        else "SIMC PI gains fitted from the probe responses (ctx.simc_pi)",
     }
 
 

@@ -30,22 +30,10 @@ from ..analysis.probes import ProbeSettings, closed_loop_step_probe, held_step_r
 from ..analysis.settling import measure_settling_time
 from ..analysis.simc import fit_step_response, simc_pi
 from ..controller.spec import ControllerSpec
+from ..evidence.jsonable import plain
 from ..simulation.scenario import step_test_scenario
 
 __all__ = ["StrategyContext", "make_context"]
-
-
-def _plain(value):
-    """NumPy containers and scalars -> plain lists and floats."""
-    if isinstance(value, np.ndarray):
-        return value.tolist()
-    if isinstance(value, (np.floating, np.integer, np.bool_)):
-        return value.item()
-    if isinstance(value, dict):
-        return {k: _plain(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_plain(v) for v in value]
-    return value
 
 
 class StrategyContext:
@@ -111,10 +99,10 @@ class StrategyContext:
         settings = ProbeSettings(step_n, max_horizon_s, max_excursion_n, settle_fraction, self._dt)
         probe = self._probe(settings)
         return {
-            "G_u": _plain(probe.G_u),
-            "G_d": _plain(probe.G_d),
+            "G_u": plain(probe.G_u),
+            "G_d": plain(probe.G_d),
             "horizon_s": probe.horizon_s,
-            "integrating": _plain(probe.integrating_u),
+            "integrating": plain(probe.integrating_u),
             "settings": settings.as_dict(),
         }
 
@@ -126,10 +114,10 @@ class StrategyContext:
     def held_step_response(self, channel: str, step_n: float, horizon_s: float) -> dict:
         """Open-loop response to a held step on an MV or disturbance: ``{"t", "y_n": {cv: [...]}}``."""
         r = held_step_response(self._plant, channel, step_n, horizon_s, dt_control_s=self._dt)
-        return {"t": _plain(r.t), "y_n": {n: _plain(r.y_n[:, i]) for i, n in enumerate(r.cv_names)}}
+        return {"t": plain(r.t), "y_n": {n: plain(r.y_n[:, i]) for i, n in enumerate(r.cv_names)}}
 
     def relative_gain_array(self, G) -> list[list[float]]:
-        return _plain(_rga(np.asarray(G, float)))
+        return plain(_rga(np.asarray(G, float)))
 
     def niederlinski_index(self, G, pairing) -> float:
         return float(_ni(np.asarray(G, float), list(pairing)))
@@ -137,7 +125,7 @@ class StrategyContext:
     def rga_pairing(self, G) -> dict:
         """``{"pairing": [mv index per cv], "rga", "score", "niederlinski_index"}``."""
         pairing, evidence = _rga_pairing(np.asarray(G, float))
-        return _plain({"pairing": pairing, **evidence})
+        return plain({"pairing": pairing, **evidence})
 
     # ------------------------------------------------------------------ controller design helpers
     def static_feedforward(self, G_u, G_d, pairs) -> list[dict]:
@@ -186,9 +174,9 @@ class StrategyContext:
         s = spec if isinstance(spec, ControllerSpec) else ControllerSpec.model_validate(spec)
         r = closed_loop_step_probe(self._plant, s, cv, step_n, horizon_s, dt_control_s=self._dt)
         return {
-            "t": _plain(r.t),
-            "y_n": {n: _plain(r.y_n[:, i]) for i, n in enumerate(r.cv_names)},
-            "u_n": {n: _plain(r.u_n[:, i]) for i, n in enumerate(r.mv_names)},
+            "t": plain(r.t),
+            "y_n": {n: plain(r.y_n[:, i]) for i, n in enumerate(r.cv_names)},
+            "u_n": {n: plain(r.u_n[:, i]) for i, n in enumerate(r.mv_names)},
             "failed": r.failed,
             "failure_reason": r.failure_reason,
         }

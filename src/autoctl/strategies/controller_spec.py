@@ -19,6 +19,10 @@ from ..errors import ArtifactRejected, AutoctlError
 from .base import DesignOptions, Strategy, TaskSpec
 from .pairing import PairingResult
 
+#: The paper's conservative initial gains, per loop (the "paper" preset).
+PAPER_KP = 1.0
+PAPER_KI = 0.001
+
 CONTROLLER_SPEC = TaskSpec(
     "controller_spec", "controller_strategy.py", "build_controller_spec", ("build_controller_spec",), ("pairing",)
 )
@@ -66,6 +70,12 @@ class ControllerSpecStrategy(Strategy):
             from dataclasses import replace
 
             self.task = replace(CONTROLLER_SPEC, reads=tuple(reads))
+
+    def task_values(self, plant, options: DesignOptions) -> dict:
+        preset_text = (f"Kp = {PAPER_KP} and Ki = {PAPER_KI} per loop (the paper's conservative preset)"
+                       if options.preset == "paper" else "SIMC PI gains fitted from the probe responses (ctx.simc_pi)")
+        return {**super().task_values(plant, options), "paper_kp": PAPER_KP, "paper_ki": PAPER_KI,
+                "preset_text": preset_text}
 
     def check(self, result, plant, upstream: dict[str, Any], options: DesignOptions):
         return check_controller_spec(result, plant, upstream["pairing"])

@@ -59,12 +59,13 @@ import math
 import time
 import warnings
 from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
 from autoctl.errors import UserInputError
+from autoctl.evidence.record import EvaluationRecord
 from autoctl.tuning.box import ParameterBox
 from autoctl.tuning.schedule import PHASES, TuningConfig, design_points
 
@@ -78,38 +79,6 @@ HISTORY_RTOL = 1e-9
 # Hyperparameters carried from one fit to the next; data-dependent buffers (the outcome
 # transform's mean and scale, the training data) are rebuilt for each model.
 _HYPERPARAMETER_PREFIXES = ("covar_module.", "likelihood.", "mean_module.")
-
-
-@dataclass(frozen=True)
-class EvaluationRecord:
-    """One objective evaluation, as handed to ``on_evaluation`` and stored in the result.
-
-    Attributes:
-        index: position in the run, from 0.
-        phase: ``"initial"``, ``"seed"``, ``"mesh"`` or ``"bo"``.
-        theta: the parameters, length ``d``, physical units.
-        J: the objective value as returned (penalties included).
-        z: the same point in the unit cube, length ``d``.
-        wall_time_s: wall time of the objective call that produced it, divided by the number of
-            rows in that call; for a replayed record, the recorded value (0.0 if none was given).
-        incumbent_J: best ``J`` up to and including this evaluation.
-        replayed: True if ``J`` came from ``history`` rather than from calling the objective.
-    """
-
-    index: int
-    phase: str
-    theta: tuple[float, ...]
-    J: float
-    z: tuple[float, ...]
-    wall_time_s: float
-    incumbent_J: float
-    replayed: bool = False
-
-    def to_dict(self) -> dict[str, Any]:
-        """A JSON-ready dict (tuples become lists)."""
-        out = asdict(self)
-        out["theta"], out["z"] = list(self.theta), list(self.z)
-        return out
 
 
 @dataclass(frozen=True)

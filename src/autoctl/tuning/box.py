@@ -167,14 +167,19 @@ class ParameterBox:
         return np.clip(theta, self.lower, self.upper)
 
 
+#: The paper's local box: Kp within [0.5, 1.5] and Ki within [0.25, 4] times its initial value.
+PAPER_KP_FACTORS: tuple[float, float] = (0.5, 1.5)
+PAPER_KI_FACTORS: tuple[float, float] = (0.25, 4.0)
+
+
 def local_box(
     initial: Sequence[float],
     kinds: Sequence[str],
     global_lower: Sequence[float],
     global_upper: Sequence[float],
     names: Sequence[str],
-    kp_factors: tuple[float, float] = (0.5, 1.5),
-    ki_factors: tuple[float, float] = (0.25, 4.0),
+    kp_factors: tuple[float, float] = PAPER_KP_FACTORS,
+    ki_factors: tuple[float, float] = PAPER_KI_FACTORS,
     *,
     other_factors: Mapping[str, tuple[float, float]] | None = None,
 ) -> ParameterBox:

@@ -1,0 +1,118 @@
+"""Every option of a design, in one validated model shared by :func:`~autoctl.design` and the CLI.
+
+Each default is written here once; the CLI reads its defaults from this model, and
+``design(**options)`` builds it, so a bad value is refused before any work starts, with the
+option and the fix named.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from pathlib import Path
+from typing import Any, Callable, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, StrictBool, StrictInt, ValidationError, field_validator
+
+from ..errors import UserInputError
+from ..strategies.controller_spec import PAPER_KI, PAPER_KP
+from ..tuning.box import PAPER_KI_FACTORS, PAPER_KP_FACTORS
+from ..tuning.schedule import TuningConfig
+
+#: BO evaluations when no budget is given: the paper's 40 EI iterations.
+DEFAULT_BO_EVALUATIONS = TuningConfig.n_bo_evaluations
+
+
+class DesignConfig(BaseModel):
+    """The options of one design run (each field's description says how it is used)."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True, arbitrary_types_allowed=True)
+
+    out_dir: Path | None = Field(None, description="run folder (default autoctl-runs/<plant name>)")
+    preset: Literal["paper", "simc"] = Field(
+        "paper", description=f"initial gains: the paper's Kp = {PAPER_KP:g}, Ki = {PAPER_KI:g} per loop, "
+        "or SIMC from probe fits")
+    seed: StrictInt = Field(0, ge=0, description="tuning seed (the same inputs and seed repeat the run exactly)")
+    budget: StrictInt | None = Field(
+        None, ge=1, description=f"total tuning evaluations (default: the fixed design points + "
+        f"{DEFAULT_BO_EVALUATIONS} BO, 55 for two loops)")
+    n_mesh: StrictInt = Field(TuningConfig.n_mesh, ge=0, description="startup-mesh size")
+    q: StrictInt = Field(TuningConfig.q, ge=1, description="BO batch size")
+    anti_windup: Literal["clamping", "back_calculation", "none"] = Field(
+        "clamping", description="anti-windup scheme ('none' is the paper's controller)")
+    jit: StrictBool = Field(True, description="compile the closed loop with CasADi's JIT (needs gcc)")
+    cache_dir: Path | Literal[False] | None = Field(
+        None, description="artifact cache (default <out_dir>/cache); False disables it")
+    strategies: Any = Field(
+        None, description="Strategy objects replacing built-in pieces by name or adding pieces "
+        "(or trusted functions by piece name)")
+    backend_options: dict[str, Any] = Field(default_factory=dict, description="keyword options for the backend")
+    dt_control_s: float = Field(0.25, gt=0, allow_inf_nan=False, description="control interval [s]")
+    rk4_substeps: StrictInt = Field(4, ge=1, description="RK4 substeps per control interval")
+    kp_factors: tuple[float, float] = Field(
+        PAPER_KP_FACTORS, description="local box of every Kp, as (low, high) factors of its initial value")
+    ki_factors: tuple[float, float] = Field(
+        PAPER_KI_FACTORS, description="local box of every Ki, as (low, high) factors of its initial value")
+    tuning_options: dict[str, Any] = Field(default_factory=dict, description="further TuningConfig fields")
+    resume: StrictBool = Field(True, description="continue an interrupted run in out_dir")
+    progress: Callable | None = Field(None, description="f(record, total), called after every evaluation")
+    sandbox_timeout_s: float = Field(
+        120.0, gt=0, allow_inf_nan=False, description="time limit of each sandboxed strategy run [s]")
+    solve_steady_state: StrictBool = Field(
+        False, description="solve for the nominal steady state when loading a path")
+
+    @field_validator("strategies")
+    @classmethod
+    def _strategies_fit_together(cls, value):
+        from ..strategies import default_strategies, merge_strategies
+
+        merge_strategies(default_strategies(), value)  # names, reads, cycles: refused now, not mid-run
+        return value
+
+    @classmethod
+    def from_options(cls, options: dict[str, Any]) -> "DesignConfig":
+        """Validate ``design(**options)``; a problem is one :class:`UserInputError` naming the option."""
+        unknown = sorted(set(options) - set(cls.model_fields))
+        if unknown:
+            raise UserInputError(f"design({unknown[0]}=...)", f"unknown option(s) {unknown}.",
+                                 f"valid options: {', '.join(cls.model_fields)}.")
+        try:
+            config = cls(**options)
+        except ValidationError as exc:
+            err = exc.errors()[0]
+            name = str(err["loc"][0]) if err["loc"] else "options"
+            where = ".".join(str(p) for p in err["loc"]) or "options"
+            raise UserInputError(where, f"{err['msg']} (got {err.get('input')!r}).",
+                                 cls.model_fields[name].description if name in cls.model_fields else None) from None
+        config.tuning_config(dim=0)  # tuning_options checked now; the budget again once the dimension is known
+        return config
+
+    def tuning_config(self, dim: int) -> TuningConfig:
+        """The tuner's settings for ``dim`` parameters, the budget split into design points and BO.
+
+        The fixed design points are counted by :meth:`TuningConfig.n_design`, so ``include_initial``
+        and ``seed_points`` in ``tuning_options`` change the split as they change the schedule.
+        """
+        extra = dict(self.tuning_options)
+        if self.budget is not None and "n_bo_evaluations" in extra:
+            raise UserInputError("tuning_options.n_bo_evaluations", "is set together with budget.",
+                                 "set the budget (total evaluations) or n_bo_evaluations, not both.")
+        try:
+            base = TuningConfig(n_mesh=self.n_mesh, q=self.q, seed=self.seed, **extra)
+        except TypeError as exc:
+            raise UserInputError("tuning_options", str(exc), "set n_mesh, q and seed as design options.") from None
+        if self.budget is None:
+            return base
+        fixed = base.n_design(dim)
+        if self.budget < fixed + 1:
+            seeds = fixed - int(base.include_initial) - base.n_mesh
+            raise UserInputError(
+                "budget", f"must be an integer of at least {fixed + 1} ({int(base.include_initial)} initial + "
+                f"{seeds} seed points + {base.n_mesh} mesh for {dim} parameters, + 1 BO), got {self.budget!r}.",
+                "raise the budget or lower n_mesh.")
+        return replace(base, n_bo_evaluations=self.budget - fixed)
+
+    def cache_path(self, out_dir: Path) -> Path | None:
+        """The artifact cache folder, or ``None`` when caching is off."""
+        if self.cache_dir is False:
+            return None
+        return Path(self.cache_dir) if self.cache_dir else out_dir / "cache"

@@ -1,0 +1,329 @@
+"""The stages of a design, each a function with typed inputs and outputs that runs and tests alone.
+
+``load -> generate -> configure -> scenario -> tune -> replay -> report``:
+
+=============  ==============================================  =================================
+stage          does                                            returns
+=============  ==============================================  =================================
+load           reads the plant, resolves the backend, run dir  :class:`Loaded`
+generate       every strategy, generated or hand-written       :class:`~..generation.pipeline.GenerationOutcome`
+configure      tuning configuration, local box, run hash       :class:`Configured`
+scenario       compiles the closed loop once                   :class:`~..simulation.engine.ClosedLoopEngine`
+tune           BO over the box, evaluations logged as they go  :class:`Tuned`
+replay         initial and best θ on the identical scenario    :class:`Replayed`
+report         assembles and writes ``evidence.json``          :class:`~..evidence.record.EvidenceRecord`
+=============  ==============================================  =================================
+
+Every stage except ``load`` and ``report`` writes ``stages/<name>.json``; the tuning stage is
+recorded under the name ``optimize``, as in the evidence schema.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import hashlib
+import json
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from .. import __version__
+from ..backends.base import Backend
+from ..backends.registry import resolve_backend
+from ..errors import UserInputError
+from ..evidence.atomic import atomic_write_text
+from ..evidence.jsonable import jsonable
+from ..evidence.record import (
+    Comparison, ControllerRun, EvaluationLog, EvaluationRecord, EvidenceRecord, SignalInfo, StageSummary,
+    TuningRecord, save_trajectories,
+)
+from ..generation.pipeline import GenerationOutcome, run_design_generation
+from ..generation.prompts import PROMPT_VERSION, templates_hash
+from ..generation.sandbox import SandboxLimits
+from ..plant.adapter import load_plant
+from ..plant.contract import PlantContract
+from ..simulation.engine import ClosedLoopEngine, EngineSettings
+from ..simulation.metrics import Metrics, compute_metrics
+from ..simulation.result import SimulationResult
+from ..strategies import default_strategies
+from ..strategies.base import DesignOptions, merge_strategies
+from ..tuning.box import PAPER_KI_FACTORS, PAPER_KP_FACTORS
+from .config import DesignConfig
+
+if TYPE_CHECKING:
+    from ..tuning import ParameterBox, TuningConfig, TuningResult
+
+
+@dataclass(frozen=True)
+class Loaded:
+    """What the ``load`` stage resolved: the plant, the backend and the run folder."""
+
+    plant: PlantContract
+    backend: Backend
+    out_dir: Path
+
+
+@dataclass(frozen=True)
+class Configured:
+    """The ``configure`` stage's output: how the closed loop is simulated and the gains are tuned."""
+
+    engine_settings: EngineSettings
+    tuning: TuningConfig
+    box: ParameterBox
+    configuration: dict[str, Any]
+    configuration_sha256: str
+
+
+@dataclass(frozen=True)
+class Tuned:
+    """The ``tune`` stage's output: the tuner's result and every evaluation as stored."""
+
+    result: TuningResult
+    records: list[EvaluationRecord]
+    resumed_from: int
+
+
+@dataclass(frozen=True)
+class Replayed:
+    """The ``replay`` stage's output: both controllers on the identical scenario, with metrics."""
+
+    baseline: SimulationResult
+    best: SimulationResult
+    baseline_metrics: Metrics
+    best_metrics: Metrics
+    comparison: Comparison
+
+
+def record_stage(stages: list[StageSummary], out_dir: Path, name: str, t0: float, summary: dict) -> None:
+    """Append a completed stage and write its ``stages/<name>.json``."""
+    stage = StageSummary(name=name, status="completed", wall_time_s=time.perf_counter() - t0, summary=summary)
+    stages.append(stage)
+    atomic_write_text(out_dir / "stages" / f"{name}.json", stage.model_dump_json(indent=1))
+
+
+def plant_description(plant: PlantContract) -> dict:
+    """The plant as prompts and the evidence describe it (JSON data)."""
+    return {
+        "name": plant.name,
+        "description": plant.description,
+        "states": [{"name": s.name, "unit": s.unit, "scale": s.scale, "nominal": s.nominal,
+                    "lower": s.lower, "upper": s.upper} for s in plant.states],
+        "channels": {c.name: {"role": c.role, "unit": c.unit, "nominal": c.nominal, "lower": c.lower,
+                              "upper": c.upper, "normalization": c.normalization.to_dict(),
+                              "description": c.description} for c in plant.channels},
+        "constants": dict(plant.constants),
+    }
+
+
+def tuning_box(spec, *, kp_factors=PAPER_KP_FACTORS, ki_factors=PAPER_KI_FACTORS) -> ParameterBox:
+    """The paper's local box around ``spec``'s initial gains, clipped to its global ranges."""
+    from ..tuning import local_box
+
+    return local_box(spec.theta_initial, [p.kind for p in spec.parameters], spec.theta_lower, spec.theta_upper,
+                     spec.parameter_names, kp_factors=kp_factors, ki_factors=ki_factors)
+
+
+def load(plant: str | Path | PlantContract, backend: str | Backend, config: DesignConfig) -> Loaded:
+    """Read the plant, resolve the backend and create the run folder; check the budget for its loops."""
+    if isinstance(plant, PlantContract):
+        contract = plant
+    elif isinstance(plant, (str, Path)):
+        contract = load_plant(plant, solve_steady_state=config.solve_steady_state)
+    else:
+        raise UserInputError("plant", f"expected a path or a PlantContract, got {type(plant).__name__}.")
+    # A PI loop per CV has two gains: a budget too small for them is refused before generation.
+    config.tuning_config(dim=2 * len(contract.cvs))
+    out_dir = Path(config.out_dir or Path("autoctl-runs") / contract.name)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    return Loaded(contract, resolve_backend(backend, **config.backend_options), out_dir)
+
+
+def design_options(config: DesignConfig) -> DesignOptions:
+    """The choices the strategies see, from the design's configuration."""
+    return DesignOptions(preset=config.preset, anti_windup=config.anti_windup, dt_control_s=config.dt_control_s)
+
+
+def generate(loaded: Loaded, config: DesignConfig, stages: list[StageSummary]) -> GenerationOutcome:
+    """Every strategy's validated result (generated in the sandbox, cached, or hand-written)."""
+    t0 = time.perf_counter()
+    generation = run_design_generation(
+        loaded.plant, loaded.backend, workdir=loaded.out_dir / "generated", metadata=plant_description(loaded.plant),
+        options=design_options(config), cache_dir=config.cache_path(loaded.out_dir), strategies=config.strategies,
+        limits=SandboxLimits(timeout_s=config.sandbox_timeout_s), solve_steady_state=config.solve_steady_state,
+    )
+    record_stage(stages, loaded.out_dir, "generate", t0, {
+        "backend": loaded.backend.name, "attempts": len(generation.attempts),
+        "pairs": [p.model_dump() for p in generation.pairing.pairs], "t_block_s": generation.scenario.t_block_s,
+        "cached": all(a.cached for a in generation.attempts if a.backend != "hand-written"),
+    })
+    return generation
+
+
+def configure(loaded: Loaded, generation: GenerationOutcome, config: DesignConfig,
+              stages: list[StageSummary]) -> Configured:
+    """Engine settings, tuning configuration, the local box and the run's configuration hash."""
+    t0 = time.perf_counter()
+    spec = generation.controller_spec
+    engine_settings = EngineSettings(dt_control_s=config.dt_control_s, rk4_substeps=config.rk4_substeps,
+                                     jit=config.jit and loaded.plant.is_traceable)
+    tuning = config.tuning_config(spec.n_parameters)
+    box = tuning_box(spec, kp_factors=tuple(config.kp_factors), ki_factors=tuple(config.ki_factors))
+    configuration = {
+        "backend": loaded.backend.name, "preset": config.preset, "anti_windup": config.anti_windup,
+        "seed": config.seed, "budget": tuning.total_evaluations(spec.n_parameters), "n_mesh": config.n_mesh,
+        "q": tuning.q,
+        "engine": {"dt_control_s": engine_settings.dt_control_s, "rk4_substeps": engine_settings.rk4_substeps,
+                   "jit": engine_settings.jit},
+        "box": {"names": list(box.names), "lower": list(map(float, box.lower)), "upper": list(map(float, box.upper)),
+                "log_scale": list(map(bool, box.log_scale))},
+        "tuning": jsonable(tuning.__dict__),
+        "module_hashes": generation.module_hashes,
+        "plant_sha256": loaded.plant.source_sha256,
+        "autoctl_version": __version__,
+    }
+    config_hash = hashlib.sha256(json.dumps(configuration, sort_keys=True).encode()).hexdigest()
+    record_stage(stages, loaded.out_dir, "configure", t0,
+                 {"configuration_sha256": config_hash, "evaluations": configuration["budget"]})
+    return Configured(engine_settings, tuning, box, configuration, config_hash)
+
+
+def scenario(loaded: Loaded, generation: GenerationOutcome, configured: Configured,
+             stages: list[StageSummary]) -> ClosedLoopEngine:
+    """The closed loop of the plant, the spec and the scenario, compiled once."""
+    t0 = time.perf_counter()
+    engine = ClosedLoopEngine(loaded.plant, generation.controller_spec, generation.scenario,
+                              configured.engine_settings)
+    _ = engine.summary_function  # compile now, so the tuning stage times tuning only
+    record_stage(stages, loaded.out_dir, "scenario", t0, {
+        "duration_s": generation.scenario.duration_s, "n_steps": engine.n_steps,
+        "segments": len(generation.scenario.segments), "jit": configured.engine_settings.jit})
+    return engine
+
+
+def _history(out_dir: Path, configured: Configured, resume: bool) -> list[EvaluationRecord]:
+    """The logged evaluations of an interrupted run with this configuration (else none, log reset)."""
+    log = EvaluationLog(out_dir / "evaluations.jsonl")
+    run_file = out_dir / "run.json"
+    history: list[EvaluationRecord] = []
+    if run_file.is_file() and resume:
+        previous = json.loads(run_file.read_text())
+        if previous.get("configuration_sha256") == configured.configuration_sha256:
+            history = log.read()
+        else:
+            log.rewrite([])
+    else:
+        log.rewrite([])
+    atomic_write_text(run_file, json.dumps({"configuration_sha256": configured.configuration_sha256,
+                                            "configuration": configured.configuration}, indent=1))
+    return history
+
+
+def tune(loaded: Loaded, configured: Configured, engine: ClosedLoopEngine, config: DesignConfig,
+         stages: list[StageSummary]) -> Tuned:
+    """BO tuning of the gains; every evaluation is appended to ``evaluations.jsonl`` as it happens."""
+    from ..tuning import tune as run_tuner
+
+    t0 = time.perf_counter()
+    history = _history(loaded.out_dir, configured, config.resume)
+    log = EvaluationLog(loaded.out_dir / "evaluations.jsonl")
+    details: dict[bytes, Any] = {}  # the engine's evaluation of each θ, to complete the tuner's record
+
+    def objective(thetas: np.ndarray) -> np.ndarray:
+        evaluations = engine.evaluate_batch(thetas)
+        for th, ev in zip(thetas, evaluations):
+            details[np.asarray(th, float).tobytes()] = ev
+        return np.array([ev.objective for ev in evaluations])
+
+    total = configured.tuning.total_evaluations(configured.box.dim)
+    records: list[EvaluationRecord] = list(history)
+
+    def on_evaluation(rec: EvaluationRecord) -> None:
+        item = rec.with_simulation(details.get(np.asarray(rec.theta, float).tobytes()),
+                                   penalty_threshold=configured.tuning.penalty_threshold)
+        log.append(item)
+        records.append(item)
+        if config.progress is not None:
+            config.progress(item, total)
+
+    result = run_tuner(objective, configured.box, configured.tuning, history=history, on_evaluation=on_evaluation)
+    record_stage(stages, loaded.out_dir, "optimize", t0, {
+        "evaluations": len(result.records), "resumed_from": len(history), "best_objective": result.best_J,
+        "best_index": result.best_index, "failures": sum(r.failed for r in records),
+        "tuning_wall_time_s": result.wall_time_s, "surrogate_fit_time_s": result.fit_time_s,
+    })
+    return Tuned(result, records, len(history))
+
+
+def replay(loaded: Loaded, generation: GenerationOutcome, engine: ClosedLoopEngine, tuned: Tuned,
+           stages: list[StageSummary]) -> Replayed:
+    """The initial and the best controller on the identical scenario; trajectories to ``.npz``."""
+    t0 = time.perf_counter()
+    spec = generation.controller_spec
+    baseline = engine.simulate(spec.theta_initial)
+    best = engine.simulate(tuned.result.best_theta)
+    m_base, m_best = compute_metrics(baseline), compute_metrics(best)
+    save_trajectories(loaded.out_dir / "trajectories.npz", {"baseline": baseline, "optimized": best})
+    change = (m_best.objective - m_base.objective) / abs(m_base.objective) * 100 if m_base.objective else 0.0
+    comparison = Comparison(
+        baseline=ControllerRun(label="baseline", theta=dict(zip(spec.parameter_names, map(float, spec.theta_initial))),
+                               metrics=jsonable(m_base.as_dict())),
+        optimized=ControllerRun(label="optimized",
+                                theta=dict(zip(spec.parameter_names, map(float, tuned.result.best_theta))),
+                                metrics=jsonable(m_best.as_dict())),
+        objective_change_percent=float(change),
+    )
+    record_stage(stages, loaded.out_dir, "replay", t0, {
+        "baseline_objective": m_base.objective, "optimized_objective": m_best.objective,
+        "objective_change_percent": change})
+    return Replayed(baseline, best, m_base, m_best, comparison)
+
+
+def signal_info(plant: PlantContract) -> list[SignalInfo]:
+    """Every channel's unit, description and normalized range, as the report shows them."""
+    out = []
+    for c in plant.channels:
+        lower_n = upper_n = None
+        if c.lower is not None and c.upper is not None:
+            lower_n, upper_n = sorted(float(c.normalization.normalize(v)) for v in (c.lower, c.upper))
+        out.append(SignalInfo(name=c.name, role=c.role, unit=c.unit, description=c.description,
+                              lower=c.lower, upper=c.upper, lower_n=lower_n, upper_n=upper_n))
+    return out
+
+
+def report(loaded: Loaded, generation: GenerationOutcome, configured: Configured, tuned: Tuned,
+           replayed: Replayed, config: DesignConfig, stages: list[StageSummary]) -> EvidenceRecord:
+    """Assemble the evidence record of the run and write ``evidence.json``."""
+    box, result = configured.box, tuned.result
+    strategies = merge_strategies(default_strategies(), config.strategies)
+    evidence = EvidenceRecord(
+        autoctl_version=__version__,
+        created_utc=_dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
+        plant={**plant_description(loaded.plant), "source_path": loaded.plant.source_path,
+               "source_sha256": loaded.plant.source_sha256},
+        configuration={**configured.configuration, "configuration_sha256": configured.configuration_sha256},
+        prompts={"version": PROMPT_VERSION, "templates_sha256": templates_hash(strategies),
+                 "task_prompt_sha256": generation.prompt_hashes},
+        generation_attempts=[jsonable(a.as_dict()) for a in generation.attempts],
+        modules=generation.modules,
+        module_hashes=generation.module_hashes,
+        pairing=generation.pairing.model_dump(mode="json"),
+        controller_spec=generation.controller_spec.model_dump(mode="json"),
+        scenario=generation.scenario.model_dump(mode="json"),
+        tuning=TuningRecord(
+            parameter_names=list(box.names), box_lower=list(map(float, box.lower)), box_upper=list(map(float, box.upper)),
+            log_scale=list(map(bool, box.log_scale)), config=jsonable(configured.tuning.__dict__),
+            evaluations=tuned.records, incumbent_trace=[float(v) for v in result.incumbent_trace],
+            best_index=int(result.best_index), best_theta=[float(v) for v in result.best_theta],
+            best_objective=float(result.best_J), status="completed", wall_time_s=float(result.wall_time_s),
+            surrogate_fit_time_s=float(result.fit_time_s),
+        ),
+        comparison=replayed.comparison,
+        stages=stages,
+        time_unit="s",
+        signals=signal_info(loaded.plant),
+    )
+    evidence.write(loaded.out_dir)
+    return evidence
