@@ -47,19 +47,15 @@ SECTION = "## Closed-loop engine"
 T_BLOCK_S = 100.0
 BATCH = 32
 
-SPEC = ControllerSpec(
-    loops=[{"cv": "P", "mv": "m_out", "sign": -1}, {"cv": "T", "mv": "Q", "sign": 1}],
-    parameters=[
-        {"name": "Kp_P", "loop": 0, "kind": "kp", "initial": 1.0, "lower": 0.01, "upper": 100},
-        {"name": "Ki_P", "loop": 0, "kind": "ki", "initial": 0.001, "lower": 1e-6, "upper": 10},
-        {"name": "Kp_T", "loop": 1, "kind": "kp", "initial": 1.0, "lower": 0.01, "upper": 100},
-        {"name": "Ki_T", "loop": 1, "kind": "ki", "initial": 0.001, "lower": 1e-6, "upper": 10},
-    ],
-    feedforward=[
-        {"mv": "m_out", "expression": "m_in"},
-        {"mv": "Q", "expression": "Q_nom + m_in*c_p*(T_nom - T_in) - m_in_nom*c_p*(T_nom - T_in_nom)"},
-    ],
-)
+def _paper_spec() -> ControllerSpec:
+    """The paper's initial PI with feedforward, from examples/gas_preheater/paper_controller.py."""
+    spec = importlib.util.spec_from_file_location("paper_controller", ROOT / "examples" / "gas_preheater" / "paper_controller.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module.paper_controller_spec()
+
+
+SPEC = _paper_spec()
 
 
 def median_time(fn, repeats: int) -> tuple[float, float]:

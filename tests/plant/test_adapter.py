@@ -9,7 +9,6 @@ import sys
 import numpy as np
 import pytest
 
-from autoctl.errors import PlantContractError
 from autoctl.plant import PlantContract, load_plant
 from support.plants import (
     FIRST_ORDER_OUTPUTS,
@@ -21,16 +20,11 @@ from support.plants import (
     first_order_metadata,
     import_fresh,
     linear_plant_matrices,
+    load_error,
     write_first_order,
     write_linear_plant,
     write_model,
 )
-
-
-def load_error(source, **kwargs) -> PlantContractError:
-    with pytest.raises(PlantContractError) as info:
-        load_plant(source, **kwargs)
-    return info.value
 
 
 # ---------------------------------------------------------------------- finding the model

@@ -17,16 +17,11 @@ from support.plants import (
     FIRST_ORDER_X_NOM,
     NUMPY_ONLY_OUTPUTS,
     first_order_metadata,
+    load_error,
     write_first_order,
     write_linear_plant,
     write_numpy_only_plant,
 )
-
-
-def load_error(path, **kwargs) -> PlantContractError:
-    with pytest.raises(PlantContractError) as info:
-        load_plant(path, **kwargs)
-    return info.value
 
 
 def broken(**changes) -> dict:

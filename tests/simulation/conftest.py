@@ -20,24 +20,9 @@ QUADRUPLE_TANK_MODEL = EXAMPLES / "quadruple_tank" / "quadruple_tank_model.py"
 NARROW_Q_UPPER_W = 8.5e7
 
 
-def gas_preheater_spec(
-    *, pressure_sign: int = -1, anti_windup: str = "clamping", **anti_windup_options
-) -> ControllerSpec:
+def gas_preheater_spec(**options) -> ControllerSpec:
     """The paper's initial PI (Kp = 1, Ki = 1e-3 per loop) with its two feedforward rules."""
-    return ControllerSpec(
-        loops=[{"cv": "P", "mv": "m_out", "sign": pressure_sign}, {"cv": "T", "mv": "Q", "sign": 1}],
-        parameters=[
-            {"name": "Kp_P", "loop": 0, "kind": "kp", "initial": 1.0, "lower": 0.01, "upper": 100},
-            {"name": "Ki_P", "loop": 0, "kind": "ki", "initial": 0.001, "lower": 1e-6, "upper": 10},
-            {"name": "Kp_T", "loop": 1, "kind": "kp", "initial": 1.0, "lower": 0.01, "upper": 100},
-            {"name": "Ki_T", "loop": 1, "kind": "ki", "initial": 0.001, "lower": 1e-6, "upper": 10},
-        ],
-        feedforward=[
-            {"mv": "m_out", "expression": "m_in"},
-            {"mv": "Q", "expression": "Q_nom + m_in*c_p*(T_nom - T_in) - m_in_nom*c_p*(T_nom - T_in_nom)"},
-        ],
-        anti_windup={"kind": anti_windup, **anti_windup_options},
-    )
+    return _import(EXAMPLES / "gas_preheater" / "paper_controller.py").paper_controller_spec(**options)
 
 
 def quadruple_tank_spec() -> ControllerSpec:

@@ -207,3 +207,15 @@ def gas_preheater_spec_dict(**top_level) -> dict:
     }
     spec.update(copy.deepcopy(top_level))
     return spec
+
+
+def load_error(source, **kwargs):
+    """The :class:`PlantContractError` that loading ``source`` raises (the test fails if none is)."""
+    import pytest
+
+    from autoctl.errors import PlantContractError
+    from autoctl.plant import load_plant
+
+    with pytest.raises(PlantContractError) as info:
+        load_plant(source, **kwargs)
+    return info.value

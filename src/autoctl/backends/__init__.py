@@ -8,13 +8,13 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING, Any
 
-from autoctl.backends.base import Backend, GenerationRequest, GenerationResponse, TokenUsage
-from autoctl.backends.network import block_network, install_guard, uninstall_guard
-from autoctl.backends.registry import resolve_backend
-from autoctl.backends.scripted import ScriptedBackend
+from .base import Backend, GenerationRequest, GenerationResponse, TokenUsage
+from .network import block_network, install_guard, uninstall_guard
+from .registry import resolve_backend
+from .scripted import ScriptedBackend
 
 if TYPE_CHECKING:
-    from autoctl.backends.litellm_backend import LiteLLMBackend
+    from .litellm_backend import LiteLLMBackend
 
 __all__ = [
     "Backend",
@@ -34,7 +34,7 @@ def __getattr__(name: str) -> Any:
     # LiteLLMBackend's module is itself light (LiteLLM loads on first request), but keeping it
     # lazy here means `import autoctl.backends` touches no provider module at all.
     if name == "LiteLLMBackend":
-        from autoctl.backends.litellm_backend import LiteLLMBackend
+        from .litellm_backend import LiteLLMBackend
 
         return LiteLLMBackend
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -17,7 +17,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
-from autoctl.errors import UserInputError
+from ..errors import UserInputError
 
 __all__ = ["Backend", "GenerationRequest", "GenerationResponse", "TokenUsage"]
 

@@ -23,9 +23,9 @@ from types import ModuleType
 from typing import Any
 from urllib.parse import urlsplit, urlunsplit
 
-from autoctl.backends import network
-from autoctl.backends.base import Backend, GenerationRequest, GenerationResponse, TokenUsage
-from autoctl.errors import BackendError, BackendUnavailable, NetworkBlockedError, UserInputError
+from . import network
+from .base import Backend, GenerationRequest, GenerationResponse, TokenUsage
+from ..errors import BackendError, BackendUnavailable, NetworkBlockedError, UserInputError
 
 __all__ = ["LiteLLMBackend"]
 

@@ -40,7 +40,7 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from typing import Any
 
-from autoctl.errors import NetworkBlockedError
+from ..errors import NetworkBlockedError
 
 __all__ = [
     "NetworkPolicy",

@@ -10,8 +10,8 @@ import importlib
 import inspect
 from typing import Any
 
-from autoctl.backends.base import Backend
-from autoctl.errors import BackendError, BackendUnavailable, UserInputError
+from .base import Backend
+from ..errors import BackendError, BackendUnavailable, UserInputError
 
 __all__ = ["ACCEPTED_FORMS", "resolve_backend"]
 

@@ -13,8 +13,8 @@ import time
 from collections.abc import Callable, Sequence
 from typing import Union
 
-from autoctl.backends.base import Backend, GenerationRequest, GenerationResponse, TokenUsage
-from autoctl.errors import BackendError, UserInputError
+from .base import Backend, GenerationRequest, GenerationResponse, TokenUsage
+from ..errors import BackendError, UserInputError
 
 __all__ = ["ScriptedBackend", "ScriptedFunction", "ScriptedItem"]
 

@@ -27,7 +27,7 @@ from collections.abc import Iterable, Iterator, Sequence
 
 from RestrictedPython import CompileResult, RestrictingNodeTransformer, compile_restricted_exec
 
-from autoctl.errors import ArtifactRejected
+from ..errors import ArtifactRejected
 
 __all__ = [
     "ALLOWED_IMPORTS",

@@ -38,8 +38,8 @@ from dataclasses import dataclass, field
 from functools import lru_cache
 from typing import Any
 
-from autoctl.errors import ArtifactRejected, SandboxUnavailable, UserInputError
-from autoctl.generation.policy import check_policy
+from ..errors import ArtifactRejected, SandboxUnavailable, UserInputError
+from .policy import check_policy
 
 __all__ = ["SandboxLimits", "SandboxOutcome", "SandboxUnavailable", "run_in_sandbox"]
 

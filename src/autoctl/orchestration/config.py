@@ -81,8 +81,9 @@ class DesignConfig(BaseModel):
             err = exc.errors()[0]
             name = str(err["loc"][0]) if err["loc"] else "options"
             where = ".".join(str(p) for p in err["loc"]) or "options"
+            about = cls.model_fields[name].description if name in cls.model_fields else None
             raise UserInputError(where, f"{err['msg']} (got {err.get('input')!r}).",
-                                 cls.model_fields[name].description if name in cls.model_fields else None) from None
+                                 f"{name} is the {about}." if about else None) from None
         config.tuning_config(dim=0)  # tuning_options checked now; the budget again once the dimension is known
         return config
 

@@ -279,13 +279,23 @@ def merge_strategies(defaults: Sequence[Strategy], overrides) -> list[Strategy]:
         if unknown:
             raise UserInputError("strategies", f"unknown task names {unknown}.", f"use {list(by_name)}.")
         items = [by_name[name].with_function(fn) for name, fn in overrides.items()]
-    else:
+    elif isinstance(overrides, Strategy):
+        items = [overrides]
+    elif isinstance(overrides, Sequence) and not isinstance(overrides, str):
         items = list(overrides)
+    else:
+        raise UserInputError("strategies", f"expected a list of Strategy objects, got {type(overrides).__name__}.",
+                             "pass strategies=[MyPairing(), ...].")
     result = list(defaults)
     for i, item in enumerate(items):
         if not isinstance(item, Strategy):
             raise UserInputError(f"strategies[{i}]", f"expected a Strategy object, got {type(item).__name__}.",
                                  "subclass autoctl.strategies.Strategy (or a built-in such as PairingStrategy).")
+    names = [item.name for item in items]
+    duplicated = sorted({n for n in names if names.count(n) > 1})
+    if duplicated:
+        raise UserInputError("strategies", f"more than one strategy is named {duplicated}.", "give each piece one strategy.")
+    for item in items:
         names = [s.name for s in result]
         if item.name in names:
             result[names.index(item.name)] = item

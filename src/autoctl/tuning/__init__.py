@@ -11,10 +11,10 @@ The tuner sees an objective and a :class:`ParameterBox`, never the plant or the 
 torch and botorch are imported only when a tuning run starts, so importing this package is cheap.
 """
 
-from autoctl.tuning.baselines import SearchResult, differential_evolution_reference, nelder_mead, random_search
-from autoctl.tuning.bo import EvaluationRecord, TuningResult, evaluate_objective, tune
-from autoctl.tuning.box import ParameterBox, local_box
-from autoctl.tuning.schedule import PHASES, Design, TuningConfig, design_points
+from .baselines import SearchResult, differential_evolution_reference, nelder_mead, random_search
+from .bo import EvaluationRecord, TuningResult, evaluate_objective, tune
+from .box import ParameterBox, local_box
+from .schedule import PHASES, Design, TuningConfig, design_points
 
 __all__ = [
     "PHASES",

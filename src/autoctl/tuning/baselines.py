@@ -26,9 +26,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from autoctl.errors import UserInputError
-from autoctl.tuning.bo import Objective, evaluate_objective
-from autoctl.tuning.box import ParameterBox
+from ..errors import UserInputError
+from .bo import Objective, evaluate_objective
+from .box import ParameterBox
 
 __all__ = ["SearchResult", "differential_evolution_reference", "nelder_mead", "random_search"]
 

@@ -64,10 +64,10 @@ from typing import Any
 
 import numpy as np
 
-from autoctl.errors import UserInputError
-from autoctl.evidence.record import EvaluationRecord
-from autoctl.tuning.box import ParameterBox
-from autoctl.tuning.schedule import PHASES, TuningConfig, design_points
+from ..errors import UserInputError
+from ..evidence.record import EvaluationRecord
+from .box import ParameterBox
+from .schedule import PHASES, TuningConfig, design_points
 
 __all__ = ["EvaluationRecord", "TuningResult", "evaluate_objective", "tune"]
 

@@ -27,7 +27,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from autoctl.errors import UserInputError
+from ..errors import UserInputError
 
 __all__ = ["ParameterBox", "local_box"]
 

@@ -35,8 +35,8 @@ from typing import NamedTuple
 
 import numpy as np
 
-from autoctl.errors import UserInputError
-from autoctl.tuning.box import ParameterBox
+from ..errors import UserInputError
+from .box import ParameterBox
 
 __all__ = ["PHASES", "Design", "TuningConfig", "design_points"]
 

@@ -1,0 +1,62 @@
+"""DesignConfig: one validated set of options, defaults written once, shared by design() and the CLI."""
+
+from __future__ import annotations
+
+import pytest
+
+from autoctl.cli import _parser
+from autoctl.errors import UserInputError
+from autoctl.orchestration.config import DesignConfig
+from autoctl.tuning import TuningConfig
+from autoctl.tuning.box import PAPER_KI_FACTORS, PAPER_KP_FACTORS
+
+
+def test_defaults_are_the_tuner_and_the_paper_defaults():
+    config = DesignConfig()
+    assert (config.n_mesh, config.q, config.seed) == (TuningConfig.n_mesh, TuningConfig.q, 0)
+    assert (config.kp_factors, config.ki_factors) == (PAPER_KP_FACTORS, PAPER_KI_FACTORS)
+    # Two loops, four gains: 1 initial + 8 seed points + 6 mesh + 40 BO, the paper's 55.
+    assert config.tuning_config(dim=4).total_evaluations(4) == 55
+
+
+def test_the_cli_reads_its_defaults_from_the_config():
+    args = _parser().parse_args(["design", "model.py", "--out", "o"])
+    for name in ("budget", "n_mesh", "preset", "anti_windup", "seed"):
+        assert getattr(args, name) == DesignConfig.model_fields[name].default, name
+
+
+def test_the_budget_counts_the_design_points_the_schedule_really_has():
+    # Without seed points, a budget of 8 for four gains is 1 initial + 6 mesh + 1 BO: valid.
+    config = DesignConfig(budget=8, tuning_options={"seed_points": False})
+    tuning = config.tuning_config(dim=4)
+    assert (tuning.n_design(4), tuning.n_bo_evaluations, tuning.total_evaluations(4)) == (7, 1, 8)
+    with pytest.raises(UserInputError, match=r"budget.*at least 16 \(1 initial \+ 8 seed points \+ 6 mesh"):
+        DesignConfig(budget=15).tuning_config(dim=4)
+    no_initial = DesignConfig(budget=15, tuning_options={"include_initial": False}).tuning_config(dim=4)
+    assert (no_initial.n_design(4), no_initial.n_bo_evaluations) == (14, 1)
+
+
+@pytest.mark.parametrize(("options", "field"), [
+    ({"budgett": 10}, "design(budgett=...)"),
+    ({"seed": -1}, "seed"),
+    ({"seed": True}, "seed"),
+    ({"preset": "fast"}, "preset"),
+    ({"dt_control_s": 0.0}, "dt_control_s"),
+    ({"kp_factors": (0.5,)}, "kp_factors"),
+    ({"budget": 3}, "budget"),
+    ({"tuning_options": {"n_mesh": 2}}, "tuning_options"),
+    ({"tuning_options": {"n_bo_evaluations": 5}, "budget": 30}, "tuning_options.n_bo_evaluations"),
+    ({"tuning_options": {"not_a_field": 1}}, "tuning_options"),
+])
+def test_bad_options_are_refused_naming_the_field(options, field):
+    with pytest.raises(UserInputError) as info:
+        DesignConfig.from_options(options)
+    assert info.value.field.split(".")[0] == field.split(".")[0] and info.value.field.startswith(field), info.value
+
+
+def test_options_passed_next_to_a_config_override_it(tmp_path):
+    config = DesignConfig(seed=3, n_mesh=2)
+    merged = DesignConfig.from_options({**config.model_dump(exclude_unset=True), "seed": 4})
+    assert (merged.seed, merged.n_mesh) == (4, 2)
+    assert config.cache_path(tmp_path) == tmp_path / "cache"
+    assert DesignConfig(cache_dir=False).cache_path(tmp_path) is None

@@ -1,0 +1,99 @@
+"""The package structure: no import cycle between autoctl's packages (lazy imports included).
+
+Every ``import`` statement in ``src/autoctl`` is read from the syntax tree, wherever it stands (at
+module level, inside a function, under ``if TYPE_CHECKING``), so an import hidden in a function
+body to break a cycle at run time still counts here.
+"""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+import networkx as nx
+import pytest
+
+SRC = Path(__file__).resolve().parents[1] / "src" / "autoctl"
+
+
+def _module_name(path: Path) -> str:
+    parts = path.relative_to(SRC.parent).with_suffix("").parts
+    return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+
+
+def _imports(path: Path) -> list[tuple[str, int, bool]]:
+    """``(imported module, line, relative)`` for every import statement in ``path``."""
+    module = _module_name(path)
+    package = module if path.name == "__init__.py" else module.rsplit(".", 1)[0]
+    out = []
+    for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+        if isinstance(node, ast.Import):
+            out += [(alias.name, node.lineno, False) for alias in node.names]
+        elif isinstance(node, ast.ImportFrom):
+            if node.level:
+                base = package.split(".")
+                base = base[: len(base) - (node.level - 1)]
+                target = ".".join(base + ([node.module] if node.module else []))
+                names = [f"{target}.{a.name}" for a in node.names] if not node.module else [target]
+                out += [(name, node.lineno, True) for name in names]
+            else:
+                out.append((node.module, node.lineno, False))
+    return out
+
+
+def _package(module: str) -> str:
+    """The first-level part of autoctl a module belongs to (``autoctl.report.writer`` -> ``report``)."""
+    parts = module.split(".")
+    if len(parts) == 1:
+        return "autoctl"
+    candidate = SRC / parts[1]
+    return parts[1] if candidate.is_dir() else parts[1].removesuffix(".py")
+
+
+def package_graph() -> nx.DiGraph:
+    graph = nx.DiGraph()
+    for path in sorted(SRC.rglob("*.py")):
+        source = _package(_module_name(path))
+        graph.add_node(source)
+        for target, line, _ in _imports(path):
+            if target == "autoctl" or target.startswith("autoctl."):
+                dest = _package(target)
+                if dest != source:
+                    graph.add_edge(source, dest, where=f"{path.relative_to(SRC)}:{line}")
+    return graph
+
+
+def test_no_cycle_between_packages():
+    graph = package_graph()
+    cycles = list(nx.simple_cycles(graph))
+    described = [" -> ".join(c + [c[0]]) + "  (" + ", ".join(
+        graph.edges[a, b]["where"] for a, b in zip(c, c[1:] + c[:1])) + ")" for c in cycles]
+    assert not cycles, "package import cycles:\n" + "\n".join(described)
+
+
+def test_the_layers_point_down():
+    graph = package_graph()
+    # What everything below the design builds on never reaches up to it.
+    for low in ("errors", "plant", "controller", "simulation", "analysis", "evidence", "strategies", "tuning"):
+        for high in ("generation", "orchestration", "report", "cli", "backends"):
+            assert not nx.has_path(graph, low, high), f"{low} reaches {high}: {nx.shortest_path(graph, low, high)}"
+    assert not nx.has_path(graph, "report", "orchestration")
+    assert not nx.has_path(graph, "generation", "orchestration")
+
+
+def test_imports_inside_the_package_are_relative():
+    absolute = [f"{path.relative_to(SRC)}:{line} imports {target}"
+                for path in sorted(SRC.rglob("*.py")) for target, line, relative in _imports(path)
+                if not relative and target.startswith("autoctl.")]
+    # The sandbox worker runs as a script in a child process; everything else imports relatively
+    # (a plain ``import autoctl`` to locate the installed package is not a dependency).
+    absolute = [a for a in absolute if not a.startswith("generation/_sandbox_worker.py")]
+    assert not absolute, "\n".join(absolute)
+
+
+@pytest.mark.parametrize("path", sorted((SRC / "orchestration").glob("*.py")), ids=lambda p: p.name)
+def test_no_function_in_orchestration_is_over_80_lines(path):
+    tree = ast.parse(path.read_text(encoding="utf-8"))
+    long = [(node.name, node.end_lineno - node.lineno + 1) for node in ast.walk(tree)
+            if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)) and node.end_lineno - node.lineno + 1 > 80]
+    assert not long, long
