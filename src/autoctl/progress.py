@@ -32,6 +32,10 @@ class ProgressSink:
     def notice(self, text: str) -> None:
         """Something a person should know (a repaired log, a moved-aside run)."""
 
+    def __call__(self, record: Any, total: int) -> None:
+        """A sink is also the plain ``f(record, total)`` callback ``progress=`` accepts."""
+        self.evaluation(record, total)
+
 
 class _CallableSink(ProgressSink):
     def __init__(self, callback: Callable[[Any, int], None]) -> None:

@@ -28,9 +28,9 @@ from types import ModuleType
 from typing import Any
 from urllib.parse import urlsplit, urlunsplit
 
-from autoctl.backends import network
-from autoctl.backends.base import Backend, GenerationRequest, GenerationResponse, TokenUsage
-from autoctl.errors import (
+from . import network
+from .base import Backend, GenerationRequest, GenerationResponse, TokenUsage
+from ..errors import (
     BackendAuthenticationError, BackendError, BackendResponseError, BackendUnavailable, NetworkBlockedError,
     UserInputError,
 )
