@@ -237,3 +237,27 @@ def test_a_budget_too_small_is_refused_before_any_backend_request(openai_server,
         assert "(--" in info.value.field  # the option is named as the CLI user typed it
     assert openai_server.requests == []
     assert not (tmp_path / "o" / "generated").exists()
+
+
+def test_a_failed_design_keeps_every_attempt_with_its_errors_tokens_and_cost(tmp_path):
+    from autoctl.backends import BackendError, ScriptedBackend
+    from autoctl.errors import GenerationError
+
+    # Attempt 1 fails validation, attempt 2 repeats it (the pipeline stops: no repair coming).
+    backend = ScriptedBackend(["x = 1\n", "x = 1\n"], name="scripted-failing")
+    with pytest.raises(GenerationError, match="repeated the module"):
+        autoctl.design(GAS_PREHEATER, backend, out_dir=tmp_path / "gen", cache_dir=False, **SHORT)
+    record = json.loads((tmp_path / "gen" / "generation.json").read_text())
+    assert record["status"] == "failed" and "GenerationError" in record["error"]
+    (first,) = record["attempts"]  # the repeat is refused before it is validated
+    assert (first["task"], first["attempt"], first["ok"]) == ("pairing", 1, False)
+    assert first["error_stage"] and first["error_reason"] and first["response_sha256"] and first["prompt_sha256"]
+    assert first["prompt_tokens"] > 0 and first["completion_tokens"] == 3 and first["cost_usd"] == 0
+    assert record["new_request_totals"]["prompt_tokens"] == first["prompt_tokens"]
+
+    down = ScriptedBackend([BackendError("provider down")], name="scripted-down")
+    with pytest.raises(BackendError, match="provider down"):
+        autoctl.design(GAS_PREHEATER, down, out_dir=tmp_path / "down", cache_dir=False, **SHORT)
+    record = json.loads((tmp_path / "down" / "generation.json").read_text())
+    assert record["status"] == "failed" and record["attempts"][0]["error_stage"] == "backend"
+    assert "provider down" in record["attempts"][0]["error_reason"]

@@ -14,12 +14,13 @@ repository's; lines that start with ``>>>`` or ``...`` are taken as code. Bash b
 line (``\\`` continues a line; comments and ``export`` lines are honoured); ``bash
 scripts/bootstrap.sh &&`` is dropped (the suite runs inside the bootstrapped environment) and
 ``.venv/bin/`` is this interpreter's environment. Designs get a short budget (:data:`SHORT`) and
-no JIT compilation.
+no JIT compilation, example scripts (``python examples/....py``) included.
 """
 
 from __future__ import annotations
 
 import re
+import shlex
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -130,5 +131,9 @@ def bash_commands(block: Block, venv_bin: Path) -> list[str]:
             line += f" --budget {SHORT['budget']} --n-mesh {SHORT['n_mesh']} --no-jit --quiet"
         if line.split()[0] == "autoctl":
             line = f"{venv_bin}/{line}"
+        script = re.fullmatch(rf"{re.escape(str(venv_bin))}/python (examples/\S+\.py)", line)
+        if script:  # an example script runs under the prelude too: short budget, no JIT
+            code = PYTHON_PRELUDE + f"import runpy\nrunpy.run_path({script.group(1)!r}, run_name='__main__')\n"
+            line = f"{venv_bin}/python -c {shlex.quote(code)}"
         commands.append(line)
     return commands
