@@ -165,3 +165,29 @@ def test_control_quality_section_and_failed_evaluations(report):
     assert "**MV total variation**" in steps
     failures = md.split("## Failed evaluations")[1].split("## Figures")[0]
     assert "| Reason | Count | Evaluations |" in failures and "#" in failures
+
+
+def test_no_report_is_written_into_a_folder_a_design_is_running_in(run_dir, tmp_path):
+    import subprocess
+    import sys
+    import textwrap
+
+    from autoctl.errors import RunFolderError
+
+    code = textwrap.dedent(f"""
+        import time
+        from autoctl.runfolder import RunFolderLock
+        with RunFolderLock({str(run_dir)!r}):
+            print("held", flush=True)
+            time.sleep(30)
+    """)
+    child = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True)
+    try:
+        assert child.stdout.readline().strip() == "held"
+        with pytest.raises(RunFolderError, match=f"in use by another autoctl run: pid {child.pid}"):
+            write_report(run_dir)
+        elsewhere = write_report(run_dir, out_dir=tmp_path / "copy", formats=("md",))  # only reads the run folder
+        assert elsewhere.markdown.is_file()
+    finally:
+        child.kill()
+        child.wait()
