@@ -63,3 +63,10 @@ def test_options_passed_next_to_a_config_override_it(tmp_path):
     assert (merged.seed, merged.n_mesh) == (4, 2)
     assert config.cache_path(tmp_path) == tmp_path / "cache"
     assert DesignConfig(cache_dir=False).cache_path(tmp_path) is None
+
+
+@pytest.mark.parametrize("options", [{"dt_control_s": "0.25"}, {"kp_factors": ("0.5", 1.5)},
+                                     {"sandbox_timeout_s": "60"}, {"budget": "20"}, {"n_mesh": "2"}])
+def test_strings_are_not_numbers(options):
+    with pytest.raises(UserInputError, match="valid number|valid integer"):
+        DesignConfig.from_options(options)

@@ -42,7 +42,7 @@ class EvaluationRecord(BaseModel):
 
     model_config = ConfigDict(extra="forbid", frozen=True, populate_by_name=True)
 
-    index: int = Field(description="position in the run, from 0")
+    index: int = Field(description="position in the run, from 0 (the report's evaluation #index + 1)")
     phase: str = Field(description="initial | seed | mesh | bo")
     theta: tuple[float, ...] = Field(description="the parameters, physical units")
     z: tuple[float, ...] = Field((), description="position in the unit cube")
@@ -105,7 +105,7 @@ class TuningRecord(_Model):
     config: dict[str, Any]
     evaluations: list[EvaluationRecord]
     incumbent_trace: list[float]
-    best_index: int
+    best_index: int = Field(description="index (0-based) of the best record in evaluations; the report says #best_index + 1")
     best_theta: list[float]
     best_objective: float
     status: Literal["completed", "interrupted"]

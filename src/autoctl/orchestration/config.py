@@ -11,7 +11,7 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any, Callable, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, StrictBool, StrictInt, ValidationError, field_validator
+from pydantic import BaseModel, ConfigDict, Field, StrictBool, StrictFloat, StrictInt, ValidationError, field_validator
 
 from ..errors import UserInputError
 from ..strategies.controller_spec import PAPER_KI, PAPER_KP
@@ -56,16 +56,16 @@ class DesignConfig(BaseModel):
         None, description="Strategy objects replacing built-in pieces by name or adding pieces "
         "(or trusted functions by piece name)")
     backend_options: dict[str, Any] = Field(default_factory=dict, description="keyword options for the backend")
-    dt_control_s: float = Field(0.25, gt=0, allow_inf_nan=False, description="control interval [s]")
+    dt_control_s: StrictFloat = Field(0.25, gt=0, allow_inf_nan=False, description="control interval [s]")
     rk4_substeps: StrictInt = Field(4, ge=1, description="RK4 substeps per control interval")
-    kp_factors: tuple[float, float] = Field(
+    kp_factors: tuple[StrictFloat, StrictFloat] = Field(
         PAPER_KP_FACTORS, description="local box of every Kp, as (low, high) factors of its initial value")
-    ki_factors: tuple[float, float] = Field(
+    ki_factors: tuple[StrictFloat, StrictFloat] = Field(
         PAPER_KI_FACTORS, description="local box of every Ki, as (low, high) factors of its initial value")
     tuning_options: dict[str, Any] = Field(default_factory=dict, description="further TuningConfig fields")
     resume: StrictBool = Field(True, description="continue an interrupted run in out_dir")
     progress: Callable | None = Field(None, description="f(record, total), called after every evaluation")
-    sandbox_timeout_s: float = Field(
+    sandbox_timeout_s: StrictFloat = Field(
         120.0, gt=0, allow_inf_nan=False, description="time limit of each sandboxed strategy run [s]")
     solve_steady_state: StrictBool = Field(
         False, description="solve for the nominal steady state when loading a path")
