@@ -67,6 +67,7 @@ import numpy as np
 from autoctl.errors import UserInputError
 from autoctl.tuning.box import ParameterBox
 from autoctl.tuning.schedule import PHASES, TuningConfig, design_points
+from autoctl.tuning.trust_region import BoxMove, TrustRegionConfig, face_positions, trust_region_step
 
 __all__ = ["EvaluationRecord", "TuningResult", "evaluate_objective", "tune"]
 
@@ -126,6 +127,9 @@ class TuningResult:
         fit_time_s: of which spent building and fitting surrogates.
         acquisition_time_s: of which spent maximizing the acquisition function.
         objective_time_s: of which spent inside objective calls.
+        box_history: the boxes the run searched, in order (one entry without a trust region).
+        interior: per dimension, whether the best value lies strictly inside the final box
+            (farther than the trust region's face tolerance, 0.02 without one, from both faces).
     """
 
     records: tuple[EvaluationRecord, ...]
@@ -137,6 +141,13 @@ class TuningResult:
     fit_time_s: float
     acquisition_time_s: float
     objective_time_s: float
+    box_history: tuple[BoxMove, ...] = ()
+    interior: tuple[bool, ...] = ()
+
+    @property
+    def final_box(self) -> ParameterBox | None:
+        """The box the run ended in."""
+        return self.box_history[-1].box if self.box_history else None
 
     @property
     def thetas(self) -> np.ndarray:
@@ -177,6 +188,8 @@ def tune(
     *,
     history: Iterable[Any] = (),
     on_evaluation: Callable[[EvaluationRecord], None] | None = None,
+    trust_region: TrustRegionConfig | None = None,
+    global_bounds: tuple[Sequence[float], Sequence[float]] | None = None,
 ) -> TuningResult:
     """Minimize ``objective`` over ``box`` with the schedule and settings in ``config``.
 
@@ -189,6 +202,11 @@ def tune(
             ``(theta, J)`` pairs. They are replayed instead of re-evaluated.
         on_evaluation: called with each *new* :class:`EvaluationRecord` right after its objective
             call returns (replayed records are not reported again; they are on file already).
+        trust_region: move the box when the incumbent lies on a face
+            (:mod:`autoctl.tuning.trust_region`); None (the default, and the paper's schedule)
+            keeps ``box`` fixed. The number of evaluations is the same either way.
+        global_bounds: ``(lower, upper)`` the moved box must stay inside (the controller's
+            admissible range), physical units; default unbounded.
 
     Returns:
         a :class:`TuningResult` with ``config.total_evaluations(box.dim)`` records.
@@ -214,7 +232,19 @@ def tune(
             "pass the history of a run with the same box and TuningConfig.",
         )
 
-    run = _Run(objective, box, config, past, on_evaluation)
+    if trust_region is not None and not isinstance(trust_region, TrustRegionConfig):
+        raise UserInputError("trust_region", f"must be a TrustRegionConfig or None, got {type(trust_region).__name__}.")
+    if global_bounds is None:
+        global_bounds = ((-math.inf,) * box.dim, (math.inf,) * box.dim)
+    try:
+        lower_g, upper_g = (np.asarray(b, float).reshape(-1) for b in global_bounds)
+    except (TypeError, ValueError) as exc:
+        raise UserInputError("global_bounds", "must be a pair (lower, upper) of number sequences.") from exc
+    if lower_g.shape != (box.dim,) or upper_g.shape != (box.dim,) or np.any(lower_g > np.asarray(box.lower)) \
+            or np.any(upper_g < np.asarray(box.upper)):
+        raise UserInputError("global_bounds", f"must be two length-{box.dim} sequences that contain the box.")
+
+    run = _Run(objective, box, config, past, on_evaluation, trust_region, (lower_g, upper_g))
     with _torch_threads(config.n_threads):
         run.execute()
     return run.result()
@@ -273,9 +303,12 @@ def _step_seed(seed: int, step: int) -> int:
 class _Run:
     """The state of one :func:`tune` call: data so far, replay cursor, timers."""
 
-    def __init__(self, objective, box, config, past, on_evaluation) -> None:
+    def __init__(self, objective, box, config, past, on_evaluation, trust_region=None, global_bounds=None) -> None:
         self.objective = objective
         self.box = box
+        self.trust_region = trust_region
+        self.global_bounds = global_bounds
+        self.box_history = [BoxMove(0, box, (None,) * box.dim, (False,) * box.dim)]
         self.config = config
         self.past = past
         self.on_evaluation = on_evaluation
@@ -284,6 +317,7 @@ class _Run:
         self.acquisition_time_s = 0.0
         self.objective_time_s = 0.0
         self.hyperparameters: dict | None = None  # warm start for the next fit
+        self.force_fit = False
         self.started = time.perf_counter()
 
     # -- evaluation -----------------------------------------------------------------------------
@@ -363,10 +397,31 @@ class _Run:
                 self.evaluate(design.z[take], phase, design.thetas[take])
         total = cfg.total_evaluations(self.box.dim)
         step = 0
+        bo_evaluations, next_check = 0, (self.trust_region.check_every if self.trust_region else None)
         while len(self.records) < total:
+            if next_check is not None and bo_evaluations >= next_check:
+                next_check += self.trust_region.check_every
+                self._move_box()
             q = min(cfg.q, total - len(self.records))
             self.evaluate(self._propose(q, step), "bo")
+            bo_evaluations += q
             step += 1
+
+    def _move_box(self) -> None:
+        """One trust-region check: re-centre the box on the incumbent if it lies on a face."""
+        tr = self.trust_region
+        if len(self.box_history) - 1 >= tr.max_moves:
+            return
+        J = _sanitized(np.array([r.J for r in self.records]))
+        if not np.isfinite(J).any() or J.min() >= self.config.penalty_threshold:
+            return  # nothing but failures: no evidence of where to go
+        best = np.asarray(self.records[int(np.argmin(J))].theta)
+        step = trust_region_step(self.box, best, *self.global_bounds, tr)
+        if step.any_moved:
+            self.box = step.box
+            self.box_history.append(BoxMove(len(self.records), step.box, step.faces, step.moved))
+            # Length scales were learnt in the old box's units: refit from the priors next step.
+            self.hyperparameters, self.force_fit = None, True
 
     # -- the surrogate and the acquisition --------------------------------------------------------
 
@@ -396,7 +451,8 @@ class _Run:
         with torch.random.fork_rng():
             torch.manual_seed(_step_seed(cfg.seed, step))
             t0 = time.perf_counter()
-            model, best_f = self._fit(fit=step % cfg.refit_every == 0)
+            model, best_f = self._fit(fit=step % cfg.refit_every == 0 or self.force_fit)
+            self.force_fit = False
             t1 = time.perf_counter()
             candidates = self._maximize_acquisition(model, best_f, q, step)
             self.fit_time_s += t1 - t0
@@ -413,11 +469,20 @@ class _Run:
         from gpytorch.mlls import ExactMarginalLogLikelihood
 
         d = self.box.dim
-        X = torch.tensor(np.array([r.z for r in self.records]), dtype=torch.double)
+        if len(self.box_history) == 1:
+            z = np.array([r.z for r in self.records])
+        else:
+            # The box moved: earlier points in the current box's coordinates (some outside [0, 1]).
+            z = self.box.to_unit(np.array([r.theta for r in self.records]))
+        X = torch.tensor(z, dtype=torch.double)
         y = self._training_targets()
         Y = torch.tensor(y, dtype=torch.double).unsqueeze(-1)
         unit = torch.stack([torch.zeros(d, dtype=torch.double), torch.ones(d, dtype=torch.double)])
-        model = SingleTaskGP(X, Y, input_transform=Normalize(d, bounds=unit), outcome_transform=Standardize(m=1))
+        with warnings.catch_warnings():
+            # After a box move, old points lie outside the unit cube on purpose.
+            warnings.filterwarnings("ignore", message=".*not contained to the unit cube.*")
+            model = SingleTaskGP(X, Y, input_transform=Normalize(d, bounds=unit),
+                                 outcome_transform=Standardize(m=1))
         if self.config.warm_start and self.hyperparameters is not None:
             model.load_state_dict(self.hyperparameters, strict=False)
         if fit:
@@ -467,6 +532,8 @@ class _Run:
     def result(self) -> TuningResult:
         J = _sanitized(np.array([r.J for r in self.records]))
         best = int(np.argmin(J))
+        tolerance = self.trust_region.face_tolerance if self.trust_region else 0.02
+        faces = face_positions(self.box, self.records[best].theta, tolerance)
         return TuningResult(
             records=tuple(self.records),
             best_index=best,
@@ -477,4 +544,6 @@ class _Run:
             fit_time_s=self.fit_time_s,
             acquisition_time_s=self.acquisition_time_s,
             objective_time_s=self.objective_time_s,
+            box_history=tuple(self.box_history),
+            interior=tuple(f is None for f in faces),
         )
