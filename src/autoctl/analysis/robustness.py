@@ -64,6 +64,10 @@ __all__ = [
 #: Points of the frequency grid used for sensitivity peaks and disk margins.
 N_FREQUENCIES = 1500
 
+#: A "phase crossover" where ``|L|`` is beyond this factor from 1 is the numerical limit of an
+#: integrating loop at w -> 0 (or of a roll-off at w -> inf), not a gain the loop could reach.
+CROSSOVER_GAIN_LIMIT = 1e6
+
 
 @dataclass(frozen=True)
 class PILoop:
@@ -128,7 +132,8 @@ class LoopMargins:
             closed loop becomes unstable: the minimum of ``max(g, 1/g)`` over the phase crossovers
             (``g`` = python-control's gain margin there). ``inf``: no phase crossover.
         phase_margin_deg: smallest phase margin over the gain crossovers, degrees (``inf``: none).
-        sensitivity_peak: ``Ms = 1 / min |1 + L(jw)|`` (python-control's stability margin).
+        sensitivity_peak: ``Ms = 1 / min |1 + L(jw)|`` (python-control's stability margin, and the
+            frequency grid for peaks at its ends), at least 1.
         phase_crossover_rad: frequency of the deciding phase crossover (rad / time unit), or None.
         gain_crossover_rad: frequency of the deciding gain crossover (rad / time unit), or None.
         open_loop_unstable_poles: poles of the broken loop ``L`` outside the stability region
@@ -159,7 +164,7 @@ class RobustnessResult:
         loops: one :class:`LoopMargins` per loop, in the order given.
         mimo_sensitivity_peak: ``max_w sigma_max((I + P K)^-1)`` at the plant output.
         disk_margin: balanced MIMO disk margin at the plant input (python-control ``disk_margins``).
-        disk_gain_margin: the gain factor that disk margin guarantees in all loops at once.
+        disk_gain_margin: the gain factor (not dB) that disk margin guarantees in all loops at once.
         disk_phase_margin_deg: the phase that disk margin guarantees in all loops at once.
         requirements: what the verdict checks.
         violations: one sentence per unmet requirement (empty when all are met).
@@ -329,12 +334,18 @@ def _loop_margins(L, name: str, discrete: bool, omega: np.ndarray) -> LoopMargin
         gm, pm, sm, wpc, wgc, _ = control.stability_margins(L, returnall=True)
     gm, pm, wpc, wgc = (np.atleast_1d(np.asarray(v, float)) for v in (gm, pm, wpc, wgc))
     sm_arr = np.atleast_1d(np.asarray(sm, float))
+    crossings = [(float(g), float(w)) for g, w in zip(gm, wpc) if np.isfinite(g) and g > 0]
+    if discrete:
+        # A sampled loop's response at the Nyquist frequency is real; python-control does not
+        # report it as a crossover, yet a negative real value there is one (z = -1).
+        at_nyquist = complex(np.asarray(L(-1.0)).reshape(-1)[0]) if np.isfinite(L(-1.0)).all() else 0j
+        if at_nyquist.real < 0 and abs(at_nyquist.imag) <= 1e-9 * abs(at_nyquist):
+            crossings.append((1.0 / abs(at_nyquist), math.pi / L.dt))
     gm_factor, wpc_best = math.inf, None
-    for g, w in zip(gm, wpc):
-        if np.isfinite(g) and g > 0:
-            factor = max(g, 1.0 / g)
-            if factor < gm_factor:
-                gm_factor, wpc_best = float(factor), float(w)
+    for g, w in crossings:
+        factor = max(g, 1.0 / g)
+        if factor < min(gm_factor, CROSSOVER_GAIN_LIMIT):
+            gm_factor, wpc_best = factor, w
     pm_min, wgc_best = math.inf, None
     for p, w in zip(pm, wgc):
         if np.isfinite(p) and p < pm_min:
@@ -345,7 +356,8 @@ def _loop_margins(L, name: str, discrete: bool, omega: np.ndarray) -> LoopMargin
         warnings.simplefilter("ignore")
         distance = np.abs(1.0 + L.frequency_response(omega).complex.reshape(-1))
     sm_min = float(min(np.min(distance), np.min(sm_arr[np.isfinite(sm_arr)], initial=math.inf)))
-    ms = 1.0 / sm_min if sm_min > 0 else math.inf
+    # A proper loop's |S| tends to 1 at high frequency, so Ms >= 1 whatever the grid's end.
+    ms = max(1.0, 1.0 / sm_min) if sm_min > 0 else math.inf
     n_unstable = int(np.count_nonzero(_unstable(np.atleast_1d(L.poles()), discrete)))
     return LoopMargins(name=name, gain_margin=gm_factor, phase_margin_deg=pm_min, sensitivity_peak=ms,
                        phase_crossover_rad=wpc_best, gain_crossover_rad=wgc_best,
