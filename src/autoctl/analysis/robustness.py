@@ -28,7 +28,7 @@ Two domains:
 Public API (also used by design goals that need margins; everything returns typed results):
     :class:`PILoop`, :class:`MarginRequirements`, :class:`LoopMargins`,
     :class:`RobustnessResult`, :func:`analyze_robustness`, :func:`pi_loops_from_spec`,
-    :func:`loop_systems`.
+    :func:`loop_systems`, and :class:`MarginCheck` (screen tuning candidates of a spec).
 
 Example (a first-order-plus-integrator plant ``1 / (s (s + 1))`` under P control, whose phase
 margin is the textbook 51.8 deg at ``Kp = 1``):
@@ -57,12 +57,12 @@ from ..errors import UserInputError
 from .linear import LinearModel
 
 __all__ = [
-    "LoopMargins", "MarginRequirements", "PILoop", "RobustnessResult", "analyze_robustness", "loop_systems",
+    "LoopMargins", "MarginCheck", "MarginRequirements", "PILoop", "RobustnessResult", "analyze_robustness", "loop_systems",
     "pi_loops_from_spec",
 ]
 
 #: Points of the frequency grid used for sensitivity peaks and disk margins.
-N_FREQUENCIES = 1500
+N_FREQUENCIES = 600
 
 #: A "phase crossover" where ``|L|`` is beyond this factor from 1 is the numerical limit of an
 #: integrating loop at w -> 0 (or of a roll-off at w -> inf), not a gain the loop could reach.
@@ -162,7 +162,7 @@ class RobustnessResult:
         slowest_rate: largest real part of the eigenvalues as continuous rates (discrete:
             ``log|z| / dt``), 1 / time unit; negative when stable.
         loops: one :class:`LoopMargins` per loop, in the order given.
-        mimo_sensitivity_peak: ``max_w sigma_max((I + P K)^-1)`` at the plant output.
+        mimo_sensitivity_peak: ``max_w sigma_max((I + P K)^-1)`` at the plant output (NaN: not computed).
         disk_margin: balanced MIMO disk margin at the plant input (python-control ``disk_margins``).
         disk_gain_margin: the gain factor (not dB) that disk margin guarantees in all loops at once.
         disk_phase_margin_deg: the phase that disk margin guarantees in all loops at once.
@@ -325,6 +325,22 @@ def _frequency_grid(P, K, dt: float | None) -> np.ndarray:
     return np.logspace(math.log10(low), math.log10(high), N_FREQUENCIES)
 
 
+def _frequency_response(sys, omega: np.ndarray) -> np.ndarray:
+    """``n_w x n_out x n_in`` response of a state-space ``sys`` at ``omega`` (rad / time unit).
+
+    One batched solve instead of python-control's per-frequency loop (which dominates the cost
+    of a margin check made for every tuning candidate).
+    """
+    points = np.exp(1j * omega * sys.dt) if sys.isdtime(strict=True) else 1j * omega
+    n = sys.nstates
+    D = np.broadcast_to(np.asarray(sys.D, complex), (omega.size, *np.shape(sys.D)))
+    if n == 0:
+        return np.array(D)
+    M = points[:, None, None] * np.eye(n) - np.asarray(sys.A)
+    X = np.linalg.solve(M, np.broadcast_to(np.asarray(sys.B, complex), (omega.size, *np.shape(sys.B))))
+    return np.asarray(sys.C) @ X + D
+
+
 def _loop_margins(L, name: str, discrete: bool, omega: np.ndarray) -> LoopMargins:
     import control
 
@@ -354,7 +370,7 @@ def _loop_margins(L, name: str, discrete: bool, omega: np.ndarray) -> LoopMargin
     # peak at the grid's ends (e.g. the Nyquist frequency of a sampled loop).
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        distance = np.abs(1.0 + L.frequency_response(omega).complex.reshape(-1))
+        distance = np.abs(1.0 + _frequency_response(L, omega).reshape(-1))
     sm_min = float(min(np.min(distance), np.min(sm_arr[np.isfinite(sm_arr)], initial=math.inf)))
     # A proper loop's |S| tends to 1 at high frequency, so Ms >= 1 whatever the grid's end.
     ms = max(1.0, 1.0 / sm_min) if sm_min > 0 else math.inf
@@ -387,6 +403,7 @@ def analyze_robustness(
     *,
     sample_time_s: float | None = None,
     requirements: MarginRequirements = MarginRequirements(),
+    mimo: bool = True,
 ) -> RobustnessResult:
     """Closed-loop eigenvalues, loop-at-a-time margins, Ms, disk margin and a verdict.
 
@@ -396,6 +413,8 @@ def analyze_robustness(
         sample_time_s: analyse the sampled loop the engine runs (control interval, model time
             unit); None analyses the continuous-time loop.
         requirements: the minimum margins the verdict checks.
+        mimo: also compute the MIMO sensitivity peak and disk margin (NaN when False); the
+            verdict does not use them, so a screening check can skip them.
 
     Returns:
         a :class:`RobustnessResult`.
@@ -432,20 +451,18 @@ def analyze_robustness(
         L = ctrl * Pii
         margins.append(_loop_margins(L, lp.name or f"loop {i}", discrete, omega))
 
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        L_out = (P * K).frequency_response(omega).complex  # n_cv x n_cv x n_w
-        L_in = (K * P).frequency_response(omega).complex  # n_mv x n_mv x n_w
-    L_out = L_out.reshape(n_cv, n_cv, -1)
-    L_in = L_in.reshape(n_mv, n_mv, -1)
-    S_peak, dm = 1.0, math.inf
-    for k in range(omega.size):
-        S = np.linalg.inv(np.eye(n_cv) + L_out[:, :, k])
-        S_peak = max(S_peak, float(np.linalg.svd(S, compute_uv=False)[0]))
-        # Balanced disk margin (skew 0): alpha = 1 / max sigma(S - T / 2 ... ) = 1 / ||S_in - 1/2 I||.
-        S_in = np.linalg.inv(np.eye(n_mv) + L_in[:, :, k])
-        peak = float(np.linalg.svd(S_in - 0.5 * np.eye(n_mv), compute_uv=False)[0])
-        dm = min(dm, 1.0 / peak if peak > 0 else math.inf)
+    S_peak, dm = math.nan, math.nan
+    if mimo:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            P_w, K_w = _frequency_response(P, omega), _frequency_response(K, omega)
+        L_out, L_in = P_w @ K_w, K_w @ P_w
+        S_out = np.linalg.inv(np.eye(n_cv) + L_out)  # n_w x n_cv x n_cv
+        S_peak = max(1.0, float(np.linalg.svd(S_out, compute_uv=False)[:, 0].max()))
+        # Balanced disk margin (skew 0, Seiler et al. 2020): alpha = 1 / max_w sigma_max(S_in - I / 2).
+        S_in = np.linalg.inv(np.eye(n_mv) + L_in)
+        peak = float(np.linalg.svd(S_in - 0.5 * np.eye(n_mv), compute_uv=False)[:, 0].max())
+        dm = 1.0 / peak if peak > 0 else math.inf
     disk_gain, disk_phase = _disk_to_gain_phase(dm)
 
     violations = _violations(margins, stable, slowest, requirements, sample_time_s)
@@ -466,6 +483,8 @@ def analyze_robustness(
 
 def _disk_to_gain_phase(alpha: float) -> tuple[float, float]:
     """Gain factor and phase (deg) guaranteed by a balanced disk margin ``alpha`` (Seiler et al.)."""
+    if math.isnan(alpha):
+        return math.nan, math.nan
     if not math.isfinite(alpha):
         return math.inf, 90.0
     if alpha >= 2.0:
@@ -473,3 +492,43 @@ def _disk_to_gain_phase(alpha: float) -> tuple[float, float]:
     gain = (2 + alpha) / (2 - alpha)
     phase = math.degrees(2 * math.atan(alpha / 2))
     return gain, phase
+
+
+class MarginCheck:
+    """Screens tuning candidates of one controller spec against minimum margins.
+
+    ``check(theta)`` runs :func:`analyze_robustness` (loop figures only, no MIMO peak) on the
+    spec's loops at ``theta`` and returns the result; ``failure_reason(theta)`` is None for a
+    candidate that is closed-loop stable with every margin met, and otherwise a sentence that
+    an evaluation record can carry, so a fragile candidate is penalized like a failed run.
+
+    Args:
+        linear: the normalized plant's linearization.
+        spec: the :class:`~autoctl.controller.spec.ControllerSpec`.
+        plant: its :class:`~autoctl.plant.contract.PlantContract`.
+        sample_time_s: the engine's control interval (analyse the sampled loop), or None.
+        requirements: the minimum margins.
+    """
+
+    def __init__(self, linear: LinearModel, spec, plant, *, sample_time_s: float | None = None,
+                 requirements: MarginRequirements = MarginRequirements()) -> None:
+        if not isinstance(requirements, MarginRequirements):
+            raise UserInputError("requirements", f"must be a MarginRequirements, got {type(requirements).__name__}.")
+        self.linear, self.spec, self.plant = linear, spec, plant
+        self.sample_time_s, self.requirements = sample_time_s, requirements
+        self._cache: dict[bytes, RobustnessResult] = {}
+
+    def check(self, theta: Sequence[float]) -> RobustnessResult:
+        theta_arr = np.asarray(theta, float).reshape(-1)
+        key = theta_arr.tobytes()
+        if key not in self._cache:
+            self._cache[key] = analyze_robustness(
+                self.linear, pi_loops_from_spec(self.spec, self.plant, theta_arr),
+                sample_time_s=self.sample_time_s, requirements=self.requirements, mimo=False)
+        return self._cache[key]
+
+    def failure_reason(self, theta: Sequence[float]) -> str | None:
+        result = self.check(theta)
+        if result.meets_requirements:
+            return None
+        return "fragile: " + "; ".join(result.violations)
