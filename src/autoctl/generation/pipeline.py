@@ -167,6 +167,7 @@ def run_design_generation(
     tasks: tuple[TaskSpec, ...] = DESIGN_TASKS,
     on_attempt: Callable[[AttemptRecord], None] | None = None,
     solve_steady_state: bool = False,
+    results: dict[str, Any] | None = None,
 ) -> GenerationOutcome:
     """Produce validated pairing, controller spec and scenario for ``plant``.
 
@@ -179,6 +180,8 @@ def run_design_generation(
         strategies: hand-written strategies by task name (``{"pairing": select_pairing}``), called
             in-process as ``fn(StrategyContext, *upstream results)``.
         on_attempt: called after every attempt (for evidence written as it happens).
+        results: a dict the validated result of each task is stored in as soon as it is
+            accepted, so a caller keeps the pairing when a later task fails.
 
     Raises:
         GenerationError: a task exhausted its attempts; the message holds the last error.
@@ -197,7 +200,7 @@ def run_design_generation(
     cache = ArtifactCache(cache_dir) if cache_dir is not None else None
     context_spec = {"plant_path": plant.source_path, "dt_control_s": options.dt_control_s,
                     "solve_steady_state": solve_steady_state}
-    outcome_values: dict[str, Any] = {}
+    outcome_values: dict[str, Any] = results if results is not None else {}
     upstream_modules: dict[str, str] = {}
     upstream_hashes: dict[str, str] = {}
     attempts: list[AttemptRecord] = []

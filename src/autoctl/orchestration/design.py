@@ -8,9 +8,12 @@
 3. ``scenario``: compile the fixed scenario once (CasADi, optional JIT);
 4. ``optimize``: BoTorch tuning of the PI gains; every evaluation is appended to
    ``evaluations.jsonl`` as it happens, and a run started again on the same folder resumes;
-5. ``replay``: the initial and the best controller on the identical scenario, with all metrics.
+5. ``replay``: the initial and the best controller on the identical scenario, with all metrics,
+   and their stability margins on the linearized plant (:mod:`autoctl.analysis.robustness`).
 
-The result carries the artifacts, both replays, the evidence record and ``write_report()``.
+A design that fails at any stage still writes ``evidence.json`` with what it established up to
+then (plant, linearization, generation attempts, pairing, ...) and ``failure`` naming the stage and
+the error, then raises the error. The result carries the artifacts, both replays, the evidence record and ``write_report()``.
 """
 
 from __future__ import annotations
@@ -28,24 +31,27 @@ import numpy as np
 from .. import __version__
 from ..backends.base import Backend
 from ..backends.registry import resolve_backend
-from ..errors import UserInputError
+from ..errors import AutoctlError, UserInputError
 from ..generation.atomic import atomic_write_text
 from ..generation.pipeline import DesignOptions, run_design_generation
 from ..generation.prompts import PROMPT_VERSION, templates_hash
 from ..generation.sandbox import SandboxLimits
 from ..plant.adapter import load_plant
 from ..plant.contract import PlantContract
-from ..simulation.engine import ClosedLoopEngine, EngineSettings
-from ..simulation.metrics import compute_metrics
+from ..simulation.engine import ClosedLoopEngine, EngineSettings, Evaluation
+from ..simulation.metrics import FAILURE_PENALTY, compute_metrics
+from . import assessment
+from .failure import DesignProgress
 from .evidence import (
-    Comparison, ControllerRun, EvaluationLog, EvaluationRecord, EvidenceRecord, StageSummary, TuningRecord,
-    save_trajectories,
+    Comparison, ControllerRun, EvaluationLog, EvaluationRecord, EvidenceRecord, FailureRecord, StageSummary,
+    TuningRecord, save_trajectories,
 )
 
 _DESIGN_OPTIONS = (
     "out_dir", "preset", "seed", "budget", "n_mesh", "q", "anti_windup", "jit", "cache_dir", "strategies",
     "backend_options", "dt_control_s", "rk4_substeps", "kp_factors", "ki_factors", "tuning_options",
-    "resume", "progress", "sandbox_timeout_s", "solve_steady_state",
+    "resume", "progress", "sandbox_timeout_s", "solve_steady_state", "trust_region", "margin_requirements",
+    "penalize_fragile",
 )
 
 
@@ -66,6 +72,13 @@ class DesignResult:
     evidence: EvidenceRecord
     out_dir: Path
     engine: ClosedLoopEngine = field(repr=False)
+    robustness: dict[str, Any] = field(default_factory=dict)  # label -> analysis.robustness.RobustnessResult
+    cv_changes: dict[str, Any] = field(default_factory=dict)  # CV -> simulation.metrics.CVChange
+
+    @property
+    def worse_cvs(self) -> list[str]:
+        """CVs whose MAE grew from baseline to optimized (J pools all CVs and can hide this)."""
+        return [cv for cv, change in self.cv_changes.items() if change.worse]
 
     @property
     def improvement_percent(self) -> float:
@@ -84,7 +97,14 @@ class DesignResult:
             rows.append((name, f"{b:.4g}", f"{o:.4g}", f"{(o - b) / abs(b) * 100:+.1f}%" if b else "—"))
         for cv in self.baseline_metrics.per_cv:
             b, o = self.baseline_metrics.per_cv[cv].mae, self.best_metrics.per_cv[cv].mae
-            rows.append((f"MAE {cv}", f"{b:.4g}", f"{o:.4g}", f"{(o - b) / abs(b) * 100:+.1f}%" if b else "—"))
+            worse = " WORSE" if cv in self.worse_cvs else ""
+            rows.append((f"MAE {cv}", f"{b:.4g}", f"{o:.4g}", (f"{(o - b) / abs(b) * 100:+.1f}%" if b else "—") + worse))
+        for label in ("baseline", "optimized"):
+            res = self.robustness.get(label)
+            if res is not None:
+                rows.append((f"margins ({label})", "stable" if res.stable else "UNSTABLE",
+                             f"PM {res.min_phase_margin_deg:.0f} deg, GM {res.min_gain_margin:.3g}, "
+                             f"Ms {res.max_sensitivity_peak:.2f}", "ok" if res.meets_requirements else "BELOW MIN"))
         return rows
 
     def _repr_html_(self) -> str:
@@ -149,17 +169,24 @@ def design(plant: str | Path | PlantContract, backend: str | Backend = "template
         progress: callable ``f(record, total)`` called after every evaluation (the CLI's bar).
         sandbox_timeout_s: time limit of each sandboxed strategy run (default 120 s).
         solve_steady_state: solve for the nominal steady state when loading a path.
+        trust_region: move the tuning box when the best gains lie on a face
+            (:mod:`autoctl.tuning.trust_region`): None (default) = on except for ``preset="paper"``,
+            which keeps the paper's fixed box; False; True; or a dict of ``TrustRegionConfig`` fields.
+        margin_requirements: minimum margins, a dict of ``MarginRequirements`` fields (defaults
+            PM >= 30 deg, GM >= 2, Ms <= 2); always reported for baseline and best.
+        penalize_fragile: penalize candidates below the minimum margins like failed runs
+            (default None = on for ``preset="auto"`` only).
 
     Raises:
         UserInputError: an unknown option or a bad value, naming it.
+
+    A failed design writes ``evidence.json`` with what it established and the failing stage
+    before the error propagates (``autoctl report`` renders it).
     """
     unknown = sorted(set(options) - set(_DESIGN_OPTIONS))
     if unknown:
         raise UserInputError(f"design({unknown[0]}=...)", f"unknown option(s) {unknown}.",
                              f"valid options: {', '.join(_DESIGN_OPTIONS)}.")
-    from ..tuning import TuningConfig, tune
-
-    stages: list[StageSummary] = []
     solve_ss = bool(options.get("solve_steady_state", False))
     if isinstance(plant, PlantContract):
         contract = plant
@@ -169,6 +196,36 @@ def design(plant: str | Path | PlantContract, backend: str | Backend = "template
         raise UserInputError("plant", f"expected a path or a PlantContract, got {type(plant).__name__}.")
     out_dir = Path(options.get("out_dir") or Path("autoctl-runs") / contract.name)
     out_dir.mkdir(parents=True, exist_ok=True)
+    preset = options.get("preset", "paper")
+    safeguards = {
+        "trust_region": assessment.resolve_trust_region(options.get("trust_region"), preset),
+        "requirements": assessment.resolve_margin_requirements(options.get("margin_requirements")),
+        "penalize": assessment.resolve_penalize_fragile(options.get("penalize_fragile"), preset),
+    }
+    record = DesignProgress(out_dir=out_dir, plant={**_metadata_for_prompt(contract), "source_path": contract.source_path,
+                                                    "source_sha256": contract.source_sha256})
+    try:
+        return _design_stages(contract, backend, options, record, **safeguards)
+    except Exception as exc:
+        record.write_failure(exc)
+        raise
+
+
+def _design_stages(contract: PlantContract, backend, options: dict, record: DesignProgress, *, trust_region,
+                   requirements, penalize: bool) -> DesignResult:
+    """The five stages of :func:`design`, recording what they establish into ``record``."""
+    from ..analysis.linear import linearize
+    from ..tuning import TuningConfig, tune
+
+    out_dir, stages = record.out_dir, record.stages
+    solve_ss = bool(options.get("solve_steady_state", False))
+    record.enter("linearize")
+    try:
+        linear = linearize(contract)
+        record.linearization = assessment.linearization_summary(linear)
+    except Exception as exc:  # noqa: BLE001 - a plant CasADi cannot differentiate still designs
+        linear, record.linearization = None, {"error": f"{type(exc).__name__}: {exc}"}
+    record.enter("generate")
     backend_obj = resolve_backend(backend, **dict(options.get("backend_options") or {}))
     design_opts = DesignOptions(
         preset=options.get("preset", "paper"),
@@ -193,7 +250,9 @@ def design(plant: str | Path | PlantContract, backend: str | Backend = "template
         contract, backend_obj, workdir=out_dir / "generated", metadata=_metadata_for_prompt(contract),
         options=design_opts, cache_dir=cache_dir, strategies=options.get("strategies"),
         limits=SandboxLimits(timeout_s=timeout), solve_steady_state=solve_ss,
+        on_attempt=lambda a: record.attempts.append(_jsonable(a.as_dict())), results=record.artifacts,
     )
+    record.modules, record.module_hashes = generation.modules, generation.module_hashes
     spec, scenario, pairing = generation.controller_spec, generation.scenario, generation.pairing
     _stage(stages, out_dir, "generate", t0, {
         "backend": backend_obj.name, "attempts": len(generation.attempts),
@@ -202,6 +261,7 @@ def design(plant: str | Path | PlantContract, backend: str | Backend = "template
     })
 
     # 2. configure ----------------------------------------------------------------------------
+    record.enter("configure")
     t0 = time.perf_counter()
     dim = spec.n_parameters
     budget = options.get("budget", None)
@@ -229,14 +289,19 @@ def design(plant: str | Path | PlantContract, backend: str | Backend = "template
         "box": {"names": list(box.names), "lower": list(map(float, box.lower)), "upper": list(map(float, box.upper)),
                 "log_scale": list(map(bool, box.log_scale))},
         "tuning": _jsonable(config.__dict__),
+        "trust_region": None if trust_region is None else _jsonable(trust_region.__dict__),
+        "margin_screen": {"penalize_fragile": penalize, "requirements": _jsonable(requirements.__dict__),
+                          "available": linear is not None},
         "module_hashes": generation.module_hashes,
         "plant_sha256": contract.source_sha256,
         "autoctl_version": __version__,
     }
     config_hash = hashlib.sha256(json.dumps(configuration, sort_keys=True).encode()).hexdigest()
+    record.configuration = {**configuration, "configuration_sha256": config_hash}
     _stage(stages, out_dir, "configure", t0, {"configuration_sha256": config_hash, "evaluations": budget})
 
     # 3. scenario -----------------------------------------------------------------------------
+    record.enter("scenario")
     t0 = time.perf_counter()
     engine = ClosedLoopEngine(contract, spec, scenario, engine_settings)
     _ = engine.summary_function  # compile now, so the optimize stage times tuning only
@@ -244,6 +309,7 @@ def design(plant: str | Path | PlantContract, backend: str | Backend = "template
                                               "segments": len(scenario.segments), "jit": engine_settings.jit})
 
     # 4. optimize -----------------------------------------------------------------------------
+    record.enter("optimize")
     t0 = time.perf_counter()
     log = EvaluationLog(out_dir / "evaluations.jsonl")
     run_file = out_dir / "run.json"
@@ -259,15 +325,27 @@ def design(plant: str | Path | PlantContract, backend: str | Backend = "template
     atomic_write_text(run_file, json.dumps({"configuration_sha256": config_hash, "configuration": configuration}, indent=1))
     details: dict[bytes, Any] = {}
 
+    screen = None
+    if penalize and linear is not None:
+        screen = assessment.margin_screen(linear, spec, contract, sample_time_s=engine_settings.dt_control_s,
+                                          requirements=requirements)
+
     def objective(thetas: np.ndarray) -> np.ndarray:
-        evaluations = engine.evaluate_batch(thetas)
-        for th, ev in zip(thetas, evaluations):
-            details[np.asarray(th, float).tobytes()] = ev
-        return np.array([ev.objective for ev in evaluations])
+        # A candidate below the minimum margins is penalized like a failed run, unsimulated.
+        reasons = [None if screen is None else screen.failure_reason(th) for th in thetas]
+        keep = [i for i, why in enumerate(reasons) if why is None]
+        evaluations = dict(zip(keep, engine.evaluate_batch(thetas[keep]) if keep else []))
+        for i, why in enumerate(reasons):
+            if why is not None:
+                evaluations[i] = Evaluation(FAILURE_PENALTY, float("nan"), float("nan"), True, why)
+        for i, th in enumerate(thetas):
+            details[np.asarray(th, float).tobytes()] = evaluations[i]
+        return np.array([evaluations[i].objective for i in range(len(thetas))])
 
     progress: Callable | None = options.get("progress")
     total = config.total_evaluations(dim)
     records: list[EvaluationRecord] = list(history)
+    record.evaluations = records
 
     def on_evaluation(rec) -> None:
         ev = details.get(np.asarray(rec.theta, float).tobytes())
@@ -285,14 +363,18 @@ def design(plant: str | Path | PlantContract, backend: str | Backend = "template
 
     result = tune(objective, box, config,
                   history=[{"theta": r.theta, "J": r.objective, "wall_time_s": r.wall_time_s} for r in history],
-                  on_evaluation=on_evaluation)
+                  on_evaluation=on_evaluation, trust_region=trust_region,
+                  global_bounds=(spec.theta_lower, spec.theta_upper))
+    final_box = result.final_box
     _stage(stages, out_dir, "optimize", t0, {
         "evaluations": len(result.records), "resumed_from": len(history), "best_objective": result.best_J,
         "best_index": result.best_index, "failures": sum(r.failed for r in records),
         "tuning_wall_time_s": result.wall_time_s, "surrogate_fit_time_s": result.fit_time_s,
+        "box_moves": len(result.box_history) - 1, "best_interior": list(result.interior),
     })
 
     # 5. replay -------------------------------------------------------------------------------
+    record.enter("replay")
     t0 = time.perf_counter()
     baseline = engine.simulate(spec.theta_initial)
     best = engine.simulate(result.best_theta)
@@ -306,8 +388,16 @@ def design(plant: str | Path | PlantContract, backend: str | Backend = "template
                                 metrics=_jsonable(m_best.as_dict())),
         objective_change_percent=float(change),
     )
+    robustness_entry, robustness = None, {}
+    if linear is not None:
+        robustness_entry, robustness = assessment.robustness_record(
+            linear, spec, contract, {"baseline": spec.theta_initial, "optimized": result.best_theta},
+            sample_time_s=engine_settings.dt_control_s, requirements=requirements, penalized=screen is not None)
+    cv_changes = assessment.per_cv_changes(m_base, m_best)
     _stage(stages, out_dir, "replay", t0, {"baseline_objective": m_base.objective, "optimized_objective": m_best.objective,
-                                            "objective_change_percent": change})
+                                            "objective_change_percent": change,
+                                            **{f"{k}_verdict": r.verdict for k, r in robustness.items()},
+                                            "worse_cvs": [cv for cv, c in cv_changes.items() if c.worse]})
 
     evidence = EvidenceRecord(
         autoctl_version=__version__,
@@ -328,15 +418,22 @@ def design(plant: str | Path | PlantContract, backend: str | Backend = "template
             incumbent_trace=[float(v) for v in result.incumbent_trace], best_index=int(result.best_index),
             best_theta=[float(v) for v in result.best_theta], best_objective=float(result.best_J),
             status="completed", wall_time_s=float(result.wall_time_s), surrogate_fit_time_s=float(result.fit_time_s),
+            trust_region=None if trust_region is None else _jsonable(trust_region.__dict__),
+            box_history=[_jsonable(m.to_dict()) for m in result.box_history],
+            final_box_lower=list(map(float, final_box.lower)), final_box_upper=list(map(float, final_box.upper)),
+            best_interior=list(map(bool, result.interior)),
         ),
         comparison=comparison,
         stages=stages,
+        linearization=record.linearization,
+        robustness=_jsonable(robustness_entry) if robustness_entry is not None else None,
+        cv_changes={cv: _jsonable(c.as_dict()) for cv, c in cv_changes.items()},
     )
     evidence.write(out_dir)
     return DesignResult(
         plant=contract, pairing=pairing, controller_spec=spec, scenario=scenario, baseline=baseline,
         baseline_metrics=m_base, best=best, best_metrics=m_best, best_theta=np.asarray(result.best_theta, float),
-        tuning=result, evidence=evidence, out_dir=out_dir, engine=engine,
+        tuning=result, evidence=evidence, out_dir=out_dir, engine=engine, robustness=robustness, cv_changes=cv_changes,
     )
 
 

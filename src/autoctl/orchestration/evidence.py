@@ -82,26 +82,51 @@ class TuningRecord(_Model):
     status: Literal["completed", "interrupted"]
     wall_time_s: float
     surrogate_fit_time_s: float | None = None
+    trust_region: dict[str, Any] | None = Field(default=None, description="settings; None: fixed box (paper)")
+    box_history: list[dict[str, Any]] = Field(default_factory=list, description="boxes searched, from which evaluation")
+    final_box_lower: list[float] = Field(default_factory=list)
+    final_box_upper: list[float] = Field(default_factory=list)
+    best_interior: list[bool] = Field(default_factory=list, description="best gain strictly inside the final box")
+
+
+class FailureRecord(_Model):
+    """Where and why a design stopped."""
+
+    stage: str
+    error_type: str
+    message: str
+    field: str | None = None
+    fix: str | None = None
 
 
 class EvidenceRecord(_Model):
-    """Everything a design run did and found (schema ``autoctl.evidence/1``)."""
+    """Everything a design run did and found (schema ``autoctl.evidence/1``).
+
+    A failed design (``status == "failed"``) keeps what it established before the failure:
+    the fields of later stages are None and ``failure`` says where and why it stopped.
+    """
 
     schema_id: Literal["autoctl.evidence/1"] = EVIDENCE_SCHEMA
     autoctl_version: str
     created_utc: str
     plant: dict[str, Any]
     configuration: dict[str, Any]
-    prompts: dict[str, Any]
-    generation_attempts: list[dict[str, Any]]
-    modules: dict[str, str]
-    module_hashes: dict[str, str]
-    pairing: dict[str, Any]
-    controller_spec: dict[str, Any]
-    scenario: dict[str, Any]
-    tuning: TuningRecord
-    comparison: Comparison
-    stages: list[StageSummary]
+    prompts: dict[str, Any] = Field(default_factory=dict)
+    generation_attempts: list[dict[str, Any]] = Field(default_factory=list)
+    modules: dict[str, str] = Field(default_factory=dict)
+    module_hashes: dict[str, str] = Field(default_factory=dict)
+    pairing: dict[str, Any] | None = None
+    controller_spec: dict[str, Any] | None = None
+    scenario: dict[str, Any] | None = None
+    tuning: TuningRecord | None = None
+    comparison: Comparison | None = None
+    stages: list[StageSummary] = Field(default_factory=list)
+    status: Literal["completed", "failed"] = "completed"
+    failure: FailureRecord | None = None
+    linearization: dict[str, Any] | None = Field(default=None, description="normalized plant at nominal")
+    robustness: dict[str, Any] | None = Field(
+        default=None, description="margins of baseline and optimized on the linearization (analysis.robustness)")
+    cv_changes: dict[str, Any] | None = Field(default=None, description="per-CV change, baseline to optimized")
 
     def write(self, folder: str | Path) -> Path:
         return atomic_write_text(Path(folder) / "evidence.json", self.model_dump_json(indent=1))

@@ -132,3 +132,46 @@ def compute_metrics(result: SimulationResult, *, tail_fraction: float = 0.05) ->
         per_mv=per_mv,
         tail_fraction=tail_fraction,
     )
+
+
+@dataclass(frozen=True)
+class CVChange:
+    """How one CV's tracking changed from the baseline to the tuned controller (same scenario).
+
+    ``mae_change_percent`` and ``max_abs_change_percent`` are ``(best - baseline) / baseline * 100``
+    (None where the baseline is 0 or a run failed); ``worse`` flags a CV whose MAE grew, the
+    thing J, a product pooled over all CVs, can hide.
+    """
+
+    cv: str
+    mae_baseline: float
+    mae_best: float
+    mae_change_percent: float | None
+    max_abs_baseline: float
+    max_abs_best: float
+    max_abs_change_percent: float | None
+    worse: bool
+
+    def as_dict(self) -> dict:
+        return dict(self.__dict__)
+
+
+def _change(before: float, after: float) -> float | None:
+    if not (np.isfinite(before) and np.isfinite(after)) or before == 0:
+        return None
+    return float((after - before) / abs(before) * 100.0)
+
+
+def per_cv_changes(baseline: Metrics, best: Metrics) -> dict[str, CVChange]:
+    """Per-CV MAE and peak-error change, baseline to best, with CVs that got worse flagged."""
+    out = {}
+    for cv, before in baseline.per_cv.items():
+        after = best.per_cv.get(cv)
+        if after is None:
+            continue
+        mae_change = _change(before.mae, after.mae)
+        out[cv] = CVChange(cv=cv, mae_baseline=before.mae, mae_best=after.mae, mae_change_percent=mae_change,
+                           max_abs_baseline=before.max_abs, max_abs_best=after.max_abs,
+                           max_abs_change_percent=_change(before.max_abs, after.max_abs),
+                           worse=bool(mae_change is not None and mae_change > 0.0))
+    return out

@@ -1,0 +1,113 @@
+"""Design options and checks around the tuner: trust region, margin screening, robustness record.
+
+The design stages call these so that orchestration keeps only the order of things:
+
+* :func:`resolve_trust_region` and :func:`resolve_margin_requirements` turn ``design()``
+  options into checked settings (the ``paper`` preset keeps the paper's fixed box);
+* :func:`linearization_summary` records the normalized plant's linearization at nominal;
+* :func:`robustness_record` computes the margins of baseline and best
+  (:mod:`autoctl.analysis.robustness`) and the per-CV change, for the evidence and the report.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+
+from ..analysis.robustness import MarginCheck, MarginRequirements, RobustnessResult, analyze_robustness, pi_loops_from_spec
+from ..errors import UserInputError
+from ..simulation.metrics import per_cv_changes
+from ..tuning.trust_region import TrustRegionConfig
+
+__all__ = ["linearization_summary", "per_cv_changes", "margin_screen", "resolve_margin_requirements",
+           "resolve_penalize_fragile", "resolve_trust_region", "robustness_record"]
+
+#: Presets that keep the paper's fixed local box and schedule (Table II must reproduce).
+FIXED_BOX_PRESETS = ("paper",)
+#: Presets that penalize candidates below the minimum margins by default.
+MARGIN_SCREENED_PRESETS = ("auto",)
+
+
+def _settings(kind, value, field: str):
+    """``value`` as a ``kind`` dataclass: an instance, a mapping of its fields, or None (defaults)."""
+    if value is None:
+        return kind()
+    if isinstance(value, kind):
+        return value
+    if isinstance(value, Mapping):
+        names = {f.name for f in dataclasses.fields(kind)}
+        unknown = sorted(set(value) - names)
+        if unknown:
+            raise UserInputError(f"{field}.{unknown[0]}", f"unknown setting(s) {unknown}.", f"use {sorted(names)}.")
+        return kind(**dict(value))
+    raise UserInputError(field, f"must be a {kind.__name__}, a dict of its fields or None, got {value!r}.")
+
+
+def resolve_trust_region(option: Any, preset: str) -> TrustRegionConfig | None:
+    """The trust-region settings for ``design(trust_region=option)``.
+
+    ``None`` (the default) turns it on except for the ``paper`` preset; ``False`` turns it off;
+    ``True``, a dict of :class:`TrustRegionConfig` fields or an instance turns it on.
+    """
+    if option is None:
+        return None if preset in FIXED_BOX_PRESETS else TrustRegionConfig()
+    if option is False:
+        return None
+    if option is True:
+        return TrustRegionConfig()
+    return _settings(TrustRegionConfig, option, "trust_region")
+
+
+def resolve_margin_requirements(option: Any) -> MarginRequirements:
+    """``design(margin_requirements=...)``: a :class:`MarginRequirements`, a dict of its fields or None."""
+    return _settings(MarginRequirements, option, "margin_requirements")
+
+
+def resolve_penalize_fragile(option: Any, preset: str) -> bool:
+    """``design(penalize_fragile=...)``: None means on for the ``auto`` preset only."""
+    if option is None:
+        return preset in MARGIN_SCREENED_PRESETS
+    if not isinstance(option, bool):
+        raise UserInputError("penalize_fragile", f"must be True, False or None, got {option!r}.")
+    return option
+
+
+def linearization_summary(linear) -> dict[str, Any]:
+    """The linearization's matrices and open-loop eigenvalues, JSON-ready."""
+    eig = np.linalg.eigvals(linear.A) if linear.A.size else np.zeros(0)
+    return {
+        "coordinates": "normalized MVs/CVs/disturbances, physical states, model time unit",
+        "A": linear.A.tolist(), "B": linear.B.tolist(), "C": linear.C.tolist(), "D": linear.D.tolist(),
+        "Bd": linear.Bd.tolist(), "Dd": linear.Dd.tolist(),
+        "eigenvalues": [[float(e.real), float(e.imag)] for e in eig],
+    }
+
+
+def margin_screen(linear, spec, plant, *, sample_time_s: float, requirements: MarginRequirements) -> MarginCheck:
+    """The check the objective runs on each candidate before simulating it."""
+    return MarginCheck(linear, spec, plant, sample_time_s=sample_time_s, requirements=requirements)
+
+
+def robustness_record(linear, spec, plant, thetas: Mapping[str, Any], *, sample_time_s: float,
+                      requirements: MarginRequirements, penalized: bool) -> tuple[dict[str, Any], dict[str, RobustnessResult]]:
+    """Margins of each labelled controller (``{"baseline": theta0, "optimized": theta*}``).
+
+    Returns the JSON-ready evidence entry and the typed results by label.
+    """
+    results = {label: analyze_robustness(linear, pi_loops_from_spec(spec, plant, theta), sample_time_s=sample_time_s,
+                                         requirements=requirements)
+               for label, theta in thetas.items()}
+    entry = {
+        "analysis": "linearized normalized plant at nominal + decentralized PI, sampled at the control interval "
+                    "(zero-order hold); feedforward does not move closed-loop eigenvalues",
+        "sample_time_s": sample_time_s,
+        "requirements": dataclasses.asdict(requirements),
+        "candidates_penalized": penalized,
+        **{label: res.to_dict() for label, res in results.items()},
+    }
+    return entry, results
+
+
