@@ -224,10 +224,13 @@ def parameter_table(evidence) -> list[ParameterRow]:
         except (KeyError, IndexError, TypeError, ValueError):
             continue
     rows = []
+    # The box the tuner ended in: the local box itself unless a trust region moved it.
+    box_lower = tuning.final_box_lower or tuning.box_lower
+    box_upper = tuning.final_box_upper or tuning.box_upper
     for name in names:
         j = tuning.parameter_names.index(name) if name in tuning.parameter_names else None
-        lower = tuning.box_lower[j] if j is not None and j < len(tuning.box_lower) else None
-        upper = tuning.box_upper[j] if j is not None and j < len(tuning.box_upper) else None
+        lower = box_lower[j] if j is not None and j < len(box_lower) else None
+        upper = box_upper[j] if j is not None and j < len(box_upper) else None
         rows.append(ParameterRow(name, where.get(name, ""), base.get(name), opt.get(name), lower, upper))
     return rows
 

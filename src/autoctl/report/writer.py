@@ -27,6 +27,7 @@ from pydantic import ValidationError
 from ..errors import UserInputError
 from ..generation.atomic import atomic_write_text
 from ..orchestration.evidence import EvidenceRecord, load_trajectories
+from . import robustness as robustness_tables
 from . import tables
 from .figures import FIGURE_CAPTIONS, write_figures
 from .tables import format_number, format_percent, html_table, markdown_table
@@ -193,6 +194,18 @@ def load_run(run_dir: str | Path) -> tuple[EvidenceRecord, dict[str, dict[str, A
             raise UserInputError(f"{TRAJECTORIES_FILE}:{label}",
                                  f"the {label} replay is missing {missing}.", "rerun the design.")
     return evidence, trajectories
+
+
+def _read_failed(run_dir: Path) -> EvidenceRecord | None:
+    """The evidence of a failed design in ``run_dir`` (which has no trajectories), else None."""
+    path = run_dir / EVIDENCE_FILE
+    if not path.is_file():
+        return None
+    try:
+        evidence = EvidenceRecord.read(path)
+    except (ValidationError, ValueError):
+        return None  # load_run reports an unreadable record with its own message
+    return evidence if evidence.status == "failed" else None
 
 
 # --------------------------------------------------------------------------- sections
@@ -388,6 +401,71 @@ def _figures(figures: dict[str, Path], skipped: dict[str, str], out_dir: Path) -
     return blocks
 
 
+def _robustness(evidence: EvidenceRecord) -> list[Any]:
+    """Stability margins of both controllers, per-CV change and the tuning boxes."""
+    blocks: list[Any] = [_Heading(2, "Robustness and per-CV change")]
+    lines = robustness_tables.summary_lines(evidence)
+    if lines:
+        blocks.append(_Bullets(tuple(lines)))
+        blocks.append(_Table(robustness_tables.MARGIN_COLUMNS, tuple(robustness_tables.margin_rows(evidence)),
+                             numeric=(2, 3, 4, 5)))
+        blocks.append(_Paragraph("Each loop is broken at its MV with the other loops closed, on the plant linearized "
+                                 "at nominal; gain margin is the factor the loop gain may rise or fall by "
+                                 "(∞: no phase crossover), Ms the peak of |1 / (1 + L)|."))
+    else:
+        blocks.append(_Paragraph("Margins were not computed (no linearization of this plant)."))
+    rows = robustness_tables.cv_change_rows(evidence)
+    if rows:
+        worse = [r[0] for r in rows if r[-1]]
+        blocks.append(_Paragraph("**Per-CV change, baseline → optimized** (same scenario): "
+                                 + (f"worse: {', '.join(worse)}." if worse else "no CV got worse.")))
+        blocks.append(_Table(robustness_tables.CV_COLUMNS, tuple(rows), numeric=(1, 2, 3, 4, 5, 6)))
+    interior = robustness_tables.interior_line(evidence)
+    if interior:
+        blocks.append(_Paragraph(f"**Tuning box:** {interior}"))
+        blocks.append(_Table(robustness_tables.BOX_COLUMNS, tuple(robustness_tables.box_rows(evidence)),
+                             numeric=(0, 2, 3)))
+    return blocks
+
+
+def _failure_blocks(evidence: EvidenceRecord, run_dir: Path) -> list[Any]:
+    """The report of a failed design: where it stopped, and everything it had established."""
+    name = evidence.plant.get("name", "unnamed plant")
+    f = evidence.failure
+    blocks: list[Any] = [_Heading(1, f"Control design report — {name} (FAILED)")]
+    blocks.append(_Paragraph(f"autoctl {evidence.autoctl_version}, run created {evidence.created_utc}."))
+    items = [f"**Failed in stage** `{f.stage}` with `{f.error_type}`." if f else "**Failed** (no failure record).",
+             f"**Message:** {f.message}" if f else ""]
+    if f and f.field:
+        items.append(f"**Field:** `{f.field}`.")
+    if f and f.fix:
+        items.append(f"**Fix:** {f.fix}")
+    done = [s.name for s in evidence.stages if s.status == "completed"]
+    items.append(f"**Stages completed before the failure:** {', '.join(done) if done else 'none'}.")
+    blocks += [_Heading(2, "Failure"), _Bullets(tuple(i for i in items if i))]
+    lin = evidence.linearization or {}
+    if lin.get("eigenvalues") is not None:
+        eig = [complex(re, im) for re, im in lin["eigenvalues"]]
+        unstable = [e for e in eig if e.real > 0]
+        text = ", ".join(f"{e.real:.4g}" + (f"{e.imag:+.4g}j" if e.imag else "") for e in eig)
+        blocks += [_Heading(2, "Linearization at nominal"),
+                   _Paragraph(f"Open-loop eigenvalues (per time unit): {text or 'none'}; "
+                              + (f"{len(unstable)} in the right half-plane." if unstable else "none in the right half-plane."))]
+    elif lin.get("error"):
+        blocks += [_Heading(2, "Linearization at nominal"), _Paragraph(f"Not available: {lin['error']}")]
+    if evidence.pairing:
+        blocks += _pairing(evidence)
+    if evidence.controller_spec:
+        blocks += _controller(evidence)
+    if evidence.scenario:
+        blocks += _scenario(evidence)
+    blocks += _attempts(evidence) + _stages(evidence)
+    blocks += [_Heading(2, "How to reproduce"),
+               _Paragraph(f"Regenerate this report with `autoctl report {run_dir}`; the evidence it reads is "
+                          f"`{run_dir / EVIDENCE_FILE}` (schema `{evidence.schema_id}`, status `failed`).")]
+    return blocks
+
+
 def _build_blocks(evidence: EvidenceRecord, figures: dict[str, Path], skipped: dict[str, str], out_dir: Path,
                  run_dir: Path) -> list[Any]:
     name = evidence.plant.get("name", "unnamed plant")
@@ -414,6 +492,7 @@ def _build_blocks(evidence: EvidenceRecord, figures: dict[str, Path], skipped: d
                    "The local box is the region the tuner searched."),
         _RawTable(tables.to_markdown(rows_ii), tables.to_html(rows_ii)),
     ]
+    blocks += _robustness(evidence)
     blocks += _figures(figures, skipped, out_dir) + _attempts(evidence) + _stages(evidence)
     blocks += [_Heading(2, "How to reproduce"),
                _Paragraph(f"Regenerate this report with `autoctl report {run_dir}`; the evidence it reads is "
@@ -450,8 +529,15 @@ def write_report(run_dir: str | Path, *, out_dir: str | Path | None = None,
     if unknown or not formats:
         raise UserInputError("formats", f"{unknown or 'nothing'} requested.", f"use one or more of {list(FORMATS)}.")
     run_dir = Path(run_dir)
-    evidence, trajectories = load_run(run_dir)
     out_dir = Path(out_dir) if out_dir is not None else run_dir / "report"
+    failed = _read_failed(run_dir)
+    if failed is not None:
+        blocks = _failure_blocks(failed, run_dir)
+        title = f"Control design report — {failed.plant.get('name', 'unnamed plant')} (FAILED)"
+        md_path = _write_shared(out_dir / "report.md", _render_markdown(blocks)) if "md" in formats else None
+        html_path = _write_shared(out_dir / "report.html", _render_html(blocks, title)) if "html" in formats else None
+        return ReportFiles(out_dir=out_dir, markdown=md_path, html=html_path)
+    evidence, trajectories = load_run(run_dir)
     figure_set = write_figures(evidence, trajectories, out_dir / "figures")
     figures = {k: p for k, p in figure_set.items() if p is not None}
     skipped = {k: "the plant has no measured disturbances." for k, p in figure_set.items() if p is None}
