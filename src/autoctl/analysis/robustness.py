@@ -312,17 +312,26 @@ def _continuous_rates(eig: np.ndarray, dt: float | None) -> np.ndarray:
         return np.log(np.abs(eig)) / dt
 
 
-def _frequency_grid(P, K, dt: float | None) -> np.ndarray:
-    """Log-spaced frequencies (rad / time unit) covering the plant's and controller's corners."""
-    poles = np.concatenate([np.atleast_1d(P.poles()), np.atleast_1d(K.poles())])
+def _frequency_grid(P, K, loops: Sequence[PILoop], dt: float | None) -> np.ndarray:
+    """Log-spaced frequencies (rad / time unit) wide enough to hold every crossover.
+
+    The span covers the plant's modes, each PI zero ``Ki / Kp`` and each loop's high-frequency
+    crossover estimate ``Kp |c_i B_j|`` (which is where an integrating loop crosses), four decades
+    beyond either end; a sampled loop stops at its Nyquist frequency.
+    """
+    poles = np.atleast_1d(P.poles())
     rates = np.abs(_continuous_rates(poles, dt) + 1j * (np.angle(poles) / dt if dt else poles.imag))
-    rates = rates[np.isfinite(rates) & (rates > 1e-12)]
-    low = rates.min() / 1e3 if rates.size else 1e-4
-    high = rates.max() * 1e3 if rates.size else 1e4
+    corners = list(rates[np.isfinite(rates) & (rates > 1e-12)])
+    for lp in loops:
+        if lp.kp > 0 and lp.ki > 0:
+            corners.append(lp.ki / lp.kp)
+    corners = np.array([c for c in corners if np.isfinite(c) and c > 0] or [1.0])
+    low, high = corners.min() / 1e4, corners.max() * 1e4
     if dt is not None:
-        high = math.pi / dt * (1 - 1e-6)  # up to the Nyquist frequency
+        high = math.pi / dt * (1 - 1e-9)  # up to the Nyquist frequency
         low = min(low, high / 1e6)
-    return np.logspace(math.log10(low), math.log10(high), N_FREQUENCIES)
+    decades = math.log10(high / low)
+    return np.logspace(math.log10(low), math.log10(high), int(min(max(N_FREQUENCIES, 150 * decades), 4000)))
 
 
 def _frequency_response(sys, omega: np.ndarray) -> np.ndarray:
@@ -341,37 +350,70 @@ def _frequency_response(sys, omega: np.ndarray) -> np.ndarray:
     return np.asarray(sys.C) @ X + D
 
 
+def _refine_roots(f, omega: np.ndarray, values: np.ndarray) -> list[float]:
+    """Frequencies where ``f`` changes sign between grid points, refined with Brent's method."""
+    from scipy.optimize import brentq
+
+    roots = []
+    for k in np.flatnonzero(np.sign(values[:-1]) * np.sign(values[1:]) < 0):
+        lo, hi = math.log(omega[k]), math.log(omega[k + 1])
+        roots.append(math.exp(brentq(lambda lw: f(math.exp(lw)), lo, hi, xtol=1e-14, rtol=1e-12)))
+    return roots
+
+
 def _loop_margins(L, name: str, discrete: bool, omega: np.ndarray) -> LoopMargins:
-    import control
+    """Crossovers of ``L`` found on the grid and refined to machine precision.
+
+    python-control's ``stability_margins`` solves polynomial equations; on loops with two poles at
+    (or within rounding of) the stability boundary -- an integrating plant under PI control -- it
+    reports crossovers that are not there (a "phase margin" of -128 deg on a loop with 80 deg).
+    Sign changes on a dense grid of the exact frequency response, refined with Brent's method,
+    do not; the tests check the two agree wherever python-control is well conditioned.
+    """
+    def response(w: float) -> complex:
+        return complex(_frequency_response(L, np.array([w])).reshape(-1)[0])
 
     with warnings.catch_warnings():
-        # python-control warns about (harmless) numerics of high-order loops; results are checked.
         warnings.simplefilter("ignore")
-        gm, pm, sm, wpc, wgc, _ = control.stability_margins(L, returnall=True)
-    gm, pm, wpc, wgc = (np.atleast_1d(np.asarray(v, float)) for v in (gm, pm, wpc, wgc))
-    sm_arr = np.atleast_1d(np.asarray(sm, float))
-    crossings = [(float(g), float(w)) for g, w in zip(gm, wpc) if np.isfinite(g) and g > 0]
+        H = _frequency_response(L, omega).reshape(-1)
+    finite = np.isfinite(H)
+    omega, H = omega[finite], H[finite]
+
+    crossings = []  # (python-control style gain margin 1 / |L|, frequency)
+    for w in _refine_roots(lambda w: response(w).imag, omega, H.imag):
+        value = response(w)
+        if value.real < 0:
+            crossings.append((1.0 / abs(value), w))
     if discrete:
-        # A sampled loop's response at the Nyquist frequency is real; python-control does not
-        # report it as a crossover, yet a negative real value there is one (z = -1).
-        at_nyquist = complex(np.asarray(L(-1.0)).reshape(-1)[0]) if np.isfinite(L(-1.0)).all() else 0j
-        if at_nyquist.real < 0 and abs(at_nyquist.imag) <= 1e-9 * abs(at_nyquist):
+        # A sampled loop's response at the Nyquist frequency (z = -1) is real: negative, it is a
+        # phase crossover that no sign change of Im L shows.
+        at_nyquist = complex(np.asarray(L(-1.0)).reshape(-1)[0])
+        if np.isfinite(at_nyquist) and at_nyquist.real < 0 and abs(at_nyquist.imag) <= 1e-9 * abs(at_nyquist):
             crossings.append((1.0 / abs(at_nyquist), math.pi / L.dt))
     gm_factor, wpc_best = math.inf, None
     for g, w in crossings:
         factor = max(g, 1.0 / g)
         if factor < min(gm_factor, CROSSOVER_GAIN_LIMIT):
             gm_factor, wpc_best = factor, w
+
     pm_min, wgc_best = math.inf, None
-    for p, w in zip(pm, wgc):
-        if np.isfinite(p) and p < pm_min:
-            pm_min, wgc_best = float(p), float(w)
-    # python-control finds interior minima of |1 + L| only; the frequency grid also catches a
-    # peak at the grid's ends (e.g. the Nyquist frequency of a sampled loop).
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        distance = np.abs(1.0 + _frequency_response(L, omega).reshape(-1))
-    sm_min = float(min(np.min(distance), np.min(sm_arr[np.isfinite(sm_arr)], initial=math.inf)))
+    with np.errstate(divide="ignore"):
+        log_mag = np.log(np.abs(H))
+    for w in _refine_roots(lambda w: math.log(abs(response(w))), omega, log_mag):
+        pm = 180.0 + math.degrees(np.angle(response(w)))
+        pm = pm - 360.0 if pm > 180.0 else pm
+        if pm < pm_min:
+            pm_min, wgc_best = pm, w
+
+    distance = np.abs(1.0 + H)
+    k = int(np.argmin(distance))
+    sm_min = float(distance[k])
+    if 0 < k < omega.size - 1:
+        from scipy.optimize import minimize_scalar
+
+        best = minimize_scalar(lambda lw: abs(1.0 + response(math.exp(lw))), method="bounded",
+                               bounds=(math.log(omega[k - 1]), math.log(omega[k + 1])), options={"xatol": 1e-10})
+        sm_min = min(sm_min, float(best.fun))
     # A proper loop's |S| tends to 1 at high frequency, so Ms >= 1 whatever the grid's end.
     ms = max(1.0, 1.0 / sm_min) if sm_min > 0 else math.inf
     n_unstable = int(np.count_nonzero(_unstable(np.atleast_1d(L.poles()), discrete)))
@@ -434,7 +476,7 @@ def analyze_robustness(
     # Asymptotic stability; a mode on the boundary (an unpaired integrating state) is not stable.
     tolerance = 1e-10 * max(1.0, float(np.max(np.abs(rates[np.isfinite(rates)]), initial=0.0)))
     stable = bool(slowest < -tolerance)
-    omega = _frequency_grid(P, K, sample_time_s)
+    omega = _frequency_grid(P, K, loops, sample_time_s)
     margins = []
     for i, lp in enumerate(loops):
         K_others = control.ss(K.A, K.B, K.C.copy(), K.D.copy(), K.dt)
