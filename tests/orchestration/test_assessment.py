@@ -8,7 +8,7 @@ import autoctl
 from autoctl.analysis.robustness import MarginRequirements
 from autoctl.errors import UserInputError
 from autoctl.orchestration.assessment import resolve_margin_requirements, resolve_penalize_fragile, resolve_trust_region
-from autoctl.orchestration.evidence import EvidenceRecord
+from autoctl.evidence.record import EvidenceRecord
 from autoctl.tuning.trust_region import TrustRegionConfig
 from support.plants import GAS_PREHEATER, REPO
 

@@ -13,7 +13,8 @@
 
 A design that fails at any stage still writes ``evidence.json`` with what it established up to
 then (plant, linearization, generation attempts, pairing, ...) and ``failure`` naming the stage and
-the error, then raises the error. The result carries the artifacts, both replays, the evidence record and ``write_report()``.
+the error, then raises the error. The result carries the artifacts, both replays, the evidence
+record and ``write_report()``.
 """
 
 from __future__ import annotations
@@ -31,20 +32,22 @@ import numpy as np
 from .. import __version__
 from ..backends.base import Backend
 from ..backends.registry import resolve_backend
-from ..errors import AutoctlError, UserInputError
-from ..generation.atomic import atomic_write_text
-from ..generation.pipeline import DesignOptions, run_design_generation
+from ..errors import UserInputError
+from ..evidence.atomic import atomic_write_text
+from ..generation.pipeline import run_design_generation
 from ..generation.prompts import PROMPT_VERSION, templates_hash
 from ..generation.sandbox import SandboxLimits
 from ..plant.adapter import load_plant
+from ..strategies import default_strategies
+from ..strategies.base import DesignOptions, merge_strategies
 from ..plant.contract import PlantContract
 from ..simulation.engine import ClosedLoopEngine, EngineSettings, Evaluation
 from ..simulation.metrics import FAILURE_PENALTY, compute_metrics
 from . import assessment
 from .failure import DesignProgress
-from .evidence import (
-    Comparison, ControllerRun, EvaluationLog, EvaluationRecord, EvidenceRecord, FailureRecord, StageSummary,
-    TuningRecord, save_trajectories,
+from ..evidence.record import (
+    Comparison, ControllerRun, EvaluationLog, EvaluationRecord, EvidenceRecord, StageSummary, TuningRecord,
+    save_trajectories,
 )
 
 _DESIGN_OPTIONS = (
@@ -405,7 +408,9 @@ def _design_stages(contract: PlantContract, backend, options: dict, record: Desi
         plant={**_metadata_for_prompt(contract), "source_path": contract.source_path,
                "source_sha256": contract.source_sha256},
         configuration={**configuration, "configuration_sha256": config_hash},
-        prompts={"version": PROMPT_VERSION, "templates_sha256": templates_hash(), "task_prompt_sha256": generation.prompt_hashes},
+        prompts={"version": PROMPT_VERSION,
+                 "templates_sha256": templates_hash(merge_strategies(default_strategies(), options.get("strategies"))),
+                 "task_prompt_sha256": generation.prompt_hashes},
         generation_attempts=[_jsonable(a.as_dict()) for a in generation.attempts],
         modules=generation.modules,
         module_hashes=generation.module_hashes,

@@ -3,7 +3,7 @@
 The design stages record into one :class:`DesignProgress` as they go (the plant, the
 linearization, generation attempts and validated artifacts, the configuration, evaluations). When
 a stage raises, :meth:`DesignProgress.write_failure` writes ``evidence.json`` with all of it,
-``status = "failed"`` and a :class:`~autoctl.orchestration.evidence.FailureRecord` naming the stage
+``status = "failed"`` and a :class:`~autoctl.evidence.record.FailureRecord` naming the stage
 and the error, so the pairing, the probes and the reason are not lost; ``autoctl report`` renders
 it. The error itself is then re-raised unchanged.
 """
@@ -16,7 +16,7 @@ from pathlib import Path
 from typing import Any
 
 from .. import __version__
-from .evidence import EvidenceRecord, FailureRecord, StageSummary
+from ..evidence.record import EvidenceRecord, FailureRecord, StageSummary
 
 __all__ = ["DesignProgress"]
 
