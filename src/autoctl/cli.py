@@ -111,6 +111,17 @@ def _report(args) -> int:
     return EXIT_OK
 
 
+def _failure_hint(args, started: float) -> None:
+    """Point at the evidence this failed design left (what it established, the failing stage)."""
+    from pathlib import Path
+
+    evidence = Path(args.out) / "evidence.json" if args.command == "design" else None
+    # Only a record written by this command: an error before any work leaves an older one alone.
+    if evidence is not None and evidence.is_file() and evidence.stat().st_mtime >= started:
+        print(f"autoctl: what the design established is in {evidence}; render it with "
+              f"'autoctl report {args.out}'.", file=sys.stderr)
+
+
 def main(argv: list[str] | None = None) -> int:
     from .errors import AutoctlError, GenerationError, ScenarioError, UserInputError
 
@@ -118,16 +129,20 @@ def main(argv: list[str] | None = None) -> int:
     if args.command is None:
         _parser().print_help()
         return EXIT_USER_ERROR
+    started = time.time() - 1.0  # file times may be rounded down to the second
     try:
         return _design(args) if args.command == "design" else _report(args)
     except UserInputError as exc:
         print(f"autoctl: error: {exc}", file=sys.stderr)
+        _failure_hint(args, started)
         return EXIT_USER_ERROR
     except (GenerationError, ScenarioError) as exc:
         print(f"autoctl: design failed: {exc}", file=sys.stderr)
+        _failure_hint(args, started)
         return EXIT_DESIGN_FAILED
     except AutoctlError as exc:
         print(f"autoctl: design failed: {exc}", file=sys.stderr)
+        _failure_hint(args, started)
         return EXIT_DESIGN_FAILED
     except KeyboardInterrupt:
         print("\nautoctl: interrupted; run the same command again to resume.", file=sys.stderr)

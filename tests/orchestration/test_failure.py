@@ -1,0 +1,73 @@
+"""A failed design keeps its evidence, and `autoctl report` renders it."""
+
+from __future__ import annotations
+
+import pytest
+
+import autoctl
+from autoctl.cli import EXIT_OK, EXIT_USER_ERROR, main
+from autoctl.errors import ScenarioError
+from autoctl.evidence.record import EvidenceRecord
+from support.plants import GAS_PREHEATER
+
+SHORT = {"budget": 14, "n_mesh": 2}
+
+
+def never_settles(ctx, *upstream):
+    raise ScenarioError("T never settles within 2000 s: still moving 0.4 % per 100 s at the end of the window.")
+
+
+def test_failed_scenario_stage_writes_what_was_established(tmp_path, capsys):
+    out = tmp_path / "failed"
+    with pytest.raises(ScenarioError, match="never settles"):
+        autoctl.design(GAS_PREHEATER, out_dir=out, strategies={"scenario": never_settles}, **SHORT)
+    ev = EvidenceRecord.read(out)
+    assert ev.status == "failed" and ev.comparison is None and ev.tuning is None
+    assert ev.failure.stage == "generate" and ev.failure.error_type == "ScenarioError"
+    assert "never settles" in ev.failure.message
+    # Established before the failure: the plant, its linearization, the pairing with its probes,
+    # the controller spec, and every generation attempt.
+    assert ev.plant["name"] == "gas_preheater"
+    assert len(ev.linearization["eigenvalues"]) == 2
+    assert [(p["cv"], p["mv"]) for p in ev.pairing["pairs"]] == [("P", "m_out"), ("T", "Q")]
+    assert len(ev.pairing["gain_matrix"]) == 2
+    assert [lp["cv"] for lp in ev.controller_spec["loops"]] == ["P", "T"]
+    assert ev.scenario is None
+    assert [a["task"] for a in ev.generation_attempts][:2] == ["pairing", "controller_spec"]
+    assert [s.status for s in ev.stages] == ["failed"]
+
+    assert main(["report", str(out)]) == EXIT_OK
+    text = (out / "report" / "report.md").read_text()
+    assert "(FAILED)" in text and "Failed in stage** `generate` with `ScenarioError`" in text
+    assert "never settles" in text and "## Pairing" in text and "Relative gain array" in text
+    assert "Open-loop eigenvalues" in text and "## Controller structure" in text
+    assert (out / "report" / "report.html").is_file()
+
+
+def test_failure_during_tuning_keeps_the_evaluations_so_far(tmp_path):
+    out = tmp_path / "tuning_failure"
+
+    def broken_progress(record, total):
+        if record.index == 4:
+            raise RuntimeError("progress display broke")
+
+    with pytest.raises(RuntimeError, match="progress display broke"):
+        autoctl.design(GAS_PREHEATER, out_dir=out, progress=broken_progress, **SHORT)
+    ev = EvidenceRecord.read(out)
+    assert ev.failure.stage == "optimize" and ev.failure.error_type == "RuntimeError"
+    assert ev.configuration["evaluations_before_failure"] == 5
+    assert ev.scenario is not None and ev.configuration["configuration_sha256"]
+    assert [s.name for s in ev.stages] == ["generate", "configure", "scenario", "optimize"]
+    assert ev.stages[-1].status == "failed"
+
+
+def test_cli_points_at_the_failure_evidence(tmp_path, capsys):
+    # A budget below the fixed design points fails in the configure stage, after generation.
+    out = tmp_path / "cli"
+    code = main(["design", str(GAS_PREHEATER), "--out", str(out), "--budget", "3", "--quiet", "--no-report"])
+    assert code == EXIT_USER_ERROR
+    ev = EvidenceRecord.read(out)
+    assert ev.failure.stage == "configure" and ev.failure.field == "budget" and "raise the budget" in ev.failure.fix
+    assert ev.pairing is not None
+    assert f"render it with 'autoctl report {out}'" in capsys.readouterr().err
+    assert main(["report", str(out)]) == EXIT_OK
