@@ -63,3 +63,11 @@ def test_a_design_failure_has_its_own_exit_code(tmp_path, capsys, monkeypatch):
     monkeypatch.setattr(design_module, "design", failing_design)
     assert main(["design", str(GAS_PREHEATER), "--out", str(tmp_path / "o"), "--quiet"]) == EXIT_DESIGN_FAILED
     assert "design failed" in capsys.readouterr().err
+
+
+def test_margin_and_trust_region_flags_are_checked_before_any_work(tmp_path, capsys):
+    out = tmp_path / "flags"
+    code = main(["design", str(GAS_PREHEATER), "--out", str(out), "--max-ms", "0.5", "--quiet"])
+    assert code == EXIT_USER_ERROR
+    assert "MarginRequirements.max_sensitivity_peak" in capsys.readouterr().err
+    assert not (out / "generated").exists()

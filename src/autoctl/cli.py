@@ -50,6 +50,15 @@ def _parser() -> argparse.ArgumentParser:
     d.add_argument("--fresh", action="store_true", help="ignore an interrupted run in DIR and start over")
     d.add_argument("--no-report", action="store_true", help="skip writing report.md/report.html")
     d.add_argument("--quiet", action="store_true", help="no progress bar")
+    d.add_argument("--trust-region", action=argparse.BooleanOptionalAction, default=None,
+                   help="move the tuning box when the best gains lie on a face (default: on, except --preset paper)")
+    d.add_argument("--penalize-fragile", action=argparse.BooleanOptionalAction, default=None,
+                   help="penalize candidates below the minimum margins like failed runs (default: on for --preset auto)")
+    d.add_argument("--min-phase-margin", type=float, default=None, metavar="DEG",
+                   help="minimum phase margin per loop, degrees (default 30)")
+    d.add_argument("--min-gain-margin", type=float, default=None, metavar="FACTOR",
+                   help="minimum gain-margin factor per loop (default 2)")
+    d.add_argument("--max-ms", type=float, default=None, metavar="MS", help="maximum peak sensitivity per loop (default 2)")
     r = sub.add_parser("report", help="regenerate the report of a finished run from its evidence record")
     r.add_argument("run_dir", help="a run folder written by 'autoctl design'")
     return p
@@ -88,6 +97,15 @@ def _design(args) -> int:
         options["backend_options"] = {"api_base": args.api_base}
     if not args.quiet:
         options["progress"] = _Progress()
+    if args.trust_region is not None:
+        options["trust_region"] = args.trust_region
+    if args.penalize_fragile is not None:
+        options["penalize_fragile"] = args.penalize_fragile
+    requirements = {name: value for name, value in (("min_phase_margin_deg", args.min_phase_margin),
+                                                    ("min_gain_margin", args.min_gain_margin),
+                                                    ("max_sensitivity_peak", args.max_ms)) if value is not None}
+    if requirements:
+        options["margin_requirements"] = requirements
     print(f"autoctl: designing a controller for {args.model} with the {args.backend} backend", file=sys.stderr)
     result = design(args.model, args.backend, **options)
     rows = result.summary_rows()
