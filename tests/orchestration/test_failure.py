@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 
 import autoctl
-from autoctl.cli import EXIT_OK, EXIT_USER_ERROR, main
+from autoctl.cli import EXIT_DESIGN_FAILED, EXIT_OK, EXIT_USER_ERROR, main
 from autoctl.errors import ScenarioError
 from autoctl.evidence.record import EvidenceRecord
 from support.plants import GAS_PREHEATER
@@ -61,13 +61,27 @@ def test_failure_during_tuning_keeps_the_evaluations_so_far(tmp_path):
     assert ev.stages[-1].status == "failed"
 
 
-def test_cli_points_at_the_failure_evidence(tmp_path, capsys):
-    # A budget below the fixed design points fails in the configure stage, after generation.
+def test_cli_points_at_the_failure_evidence(tmp_path, capsys, monkeypatch):
+    from autoctl.orchestration import stages
+
+    def no_closed_loop(*args, **kwargs):
+        raise ScenarioError("the closed loop could not be compiled")
+
+    monkeypatch.setattr(stages, "scenario", no_closed_loop)
     out = tmp_path / "cli"
-    code = main(["design", str(GAS_PREHEATER), "--out", str(out), "--budget", "3", "--quiet", "--no-report"])
-    assert code == EXIT_USER_ERROR
+    code = main(["design", str(GAS_PREHEATER), "--out", str(out), "--budget", "14", "--n-mesh", "2", "--quiet",
+                 "--no-report"])
+    assert code == EXIT_DESIGN_FAILED
     ev = EvidenceRecord.read(out)
-    assert ev.failure.stage == "configure" and ev.failure.field == "budget" and "raise the budget" in ev.failure.fix
-    assert ev.pairing is not None
+    assert ev.failure.stage == "scenario" and "could not be compiled" in ev.failure.message
+    assert ev.pairing is not None and ev.configuration["configuration_sha256"]
+    assert [s.name for s in ev.stages] == ["generate", "configure", "scenario"]
     assert f"render it with 'autoctl report {out}'" in capsys.readouterr().err
     assert main(["report", str(out)]) == EXIT_OK
+
+
+def test_errors_before_any_work_leave_no_record(tmp_path, capsys):
+    out = tmp_path / "early"
+    assert main(["design", str(GAS_PREHEATER), "--out", str(out), "--budget", "3", "--quiet"]) == EXIT_USER_ERROR
+    assert not (out / "evidence.json").exists()
+    assert "autoctl report" not in capsys.readouterr().err

@@ -4,26 +4,28 @@ The design stages call these so that orchestration keeps only the order of thing
 
 * :func:`resolve_trust_region` and :func:`resolve_margin_requirements` turn ``design()``
   options into checked settings (the ``paper`` preset keeps the paper's fixed box);
-* :func:`linearization_summary` records the normalized plant's linearization at nominal;
-* :func:`robustness_record` computes the margins of baseline and best
-  (:mod:`autoctl.analysis.robustness`) and the per-CV change, for the evidence and the report.
+* :func:`linearize_plant` linearizes the normalized plant at nominal and summarizes it;
+* :func:`assess` computes the margins of baseline and best (:mod:`autoctl.analysis.robustness`)
+  and the per-CV change, for the evidence, the result and the report (:class:`Assessment`).
 """
 
 from __future__ import annotations
 
 import dataclasses
 from collections.abc import Mapping
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
 from ..analysis.robustness import MarginCheck, MarginRequirements, RobustnessResult, analyze_robustness, pi_loops_from_spec
 from ..errors import UserInputError
-from ..simulation.metrics import per_cv_changes
+from ..evidence.jsonable import jsonable
+from ..simulation.metrics import CVChange, per_cv_changes
 from ..tuning.trust_region import TrustRegionConfig
 
-__all__ = ["linearization_summary", "per_cv_changes", "margin_screen", "resolve_margin_requirements",
-           "resolve_penalize_fragile", "resolve_trust_region", "robustness_record"]
+__all__ = ["Assessment", "assess", "linearization_summary", "linearize_plant", "margin_screen",
+           "resolve_margin_requirements", "resolve_penalize_fragile", "resolve_trust_region", "robustness_record"]
 
 #: Presets that keep the paper's fixed local box and schedule (Table II must reproduce).
 FIXED_BOX_PRESETS = ("paper",)
@@ -111,3 +113,45 @@ def robustness_record(linear, spec, plant, thetas: Mapping[str, Any], *, sample_
     return entry, results
 
 
+
+
+def linearize_plant(plant) -> tuple[Any, dict[str, Any]]:
+    """The linearization of the normalized plant at nominal and its summary for the evidence.
+
+    A plant CasADi cannot differentiate still designs: the linearization is then None, the summary
+    says why, and no margins are computed or screened.
+    """
+    from ..analysis.linear import linearize
+
+    try:
+        linear = linearize(plant)
+    except Exception as exc:  # noqa: BLE001 - any failure here only costs the margins
+        return None, {"error": f"{type(exc).__name__}: {exc}"}
+    return linear, linearization_summary(linear)
+
+
+@dataclass(frozen=True)
+class Assessment:
+    """The margins of both controllers and the per-CV change of one design."""
+
+    linearization: dict[str, Any] | None
+    robustness_entry: dict[str, Any] | None
+    robustness: dict[str, RobustnessResult] = field(default_factory=dict)
+    cv_changes: dict[str, CVChange] = field(default_factory=dict)
+
+    def evidence_fields(self) -> dict[str, Any]:
+        """The :class:`~autoctl.evidence.record.EvidenceRecord` fields this assessment fills."""
+        return {"linearization": self.linearization,
+                "robustness": None if self.robustness_entry is None else jsonable(self.robustness_entry),
+                "cv_changes": {cv: jsonable(c.as_dict()) for cv, c in self.cv_changes.items()}}
+
+
+def assess(linear, linearization: dict[str, Any] | None, spec, plant, *, theta_baseline, theta_best,
+           baseline_metrics, best_metrics, sample_time_s: float, requirements: MarginRequirements,
+           penalized: bool) -> Assessment:
+    """Margins of the baseline and the best controller (when ``linear`` exists) and the per-CV change."""
+    entry, results = None, {}
+    if linear is not None:
+        entry, results = robustness_record(linear, spec, plant, {"baseline": theta_baseline, "optimized": theta_best},
+                                           sample_time_s=sample_time_s, requirements=requirements, penalized=penalized)
+    return Assessment(linearization, entry, results, per_cv_changes(baseline_metrics, best_metrics))

@@ -16,7 +16,8 @@ from pathlib import Path
 from typing import Any
 
 from .. import __version__
-from ..evidence.record import EvidenceRecord, FailureRecord, StageSummary
+from ..evidence.jsonable import jsonable
+from ..evidence.record import EvaluationLog, EvidenceRecord, FailureRecord, StageSummary
 
 __all__ = ["DesignProgress"]
 
@@ -42,12 +43,23 @@ class DesignProgress:
     modules: dict[str, str] = field(default_factory=dict)
     module_hashes: dict[str, str] = field(default_factory=dict)
     prompts: dict[str, Any] = field(default_factory=dict)
-    stages: list[StageSummary] = field(default_factory=list)
-    evaluations: list[Any] = field(default_factory=list)  # evidence.EvaluationRecord
+    stages: list[StageSummary] = field(default_factory=list)  # the design's own list, shared
+    signals: list[Any] = field(default_factory=list)  # evidence.record.SignalInfo of every channel
 
     def enter(self, stage: str) -> None:
         """Mark the start of ``stage`` (the one a failure is blamed on)."""
         self.stage = stage
+
+    def record_attempt(self, attempt) -> None:
+        """``on_attempt`` hook of the generation pipeline: keep every attempt as it happens."""
+        self.attempts.append(jsonable(attempt.as_dict()))
+
+    def _evaluations_so_far(self) -> int:
+        # The tuning stage resets and then appends to evaluations.jsonl; before it, the log may
+        # be an older run's.
+        if self.stage not in ("optimize", "replay", "report"):
+            return 0
+        return len(EvaluationLog(self.out_dir / "evaluations.jsonl").read())
 
     def failure_evidence(self, exc: BaseException) -> EvidenceRecord:
         """The evidence record of a design that stopped with ``exc`` in the current stage."""
@@ -56,8 +68,9 @@ class DesignProgress:
         stages = list(self.stages) + [StageSummary(name=self.stage, status="failed", wall_time_s=0.0,
                                                    summary={"error": f"{type(exc).__name__}: {exc}"})]
         configuration = dict(self.configuration)
-        if self.evaluations:
-            configuration["evaluations_before_failure"] = len(self.evaluations)
+        done = self._evaluations_so_far()
+        if done:
+            configuration["evaluations_before_failure"] = done
         return EvidenceRecord(
             autoctl_version=__version__,
             created_utc=_dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
@@ -67,6 +80,7 @@ class DesignProgress:
             controller_spec=_as_json(self.artifacts.get("controller_spec")),
             scenario=_as_json(self.artifacts.get("scenario")),
             stages=stages, status="failed", failure=failure, linearization=self.linearization,
+            signals=self.signals,
         )
 
     def write_failure(self, exc: BaseException) -> Path | None:

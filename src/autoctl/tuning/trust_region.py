@@ -38,8 +38,8 @@ from typing import Any, Literal
 
 import numpy as np
 
-from autoctl.errors import UserInputError
-from autoctl.tuning.box import ParameterBox
+from ..errors import UserInputError
+from .box import ParameterBox
 
 __all__ = ["BoxMove", "TrustRegionConfig", "TrustRegionStep", "face_positions", "trust_region_step"]
 
