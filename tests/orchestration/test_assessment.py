@@ -53,6 +53,10 @@ def test_paper_preset_keeps_its_box_and_records_margins_and_cv_changes(gas_paper
         assert rob["stable"] is True and [lp["name"] for lp in rob["loops"]] == ["P<-m_out", "T<-Q"]
         assert gas_paper.robustness[label].verdict == rob["verdict"]
     assert ev.robustness["candidates_penalized"] is False
+    # Any candidate on request, with the same analysis.
+    again = gas_paper.margins(gas_paper.best_theta)
+    assert again.verdict == gas_paper.robustness["optimized"].verdict
+    assert gas_paper.margins(gas_paper.controller_spec.theta_initial).loops == gas_paper.robustness["baseline"].loops
     assert set(ev.cv_changes) == {"P", "T"}
     for cv, change in gas_paper.cv_changes.items():
         assert change.mae_best == pytest.approx(gas_paper.best_metrics.per_cv[cv].mae)

@@ -52,6 +52,21 @@ class DesignResult:
     robustness: dict[str, Any] = field(default_factory=dict, repr=False)  # label -> analysis.robustness.RobustnessResult
     cv_changes: dict[str, Any] = field(default_factory=dict, repr=False)  # CV -> simulation.metrics.CVChange
 
+    def margins(self, theta=None, *, requirements=None):
+        """Stability margins of any candidate ``theta`` (default the best), on request.
+
+        The same analysis as ``robustness`` (linearized plant at nominal, sampled at the control
+        interval, each loop broken with the others closed); returns a
+        :class:`~autoctl.analysis.robustness.RobustnessResult`.
+        """
+        from ..analysis.linear import linearize
+        from ..analysis.robustness import MarginRequirements, analyze_robustness, pi_loops_from_spec
+
+        theta = self.best_theta if theta is None else theta
+        loops = pi_loops_from_spec(self.controller_spec, self.plant, theta)
+        return analyze_robustness(linearize(self.plant), loops, sample_time_s=self.engine.settings.dt_control_s,
+                                  requirements=requirements or MarginRequirements())
+
     @property
     def worse_cvs(self) -> list[str]:
         """CVs whose MAE grew from baseline to optimized (J pools all CVs and can hide this)."""
