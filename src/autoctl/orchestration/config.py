@@ -14,6 +14,8 @@ from typing import Any, Callable, Literal
 from pydantic import BaseModel, ConfigDict, Field, StrictBool, StrictInt, ValidationError, field_validator
 
 from ..errors import UserInputError
+from ..simulation.engine import EngineSettings
+from ..strategies.base import DesignOptions
 from ..strategies.controller_spec import PAPER_KI, PAPER_KP
 from ..tuning.box import PAPER_KI_FACTORS, PAPER_KP_FACTORS
 from ..tuning.schedule import TuningConfig
@@ -29,7 +31,7 @@ class DesignConfig(BaseModel):
 
     out_dir: Path | None = Field(None, description="run folder (default autoctl-runs/<plant name>)")
     preset: Literal["paper", "simc"] = Field(
-        "paper", description=f"initial gains: the paper's Kp = {PAPER_KP:g}, Ki = {PAPER_KI:g} per loop, "
+        DesignOptions.preset, description=f"initial gains: the paper's Kp = {PAPER_KP:g}, Ki = {PAPER_KI:g} per loop, "
         "or SIMC from probe fits")
     seed: StrictInt = Field(0, ge=0, description="tuning seed (the same inputs and seed repeat the run exactly)")
     budget: StrictInt | None = Field(
@@ -38,7 +40,7 @@ class DesignConfig(BaseModel):
     n_mesh: StrictInt = Field(TuningConfig.n_mesh, ge=0, description="startup-mesh size")
     q: StrictInt = Field(TuningConfig.q, ge=1, description="BO batch size")
     anti_windup: Literal["clamping", "back_calculation", "none"] = Field(
-        "clamping", description="anti-windup scheme ('none' is the paper's controller)")
+        DesignOptions.anti_windup, description="anti-windup scheme ('none' is the paper's controller)")
     jit: StrictBool = Field(True, description="compile the closed loop with CasADi's JIT (needs gcc)")
     cache_dir: Path | Literal[False] | None = Field(
         None, description="artifact cache (default <out_dir>/cache); False disables it")
@@ -46,8 +48,8 @@ class DesignConfig(BaseModel):
         None, description="Strategy objects replacing built-in pieces by name or adding pieces "
         "(or trusted functions by piece name)")
     backend_options: dict[str, Any] = Field(default_factory=dict, description="keyword options for the backend")
-    dt_control_s: float = Field(0.25, gt=0, allow_inf_nan=False, description="control interval [s]")
-    rk4_substeps: StrictInt = Field(4, ge=1, description="RK4 substeps per control interval")
+    dt_control_s: float = Field(DesignOptions.dt_control_s, gt=0, allow_inf_nan=False, description="control interval [s]")
+    rk4_substeps: StrictInt = Field(EngineSettings.rk4_substeps, ge=1, description="RK4 substeps per control interval")
     kp_factors: tuple[float, float] = Field(
         PAPER_KP_FACTORS, description="local box of every Kp, as (low, high) factors of its initial value")
     ki_factors: tuple[float, float] = Field(
