@@ -13,8 +13,8 @@ data (floats, lists, dicts) so that strategy code stays small and needs no NumPy
 * ``closed_loop_step_probe(spec, cv, step_n, horizon_s)`` and ``settling_time(spec, cv, ...)``;
 * ``step_test_scenario(t_block_s, ...)``: the paper's scenario as a dict.
 
-Inside the sandbox the context is built by :func:`make_context` from a JSON spec naming the plant's
-source file; in-process (hand-written strategies) use :meth:`StrategyContext.from_plant`.
+Inside the sandbox the context is built by :func:`make_context` from the plant description the
+parent sends (the model file's text; the child never opens a path); in-process (hand-written strategies) use :meth:`StrategyContext.from_plant`.
 """
 
 from __future__ import annotations
@@ -220,17 +220,19 @@ class StrategyContext:
         return sc.model_dump(mode="json")
 
 
-def make_context(spec: Mapping[str, Any]) -> Any:
-    """Build the strategy context from the JSON spec sent to the sandbox worker.
+def make_context(plant: Mapping[str, Any] | None) -> Any:
+    """Build the strategy context inside the sandbox from the plant description the parent sent.
 
-    ``{"plant_path": str, "solve_steady_state": bool, "dt_control_s": float}``; an empty spec gives
-    an empty namespace (used by tests of the sandbox itself).
+    ``{"source", "filename", "dt_control_s", "solve_steady_state"}``: the model file's text, read
+    by the parent from the one file it names; it is executed here, inside the sandbox, never read
+    from a path. ``None`` gives an empty namespace (tests of the sandbox itself).
     """
-    if not spec:
+    if not plant:
         from types import SimpleNamespace
 
         return SimpleNamespace()
-    from .plant.adapter import load_plant
+    from .plant.adapter import load_plant_text
 
-    plant = load_plant(spec["plant_path"], solve_steady_state=bool(spec.get("solve_steady_state", False)))
-    return StrategyContext(plant, dt_control_s=float(spec.get("dt_control_s", 0.25)))
+    contract = load_plant_text(plant["source"], plant["filename"],
+                               solve_steady_state=bool(plant.get("solve_steady_state", False)))
+    return StrategyContext(contract, dt_control_s=float(plant.get("dt_control_s", 0.25)))

@@ -347,29 +347,39 @@ def describe_exception(error: BaseException, filename: str, source_lines: list[s
     return header + ("\nTraceback (generated code only):\n" + "\n".join(lines) if lines else "")
 
 
-def run_job(job: dict[str, Any], make_context: Callable[[Any], Any]) -> dict[str, Any]:
-    """Execute one job and return the ``done`` event (never raises for faults of the module)."""
+def run_job(job: dict[str, Any], make_context: Callable[[Any], Any], announce_loaded: Callable[[], None] = lambda: None) -> dict[str, Any]:
+    """Execute one job and return the ``done`` event (never raises for faults of the module).
+
+    ``announce_loaded`` is called once the plant is built, just before generated code runs: from
+    then on an ``internal`` failure can no longer be told apart from the module's doing.
+    """
     source, filename, entry = job["source"], job["filename"], job["entry"]
     source_lines = source.splitlines()
-    try:
-        check_policy(source, filename=filename, required_exports=[entry])
-    except ArtifactRejected as rejection:
-        return _rejected(rejection.stage, rejection.reason)
-    compiled = restricted_compile(source, filename)
-    if compiled.errors or compiled.code is None:
-        return _rejected("policy", "; ".join(compiled.errors) or "RestrictedPython produced no code")
+    unrestricted = job.get("unrestricted") is True
+    if not unrestricted:
+        try:
+            check_policy(source, filename=filename, required_exports=[entry])
+        except ArtifactRejected as rejection:
+            return _rejected(rejection.stage, rejection.reason)
+        compiled = restricted_compile(source, filename)
+        if compiled.errors or compiled.code is None:
+            return _rejected("policy", "; ".join(compiled.errors) or "RestrictedPython produced no code")
+        code = compiled.code
+    else:  # TEST ONLY (sandbox.run_unrestricted_in_sandbox): stands in for a policy bypass
+        code = compile(source, filename, "exec")
 
     try:
-        context = make_context(job["context_spec"])
-    except Exception as error:  # the spec is ours, not the module's
-        return {"event": "done", "status": "internal", "reason": f"make_context failed: {type(error).__name__}: {error}"}
+        context = make_context(job.get("plant"))
+    except BaseException as error:  # the plant is ours (the user's), not the module's
+        return {"event": "done", "status": "internal", "reason": f"building the plant context failed: {type(error).__name__}: {_truncate(str(error), 1500)}"}
 
     module_name = _module_name(filename)
     _register_placeholder_module(module_name)
-    namespace = build_globals(module_name)
+    namespace = {"__name__": module_name, "__builtins__": builtins} if unrestricted else build_globals(module_name)
     stage_note = "while executing the module's top level"
+    announce_loaded()
     try:
-        exec(compiled.code, namespace)  # noqa: S102 - RestrictedPython-compiled, guarded namespace
+        exec(code, namespace)  # noqa: S102 - RestrictedPython-compiled, guarded namespace
         function = namespace.get(entry)
         if not callable(function):
             return _rejected("exports", f"`{entry}` is not a function after executing {filename}")
@@ -398,29 +408,29 @@ def _rejected(stage: str, reason: str) -> dict[str, Any]:
     return {"event": "done", "status": "rejected", "stage": stage, "reason": _truncate(reason)}
 
 
-def _isolation_facts() -> dict[str, Any]:
-    """What the worker can observe about its own confinement (the parent compares and reports)."""
-    try:
-        netns = os.readlink("/proc/self/ns/net")
-    except OSError:
-        netns = None
-    capabilities = None
-    try:
-        with open("/proc/self/status", encoding="ascii") as status:
-            capabilities = next((line.split()[1] for line in status if line.startswith("CapEff:")), None)
-    except OSError:
-        pass
-    try:
-        read_only = all(os.statvfs(path).f_flag & os.ST_RDONLY for path in ("/", ".", "/tmp"))
-    except OSError:
-        read_only = False
-    return {"uid": os.getuid(), "netns": netns, "capabilities": capabilities, "read_only_filesystem": bool(read_only)}
+#: Processes and threads the child may have at once: the interpreter and a few helpers. Counted
+#: per uid inside the child's own user namespace, so parallel sandboxes do not share it.
+MAX_PROCESSES = 16
+
+
+def _confine_self(result_fd: int) -> None:
+    """First thing the worker does, before any import of note: drop inherited descriptors, cap forks.
+
+    A descriptor of a folder outside the mount view would let ``openat(fd, "..")`` walk the host's
+    tree, so only stdio and the result channel stay open.
+    """
+    os.closerange(3, result_fd)
+    os.closerange(result_fd + 1, 65536)
+    import resource
+
+    resource.setrlimit(resource.RLIMIT_NPROC, (MAX_PROCESSES, MAX_PROCESSES))
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--result-fd", type=int, required=True)
     options = parser.parse_args(argv)
+    _confine_self(options.result_fd)
     # Line-buffered, so that what a module printed before being killed on timeout still reaches
     # the parent as evidence.
     sys.stdout.reconfigure(line_buffering=True)
@@ -429,11 +439,15 @@ def main(argv: list[str] | None = None) -> int:
         # start-up failure of the sandbox rather than blamed on the module.
         from autoctl.strategy_api import make_context
 
+        def send(event: dict[str, Any]) -> None:
+            channel.write(json.dumps(event, separators=(",", ":"), allow_nan=False) + "\n")
+            channel.flush()
+
+        # The parent measures this process while it waits here for the job.
+        send({"event": "ready"})
         job = json.loads(sys.stdin.buffer.read().decode("utf-8"))
-        channel.write(json.dumps({"event": "ready", **_isolation_facts()}) + "\n")
-        channel.flush()
-        done = run_job(job, make_context)
-        channel.write(json.dumps(done) + "\n")
+        done = run_job(job, make_context, lambda: send({"event": "loaded"}))
+        send(done)
     return 0
 
 

@@ -1,82 +1,69 @@
-"""Parent side of the sandbox: run one generated module in a separate, limited process.
+"""Parent side of the sandbox: run one generated module in a separate, confined process.
 
 :func:`run_in_sandbox` is the only way autoctl executes generated code. It
 
 1. re-runs :func:`~autoctl.generation.policy.check_policy` (defense in depth: callers may forget);
-2. starts ``python -I -B -m autoctl.generation._sandbox_worker`` in a fresh, read-only temporary
-   directory, with a scrubbed environment (no API keys), in its own session/process group, and, in
-   ``preexec_fn`` before the interpreter starts: a private network namespace when the kernel allows
-   it, rlimits (address space, CPU, file size 0, open files, core dumps, processes) and, when we
-   run as root, a switch to the unprivileged ``nobody`` user;
-3. sends the job as JSON on stdin and reads the answer on a dedicated pipe (never stdout, which the
-   module may print to), keeping only the tail of stdout/stderr;
-4. kills the whole process group on timeout, and classifies every failure as an
+2. starts ``python -I -B -m autoctl.generation._sandbox_worker`` confined by the operating-system
+   layer of :mod:`autoctl.generation.isolation` (bubblewrap: unprivileged uid, PID/IPC/network/
+   mount namespaces, a minimal read-only file view, seccomp; rlimits; a scrubbed environment);
+3. waits for the worker's ``ready`` line, *measures* the child's confinement from ``/proc`` (the
+   child reports nothing about itself), and only then sends the job on stdin;
+4. reads exactly one answer on a dedicated pipe (never stdout, which the module may print to),
+   with a strict, bounded parser, and keeps only the tails of stdout/stderr;
+5. kills the child on timeout, and classifies every failure as an
    :class:`~autoctl.errors.ArtifactRejected` with a stage the repair loop understands.
 
-Failures that are *not* the module's fault (the worker cannot start, the context spec is broken)
-raise :class:`SandboxUnavailable` instead, so that they are not sent to the backend as feedback.
-See ``docs/threat-model.md`` for what this does and does not stop.
+Failures that are *not* the module's fault (the worker cannot start, the plant cannot be loaded,
+the host cannot confine the child as required) raise :class:`SandboxUnavailable` instead, so that
+they are not sent to the backend as feedback. Text that comes back from the child (reasons,
+printed output) is length-bounded and stripped of control characters before anyone sees it
+(:func:`outward_text`). See ``docs/threat-model.md``.
 """
 
 from __future__ import annotations
 
-import ctypes
 import json
 import math
 import os
-import resource
+import re
 import selectors
 import shutil
 import signal
-import stat
 import subprocess
 import sys
 import tempfile
 import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
-from functools import lru_cache
+from pathlib import Path
 from typing import Any
 
 from autoctl.errors import ArtifactRejected, SandboxUnavailable, UserInputError
+from autoctl.generation import isolation
 from autoctl.generation.policy import check_policy
 
-__all__ = ["SandboxLimits", "SandboxOutcome", "SandboxUnavailable", "run_in_sandbox"]
+__all__ = ["SandboxLimits", "SandboxOutcome", "SandboxUnavailable", "outward_text", "run_in_sandbox"]
 
 WORKER_MODULE = "autoctl.generation._sandbox_worker"
+UNPRIVILEGED_ID = isolation.UNPRIVILEGED_ID
 
-#: uid/gid the child switches to when the parent runs as root ("nobody" on Debian-like systems).
-UNPRIVILEGED_ID = 65534
-
-#: Open files the child may hold: the interpreter needs ~10 while importing numpy; 64 is ample.
-_MAX_OPEN_FILES = 64
-#: Processes/threads the unprivileged user may own (only enforced once we are not root); bounds a
-#: fork bomb should one ever become reachable, while leaving room for parallel sandboxes.
-_MAX_PROCESSES = 32
 # Bytes kept per output stream. Large enough for a traceback, small enough to store as evidence.
 _STDERR_TAIL_BYTES = 4000
 # Allowance on top of max_result_bytes on the result channel (the envelope and JSON escaping).
 _CHANNEL_SLACK_BYTES = 64 * 1024
-
-_CLONE_NEWNET = 0x40000000
-_CLONE_NEWNS = 0x00020000
-_MS_RDONLY, _MS_NOSUID, _MS_NODEV, _MS_NOEXEC = 1, 2, 4, 8
-_MS_REMOUNT, _MS_NOATIME, _MS_NODIRATIME, _MS_BIND = 32, 1024, 2048, 4096
-_MS_REC, _MS_PRIVATE, _MS_RELATIME = 16384, 1 << 18, 1 << 21
-# Per-mount flags that must be kept on a bind remount (the kernel refuses to clear locked ones).
-_MOUNT_OPTION_FLAGS = {
-    "nosuid": _MS_NOSUID, "nodev": _MS_NODEV, "noexec": _MS_NOEXEC,
-    "noatime": _MS_NOATIME, "nodiratime": _MS_NODIRATIME, "relatime": _MS_RELATIME,
-}
-_PR_SET_PDEATHSIG = 1
-_PR_CAPBSET_DROP = 24
-_PR_SET_NO_NEW_PRIVS = 38
-_HIGHEST_CAPABILITY = 63  # above the kernel's last capability; extra drops fail harmlessly
+#: Nesting depth a result may have (a controller spec is ~6 deep).
+MAX_RESULT_DEPTH = 64
+#: Characters of one string in a result, and of a rejection reason, that leave the sandbox.
+MAX_RESULT_STRING_CHARS = 4000
+MAX_REASON_CHARS = 3000
+_READY = b'{"event":"ready"}'
+_LOADED = b'{"event":"loaded"}'
+_STAGES = {"syntax", "policy", "exports", "sandbox", "timeout", "memory", "result"}
 
 
 @dataclass(frozen=True)
 class SandboxLimits:
-    """Resource limits of one sandboxed run.
+    """Resource limits and isolation requirements of one sandboxed run.
 
     Attributes:
         timeout_s: wall-clock limit, including interpreter start-up (~0.2-0.5 s), in seconds.
@@ -87,9 +74,10 @@ class SandboxLimits:
             The wall clock normally fires first; this is the backstop if the parent dies.
         max_result_bytes: maximum size of the JSON-encoded result.
         stdout_tail_chars: how much of the module's stdout is kept in the outcome.
-        drop_privileges: when the parent runs as root, run the child as uid/gid 65534 if that
-            user can read the interpreter and packages; otherwise stay uid 0 but with an empty
-            capability set (no DAC override, no raising of rlimits, no mounts).
+        require_full_isolation: refuse to run (``SandboxUnavailable``) unless the parent measured
+            the full confinement (see :func:`autoctl.generation.isolation.isolation_is_full`).
+            The pipeline sets this for every backend but the template backend, unless the user
+            opted into a weak sandbox (``allow_weak_sandbox``).
     """
 
     timeout_s: float = 60.0
@@ -97,7 +85,7 @@ class SandboxLimits:
     cpu_s: int | None = None
     max_result_bytes: int = 2_000_000
     stdout_tail_chars: int = 4000
-    drop_privileges: bool = True
+    require_full_isolation: bool = False
 
     def __post_init__(self) -> None:
         if not (self.timeout_s > 0 and math.isfinite(self.timeout_s)):
@@ -119,11 +107,11 @@ class SandboxOutcome:
     """A successful sandboxed run.
 
     Attributes:
-        result: the JSON-decoded return value of the entry function.
+        result: the decoded return value of the entry function (plain JSON data).
         wall_time_s: seconds from process start to the answer, start-up included.
-        stdout_tail: the end of what the module printed (truncated at the front).
-        stderr_tail: the end of the child's stderr (warnings from numpy and the like).
-        isolation: human-readable facts about the confinement actually in effect, for evidence.
+        stdout_tail: the end of what the module printed (truncated at the front, sanitized).
+        stderr_tail: the end of the child's stderr (sanitized).
+        isolation: the confinement the parent measured on the child, for evidence.
     """
 
     result: Any
@@ -142,24 +130,27 @@ def run_in_sandbox(
     limits: SandboxLimits = SandboxLimits(),
     filename: str = "generated_module.py",
 ) -> SandboxOutcome:
-    """Run ``entry(make_context(context_spec), **args)`` from a generated module in a child process.
+    """Run ``entry(context, **args)`` from a generated module in a confined child process.
 
     Args:
         source: the generated module's text.
         entry: name of the top-level function to call.
-        context_spec: JSON-compatible spec handed to ``autoctl.strategy_api.make_context``.
+        context_spec: ``{}`` (no plant: an empty context) or ``{"plant_path", "dt_control_s",
+            "solve_steady_state"}``. The parent reads the plant file and sends its text; the
+            child never opens a path of anyone's choosing.
         args: JSON-compatible keyword arguments for the entry function.
-        limits: resource limits.
+        limits: resource limits and isolation requirement.
         filename: the module's name in messages and tracebacks.
 
     Returns:
-        The outcome with the JSON-decoded result.
+        The outcome with the decoded result and the measured isolation.
 
     Raises:
         ArtifactRejected: ``stage`` is ``"syntax"``/``"policy"``/``"exports"`` (static checks),
             ``"sandbox"`` (the module raised; type, message and its own traceback lines),
-            ``"timeout"``, ``"memory"`` or ``"result"`` (too large, not JSON data, NaN/inf).
-        SandboxUnavailable: the sandbox itself failed; not the module's fault.
+            ``"timeout"``, ``"memory"`` or ``"result"`` (too large, too deep, not strict JSON,
+            NaN/inf, a broken protocol).
+        SandboxUnavailable: the sandbox itself failed or cannot confine as required.
         UserInputError: ``context_spec`` or ``args`` are not JSON-compatible.
 
     Example:
@@ -169,20 +160,34 @@ def run_in_sandbox(
         {'k': 42}
     """
     check_policy(source, filename=filename, required_exports=[entry])
-    job = _encode_job(source, filename, entry, context_spec, dict(args or {}), limits)
-
-    def worker_command(result_fd: int) -> list[str]:
-        return [sys.executable, "-I", "-B", "-m", WORKER_MODULE, "--result-fd", str(result_fd)]
-
-    raw = _launch(worker_command, job, limits)
+    job = _encode_job(source, filename, entry, context_spec, dict(args or {}), limits, unrestricted=False)
+    raw = _launch(_worker_command, job, limits, handshake=True)
     return _interpret(raw, limits, filename)
+
+
+def run_unrestricted_in_sandbox(source: str, *, entry: str, limits: SandboxLimits = SandboxLimits(),
+                                context_spec: Mapping[str, Any] | None = None) -> SandboxOutcome:
+    """TEST ONLY: run ``entry()`` of ``source`` in the real worker *without* policy or guards.
+
+    The OS-layer tests use this to stand in for a policy bypass: the module gets real builtins,
+    ``open``, ``os``, ``ctypes``. Everything else (launch, confinement, channel, parsing) is the
+    production path. Never called by the library.
+    """
+    job = _encode_job(source, "unrestricted_probe.py", entry, context_spec or {}, {}, limits, unrestricted=True)
+    raw = _launch(_worker_command, job, limits, handshake=True)
+    return _interpret(raw, limits, "unrestricted_probe.py")
+
+
+def _worker_command(result_fd: int) -> list[str]:
+    return [sys.executable, "-I", "-B", "-m", WORKER_MODULE, "--result-fd", str(result_fd)]
 
 
 # --- job ----------------------------------------------------------------------------------------
 
 
 def _encode_job(
-    source: str, filename: str, entry: str, context_spec: Mapping[str, Any], args: dict[str, Any], limits: SandboxLimits
+    source: str, filename: str, entry: str, context_spec: Mapping[str, Any], args: dict[str, Any],
+    limits: SandboxLimits, *, unrestricted: bool,
 ) -> bytes:
     for key in args:
         if not (isinstance(key, str) and key.isidentifier()):
@@ -191,14 +196,37 @@ def _encode_job(
         "source": source,
         "filename": filename,
         "entry": entry,
-        "context_spec": dict(context_spec),
+        "plant": _plant_description(context_spec),
         "args": args,
         "max_result_bytes": limits.max_result_bytes,
+        "unrestricted": unrestricted,
     }
     try:
         return json.dumps(job, allow_nan=False).encode("utf-8")
     except (TypeError, ValueError) as error:
         raise UserInputError("context_spec/args", f"must be finite JSON data to cross into the sandbox: {error}") from None
+
+
+def _plant_description(context_spec: Mapping[str, Any]) -> dict[str, Any] | None:
+    """What the child needs to rebuild the plant: the parent-read text of the file the parent names."""
+    spec = dict(context_spec)
+    if not spec:
+        return None
+    unknown = sorted(set(spec) - {"plant_path", "dt_control_s", "solve_steady_state"})
+    if unknown or "plant_path" not in spec:
+        raise UserInputError("context_spec", f"unknown or missing keys: {unknown or ['plant_path']}",
+                             "pass {'plant_path', 'dt_control_s', 'solve_steady_state'}.")
+    path = Path(spec["plant_path"])
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as error:
+        raise SandboxUnavailable(f"cannot read the plant file {path} for the sandbox: {error.strerror}") from None
+    return {
+        "source": text,
+        "filename": path.name,
+        "dt_control_s": float(spec.get("dt_control_s", 0.25)),
+        "solve_steady_state": bool(spec.get("solve_steady_state", False)),
+    }
 
 
 # --- launching ----------------------------------------------------------------------------------
@@ -215,6 +243,7 @@ class _RawRun:
     stdout_tail: str
     stderr_tail: str
     wall_time_s: float
+    isolation: tuple[str, ...] = ()
 
 
 class _Tail:
@@ -233,7 +262,7 @@ class _Tail:
             self.dropped += excess
 
     def text(self) -> str:
-        text = self.buffer.decode("utf-8", errors="replace")
+        text = outward_text(self.buffer.decode("utf-8", errors="replace"), self.limit)
         return f"[... {self.dropped} bytes truncated ...]\n{text}" if self.dropped else text
 
 
@@ -254,187 +283,101 @@ def _child_environment(home: str) -> dict[str, str]:
     }
 
 
-@lru_cache(maxsize=1)
-def _libc() -> Any | None:
-    """libc via ctypes, resolved in the parent so the forked child only calls ready functions."""
-    try:
-        libc = ctypes.CDLL(None, use_errno=True)
-        libc.unshare.argtypes = [ctypes.c_int]
-        libc.mount.argtypes = [ctypes.c_char_p, ctypes.c_char_p, ctypes.c_char_p, ctypes.c_ulong, ctypes.c_void_p]
-        libc.prctl.argtypes = [ctypes.c_int, ctypes.c_ulong, ctypes.c_ulong, ctypes.c_ulong, ctypes.c_ulong]
-        return libc
-    except (OSError, AttributeError):
-        return None
+def _launch(build_command: Callable[[int], Sequence[str]], stdin_data: bytes, limits: SandboxLimits,
+            *, handshake: bool = False) -> _RawRun:
+    """Start a confined child, feed it ``stdin_data``, collect its channel and output tails.
 
-
-def _make_preexec(limits: SandboxLimits) -> Callable[[], None]:
-    """The function run in the forked child just before ``exec``.
-
-    Order matters: ``unshare`` needs root's capabilities, so it precedes the uid switch or the
-    capability drop; ``RLIMIT_NPROC`` is set before the switch so that it binds the new user; the
-    parent-death signal is reset by credential changes, so it comes last. Everything here is a
-    plain system call: no imports and little allocation between ``fork`` and ``exec``.
+    ``build_command`` receives the child's fd number of the result channel. With ``handshake``
+    (the worker), stdin is sent only after the child's first channel line, once the parent has
+    measured the child; probes in tests report without one.
     """
-    libc = _libc()
-    as_root = os.geteuid() == 0
-    switch_user = as_root and limits.drop_privileges and _unprivileged_user_can_run_worker()
-    strip_capabilities = as_root and limits.drop_privileges and not switch_user
-    memory_bytes = limits.memory_mb * 1024 * 1024
-    cpu_s = limits.effective_cpu_s
-
-    def clamp(kind: int, soft: int, hard: int) -> None:
-        _, current_hard = resource.getrlimit(kind)
-        if current_hard != resource.RLIM_INFINITY:
-            soft, hard = min(soft, current_hard), min(hard, current_hard)
-        resource.setrlimit(kind, (soft, hard))
-
-    mounts = _mount_points() if as_root else []
-
-    def preexec() -> None:
-        if libc is not None:
-            # Fails with EPERM when unprivileged: then network and filesystem are shared.
-            if libc.unshare(_CLONE_NEWNET | _CLONE_NEWNS) == 0:
-                _make_filesystem_read_only(libc, mounts)
-            else:
-                libc.unshare(_CLONE_NEWNET)
-        clamp(resource.RLIMIT_AS, memory_bytes, memory_bytes)
-        clamp(resource.RLIMIT_CPU, cpu_s, cpu_s + 1)  # soft: SIGXCPU, hard: SIGKILL a second later
-        clamp(resource.RLIMIT_FSIZE, 0, 0)
-        clamp(resource.RLIMIT_NOFILE, _MAX_OPEN_FILES, _MAX_OPEN_FILES)
-        clamp(resource.RLIMIT_CORE, 0, 0)
-        if switch_user:
-            clamp(resource.RLIMIT_NPROC, _MAX_PROCESSES, _MAX_PROCESSES)
-            os.setgroups([])
-            os.setgid(UNPRIVILEGED_ID)
-            os.setuid(UNPRIVILEGED_ID)
-        if libc is not None:
-            if strip_capabilities:
-                # An empty bounding set means root gets no capabilities at exec: it cannot raise
-                # the rlimits above back, override file permissions, mount or trace.
-                for capability in range(_HIGHEST_CAPABILITY + 1):
-                    libc.prctl(_PR_CAPBSET_DROP, capability, 0, 0, 0)
-            libc.prctl(_PR_SET_NO_NEW_PRIVS, 1, 0, 0, 0)  # setuid binaries grant nothing
-            libc.prctl(_PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0)
-
-    return preexec
-
-
-def _mount_points() -> list[tuple[bytes, int]]:
-    """The parent's mount points and the per-mount flags to keep, read before ``fork``."""
-    points = []
-    try:
-        with open("/proc/self/mountinfo", "rb") as mountinfo:
-            for line in mountinfo:
-                fields = line.split()
-                if len(fields) < 6:
-                    continue
-                # Mount points escape blanks as octal (``\040``).
-                path = fields[4].decode("unicode_escape").encode("latin-1")
-                options = fields[5].decode().split(",")
-                flags = sum(_MOUNT_OPTION_FLAGS.get(option, 0) for option in options)
-                points.append((path, flags))
-    except OSError:
-        pass
-    return points
-
-
-def _make_filesystem_read_only(libc: Any, mounts: list[tuple[bytes, int]]) -> None:
-    """In the child's fresh mount namespace, remount every mount point read-only.
-
-    The namespace is first made private so that none of this propagates back to the parent; if
-    that fails, nothing is remounted. Individual remounts may fail (e.g. locked mounts) and are
-    skipped: the worker reports whether its root and working directory ended up read-only.
-    """
-    if libc.mount(None, b"/", None, _MS_REC | _MS_PRIVATE, None) != 0:
-        return
-    for path, flags in mounts:
-        libc.mount(None, path, None, _MS_REMOUNT | _MS_BIND | _MS_RDONLY | flags, None)
-
-
-@lru_cache(maxsize=1)
-def _unprivileged_user_can_run_worker() -> bool:
-    """Whether uid 65534 can traverse to and read the interpreter, stdlib and our packages.
-
-    A pyenv interpreter under a 0700 ``/root`` is a common reason it cannot; then the child stays
-    uid 0 without capabilities instead (see :func:`_make_preexec`).
-    """
-    import numpy
-    import RestrictedPython
-
-    import autoctl
-
-    paths = [
-        sys.executable,
-        os.path.realpath(sys.executable),
-        os.path.dirname(os.__file__),
-        os.path.dirname(numpy.__file__),
-        os.path.dirname(RestrictedPython.__file__),
-        os.path.dirname(autoctl.__file__),
-    ]
-    return all(_world_readable(path) for path in paths)
-
-
-def _world_readable(path: str) -> bool:
-    path = os.path.realpath(path)
-    try:
-        leaf = os.stat(path)
-        if not leaf.st_mode & stat.S_IROTH:
-            return False
-        directory = path if stat.S_ISDIR(leaf.st_mode) else os.path.dirname(path)
-        while True:
-            if not os.stat(directory).st_mode & stat.S_IXOTH:
-                return False
-            parent = os.path.dirname(directory)
-            if parent == directory:
-                return True
-            directory = parent
-    except OSError:
-        return False
-
-
-def _launch(build_command: Callable[[int], Sequence[str]], stdin_data: bytes, limits: SandboxLimits) -> _RawRun:
-    """Start a limited child, feed it ``stdin_data``, collect its channel and output tails.
-
-    ``build_command`` receives the child's fd number of the result channel. The command is the
-    worker in production; tests pass probes to check the confinement itself.
-    """
-    workdir = tempfile.mkdtemp(prefix="autoctl-sandbox-")
     read_fd, write_fd = os.pipe()
+    workdir = None
+    launch = None
     try:
-        # Read-only for its owner and closed to others: the child (nobody, or our own uid without
-        # root's override) cannot create files in its working directory.
-        os.chmod(workdir, 0o500)
+        launch = isolation.prepare_launch(list(build_command(write_fd)), result_fd=write_fd,
+                                          memory_mb=limits.memory_mb, cpu_s=limits.effective_cpu_s)
+        if launch.mode == "degraded":
+            # Without a mount namespace of its own the child gets an empty directory it cannot write.
+            workdir = tempfile.mkdtemp(prefix="autoctl-sandbox-")
+            os.chmod(workdir, 0o500)
+        home = workdir or "/tmp"
         started = time.monotonic()
         try:
             process = subprocess.Popen(
-                list(build_command(write_fd)),
+                launch.argv,
                 stdin=subprocess.PIPE,
                 stdout=subprocess.PIPE,
                 stderr=subprocess.PIPE,
-                cwd=workdir,
-                env=_child_environment(workdir),
+                cwd=workdir or "/",
+                env=_child_environment(home),
                 start_new_session=True,
-                pass_fds=(write_fd,),
-                preexec_fn=_make_preexec(limits),
+                pass_fds=launch.pass_fds,
+                preexec_fn=launch.preexec,
             )
         except (OSError, subprocess.SubprocessError) as error:
             raise SandboxUnavailable(f"could not start the sandbox worker: {type(error).__name__}: {error}") from None
         os.close(write_fd)
         write_fd = -1
+        for fd in launch.close_after_start:
+            os.close(fd)
+        launch.close_after_start = []
+        child = _Child(process, launch)
         try:
-            return _communicate(process, read_fd, stdin_data, limits, started)
+            return _communicate(child, read_fd, stdin_data, limits, started, handshake)
         finally:
-            _kill_group(process)
+            child.kill()
     finally:
         os.close(read_fd)
         if write_fd >= 0:
             os.close(write_fd)
-        os.chmod(workdir, 0o700)
-        shutil.rmtree(workdir, ignore_errors=True)
+        if launch is not None:
+            for fd in launch.close_after_start:
+                os.close(fd)
+            if launch.info_fd is not None:
+                os.close(launch.info_fd)
+        if workdir is not None:
+            os.chmod(workdir, 0o700)
+            shutil.rmtree(workdir, ignore_errors=True)
 
 
-def _communicate(process: subprocess.Popen, channel_fd: int, stdin_data: bytes, limits: SandboxLimits, started: float) -> _RawRun:
+class _Child:
+    """The launcher process and, once known, the confined process itself (PID 1 of its namespace)."""
+
+    def __init__(self, process: subprocess.Popen, launch: isolation.Launch) -> None:
+        self.process = process
+        self.launch = launch
+        self.info: dict[str, Any] | None = None
+
+    def measure(self) -> tuple[str, ...]:
+        if self.info is None:
+            self.info = isolation.read_info(self.launch.info_fd, timeout_s=2.0)
+        pid = self.info.get("child-pid") if self.launch.info_fd is not None else self.process.pid
+        if not isinstance(pid, int):
+            return (f"launcher: {self.launch.mode}", "status: not measurable (no child pid from bubblewrap)")
+        return isolation.measure_child(pid, self.launch.mode, self.info)
+
+    def kill(self) -> None:
+        """SIGKILL the confined PID 1 (its namespace dies with it) and the launcher's session."""
+        if self.info is None and self.launch.info_fd is not None:
+            self.info = isolation.read_info(self.launch.info_fd, timeout_s=0.0)
+        inner = (self.info or {}).get("child-pid")
+        for kill, target in ((os.kill, inner), (os.killpg, self.process.pid)):
+            if isinstance(target, int) and target > 1:
+                try:
+                    kill(target, signal.SIGKILL)
+                except (ProcessLookupError, PermissionError):
+                    pass
+        self.process.wait()
+        for stream in (self.process.stdout, self.process.stderr, self.process.stdin):
+            if stream is not None:
+                stream.close()
+
+
+def _communicate(child: _Child, channel_fd: int, stdin_data: bytes, limits: SandboxLimits, started: float,
+                 handshake: bool) -> _RawRun:
     """Pump stdin, stdout, stderr and the channel until the child is done or the deadline passes."""
+    process = child.process
     deadline = started + limits.timeout_s
     stdout = _Tail(max(limits.stdout_tail_chars * 4, 1))  # UTF-8: up to 4 bytes per character
     stderr = _Tail(_STDERR_TAIL_BYTES)
@@ -442,6 +385,7 @@ def _communicate(process: subprocess.Popen, channel_fd: int, stdin_data: bytes, 
     channel_cap = 2 * limits.max_result_bytes + _CHANNEL_SLACK_BYTES
     overflow = timed_out = False
     pending = memoryview(stdin_data)
+    facts: tuple[str, ...] = ()
     assert process.stdin and process.stdout and process.stderr
     sinks = {process.stdout.fileno(): stdout.add, process.stderr.fileno(): stderr.add, channel_fd: channel.extend}
 
@@ -451,7 +395,9 @@ def _communicate(process: subprocess.Popen, channel_fd: int, stdin_data: bytes, 
             selector.register(fd, selectors.EVENT_READ)
         stdin_fd = process.stdin.fileno()
         os.set_blocking(stdin_fd, False)
-        selector.register(stdin_fd, selectors.EVENT_WRITE)
+        if not handshake:
+            facts = child.measure()
+            selector.register(stdin_fd, selectors.EVENT_WRITE)
         while sinks or pending is not None:
             remaining = deadline - time.monotonic()
             if remaining <= 0:
@@ -474,19 +420,30 @@ def _communicate(process: subprocess.Popen, channel_fd: int, stdin_data: bytes, 
                 if not data:
                     selector.unregister(fd)
                     del sinks[fd]
+                    if fd == channel_fd and handshake and not facts:
+                        pending = None  # the worker died before it was ready: no job to send
+                        process.stdin.close()
                     continue
                 sinks[fd](data)
+                if fd == channel_fd and handshake and not facts and b"\n" in channel:
+                    # The worker is ready and blocks on stdin: no generated code has run yet.
+                    facts = child.measure()
+                    if limits.require_full_isolation and not isolation.isolation_is_full(facts):
+                        raise SandboxUnavailable(_weak_isolation_message(facts))
+                    selector.register(stdin_fd, selectors.EVENT_WRITE)
                 if fd == channel_fd and len(channel) > channel_cap:
                     overflow = True
                     break
             if overflow:
                 break
-    if pending is not None:
+    if pending is not None and not process.stdin.closed:
         process.stdin.close()
 
     returncode = None if timed_out or overflow else _wait_until(process, deadline)
     if returncode is None and not overflow:
         timed_out = True
+    if returncode is not None and returncode > 128 and child.launch.info_fd is not None:
+        returncode = -(returncode - 128)  # bwrap reports a child killed by signal N as 128 + N
     return _RawRun(
         returncode=returncode,
         timed_out=timed_out,
@@ -495,6 +452,18 @@ def _communicate(process: subprocess.Popen, channel_fd: int, stdin_data: bytes, 
         stdout_tail=_tail_chars(stdout.text(), limits.stdout_tail_chars),
         stderr_tail=stderr.text(),
         wall_time_s=time.monotonic() - started,
+        isolation=facts,
+    )
+
+
+def _weak_isolation_message(facts: Sequence[str]) -> str:
+    support = isolation.host_support()
+    missing = "; ".join(support.missing) or "the measured confinement is incomplete"
+    return (
+        "refusing to run generated code without full OS isolation: " + missing
+        + ". Measured: " + "; ".join(facts)
+        + ". Fix the host (see docs/threat-model.md), or accept the risk explicitly with "
+        "--allow-weak-sandbox (design option allow_weak_sandbox=True)."
     )
 
 
@@ -515,26 +484,27 @@ def _wait_until(process: subprocess.Popen, deadline: float) -> int | None:
         time.sleep(0.005)
 
 
-def _kill_group(process: subprocess.Popen) -> None:
-    """SIGKILL everything in the child's session, then reap the child.
-
-    The leader is not reaped before this (see :func:`_wait_until`), so the group id cannot have
-    been recycled for an unrelated process group.
-    """
-    try:
-        os.killpg(process.pid, signal.SIGKILL)
-    except (ProcessLookupError, PermissionError):
-        pass
-    process.wait()
-    for stream in (process.stdout, process.stderr, process.stdin):
-        if stream is not None:
-            stream.close()
-
-
 def _tail_chars(text: str, limit: int) -> str:
     if len(text) <= limit:
         return text
     return "[... truncated ...]\n" + text[len(text) - limit :] if limit else ""
+
+
+# --- outward text -------------------------------------------------------------------------------
+
+# Terminal escape sequences and control characters (tabs and newlines survive).
+_ESCAPES = re.compile(r"\x1b\[[0-9;?]*[ -/]*[@-~]|\x1b\][^\x07\x1b]*(?:\x07|\x1b\\)?|[\x00-\x08\x0b-\x1f\x7f-\x9f\u2028\u2029\u202a-\u202e\u2066-\u2069]")
+
+
+def outward_text(text: str, limit: int = MAX_REASON_CHARS) -> str:
+    """Text from the child made safe to store, print and send to a provider.
+
+    Terminal escapes, control and bidirectional-override characters are removed and the text is
+    cut to ``limit`` characters, so a module cannot rewrite a terminal, hide text in a report, or
+    flood the evidence and the repair prompt.
+    """
+    text = _ESCAPES.sub("", str(text))
+    return text if len(text) <= limit else text[: max(limit - 16, 0)] + " ...[truncated]"
 
 
 # --- interpretation -----------------------------------------------------------------------------
@@ -544,15 +514,15 @@ _MEMORY_HINTS = ("MemoryError", "bad_alloc", "Cannot allocate memory", "out of m
 
 def _interpret(raw: _RawRun, limits: SandboxLimits, filename: str) -> SandboxOutcome:
     """Turn a raw run into an outcome, or the most specific rejection the evidence supports."""
-    ready, done = _parse_channel(raw.channel)
     if raw.channel_overflow:
         raise ArtifactRejected(
             "result", f"{filename} produced more than {limits.max_result_bytes} bytes of result data; return less"
         )
+    ready, loaded, done = _parse_channel(raw.channel)
     if done is not None:
-        return _from_done_event(done, ready, raw, filename)
+        return _from_done_event(done, loaded, raw, filename)
     if raw.timed_out:
-        if ready is None:
+        if not ready:
             raise SandboxUnavailable(
                 f"the sandbox worker did not start within {limits.timeout_s:g} s; stderr: {raw.stderr_tail[-1500:]}"
             )
@@ -566,7 +536,7 @@ def _interpret(raw: _RawRun, limits: SandboxLimits, filename: str) -> SandboxOut
         raise ArtifactRejected(
             "timeout", f"{filename} exceeded the CPU-time limit of {limits.effective_cpu_s} s and was killed"
         )
-    if ready is None:
+    if not ready:
         raise SandboxUnavailable(
             f"the sandbox worker exited ({_describe_status(returncode)}) before it was ready; "
             f"stderr: {raw.stderr_tail[-1500:]}"
@@ -584,41 +554,106 @@ def _interpret(raw: _RawRun, limits: SandboxLimits, filename: str) -> SandboxOut
     )
 
 
-def _from_done_event(done: dict[str, Any], ready: dict[str, Any] | None, raw: _RawRun, filename: str) -> SandboxOutcome:
+def _from_done_event(done: dict[str, Any], loaded: bool, raw: _RawRun, filename: str) -> SandboxOutcome:
     status = done.get("status")
     if status == "ok":
-        try:
-            result = json.loads(done["result_json"])
-        except (KeyError, TypeError, ValueError) as error:
-            raise SandboxUnavailable(f"the sandbox worker sent an unreadable result: {error}") from None
+        text = done.get("result_json")
+        if not isinstance(text, str):
+            raise ArtifactRejected("result", "the result message carries no result")
+        result = _clean_result(strict_json(text.encode("utf-8", errors="replace"), what="the result"))
         return SandboxOutcome(
             result=result,
             wall_time_s=raw.wall_time_s,
             stdout_tail=raw.stdout_tail,
             stderr_tail=raw.stderr_tail,
-            isolation=_isolation_summary(ready),
+            isolation=raw.isolation,
         )
-    if status == "rejected":
-        stage, reason = str(done.get("stage", "sandbox")), str(done.get("reason", ""))
-        if stage == "sandbox":
-            reason += _output_hint(raw)
-        raise ArtifactRejected(stage, reason)
-    raise SandboxUnavailable(f"the sandbox worker failed: {done.get('reason', done)}")
+    reason = outward_text(done.get("reason", ""), MAX_REASON_CHARS)
+    if status == "internal" and not loaded:
+        # Before the plant was loaded no generated code had run: this is ours, not the module's.
+        raise SandboxUnavailable(f"the sandbox worker failed: {reason}")
+    stage = done.get("stage")
+    stage = stage if isinstance(stage, str) and stage in _STAGES else "sandbox"
+    if stage == "sandbox":
+        reason += _output_hint(raw)
+    raise ArtifactRejected(stage, reason)
 
 
-def _parse_channel(channel: bytes) -> tuple[dict[str, Any] | None, dict[str, Any] | None]:
-    """The ``ready`` and ``done`` events, each ``None`` if absent or garbled (e.g. cut by a kill)."""
-    ready = done = None
-    for line in channel.splitlines():
-        try:
-            event = json.loads(line)
-        except ValueError:
-            continue
-        if isinstance(event, dict) and event.get("event") == "ready":
-            ready = event
-        elif isinstance(event, dict) and event.get("event") == "done":
-            done = event
-    return ready, done
+def _parse_channel(channel: bytes) -> tuple[bool, bool, dict[str, Any] | None]:
+    """``(ready, loaded, done)`` from the channel; anything but that exact sequence is rejected.
+
+    The channel carries ``ready``, then ``loaded`` (the plant is built, generated code is about to
+    run), then exactly one ``done``. A line cut short by a kill is ignored; a second ``done``, an
+    unknown line or bytes after ``done`` are a protocol violation (``ArtifactRejected("result")``).
+    """
+    lines = channel.split(b"\n")
+    tail = lines.pop()  # after the last newline: empty, or a message cut short by a kill
+    ready = bool(lines) and lines[0] == _READY
+    if not ready:
+        if lines:
+            raise ArtifactRejected("result", "the result channel did not start with the worker's ready message")
+        return False, False, None
+    rest = lines[1:]
+    loaded = bool(rest) and rest[0] == _LOADED
+    if loaded:
+        rest = rest[1:]
+    if not rest:
+        return True, loaded, None
+    if tail:
+        raise ArtifactRejected("result", "the result channel carried bytes after the result message")
+    if len(rest) > 1:
+        raise ArtifactRejected("result", f"the result channel carried {len(rest)} result messages; exactly one is accepted")
+    done = strict_json(rest[0], what="the result message")
+    if not isinstance(done, dict) or done.get("event") != "done":
+        raise ArtifactRejected("result", "the result channel carried something other than a result message")
+    return True, loaded, done
+
+
+def _refuse_constant(name: str) -> Any:
+    raise ValueError(f"{name} is not a finite number")
+
+
+def strict_json(data: bytes, *, what: str) -> Any:
+    """Strict JSON (no NaN/Infinity, depth <= :data:`MAX_RESULT_DEPTH`); only ``ArtifactRejected`` escapes."""
+    depth = _max_depth(data)
+    if depth > MAX_RESULT_DEPTH:
+        raise ArtifactRejected("result", f"{what} is nested deeper than {MAX_RESULT_DEPTH} levels; flatten it")
+    try:
+        return json.loads(data, parse_constant=_refuse_constant)
+    except (ValueError, RecursionError, MemoryError, TypeError) as error:
+        raise ArtifactRejected("result", f"{what} is not strict JSON: {outward_text(str(error), 200)}") from None
+
+
+_OPENERS = re.compile(rb'"(?:[^"\\]|\\.)*"|[\[\]{}]')
+
+
+def _max_depth(data: bytes) -> int:
+    """Bracket nesting outside strings, counted without recursion (a cheap bound before parsing)."""
+    if data.count(b"[") + data.count(b"{") <= MAX_RESULT_DEPTH:
+        return 0
+    depth = deepest = 0
+    for match in _OPENERS.finditer(data):
+        token = match.group()
+        if token in (b"[", b"{"):
+            depth += 1
+            if depth > deepest:
+                deepest = depth
+                if deepest > MAX_RESULT_DEPTH:
+                    return deepest
+        elif token in (b"]", b"}"):
+            depth -= 1
+    return deepest
+
+
+def _clean_result(value: Any) -> Any:
+    """Every string in the result bounded and sanitized (it may reach evidence, reports, prompts)."""
+    if isinstance(value, str):
+        return outward_text(value, MAX_RESULT_STRING_CHARS)
+    if isinstance(value, list):
+        return [_clean_result(item) for item in value]
+    if isinstance(value, dict):
+        return {outward_text(key, 200): _clean_result(item) for key, item in value.items()}
+    return value
 
 
 def _output_hint(raw: _RawRun) -> str:
@@ -636,34 +671,3 @@ def _describe_status(returncode: int | None) -> str:
         except ValueError:
             return f"killed by signal {-returncode}"
     return f"exit status {returncode}"
-
-
-@lru_cache(maxsize=1)
-def _own_network_namespace() -> str | None:
-    try:
-        return os.readlink("/proc/self/ns/net")
-    except OSError:
-        return None
-
-
-def _isolation_summary(ready: dict[str, Any] | None) -> tuple[str, ...]:
-    if ready is None:
-        return ()
-    facts = []
-    child_netns, parent_netns = ready.get("netns"), _own_network_namespace()
-    if child_netns and parent_netns and child_netns != parent_netns:
-        facts.append("network: private namespace (loopback only)")
-    else:
-        facts.append("network: shared with the parent (network namespaces unavailable)")
-    uid, capabilities = ready.get("uid"), ready.get("capabilities")
-    if uid == 0:
-        facts.append(f"user: uid 0, effective capabilities {capabilities}" + ("" if capabilities == "0000000000000000" else " (NOT dropped)"))
-    else:
-        facts.append(f"user: uid {uid}")
-    if ready.get("read_only_filesystem"):
-        facts.append("filesystem: read-only (private mount namespace)")
-    else:
-        facts.append("filesystem: writable where permissions allow (mount namespaces unavailable)")
-    facts.append("rlimits: address space, CPU time, file size 0, open files, no core dumps")
-    facts.append("environment: scrubbed; cwd: empty read-only temporary directory")
-    return tuple(facts)

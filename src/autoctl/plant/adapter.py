@@ -1,9 +1,11 @@
 """Load a source-model file (or module) into a validated :class:`PlantContract`.
 
 The source model is the user's file: a derivative function, an output function and a
-``MODEL_METADATA`` dict (docs/source-model.md). The adapter only reads it: the module's objects are
-never modified (the metadata is deep-copied before it is parsed), and its file is hashed so the
-evidence record can tell which model a design belongs to.
+``MODEL_METADATA`` dict (docs/source-model.md). Loading a model **executes** it, like an import:
+it is the user's own code and runs with the user's privileges (errors, ``sys.exit``, interrupts and
+hangs at import become a :class:`PlantContractError`). The module's objects are never modified (the
+metadata is deep-copied before it is parsed), and its file is hashed so the evidence record can
+tell which model a design belongs to.
 """
 
 from __future__ import annotations
@@ -100,12 +102,68 @@ def _import_source(source) -> tuple[ModuleType, Path | None]:
         raise PlantContractError("source", f"{path} cannot be imported as a Python module.")
     module = importlib.util.module_from_spec(spec)
     try:
-        spec.loader.exec_module(module)
-    except Exception as exc:
-        raise PlantContractError("source", f"importing {path.name} failed: {type(exc).__name__}: {exc}") from exc
-    # Not kept in sys.modules: loading the same file twice gives two independent modules.
-    sys.modules.pop(name, None)
+        _execute_model(lambda: spec.loader.exec_module(module), path.name)
+    finally:
+        # Not kept in sys.modules: loading the same file twice gives two independent modules.
+        sys.modules.pop(name, None)
     return module, path
+
+
+#: How long executing a model file may take (s). Building MODEL_METADATA and defining functions is
+#: instantaneous; anything slower is a model that does work (or waits) at import time.
+MODEL_LOAD_TIMEOUT_S = 60.0
+
+
+def _execute_model(execute, filename: str) -> None:
+    """Run a model file's top level like an import, turning every way out into a named error.
+
+    Loading a model *executes* it, with the user's privileges (it is the user's own code). A model
+    that calls ``sys.exit`` or raises ``KeyboardInterrupt`` at import must not end autoctl with
+    that status (``sys.exit(0)`` would look like success to a CI job); one that hangs is stopped
+    after :data:`MODEL_LOAD_TIMEOUT_S` (in the main thread, where a timer signal can interrupt it).
+    """
+    import signal
+    import threading
+
+    use_timer = threading.current_thread() is threading.main_thread() and hasattr(signal, "setitimer")
+
+    class _LoadTimeout(BaseException):
+        pass
+
+    def on_timer(signum, frame):
+        raise _LoadTimeout
+
+    previous = signal.signal(signal.SIGALRM, on_timer) if use_timer else None
+    if use_timer:
+        signal.setitimer(signal.ITIMER_REAL, MODEL_LOAD_TIMEOUT_S)
+    try:
+        execute()
+    except _LoadTimeout:
+        raise PlantContractError("source", f"importing {filename} did not finish within {MODEL_LOAD_TIMEOUT_S:g} s.",
+                                 "remove work or waiting from the model's top level.") from None
+    except SystemExit as exc:
+        raise PlantContractError("source", f"importing {filename} called sys.exit({exc.code!r}).",
+                                 "a model file must not exit at import: remove the call.") from None
+    except KeyboardInterrupt:
+        raise PlantContractError("source", f"importing {filename} was interrupted (KeyboardInterrupt).") from None
+    except Exception as exc:
+        raise PlantContractError("source", f"importing {filename} failed: {type(exc).__name__}: {exc}") from exc
+    finally:
+        if use_timer:
+            signal.setitimer(signal.ITIMER_REAL, 0)
+            signal.signal(signal.SIGALRM, previous)
+
+
+def load_plant_text(source: str, filename: str, *, solve_steady_state: bool = False) -> PlantContract:
+    """Load a plant from a model file's *text* (inside the sandbox: the parent read the file).
+
+    The module is executed from the string, so nothing is read from disk; ``filename`` only
+    names it in tracebacks and errors.
+    """
+    module = ModuleType(f"autoctl_source_model_{Path(filename).stem}_{next(_module_counter)}")
+    code = compile(source, filename, "exec")
+    _execute_model(lambda: exec(code, module.__dict__), filename)  # noqa: S102 - the user's own model
+    return load_plant(module, solve_steady_state=solve_steady_state)
 
 
 def _module_digest(module: ModuleType) -> str:

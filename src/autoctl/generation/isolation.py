@@ -1,0 +1,484 @@
+"""The operating-system layer of the sandbox: how the child process is confined, and proof of it.
+
+This layer must hold on its own, as if the static policy and the runtime guards had both been
+bypassed and the child ran arbitrary Python (or native code). Two launch modes exist:
+
+``full`` (bubblewrap and user namespaces available): the worker runs under ``bwrap`` with
+
+* a new user namespace, uid/gid 65534 inside *and outside*: when autoctl runs as root, the launcher
+  itself switches to 65534 before ``bwrap`` starts, so the child is never uid 0 anywhere; no
+  capabilities, ``no_new_privs``, no nested user namespaces (``--disable-userns``);
+* new PID, IPC, network (no interfaces), UTS and cgroup namespaces; the worker is PID 1 of its
+  namespace (``--as-pid-1``), so when it exits the kernel kills everything it forked: nothing
+  outlives the run;
+* a minimal mount view: ``/usr`` (and the ``/lib``/``/bin`` links), the interpreter, the virtual
+  environment and the import roots, all read-only; a fresh ``/proc``; a minimal ``/dev``; a small
+  private tmpfs as ``/tmp`` and cwd. No host ``/tmp``, ``/run``, ``/home``, ``/root``, ``/etc``
+  (bar ``ld.so.cache``), no sockets. An interpreter under a root-only (``0700``) folder is made
+  reachable by covering that folder with a read-only tmpfs in a private mount namespace of the
+  launcher and binding back only the interpreter's own tree;
+* a seccomp filter (compiled by libseccomp through ``pyseccomp``, loaded by ``bwrap``) that makes
+  ``ptrace``, mounts, namespaces, keyrings, ``bpf``, ``perf_event_open``, io_uring, kernel modules,
+  ``open_by_handle_at``, every ``socket()`` and the ``TIOCSTI`` ioctl fail with ``EPERM``; other
+  architectures' system calls kill the process.
+
+``degraded`` (no bubblewrap, or the kernel refuses user namespaces): the pre-existing confinement
+of a forked child (rlimits, scrubbed environment, network and read-only mount namespace and a
+uid switch when root). :func:`host_support` says exactly what is missing; the pipeline refuses
+to run an LLM's code this way unless the user opts in (``allow_weak_sandbox``).
+
+In both modes the *parent* measures what the child got (:func:`measure_child`): it reads the
+child's ``/proc/<pid>/status`` (uids, capabilities, ``NoNewPrivs``, seccomp) and compares its
+namespaces with its own, before the child has received any generated code. The child reports
+nothing about itself.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import errno
+import json
+import os
+import resource
+import shutil
+import signal
+import stat
+import subprocess
+import sys
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from functools import lru_cache
+from typing import Any
+
+__all__ = ["HostSupport", "Launch", "host_support", "measure_child", "prepare_launch", "UNPRIVILEGED_ID"]
+
+#: uid/gid of the child ("nobody" on Debian-like systems).
+UNPRIVILEGED_ID = 65534
+#: Size of the child's private /tmp (bytes): RLIMIT_FSIZE is 0 anyway; this bounds inodes' memory.
+_TMPFS_BYTES = 1 << 20
+_MAX_OPEN_FILES = 64
+
+_CLONE_NEWNS, _CLONE_NEWNET, _CLONE_NEWIPC = 0x00020000, 0x40000000, 0x08000000
+_NAMESPACE_FLAGS = (0x00020000, 0x02000000, 0x04000000, 0x08000000, 0x10000000, 0x20000000, 0x40000000, 0x00000080)
+_MS_RDONLY, _MS_NOSUID, _MS_NODEV, _MS_NOEXEC = 1, 2, 4, 8
+_MS_REMOUNT, _MS_NOATIME, _MS_NODIRATIME, _MS_BIND = 32, 1024, 2048, 4096
+_MS_REC, _MS_PRIVATE, _MS_RELATIME = 16384, 1 << 18, 1 << 21
+_MOUNT_OPTION_FLAGS = {
+    "nosuid": _MS_NOSUID, "nodev": _MS_NODEV, "noexec": _MS_NOEXEC,
+    "noatime": _MS_NOATIME, "nodiratime": _MS_NODIRATIME, "relatime": _MS_RELATIME,
+}
+_PR_SET_PDEATHSIG, _PR_CAPBSET_DROP, _PR_SET_NO_NEW_PRIVS = 1, 24, 38
+_HIGHEST_CAPABILITY = 63
+_TIOCSTI, _TIOCLINUX = 0x5412, 0x541C
+
+#: System calls the child may not make (EPERM). Everything here is either a way out of the
+#: namespaces, a way into other processes or the kernel, or a network endpoint.
+DENIED_SYSCALLS = (
+    "ptrace", "process_vm_readv", "process_vm_writev", "pidfd_getfd", "kcmp",
+    "mount", "umount2", "pivot_root", "chroot", "move_mount", "open_tree", "fsopen", "fsconfig",
+    "fsmount", "fspick", "mount_setattr", "unshare", "setns",
+    "keyctl", "add_key", "request_key", "bpf", "perf_event_open", "userfaultfd", "fanotify_init",
+    "io_uring_setup", "io_uring_enter", "io_uring_register",
+    "kexec_load", "kexec_file_load", "init_module", "finit_module", "delete_module", "reboot",
+    "swapon", "swapoff", "acct", "quotactl", "syslog", "name_to_handle_at", "open_by_handle_at",
+    "iopl", "ioperm", "settimeofday", "clock_settime", "clock_adjtime", "adjtimex", "sethostname",
+    "setdomainname", "vhangup", "lookup_dcookie", "personality",
+    "socket", "socketcall", "connect", "bind", "listen", "accept", "accept4",
+)
+
+
+@dataclass(frozen=True)
+class HostSupport:
+    """What this host can provide for the sandbox.
+
+    Attributes:
+        bwrap: path of the bubblewrap executable, or ``None``.
+        user_namespaces: whether ``bwrap`` could create an unprivileged user namespace here.
+        seccomp: whether a seccomp program could be compiled (libseccomp via ``pyseccomp``).
+        missing: what is missing for the full mode, one sentence each, with the fix.
+    """
+
+    bwrap: str | None
+    user_namespaces: bool
+    seccomp: bool
+    missing: tuple[str, ...]
+
+    @property
+    def full(self) -> bool:
+        return not self.missing
+
+
+@dataclass
+class Launch:
+    """How to start one sandboxed child: the command, its fds and the launcher's ``preexec_fn``.
+
+    ``info_fd`` (full mode) is where ``bwrap`` writes the child's pid and namespace ids; the
+    parent reads it. ``close_after_start`` are the parent's copies of fds only the child needs.
+    """
+
+    argv: list[str]
+    pass_fds: tuple[int, ...]
+    preexec: Callable[[], None]
+    mode: str
+    info_fd: int | None
+    close_after_start: list[int]
+
+
+# --- host support --------------------------------------------------------------------------------
+
+
+@lru_cache(maxsize=1)
+def host_support() -> HostSupport:
+    """Probe bubblewrap, user namespaces and seccomp once per process (~10 ms)."""
+    missing = []
+    bwrap = shutil.which("bwrap") or next((p for p in ("/usr/bin/bwrap", "/usr/local/bin/bwrap") if os.access(p, os.X_OK)), None)
+    user_namespaces = False
+    if bwrap is None:
+        missing.append("bubblewrap is not installed (apt-get install bubblewrap, or run scripts/bootstrap.sh as root)")
+    else:
+        probe = [bwrap, "--unshare-all", "--unshare-user", "--disable-userns", "--uid", str(UNPRIVILEGED_ID),
+                 "--gid", str(UNPRIVILEGED_ID), "--as-pid-1", "--ro-bind", "/", "/", "--", "/bin/true"]
+        try:
+            result = subprocess.run(probe, capture_output=True, timeout=10, preexec_fn=_switch_user_if_root)
+            user_namespaces = result.returncode == 0
+            detail = result.stderr.decode(errors="replace").strip()[:200]
+        except (OSError, subprocess.SubprocessError) as error:
+            detail = f"{type(error).__name__}: {error}"
+        if not user_namespaces:
+            missing.append(
+                "the kernel refuses unprivileged user namespaces to bubblewrap "
+                f"({detail or 'no reason given'}); enable them (sysctl kernel.unprivileged_userns_clone=1 "
+                "or user.max_user_namespaces > 0)"
+            )
+    seccomp = False
+    try:
+        seccomp = bool(seccomp_program())
+    except Exception as error:  # a missing package or libseccomp: say which
+        missing.append(f"no seccomp filter: {type(error).__name__}: {error} (pip install pyseccomp; apt-get install libseccomp2)")
+    return HostSupport(bwrap, user_namespaces, seccomp, tuple(missing))
+
+
+def _switch_user_if_root() -> None:
+    if os.geteuid() == 0:
+        os.setgroups([])
+        os.setgid(UNPRIVILEGED_ID)
+        os.setuid(UNPRIVILEGED_ID)
+
+
+@lru_cache(maxsize=1)
+def seccomp_program() -> bytes:
+    """The child's seccomp filter as a BPF program (bytes), compiled once by libseccomp."""
+    import tempfile
+
+    import pyseccomp as seccomp
+
+    deny = seccomp.ERRNO(errno.EPERM)
+    program = seccomp.SyscallFilter(defaction=seccomp.ALLOW)
+    for name in DENIED_SYSCALLS:
+        try:
+            program.add_rule(deny, name)
+        except (RuntimeError, ValueError, OSError):
+            pass  # not a system call on this architecture (e.g. socketcall, iopl)
+    for flag in _NAMESPACE_FLAGS:  # clone() into new namespaces; clone3 is refused as ENOSYS below
+        program.add_rule(deny, "clone", seccomp.Arg(0, seccomp.MASKED_EQ, flag, flag))
+    program.add_rule(seccomp.ERRNO(errno.ENOSYS), "clone3")  # glibc falls back to clone()
+    for request in (_TIOCSTI, _TIOCLINUX):
+        program.add_rule(deny, "ioctl", seccomp.Arg(1, seccomp.MASKED_EQ, 0xFFFFFFFF, request))
+    with tempfile.TemporaryFile() as file:
+        program.export_bpf(file)
+        file.seek(0)
+        return file.read()
+
+
+# --- the mount view ------------------------------------------------------------------------------
+
+
+@lru_cache(maxsize=1)
+def import_roots() -> tuple[str, ...]:
+    """Folders the isolated interpreter needs: its prefixes and what ``python -I`` puts on ``sys.path``."""
+    try:
+        text = subprocess.run([sys.executable, "-I", "-c", "import sys, json; print(json.dumps(sys.path))"],
+                              capture_output=True, timeout=30, check=True).stdout
+        paths = [p for p in json.loads(text) if p]
+    except (OSError, subprocess.SubprocessError, ValueError):
+        paths = [p for p in sys.path if p]
+    candidates = [sys.prefix, sys.base_prefix, sys.exec_prefix, os.path.dirname(os.path.abspath(sys.executable)), *paths]
+    roots: list[str] = []
+    for path in candidates:
+        for variant in (os.path.abspath(path), os.path.realpath(path)):
+            if os.path.isdir(variant) and variant != "/" and not variant.startswith("/usr/"):
+                roots.append(variant)
+    roots.sort(key=len)
+    minimal: list[str] = []
+    for path in roots:
+        if not any(path == kept or path.startswith(kept + "/") for kept in minimal):
+            minimal.append(path)
+    return tuple(minimal)
+
+
+def _closed_ancestor(path: str) -> str | None:
+    """The topmost ancestor of ``path`` that uid 65534 cannot traverse, or ``None``."""
+    parts = path.strip("/").split("/")
+    for depth in range(1, len(parts)):
+        ancestor = "/" + "/".join(parts[:depth])
+        try:
+            if not os.stat(ancestor).st_mode & stat.S_IXOTH:
+                return ancestor
+        except OSError:
+            return None
+    return None
+
+
+@lru_cache(maxsize=1)
+def _libc() -> Any | None:
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.unshare.argtypes = [ctypes.c_int]
+        libc.mount.argtypes = [ctypes.c_char_p, ctypes.c_char_p, ctypes.c_char_p, ctypes.c_ulong, ctypes.c_char_p]
+        libc.prctl.argtypes = [ctypes.c_int, ctypes.c_ulong, ctypes.c_ulong, ctypes.c_ulong, ctypes.c_ulong]
+        return libc
+    except (OSError, AttributeError):
+        return None
+
+
+def _clamp(kind: int, soft: int, hard: int) -> None:
+    _, current_hard = resource.getrlimit(kind)
+    if current_hard != resource.RLIM_INFINITY:
+        soft, hard = min(soft, current_hard), min(hard, current_hard)
+    resource.setrlimit(kind, (soft, hard))
+
+
+def _apply_rlimits(memory_bytes: int, cpu_s: int) -> None:
+    _clamp(resource.RLIMIT_AS, memory_bytes, memory_bytes)
+    _clamp(resource.RLIMIT_CPU, cpu_s, cpu_s + 1)  # soft: SIGXCPU, hard: SIGKILL a second later
+    _clamp(resource.RLIMIT_FSIZE, 0, 0)
+    _clamp(resource.RLIMIT_NOFILE, _MAX_OPEN_FILES, _MAX_OPEN_FILES)
+    _clamp(resource.RLIMIT_CORE, 0, 0)
+
+
+# --- launching -----------------------------------------------------------------------------------
+
+
+def prepare_launch(command: Sequence[str], *, result_fd: int, memory_mb: int, cpu_s: int) -> Launch:
+    """The launch of ``command`` (an interpreter command line) in the strongest mode this host allows."""
+    support = host_support()
+    if support.bwrap and support.user_namespaces:
+        return _bwrap_launch(support.bwrap, command, result_fd, memory_mb, cpu_s, with_seccomp=support.seccomp)
+    return _degraded_launch(command, result_fd, memory_mb, cpu_s)
+
+
+def _bwrap_launch(bwrap: str, command: Sequence[str], result_fd: int, memory_mb: int, cpu_s: int, *, with_seccomp: bool) -> Launch:
+    as_root = os.geteuid() == 0
+    roots = import_roots()
+    # Folders uid 65534 cannot enter (a pyenv under /root): covered in the launcher's own mount
+    # namespace by a tmpfs holding only the needed trees, bound back read-only.
+    covered: dict[str, list[str]] = {}
+    if as_root:
+        for root in roots:
+            closed = _closed_ancestor(root)
+            if closed is not None:
+                covered.setdefault(closed, []).append(root)
+    argv = [bwrap, "--unshare-all", "--unshare-user", "--disable-userns", "--die-with-parent", "--new-session",
+            "--as-pid-1", "--uid", str(UNPRIVILEGED_ID), "--gid", str(UNPRIVILEGED_ID), "--hostname", "sandbox",
+            "--ro-bind", "/usr", "/usr"]
+    for link in ("/bin", "/sbin", "/lib", "/lib32", "/lib64", "/libx32"):
+        if os.path.islink(link):
+            argv += ["--symlink", os.readlink(link), link]
+        elif os.path.isdir(link):
+            argv += ["--ro-bind", link, link]
+    if os.path.exists("/etc/ld.so.cache"):
+        argv += ["--ro-bind", "/etc/ld.so.cache", "/etc/ld.so.cache"]
+    for root in roots:
+        argv += ["--ro-bind", root, root]
+    argv += ["--proc", "/proc", "--dev", "/dev", "--size", str(_TMPFS_BYTES), "--tmpfs", "/tmp", "--chdir", "/tmp"]
+    info_read, info_write = os.pipe()
+    pass_fds = [result_fd, info_write]
+    close_after = [info_write]
+    argv += ["--info-fd", str(info_write)]
+    if with_seccomp:
+        seccomp_fd = os.memfd_create("autoctl-seccomp", 0)
+        os.write(seccomp_fd, seccomp_program())
+        os.lseek(seccomp_fd, 0, os.SEEK_SET)
+        argv += ["--seccomp", str(seccomp_fd)]
+        pass_fds.append(seccomp_fd)
+        close_after.append(seccomp_fd)
+    argv += ["--", *command]
+    libc = _libc()
+    memory_bytes = memory_mb * 1024 * 1024
+    plan = [(os.fsencode(closed), [os.fsencode(r) for r in inner]) for closed, inner in covered.items()]
+
+    def preexec() -> None:
+        if plan:
+            _cover_closed_folders(libc, plan)
+        _apply_rlimits(memory_bytes, cpu_s)
+        _switch_user_if_root()
+        if libc is not None:
+            libc.prctl(_PR_SET_NO_NEW_PRIVS, 1, 0, 0, 0)
+            libc.prctl(_PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0)
+
+    return Launch(argv, tuple(pass_fds), preexec, "full" if with_seccomp else "full-without-seccomp", info_read, close_after)
+
+
+def _cover_closed_folders(libc: Any, plan: list[tuple[bytes, list[bytes]]]) -> None:
+    """In a private mount namespace: a read-only tmpfs over each closed folder, needed trees bound back."""
+    if libc is None or libc.unshare(_CLONE_NEWNS) != 0:
+        raise OSError(ctypes.get_errno(), "unshare(CLONE_NEWNS) failed: cannot make the interpreter reachable for uid 65534")
+    if libc.mount(None, b"/", None, _MS_REC | _MS_PRIVATE, None) != 0:
+        raise OSError(ctypes.get_errno(), "cannot make the launcher's mount namespace private")
+    for closed, inner in plan:
+        # Opened before the tmpfs hides them; bound from the descriptor afterwards.
+        fds = [os.open(path, os.O_PATH | os.O_DIRECTORY) for path in inner]
+        if libc.mount(b"tmpfs", closed, b"tmpfs", _MS_NOSUID | _MS_NODEV, b"mode=0755,size=65536") != 0:
+            raise OSError(ctypes.get_errno(), f"cannot cover {closed!r} with a tmpfs")
+        for path, fd in zip(inner, fds):
+            os.makedirs(path, exist_ok=True)
+            source = b"/proc/self/fd/%d" % fd
+            if libc.mount(source, path, None, _MS_BIND | _MS_REC, None) != 0:
+                raise OSError(ctypes.get_errno(), f"cannot bind {path!r}")
+            libc.mount(None, path, None, _MS_REMOUNT | _MS_BIND | _MS_RDONLY | _MS_NOSUID | _MS_NODEV, None)
+            os.close(fd)
+        libc.mount(None, closed, None, _MS_REMOUNT | _MS_RDONLY | _MS_NOSUID | _MS_NODEV, None)
+
+
+def _degraded_launch(command: Sequence[str], result_fd: int, memory_mb: int, cpu_s: int) -> Launch:
+    """A forked child with what the host allows without bubblewrap (see the module docstring)."""
+    libc = _libc()
+    as_root = os.geteuid() == 0
+    switch_user = as_root and _unprivileged_user_can_run_worker()
+    memory_bytes = memory_mb * 1024 * 1024
+    mounts = _mount_points() if as_root else []
+
+    def preexec() -> None:
+        if libc is not None:
+            if libc.unshare(_CLONE_NEWNET | _CLONE_NEWNS | _CLONE_NEWIPC) == 0:
+                if libc.mount(None, b"/", None, _MS_REC | _MS_PRIVATE, None) == 0:
+                    for path, flags in mounts:
+                        libc.mount(None, path, None, _MS_REMOUNT | _MS_BIND | _MS_RDONLY | flags, None)
+            else:
+                libc.unshare(_CLONE_NEWNET)
+        _apply_rlimits(memory_bytes, cpu_s)
+        if switch_user:
+            _switch_user_if_root()
+        if libc is not None:
+            if as_root and not switch_user:
+                for capability in range(_HIGHEST_CAPABILITY + 1):
+                    libc.prctl(_PR_CAPBSET_DROP, capability, 0, 0, 0)
+            libc.prctl(_PR_SET_NO_NEW_PRIVS, 1, 0, 0, 0)
+            libc.prctl(_PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0)
+
+    return Launch(list(command), (result_fd,), preexec, "degraded", None, [])
+
+
+def _mount_points() -> list[tuple[bytes, int]]:
+    points = []
+    try:
+        with open("/proc/self/mountinfo", "rb") as mountinfo:
+            for line in mountinfo:
+                fields = line.split()
+                if len(fields) >= 6:
+                    path = fields[4].decode("unicode_escape").encode("latin-1")
+                    flags = sum(_MOUNT_OPTION_FLAGS.get(option, 0) for option in fields[5].decode().split(","))
+                    points.append((path, flags))
+    except OSError:
+        pass
+    return points
+
+
+@lru_cache(maxsize=1)
+def _unprivileged_user_can_run_worker() -> bool:
+    paths = [sys.executable, os.path.realpath(sys.executable), *import_roots()]
+    return all(_world_readable(path) for path in paths)
+
+
+def _world_readable(path: str) -> bool:
+    path = os.path.realpath(path)
+    try:
+        if not os.stat(path).st_mode & stat.S_IROTH:
+            return False
+        directory = path if os.path.isdir(path) else os.path.dirname(path)
+        while True:
+            if not os.stat(directory).st_mode & stat.S_IXOTH:
+                return False
+            parent = os.path.dirname(directory)
+            if parent == directory:
+                return True
+            directory = parent
+    except OSError:
+        return False
+
+
+# --- measuring -----------------------------------------------------------------------------------
+
+_NAMESPACES = ("user", "pid", "net", "ipc", "mnt", "uts")
+
+
+def read_info(info_fd: int | None, timeout_s: float) -> dict[str, Any]:
+    """bwrap's ``--info-fd`` JSON (child pid, namespace ids); ``{}`` when none is available."""
+    if info_fd is None:
+        return {}
+    import select
+
+    data = b""
+    while b"}" not in data:
+        ready, _, _ = select.select([info_fd], [], [], timeout_s)
+        if not ready:
+            break
+        chunk = os.read(info_fd, 4096)
+        if not chunk:
+            break
+        data += chunk
+    try:
+        info = json.loads(data.decode())
+        return info if isinstance(info, dict) else {}
+    except ValueError:
+        return {}
+
+
+def measure_child(pid: int, mode: str, info: dict[str, Any]) -> tuple[str, ...]:
+    """What the parent observes of the child ``pid`` (before it has received generated code)."""
+    facts = [f"launcher: {mode}" + (" (bubblewrap)" if mode.startswith("full") else " (no bubblewrap; see threat-model.md)")]
+    status: dict[str, str] = {}
+    try:
+        with open(f"/proc/{pid}/status", encoding="ascii", errors="replace") as file:
+            for line in file:
+                key, _, value = line.partition(":")
+                status[key] = value.strip()
+    except OSError as error:
+        facts.append(f"status: not measurable ({error.strerror})")
+    if status:
+        uids = status.get("Uid", "").split()
+        gids = status.get("Gid", "").split()
+        facts.append(f"user: uid {'/'.join(uids)} gid {'/'.join(gids)}" + (" (ROOT)" if "0" in uids else ""))
+        facts.append(f"capabilities: effective {status.get('CapEff')} bounding {status.get('CapBnd')}")
+        facts.append(f"no_new_privs: {status.get('NoNewPrivs')}; seccomp: "
+                     + {"0": "none", "1": "strict", "2": "filter"}.get(status.get("Seccomp", ""), "unknown"))
+    separate = []
+    shared = []
+    for name in _NAMESPACES:
+        own = _namespace_id(f"/proc/self/ns/{name}")
+        theirs = info.get(f"{name}-namespace") if name != "user" else None
+        if theirs is None:
+            theirs = _namespace_id(f"/proc/{pid}/ns/{name}")
+        if own is None or theirs is None:
+            shared.append(f"{name}?")
+        elif own != theirs:
+            separate.append(name)
+        else:
+            shared.append(name)
+    facts.append(f"namespaces: private {','.join(separate) or 'none'}; shared {','.join(shared) or 'none'}")
+    return tuple(facts)
+
+
+def _namespace_id(link: str) -> int | None:
+    try:
+        text = os.readlink(link)  # "net:[4026531840]"
+        return int(text[text.index("[") + 1 : -1])
+    except (OSError, ValueError):
+        return None
+
+
+def isolation_is_full(facts: Sequence[str]) -> bool:
+    """Whether measured ``facts`` show the full confinement (unprivileged, all namespaces, seccomp)."""
+    text = "\n".join(facts)
+    return ("launcher: full " in text and "(ROOT)" not in text and "seccomp: filter" in text
+            and "shared none" in text and "effective 0000000000000000" in text)
