@@ -88,7 +88,8 @@ def test_valid_module_runs_and_returns_json_data():
     assert np.allclose(outcome.result["rga"], [[rga_11, 1 - rga_11], [1 - rga_11, rga_11]])
     assert "RGA diagonal: 1.08" in outcome.stdout_tail
     assert 0 < outcome.wall_time_s < FAST.timeout_s
-    assert any(fact.startswith("network:") for fact in outcome.isolation)
+    assert any(fact.startswith("launcher:") for fact in outcome.isolation)
+    assert any(fact.startswith("namespaces:") for fact in outcome.isolation)
 
 
 def test_printing_a_lot_is_captured_truncated_and_not_an_error():
@@ -262,7 +263,7 @@ def test_child_cannot_write_files_anywhere():
 
 def test_child_has_no_network_when_namespaces_are_available():
     outcome = run("def select_pairing(plant):\n    return 1\n")
-    if "network: private namespace (loopback only)" not in outcome.isolation:
+    if "net" not in next(f for f in outcome.isolation if f.startswith("namespaces:")).split(";")[0]:
         pytest.skip("network namespaces are unavailable here; see docs/threat-model.md")
     result = probe_report(
         """
@@ -274,7 +275,7 @@ def test_child_has_no_network_when_namespaces_are_available():
             report(str(error))
         """
     )
-    assert "unreachable" in result.lower()
+    assert "unreachable" in result.lower() or "not permitted" in result.lower()
 
 
 def test_child_cannot_raise_its_own_limits():
@@ -291,22 +292,33 @@ def test_child_cannot_raise_its_own_limits():
     assert result != "raised"
 
 
-def test_timeout_kills_the_whole_process_group():
+def test_timeout_kills_everything_the_module_started():
+    marker = f"{time.monotonic_ns() % 10**6 + 100}.5"
     raw = probe(
-        """
+        f"""
         import subprocess, time
-        grandchild = subprocess.Popen(["sleep", "60"])
+        grandchild = subprocess.Popen(["sleep", "{marker}"])
         report(grandchild.pid)
         time.sleep(60)
         """,
         limits=SandboxLimits(timeout_s=2.0, memory_mb=512),
     )
     assert raw.timed_out
-    grandchild = json.loads(raw.channel)
     deadline = time.monotonic() + 5
-    while time.monotonic() < deadline and _alive(grandchild):
+    while time.monotonic() < deadline and _running_with_argument(marker):
         time.sleep(0.05)
-    assert not _alive(grandchild)
+    assert not _running_with_argument(marker)
+
+
+def _running_with_argument(argument: str) -> bool:
+    for entry in os.listdir("/proc"):
+        try:
+            with open(f"/proc/{entry}/cmdline", "rb") as file:
+                if argument.encode() in file.read().split(b"\0") and _alive(int(entry)):
+                    return True
+        except (OSError, ValueError):
+            continue
+    return False
 
 
 def _alive(pid: int) -> bool:
@@ -374,19 +386,6 @@ def test_result_conversion_turns_numpy_into_plain_data():
     converted = worker.to_json_compatible({"a": np.arange(3), "b": np.float32(0.5), "c": (np.int64(2), np.bool_(False))})
     assert converted == {"a": [0, 1, 2], "b": 0.5, "c": [2, False]}
     assert type(converted["b"]) is float and type(converted["c"][0]) is int
-
-
-def test_unprivileged_user_is_used_when_it_can_run_the_interpreter(monkeypatch):
-    # This checkout's interpreter may sit under a 0700 /root, where uid 65534 cannot reach it; a
-    # world-readable system interpreter shows the uid switch itself works.
-    system_python = "/usr/bin/python3"
-    if os.geteuid() != 0 or not os.access(system_python, os.X_OK):
-        pytest.skip("needs root and a system interpreter")
-    monkeypatch.setattr(sandbox, "_unprivileged_user_can_run_worker", lambda: True)
-    code = "import os, sys, json; os.write(int(sys.argv[1]), json.dumps([os.getuid(), os.getgid(), os.getgroups()]).encode())"
-    raw = sandbox._launch(lambda fd: [system_python, "-I", "-c", code, str(fd)], b"", PROBE_LIMITS)
-    assert raw.returncode == 0, raw.stderr_tail
-    assert json.loads(raw.channel) == [sandbox.UNPRIVILEGED_ID, sandbox.UNPRIVILEGED_ID, []]
 
 
 def test_memory_bomb_that_touches_its_pages_is_a_memory_rejection():

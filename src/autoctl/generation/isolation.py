@@ -8,9 +8,9 @@ bypassed and the child ran arbitrary Python (or native code). Two launch modes e
 * a new user namespace, uid/gid 65534 inside *and outside*: when autoctl runs as root, the launcher
   itself switches to 65534 before ``bwrap`` starts, so the child is never uid 0 anywhere; no
   capabilities, ``no_new_privs``, no nested user namespaces (``--disable-userns``);
-* new PID, IPC, network (no interfaces), UTS and cgroup namespaces; the worker is PID 1 of its
-  namespace (``--as-pid-1``), so when it exits the kernel kills everything it forked: nothing
-  outlives the run;
+* new PID, IPC, network (no interfaces), UTS and cgroup namespaces; bubblewrap's init is PID 1
+  and exits with the worker, and then the kernel kills everything left in the namespace: nothing
+  the module forked outlives the run;
 * a minimal mount view: ``/usr`` (and the ``/lib``/``/bin`` links), the interpreter, the virtual
   environment and the import roots, all read-only; a fresh ``/proc``; a minimal ``/dev``; a small
   private tmpfs as ``/tmp`` and cwd. No host ``/tmp``, ``/run``, ``/home``, ``/root``, ``/etc``
@@ -278,8 +278,11 @@ def _bwrap_launch(bwrap: str, command: Sequence[str], result_fd: int, memory_mb:
             closed = _closed_ancestor(root)
             if closed is not None:
                 covered.setdefault(closed, []).append(root)
+    # Not --as-pid-1: bwrap's own init is PID 1 and the worker PID 2, so kernel signals with a
+    # default action (SIGXCPU at the CPU limit) still reach the worker; when the worker exits,
+    # init exits and the kernel kills everything left in the namespace.
     argv = [bwrap, "--unshare-all", "--unshare-user", "--disable-userns", "--die-with-parent", "--new-session",
-            "--as-pid-1", "--uid", str(UNPRIVILEGED_ID), "--gid", str(UNPRIVILEGED_ID), "--hostname", "sandbox",
+            "--uid", str(UNPRIVILEGED_ID), "--gid", str(UNPRIVILEGED_ID), "--hostname", "sandbox",
             "--ro-bind", "/usr", "/usr"]
     for link in ("/bin", "/sbin", "/lib", "/lib32", "/lib64", "/libx32"):
         if os.path.islink(link):
@@ -467,6 +470,20 @@ def measure_child(pid: int, mode: str, info: dict[str, Any]) -> tuple[str, ...]:
             shared.append(name)
     facts.append(f"namespaces: private {','.join(separate) or 'none'}; shared {','.join(shared) or 'none'}")
     return tuple(facts)
+
+
+def child_of(pid: int) -> int | None:
+    """The first process whose parent is ``pid`` (bwrap's init -> the worker), by scanning /proc."""
+    for entry in os.listdir("/proc"):
+        if entry.isdigit():
+            try:
+                with open(f"/proc/{entry}/stat", "rb") as file:
+                    fields = file.read().rsplit(b")", 1)[1].split()
+                if int(fields[1]) == pid:
+                    return int(entry)
+            except (OSError, ValueError, IndexError):
+                continue
+    return None
 
 
 def _namespace_id(link: str) -> int | None:

@@ -342,7 +342,7 @@ def _launch(build_command: Callable[[int], Sequence[str]], stdin_data: bytes, li
 
 
 class _Child:
-    """The launcher process and, once known, the confined process itself (PID 1 of its namespace)."""
+    """The launcher process and, once known, PID 1 of the child's namespace (bwrap's init)."""
 
     def __init__(self, process: subprocess.Popen, launch: isolation.Launch) -> None:
         self.process = process
@@ -353,6 +353,8 @@ class _Child:
         if self.info is None:
             self.info = isolation.read_info(self.launch.info_fd, timeout_s=2.0)
         pid = self.info.get("child-pid") if self.launch.info_fd is not None else self.process.pid
+        if isinstance(pid, int) and self.launch.info_fd is not None:
+            pid = isolation.child_of(pid) or pid  # the worker itself, not bwrap's init
         if not isinstance(pid, int):
             return (f"launcher: {self.launch.mode}", "status: not measurable (no child pid from bubblewrap)")
         return isolation.measure_child(pid, self.launch.mode, self.info)
