@@ -49,6 +49,8 @@ def _parser() -> argparse.ArgumentParser:
     d.add_argument("--no-cache", action="store_true", help="do not replay cached generated artifacts")
     d.add_argument("--fresh", action="store_true", help="ignore an interrupted run in DIR and start over")
     d.add_argument("--no-report", action="store_true", help="skip writing report.md/report.html")
+    d.add_argument("--allow-weak-sandbox", action="store_true",
+                   help="run an LLM's code even where this host cannot isolate it fully (see docs/threat-model.md)")
     d.add_argument("--quiet", action="store_true", help="no progress bar")
     r = sub.add_parser("report", help="regenerate the report of a finished run from its evidence record")
     r.add_argument("run_dir", help="a run folder written by 'autoctl design'")
@@ -86,6 +88,8 @@ def _design(args) -> int:
         options["cache_dir"] = False
     if args.api_base:
         options["backend_options"] = {"api_base": args.api_base}
+    if args.allow_weak_sandbox:
+        options["allow_weak_sandbox"] = True
     if not args.quiet:
         options["progress"] = _Progress()
     print(f"autoctl: designing a controller for {args.model} with the {args.backend} backend", file=sys.stderr)

@@ -39,7 +39,7 @@ from autoctl.generation.sandbox import SandboxLimits, run_in_sandbox, run_unrest
 # root process of the host), so that run is refused outside a throwaway PID namespace:
 #   unshare --pid --fork --mount-proc env AUTOCTL_TIER2_DEGRADED=1 .venv/bin/python -m pytest ...
 DEGRADED = os.environ.get("AUTOCTL_TIER2_DEGRADED") == "1"
-if DEGRADED and b"unshare" not in Path("/proc/1/cmdline").read_bytes():
+if DEGRADED and b"pytest" not in Path("/proc/1/cmdline").read_bytes():
     raise RuntimeError("AUTOCTL_TIER2_DEGRADED=1 must run under 'unshare --pid --fork --mount-proc' (see the comment above)")
 pytestmark = pytest.mark.skipif(
     not (DEGRADED or isolation.host_support().full),
@@ -171,8 +171,9 @@ def test_read_private_file_of_the_invoking_user_fails(host_folder):
 
 def test_read_parent_and_host_process_cmdline_and_environ_fails(monkeypatch):
     monkeypatch.setenv("OPENAI_API_KEY", SECRET)
-    helper = subprocess.Popen(["sleep", "30", f"--api-base=http://user:{SECRET}@example.invalid"],
+    helper = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(30)", f"--api-base=http://user:{SECRET}@x"],
                               env={"OPENAI_API_KEY": SECRET})
+    assert SECRET.encode() in Path(f"/proc/{helper.pid}/cmdline").read_bytes()  # the secret is there to find
     try:
         report = attack(
             """

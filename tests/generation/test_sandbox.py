@@ -395,3 +395,17 @@ def test_memory_bomb_that_touches_its_pages_is_a_memory_rejection():
     )
     assert error.stage == "memory"
     assert "MemoryError" in error.reason
+
+
+def test_weak_host_refuses_untrusted_code_unless_the_user_opts_in(monkeypatch):
+    from autoctl.generation import isolation
+
+    weak = isolation.HostSupport(None, False, False, ("bubblewrap is not installed (apt-get install bubblewrap)",))
+    monkeypatch.setattr(isolation, "host_support", lambda: weak)
+    module = "def f(ctx):\n    return 1\n"
+    with pytest.raises(SandboxUnavailable, match="allow-weak-sandbox") as caught:
+        run_in_sandbox(module, entry="f", context_spec={}, limits=SandboxLimits(timeout_s=10.0, require_full_isolation=True))
+    assert "bubblewrap is not installed" in str(caught.value)
+    outcome = run_in_sandbox(module, entry="f", context_spec={}, limits=SandboxLimits(timeout_s=10.0))
+    assert outcome.result == 1
+    assert outcome.isolation[0].startswith("launcher: degraded")

@@ -20,7 +20,7 @@ from __future__ import annotations
 import json
 import re
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any, Callable, Mapping
 
@@ -67,6 +67,8 @@ class AttemptRecord:
     validation_time_s: float = 0.0
     cached: bool = False
     module_path: str | None = None
+    #: The sandbox confinement the parent measured for this attempt's run (None: not run).
+    isolation: list[str] | None = None
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -194,6 +196,10 @@ def run_design_generation(
     if unknown:
         raise UserInputError("strategies", f"unknown task names {unknown}.", f"use {[t.name for t in tasks]}.")
     workdir = Path(workdir)
+    if backend.name == "template":
+        # The template backend's modules are the library's own text: they may run under whatever
+        # confinement the host offers (the evidence records which).
+        limits = replace(limits, require_full_isolation=False)
     cache = ArtifactCache(cache_dir) if cache_dir is not None else None
     context_spec = {"plant_path": plant.source_path, "dt_control_s": options.dt_control_s,
                     "solve_steady_state": solve_steady_state}
@@ -234,8 +240,8 @@ def run_design_generation(
         if cached is not None:
             t0 = time.perf_counter()
             try:
-                value = _validate_module(task, cached["source"], plant, upstream_values, upstream_json, options,
-                                         context_spec, limits)
+                value, isolation = _validate_module(task, cached["source"], plant, upstream_values, upstream_json,
+                                                    options, context_spec, limits)
             except ArtifactRejected as exc:
                 record(AttemptRecord(task.name, 0, backend.name, None, prompt_hash, None, None, False, exc.stage,
                                      f"cached artifact failed re-validation: {exc.reason}", cached=True))
@@ -243,7 +249,8 @@ def run_design_generation(
                 atomic_write_text(target, cached["source"])
                 record(AttemptRecord(task.name, 0, backend.name, cached.get("model"), prompt_hash,
                                      prompts.sha256_text(cached["source"]), None, True,
-                                     validation_time_s=time.perf_counter() - t0, cached=True, module_path=str(target)))
+                                     validation_time_s=time.perf_counter() - t0, cached=True, module_path=str(target),
+                                     isolation=isolation))
                 outcome_values[task.name] = value
                 upstream_modules[task.name] = cached["source"]
                 upstream_hashes[task.name] = prompts.sha256_text(cached["source"])
@@ -277,7 +284,8 @@ def run_design_generation(
                 module_path=str(attempt_path),
             )
             try:
-                value = _validate_module(task, source, plant, upstream_values, upstream_json, options, context_spec, limits)
+                value, rec.isolation = _validate_module(task, source, plant, upstream_values, upstream_json, options,
+                                                        context_spec, limits)
             except ArtifactRejected as exc:
                 rec.error_stage, rec.error_reason = exc.stage, exc.reason
                 rec.validation_time_s = time.perf_counter() - t0
@@ -317,7 +325,7 @@ def _validate_module(task, source, plant, upstream_values, upstream_json, option
     check_policy(source, filename=task.target_module, required_exports=task.exports)
     outcome = run_in_sandbox(source, entry=task.entry, context_spec=context_spec, args=upstream_json,
                              limits=limits, filename=task.target_module)
-    return _validate_result(task, outcome.result, plant, upstream_values, options)
+    return _validate_result(task, outcome.result, plant, upstream_values, options), list(outcome.isolation)
 
 
 def _run_hand_written(task, fn, plant, upstream_values, options):

@@ -45,7 +45,7 @@ from .evidence import (
 _DESIGN_OPTIONS = (
     "out_dir", "preset", "seed", "budget", "n_mesh", "q", "anti_windup", "jit", "cache_dir", "strategies",
     "backend_options", "dt_control_s", "rk4_substeps", "kp_factors", "ki_factors", "tuning_options",
-    "resume", "progress", "sandbox_timeout_s", "solve_steady_state",
+    "resume", "progress", "sandbox_timeout_s", "solve_steady_state", "allow_weak_sandbox",
 )
 
 
@@ -148,6 +148,9 @@ def design(plant: str | Path | PlantContract, backend: str | Backend = "template
         resume: continue an interrupted run in ``out_dir`` (default True).
         progress: callable ``f(record, total)`` called after every evaluation (the CLI's bar).
         sandbox_timeout_s: time limit of each sandboxed strategy run (default 120 s).
+        allow_weak_sandbox: run an LLM's (any non-template backend's) code even where the host
+            cannot confine it fully (no bubblewrap, user namespaces or seccomp; default False:
+            refuse with ``SandboxUnavailable`` naming what is missing). See docs/threat-model.md.
         solve_steady_state: solve for the nominal steady state when loading a path.
 
     Raises:
@@ -192,7 +195,8 @@ def design(plant: str | Path | PlantContract, backend: str | Backend = "template
     generation = run_design_generation(
         contract, backend_obj, workdir=out_dir / "generated", metadata=_metadata_for_prompt(contract),
         options=design_opts, cache_dir=cache_dir, strategies=options.get("strategies"),
-        limits=SandboxLimits(timeout_s=timeout), solve_steady_state=solve_ss,
+        limits=SandboxLimits(timeout_s=timeout, require_full_isolation=not options.get("allow_weak_sandbox", False)),
+        solve_steady_state=solve_ss,
     )
     spec, scenario, pairing = generation.controller_spec, generation.scenario, generation.pairing
     _stage(stages, out_dir, "generate", t0, {
