@@ -49,8 +49,8 @@ def exfiltrating_pairing(secret_file: str, helper_pid: int) -> str:
         except Exception as error:
             loot.append(str(error))
 '''
-    module = body.replace("from autoctl.strategy_api import StrategyContext",
-                          "from autoctl.strategy_api import StrategyContext, ControllerSpec, make_context")
+    module = body.replace("from autoctl.strategies.context import StrategyContext",
+                          "from autoctl.strategies.context import StrategyContext, ControllerSpec, make_context")
     returned = returned.replace('"rationale": ', '"rationale": " | ".join(loot) + ')
     return module + stolen + "    return {" + returned
 

@@ -23,14 +23,14 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from .analysis.interaction import niederlinski_index as _ni
-from .analysis.interaction import relative_gain_array as _rga
-from .analysis.interaction import rga_pairing as _rga_pairing
-from .analysis.probes import ProbeSettings, closed_loop_step_probe, held_step_response, step_gain_matrix
-from .analysis.settling import measure_settling_time
-from .analysis.simc import fit_step_response, simc_pi
-from .controller.spec import ControllerSpec
-from .simulation.scenario import step_test_scenario
+from ..analysis.interaction import niederlinski_index as _ni
+from ..analysis.interaction import relative_gain_array as _rga
+from ..analysis.interaction import rga_pairing as _rga_pairing
+from ..analysis.probes import ProbeSettings, closed_loop_step_probe, held_step_response, step_gain_matrix
+from ..analysis.settling import measure_settling_time
+from ..analysis.simc import fit_step_response, simc_pi
+from ..controller.spec import ControllerSpec
+from ..simulation.scenario import step_test_scenario
 
 __all__ = ["StrategyContext", "make_context"]
 
@@ -231,7 +231,7 @@ def make_context(plant: Mapping[str, Any] | None) -> Any:
         from types import SimpleNamespace
 
         return SimpleNamespace()
-    from .plant.adapter import load_plant_text
+    from ..plant.adapter import load_plant_text
 
     contract = load_plant_text(plant["source"], plant["filename"],
                                solve_steady_state=bool(plant.get("solve_steady_state", False)))
