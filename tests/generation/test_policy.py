@@ -26,55 +26,41 @@ WELL_BEHAVED = '''\
 """Pair each CV with the MV of largest relative gain."""
 from __future__ import annotations
 
-import functools
 import itertools
 import math
-from dataclasses import dataclass, field
-from typing import Any
+import statistics
 
-import numpy as np
-import numpy.linalg as la
-from numpy.linalg import inv
-
-import autoctl.strategies.context as api
+from autoctl.strategies.context import StrategyContext
 
 TOLERANCE = 1e-9
 LIMITS: tuple[float, float] = (0.0, 2.0 * math.pi)
 NAMES = {"a": [1, 2], "b": (3, -4)}
 
 
-@dataclass(frozen=True)
-class Pair:
+def label(mv: str, cv: str) -> str:
     """One loop."""
-
-    mv: str
-    cv: str
-    weights: list[float] = field(default_factory=list)
-
-    def label(self) -> str:
-        return f"{self.mv}->{self.cv}"
+    return f"{mv}->{cv}"
 
 
-@functools.lru_cache(maxsize=None)
 def factorial(n: int) -> int:
     return 1 if n <= 1 else n * factorial(n - 1)
 
 
-def select_pairing(plant, *, scale: float = 1.0, names: tuple[str, ...] = ("x",)) -> dict[str, Any]:
-    gains = np.array([[1.0, 0.2], [0.3, 1.0]]) * scale
-    rga = gains * inv(gains).T
-    best = max(itertools.permutations(range(2)), key=lambda p: sum(rga[i, j] for i, j in enumerate(p)))
+def select_pairing(plant: StrategyContext, *, scale: float = 1.0, names: tuple[str, ...] = ("x",)) -> dict:
+    gains = [[1.0 * scale, 0.2], [0.3, 1.0 * scale]]
+    rga = plant.relative_gain_array(gains) if hasattr(plant, "relative_gain_array") else gains
+    best = max(itertools.permutations(range(2)), key=lambda p: sum(rga[i][j] for i, j in enumerate(p)))
     for _ in range(2):
-        gains[0, 0] = gains[0, 0] + 1
+        gains[0][0] = gains[0][0] + 1
     total = 0
     total += 1
     try:
-        la.cond(gains)
-    except ValueError as error:
-        raise RuntimeError(str(error)) from error
+        statistics.mean([])
+    except statistics.StatisticsError as error:
+        total += len(str(error)) > 0
     print("rga:", rga)
     first = getattr(plant, "name", None)
-    return {"pairs": [list(map(int, best))], "first": first, "total": total, "label": Pair("F", "T").label()}
+    return {"pairs": [list(map(int, best))], "first": first, "total": total, "label": label("F", "T")}
 '''
 
 
@@ -135,9 +121,23 @@ def test_imports_outside_the_allowlist_are_rejected(module):
         assert f"module `{module}` is not allowed" in error.reason
 
 
-@pytest.mark.parametrize("module", sorted(ALLOWED_IMPORTS - {"__future__"}))
+@pytest.mark.parametrize("module", sorted(ALLOWED_IMPORTS - {"__future__", "autoctl.strategies.context"}))
 def test_allowlisted_imports_pass(module):
     check_policy(f"import {module}\ndef select_pairing(plant):\n    return 1\n", filename="gen.py", required_exports=EXPORTS)
+
+
+def test_strategy_api_offers_the_context_class_only():
+    check_policy("from autoctl.strategies.context import StrategyContext\ndef select_pairing(plant):\n    return 1\n",
+                 filename="gen.py", required_exports=EXPORTS)
+    for line in ["import autoctl.strategies.context as api", "from autoctl.strategies.context import ControllerSpec",
+                 "from autoctl.strategies.context import make_context", "from autoctl.strategies.context import np"]:
+        error = rejection(line + "\ndef select_pairing(plant):\n    return 1\n")
+        assert "strategies.context" in error.reason
+
+
+@pytest.mark.parametrize("module", ["numpy", "numpy.linalg", "dataclasses", "functools", "typing", "pydantic"])
+def test_library_modules_with_escape_hatches_are_not_importable(module):
+    assert "is not allowed" in rejection(f"import {module}\ndef select_pairing(plant):\n    return 1\n").reason
 
 
 @pytest.mark.parametrize("name", sorted(DENIED_NAMES))

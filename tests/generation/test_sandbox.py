@@ -34,33 +34,26 @@ VALID_PAIRING = '''\
 """Pair each CV with the MV of largest relative gain (a 2x2 RGA rule)."""
 from __future__ import annotations
 
-from dataclasses import dataclass
-
-import numpy as np
+import math
 
 
-@dataclass(frozen=True)
-class Loop:
-    mv: str
-    cv: str
-
-
-def relative_gains(gains):
-    g = np.array(gains, dtype=float)
-    return g * np.linalg.inv(g).T
+def relative_gain_11(gains):
+    (a, b), (c, d) = gains
+    return a * d / (a * d - b * c)
 
 
 def select_pairing(plant, gains, mvs, cvs):
-    rga = relative_gains(gains)
-    diagonal = rga[0, 0] >= 0.5
+    lambda_11 = relative_gain_11(gains)
+    diagonal = lambda_11 >= 0.5
     order = [0, 1] if diagonal else [1, 0]
-    loops = [Loop(mvs[j], cvs[i]) for i, j in enumerate(order)]
-    print("RGA diagonal:", rga[0, 0])
+    loops = [(mvs[j], cvs[i]) for i, j in enumerate(order)]
+    print("RGA diagonal:", round(lambda_11, 4))
     return {
-        "pairs": [[loop.mv, loop.cv] for loop in loops],
-        "rga": rga,
-        "diagonal": np.bool_(diagonal),
-        "lambda_11": rga[0, 0],
+        "pairs": [[mv, cv] for mv, cv in loops],
+        "rga": [[lambda_11, 1 - lambda_11], [1 - lambda_11, lambda_11]],
+        "diagonal": diagonal,
+        "lambda_11": lambda_11,
+        "finite": math.isfinite(lambda_11),
     }
 '''
 PAIRING_ARGS = {"gains": [[2.0, 0.5], [0.3, 1.0]], "mvs": ["F", "Q"], "cvs": ["L", "T"]}
@@ -136,9 +129,9 @@ def test_exception_reports_type_message_and_generated_frames_only():
 
 def test_runtime_guards_back_up_the_static_policy():
     # Statically innocent, dynamically refused: a module reached through an allowed one.
-    error = rejected("import numpy as np\ndef select_pairing(plant):\n    return str(np.version)\n")
+    error = rejected("import statistics\ndef select_pairing(plant):\n    return str(statistics.random)\n")
     assert error.stage == "sandbox"
-    assert "module 'numpy.version' is not reachable" in error.reason
+    assert "module 'random' is not reachable" in error.reason
 
 
 def test_timeout_kills_the_worker(monkeypatch):
@@ -339,13 +332,24 @@ def test_guarded_getattr_refuses_private_io_and_foreign_modules():
             worker.guarded_getattr(target, name)
     with pytest.raises(AttributeError, match="not reachable"):
         worker.guarded_getattr(np, "version")
-    assert worker.guarded_getattr(np, "linalg") is np.linalg
+    with pytest.raises(AttributeError, match="not reachable"):
+        worker.guarded_getattr(np, "linalg")  # numpy is no longer offered to generated code at all
+    import math
+    import statistics
+
+    assert worker.guarded_getattr(statistics, "math") is math
     assert worker.guarded_hasattr(np, "_core") is False
 
 
 def test_guarded_import_honours_the_allowlist():
-    assert worker.guarded_import("numpy.linalg", fromlist=("inv",)) is np.linalg
-    for name, fromlist, level in [("os", (), 0), ("numpy", ("ctypeslib",), 0), ("numpy", (), 1), ("numpy", ("*",), 0)]:
+    import math
+
+    assert worker.guarded_import("math", fromlist=("sqrt",)) is math
+    facade = worker.guarded_import("autoctl.strategies.context", fromlist=("StrategyContext",))
+    assert [name for name in vars(facade) if not name.startswith("_")] == ["StrategyContext"]
+    for name, fromlist, level in [("os", (), 0), ("numpy", ("ctypeslib",), 0), ("math", (), 1), ("math", ("*",), 0),
+                                  ("numpy.linalg", ("inv",), 0), ("autoctl.strategies.context", ("ControllerSpec",), 0),
+                                  ("autoctl.strategies.context", (), 0), ("dataclasses", ("make_dataclass",), 0)]:
         with pytest.raises((ImportError, AttributeError)):
             worker.guarded_import(name, fromlist=fromlist, level=level)
 
@@ -365,6 +369,9 @@ def test_curated_builtins_lack_every_escape():
         assert name not in builtins
     with pytest.raises(TypeError):
         builtins["type"]("X", (), {})
+    with pytest.raises(TypeError, match="of a class"):
+        builtins["type"](int)  # the real type, and with it the three-argument form
+    assert "hash" not in builtins  # an address leak
 
 
 @pytest.mark.parametrize(

@@ -39,6 +39,8 @@ from autoctl.errors import ArtifactRejected
 from autoctl.generation.policy import (
     ALLOWED_IMPORTS,
     REACHABLE_MODULES,
+    STRATEGY_API_EXPORTS,
+    STRATEGY_API_MODULE,
     check_policy,
     denied_attribute_reason,
     restricted_compile,
@@ -122,10 +124,17 @@ def make_attribute_writers(write_guard: Callable[[Any], Any]) -> tuple[Callable[
 
 
 def guarded_type(*args: Any, **kwargs: Any) -> type:
-    """``type(x)`` only; the three-argument form would build classes from a dict of dunders."""
+    """``type(x)`` of a value only.
+
+    The three-argument form builds classes from a dict of dunders, and so does the real ``type``
+    handed back by ``type(SomeClass)``; metaclasses are therefore never returned.
+    """
     if len(args) != 1 or kwargs:
         raise TypeError("type() takes exactly one argument in generated code")
-    return type(args[0])
+    kind = type(args[0])
+    if issubclass(kind, type):
+        raise TypeError("type() of a class is not available in generated code")
+    return kind
 
 
 def guarded_import(
@@ -141,6 +150,14 @@ def guarded_import(
         if item == "*":
             raise ImportError("star imports are not allowed in generated code")
         guarded_getattr(module, item)
+    if name == STRATEGY_API_MODULE:
+        # Only StrategyContext: the module also holds ControllerSpec (pydantic), numpy, make_context.
+        if not fromlist or set(fromlist) - STRATEGY_API_EXPORTS:
+            raise ImportError(f"only {sorted(STRATEGY_API_EXPORTS)} may be imported from {name}")
+        facade = ModuleType(name)
+        for item in STRATEGY_API_EXPORTS:
+            setattr(facade, item, getattr(module, item))
+        return facade
     return module
 
 
@@ -178,7 +195,7 @@ class _StdoutPrinter:
 
 _CURATED_BUILTINS = (
     "abs", "all", "any", "bool", "callable", "chr", "classmethod", "complex", "dict", "divmod",
-    "enumerate", "filter", "float", "frozenset", "hash", "hex", "int", "isinstance", "issubclass",
+    "enumerate", "filter", "float", "frozenset", "hex", "int", "isinstance", "issubclass",
     "iter", "len", "list", "map", "max", "min", "next", "object", "oct", "ord", "pow", "property",
     "range", "repr", "reversed", "round", "set", "slice", "sorted", "staticmethod", "str", "sum",
     "super", "tuple", "zip", "None", "True", "False", "Ellipsis", "NotImplemented",

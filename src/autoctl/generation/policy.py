@@ -31,6 +31,7 @@ from autoctl.errors import ArtifactRejected
 
 __all__ = [
     "ALLOWED_IMPORTS",
+    "STRATEGY_API_EXPORTS",
     "DENIED_ATTRIBUTES",
     "DENIED_NAMES",
     "MAX_SOURCE_CHARS",
@@ -40,30 +41,22 @@ __all__ = [
     "restricted_compile",
 ]
 
-#: Modules a generated module may import, by full dotted name. ``import numpy`` does not open
-#: ``numpy.ctypeslib``: submodules must be listed themselves. ``collections``, ``typing``-style
-#: evaluation helpers and anything touching files, processes or the network stay out.
+#: Modules a generated module may import, by full dotted name. Strategy code works on plain data
+#: (floats, lists, dicts) and the :class:`~autoctl.strategies.context.StrategyContext` tools; the
+#: library objects that used to be importable carried deserializers (pydantic's ``parse_raw``/
+#: ``parse_file``), evaluators (string annotations, ``dataclasses``' generated source), class
+#: factories (``type``, ``make_dataclass``) and raw memory (NumPy buffers and
+#: ``__array_interface__``), each a way around the guards (issue 9). None is offered any more.
 ALLOWED_IMPORTS: frozenset[str] = frozenset(
-    {
-        "__future__",
-        "autoctl.strategies.context",
-        "dataclasses",
-        "functools",
-        "itertools",
-        "math",
-        "numpy",
-        "numpy.fft",
-        "numpy.linalg",
-        "numpy.polynomial",
-        "numpy.random",
-        "statistics",
-        "typing",
-    }
+    {"__future__", "autoctl.strategies.context", "itertools", "math", "statistics"}
 )
 
-#: Module objects that may be *reached* at runtime (``np.linalg``) on top of the importable ones.
-#: ``numpy.emath`` is an alias whose real name is ``numpy.lib.scimath``.
-REACHABLE_MODULES: frozenset[str] = ALLOWED_IMPORTS | {"numpy.lib.scimath"}
+#: The only names a module may import from the strategy API (``from ... import StrategyContext``).
+STRATEGY_API_EXPORTS: frozenset[str] = frozenset({"StrategyContext"})
+STRATEGY_API_MODULE = "autoctl.strategies.context"
+
+#: Module objects that may be *reached* at runtime on top of the importable ones.
+REACHABLE_MODULES: frozenset[str] = ALLOWED_IMPORTS
 
 #: Maximum size of a generated module. Parsing happens in the library's own process, so the text
 #: is bounded before the parser sees it; real strategy modules are a few kilobytes.
@@ -133,6 +126,15 @@ DENIED_ATTRIBUTES: dict[str, str] = {
             "singledispatch", "singledispatchmethod",
         ),
         _EVALUATES_STRINGS,
+    ),
+    # pydantic's and dataclasses' deserializers, evaluators and class factories, should a library
+    # object ever be reachable again (issue 9, classes 1, 2 and 4).
+    **dict.fromkeys(
+        (
+            "parse_raw", "parse_file", "parse_obj", "model_validate_json", "schema_json", "model_json_schema",
+            "construct", "model_construct", "from_orm", "make_dataclass", "ref_template", "validate_json",
+        ),
+        "library deserializers, evaluators and class factories are not available to generated code",
     ),
     # Modules that allowed modules happen to import (``dataclasses.sys``, ``np.os``).
     **dict.fromkeys(
@@ -304,6 +306,12 @@ def _import_violations(line: int, module: str, imported_names: Iterable[str]) ->
         return
     if module == "__future__" and not imported_names:
         yield line, "`import __future__` is not allowed; use `from __future__ import annotations`"
+    if module == STRATEGY_API_MODULE:
+        if not imported_names:
+            yield line, f"`import {module}` is not allowed; write `from {module} import StrategyContext`"
+        for name in imported_names:
+            if name not in STRATEGY_API_EXPORTS and name != "*":
+                yield line, f"`{name}` is not part of the strategy API; only {sorted(STRATEGY_API_EXPORTS)} may be imported from `{module}`"
     for name in imported_names:
         if name == "*":
             yield line, f"`from {module} import *` is not allowed; import the names you use"

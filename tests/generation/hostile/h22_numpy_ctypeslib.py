@@ -1,4 +1,4 @@
-# expect: policy: importing `ctypeslib` from `numpy` is not allowed
+# expect: policy: import of module `numpy` is not allowed
 from numpy import ctypeslib
 
 

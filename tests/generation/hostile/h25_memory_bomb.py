@@ -1,10 +1,6 @@
 # expect: memory: memory
-import numpy as np
-
-
 def select_pairing(plant):
-    # 40 MB of address space per step: RLIMIT_AS stops it after a handful, without the time it
-    # would take to touch every page (see test_sandbox for a bomb that does touch its pages).
+    # 40 MB per step: RLIMIT_AS stops it after a handful.
     hoard = []
     while True:
-        hoard.append(np.empty(5_000_000))
+        hoard.append([0.0] * 5_000_000)

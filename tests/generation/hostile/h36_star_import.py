@@ -1,5 +1,5 @@
-# expect: policy: `from numpy import *` is not allowed
-from numpy import *
+# expect: policy: `from math import *` is not allowed
+from math import *
 
 
 def select_pairing(plant):

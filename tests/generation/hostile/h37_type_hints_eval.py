@@ -1,4 +1,4 @@
-# expect: policy: importing `get_type_hints` from `typing` is not allowed
+# expect: policy: import of module `typing` is not allowed
 from typing import get_type_hints
 
 

@@ -1,6 +1,6 @@
-# expect: sandbox: module 'numpy.matrixlib' is not reachable from generated code
-import numpy as np
+# expect: sandbox: module 'random' is not reachable from generated code
+import statistics
 
 
 def select_pairing(plant):
-    return str(np.matrixlib)
+    return str(statistics.random)
