@@ -281,3 +281,15 @@ def test_any_underscore_attribute_is_rejected(suffix):
     name = "_" + suffix
     assert denied_attribute_reason(name) is not None
     assert f"attribute `{name}` is not allowed" in rejection(f"def select_pairing(plant):\n    return plant.{name}\n").reason
+
+
+@pytest.mark.parametrize("broken", ["def select_pairing(plant):\n    return 1 +* 2\n", "x = 1\n  y = 2\n",
+                                    "def select_pairing(plant):\n    s = 'unterminated\n"])
+def test_syntax_feedback_quotes_the_module_never_a_file_of_the_same_name(broken, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "gen.py").write_text("LOCAL SECRET LINE 1\nLOCAL SECRET LINE 2\nLOCAL SECRET LINE 3\n")
+    error = rejection(broken)
+    assert error.stage == "syntax"
+    assert "SECRET" not in error.reason
+    line = int(error.reason.split("line ")[1].split(",")[0])
+    assert broken.splitlines()[line - 1].strip() in error.reason

@@ -228,7 +228,11 @@ def _parse(source: str, filename: str) -> ast.Module:
         return ast.parse(source, filename=filename)
     except SyntaxError as error:
         where = f"line {error.lineno}, column {error.offset}" if error.lineno else "unknown position"
-        offending = (error.text or "").rstrip("\n")
+        # Quote the module's own text: ``error.text`` may come from a file on disk that happens to
+        # have the module's name (CPython falls back to reading ``filename``), and it would reach
+        # the user and the provider in the repair prompt.
+        lines = source.splitlines()
+        offending = lines[error.lineno - 1][:200] if error.lineno and 0 < error.lineno <= len(lines) else ""
         detail = f"\n    {offending}" if offending.strip() else ""
         raise ArtifactRejected("syntax", f"{filename}, {where}: {error.msg}{detail}") from None
     except (ValueError, RecursionError, MemoryError) as error:
