@@ -225,3 +225,36 @@ def test_the_example_in_the_source_model_docs_loads(tmp_path):
     assert plant.x_nominal[0] == pytest.approx(((3.33 * 3.0) / 0.071) ** 2 / (2 * 981.0), rel=1e-12)
     assert np.max(plant.steady_state_residual()) < 1e-12
     assert [c.name for c in plant.channels] == ["v", "level", "w"]
+
+
+@pytest.mark.parametrize(
+    "top_level, message",
+    [("import sys\nsys.exit(0)\n", r"called sys.exit\(0\)"), ("raise SystemExit(3)\n", r"called sys.exit\(3\)"),
+     ("raise KeyboardInterrupt\n", "interrupted")],
+)
+def test_model_that_exits_at_import_is_a_named_error_never_success(tmp_path, top_level, message):
+    path = tmp_path / "exits.py"
+    path.write_text(top_level + "MODEL_METADATA = {}\n")
+    with pytest.raises(PlantContractError, match=message):
+        load_plant(path)
+
+
+def test_model_that_hangs_at_import_is_stopped(tmp_path, monkeypatch):
+    from autoctl.plant import adapter
+
+    monkeypatch.setattr(adapter, "MODEL_LOAD_TIMEOUT_S", 0.5)
+    path = tmp_path / "hangs.py"
+    path.write_text("while True:\n    pass\n")
+    with pytest.raises(PlantContractError, match="did not finish within 0.5 s"):
+        load_plant(path)
+
+
+def test_cli_exits_non_zero_for_a_model_calling_sys_exit_0(tmp_path):
+    import subprocess
+
+    path = tmp_path / "exits.py"
+    path.write_text("import sys\nsys.exit(0)\n")
+    done = subprocess.run([sys.executable, "-m", "autoctl.cli", "design", str(path), "--out", str(tmp_path / "out"), "--quiet"],
+                          capture_output=True, text=True, timeout=120)
+    assert done.returncode == 2, done.stderr
+    assert "sys.exit(0)" in done.stderr
