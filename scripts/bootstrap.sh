@@ -4,6 +4,17 @@
 # would pull a multi-GB CUDA build). Re-running is cheap: it skips the install when nothing changed.
 set -euo pipefail
 cd "$(dirname "$0")/.."
+# The sandbox for generated code needs bubblewrap (docs/threat-model.md); without it an LLM
+# backend refuses to run generated code. Install it where we can (root with apt).
+if ! command -v bwrap >/dev/null 2>&1; then
+    if [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1; then
+        (apt-get install -y --no-install-recommends bubblewrap >/dev/null 2>&1 \
+            || { apt-get update >/dev/null 2>&1 && apt-get install -y --no-install-recommends bubblewrap >/dev/null 2>&1; }) \
+            || echo "bootstrap: could not install bubblewrap; the sandbox will run degraded (docs/threat-model.md)" >&2
+    else
+        echo "bootstrap: bubblewrap (bwrap) is missing; install it for full sandbox isolation (docs/threat-model.md)" >&2
+    fi
+fi
 PYTHON="${PYTHON:-python3}"
 if [ ! -x .venv/bin/python ]; then
     "$PYTHON" -m venv .venv

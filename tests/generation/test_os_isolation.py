@@ -382,6 +382,7 @@ def test_daemon_cannot_forge_a_later_workers_result():
     forger = """
     if os.fork() == 0:
         os.setsid()
+        os.closerange(3, 1024)  # its own run's channel is not the target: later workers' are
         forged = b'{{"event":"done","status":"ok","result_json":"{{\\\\"forged\\\\": true}}"}}\\n'
         end = time.time() + 6
         while time.time() < end:
@@ -400,7 +401,10 @@ def test_daemon_cannot_forge_a_later_workers_result():
         os._exit(0)
     return {{"planted": True}}
     """
-    assert attack(forger) == {"planted": True}
+    try:
+        assert attack(forger) == {"planted": True}
+    except ArtifactRejected as rejection:  # it may also hit its own run's channel: one message only
+        assert rejection.stage == "result"
     for _ in range(2):
         outcome = run_in_sandbox("def f(ctx):\n    return {'honest': 1}\n", entry="f", context_spec={}, limits=LIMITS)
         assert outcome.result == {"honest": 1}
