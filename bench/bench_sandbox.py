@@ -1,0 +1,93 @@
+"""Overhead of the sandbox's OS isolation: per sandboxed run and per template design.
+
+Per run: a trivial module (``return 1``) and the template pairing module (real plant probes) through
+:func:`run_in_sandbox`, with the full confinement (bubblewrap) and with the degraded launcher
+(the confinement autoctl had before issue 9), alternating, in one process.
+
+Per design: the README's main job (``autoctl design examples/gas_preheater/... --backend template``,
+fresh output folder, no artifact cache) with this checkout's ``.venv`` and with a reference
+checkout's (default ``/work/main``), alternating, so both see the same machine load. The result is
+the median wall time of each and their ratio.
+
+Usage (repository root): ``.venv/bin/python bench/bench_sandbox.py [--reference /work/main]
+[--runs 10] [--designs 3]``
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+MODEL = "examples/gas_preheater/gas_preheater_model.py"
+
+
+def per_run(runs: int) -> dict[str, dict[str, float]]:
+    from autoctl.generation import isolation
+    from autoctl.generation.sandbox import SandboxLimits, run_in_sandbox
+
+    sys.path.insert(0, str(REPO / "tests"))
+    from support.modules import template_module_text  # noqa: E402 - test support, bench only
+
+    pairing = template_module_text("gas_preheater", "pairing")
+    plant = {"plant_path": str(REPO / MODEL), "dt_control_s": 0.25, "solve_steady_state": False}
+    modules = {"trivial": ("def f(ctx):\n    return 1\n", "f", {}), "template pairing": (pairing, "select_pairing", plant)}
+    full = isolation.host_support()
+    degraded = isolation.HostSupport(None, False, False, ("benchmark: degraded launcher",))
+    limits = SandboxLimits(timeout_s=60.0)
+    times: dict[str, dict[str, list[float]]] = {name: {"full": [], "degraded": []} for name in modules}
+    original = isolation.host_support
+    try:
+        for name, (source, entry, spec) in modules.items():
+            for mode in ("full", "degraded"):  # warm-up: caches, page cache
+                isolation.host_support = (lambda s=full if mode == "full" else degraded: s)
+                run_in_sandbox(source, entry=entry, context_spec=spec, limits=limits)
+            for _ in range(runs):
+                for mode, support in (("full", full), ("degraded", degraded)):
+                    isolation.host_support = lambda s=support: s
+                    start = time.perf_counter()
+                    run_in_sandbox(source, entry=entry, context_spec=spec, limits=limits)
+                    times[name][mode].append(time.perf_counter() - start)
+    finally:
+        isolation.host_support = original
+    return {name: {mode: statistics.median(values) for mode, values in by_mode.items()} for name, by_mode in times.items()}
+
+
+def per_design(reference: Path, designs: int) -> dict[str, float]:
+    times: dict[str, list[float]] = {"this checkout": [], "reference": []}
+    for _ in range(designs):
+        for label, root in (("this checkout", REPO), ("reference", reference)):
+            with tempfile.TemporaryDirectory() as out:
+                start = time.perf_counter()
+                subprocess.run([str(root / ".venv/bin/autoctl"), "design", MODEL, "--backend", "template", "--out", out,
+                                "--quiet", "--no-cache"], cwd=root, check=True, capture_output=True,
+                               env={**os.environ, "PYTHONDONTWRITEBYTECODE": "1"})
+                times[label].append(time.perf_counter() - start)
+    return {label: statistics.median(values) for label, values in times.items()}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--reference", type=Path, default=Path("/work/main"))
+    parser.add_argument("--runs", type=int, default=10)
+    parser.add_argument("--designs", type=int, default=3)
+    options = parser.parse_args()
+    print(f"load average at start: {os.getloadavg()[0]:.2f}")
+    for name, by_mode in per_run(options.runs).items():
+        print(f"per run, {name}: full {by_mode['full'] * 1e3:.0f} ms, degraded {by_mode['degraded'] * 1e3:.0f} ms, "
+              f"overhead {(by_mode['full'] - by_mode['degraded']) * 1e3:+.0f} ms")
+    if options.designs:
+        design = per_design(options.reference, options.designs)
+        ratio = design["this checkout"] / design["reference"]
+        print(f"template design: this checkout {design['this checkout']:.2f} s, reference {design['reference']:.2f} s, "
+              f"ratio {ratio:.3f}")
+
+
+if __name__ == "__main__":
+    main()
