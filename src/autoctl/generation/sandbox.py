@@ -38,9 +38,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from autoctl.errors import ArtifactRejected, SandboxUnavailable, UserInputError
-from autoctl.generation import isolation
-from autoctl.generation.policy import check_policy
+from ..errors import ArtifactRejected, SandboxUnavailable, UserInputError
+from . import isolation
+from .policy import check_policy
 
 __all__ = ["SandboxLimits", "SandboxOutcome", "SandboxUnavailable", "outward_text", "run_in_sandbox"]
 
