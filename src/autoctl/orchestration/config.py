@@ -61,6 +61,9 @@ class DesignConfig(BaseModel):
         120.0, gt=0, allow_inf_nan=False, description="time limit of each sandboxed strategy run [s]")
     solve_steady_state: StrictBool = Field(
         False, description="solve for the nominal steady state when loading a path")
+    allow_weak_sandbox: StrictBool = Field(
+        False, description="run an LLM's (any non-template backend's) generated code even where this host "
+        "cannot isolate it fully (no bubblewrap, user namespaces or seccomp); see docs/threat-model.md")
 
     @field_validator("strategies")
     @classmethod

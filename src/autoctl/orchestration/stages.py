@@ -152,7 +152,8 @@ def generate(loaded: Loaded, config: DesignConfig, stages: list[StageSummary]) -
     generation = run_design_generation(
         loaded.plant, loaded.backend, workdir=loaded.out_dir / "generated", metadata=plant_description(loaded.plant),
         options=design_options(config), cache_dir=config.cache_path(loaded.out_dir), strategies=config.strategies,
-        limits=SandboxLimits(timeout_s=config.sandbox_timeout_s), solve_steady_state=config.solve_steady_state,
+        limits=SandboxLimits(timeout_s=config.sandbox_timeout_s, require_full_isolation=not config.allow_weak_sandbox),
+        solve_steady_state=config.solve_steady_state,
     )
     record_stage(stages, loaded.out_dir, "generate", t0, {
         "backend": loaded.backend.name, "attempts": len(generation.attempts),
