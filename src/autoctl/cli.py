@@ -63,6 +63,8 @@ def _parser() -> argparse.ArgumentParser:
     d.add_argument("--no-cache", action="store_true", help="do not replay cached generated artifacts")
     d.add_argument("--fresh", action="store_true", help="ignore an interrupted run in DIR and start over")
     d.add_argument("--no-report", action="store_true", help="skip writing report.md/report.html")
+    d.add_argument("--allow-weak-sandbox", action="store_true",
+                   help="run an LLM's code even where this host cannot isolate it fully (see docs/threat-model.md)")
     d.add_argument("--quiet", action="store_true", help="no progress bar")
     d.add_argument("--trust-region", action=argparse.BooleanOptionalAction, default=None,
                    help="move the tuning box when the best gains lie on a face (default: on, except --preset paper)")
@@ -108,6 +110,8 @@ def _design(args) -> int:
         options["cache_dir"] = False
     if args.api_base:
         options["backend_options"] = {"api_base": args.api_base}
+    if args.allow_weak_sandbox:
+        options["allow_weak_sandbox"] = True
     if not args.quiet:
         options["progress"] = _Progress()
     if args.trust_region is not None:
