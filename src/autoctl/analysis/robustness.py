@@ -1,8 +1,9 @@
 """Stability and robustness of a decentralized PI controller on the linearized plant.
 
 Given the linearization of the normalized plant at its nominal point (:class:`LinearModel`, from
-:func:`autoctl.analysis.linear.linearize`) and the PI gains of each loop, this module computes,
-with python-control:
+:func:`autoctl.analysis.linear.linearize`) and the PI gains of each loop, this module computes
+(python-control builds the systems, the interconnections and the discretization; crossovers come
+from the exact frequency response, see :func:`_loop_margins` for why):
 
 * the closed-loop eigenvalues with every loop closed (plant states plus one integrator per loop);
 * loop-at-a-time gain and phase margins: loop ``i`` broken at its MV with all other loops closed;
@@ -113,13 +114,15 @@ class MarginRequirements:
     max_sensitivity_peak: float = 2.0
 
     def __post_init__(self) -> None:
+        # A phase margin above 90 deg or a gain margin / Ms below 1 cannot be asked of any loop.
         checks = (("min_phase_margin_deg", 0.0, 90.0), ("min_gain_margin", 1.0, math.inf),
                   ("max_sensitivity_peak", 1.0, math.inf))
         for name, low, high in checks:
             value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, (int, float)) or not low <= value < high \
-                    and not (value == high == 90.0):
-                raise UserInputError(f"MarginRequirements.{name}", f"must be a number in [{low}, {high}), got {value!r}.")
+            number = not isinstance(value, bool) and isinstance(value, (int, float)) and math.isfinite(value)
+            if not number or not low <= value <= high:
+                raise UserInputError(f"MarginRequirements.{name}", f"must be a finite number in [{low}, {high}], "
+                                     f"got {value!r}.")
 
 
 @dataclass(frozen=True)

@@ -11,6 +11,7 @@ it. The error itself is then re-raised unchanged.
 from __future__ import annotations
 
 import datetime as _dt
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -88,5 +89,6 @@ class DesignProgress:
         error is the one the caller must see)."""
         try:
             return self.failure_evidence(exc).write(self.out_dir)
-        except Exception:  # noqa: BLE001 - a broken record must not mask the design's error
+        except Exception as err:  # noqa: BLE001 - a broken record must not mask the design's error
+            warnings.warn(f"autoctl could not write the failure evidence to {self.out_dir}: {err}", stacklevel=2)
             return None
