@@ -60,13 +60,14 @@ def summary_lines(evidence) -> list[str]:
     if not rob:
         return []
     req = rob.get("requirements") or {}
+    unit = getattr(evidence, "time_unit", None) or "s"
     lines = []
     for label in CONTROLLERS:
         res = rob.get(label)
         if not res:
             continue
         lines.append(f"**{label.capitalize()}:** {res.get('verdict', '')} Slowest closed-loop mode "
-                     f"{_num(res.get('slowest_rate'))} per time unit; MIMO sensitivity peak "
+                     f"{_num(res.get('slowest_rate'))} per {unit}; MIMO sensitivity peak "
                      f"{_num(res.get('mimo_sensitivity_peak'))}; disk margin {_num(res.get('disk_margin'))} "
                      f"(gain × {_num(res.get('disk_gain_margin'))}, phase ± {_num(res.get('disk_phase_margin_deg'))} deg "
                      "in all loops at once).")
@@ -75,7 +76,7 @@ def summary_lines(evidence) -> list[str]:
                  f"Ms ≤ {_num(req.get('max_sensitivity_peak'))}; candidates below them were "
                  + ("penalized like failed runs during tuning." if rob.get("candidates_penalized")
                     else "not penalized during tuning (reported only).")
-                 + (f" Sampled-data analysis at the control interval {_num(dt)}." if dt else ""))
+                 + (f" Sampled-data analysis at the control interval {_num(dt)} {unit}." if dt else ""))
     return lines
 
 

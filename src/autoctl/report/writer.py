@@ -489,7 +489,8 @@ def _build_blocks(evidence: EvidenceRecord, figures: dict[str, Path], skipped: d
     blocks += [
         _Heading(2, "Table II — Controller parameters"),
         _Paragraph("Baseline: the parameters the controller generation proposed. Optimized: the tuner's best. "
-                   "The local box is the region the tuner searched."),
+                   "The local box is the region the tuner searched (the last one, where the trust region "
+                   "moved it; see the tuning boxes below)."),
         _RawTable(tables.to_markdown(rows_ii), tables.to_html(rows_ii)),
     ]
     blocks += _robustness(evidence)
