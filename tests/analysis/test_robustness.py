@@ -179,3 +179,12 @@ def test_loops_from_a_controller_spec(tmp_path):
         ("P", "m_out", -1, 1.0, 0.001), ("T", "Q", 1, 2.0, 0.002)]
     with pytest.raises(UserInputError, match="theta"):
         pi_loops_from_spec(spec, plant, [1.0])
+
+
+def test_a_fast_crossover_of_an_integrating_loop_is_found():
+    # L = 50 Kp / s with a PI zero at Ki/Kp = 1e-3: the crossover at 50 rad/s lies far above every
+    # plant mode (there is none but the integrator); PM is 90 deg less the zero's tiny lag.
+    lin = _linear([[0.0]], [[50.0]], [[1.0]])
+    res = analyze_robustness(lin, [PILoop(0, 0, 1, kp=1.0, ki=1e-3)])
+    assert res.loops[0].gain_crossover_rad == pytest.approx(50.0, rel=1e-6)
+    assert res.loops[0].phase_margin_deg == pytest.approx(90 - math.degrees(math.atan(1e-3 / 50.0)), abs=1e-6)

@@ -325,9 +325,12 @@ def _frequency_grid(P, K, loops: Sequence[PILoop], dt: float | None) -> np.ndarr
     poles = np.atleast_1d(P.poles())
     rates = np.abs(_continuous_rates(poles, dt) + 1j * (np.angle(poles) / dt if dt else poles.imag))
     corners = list(rates[np.isfinite(rates) & (rates > 1e-12)])
+    high_frequency_gain = np.asarray(P.C) @ np.asarray(P.B) if P.nstates else np.zeros((P.noutputs, P.ninputs))
     for lp in loops:
         if lp.kp > 0 and lp.ki > 0:
             corners.append(lp.ki / lp.kp)
+        if dt is None:
+            corners.append(lp.kp * abs(float(high_frequency_gain[lp.cv_index, lp.mv_index])))
     corners = np.array([c for c in corners if np.isfinite(c) and c > 0] or [1.0])
     low, high = corners.min() / 1e4, corners.max() * 1e4
     if dt is not None:
