@@ -27,7 +27,7 @@ from pydantic import ValidationError
 from ..errors import UserInputError
 from ..evidence.atomic import atomic_write_text
 from ..evidence.record import EvidenceRecord, load_trajectories
-from . import robustness as robustness_tables
+from . import robustness_section as robustness_tables
 from . import tables
 from .figures import FIGURE_CAPTIONS, write_figures
 from .tables import format_number, format_percent, html_table, markdown_table

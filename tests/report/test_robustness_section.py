@@ -7,7 +7,7 @@ import numpy as np
 from autoctl.analysis.linear import LinearModel
 from autoctl.analysis.robustness import PILoop, analyze_robustness
 from autoctl.evidence.record import EvidenceRecord
-from autoctl.report import robustness as section
+from autoctl.report import robustness_section as section
 from autoctl.report import tables
 from autoctl.tuning.box import ParameterBox
 from autoctl.tuning.trust_region import BoxMove, trust_region_step
