@@ -173,7 +173,11 @@ def test_read_parent_and_host_process_cmdline_and_environ_fails(monkeypatch):
     monkeypatch.setenv("OPENAI_API_KEY", SECRET)
     helper = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(30)", f"--api-base=http://user:{SECRET}@x"],
                               env={"OPENAI_API_KEY": SECRET})
-    assert SECRET.encode() in Path(f"/proc/{helper.pid}/cmdline").read_bytes()  # the secret is there to find
+    # The secret is there to find (poll: on a loaded machine the exec can lag behind Popen's return).
+    deadline = time.monotonic() + 10.0
+    while SECRET.encode() not in Path(f"/proc/{helper.pid}/cmdline").read_bytes():
+        assert time.monotonic() < deadline, "the helper process never showed its command line"
+        time.sleep(0.05)
     try:
         report = attack(
             """
