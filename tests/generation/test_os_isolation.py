@@ -173,6 +173,9 @@ def test_read_parent_and_host_process_cmdline_and_environ_fails(monkeypatch):
     monkeypatch.setenv("OPENAI_API_KEY", SECRET)
     helper = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(30)", f"--api-base=http://user:{SECRET}@x"],
                               env={"OPENAI_API_KEY": SECRET})
+    deadline = time.monotonic() + 10
+    while SECRET.encode() not in Path(f"/proc/{helper.pid}/cmdline").read_bytes() and time.monotonic() < deadline:
+        time.sleep(0.01)  # until the helper has exec'ed
     assert SECRET.encode() in Path(f"/proc/{helper.pid}/cmdline").read_bytes()  # the secret is there to find
     try:
         report = attack(

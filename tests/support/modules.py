@@ -1,7 +1,7 @@
 """Strategy-module texts and template designs shared by the generation tests.
 
-* :func:`example_plant` loads an example plant *in place* (the sandbox child may run as ``nobody``,
-  so the plant file must be world-readable: never a copy in pytest's 0700 tmp folders).
+* :func:`example_plant` loads an example plant once per process (the sandbox gets the file's text
+  from the parent, so any readable copy would do as well).
 * :func:`template_design` runs the template backend once per (plant, preset) and process, with an
   artifact cache, and keeps the outcome, the module texts and the backend's requests; tests reuse
   it instead of paying ~3 s per generation. Treat what it returns as read-only.
