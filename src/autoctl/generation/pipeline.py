@@ -29,6 +29,7 @@ from typing import Any, Callable, Mapping, Sequence
 from ..backends.base import Backend, GenerationRequest
 from ..errors import ArtifactRejected, GenerationError, UserInputError
 from ..evidence.atomic import atomic_write_text
+from ..plant.description import describe_plant
 from ..strategies import default_strategies
 from ..strategies.base import DesignOptions, Strategy, merge_strategies
 from . import prompts
@@ -157,7 +158,7 @@ def run_design_generation(
     run = _GenerationRun(plant, backend, Path(workdir), dict(metadata), options,
                          ArtifactCache(cache_dir) if cache_dir is not None else None, limits, on_attempt,
                          {"plant_path": plant.source_path, "dt_control_s": options.dt_control_s,
-                          "solve_steady_state": solve_steady_state})
+                          "solve_steady_state": solve_steady_state, "plant_description": describe_plant(plant)})
     for strategy in merge_strategies(default_strategies(), strategies):
         if strategy.hand_written:
             run.hand_written(strategy)

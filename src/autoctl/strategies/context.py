@@ -211,16 +211,23 @@ class StrategyContext:
 def make_context(plant: Mapping[str, Any] | None) -> Any:
     """Build the strategy context inside the sandbox from the plant description the parent sent.
 
-    ``{"source", "filename", "dt_control_s", "solve_steady_state"}``: the model file's text, read
-    by the parent from the one file it names; it is executed here, inside the sandbox, never read
+    ``{"description", "dt_control_s"}``: the contract as data (numbers and serialized CasADi
+    functions, :mod:`autoctl.plant.description`), so the model file is not executed again; or,
+    for a NumPy-only model, ``{"source", "filename", "dt_control_s", "solve_steady_state"}``: the
+    file's text, read by the parent from the one file it names and executed here. Nothing is read
     from a path. ``None`` gives an empty namespace (tests of the sandbox itself).
     """
     if not plant:
         from types import SimpleNamespace
 
         return SimpleNamespace()
-    from ..plant.adapter import load_plant_text
+    if "description" in plant:
+        from ..plant.description import plant_from_description
 
-    contract = load_plant_text(plant["source"], plant["filename"],
-                               solve_steady_state=bool(plant.get("solve_steady_state", False)))
+        contract = plant_from_description(plant["description"])
+    else:
+        from ..plant.adapter import load_plant_text
+
+        contract = load_plant_text(plant["source"], plant["filename"],
+                                   solve_steady_state=bool(plant.get("solve_steady_state", False)))
     return StrategyContext(contract, dt_control_s=float(plant.get("dt_control_s", 0.25)))
