@@ -9,6 +9,7 @@ import sys
 import numpy as np
 import pytest
 
+from autoctl.errors import PlantContractError
 from autoctl.plant import PlantContract, load_plant
 from support.plants import (
     FIRST_ORDER_OUTPUTS,
