@@ -31,6 +31,9 @@ _EXPORTS = {
     "write_report": "autoctl.report.writer",
     "resolve_backend": "autoctl.backends.registry",
     "StrategyContext": "autoctl.strategy_api",
+    "Campaign": "autoctl.campaign.spec",
+    "load_campaign": "autoctl.campaign.spec",
+    "run_campaign": "autoctl.campaign.execution",
 }
 
 __all__ = sorted(_EXPORTS) + ["__version__"]

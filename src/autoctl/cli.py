@@ -2,6 +2,7 @@
 
     autoctl design MODEL.py --backend template --out DIR [--budget N] [--preset paper|simc] [--seed S]
     autoctl report DIR
+    autoctl campaign SPEC.toml [--scheduler tcp://host:8786] [--workers N] [--status]
 
 Exit codes: 0 success; 2 user error (bad arguments, malformed model, bad option values);
 3 the design failed (no valid generated artifact within the repair budget, a CV that never
@@ -52,6 +53,17 @@ def _parser() -> argparse.ArgumentParser:
     d.add_argument("--quiet", action="store_true", help="no progress bar")
     r = sub.add_parser("report", help="regenerate the report of a finished run from its evidence record")
     r.add_argument("run_dir", help="a run folder written by 'autoctl design'")
+    c = sub.add_parser("campaign", help="run many designs (plants x presets x seeds x ...) on Dask",
+                       description="Run every unfinished design of a campaign spec as a Dask task, then write "
+                       "campaign.csv and report.md into its folder. A rerun skips finished designs and resumes "
+                       "interrupted ones. Docs: docs/campaigns.md.")
+    c.add_argument("spec", help="the campaign spec (.toml)")
+    c.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                   help="an existing Dask scheduler, e.g. tcp://host:8786 (default: $DASK_SCHEDULER_ADDRESS, "
+                   "else a local cluster); 'serial' runs the designs one by one in this process")
+    c.add_argument("--workers", type=int, default=None, metavar="N", help="local cluster size (default: one per core)")
+    c.add_argument("--status", action="store_true", help="show the campaign's progress (live while it runs) and exit")
+    c.add_argument("--quiet", action="store_true", help="no progress bar")
     return p
 
 
@@ -111,6 +123,45 @@ def _report(args) -> int:
     return EXIT_OK
 
 
+def _campaign(args) -> int:
+    import threading
+
+    from .campaign.spec import load_campaign
+    from .campaign.status import watch
+
+    campaign = load_campaign(args.spec)
+    if args.status:
+        watch(campaign, stream=sys.stdout)
+        return EXIT_OK
+    if args.workers is not None and args.workers < 1:
+        from .errors import UserInputError
+
+        raise UserInputError("--workers", f"must be at least 1, got {args.workers}.")
+    from .campaign.execution import run_campaign
+
+    tasks = campaign.expand()
+    print(f"autoctl: campaign {campaign.name!r}: {len(tasks)} designs into {campaign.out_dir}", file=sys.stderr)
+    stop = threading.Event()
+    bar = None
+    if not args.quiet:
+        bar = threading.Thread(target=watch, args=(campaign,), kwargs={"stop": stop, "interval_s": 1.0},
+                               daemon=True, name="autoctl-campaign-bar")
+        bar.start()
+    try:
+        run = run_campaign(campaign, scheduler=args.scheduler, n_workers=args.workers)
+    finally:
+        stop.set()
+        if bar is not None:
+            bar.join(timeout=5)
+    counts = {s: sum(r["status"] == s for r in run.rows) for s in ("completed", "failed", "error", "pending")}
+    print(f"ran {len(run.ran)}, skipped {len(run.skipped)} finished; " + ", ".join(f"{n} {s}" for s, n in counts.items())
+          + f"; {run.wall_time_s:.1f} s")
+    print(f"table: {run.table}")
+    if run.report:
+        print(f"report: {run.report}")
+    return EXIT_OK if not counts["error"] and not counts["failed"] else EXIT_DESIGN_FAILED
+
+
 def main(argv: list[str] | None = None) -> int:
     from .errors import AutoctlError, GenerationError, ScenarioError, UserInputError
 
@@ -119,7 +170,7 @@ def main(argv: list[str] | None = None) -> int:
         _parser().print_help()
         return EXIT_USER_ERROR
     try:
-        return _design(args) if args.command == "design" else _report(args)
+        return {"design": _design, "report": _report, "campaign": _campaign}[args.command](args)
     except UserInputError as exc:
         print(f"autoctl: error: {exc}", file=sys.stderr)
         return EXIT_USER_ERROR

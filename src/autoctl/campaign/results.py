@@ -1,0 +1,163 @@
+"""The campaign's tidy table: one row per design, its factors and its outcome figures.
+
+Each finished design leaves ``campaign-design.json`` in its run folder (written by the worker once
+design() has returned or failed): the task, the outcome read from ``evidence.json`` and how the run
+went (wall time, memory, worker). The table ``campaign.csv`` is rebuilt from those files, so it
+always agrees with the run folders, and a rerun that skips finished designs still lists them.
+
+Columns: ``design_id``, the factors (``plant``, ``operating_point``, ``preset``, ``backend``,
+``seed``, ``budget``, ``goals``), ``status`` (``completed`` | ``failed`` | ``error`` | ``pending``),
+``success``, ``J0``, ``J_star``, ``reduction_percent`` (``(J* − J0)/J0 · 100``, negative is better),
+``evaluations``, ``failed_evaluations``, ``goals_met`` and ``margin_*`` (empty until the evidence
+carries them), ``wall_time_s``, ``rss_peak_mb`` (worker process at its peak during the design),
+``design_rss_increase_mb`` (that peak less the worker's size when the design started),
+``sandbox_rss_peak_mb`` (the sandbox children together), ``worker``, ``error``.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+from pathlib import Path
+from typing import Any
+
+from ..generation.atomic import atomic_write_text
+from .spec import DesignTask
+
+MARKER_NAME = "campaign-design.json"
+TABLE_NAME = "campaign.csv"
+FACTOR_COLUMNS = ("plant", "operating_point", "preset", "backend", "seed", "budget", "goals")
+OUTCOME_COLUMNS = ("status", "success", "J0", "J_star", "reduction_percent", "evaluations", "failed_evaluations",
+                   "goals_met")
+RUN_COLUMNS = ("wall_time_s", "rss_peak_mb", "design_rss_increase_mb", "sandbox_rss_peak_mb", "worker", "error")
+
+
+def run_dir_of(out_dir: Path, task: DesignTask) -> Path:
+    return Path(out_dir) / "designs" / task.design_id
+
+
+def read_marker(run_dir: Path) -> dict[str, Any] | None:
+    path = Path(run_dir) / MARKER_NAME
+    if not path.is_file():
+        return None
+    try:
+        return json.loads(path.read_text(encoding="utf-8"))
+    except ValueError:
+        return None  # a torn write cannot happen (atomic), but a hand-edited file is not trusted
+
+
+def is_finished(out_dir: Path, task: DesignTask) -> bool:
+    marker = read_marker(run_dir_of(out_dir, task))
+    return marker is not None and marker.get("task_sha256") == task.task_sha256
+
+
+def outcome_from_evidence(evidence) -> dict[str, Any]:
+    """The outcome figures of one finished design, read from its evidence record."""
+    raw = evidence.model_dump(mode="json")
+    baseline, optimized = raw["comparison"]["baseline"]["metrics"], raw["comparison"]["optimized"]["metrics"]
+    goals_met = _find(raw, "goals_met")
+    margins = _find(raw, "margins")
+    outcome = {
+        "J0": baseline.get("objective"),
+        "J_star": optimized.get("objective"),
+        "reduction_percent": raw["comparison"]["objective_change_percent"],
+        "evaluations": len(raw["tuning"]["evaluations"]),
+        "failed_evaluations": sum(bool(e.get("failed")) for e in raw["tuning"]["evaluations"]),
+        "goals_met": goals_met if isinstance(goals_met, bool) else None,
+        "optimized_failed": bool(optimized.get("failed")),
+    }
+    outcome.update({f"margin_{k}": v for k, v in _flat_numbers(margins).items()})
+    return outcome
+
+
+def is_success(status: str, outcome: dict[str, Any]) -> bool:
+    """Completed, the optimized replay did not fail, J* did not get worse, and no goal was missed."""
+    if status != "completed":
+        return False
+    j0, js = outcome.get("J0"), outcome.get("J_star")
+    return (not outcome.get("optimized_failed") and j0 is not None and js is not None and js <= j0
+            and outcome.get("goals_met") is not False)
+
+
+def _find(tree: Any, key: str, depth: int = 4):
+    """First value under ``key`` anywhere in the evidence (margins and goals come with other issues)."""
+    if depth < 0:
+        return None
+    if isinstance(tree, dict):
+        if key in tree:
+            return tree[key]
+        for value in tree.values():
+            found = _find(value, key, depth - 1)
+            if found is not None:
+                return found
+    return None
+
+
+def _flat_numbers(tree: Any, prefix: str = "") -> dict[str, float]:
+    if isinstance(tree, bool) or tree is None:
+        return {}
+    if isinstance(tree, (int, float)):
+        return {prefix or "value": float(tree)}
+    if isinstance(tree, dict):
+        out: dict[str, float] = {}
+        for k, v in tree.items():
+            out.update(_flat_numbers(v, f"{prefix}_{k}" if prefix else str(k)))
+        return out
+    return {}
+
+
+def design_row(task: DesignTask, marker: dict[str, Any] | None, error: str | None = None) -> dict[str, Any]:
+    """One table row: the factors, then the outcome (``pending`` / ``error`` when there is none)."""
+    row: dict[str, Any] = {"design_id": task.design_id, **task.factors()}
+    if marker is None or marker.get("task_sha256") != task.task_sha256:
+        row.update({"status": "error" if error else "pending", "success": False, "error": error})
+        return row
+    outcome = dict(marker.get("outcome") or {})
+    outcome.pop("optimized_failed", None)
+    memory = marker.get("memory") or {}
+    row.update({"status": marker["status"], "success": bool(marker.get("success")), **outcome,
+                "wall_time_s": marker.get("wall_time_s"), "rss_peak_mb": memory.get("rss_peak_mb"),
+                "design_rss_increase_mb": memory.get("design_rss_increase_mb"),
+                "sandbox_rss_peak_mb": memory.get("sandbox_rss_peak_mb"), "worker": marker.get("worker"),
+                "error": marker.get("error")})
+    return row
+
+
+def collect_rows(out_dir: Path, tasks: list[DesignTask], errors: dict[str, str] | None = None) -> list[dict[str, Any]]:
+    errors = errors or {}
+    return [design_row(t, read_marker(run_dir_of(out_dir, t)), errors.get(t.design_id)) for t in tasks]
+
+
+def table_columns(rows: list[dict[str, Any]]) -> list[str]:
+    margins = sorted({k for r in rows for k in r if k.startswith("margin_")})
+    return ["design_id", *FACTOR_COLUMNS, *OUTCOME_COLUMNS, *margins, *RUN_COLUMNS]
+
+
+def write_table(out_dir: Path, rows: list[dict[str, Any]]) -> Path:
+    """Write ``campaign.csv`` (atomically: a reader never sees half a table)."""
+    buffer = io.StringIO()
+    writer = csv.DictWriter(buffer, fieldnames=table_columns(rows), extrasaction="ignore", lineterminator="\n")
+    writer.writeheader()
+    for row in rows:
+        writer.writerow({k: "" if v is None else v for k, v in row.items()})
+    return atomic_write_text(Path(out_dir) / TABLE_NAME, buffer.getvalue())
+
+
+def read_table(path: Path) -> list[dict[str, Any]]:
+    """Read ``campaign.csv`` back with numbers and booleans typed (for the report and for users)."""
+    with open(path, newline="", encoding="utf-8") as handle:
+        return [{k: _typed(v) for k, v in row.items()} for row in csv.DictReader(handle)]
+
+
+def _typed(text: str):
+    if text == "":
+        return None
+    if text in ("True", "False"):
+        return text == "True"
+    for kind in (int, float):
+        try:
+            return kind(text)
+        except ValueError:
+            pass
+    return text
