@@ -63,6 +63,8 @@ def _parser() -> argparse.ArgumentParser:
                    "else a local cluster); 'serial' runs the designs one by one in this process")
     c.add_argument("--workers", type=int, default=None, metavar="N", help="local cluster size (default: one per core)")
     c.add_argument("--status", action="store_true", help="show the campaign's progress (live while it runs) and exit")
+    c.add_argument("--retry-failed", action="store_true",
+                   help="run designs that failed in an earlier run again (they count as finished otherwise)")
     c.add_argument("--quiet", action="store_true", help="no progress bar")
     return p
 
@@ -148,7 +150,7 @@ def _campaign(args) -> int:
                                daemon=True, name="autoctl-campaign-bar")
         bar.start()
     try:
-        run = run_campaign(campaign, scheduler=args.scheduler, n_workers=args.workers)
+        run = run_campaign(campaign, scheduler=args.scheduler, n_workers=args.workers, retry_failed=args.retry_failed)
     finally:
         stop.set()
         if bar is not None:

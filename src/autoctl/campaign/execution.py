@@ -72,6 +72,7 @@ def run_campaign(
     n_workers: int | None = None,
     on_design: Callable[[str, dict[str, Any]], None] | None = None,
     write_report: bool = True,
+    retry_failed: bool = False,
 ) -> CampaignRun:
     """Run every unfinished design of ``campaign``; write ``campaign.csv`` and the report.
 
@@ -82,6 +83,7 @@ def run_campaign(
         n_workers: LocalCluster size (default: one per core).
         on_design: called as ``f(design_id, marker_or_error)`` when a design finishes.
         write_report: also write ``report.md`` and its figures.
+        retry_failed: run designs whose earlier run failed (status ``failed``) again.
 
     Raises:
         UserInputError: a bad spec, an unreachable scheduler, or another runner on the same folder.
@@ -104,7 +106,11 @@ def run_campaign(
         run = CampaignRun(out_dir=out_dir, rows=[])
         todo = []
         for task in tasks:
-            (run.skipped if is_finished(out_dir, task) else todo).append(task)
+            done = is_finished(out_dir, task)
+            if done and retry_failed and (read_marker(run_dir_of(out_dir, task)) or {}).get("status") == "failed":
+                (run_dir_of(out_dir, task) / MARKER_NAME).unlink()
+                done = False
+            (run.skipped if done else todo).append(task)
         run.skipped = [t.design_id for t in run.skipped]
         key = campaign_key(out_dir)
         address = scheduler if scheduler is not None else os.environ.get("DASK_SCHEDULER_ADDRESS") or None

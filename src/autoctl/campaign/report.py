@@ -72,12 +72,15 @@ def reduction_box_plot(rows: list[dict[str, Any]], path: Path) -> Path:
     fig, ax = plt.subplots(figsize=(max(4.0, 1.3 * len(groups) + 1.5), 3.6))
     if groups:
         ax.boxplot(groups, showmeans=False)
+        for k, values in enumerate(groups, start=1):  # the designs themselves: a box of 3 hides little
+            ax.plot([k] * len(values), values, "o", ms=3, color="0.3", alpha=0.7)
         ax.set_xticks(range(1, len(labels) + 1), labels, fontsize=8)
     else:
         ax.text(0.5, 0.5, "no completed design yet", ha="center", va="center", transform=ax.transAxes)
     ax.axhline(0.0, color="0.6", lw=0.8)
     ax.set_ylabel("objective change J*/J0 − 1 [%]")
     ax.set_title("reduction per plant and preset (lower is better)", fontsize=10)
+    fig.tight_layout()
     return _save(fig, path)
 
 
@@ -104,6 +107,7 @@ def success_heat_map(rows: list[dict[str, Any]], path: Path) -> Path:
             ax.text(j, i, text, ha="center", va="center", fontsize=8)
     fig.colorbar(image, ax=ax, label="success rate")
     ax.set_title("success, plant × preset", fontsize=10)
+    fig.tight_layout()
     return _save(fig, path)
 
 

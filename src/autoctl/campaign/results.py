@@ -111,7 +111,7 @@ def design_row(task: DesignTask, marker: dict[str, Any] | None, error: str | Non
     """One table row: the factors, then the outcome (``pending`` / ``error`` when there is none)."""
     row: dict[str, Any] = {"design_id": task.design_id, **task.factors()}
     if marker is None or marker.get("task_sha256") != task.task_sha256:
-        row.update({"status": "error" if error else "pending", "success": False, "error": error})
+        row.update({"status": "error" if error else "pending", "success": False, "error": _one_line(error)})
         return row
     outcome = dict(marker.get("outcome") or {})
     outcome.pop("optimized_failed", None)
@@ -120,8 +120,13 @@ def design_row(task: DesignTask, marker: dict[str, Any] | None, error: str | Non
                 "wall_time_s": marker.get("wall_time_s"), "rss_peak_mb": memory.get("rss_peak_mb"),
                 "design_rss_increase_mb": memory.get("design_rss_increase_mb"),
                 "sandbox_rss_peak_mb": memory.get("sandbox_rss_peak_mb"), "worker": marker.get("worker"),
-                "error": marker.get("error")})
+                "error": _one_line(marker.get("error"))})
     return row
+
+
+def _one_line(text: str | None) -> str | None:
+    """Errors carry tracebacks; a table cell reads better on one line (the marker keeps the original)."""
+    return None if text is None else " / ".join(part.strip() for part in str(text).splitlines() if part.strip())
 
 
 def collect_rows(out_dir: Path, tasks: list[DesignTask], errors: dict[str, str] | None = None) -> list[dict[str, Any]]:

@@ -12,7 +12,7 @@ import json
 import sys
 import threading
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 from .results import is_finished, read_marker, run_dir_of
@@ -106,6 +106,8 @@ def watch(campaign: Campaign, *, stream=sys.stderr, interval_s: float = 1.0, sto
     last = None
     while True:
         progress = campaign_progress(campaign, tasks)
+        if stop is not None and not stop.is_set():  # the caller is the runner: it is running, lock or not yet
+            progress = replace(progress, running=True)
         line = render(progress)
         if tty or line != last:  # a log file gets a line per change, not one per second
             stream.write(("\r" if tty else "") + line + ("" if tty else "\n"))

@@ -184,7 +184,7 @@ def _disturbance(index: int, spec) -> Channel:
 
 
 def _solve_steady_state(meta: ModelMetadata, states, cvs, rhs, outputs):
-    from scipy.optimize import root
+    from scipy.optimize import least_squares
 
     x0 = np.array([s.nominal / s.scale for s in states])
     u = np.array([m.nominal for m in meta.mvs], float)
@@ -200,7 +200,11 @@ def _solve_steady_state(meta: ModelMetadata, states, cvs, rhs, outputs):
         r0 = residual(x0)
         if r0.shape != (len(states),):
             raise ValueError(f"returned shape {r0.shape}, expected ({len(states)},)")
-        sol = root(residual, x0, method="hybr", tol=1e-14)
+        # Least squares, not a Newton-type root finder: with an integrating state (a mass inventory
+        # whose derivative does not depend on it) the Jacobian is singular, and hybr may run that
+        # state off to 1e127 where the other derivatives vanish; least squares takes minimal-norm
+        # steps and leaves an undetermined state near its declared nominal.
+        sol = least_squares(residual, x0, xtol=1e-15, ftol=1e-15, gtol=1e-15)
     except Exception as exc:  # the user's rhs: report it as a contract violation, not a traceback
         raise PlantContractError(
             "functions.rhs", f"{meta.functions.rhs} failed while solving for the steady state: {type(exc).__name__}: {exc}."
