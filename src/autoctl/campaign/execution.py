@@ -186,9 +186,10 @@ def dask_client(address: str | None, n_workers: int | None = None):
             yield client
         return
     n = n_workers or machine_cores()
-    # dashboard on a free port: a fixed 8787 collides with anyone else's cluster on the machine.
-    with LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=":0",
-                      silence_logs=logging.ERROR) as cluster, Client(cluster) as client:
+    # Loopback only, dashboard on a free port: a local cluster serves nobody else, and a fixed
+    # 8787 collides with anyone else's cluster on a shared machine.
+    with LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
+                      dashboard_address="127.0.0.1:0", silence_logs=logging.ERROR) as cluster, Client(cluster) as client:
         yield client
 
 

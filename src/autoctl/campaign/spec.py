@@ -245,13 +245,13 @@ class Campaign(_Model):
                 goals_sha256=_goals_sha256(where, goals_path) if goals_path else None,
                 operating_point=op.name, nominal_overrides=dict(op.nominal),
                 design_options=dict(self.design_options)))
-        if not tasks:
-            raise UserInputError("operating_points", "no plant has an operating point that applies to it.",
-                                 "add an operating point without 'plants', e.g. {name = 'nominal'}.")
         for plant_path in plants:
             if not any(t.plant_path == plant_path for t in tasks):
                 raise UserInputError("operating_points", f"no operating point applies to {plant_path}.",
                                      "add one without 'plants' (e.g. {name = 'nominal'}) or list the plant in one.")
+        if not tasks:
+            raise UserInputError("operating_points", "no plant has an operating point that applies to it.",
+                                 "add an operating point without 'plants', e.g. {name = 'nominal'}.")
         ids = [t.design_id for t in tasks]
         duplicates = sorted({i for i in ids if ids.count(i) > 1})
         if duplicates:
@@ -357,10 +357,12 @@ def load_campaign(path: str | Path) -> Campaign:
 
 def campaign_from_mapping(raw: dict[str, Any], source: str = "campaign") -> Campaign:
     """Validate a campaign given as a mapping; pydantic's errors become one named UserInputError."""
+    if not isinstance(raw, dict):
+        raise UserInputError(source, f"must be a table of fields, got {type(raw).__name__}.")
     try:
-        campaign = Campaign.model_validate(raw)
-    except ValidationError as exc:
-        raise _named_error(exc, source) from None
+        campaign = Campaign(**raw)
+    except UserInputError as exc:  # named "Campaign: field" by __init__; name the file instead
+        raise UserInputError(f"{source}: {exc.field.removeprefix('Campaign: ')}", exc.problem, exc.fix) from None
     campaign._source = source
     return campaign
 

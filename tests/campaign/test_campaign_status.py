@@ -1,0 +1,52 @@
+"""Campaign progress read from the folder: finished, started (running or interrupted), pending."""
+
+from __future__ import annotations
+
+import io
+import json
+
+from filelock import FileLock
+
+from autoctl.campaign.execution import LOCK_NAME
+from autoctl.campaign.results import MARKER_NAME, run_dir_of
+from autoctl.campaign.status import campaign_progress, render, runner_active, watch
+from support.campaigns import SHORT_BUDGET, small_campaign
+
+
+def _fake_folder(campaign):
+    tasks = campaign.expand()
+    done, started = run_dir_of(campaign.out_dir, tasks[0]), run_dir_of(campaign.out_dir, tasks[1])
+    done.mkdir(parents=True)
+    (done / MARKER_NAME).write_text(json.dumps({"task_sha256": tasks[0].task_sha256, "status": "completed",
+                                                "outcome": {"evaluations": SHORT_BUDGET}}))
+    started.mkdir(parents=True)
+    (started / "evaluations.jsonl").write_text("{}\n" * 4)
+    return tasks
+
+
+def test_progress_counts_designs_and_credits_started_ones_by_their_evaluations(tmp_path):
+    campaign = small_campaign(tmp_path)
+    _fake_folder(campaign)
+    progress = campaign_progress(campaign)
+    assert (progress.total, progress.completed, progress.started, progress.pending) == (4, 1, 1, 2)
+    assert progress.evaluations == SHORT_BUDGET + 4
+    assert progress.fraction == (1 + 4 / SHORT_BUDGET) / 4
+    assert not progress.running
+    assert "1/4 designs (1 completed, 0 failed, 1 interrupted, 2 pending)" in render(progress)
+
+
+def test_a_held_campaign_lock_means_a_runner_is_active(tmp_path):
+    campaign = small_campaign(tmp_path)
+    _fake_folder(campaign)
+    lock = FileLock(str(campaign.out_dir / LOCK_NAME))
+    with lock:
+        assert runner_active(campaign.out_dir)
+        assert "1 started" in render(campaign_progress(campaign))
+    assert not runner_active(campaign.out_dir)
+
+
+def test_status_prints_once_when_nothing_runs(tmp_path):
+    campaign = small_campaign(tmp_path)
+    stream = io.StringIO()
+    progress = watch(campaign, stream=stream, interval_s=0.01)
+    assert progress.pending == 4 and stream.getvalue().count("\n") == 1 and "stopped" in stream.getvalue()
