@@ -5,6 +5,8 @@ from __future__ import annotations
 import subprocess
 import sys
 
+import pytest
+
 from support.plants import GAS_PREHEATER, QUADRUPLE_TANK
 
 from autoctl.cli import EXIT_DESIGN_FAILED, EXIT_OK, EXIT_USER_ERROR, main
@@ -63,3 +65,23 @@ def test_a_design_failure_has_its_own_exit_code(tmp_path, capsys, monkeypatch):
     monkeypatch.setattr(design_module, "design", failing_design)
     assert main(["design", str(GAS_PREHEATER), "--out", str(tmp_path / "o"), "--quiet"]) == EXIT_DESIGN_FAILED
     assert "design failed" in capsys.readouterr().err
+
+
+def test_campaign_errors_name_the_spec_field(tmp_path, capsys):
+    spec = tmp_path / "c.toml"
+    spec.write_text(f'out = "o"\nplants = ["{QUADRUPLE_TANK}"]\npresets = ["paper", "fastest"]\n')
+    assert main(["campaign", str(spec)]) == EXIT_USER_ERROR
+    assert f"{spec}: presets[1]: unknown preset" in capsys.readouterr().err
+    assert main(["campaign", str(tmp_path / "missing.toml")]) == EXIT_USER_ERROR
+    assert "no such campaign file" in capsys.readouterr().err
+    spec.write_text(f'out = "o"\nplants = ["{QUADRUPLE_TANK}"]\n')
+    assert main(["campaign", str(spec), "--status"]) == EXIT_OK
+    assert "0/1 designs (0 completed, 0 failed, 0 interrupted, 1 pending)" in capsys.readouterr().out
+
+
+@pytest.mark.allow_network
+def test_an_unreachable_scheduler_is_a_user_error(tmp_path, capsys):
+    spec = tmp_path / "c.toml"
+    spec.write_text(f'out = "o"\nplants = ["{QUADRUPLE_TANK}"]\n')
+    assert main(["campaign", str(spec), "--scheduler", "tcp://127.0.0.1:9", "--quiet"]) == EXIT_USER_ERROR
+    assert "cannot reach a Dask scheduler" in capsys.readouterr().err

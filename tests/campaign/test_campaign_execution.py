@@ -59,6 +59,7 @@ def test_a_rerun_skips_finished_designs_and_the_markers_record_memory(serial_ref
         assert memory["sandbox_rss_peak_mb"] > 10  # the generated modules ran in sandbox children
 
 
+@pytest.mark.slow
 @pytest.mark.allow_network
 def test_killing_a_worker_mid_campaign_still_gives_the_uninterrupted_evidence(tmp_path, serial_reference):
     from distributed import Client, LocalCluster
@@ -100,6 +101,7 @@ def test_killing_a_worker_mid_campaign_still_gives_the_uninterrupted_evidence(tm
     _assert_same_evidence(campaign, serial_reference)
 
 
+@pytest.mark.slow
 def test_ctrl_c_then_rerun_runs_only_the_unfinished_designs(tmp_path, serial_reference):
     campaign = small_campaign(tmp_path / "interrupted")
     spec = _spec_file(campaign, tmp_path / "campaign.toml")
@@ -130,6 +132,7 @@ def test_ctrl_c_then_rerun_runs_only_the_unfinished_designs(tmp_path, serial_ref
     _assert_same_evidence(campaign, serial_reference)
 
 
+@pytest.mark.slow
 @pytest.mark.allow_network
 def test_a_campaign_on_a_separately_started_scheduler_and_workers(tmp_path, serial_reference):
     scheduler_file = tmp_path / "scheduler.json"
