@@ -19,7 +19,7 @@ import json
 from pathlib import Path
 from typing import Any
 
-from ..generation.atomic import atomic_write_text
+from ..evidence.atomic import atomic_write_text
 from .spec import DesignTask
 
 _OVERRIDE_BLOCK = '''
@@ -55,9 +55,19 @@ def operating_point_model(task: DesignTask, run_dir: Path) -> Path:
     return derived
 
 
+def check_preset(preset: str) -> None:
+    """Raise the library's own UserInputError for an unknown preset (so a new preset is known at once)."""
+    from ..strategies.base import DesignOptions
+
+    DesignOptions(preset=preset)
+
+
 def design_accepts(option: str) -> bool:
     """Whether the installed design() takes ``option`` (goals arrive with another issue)."""
-    from ..orchestration import design as design_module
+    import importlib
+
+    # the module, not the function the package re-exports under the same name
+    design_module = importlib.import_module("autoctl.orchestration.design")
 
     config = getattr(design_module, "DesignConfig", None)
     if config is not None and option in getattr(config, "model_fields", {}):

@@ -30,7 +30,7 @@ from pathlib import Path
 from typing import Any, Callable
 
 from ..errors import AutoctlError, GenerationError, ScenarioError, UserInputError
-from ..generation.atomic import atomic_write_text
+from ..evidence.atomic import atomic_write_text
 from .results import MARKER_NAME, collect_rows, is_finished, is_success, outcome_from_evidence, read_marker, run_dir_of, write_table
 from .spec import Campaign, DesignTask, LLMLimits, campaign_json
 

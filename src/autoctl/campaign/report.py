@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from ..generation.atomic import atomic_write_text
+from ..evidence.atomic import atomic_write_text
 from .results import FACTOR_COLUMNS
 
 BOX_PLOT = "figures/reduction_by_preset_and_plant.png"

@@ -22,7 +22,7 @@ import json
 from pathlib import Path
 from typing import Any
 
-from ..generation.atomic import atomic_write_text
+from ..evidence.atomic import atomic_write_text
 from .spec import DesignTask
 
 MARKER_NAME = "campaign-design.json"

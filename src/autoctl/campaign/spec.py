@@ -281,13 +281,13 @@ def _resolve(base_dir: str | Path, path: str | Path) -> Path:
 def _check_levels(campaign: Campaign, entry: DesignEntry | None = None, where: str = "") -> None:
     """Presets and backends are checked by the library's own code, so a new one is known at once."""
     from ..backends.registry import resolve_backend
-    from ..generation.pipeline import DesignOptions
+    from .adapter import check_preset
 
     presets = [(f"{where}.preset", entry.preset)] if entry else [(f"presets[{i}]", p) for i, p in enumerate(campaign.presets)]
     backends = [(f"{where}.backend", entry.backend)] if entry else [(f"backends[{i}]", b) for i, b in enumerate(campaign.backends)]
     for field, preset in presets:
         try:
-            DesignOptions(preset=preset)
+            check_preset(preset)
         except UserInputError as exc:
             raise UserInputError(field, exc.problem, exc.fix) from None
     options = dict(campaign.design_options.get("backend_options") or {})
