@@ -1,7 +1,7 @@
 """A campaign on a 2-worker LocalCluster against the same designs run serially in one process.
 
 The campaign: every example plant x presets {paper, simc} x seeds {0, 1, 2} (12 designs), template
-backend, ``--budget`` evaluations each. Timed:
+backend, design()'s default budget (55 evaluations) or ``--budget``. Timed:
 
 a. serial: ``run_campaign(scheduler="serial")``, every design one after another in this process;
 b. distributed: ``run_campaign(n_workers=2)``, a fresh LocalCluster (2 processes, one thread each),
@@ -13,7 +13,7 @@ is shared), memory per worker process (peak RSS) and per design (RSS increase of
 during the design; sandbox children at their peak). Run from the repository root::
 
     .venv/bin/python bench/bench_campaign.py                 # prints the table, writes JSON under --out
-    .venv/bin/python bench/bench_campaign.py --budget 20     # shorter designs
+    .venv/bin/python bench/bench_campaign.py --budget 30     # shorter designs
 
 Figures go to ``<out>/bench_campaign.json``; docs/benchmarks.md quotes a run.
 """
@@ -37,7 +37,7 @@ from autoctl.campaign.spec import Campaign
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def _campaign(out: Path, budget: int) -> Campaign:
+def _campaign(out: Path, budget: int | None) -> Campaign:
     return Campaign(name="bench", out=str(out), plants=[str(ROOT / "examples" / "*" / "*_model.py")],
                     presets=["paper", "simc"], seeds=[0, 1, 2], budgets=[budget])
 
@@ -53,7 +53,7 @@ def _timed(campaign: Campaign, **kwargs) -> tuple[float, tuple[float, float, flo
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--budget", type=int, default=30, help="evaluations per design (default 30)")
+    parser.add_argument("--budget", type=int, default=None, help="evaluations per design (default: design()'s, 55)")
     parser.add_argument("--out", type=Path, default=ROOT / "runs" / "bench_campaign", help="scratch folder")
     args = parser.parse_args()
     shutil.rmtree(args.out, ignore_errors=True)

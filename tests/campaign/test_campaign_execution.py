@@ -145,7 +145,7 @@ def test_a_campaign_on_a_separately_started_scheduler_and_workers(tmp_path, seri
         while not scheduler_file.is_file() and time.monotonic() < deadline:
             time.sleep(0.1)
         address = json.loads(scheduler_file.read_text())["address"]
-        workers = subprocess.Popen([str(DASK), "worker", "--scheduler-file", str(scheduler_file), "--nworkers", "2",
+        workers = subprocess.Popen([str(DASK), "worker", "--scheduler-file", str(scheduler_file), "--nworkers", "1",
                                     "--nthreads", "1", *common], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         campaign = small_campaign(tmp_path / "remote", seeds=[0])
         spec = _spec_file(campaign, tmp_path / "campaign.toml")

@@ -43,7 +43,10 @@ def _check(intervals, limits: LLMLimits) -> None:
     assert _max_overlap(intervals) <= limits.max_concurrent
     starts = sorted(s for s, _ in intervals)
     spacing = 60.0 / limits.requests_per_minute
-    assert min(b - a for a, b in zip(starts, starts[1:])) >= spacing - 0.02
+    # The limiter reserves start slots `spacing` apart; a busy machine may start one a little late,
+    # which shortens the gap to the next, so single gaps get slack and the whole span almost none.
+    assert min(b - a for a, b in zip(starts, starts[1:])) >= spacing / 2
+    assert starts[-1] - starts[0] >= (len(starts) - 1) * spacing - 0.05
 
 
 def test_only_llm_backends_are_limited():

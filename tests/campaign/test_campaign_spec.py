@@ -112,3 +112,14 @@ def test_a_toml_error_names_the_file_and_the_field(tmp_path):
     spec.write_text("out = [\n")
     with pytest.raises(UserInputError, match="not valid TOML"):
         load_campaign(spec)
+
+
+def test_import_autoctl_and_a_campaign_spec_stay_light():
+    import subprocess
+    import sys
+
+    code = ("import sys, autoctl; autoctl.Campaign; import autoctl.campaign.execution, autoctl.campaign.status; "
+            "print(sorted(m for m in ('dask', 'distributed', 'torch', 'casadi', 'matplotlib') if m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == "[]"

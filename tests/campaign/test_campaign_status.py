@@ -50,3 +50,34 @@ def test_status_prints_once_when_nothing_runs(tmp_path):
     stream = io.StringIO()
     progress = watch(campaign, stream=stream, interval_s=0.01)
     assert progress.pending == 4 and stream.getvalue().count("\n") == 1 and "stopped" in stream.getvalue()
+
+
+def test_status_stays_live_while_a_runner_holds_the_campaign(tmp_path):
+    import threading
+    import time
+
+    campaign = small_campaign(tmp_path)
+    tasks = _fake_folder(campaign)
+    lock = FileLock(str(campaign.out_dir / LOCK_NAME))
+    locked = threading.Event()
+
+    def finish_a_design_then_stop():  # the "runner": takes and gives back the lock in its own thread
+        lock.acquire()
+        locked.set()
+        time.sleep(0.3)
+        folder = run_dir_of(campaign.out_dir, tasks[2])
+        folder.mkdir(parents=True)
+        (folder / MARKER_NAME).write_text(json.dumps({"task_sha256": tasks[2].task_sha256, "status": "failed"}))
+        time.sleep(0.3)
+        lock.release()
+
+    runner = threading.Thread(target=finish_a_design_then_stop)
+    runner.start()
+    locked.wait(5)
+    stream = io.StringIO()
+    progress = watch(campaign, stream=stream, interval_s=0.05)
+    runner.join()
+    lines = stream.getvalue().splitlines()
+    assert "1/4 designs" in lines[0] and "running" in lines[0]
+    assert any("2/4 designs (1 completed, 1 failed" in line and "running" in line for line in lines)
+    assert "stopped" in lines[-1] and progress.failed == 1
