@@ -97,6 +97,8 @@ def run_design_task(task: DesignTask, run_dir: Path, backend: Any = None):
         options["solve_steady_state"] = True
     if task.budget is not None:
         options["budget"] = task.budget
+    if backend is not None:
+        options.pop("backend_options", None)  # they built ``backend`` already
     if task.goals_path is not None and design_accepts("goals"):
         options["goals"] = task.goals_path
     return design(model, backend if backend is not None else task.backend, out_dir=run_dir, preset=task.preset,

@@ -168,6 +168,10 @@ class Campaign(_Model):
         if unknown:
             raise ValueError(f"unknown or campaign-owned option(s) {unknown}; allowed: {', '.join(FIXED_DESIGN_OPTIONS)}"
                              " (preset, seed, budget, backend, goals are factors; out_dir is set per design)")
+        if "api_key" in dict(options.get("backend_options") or {}):
+            # campaign.json, every design's task and marker record the options: no secrets there
+            raise ValueError("backend_options.api_key would be written into campaign.json and every run folder; "
+                             "set api_key_env = 'NAME_OF_THE_VARIABLE' and export it where the workers start")
         return options
 
     @model_validator(mode="after")
