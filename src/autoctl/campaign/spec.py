@@ -307,18 +307,11 @@ def _check_levels(campaign: Campaign, entry: DesignEntry | None = None, where: s
 
 
 def _load_metadata(field: str, path: Path):
-    """Parse the model's MODEL_METADATA (importing the file) so overrides can be checked by name."""
-    from ..errors import PlantContractError
-    from ..plant.adapter import _import_source
-    from ..plant.metadata import parse_metadata
+    """Load the plant once, up front: a broken model fails here, naming itself, not on a worker."""
+    from ..plant.adapter import load_plant
 
     try:
-        module, _ = _import_source(path)
-        if not hasattr(module, "MODEL_METADATA"):
-            raise PlantContractError("MODEL_METADATA", f"{path} defines no MODEL_METADATA dict.", "see docs/source-model.md.")
-        import copy
-
-        return parse_metadata(copy.deepcopy(module.MODEL_METADATA))
+        return load_plant(path)
     except UserInputError as exc:
         raise UserInputError(field, f"{path}: {exc}", "fix the model (docs/source-model.md).") from None
 
@@ -330,9 +323,9 @@ def _check_overrides(op: OperatingPoint, meta, index: int) -> None:
         if name not in channels:
             raise UserInputError(field, f"{meta.name} has no MV or disturbance {name!r}.",
                                  f"use one of {sorted(channels)} (CV and state nominals are solved, not set).")
-        bounds = getattr(channels[name], "bounds", None)
-        if bounds is not None and not bounds[0] <= value <= bounds[1]:
-            raise UserInputError(field, f"{value!r} lies outside {name}'s bounds {list(bounds)}.",
+        lower, upper = channels[name].lower, channels[name].upper
+        if (lower is not None and value < lower) or (upper is not None and value > upper):
+            raise UserInputError(field, f"{value!r} lies outside {name}'s bounds [{lower}, {upper}].",
                                  "choose a nominal value within the bounds.")
 
 
