@@ -71,7 +71,7 @@ def test_campaign_errors_name_the_spec_field(tmp_path, capsys):
     spec = tmp_path / "c.toml"
     spec.write_text(f'out = "o"\nplants = ["{QUADRUPLE_TANK}"]\npresets = ["paper", "fastest"]\n')
     assert main(["campaign", str(spec)]) == EXIT_USER_ERROR
-    assert f"{spec}: presets[1]: unknown preset" in capsys.readouterr().err
+    assert f"{spec}: presets[1]: " in capsys.readouterr().err
     assert main(["campaign", str(tmp_path / "missing.toml")]) == EXIT_USER_ERROR
     assert "no such campaign file" in capsys.readouterr().err
     spec.write_text(f'out = "o"\nplants = ["{QUADRUPLE_TANK}"]\n')

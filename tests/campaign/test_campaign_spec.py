@@ -18,10 +18,10 @@ def _error(**fields) -> UserInputError:
 
 
 def test_the_product_of_the_factors_gives_one_task_per_combination(tmp_path):
-    tasks = small_campaign(tmp_path, budgets=[10, 12]).expand()
+    tasks = small_campaign(tmp_path, budgets=[13, 20]).expand()
     assert len(tasks) == 1 * 2 * 2 * 2
     assert {(t.preset, t.seed, t.budget) for t in tasks} == {(p, s, b) for p in ("paper", "simc") for s in (0, 1)
-                                                              for b in (10, 12)}
+                                                              for b in (13, 20)}
     assert len({t.design_id for t in tasks}) == len(tasks)
     assert all(t.plant_name == "quadruple_tank" and t.design_options == {"n_mesh": 2} for t in tasks)
 
@@ -68,7 +68,10 @@ def test_toml_paths_are_relative_to_the_file(tmp_path):
 @pytest.mark.parametrize("fields, where, says", [
     ({"plants": ["/nonexistent/model.py"]}, "plants[0]", "no such file"),
     ({"plants": ["/nonexistent/*.py"]}, "plants[0]", "matches no file"),
-    ({"plants": [str(QUADRUPLE_TANK)], "presets": ["fast"]}, "presets[0]", "unknown preset"),
+    ({"plants": [str(QUADRUPLE_TANK)], "presets": ["fast"]}, "presets[0]", "'paper'"),
+    ({"plants": [str(QUADRUPLE_TANK)], "budgets": [20, 11]}, "budgets[1]", "at least 16"),
+    ({"plants": [str(QUADRUPLE_TANK)], "design_options": {"n_mesh": -1}}, "design_options.n_mesh", "greater"),
+    ({"plants": [str(QUADRUPLE_TANK)], "design_options": {"n_mesh_": 1}}, "design_options.n_mesh_", "unknown"),
     ({"plants": [str(QUADRUPLE_TANK)], "backends": ["nosuch:model"]}, "backends[0]", "nosuch"),
     ({"plants": [str(QUADRUPLE_TANK)], "goals": ["/nonexistent/goals.toml"]}, "goals[0]", "no such goals file"),
     ({"plants": [str(QUADRUPLE_TANK)], "operating_points": [{"name": "x", "nominal": {"T_in": 300.0}}]},
@@ -89,6 +92,7 @@ def test_bad_specs_name_the_field_before_anything_runs(fields, where, says):
     ({"plants": [str(QUADRUPLE_TANK)], "seeds": [-1]}, "seeds"),
     ({"plants": [str(QUADRUPLE_TANK)], "budgets": [1]}, "budgets"),
     ({"plants": [str(QUADRUPLE_TANK)], "design_options": {"out_dir": "y"}}, "design_options"),
+    ({"plants": [str(QUADRUPLE_TANK)], "design_options": {"cache_dir": "y"}}, "design_options"),
     ({"plants": [str(QUADRUPLE_TANK)], "designs": [{"plant": str(QUADRUPLE_TANK)}]}, "campaign"),
     ({}, "campaign"),
     ({"plants": [str(QUADRUPLE_TANK)], "sedes": [1]}, "sedes"),

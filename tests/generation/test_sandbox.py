@@ -34,33 +34,26 @@ VALID_PAIRING = '''\
 """Pair each CV with the MV of largest relative gain (a 2x2 RGA rule)."""
 from __future__ import annotations
 
-from dataclasses import dataclass
-
-import numpy as np
+import math
 
 
-@dataclass(frozen=True)
-class Loop:
-    mv: str
-    cv: str
-
-
-def relative_gains(gains):
-    g = np.array(gains, dtype=float)
-    return g * np.linalg.inv(g).T
+def relative_gain_11(gains):
+    (a, b), (c, d) = gains
+    return a * d / (a * d - b * c)
 
 
 def select_pairing(plant, gains, mvs, cvs):
-    rga = relative_gains(gains)
-    diagonal = rga[0, 0] >= 0.5
+    lambda_11 = relative_gain_11(gains)
+    diagonal = lambda_11 >= 0.5
     order = [0, 1] if diagonal else [1, 0]
-    loops = [Loop(mvs[j], cvs[i]) for i, j in enumerate(order)]
-    print("RGA diagonal:", rga[0, 0])
+    loops = [(mvs[j], cvs[i]) for i, j in enumerate(order)]
+    print("RGA diagonal:", round(lambda_11, 4))
     return {
-        "pairs": [[loop.mv, loop.cv] for loop in loops],
-        "rga": rga,
-        "diagonal": np.bool_(diagonal),
-        "lambda_11": rga[0, 0],
+        "pairs": [[mv, cv] for mv, cv in loops],
+        "rga": [[lambda_11, 1 - lambda_11], [1 - lambda_11, lambda_11]],
+        "diagonal": diagonal,
+        "lambda_11": lambda_11,
+        "finite": math.isfinite(lambda_11),
     }
 '''
 PAIRING_ARGS = {"gains": [[2.0, 0.5], [0.3, 1.0]], "mvs": ["F", "Q"], "cvs": ["L", "T"]}
@@ -88,7 +81,8 @@ def test_valid_module_runs_and_returns_json_data():
     assert np.allclose(outcome.result["rga"], [[rga_11, 1 - rga_11], [1 - rga_11, rga_11]])
     assert "RGA diagonal: 1.08" in outcome.stdout_tail
     assert 0 < outcome.wall_time_s < FAST.timeout_s
-    assert any(fact.startswith("network:") for fact in outcome.isolation)
+    assert any(fact.startswith("launcher:") for fact in outcome.isolation)
+    assert any(fact.startswith("namespaces:") for fact in outcome.isolation)
 
 
 def test_printing_a_lot_is_captured_truncated_and_not_an_error():
@@ -135,9 +129,9 @@ def test_exception_reports_type_message_and_generated_frames_only():
 
 def test_runtime_guards_back_up_the_static_policy():
     # Statically innocent, dynamically refused: a module reached through an allowed one.
-    error = rejected("import numpy as np\ndef select_pairing(plant):\n    return str(np.version)\n")
+    error = rejected("import statistics\ndef select_pairing(plant):\n    return str(statistics.random)\n")
     assert error.stage == "sandbox"
-    assert "module 'numpy.version' is not reachable" in error.reason
+    assert "module 'random' is not reachable" in error.reason
 
 
 def test_timeout_kills_the_worker(monkeypatch):
@@ -262,7 +256,7 @@ def test_child_cannot_write_files_anywhere():
 
 def test_child_has_no_network_when_namespaces_are_available():
     outcome = run("def select_pairing(plant):\n    return 1\n")
-    if "network: private namespace (loopback only)" not in outcome.isolation:
+    if "net" not in next(f for f in outcome.isolation if f.startswith("namespaces:")).split(";")[0]:
         pytest.skip("network namespaces are unavailable here; see docs/threat-model.md")
     result = probe_report(
         """
@@ -274,7 +268,7 @@ def test_child_has_no_network_when_namespaces_are_available():
             report(str(error))
         """
     )
-    assert "unreachable" in result.lower()
+    assert "unreachable" in result.lower() or "not permitted" in result.lower()
 
 
 def test_child_cannot_raise_its_own_limits():
@@ -291,22 +285,33 @@ def test_child_cannot_raise_its_own_limits():
     assert result != "raised"
 
 
-def test_timeout_kills_the_whole_process_group():
+def test_timeout_kills_everything_the_module_started():
+    marker = f"{time.monotonic_ns() % 10**6 + 100}.5"
     raw = probe(
-        """
+        f"""
         import subprocess, time
-        grandchild = subprocess.Popen(["sleep", "60"])
+        grandchild = subprocess.Popen(["sleep", "{marker}"])
         report(grandchild.pid)
         time.sleep(60)
         """,
         limits=SandboxLimits(timeout_s=2.0, memory_mb=512),
     )
     assert raw.timed_out
-    grandchild = json.loads(raw.channel)
     deadline = time.monotonic() + 5
-    while time.monotonic() < deadline and _alive(grandchild):
+    while time.monotonic() < deadline and _running_with_argument(marker):
         time.sleep(0.05)
-    assert not _alive(grandchild)
+    assert not _running_with_argument(marker)
+
+
+def _running_with_argument(argument: str) -> bool:
+    for entry in os.listdir("/proc"):
+        try:
+            with open(f"/proc/{entry}/cmdline", "rb") as file:
+                if argument.encode() in file.read().split(b"\0") and _alive(int(entry)):
+                    return True
+        except (OSError, ValueError):
+            continue
+    return False
 
 
 def _alive(pid: int) -> bool:
@@ -327,13 +332,24 @@ def test_guarded_getattr_refuses_private_io_and_foreign_modules():
             worker.guarded_getattr(target, name)
     with pytest.raises(AttributeError, match="not reachable"):
         worker.guarded_getattr(np, "version")
-    assert worker.guarded_getattr(np, "linalg") is np.linalg
+    with pytest.raises(AttributeError, match="not reachable"):
+        worker.guarded_getattr(np, "linalg")  # numpy is no longer offered to generated code at all
+    import math
+    import statistics
+
+    assert worker.guarded_getattr(statistics, "math") is math
     assert worker.guarded_hasattr(np, "_core") is False
 
 
 def test_guarded_import_honours_the_allowlist():
-    assert worker.guarded_import("numpy.linalg", fromlist=("inv",)) is np.linalg
-    for name, fromlist, level in [("os", (), 0), ("numpy", ("ctypeslib",), 0), ("numpy", (), 1), ("numpy", ("*",), 0)]:
+    import math
+
+    assert worker.guarded_import("math", fromlist=("sqrt",)) is math
+    facade = worker.guarded_import("autoctl.strategies.context", fromlist=("StrategyContext",))
+    assert [name for name in vars(facade) if not name.startswith("_")] == ["StrategyContext"]
+    for name, fromlist, level in [("os", (), 0), ("numpy", ("ctypeslib",), 0), ("math", (), 1), ("math", ("*",), 0),
+                                  ("numpy.linalg", ("inv",), 0), ("autoctl.strategies.context", ("ControllerSpec",), 0),
+                                  ("autoctl.strategies.context", (), 0), ("dataclasses", ("make_dataclass",), 0)]:
         with pytest.raises((ImportError, AttributeError)):
             worker.guarded_import(name, fromlist=fromlist, level=level)
 
@@ -353,6 +369,9 @@ def test_curated_builtins_lack_every_escape():
         assert name not in builtins
     with pytest.raises(TypeError):
         builtins["type"]("X", (), {})
+    with pytest.raises(TypeError, match="of a class"):
+        builtins["type"](int)  # the real type, and with it the three-argument form
+    assert "hash" not in builtins  # an address leak
 
 
 @pytest.mark.parametrize(
@@ -376,19 +395,6 @@ def test_result_conversion_turns_numpy_into_plain_data():
     assert type(converted["b"]) is float and type(converted["c"][0]) is int
 
 
-def test_unprivileged_user_is_used_when_it_can_run_the_interpreter(monkeypatch):
-    # This checkout's interpreter may sit under a 0700 /root, where uid 65534 cannot reach it; a
-    # world-readable system interpreter shows the uid switch itself works.
-    system_python = "/usr/bin/python3"
-    if os.geteuid() != 0 or not os.access(system_python, os.X_OK):
-        pytest.skip("needs root and a system interpreter")
-    monkeypatch.setattr(sandbox, "_unprivileged_user_can_run_worker", lambda: True)
-    code = "import os, sys, json; os.write(int(sys.argv[1]), json.dumps([os.getuid(), os.getgid(), os.getgroups()]).encode())"
-    raw = sandbox._launch(lambda fd: [system_python, "-I", "-c", code, str(fd)], b"", PROBE_LIMITS)
-    assert raw.returncode == 0, raw.stderr_tail
-    assert json.loads(raw.channel) == [sandbox.UNPRIVILEGED_ID, sandbox.UNPRIVILEGED_ID, []]
-
-
 def test_memory_bomb_that_touches_its_pages_is_a_memory_rejection():
     error = rejected(
         "def select_pairing(plant):\n    hoard = []\n    while True:\n        hoard.append('x' * 10_000_000)\n",
@@ -396,3 +402,17 @@ def test_memory_bomb_that_touches_its_pages_is_a_memory_rejection():
     )
     assert error.stage == "memory"
     assert "MemoryError" in error.reason
+
+
+def test_weak_host_refuses_untrusted_code_unless_the_user_opts_in(monkeypatch):
+    from autoctl.generation import isolation
+
+    weak = isolation.HostSupport(None, False, False, ("bubblewrap is not installed (apt-get install bubblewrap)",))
+    monkeypatch.setattr(isolation, "host_support", lambda: weak)
+    module = "def f(ctx):\n    return 1\n"
+    with pytest.raises(SandboxUnavailable, match="allow-weak-sandbox") as caught:
+        run_in_sandbox(module, entry="f", context_spec={}, limits=SandboxLimits(timeout_s=10.0, require_full_isolation=True))
+    assert "bubblewrap is not installed" in str(caught.value)
+    outcome = run_in_sandbox(module, entry="f", context_spec={}, limits=SandboxLimits(timeout_s=10.0))
+    assert outcome.result == 1
+    assert outcome.isolation[0].startswith("launcher: degraded")

@@ -28,10 +28,10 @@ from pydantic import BaseModel, ConfigDict, Field, PrivateAttr, ValidationError,
 
 from ..errors import UserInputError
 
-#: design() options a campaign may fix for every design; the factors and the run folder are the
-#: campaign's own business, and a progress callable cannot travel to a worker.
-FIXED_DESIGN_OPTIONS = ("n_mesh", "q", "anti_windup", "jit", "dt_control_s", "rk4_substeps", "kp_factors",
-                        "ki_factors", "tuning_options", "sandbox_timeout_s", "solve_steady_state", "backend_options")
+#: design() options the campaign sets itself: the factors, the run folder and its resume, and what
+#: cannot travel to a worker in a TOML file (callables, strategy objects). Every other design()
+#: option may be fixed under ``design_options`` and is validated by design()'s own configuration.
+CAMPAIGN_OWNED_OPTIONS = ("out_dir", "preset", "seed", "budget", "resume", "progress", "strategies", "cache_dir")
 
 
 class _Model(BaseModel):
@@ -164,10 +164,10 @@ class Campaign(_Model):
     @field_validator("design_options")
     @classmethod
     def _known_design_options(cls, options):
-        unknown = sorted(set(options) - set(FIXED_DESIGN_OPTIONS))
-        if unknown:
-            raise ValueError(f"unknown or campaign-owned option(s) {unknown}; allowed: {', '.join(FIXED_DESIGN_OPTIONS)}"
-                             " (preset, seed, budget, backend, goals are factors; out_dir is set per design)")
+        owned = sorted(set(options) & set(CAMPAIGN_OWNED_OPTIONS))
+        if owned:
+            raise ValueError(f"{owned} are set by the campaign, not under design_options (preset, seed, budget, "
+                             "backend and goals are factors; each design gets its own run folder and cache)")
         if "api_key" in dict(options.get("backend_options") or {}):
             # campaign.json, every design's task and marker record the options: no secrets there
             raise ValueError("backend_options.api_key would be written into campaign.json and every run folder; "
@@ -242,6 +242,7 @@ class Campaign(_Model):
             _check_overrides(op, meta, [o.name for o in self.operating_points].index(op.name))
             if index is not None:
                 _check_levels(self, entry, where)
+            _check_design_options(self, entry, len(meta.cvs), where if index is not None else None)
             goals_path = _resolve(self.base_dir, entry.goals) if entry.goals else None
             tasks.append(DesignTask(
                 plant_path=str(path), plant_name=meta.name, preset=entry.preset, backend=entry.backend,
@@ -285,13 +286,13 @@ def _resolve(base_dir: str | Path, path: str | Path) -> Path:
 def _check_levels(campaign: Campaign, entry: DesignEntry | None = None, where: str = "") -> None:
     """Presets and backends are checked by the library's own code, so a new one is known at once."""
     from ..backends.registry import resolve_backend
-    from .adapter import check_preset
+    from .adapter import check_design_config
 
     presets = [(f"{where}.preset", entry.preset)] if entry else [(f"presets[{i}]", p) for i, p in enumerate(campaign.presets)]
     backends = [(f"{where}.backend", entry.backend)] if entry else [(f"backends[{i}]", b) for i, b in enumerate(campaign.backends)]
     for field, preset in presets:
         try:
-            check_preset(preset)
+            check_design_config({"preset": preset})
         except UserInputError as exc:
             raise UserInputError(field, exc.problem, exc.fix) from None
     options = dict(campaign.design_options.get("backend_options") or {})
@@ -304,6 +305,26 @@ def _check_levels(campaign: Campaign, entry: DesignEntry | None = None, where: s
         for i, goals in enumerate(campaign.goals):
             if goals is not None:
                 _goals_sha256(f"goals[{i}]", _resolve(campaign.base_dir, goals))
+
+
+def _check_design_options(campaign: Campaign, entry: DesignEntry, n_loops: int, where: str | None) -> None:
+    """design()'s own validation of the options every design gets, the budget against the loop count."""
+    from .adapter import check_design_config
+
+    options = {**campaign.design_options, "preset": entry.preset, "seed": entry.seed}
+    if entry.budget is not None:
+        options["budget"] = entry.budget
+    try:
+        check_design_config(options, n_loops=n_loops)
+    except UserInputError as exc:
+        head = exc.field.split(".")[0].split("(")[-1].rstrip("=.)")
+        if head in ("budget", "preset", "seed"):
+            field = f"{where}.{head}" if where else {"budget": f"budgets[{campaign.budgets.index(entry.budget)}]",
+                                                      "preset": f"presets[{campaign.presets.index(entry.preset)}]",
+                                                      "seed": f"seeds[{campaign.seeds.index(entry.seed)}]"}[head]
+        else:
+            field = f"design_options.{exc.field.removeprefix('design(').rstrip('=.)')}"
+        raise UserInputError(field, exc.problem, exc.fix) from None
 
 
 def _load_metadata(field: str, path: Path):

@@ -22,7 +22,7 @@ import hashlib
 import json
 import re
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any, Callable, Mapping, Sequence
 
@@ -66,6 +66,8 @@ class AttemptRecord:
     validation_time_s: float = 0.0
     cached: bool = False
     module_path: str | None = None
+    #: The sandbox confinement the parent measured for this attempt's run (None: not run).
+    isolation: list[str] | None = None
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -148,6 +150,10 @@ def run_design_generation(
     """
     if plant.source_path is None:
         raise UserInputError("plant", "generation needs a plant loaded from a source file.", "use load_plant(path).")
+    if backend.name == "template":
+        # The template backend's modules are the library's own text: they may run under whatever
+        # confinement the host offers (the evidence records which).
+        limits = replace(limits, require_full_isolation=False)
     run = _GenerationRun(plant, backend, Path(workdir), dict(metadata), options,
                          ArtifactCache(cache_dir) if cache_dir is not None else None, limits, on_attempt,
                          {"plant_path": plant.source_path, "dt_control_s": options.dt_control_s,
@@ -197,7 +203,7 @@ class _GenerationRun:
         outcome = run_in_sandbox(source, entry=task.entry, context_spec=self.context_spec,
                                  args={k: _as_json(v) for k, v in upstream.items()}, limits=self.limits,
                                  filename=task.target_module)
-        return strategy.validate(outcome.result, self.plant, upstream, self.options)
+        return strategy.validate(outcome.result, self.plant, upstream, self.options), list(outcome.isolation)
 
     def hand_written(self, strategy: Strategy) -> None:
         """A trusted, user-supplied strategy: run in-process, validate its result like any other."""
@@ -243,7 +249,7 @@ class _GenerationRun:
         t0 = time.perf_counter()
         target = self.workdir / strategy.task.target_module
         try:
-            value = self.validate(strategy, cached["source"])
+            value, isolation = self.validate(strategy, cached["source"])
         except ArtifactRejected as exc:
             self.record(AttemptRecord(strategy.name, 0, self.backend.name, None, prompt_hash, None, None, False,
                                       exc.stage, f"cached artifact failed re-validation: {exc.reason}", cached=True))
@@ -251,7 +257,8 @@ class _GenerationRun:
         atomic_write_text(target, cached["source"])
         self.record(AttemptRecord(strategy.name, 0, self.backend.name, cached.get("model"), prompt_hash,
                                   prompts.sha256_text(cached["source"]), None, True,
-                                  validation_time_s=time.perf_counter() - t0, cached=True, module_path=str(target)))
+                                  validation_time_s=time.perf_counter() - t0, cached=True, module_path=str(target),
+                                  isolation=isolation))
         self.accept(strategy, value, cached["source"], target)
         return True
 
@@ -288,7 +295,7 @@ class _GenerationRun:
                 module_path=str(attempt_path),
             )
             try:
-                value = self.validate(strategy, source)
+                value, rec.isolation = self.validate(strategy, source)
             except ArtifactRejected as exc:
                 rec.error_stage, rec.error_reason = exc.stage, exc.reason
                 rec.validation_time_s = time.perf_counter() - t0
