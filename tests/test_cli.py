@@ -67,6 +67,14 @@ def test_a_design_failure_has_its_own_exit_code(tmp_path, capsys, monkeypatch):
     assert "design failed" in capsys.readouterr().err
 
 
+def test_margin_and_trust_region_flags_are_checked_before_any_work(tmp_path, capsys):
+    out = tmp_path / "flags"
+    code = main(["design", str(GAS_PREHEATER), "--out", str(out), "--max-ms", "0.5", "--quiet"])
+    assert code == EXIT_USER_ERROR
+    assert "MarginRequirements.max_sensitivity_peak" in capsys.readouterr().err
+    assert not (out / "generated").exists()
+
+
 def test_campaign_errors_name_the_spec_field(tmp_path, capsys):
     spec = tmp_path / "c.toml"
     spec.write_text(f'out = "o"\nplants = ["{QUADRUPLE_TANK}"]\npresets = ["paper", "fastest"]\n')

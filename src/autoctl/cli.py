@@ -67,6 +67,15 @@ def _parser() -> argparse.ArgumentParser:
     d.add_argument("--allow-weak-sandbox", action="store_true",
                    help="run an LLM's code even where this host cannot isolate it fully (see docs/threat-model.md)")
     d.add_argument("--quiet", action="store_true", help="no progress bar")
+    d.add_argument("--trust-region", action=argparse.BooleanOptionalAction, default=None,
+                   help="move the tuning box when the best gains lie on a face (default: on, except --preset paper)")
+    d.add_argument("--penalize-fragile", action=argparse.BooleanOptionalAction, default=None,
+                   help="penalize candidates below the minimum margins like failed runs (default: on for --preset auto)")
+    d.add_argument("--min-phase-margin", type=float, default=None, metavar="DEG",
+                   help="minimum phase margin per loop, degrees (default 30)")
+    d.add_argument("--min-gain-margin", type=float, default=None, metavar="FACTOR",
+                   help="minimum gain-margin factor per loop (default 2)")
+    d.add_argument("--max-ms", type=float, default=None, metavar="MS", help="maximum peak sensitivity per loop (default 2)")
     r = sub.add_parser("report", help="regenerate the report of a finished run from its evidence record")
     r.add_argument("run_dir", help="a run folder written by 'autoctl design'")
     c = sub.add_parser("campaign", help="run many designs (plants x presets x seeds x ...) on Dask",
@@ -119,6 +128,15 @@ def _design(args) -> int:
         options["allow_weak_sandbox"] = True
     if not args.quiet:
         options["progress"] = _Progress()
+    if args.trust_region is not None:
+        options["trust_region"] = args.trust_region
+    if args.penalize_fragile is not None:
+        options["penalize_fragile"] = args.penalize_fragile
+    requirements = {name: value for name, value in (("min_phase_margin_deg", args.min_phase_margin),
+                                                    ("min_gain_margin", args.min_gain_margin),
+                                                    ("max_sensitivity_peak", args.max_ms)) if value is not None}
+    if requirements:
+        options["margin_requirements"] = requirements
     config = DesignConfig.from_options(options)  # every value checked before any work starts
     print(f"autoctl: designing a controller for {args.model} with the {args.backend} backend", file=sys.stderr)
     result = design(args.model, args.backend, config=config)
@@ -137,6 +155,17 @@ def _report(args) -> int:
     files = write_report(args.run_dir)
     print(f"report: {getattr(files, 'markdown', files)}")
     return EXIT_OK
+
+
+def _failure_hint(args, started: float) -> None:
+    """Point at the evidence this failed design left (what it established, the failing stage)."""
+    from pathlib import Path
+
+    evidence = Path(args.out) / "evidence.json" if args.command == "design" else None
+    # Only a record written by this command: an error before any work leaves an older one alone.
+    if evidence is not None and evidence.is_file() and evidence.stat().st_mtime >= started:
+        print(f"autoctl: what the design established is in {evidence}; render it with "
+              f"'autoctl report {args.out}'.", file=sys.stderr)
 
 
 def _campaign(args) -> int:
@@ -185,16 +214,20 @@ def main(argv: list[str] | None = None) -> int:
     if args.command is None:
         _parser().print_help()
         return EXIT_USER_ERROR
+    started = time.time() - 1.0  # file times may be rounded down to the second
     try:
         return {"design": _design, "report": _report, "campaign": _campaign}[args.command](args)
     except UserInputError as exc:
         print(f"autoctl: error: {exc}", file=sys.stderr)
+        _failure_hint(args, started)
         return EXIT_USER_ERROR
     except (GenerationError, ScenarioError) as exc:
         print(f"autoctl: design failed: {exc}", file=sys.stderr)
+        _failure_hint(args, started)
         return EXIT_DESIGN_FAILED
     except AutoctlError as exc:
         print(f"autoctl: design failed: {exc}", file=sys.stderr)
+        _failure_hint(args, started)
         return EXIT_DESIGN_FAILED
     except KeyboardInterrupt:
         print("\nautoctl: interrupted; run the same command again to resume.", file=sys.stderr)

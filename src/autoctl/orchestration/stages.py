@@ -45,16 +45,20 @@ from ..generation.prompts import PROMPT_VERSION, templates_hash
 from ..generation.sandbox import SandboxLimits
 from ..plant.adapter import load_plant
 from ..plant.contract import PlantContract
-from ..simulation.engine import ClosedLoopEngine, EngineSettings
-from ..simulation.metrics import Metrics, compute_metrics
+from ..simulation.engine import ClosedLoopEngine, EngineSettings, Evaluation
+from ..simulation.metrics import FAILURE_PENALTY, Metrics, compute_metrics
 from ..simulation.result import SimulationResult
 from ..strategies import default_strategies
 from ..strategies.base import DesignOptions, merge_strategies
 from ..tuning.box import PAPER_KI_FACTORS, PAPER_KP_FACTORS
+from . import assessment
 from .config import DesignConfig
 
 if TYPE_CHECKING:
+    from ..analysis.linear import LinearModel
+    from ..analysis.robustness import MarginCheck
     from ..tuning import ParameterBox, TuningConfig, TuningResult
+    from ..tuning.trust_region import TrustRegionConfig
 
 
 @dataclass(frozen=True)
@@ -75,6 +79,8 @@ class Configured:
     box: ParameterBox
     configuration: dict[str, Any]
     configuration_sha256: str
+    trust_region: TrustRegionConfig | None = None  # None: the fixed box (the paper preset)
+    margin_screen: MarginCheck | None = None  # set: candidates below the minimum margins are penalized
 
 
 @dataclass(frozen=True)
@@ -146,14 +152,20 @@ def design_options(config: DesignConfig) -> DesignOptions:
     return DesignOptions(preset=config.preset, anti_windup=config.anti_windup, dt_control_s=config.dt_control_s)
 
 
-def generate(loaded: Loaded, config: DesignConfig, stages: list[StageSummary]) -> GenerationOutcome:
-    """Every strategy's validated result (generated in the sandbox, cached, or hand-written)."""
+def generate(loaded: Loaded, config: DesignConfig, stages: list[StageSummary], *, on_attempt=None,
+             results: dict[str, Any] | None = None) -> GenerationOutcome:
+    """Every strategy's validated result (generated in the sandbox, cached, or hand-written).
+
+    ``on_attempt`` and ``results`` see each attempt and each accepted result as they happen (so a
+    failed design keeps them; see :mod:`.failure`).
+    """
     t0 = time.perf_counter()
     generation = run_design_generation(
         loaded.plant, loaded.backend, workdir=loaded.out_dir / "generated", metadata=plant_description(loaded.plant),
         options=design_options(config), cache_dir=config.cache_path(loaded.out_dir), strategies=config.strategies,
         limits=SandboxLimits(timeout_s=config.sandbox_timeout_s, require_full_isolation=not config.allow_weak_sandbox),
         solve_steady_state=config.solve_steady_state,
+        on_attempt=on_attempt, results=results,
     )
     record_stage(stages, loaded.out_dir, "generate", t0, {
         "backend": loaded.backend.name, "attempts": len(generation.attempts),
@@ -164,14 +176,24 @@ def generate(loaded: Loaded, config: DesignConfig, stages: list[StageSummary]) -
 
 
 def configure(loaded: Loaded, generation: GenerationOutcome, config: DesignConfig,
-              stages: list[StageSummary]) -> Configured:
-    """Engine settings, tuning configuration, the local box and the run's configuration hash."""
+              stages: list[StageSummary], *, linear: LinearModel | None = None) -> Configured:
+    """Engine settings, tuning configuration, the local box and the run's configuration hash.
+
+    Also the trust region and the margin screen (which needs the plant's linearization ``linear``).
+    """
     t0 = time.perf_counter()
     spec = generation.controller_spec
     engine_settings = EngineSettings(dt_control_s=config.dt_control_s, rk4_substeps=config.rk4_substeps,
                                      jit=config.jit and loaded.plant.is_traceable)
     tuning = config.tuning_config(spec.n_parameters)
     box = tuning_box(spec, kp_factors=tuple(config.kp_factors), ki_factors=tuple(config.ki_factors))
+    trust_region = assessment.resolve_trust_region(config.trust_region, config.preset)
+    requirements = assessment.resolve_margin_requirements(config.margin_requirements)
+    penalize = assessment.resolve_penalize_fragile(config.penalize_fragile, config.preset)
+    screen = None
+    if penalize and linear is not None:
+        screen = assessment.margin_screen(linear, spec, loaded.plant, sample_time_s=engine_settings.dt_control_s,
+                                          requirements=requirements)
     configuration = {
         "backend": loaded.backend.name, "preset": config.preset, "anti_windup": config.anti_windup,
         "seed": config.seed, "budget": tuning.total_evaluations(spec.n_parameters), "n_mesh": config.n_mesh,
@@ -181,6 +203,9 @@ def configure(loaded: Loaded, generation: GenerationOutcome, config: DesignConfi
         "box": {"names": list(box.names), "lower": list(map(float, box.lower)), "upper": list(map(float, box.upper)),
                 "log_scale": list(map(bool, box.log_scale))},
         "tuning": jsonable(tuning.__dict__),
+        "trust_region": None if trust_region is None else jsonable(trust_region.__dict__),
+        "margin_screen": {"penalize_fragile": penalize, "requirements": jsonable(requirements.__dict__),
+                          "available": linear is not None},
         "module_hashes": generation.module_hashes,
         "plant_sha256": loaded.plant.source_sha256,
         "autoctl_version": __version__,
@@ -188,7 +213,7 @@ def configure(loaded: Loaded, generation: GenerationOutcome, config: DesignConfi
     config_hash = hashlib.sha256(json.dumps(configuration, sort_keys=True).encode()).hexdigest()
     record_stage(stages, loaded.out_dir, "configure", t0,
                  {"configuration_sha256": config_hash, "evaluations": configuration["budget"]})
-    return Configured(engine_settings, tuning, box, configuration, config_hash)
+    return Configured(engine_settings, tuning, box, configuration, config_hash, trust_region, screen)
 
 
 def scenario(loaded: Loaded, generation: GenerationOutcome, configured: Configured,
@@ -232,11 +257,19 @@ def tune(loaded: Loaded, configured: Configured, engine: ClosedLoopEngine, confi
     log = EvaluationLog(loaded.out_dir / "evaluations.jsonl")
     details: dict[bytes, Any] = {}  # the engine's evaluation of each θ, to complete the tuner's record
 
+    screen = configured.margin_screen
+
     def objective(thetas: np.ndarray) -> np.ndarray:
-        evaluations = engine.evaluate_batch(thetas)
-        for th, ev in zip(thetas, evaluations):
-            details[np.asarray(th, float).tobytes()] = ev
-        return np.array([ev.objective for ev in evaluations])
+        # A candidate below the minimum margins is penalized like a failed run, unsimulated.
+        reasons = [None if screen is None else screen.failure_reason(th) for th in thetas]
+        keep = [i for i, why in enumerate(reasons) if why is None]
+        evaluations = dict(zip(keep, engine.evaluate_batch(thetas[keep]) if keep else []))
+        for i, why in enumerate(reasons):
+            if why is not None:
+                evaluations[i] = Evaluation(FAILURE_PENALTY, float("nan"), float("nan"), True, why)
+        for i, th in enumerate(thetas):
+            details[np.asarray(th, float).tobytes()] = evaluations[i]
+        return np.array([evaluations[i].objective for i in range(len(thetas))])
 
     total = configured.tuning.total_evaluations(configured.box.dim)
     records: list[EvaluationRecord] = list(history)
@@ -249,11 +282,14 @@ def tune(loaded: Loaded, configured: Configured, engine: ClosedLoopEngine, confi
         if config.progress is not None:
             config.progress(item, total)
 
-    result = run_tuner(objective, configured.box, configured.tuning, history=history, on_evaluation=on_evaluation)
+    spec = engine.controller
+    result = run_tuner(objective, configured.box, configured.tuning, history=history, on_evaluation=on_evaluation,
+                       trust_region=configured.trust_region, global_bounds=(spec.theta_lower, spec.theta_upper))
     record_stage(stages, loaded.out_dir, "optimize", t0, {
         "evaluations": len(result.records), "resumed_from": len(history), "best_objective": result.best_J,
         "best_index": result.best_index, "failures": sum(r.failed for r in records),
         "tuning_wall_time_s": result.wall_time_s, "surrogate_fit_time_s": result.fit_time_s,
+        "box_moves": len(result.box_history) - 1, "best_interior": list(result.interior),
     })
     return Tuned(result, records, len(history))
 
@@ -295,9 +331,14 @@ def signal_info(plant: PlantContract) -> list[SignalInfo]:
 
 
 def report(loaded: Loaded, generation: GenerationOutcome, configured: Configured, tuned: Tuned,
-           replayed: Replayed, config: DesignConfig, stages: list[StageSummary]) -> EvidenceRecord:
-    """Assemble the evidence record of the run and write ``evidence.json``."""
+           replayed: Replayed, config: DesignConfig, stages: list[StageSummary], *,
+           assessed: assessment.Assessment | None = None) -> EvidenceRecord:
+    """Assemble the evidence record of the run and write ``evidence.json``.
+
+    ``assessed`` adds the linearization, the margins of both controllers and the per-CV change.
+    """
     box, result = configured.box, tuned.result
+    final_box = result.final_box or box
     strategies = merge_strategies(default_strategies(), config.strategies)
     evidence = EvidenceRecord(
         autoctl_version=__version__,
@@ -320,11 +361,16 @@ def report(loaded: Loaded, generation: GenerationOutcome, configured: Configured
             best_index=int(result.best_index), best_theta=[float(v) for v in result.best_theta],
             best_objective=float(result.best_J), status="completed", wall_time_s=float(result.wall_time_s),
             surrogate_fit_time_s=float(result.fit_time_s),
+            trust_region=configured.configuration.get("trust_region"),
+            box_history=[jsonable(m.to_dict()) for m in result.box_history],
+            final_box_lower=list(map(float, final_box.lower)), final_box_upper=list(map(float, final_box.upper)),
+            best_interior=list(map(bool, result.interior)),
         ),
         comparison=replayed.comparison,
         stages=stages,
         time_unit="s",
         signals=signal_info(loaded.plant),
+        **({} if assessed is None else assessed.evidence_fields()),
     )
     evidence.write(loaded.out_dir)
     return evidence
