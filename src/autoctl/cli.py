@@ -3,9 +3,10 @@
     autoctl design MODEL.py --backend template --out DIR [--budget N] [--preset paper|simc] [--seed S]
     autoctl report DIR
 
-Exit codes: 0 success; 2 user error (bad arguments, malformed model, bad option values);
-3 the design failed (no valid generated artifact within the repair budget, a CV that never
-settles); 1 anything unexpected.
+Exit codes: 0 success; 2 user error (bad arguments, malformed model, bad option values, a malformed
+goals file); 3 the design failed (no valid generated artifact within the repair budget, a CV that
+never settles); 4 the design finished but at least one design goal is not met (the goals table says
+which, and by how much); 1 anything unexpected.
 """
 
 from __future__ import annotations
@@ -14,7 +15,7 @@ import argparse
 import sys
 import time
 
-EXIT_OK, EXIT_UNEXPECTED, EXIT_USER_ERROR, EXIT_DESIGN_FAILED = 0, 1, 2, 3
+EXIT_OK, EXIT_UNEXPECTED, EXIT_USER_ERROR, EXIT_DESIGN_FAILED, EXIT_GOALS_UNMET = 0, 1, 2, 3, 4
 
 
 class _ArgumentParser(argparse.ArgumentParser):
@@ -40,7 +41,7 @@ def _parser() -> argparse.ArgumentParser:
     p = _ArgumentParser(
         prog="autoctl",
         description="Turn a dynamic process model into a tuned, validated multi-loop PI controller.",
-        epilog="Exit codes: 0 ok, 2 user error, 3 design failed, 1 unexpected error. "
+        epilog="Exit codes: 0 ok, 2 user error, 3 design failed, 4 finished with a goal unmet, 1 unexpected error. "
         "Docs: docs/quickstart.md.",
     )
     sub = p.add_subparsers(dest="command", metavar="COMMAND")
@@ -59,6 +60,8 @@ def _parser() -> argparse.ArgumentParser:
     d.add_argument("--anti-windup", choices=("clamping", "back_calculation", "none"), default=_default("anti_windup"),
                    help=_help("anti_windup"))
     d.add_argument("--seed", type=int, default=_default("seed"), help=f"{_help('seed')} (default {_default('seed')})")
+    d.add_argument("--goals", default=None, metavar="FILE",
+                   help="design goals, .toml or .json (replaces MODEL_METADATA['goals']); exit 4 if one is unmet")
     d.add_argument("--no-jit", action="store_true", help="do not JIT-compile the closed loop")
     d.add_argument("--no-cache", action="store_true", help="do not replay cached generated artifacts")
     d.add_argument("--fresh", action="store_true", help="ignore an interrupted run in DIR and start over")
@@ -95,6 +98,8 @@ def _design(args) -> int:
         "out_dir": args.out, "preset": args.preset, "seed": args.seed, "anti_windup": args.anti_windup,
         "jit": not args.no_jit, "resume": not args.fresh, "n_mesh": args.n_mesh, "budget": args.budget,
     }
+    if args.goals is not None:
+        options["goals"] = args.goals
     if args.no_cache:
         options["cache_dir"] = False
     if args.api_base:
@@ -107,10 +112,37 @@ def _design(args) -> int:
     print(result.summary_table())
     pairs = ", ".join(f"{p.cv}<->{p.mv}" for p in result.pairing.pairs)
     print(f"pairing: {pairs}; evaluations: {len(result.tuning.records)}; evidence: {result.out_dir / 'evidence.json'}")
+    if result.goal_verdicts is not None:
+        _print_goals(result)
     if not args.no_report:
         files = result.write_report()
         print(f"report: {getattr(files, 'markdown', files)}")
+    if result.goal_verdicts is not None and result.goals_met is not True:
+        print("autoctl: the design finished, but not every goal is met (exit 4)", file=sys.stderr)
+        return EXIT_GOALS_UNMET
     return EXIT_OK
+
+
+def _print_goals(result) -> None:
+    """The goals table: per goal the bound, baseline and optimized values, a check mark, the margin."""
+    marks = {True: "✓", False: "✗", None: "?"}
+    header = ("goal", "bound", "baseline", "optimized", "", "margin")
+
+    def value(v):
+        return "—" if v.measured is None else f"{v.measured:.4g}"
+
+    rows = [(o.label, f"{'<=' if o.sense == 'max' else '>='} {o.bound:g} {o.unit}".rstrip(), value(b), value(o),
+             marks[o.met], "" if o.margin is None else f"{o.margin:+.3g}")
+            for b, o in zip(result.baseline_goal_verdicts, result.goal_verdicts)]
+    widths = [max(len(r[i]) for r in rows + [header]) for i in range(len(header))]
+    print()
+    for row in [header] + rows:
+        print("  ".join(cell.ljust(w) for cell, w in zip(row, widths)).rstrip())
+    for verdict in result.goal_verdicts:
+        if verdict.met is not True:
+            print(f"  {verdict.describe()}")
+    if not result.evidence.goals["feasible_found"]:
+        print("no evaluation met every goal; reported: the least-violating design")
 
 
 def _report(args) -> int:

@@ -97,3 +97,7 @@ class BackendUnavailable(BackendError, ImportError):
 
 class NetworkBlockedError(BackendError):
     """A network request was attempted while requests are disabled (tests)."""
+
+
+class GoalsError(UserInputError):
+    """A design-goals document (``--goals FILE``, ``MODEL_METADATA["goals"]``, ``design(goals=...)``) is malformed."""

@@ -54,6 +54,7 @@ class EvaluationRecord(BaseModel):
     incumbent: float = Field(validation_alias=AliasChoices("incumbent", "incumbent_J"),
                              description="best J up to and including this evaluation")
     replayed: bool = Field(False, exclude=True, description="J came from a resumed run's history (not stored)")
+    constraints: tuple[float, ...] | None = Field(None, description="goal slacks (<= 0 met) when tuning to goals")
 
     @property
     def J(self) -> float:
@@ -145,6 +146,7 @@ class EvidenceRecord(_Model):
     stages: list[StageSummary]
     time_unit: str = Field("s", description="unit of every time in the record and the trajectories")
     signals: list[SignalInfo] = Field(default_factory=list, description="every channel, for the report")
+    goals: dict[str, Any] | None = Field(None, description="design goals and per-goal verdicts, if any")
 
     def signal(self, name: str) -> SignalInfo | None:
         """The stored description of channel ``name`` (``None`` in records written before it was stored)."""

@@ -59,6 +59,12 @@ class DesignConfig(BaseModel):
         120.0, gt=0, allow_inf_nan=False, description="time limit of each sandboxed strategy run [s]")
     solve_steady_state: StrictBool = Field(
         False, description="solve for the nominal steady state when loading a path")
+    goals: Any = Field(
+        None, description="design goals: a DesignGoals, a dict or a .toml/.json path (default: MODEL_METADATA "
+        "goals); the tuner then minimizes J subject to every goal and the result has per-goal verdicts")
+    frequency_analyzer: Callable | None = Field(
+        None, description="f(plant, spec, dt_control_s) -> (theta -> FrequencyFigures) for frequency-domain "
+        "goals (default: autoctl.analysis.robustness)")
 
     @field_validator("strategies")
     @classmethod

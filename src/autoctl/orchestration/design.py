@@ -32,7 +32,8 @@ def design(plant: str | Path | PlantContract, backend: str | Backend = "template
             (``out_dir``, ``preset``, ``seed``, ``budget``, ``n_mesh``, ``q``, ``anti_windup``, ``jit``,
             ``cache_dir``, ``strategies``, ``backend_options``, ``dt_control_s``, ``rk4_substeps``,
             ``kp_factors``, ``ki_factors``, ``tuning_options``, ``resume``, ``progress``,
-            ``sandbox_timeout_s``, ``solve_steady_state``; each field's description says what it does).
+            ``sandbox_timeout_s``, ``solve_steady_state``, ``goals``, ``frequency_analyzer``; each field's
+            description says what it does).
             ``strategies=[MyPairing(), ...]`` replaces built-in pieces by name or adds pieces of your own.
 
     Raises:
@@ -56,4 +57,7 @@ def design(plant: str | Path | PlantContract, backend: str | Backend = "template
         best=replayed.best, best_metrics=replayed.best_metrics, best_theta=np.asarray(tuned.result.best_theta, float),
         tuning=tuned.result, evidence=evidence, out_dir=loaded.out_dir, engine=engine,
         results=dict(generation.results),
+        goal_verdicts=None if tuned.goals is None else tuned.goals.verdicts(tuned.result.best_theta, replayed.best),
+        baseline_goal_verdicts=None if tuned.goals is None else tuned.goals.verdicts(
+            generation.controller_spec.theta_initial, replayed.baseline),
     )

@@ -46,6 +46,17 @@ class DesignResult:
     out_dir: Path
     engine: ClosedLoopEngine = field(repr=False)
     results: dict[str, Any] = field(default_factory=dict, repr=False)
+    goal_verdicts: list | None = None           # per goal, the optimized controller (None: no goals)
+    baseline_goal_verdicts: list | None = None  # per goal, the baseline
+
+    @property
+    def goals_met(self) -> bool | None:
+        """True when the optimized controller meets every goal; None when the design has no goals."""
+        if self.goal_verdicts is None:
+            return None
+        from ..goals import all_met
+
+        return all_met(self.goal_verdicts)
 
     @property
     def improvement_percent(self) -> float:

@@ -20,6 +20,7 @@ recorded under the name ``optimize``, as in the evidence schema.
 
 from __future__ import annotations
 
+import dataclasses
 import datetime as _dt
 import hashlib
 import json
@@ -43,6 +44,8 @@ from ..evidence.record import (
 from ..generation.pipeline import GenerationOutcome, run_design_generation
 from ..generation.prompts import PROMPT_VERSION, templates_hash
 from ..generation.sandbox import SandboxLimits
+from ..goals import design_stage as goal_stage
+from ..goals.loading import resolve_goals
 from ..plant.adapter import load_plant
 from ..plant.contract import PlantContract
 from ..simulation.engine import ClosedLoopEngine, EngineSettings
@@ -64,6 +67,7 @@ class Loaded:
     plant: PlantContract
     backend: Backend
     out_dir: Path
+    goals: Any = None  # DesignGoals, or None for a design without goals
 
 
 @dataclass(frozen=True)
@@ -84,6 +88,7 @@ class Tuned:
     result: TuningResult
     records: list[EvaluationRecord]
     resumed_from: int
+    goals: Any = None  # goals.design_stage.GoalRun when the design has goals
 
 
 @dataclass(frozen=True)
@@ -136,28 +141,45 @@ def load(plant: str | Path | PlantContract, backend: str | Backend, config: Desi
         raise UserInputError("plant", f"expected a path or a PlantContract, got {type(plant).__name__}.")
     # A PI loop per CV has two gains: a budget too small for them is refused before generation.
     config.tuning_config(dim=2 * len(contract.cvs))
+    goals = resolve_goals(config.goals, contract)  # bad goals are refused before any work
     out_dir = Path(config.out_dir or Path("autoctl-runs") / contract.name)
     out_dir.mkdir(parents=True, exist_ok=True)
-    return Loaded(contract, resolve_backend(backend, **config.backend_options), out_dir)
+    return Loaded(contract, resolve_backend(backend, **config.backend_options), out_dir, goals)
 
 
-def design_options(config: DesignConfig) -> DesignOptions:
+def control_interval(config: DesignConfig, loaded: Loaded | None = None) -> float:
+    """``dt_control_s``: as set, else the default, made finer where a settling goal needs it."""
+    if loaded is None or loaded.goals is None or "dt_control_s" in config.model_fields_set:
+        return config.dt_control_s
+    return goal_stage.control_interval(loaded.goals, loaded.plant, config.dt_control_s)
+
+
+def design_options(config: DesignConfig, loaded: Loaded | None = None) -> DesignOptions:
     """The choices the strategies see, from the design's configuration."""
-    return DesignOptions(preset=config.preset, anti_windup=config.anti_windup, dt_control_s=config.dt_control_s)
+    return DesignOptions(preset=config.preset, anti_windup=config.anti_windup,
+                         dt_control_s=control_interval(config, loaded))
 
 
 def generate(loaded: Loaded, config: DesignConfig, stages: list[StageSummary]) -> GenerationOutcome:
     """Every strategy's validated result (generated in the sandbox, cached, or hand-written)."""
     t0 = time.perf_counter()
+    metadata = plant_description(loaded.plant)
+    if loaded.goals is not None:  # an LLM sees the goals with the plant
+        metadata["design_goals"] = loaded.goals.model_dump(mode="json", exclude_defaults=True)
+    options = design_options(config, loaded)
     generation = run_design_generation(
-        loaded.plant, loaded.backend, workdir=loaded.out_dir / "generated", metadata=plant_description(loaded.plant),
-        options=design_options(config), cache_dir=config.cache_path(loaded.out_dir), strategies=config.strategies,
+        loaded.plant, loaded.backend, workdir=loaded.out_dir / "generated", metadata=metadata,
+        options=options, cache_dir=config.cache_path(loaded.out_dir), strategies=config.strategies,
         limits=SandboxLimits(timeout_s=config.sandbox_timeout_s), solve_steady_state=config.solve_steady_state,
     )
+    scenario, note = goal_stage.goal_scenario(loaded.goals, generation.scenario, loaded.plant, options.dt_control_s)
+    if note:
+        generation = dataclasses.replace(generation, results={**generation.results, "scenario": scenario})
     record_stage(stages, loaded.out_dir, "generate", t0, {
         "backend": loaded.backend.name, "attempts": len(generation.attempts),
         "pairs": [p.model_dump() for p in generation.pairing.pairs], "t_block_s": generation.scenario.t_block_s,
         "cached": all(a.cached for a in generation.attempts if a.backend != "hand-written"),
+        **({"goal_scenario_note": note} if note else {}),
     })
     return generation
 
@@ -167,7 +189,7 @@ def configure(loaded: Loaded, generation: GenerationOutcome, config: DesignConfi
     """Engine settings, tuning configuration, the local box and the run's configuration hash."""
     t0 = time.perf_counter()
     spec = generation.controller_spec
-    engine_settings = EngineSettings(dt_control_s=config.dt_control_s, rk4_substeps=config.rk4_substeps,
+    engine_settings = EngineSettings(dt_control_s=control_interval(config, loaded), rk4_substeps=config.rk4_substeps,
                                      jit=config.jit and loaded.plant.is_traceable)
     tuning = config.tuning_config(spec.n_parameters)
     box = tuning_box(spec, kp_factors=tuple(config.kp_factors), ki_factors=tuple(config.ki_factors))
@@ -184,6 +206,8 @@ def configure(loaded: Loaded, generation: GenerationOutcome, config: DesignConfi
         "plant_sha256": loaded.plant.source_sha256,
         "autoctl_version": __version__,
     }
+    if loaded.goals is not None:  # only then, so a design without goals keeps its configuration hash
+        configuration["goals"] = loaded.goals.model_dump(mode="json", exclude_defaults=True)
     config_hash = hashlib.sha256(json.dumps(configuration, sort_keys=True).encode()).hexdigest()
     record_stage(stages, loaded.out_dir, "configure", t0,
                  {"configuration_sha256": config_hash, "evaluations": configuration["budget"]})
@@ -248,13 +272,25 @@ def tune(loaded: Loaded, configured: Configured, engine: ClosedLoopEngine, confi
         if config.progress is not None:
             config.progress(item, total)
 
-    result = run_tuner(objective, configured.box, configured.tuning, history=history, on_evaluation=on_evaluation)
+    goal_run = None
+    if loaded.goals is None:
+        result = run_tuner(objective, configured.box, configured.tuning, history=history, on_evaluation=on_evaluation)
+    else:
+        goal_run = goal_stage.GoalRun.start(loaded.goals, engine, config.frequency_analyzer, _stage_note(stages))
+        details = goal_run.evaluations  # the goal evaluator simulates each θ; its summaries complete the records
+        result = goal_run.tune(configured.box, configured.tuning, history=history, on_evaluation=on_evaluation)
     record_stage(stages, loaded.out_dir, "optimize", t0, {
         "evaluations": len(result.records), "resumed_from": len(history), "best_objective": result.best_J,
         "best_index": result.best_index, "failures": sum(r.failed for r in records),
         "tuning_wall_time_s": result.wall_time_s, "surrogate_fit_time_s": result.fit_time_s,
+        **({} if goal_run is None else goal_run.stage_summary()),
     })
-    return Tuned(result, records, len(history))
+    return Tuned(result, records, len(history), goal_run)
+
+
+def _stage_note(stages: list[StageSummary]) -> str:
+    """The generate stage's note on a scenario lengthened for the goals ('' if none)."""
+    return next((s.summary.get("goal_scenario_note", "") for s in stages if s.name == "generate"), "")
 
 
 def replay(loaded: Loaded, generation: GenerationOutcome, engine: ClosedLoopEngine, tuned: Tuned,
@@ -324,6 +360,7 @@ def report(loaded: Loaded, generation: GenerationOutcome, configured: Configured
         stages=stages,
         time_unit="s",
         signals=signal_info(loaded.plant),
+        goals=None if tuned.goals is None else tuned.goals.evidence(replayed, generation.controller_spec.theta_initial),
     )
     evidence.write(loaded.out_dir)
     return evidence

@@ -83,6 +83,7 @@ def load_plant(
         source_sha256=digest,
         rhs_name=meta.functions.rhs,
         outputs_name=meta.functions.outputs,
+        goals=meta.goals,
     )
 
 

@@ -67,6 +67,7 @@ class PlantContract:
     source_sha256: str | None = None
     rhs_name: str = "rhs"
     outputs_name: str = "outputs"
+    goals: Mapping[str, Any] | None = field(default=None, compare=False)  # MODEL_METADATA["goals"], raw
     # Derived in __post_init__: CasADi functions (t, x, u, d) -> dx/dt and -> y.
     rhs_function: ca.Function = field(init=False, repr=False, compare=False)
     output_function: ca.Function = field(init=False, repr=False, compare=False)

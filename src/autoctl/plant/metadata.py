@@ -7,7 +7,7 @@ field the way the user wrote it (``MODEL_METADATA.mvs[1].bounds``) and says how 
 
 from __future__ import annotations
 
-from typing import Literal
+from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
@@ -95,6 +95,8 @@ class ModelMetadata(_Strict):
         description="'auto' traces the model with CasADi symbols; 'callback' wraps a NumPy-only model",
     )
     steady_state_tolerance: float = Field(default=1e-6, gt=0)
+    goals: dict[str, Any] | None = Field(
+        default=None, description="design goals (autoctl.goals.DesignGoals; checked when a design starts)")
 
     @field_validator("states", "mvs", "cvs", "disturbances")
     @classmethod

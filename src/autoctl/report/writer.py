@@ -247,6 +247,33 @@ def _summary(evidence: EvidenceRecord) -> list[Any]:
     return [_Heading(2, "Summary"), _Bullets(tuple(items))]
 
 
+def _goals(evidence: EvidenceRecord) -> list[Any]:
+    """The goals table: per goal the bound, baseline and optimized values, met or missed and by how much."""
+    g = evidence.goals
+    if not g:
+        return []
+    mark = {True: "✓ met", False: "✗ missed", None: "? not measured"}
+    rows = []
+    for b, o in zip(g.get("baseline", []), g.get("optimized", [])):
+        label = f"{o['channel']}.{o['goal']}" if o.get("channel") else o["goal"]
+        op = "≤" if o["sense"] == "max" else "≥"
+        rows.append((f"`{label}`", f"{op} {_n(o['bound'])} {o.get('unit', '')}".rstrip(),
+                     "—" if b.get("measured") is None else _n(b["measured"]),
+                     "—" if o.get("measured") is None else _n(o["measured"]), mark[o.get("met")],
+                     "—" if o.get("margin") is None else _n(o["margin"]),
+                     "; ".join(x for x in (o.get("where", ""), o.get("note", "")) if x) or "—"))
+    verdict = ("Every goal is met by the optimized controller." if g.get("all_met") else
+               f"Not every goal is met: {len(g.get('unmet', []))} missed, {len(g.get('unmeasured', []))} not measured.")
+    text = (f"{verdict} Selection: {g.get('selection', '')}; {g.get('feasible_evaluations', 0)} of "
+            f"{len(evidence.tuning.evaluations)} evaluations met every measured goal. Margin = bound − measured "
+            "for a maximum, measured − bound for a minimum (negative: missed by that much).")
+    if g.get("note"):
+        text += f" Scenario: {g['note']}."
+    return [_Heading(2, "Design goals"), _Paragraph(text),
+            _Table(("goal", "bound", "baseline", "optimized", "verdict", "margin", "where"), tuple(rows),
+                   numeric=(2, 3, 5))]
+
+
 def _matrix_table(matrix: Any, rows: Sequence[str], cols: Sequence[str]) -> _Table | None:
     if not isinstance(matrix, list) or not matrix:
         return None
@@ -396,7 +423,7 @@ def _build_blocks(evidence: EvidenceRecord, figures: dict[str, Path], skipped: d
     if evidence.plant.get("description"):
         meta = f"{evidence.plant['description']} — {meta}"
     blocks.append(_Paragraph(meta))
-    blocks += _summary(evidence) + _pairing(evidence) + _controller(evidence) + _scenario(evidence)
+    blocks += _summary(evidence) + _goals(evidence) + _pairing(evidence) + _controller(evidence) + _scenario(evidence)
     base, opt = evidence.comparison.baseline.metrics, evidence.comparison.optimized.metrics
     tail = base.get("tail_fraction", opt.get("tail_fraction"))
     blocks += [

@@ -1,0 +1,576 @@
+"""Stability and robustness of a decentralized PI controller on the linearized plant.
+
+Given the linearization of the normalized plant at its nominal point (:class:`LinearModel`, from
+:func:`autoctl.analysis.linear.linearize`) and the PI gains of each loop, this module computes,
+with python-control:
+
+* the closed-loop eigenvalues with every loop closed (plant states plus one integrator per loop);
+* loop-at-a-time gain and phase margins: loop ``i`` broken at its MV with all other loops closed;
+* the peak sensitivity ``Ms = max |1 / (1 + L_i)|`` of each such loop, the MIMO output-sensitivity
+  peak ``max sigma_max((I + P K)^-1)`` and the MIMO (balanced) disk margin at the plant input;
+* a plain verdict against :class:`MarginRequirements` (defaults PM >= 30 deg, GM >= 2, Ms <= 2).
+
+The controller is the one the engine runs (:mod:`autoctl.controller.pi`), in normalized units::
+
+    e = r_n[cv] - y_n[cv],   u_n[mv] = u_ff + sign * (Kp * e + Ki * I),   dI/dt = e
+
+Feedforward acts on set-points and measured disturbances only, so it does not move a closed-loop
+eigenvalue and is left out; so are actuator limits and anti-windup (small-signal analysis).
+
+Two domains:
+    ``sample_time_s=None`` analyses the continuous-time loop (textbook figures). With a sample
+    time it analyses the loop the engine actually runs: the plant discretized with a zero-order
+    hold, the integrator ``I[k+1] = I[k] + dt e[k]`` and, for a plant with direct feedthrough,
+    the one-interval measurement delay of the engine (``y[k] = h(x[k], u[k-1])``). A loop that is
+    stable in continuous time can lose its margins to the sample-and-hold; the discrete figures
+    show that. Frequencies are in rad per model time unit either way.
+
+Public API (also used by design goals that need margins; everything returns typed results):
+    :class:`PILoop`, :class:`MarginRequirements`, :class:`LoopMargins`,
+    :class:`RobustnessResult`, :func:`analyze_robustness`, :func:`pi_loops_from_spec`,
+    :func:`loop_systems`, and :class:`MarginCheck` (screen tuning candidates of a spec).
+
+Example (a first-order-plus-integrator plant ``1 / (s (s + 1))`` under P control, whose phase
+margin is the textbook 51.8 deg at ``Kp = 1``):
+
+    >>> import numpy as np
+    >>> from autoctl.analysis.linear import LinearModel
+    >>> lin = LinearModel(A=np.array([[0.0, 1.0], [0.0, -1.0]]), B=np.array([[0.0], [1.0]]),
+    ...                   Bd=np.zeros((2, 0)), C=np.array([[1.0, 0.0]]), D=np.zeros((1, 1)),
+    ...                   Dd=np.zeros((1, 0)))
+    >>> res = analyze_robustness(lin, [PILoop(cv_index=0, mv_index=0, sign=1, kp=1.0, ki=0.0)])
+    >>> res.stable, round(res.loops[0].phase_margin_deg, 1)
+    (True, 51.8)
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from collections.abc import Sequence
+from dataclasses import asdict, dataclass, field
+from typing import Any, Literal
+
+import numpy as np
+
+from ..errors import UserInputError
+from .linear import LinearModel
+
+__all__ = [
+    "LoopMargins", "MarginCheck", "MarginRequirements", "PILoop", "RobustnessResult", "analyze_robustness", "loop_systems",
+    "pi_loops_from_spec",
+]
+
+#: Points of the frequency grid used for sensitivity peaks and disk margins.
+N_FREQUENCIES = 600
+
+#: A "phase crossover" where ``|L|`` is beyond this factor from 1 is the numerical limit of an
+#: integrating loop at w -> 0 (or of a roll-off at w -> inf), not a gain the loop could reach.
+CROSSOVER_GAIN_LIMIT = 1e6
+
+
+@dataclass(frozen=True)
+class PILoop:
+    """One PI loop in normalized coordinates.
+
+    Attributes:
+        cv_index: row of the CV in the linear model's ``C`` (the plant's CV order).
+        mv_index: column of the MV in the linear model's ``B`` (the plant's MV order).
+        sign: +1 or -1, the sign of the steady-state gain from the MV to the CV.
+        kp: proportional gain (dimensionless, normalized MV per normalized CV), >= 0.
+        ki: integral gain, 1 / model time unit, >= 0 (0 gives a P-only loop).
+        name: a label for reports, e.g. ``"T_out<-F_fuel"``.
+    """
+
+    cv_index: int
+    mv_index: int
+    sign: int
+    kp: float
+    ki: float
+    name: str = ""
+
+    def __post_init__(self) -> None:
+        if self.sign not in (1, -1):
+            raise UserInputError("PILoop.sign", f"must be +1 or -1, got {self.sign!r}.")
+        for label, value in (("kp", self.kp), ("ki", self.ki)):
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
+                raise UserInputError(f"PILoop.{label}", f"must be a finite number >= 0, got {value!r}.",
+                                     "gains are magnitudes; the loop sign carries the direction.")
+
+
+@dataclass(frozen=True)
+class MarginRequirements:
+    """Minimum robustness a design must keep (each settable).
+
+    Attributes:
+        min_phase_margin_deg: every loop's phase margin, with the other loops closed, at least this.
+        min_gain_margin: every loop's gain-margin factor at least this (see :class:`LoopMargins`).
+        max_sensitivity_peak: every loop's peak sensitivity ``Ms`` at most this.
+    """
+
+    min_phase_margin_deg: float = 30.0
+    min_gain_margin: float = 2.0
+    max_sensitivity_peak: float = 2.0
+
+    def __post_init__(self) -> None:
+        checks = (("min_phase_margin_deg", 0.0, 90.0), ("min_gain_margin", 1.0, math.inf),
+                  ("max_sensitivity_peak", 1.0, math.inf))
+        for name, low, high in checks:
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not low <= value < high \
+                    and not (value == high == 90.0):
+                raise UserInputError(f"MarginRequirements.{name}", f"must be a number in [{low}, {high}), got {value!r}.")
+
+
+@dataclass(frozen=True)
+class LoopMargins:
+    """Margins of one loop broken at its MV, with every other loop closed.
+
+    Attributes:
+        name: the loop's label.
+        gain_margin: the factor by which this loop's gain can be raised *or lowered* before the
+            closed loop becomes unstable: the minimum of ``max(g, 1/g)`` over the phase crossovers
+            (``g`` = python-control's gain margin there). ``inf``: no phase crossover.
+        phase_margin_deg: smallest phase margin over the gain crossovers, degrees (``inf``: none).
+        sensitivity_peak: ``Ms = 1 / min |1 + L(jw)|`` (python-control's stability margin, and the
+            frequency grid for peaks at its ends), at least 1.
+        phase_crossover_rad: frequency of the deciding phase crossover (rad / time unit), or None.
+        gain_crossover_rad: frequency of the deciding gain crossover (rad / time unit), or None.
+        open_loop_unstable_poles: poles of the broken loop ``L`` outside the stability region
+            (from the plant or from the other loops); with any, the Nyquist figures need care and
+            the closed-loop eigenvalues decide stability.
+    """
+
+    name: str
+    gain_margin: float
+    phase_margin_deg: float
+    sensitivity_peak: float
+    phase_crossover_rad: float | None
+    gain_crossover_rad: float | None
+    open_loop_unstable_poles: int
+
+
+@dataclass(frozen=True)
+class RobustnessResult:
+    """Stability and margins of one controller on the linearized plant (see module docstring).
+
+    Attributes:
+        domain: ``"continuous"`` or ``"discrete"``.
+        sample_time_s: the control interval of the discrete analysis (model time unit), or None.
+        eigenvalues: closed-loop eigenvalues (discrete: in the z-plane).
+        stable: all eigenvalues strictly inside the stability region.
+        slowest_rate: largest real part of the eigenvalues as continuous rates (discrete:
+            ``log|z| / dt``), 1 / time unit; negative when stable.
+        loops: one :class:`LoopMargins` per loop, in the order given.
+        mimo_sensitivity_peak: ``max_w sigma_max((I + P K)^-1)`` at the plant output (NaN: not computed).
+        disk_margin: balanced MIMO disk margin at the plant input (python-control ``disk_margins``).
+        disk_gain_margin: the gain factor (not dB) that disk margin guarantees in all loops at once.
+        disk_phase_margin_deg: the phase that disk margin guarantees in all loops at once.
+        requirements: what the verdict checks.
+        violations: one sentence per unmet requirement (empty when all are met).
+        verdict: a plain one-line summary.
+    """
+
+    domain: Literal["continuous", "discrete"]
+    sample_time_s: float | None
+    eigenvalues: tuple[complex, ...]
+    stable: bool
+    slowest_rate: float
+    loops: tuple[LoopMargins, ...]
+    mimo_sensitivity_peak: float
+    disk_margin: float
+    disk_gain_margin: float
+    disk_phase_margin_deg: float
+    requirements: MarginRequirements = field(default_factory=MarginRequirements)
+    violations: tuple[str, ...] = ()
+    verdict: str = ""
+
+    @property
+    def meets_requirements(self) -> bool:
+        """Closed-loop stable and every loop within the requirements."""
+        return self.stable and not self.violations
+
+    @property
+    def min_phase_margin_deg(self) -> float:
+        return min((lm.phase_margin_deg for lm in self.loops), default=math.inf)
+
+    @property
+    def min_gain_margin(self) -> float:
+        return min((lm.gain_margin for lm in self.loops), default=math.inf)
+
+    @property
+    def max_sensitivity_peak(self) -> float:
+        return max((lm.sensitivity_peak for lm in self.loops), default=1.0)
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready: complex eigenvalues as ``[re, im]``, infinities as None (= no crossover)."""
+        out = asdict(self)
+        out["eigenvalues"] = [[float(e.real), float(e.imag)] for e in self.eigenvalues]
+        out["meets_requirements"] = self.meets_requirements
+        out["min_phase_margin_deg"] = self.min_phase_margin_deg
+        out["min_gain_margin"] = self.min_gain_margin
+        out["max_sensitivity_peak"] = self.max_sensitivity_peak
+        return _finite_or_none(out)
+
+
+def _finite_or_none(value):
+    if isinstance(value, dict):
+        return {k: _finite_or_none(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_finite_or_none(v) for v in value]
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
+
+
+def pi_loops_from_spec(spec, plant, theta: Sequence[float] | None = None) -> tuple[PILoop, ...]:
+    """The :class:`PILoop` list of a :class:`~autoctl.controller.spec.ControllerSpec` at ``theta``.
+
+    Args:
+        spec: the controller spec (loops, signs, parameter layout).
+        plant: the :class:`~autoctl.plant.contract.PlantContract` (for the CV/MV order).
+        theta: parameters in the spec's layout; default the spec's initial values.
+    """
+    theta_arr = spec.theta_initial if theta is None else np.asarray(theta, float).reshape(-1)
+    if theta_arr.shape != (spec.n_parameters,):
+        raise UserInputError("theta", f"has {theta_arr.size} entries, the controller has {spec.n_parameters}.")
+    cv_index = {c.name: j for j, c in enumerate(plant.cvs)}
+    mv_index = {m.name: j for j, m in enumerate(plant.mvs)}
+    return tuple(
+        PILoop(cv_index=cv_index[lp.cv], mv_index=mv_index[lp.mv], sign=int(lp.sign),
+               kp=float(theta_arr[spec.parameter_index(i, "kp")]), ki=float(theta_arr[spec.parameter_index(i, "ki")]),
+               name=f"{lp.cv}<-{lp.mv}")
+        for i, lp in enumerate(spec.loops)
+    )
+
+
+def _check_loops(linear: LinearModel, loops: Sequence[PILoop]) -> None:
+    n_cv, n_mv = linear.C.shape[0], linear.B.shape[1]
+    if not loops:
+        raise UserInputError("loops", "need at least one PILoop.")
+    for i, lp in enumerate(loops):
+        if not isinstance(lp, PILoop):
+            raise UserInputError(f"loops[{i}]", f"must be a PILoop, got {type(lp).__name__}.")
+        if not 0 <= lp.cv_index < n_cv:
+            raise UserInputError(f"loops[{i}].cv_index", f"{lp.cv_index} is not a CV row (0..{n_cv - 1}).")
+        if not 0 <= lp.mv_index < n_mv:
+            raise UserInputError(f"loops[{i}].mv_index", f"{lp.mv_index} is not an MV column (0..{n_mv - 1}).")
+    for attr in ("cv_index", "mv_index"):
+        used = [getattr(lp, attr) for lp in loops]
+        if len(set(used)) != len(used):
+            raise UserInputError("loops", f"two loops share a {attr.split('_')[0].upper()}; pairing must be one-to-one.")
+
+
+def loop_systems(linear: LinearModel, loops: Sequence[PILoop], *, sample_time_s: float | None = None):
+    """The plant ``P`` (CVs x MVs) and the decentralized controller ``K`` (MVs x CVs, error in).
+
+    Both are python-control ``StateSpace`` objects, continuous or (with ``sample_time_s``)
+    discrete. ``K`` maps the error ``e = r - y`` to MV moves, loop signs included, so the loop
+    is closed by negative feedback: ``control.feedback(P * K, I)`` is the set-point response.
+    """
+    import control
+
+    _check_loops(linear, loops)
+    n_cv, n_mv = linear.C.shape[0], linear.B.shape[1]
+    # Integrator states only for loops with integral action: a P-only loop's integrator would be
+    # an unobservable pole at the stability boundary and spoil the eigenvalue census.
+    integrating = [i for i, lp in enumerate(loops) if lp.ki > 0]
+    n_l = len(integrating)
+    Bk, Ck, Dk = np.zeros((n_l, n_cv)), np.zeros((n_mv, n_l)), np.zeros((n_mv, n_cv))
+    for lp in loops:
+        Dk[lp.mv_index, lp.cv_index] = lp.sign * lp.kp
+    for state, i in enumerate(integrating):
+        lp = loops[i]
+        Ck[lp.mv_index, state] = lp.sign * lp.ki
+        Bk[state, lp.cv_index] = 1.0
+    if sample_time_s is None:
+        P = control.ss(linear.A, linear.B, linear.C, linear.D)
+        K = control.ss(np.zeros((n_l, n_l)), Bk, Ck, Dk)
+        return P, K
+    dt = float(sample_time_s)
+    if not (math.isfinite(dt) and dt > 0):
+        raise UserInputError("sample_time_s", f"must be a positive number, got {sample_time_s!r}.")
+    P = control.c2d(control.ss(linear.A, linear.B, linear.C, np.zeros_like(linear.D)), dt, method="zoh")
+    if np.any(linear.D):
+        # The engine measures y[k] = h(x[k], u[k-1]): feedthrough arrives one interval late.
+        delay = control.ss(np.zeros((n_mv, n_mv)), np.eye(n_mv), linear.D, np.zeros((n_cv, n_mv)), dt)
+        P = P + delay
+    K = control.ss(np.eye(n_l), Bk * dt, Ck, Dk, dt)  # I[k+1] = I[k] + dt e[k]
+    return P, K
+
+
+def _unstable(poles: np.ndarray, discrete: bool) -> np.ndarray:
+    # A pole on the boundary (the PI integrator) counts as stable for the open loop's census.
+    tol = 1e-9
+    return np.abs(poles) > 1 + tol if discrete else poles.real > tol
+
+
+def _continuous_rates(eig: np.ndarray, dt: float | None) -> np.ndarray:
+    if dt is None:
+        return eig.real
+    with np.errstate(divide="ignore"):
+        return np.log(np.abs(eig)) / dt
+
+
+def _frequency_grid(P, K, loops: Sequence[PILoop], dt: float | None) -> np.ndarray:
+    """Log-spaced frequencies (rad / time unit) wide enough to hold every crossover.
+
+    The span covers the plant's modes, each PI zero ``Ki / Kp`` and each loop's high-frequency
+    crossover estimate ``Kp |c_i B_j|`` (which is where an integrating loop crosses), four decades
+    beyond either end; a sampled loop stops at its Nyquist frequency.
+    """
+    poles = np.atleast_1d(P.poles())
+    rates = np.abs(_continuous_rates(poles, dt) + 1j * (np.angle(poles) / dt if dt else poles.imag))
+    corners = list(rates[np.isfinite(rates) & (rates > 1e-12)])
+    for lp in loops:
+        if lp.kp > 0 and lp.ki > 0:
+            corners.append(lp.ki / lp.kp)
+    corners = np.array([c for c in corners if np.isfinite(c) and c > 0] or [1.0])
+    low, high = corners.min() / 1e4, corners.max() * 1e4
+    if dt is not None:
+        high = math.pi / dt * (1 - 1e-9)  # up to the Nyquist frequency
+        low = min(low, high / 1e6)
+    decades = math.log10(high / low)
+    return np.logspace(math.log10(low), math.log10(high), int(min(max(N_FREQUENCIES, 150 * decades), 4000)))
+
+
+def _frequency_response(sys, omega: np.ndarray) -> np.ndarray:
+    """``n_w x n_out x n_in`` response of a state-space ``sys`` at ``omega`` (rad / time unit).
+
+    One batched solve instead of python-control's per-frequency loop (which dominates the cost
+    of a margin check made for every tuning candidate).
+    """
+    points = np.exp(1j * omega * sys.dt) if sys.isdtime(strict=True) else 1j * omega
+    n = sys.nstates
+    D = np.broadcast_to(np.asarray(sys.D, complex), (omega.size, *np.shape(sys.D)))
+    if n == 0:
+        return np.array(D)
+    M = points[:, None, None] * np.eye(n) - np.asarray(sys.A)
+    X = np.linalg.solve(M, np.broadcast_to(np.asarray(sys.B, complex), (omega.size, *np.shape(sys.B))))
+    return np.asarray(sys.C) @ X + D
+
+
+def _refine_roots(f, omega: np.ndarray, values: np.ndarray) -> list[float]:
+    """Frequencies where ``f`` changes sign between grid points, refined with Brent's method."""
+    from scipy.optimize import brentq
+
+    roots = []
+    for k in np.flatnonzero(np.sign(values[:-1]) * np.sign(values[1:]) < 0):
+        lo, hi = math.log(omega[k]), math.log(omega[k + 1])
+        roots.append(math.exp(brentq(lambda lw: f(math.exp(lw)), lo, hi, xtol=1e-14, rtol=1e-12)))
+    return roots
+
+
+def _loop_margins(L, name: str, discrete: bool, omega: np.ndarray) -> LoopMargins:
+    """Crossovers of ``L`` found on the grid and refined to machine precision.
+
+    python-control's ``stability_margins`` solves polynomial equations; on loops with two poles at
+    (or within rounding of) the stability boundary -- an integrating plant under PI control -- it
+    reports crossovers that are not there (a "phase margin" of -128 deg on a loop with 80 deg).
+    Sign changes on a dense grid of the exact frequency response, refined with Brent's method,
+    do not; the tests check the two agree wherever python-control is well conditioned.
+    """
+    def response(w: float) -> complex:
+        return complex(_frequency_response(L, np.array([w])).reshape(-1)[0])
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        H = _frequency_response(L, omega).reshape(-1)
+    finite = np.isfinite(H)
+    omega, H = omega[finite], H[finite]
+
+    crossings = []  # (python-control style gain margin 1 / |L|, frequency)
+    for w in _refine_roots(lambda w: response(w).imag, omega, H.imag):
+        value = response(w)
+        if value.real < 0:
+            crossings.append((1.0 / abs(value), w))
+    if discrete:
+        # A sampled loop's response at the Nyquist frequency (z = -1) is real: negative, it is a
+        # phase crossover that no sign change of Im L shows.
+        at_nyquist = complex(np.asarray(L(-1.0)).reshape(-1)[0])
+        if np.isfinite(at_nyquist) and at_nyquist.real < 0 and abs(at_nyquist.imag) <= 1e-9 * abs(at_nyquist):
+            crossings.append((1.0 / abs(at_nyquist), math.pi / L.dt))
+    gm_factor, wpc_best = math.inf, None
+    for g, w in crossings:
+        factor = max(g, 1.0 / g)
+        if factor < min(gm_factor, CROSSOVER_GAIN_LIMIT):
+            gm_factor, wpc_best = factor, w
+
+    pm_min, wgc_best = math.inf, None
+    with np.errstate(divide="ignore"):
+        log_mag = np.log(np.abs(H))
+    for w in _refine_roots(lambda w: math.log(abs(response(w))), omega, log_mag):
+        pm = 180.0 + math.degrees(np.angle(response(w)))
+        pm = pm - 360.0 if pm > 180.0 else pm
+        if pm < pm_min:
+            pm_min, wgc_best = pm, w
+
+    distance = np.abs(1.0 + H)
+    k = int(np.argmin(distance))
+    sm_min = float(distance[k])
+    if 0 < k < omega.size - 1:
+        from scipy.optimize import minimize_scalar
+
+        best = minimize_scalar(lambda lw: abs(1.0 + response(math.exp(lw))), method="bounded",
+                               bounds=(math.log(omega[k - 1]), math.log(omega[k + 1])), options={"xatol": 1e-10})
+        sm_min = min(sm_min, float(best.fun))
+    # A proper loop's |S| tends to 1 at high frequency, so Ms >= 1 whatever the grid's end.
+    ms = max(1.0, 1.0 / sm_min) if sm_min > 0 else math.inf
+    n_unstable = int(np.count_nonzero(_unstable(np.atleast_1d(L.poles()), discrete)))
+    return LoopMargins(name=name, gain_margin=gm_factor, phase_margin_deg=pm_min, sensitivity_peak=ms,
+                       phase_crossover_rad=wpc_best, gain_crossover_rad=wgc_best,
+                       open_loop_unstable_poles=n_unstable)
+
+
+def _violations(result_loops: Sequence[LoopMargins], stable: bool, slowest: float,
+                req: MarginRequirements, dt: float | None) -> list[str]:
+    out = []
+    if not stable:
+        out.append(f"closed loop unstable: eigenvalue with growth rate {slowest:+.3g} per time unit"
+                   + (f" (sampled at {dt:g})" if dt else ""))
+        return out
+    for lm in result_loops:
+        if lm.phase_margin_deg < req.min_phase_margin_deg:
+            out.append(f"loop {lm.name}: phase margin {lm.phase_margin_deg:.1f} deg < {req.min_phase_margin_deg:g} deg")
+        if lm.gain_margin < req.min_gain_margin:
+            out.append(f"loop {lm.name}: gain margin {lm.gain_margin:.2f} < {req.min_gain_margin:g}")
+        if lm.sensitivity_peak > req.max_sensitivity_peak:
+            out.append(f"loop {lm.name}: Ms {lm.sensitivity_peak:.2f} > {req.max_sensitivity_peak:g}")
+    return out
+
+
+def analyze_robustness(
+    linear: LinearModel,
+    loops: Sequence[PILoop],
+    *,
+    sample_time_s: float | None = None,
+    requirements: MarginRequirements = MarginRequirements(),
+    mimo: bool = True,
+) -> RobustnessResult:
+    """Closed-loop eigenvalues, loop-at-a-time margins, Ms, disk margin and a verdict.
+
+    Args:
+        linear: the normalized plant's linearization (``A, B, C, D``; disturbances are not used).
+        loops: the PI loops; each CV and MV at most once. MVs without a loop stay at nominal.
+        sample_time_s: analyse the sampled loop the engine runs (control interval, model time
+            unit); None analyses the continuous-time loop.
+        requirements: the minimum margins the verdict checks.
+        mimo: also compute the MIMO sensitivity peak and disk margin (NaN when False); the
+            verdict does not use them, so a screening check can skip them.
+
+    Returns:
+        a :class:`RobustnessResult`.
+    """
+    import control
+
+    if not isinstance(requirements, MarginRequirements):
+        raise UserInputError("requirements", f"must be a MarginRequirements, got {type(requirements).__name__}.")
+    P, K = loop_systems(linear, loops, sample_time_s=sample_time_s)
+    discrete = sample_time_s is not None
+    n_cv, n_mv = P.noutputs, P.ninputs
+
+    closed = control.feedback(P * K, np.eye(n_cv))
+    eig = np.atleast_1d(np.linalg.eigvals(closed.A)) if closed.nstates else np.zeros(0, complex)
+    rates = _continuous_rates(eig, sample_time_s)
+    slowest = float(rates.max()) if eig.size else -math.inf
+    # Asymptotic stability; a mode on the boundary (an unpaired integrating state) is not stable.
+    tolerance = 1e-10 * max(1.0, float(np.max(np.abs(rates[np.isfinite(rates)]), initial=0.0)))
+    stable = bool(slowest < -tolerance)
+    omega = _frequency_grid(P, K, loops, sample_time_s)
+    margins = []
+    for i, lp in enumerate(loops):
+        K_others = control.ss(K.A, K.B, K.C.copy(), K.D.copy(), K.dt)
+        # Zero loop i's row of the controller: the other loops stay closed around the plant.
+        K_others.C[lp.mv_index, :] = 0.0
+        K_others.D[lp.mv_index, :] = 0.0
+        P_others = control.feedback(P, K_others)  # y from u with the other loops closed
+        Pii = P_others[lp.cv_index, lp.mv_index]
+        if lp.ki > 0:
+            ctrl = control.ss(np.eye(1) if discrete else np.zeros((1, 1)),
+                              [[sample_time_s if discrete else 1.0]], [[lp.sign * lp.ki]], [[lp.sign * lp.kp]], K.dt)
+        else:
+            ctrl = control.ss([], [], [], [[lp.sign * lp.kp]], K.dt)
+        L = ctrl * Pii
+        margins.append(_loop_margins(L, lp.name or f"loop {i}", discrete, omega))
+
+    S_peak, dm = math.nan, math.nan
+    if mimo:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            P_w, K_w = _frequency_response(P, omega), _frequency_response(K, omega)
+        L_out, L_in = P_w @ K_w, K_w @ P_w
+        S_out = np.linalg.inv(np.eye(n_cv) + L_out)  # n_w x n_cv x n_cv
+        S_peak = max(1.0, float(np.linalg.svd(S_out, compute_uv=False)[:, 0].max()))
+        # Balanced disk margin (skew 0, Seiler et al. 2020): alpha = 1 / max_w sigma_max(S_in - I / 2).
+        S_in = np.linalg.inv(np.eye(n_mv) + L_in)
+        peak = float(np.linalg.svd(S_in - 0.5 * np.eye(n_mv), compute_uv=False)[:, 0].max())
+        dm = 1.0 / peak if peak > 0 else math.inf
+    disk_gain, disk_phase = _disk_to_gain_phase(dm)
+
+    violations = _violations(margins, stable, slowest, requirements, sample_time_s)
+    if not stable:
+        verdict = f"UNSTABLE: {violations[0]}."
+    elif violations:
+        verdict = "stable, but below the minimum margins: " + "; ".join(violations) + "."
+    else:
+        verdict = (f"stable, margins met: PM >= {min(m.phase_margin_deg for m in margins):.1f} deg, "
+                   f"GM >= {min(m.gain_margin for m in margins):.2f}, Ms <= {max(m.sensitivity_peak for m in margins):.2f}.")
+    return RobustnessResult(
+        domain="discrete" if discrete else "continuous", sample_time_s=sample_time_s,
+        eigenvalues=tuple(complex(e) for e in eig), stable=stable, slowest_rate=slowest, loops=tuple(margins),
+        mimo_sensitivity_peak=S_peak, disk_margin=dm, disk_gain_margin=disk_gain, disk_phase_margin_deg=disk_phase,
+        requirements=requirements, violations=tuple(violations), verdict=verdict,
+    )
+
+
+def _disk_to_gain_phase(alpha: float) -> tuple[float, float]:
+    """Gain factor and phase (deg) guaranteed by a balanced disk margin ``alpha`` (Seiler et al.)."""
+    if math.isnan(alpha):
+        return math.nan, math.nan
+    if not math.isfinite(alpha):
+        return math.inf, 90.0
+    if alpha >= 2.0:
+        return math.inf, 90.0
+    gain = (2 + alpha) / (2 - alpha)
+    phase = math.degrees(2 * math.atan(alpha / 2))
+    return gain, phase
+
+
+class MarginCheck:
+    """Screens tuning candidates of one controller spec against minimum margins.
+
+    ``check(theta)`` runs :func:`analyze_robustness` (loop figures only, no MIMO peak) on the
+    spec's loops at ``theta`` and returns the result; ``failure_reason(theta)`` is None for a
+    candidate that is closed-loop stable with every margin met, and otherwise a sentence that
+    an evaluation record can carry, so a fragile candidate is penalized like a failed run.
+
+    Args:
+        linear: the normalized plant's linearization.
+        spec: the :class:`~autoctl.controller.spec.ControllerSpec`.
+        plant: its :class:`~autoctl.plant.contract.PlantContract`.
+        sample_time_s: the engine's control interval (analyse the sampled loop), or None.
+        requirements: the minimum margins.
+    """
+
+    def __init__(self, linear: LinearModel, spec, plant, *, sample_time_s: float | None = None,
+                 requirements: MarginRequirements = MarginRequirements()) -> None:
+        if not isinstance(requirements, MarginRequirements):
+            raise UserInputError("requirements", f"must be a MarginRequirements, got {type(requirements).__name__}.")
+        self.linear, self.spec, self.plant = linear, spec, plant
+        self.sample_time_s, self.requirements = sample_time_s, requirements
+        self._cache: dict[bytes, RobustnessResult] = {}
+
+    def check(self, theta: Sequence[float]) -> RobustnessResult:
+        theta_arr = np.asarray(theta, float).reshape(-1)
+        key = theta_arr.tobytes()
+        if key not in self._cache:
+            self._cache[key] = analyze_robustness(
+                self.linear, pi_loops_from_spec(self.spec, self.plant, theta_arr),
+                sample_time_s=self.sample_time_s, requirements=self.requirements, mimo=False)
+        return self._cache[key]
+
+    def failure_reason(self, theta: Sequence[float]) -> str | None:
+        result = self.check(theta)
+        if result.meets_requirements:
+            return None
+        return "fragile: " + "; ".join(result.violations)

@@ -1,0 +1,162 @@
+"""What a design does differently when it has goals: control interval, scenario, constrained tuning, verdicts.
+
+Kept apart from the orchestrator so that ``design()`` only calls these few functions:
+
+* :func:`control_interval`: a control interval fine enough to resolve the tightest settling goal;
+* :func:`goal_scenario`: the generated step-test scenario, with segments long enough to measure the
+  settling goals on (and to see whether the response stays settled);
+* :func:`tune_to_goals`: the constrained tuner on :class:`~autoctl.goals.evaluation.GoalEvaluator`;
+* :func:`goals_evidence`: the ``goals`` section of evidence.json (definition, verdicts, infeasibility).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+from .evaluation import GoalEvaluator
+from .frequency_domain import default_analyzer
+from .spec import DesignGoals
+from .verdicts import all_met, total_violation, unmeasured, unmet
+
+#: Control intervals per tightest settling_time_max (so the settling time is resolved to ~2 %).
+INTERVALS_PER_SETTLING_TIME = 50
+#: Segment length as a multiple of the largest settling_time_max (settle, then stay settled).
+SEGMENT_PER_SETTLING_TIME = 2.5
+
+
+def control_interval(goals: DesignGoals | None, plant, default: float) -> float:
+    """``default``, or finer where a settling goal needs it.
+
+    The finer interval is a 1-2-5 number (0.2, 0.1, 0.05, ...), so the round horizons the settling
+    probes use (50, 100, ... time units) stay whole numbers of intervals.
+    """
+    if goals is None:
+        return default
+    tightest = goals.smallest_settling_time_max([c.name for c in plant.cvs])
+    if tightest is None:
+        return default
+    wanted = tightest / INTERVALS_PER_SETTLING_TIME
+    if wanted >= default:
+        return default
+    exponent = math.floor(math.log10(wanted))
+    mantissa = max(m for m in (1.0, 2.0, 5.0) if m * 10.0 ** exponent <= wanted)
+    return float(f"{mantissa * 10.0 ** exponent:.3g}")
+
+
+def goal_scenario(goals: DesignGoals | None, scenario, plant, dt_control_s: float):
+    """The scenario with segments of at least ``SEGMENT_PER_SETTLING_TIME`` x the largest settling goal.
+
+    Only a block-built step test (``t_block_s`` set) is lengthened; any other scenario is kept as
+    generated. Returns ``(scenario, note)``.
+    """
+    if goals is None or scenario.t_block_s is None:
+        return scenario, ""
+    largest = goals.largest_settling_time_max([c.name for c in plant.cvs])
+    if largest is None:
+        return scenario, ""
+    wanted = SEGMENT_PER_SETTLING_TIME * largest
+    if scenario.t_block_s >= wanted:
+        return scenario, ""
+    from ..simulation.scenario import step_test_scenario
+
+    first = next((s for s in scenario.segments if s.offset_n), None)
+    step_n = abs(first.offset_n) if first is not None else 0.1
+    include_d = any(ev.signal == "disturbance" for ev in scenario.events)
+    longer = step_test_scenario(plant, wanted, step_n=step_n, include_disturbances=include_d,
+                                dt_control_s=dt_control_s, settling_times_s=dict(scenario.settling_times_s),
+                                name=scenario.name)
+    longer = longer.model_copy(update={"rationale": (scenario.rationale + "; " if scenario.rationale else "")
+                                       + f"segments lengthened to {SEGMENT_PER_SETTLING_TIME} x the largest "
+                                       f"settling_time_max ({largest:g} {plant.time_unit})"})
+    note = (f"segments lengthened from {scenario.t_block_s:g} to {longer.t_block_s:g} {plant.time_unit} "
+            "to measure the settling goals")
+    return longer, note
+
+
+def tune_to_goals(evaluator: GoalEvaluator, box, config, *, history=(), on_evaluation=None):
+    """Constrained BO of J subject to every measured goal (see :mod:`autoctl.tuning.constrained`)."""
+    from ..tuning.constrained import tune_constrained
+
+    return tune_constrained(evaluator.constrained_objective, box, config, labels=evaluator.constraint_labels,
+                            history=history, on_evaluation=on_evaluation)
+
+
+class _Summaries(Mapping):
+    """θ bytes -> the engine's Evaluation of that θ, read from the evaluator's cache."""
+
+    def __init__(self, evaluator: GoalEvaluator) -> None:
+        self._cache = evaluator.cache
+
+    def __getitem__(self, key):
+        return self._cache[key][2]
+
+    def __iter__(self):
+        return iter(self._cache)
+
+    def __len__(self) -> int:
+        return len(self._cache)
+
+
+@dataclass
+class GoalRun:
+    """The tuning stage of a design with goals: evaluator, constrained result, scenario note."""
+
+    goals: DesignGoals
+    evaluator: GoalEvaluator
+    note: str = ""
+    constrained: object = None
+
+    @classmethod
+    def start(cls, goals: DesignGoals, engine, make_analyzer=None, note: str = "") -> "GoalRun":
+        """Goals on ``engine``; frequency goals use ``make_analyzer`` (default: analysis.robustness)."""
+        analyzer = None
+        if goals.needs_frequency_analysis:
+            make = make_analyzer or default_analyzer
+            analyzer = make(engine.plant, engine.controller, engine.settings.dt_control_s)
+        return cls(goals, GoalEvaluator(goals, engine, analyzer), note)
+
+    @property
+    def evaluations(self) -> Mapping:
+        return _Summaries(self.evaluator)
+
+    def tune(self, box, config, *, history=(), on_evaluation=None):
+        self.constrained = tune_to_goals(self.evaluator, box, config, history=history, on_evaluation=on_evaluation)
+        return self.constrained.tuning
+
+    def stage_summary(self) -> dict:
+        return {"goals_feasible": bool(self.constrained.feasible), "feasible_evaluations": self.constrained.n_feasible}
+
+    def verdicts(self, theta, sim):
+        return self.evaluator.verdicts(theta, sim)
+
+    def evidence(self, replayed, baseline_theta) -> dict:
+        """The evidence's ``goals`` section for the replays of baseline and best."""
+        return goals_evidence(self.goals, self.evaluator, baseline_theta, replayed.baseline,
+                              self.constrained.best_theta, replayed.best, self.constrained, self.note)
+
+
+def goals_evidence(goals: DesignGoals, evaluator: GoalEvaluator, baseline_theta, baseline_sim, best_theta, best_sim,
+                   constrained, note: str = "") -> dict:
+    """The evidence record's ``goals`` section."""
+    base = evaluator.verdicts(baseline_theta, baseline_sim)
+    best = evaluator.verdicts(best_theta, best_sim)
+    return {
+        "definition": goals.model_dump(mode="json", exclude_defaults=True),
+        "constraints": list(evaluator.constraint_labels),
+        "baseline": [v.model_dump(mode="json") for v in base],
+        "optimized": [v.model_dump(mode="json") for v in best],
+        "all_met": all_met(best),
+        "baseline_all_met": all_met(base),
+        "feasible_evaluations": constrained.n_feasible,
+        "feasible_found": bool(constrained.feasible),
+        "infeasible": {k: float(v) for k, v in constrained.violations.items()},
+        "total_violation": total_violation(best),
+        "unmet": [v.describe() for v in unmet(best)],
+        "unmeasured": [v.describe() for v in unmeasured(best)],
+        "note": note,
+        "selection": ("lowest J among the evaluations that meet every measured goal" if constrained.feasible else
+                      "no evaluation met every goal: the least-violating one (smallest sum of normalized "
+                      "violations)"),
+    }

@@ -1,0 +1,248 @@
+"""Bayesian optimization of ``J`` subject to goal constraints (constrained LogEI).
+
+:func:`tune_constrained` runs the same schedule as :func:`autoctl.tuning.bo.tune` (initial point,
+seed points, Sobol' mesh, then surrogate-guided steps; same seeds, same replay-based resume), but the
+objective returns, for each row, ``J`` and ``m`` constraint *slacks* (``<= 0`` is met; see
+:mod:`autoctl.goals.verdicts`). The unconstrained path in ``bo.py`` is untouched.
+
+The surrogate is one multi-output :class:`botorch.models.SingleTaskGP` (independent outputs fitted
+together, which is far cheaper than a list of models) on ``[-log J, s_1 .. s_m]``, the slacks
+squashed by ``sign(s) log(1 + |s|)`` so a capped violation does not dominate the length scales. The
+acquisition is BoTorch's ``LogConstrainedExpectedImprovement``: expected improvement of ``-log J``
+over the best *feasible* value so far, weighted by the modelled probability that every slack is
+``<= 0``. While nothing feasible has been seen, the incumbent is the worst observed value, so the
+acquisition is driven by the probability of feasibility.
+
+The result is the lowest-``J`` feasible evaluation; when none is feasible, the one with the smallest
+total violation (sum of positive slacks), together with the goals it misses and by how much.
+"""
+
+from __future__ import annotations
+
+import warnings
+from collections.abc import Callable, Iterable, Mapping, Sequence
+from typing import Any
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..errors import UserInputError
+from .bo import EvaluationRecord, TuningResult, _parse_history, _Run, _sanitized, _torch_threads
+from .box import ParameterBox
+from .schedule import TuningConfig
+
+__all__ = ["ConstrainedTuningResult", "tune_constrained"]
+
+ConstrainedObjective = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]
+
+#: Slacks are clipped to this before modelling (a failed run reports the cap).
+SLACK_LIMIT = 1000.0
+
+
+def squash(slack: np.ndarray) -> np.ndarray:
+    """``sign(s) log(1 + |s|)``: monotone, keeps the sign (so the feasibility threshold stays 0)."""
+    s = np.clip(np.nan_to_num(np.asarray(slack, float), nan=SLACK_LIMIT), -SLACK_LIMIT, SLACK_LIMIT)
+    return np.sign(s) * np.log1p(np.abs(s))
+
+
+@dataclass(frozen=True)
+class ConstrainedTuningResult:
+    """A :class:`TuningResult` plus the constraint slacks of every evaluation.
+
+    Attributes:
+        tuning: the records and timings (``best_*`` there is the constrained choice).
+        labels: the constraint names, one per slack column.
+        slacks: ``n x m`` slacks as returned (``<= 0`` met).
+        feasible: whether ``best`` meets every constraint.
+        best_index: the lowest-J feasible evaluation, or the least-violating one.
+        violations: for the chosen point, ``{label: slack}`` of every missed constraint.
+    """
+
+    tuning: TuningResult
+    labels: tuple[str, ...]
+    slacks: np.ndarray
+    feasible: bool
+    best_index: int
+    violations: dict[str, float]
+
+    @property
+    def best_theta(self) -> np.ndarray:
+        return self.tuning.best_theta
+
+    @property
+    def best_J(self) -> float:
+        return self.tuning.best_J
+
+    @property
+    def n_feasible(self) -> int:
+        return int(np.sum(np.all(self.slacks <= 0, axis=1))) if self.slacks.size else len(self.tuning.records)
+
+
+def choose_best(J: np.ndarray, slacks: np.ndarray) -> tuple[int, bool]:
+    """Lowest J among rows with every slack <= 0; else the least total violation (ties: lower J)."""
+    J = _sanitized(np.asarray(J, float))
+    S = np.nan_to_num(np.asarray(slacks, float), nan=SLACK_LIMIT)
+    ok = np.all(S <= 0, axis=1) if S.size else np.ones(len(J), bool)
+    if ok.any():
+        idx = np.flatnonzero(ok)
+        return int(idx[np.argmin(J[idx])]), True
+    total = np.sum(np.maximum(S, 0.0), axis=1)
+    order = np.lexsort((J, total))
+    return int(order[0]), False
+
+
+def tune_constrained(
+    objective: ConstrainedObjective,
+    box: ParameterBox,
+    config: TuningConfig = TuningConfig(),
+    *,
+    labels: Sequence[str],
+    history: Iterable[Any] = (),
+    on_evaluation: Callable[[EvaluationRecord], None] | None = None,
+) -> ConstrainedTuningResult:
+    """Minimize ``J`` over ``box`` subject to ``slack_i(theta) <= 0`` for every label.
+
+    Args:
+        objective: ``q x d`` physical parameters -> ``(J (q,), slacks (q x m))``.
+        labels: the ``m`` constraint names (goal labels), for the result and the report.
+        history: an interrupted run's evaluations (records or mappings) with their ``constraints``.
+        on_evaluation: called with each new record, its ``constraints`` (the slacks) filled in.
+    """
+    if not isinstance(box, ParameterBox):
+        raise UserInputError("box", f"must be a ParameterBox, got {type(box).__name__}.")
+    if not isinstance(config, TuningConfig):
+        raise UserInputError("config", f"must be a TuningConfig, got {type(config).__name__}.")
+    if config.q != 1:
+        raise UserInputError("q", f"tuning to goals evaluates one candidate at a time (analytic constrained "
+                             f"LogEI), got q = {config.q}.", "use q = 1 with goals.")
+    labels = tuple(labels)
+    items = list(history)
+    past = _parse_history(items, box.dim)
+    past_slacks = []
+    for i, item in enumerate(items):
+        raw = item.get("constraints") if isinstance(item, Mapping) else getattr(item, "constraints", None)
+        row = np.asarray(raw if raw is not None else (), float).reshape(-1)
+        if row.shape != (len(labels),):
+            raise UserInputError(f"history[{i}].constraints", f"needs {len(labels)} slacks, got {row.size}.",
+                                 "resume with the same goals, or start over.")
+        past_slacks.append(row)
+    if len(past) > config.total_evaluations(box.dim):
+        raise UserInputError("history", "has more evaluations than this configuration runs.")
+    run = _ConstrainedRun(objective, box, config, past, past_slacks, labels, on_evaluation)
+    with _torch_threads(config.n_threads):
+        run.execute()
+    return run.constrained_result()
+
+
+class _ConstrainedRun(_Run):
+    """The unconstrained run's schedule and replay, with constraint outputs in the surrogate."""
+
+    def __init__(self, objective, box, config, past, past_slacks, labels, on_evaluation) -> None:
+        self.labels = labels
+        self.slack_rows: list[np.ndarray] = list(past_slacks)
+        self._stash: dict[bytes, np.ndarray] = {}
+        self._user_callback = on_evaluation
+        self._constrained = objective
+        super().__init__(self._call, box, config, past, self._report if on_evaluation else None)
+
+    def _call(self, thetas: np.ndarray) -> np.ndarray:
+        out = self._constrained(thetas)
+        J, S = out
+        J = np.asarray(J, float).reshape(-1)
+        S = np.asarray(S, float).reshape(len(J), len(self.labels))
+        for theta, row in zip(thetas, S):
+            self._stash[np.asarray(theta, float).tobytes()] = row
+        return J
+
+    def evaluate(self, z, phase, thetas=None) -> None:
+        start = len(self.records)
+        super().evaluate(z, phase, thetas)
+        for k in range(start, len(self.records)):
+            rec = self.records[k]
+            if rec.index >= len(self.slack_rows):
+                self.slack_rows.append(self._stash.pop(np.asarray(rec.theta, float).tobytes()))
+            self.records[k] = self._with_slacks(rec, self.slack_rows[rec.index])
+
+    @staticmethod
+    def _with_slacks(record: EvaluationRecord, slacks) -> EvaluationRecord:
+        return record.model_copy(update={"constraints": tuple(float(v) for v in slacks)})
+
+    def _report(self, record: EvaluationRecord) -> None:
+        self._user_callback(self._with_slacks(record, self._stash[np.asarray(record.theta, float).tobytes()]))
+
+    def _slacks(self) -> np.ndarray:
+        return np.array(self.slack_rows[: len(self.records)]).reshape(len(self.records), len(self.labels))
+
+    # -- surrogate ---------------------------------------------------------------------------------
+
+    def _fit(self, fit: bool):
+        import torch
+        from botorch.exceptions.errors import ModelFittingError
+        from botorch.fit import fit_gpytorch_mll
+        from botorch.models import SingleTaskGP
+        from botorch.models.transforms.input import Normalize
+        from botorch.models.transforms.outcome import Standardize
+        from gpytorch.mlls import ExactMarginalLogLikelihood
+
+        d, m = self.box.dim, len(self.labels)
+        X = torch.tensor(np.array([r.z for r in self.records]), dtype=torch.double)
+        y = self._training_targets()
+        S = squash(np.array(self.slack_rows[: len(self.records)]).reshape(len(self.records), m))
+        Y = torch.tensor(np.column_stack([y, S]), dtype=torch.double)
+        unit = torch.stack([torch.zeros(d, dtype=torch.double), torch.ones(d, dtype=torch.double)])
+        with warnings.catch_warnings():
+            # A goal met (or missed by the cap) at every point so far is a constant column; Standardize
+            # copes with it, BoTorch only warns.
+            from botorch.exceptions.warnings import InputDataWarning
+
+            warnings.simplefilter("ignore", InputDataWarning)
+            model = SingleTaskGP(X, Y, input_transform=Normalize(d, bounds=unit),
+                                 outcome_transform=Standardize(m=m + 1))
+        if self.config.warm_start and self.hyperparameters is not None:
+            model.load_state_dict(self.hyperparameters, strict=False)
+        if fit:
+            mll = ExactMarginalLogLikelihood(model.likelihood, model)
+            try:
+                fit_gpytorch_mll(mll, optimizer_kwargs={"options": {"maxiter": self.config.fit_maxiter}})
+            except ModelFittingError:
+                pass  # keep the previous (or prior) hyperparameters, as the unconstrained path does
+        model.eval()
+        self.hyperparameters = {k: v.detach().clone() for k, v in model.state_dict().items()
+                                if k.startswith(("covar_module.", "likelihood.", "mean_module."))}
+        feasible = np.all(S <= 0, axis=1)
+        best_f = float(y[feasible].max()) if feasible.any() else float(y.min())
+        return model, best_f
+
+    def _maximize_acquisition(self, model, best_f: float, q: int, step: int) -> np.ndarray:
+        import torch
+        from botorch.acquisition.analytic import LogConstrainedExpectedImprovement
+        from botorch.exceptions.warnings import OptimizationWarning
+        from botorch.optim import optimize_acqf
+
+        cfg, d, m = self.config, self.box.dim, len(self.labels)
+        acq = LogConstrainedExpectedImprovement(model, best_f=best_f, objective_index=0,
+                                                constraints={i + 1: (None, 0.0) for i in range(m)})
+        unit = torch.stack([torch.zeros(d, dtype=torch.double), torch.ones(d, dtype=torch.double)])
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", OptimizationWarning)
+            warnings.filterwarnings("ignore", message="Optimization failed", category=RuntimeWarning)
+            candidates, _ = optimize_acqf(acq, bounds=unit, q=1, num_restarts=cfg.num_restarts,
+                                          raw_samples=cfg.raw_samples, options={"maxiter": cfg.acq_maxiter},
+                                          retry_on_optimization_warning=False)
+        return candidates.detach().numpy().reshape(1, d)
+
+    # -- result --------------------------------------------------------------------------------------
+
+    def constrained_result(self) -> ConstrainedTuningResult:
+        base = self.result()
+        J = np.array([r.J for r in self.records])
+        S = self._slacks()
+        best, feasible = choose_best(J, S)
+        chosen = TuningResult(
+            records=base.records, best_index=best, best_theta=np.array(self.records[best].theta),
+            best_J=float(self.records[best].J), incumbent_trace=base.incumbent_trace,
+            wall_time_s=base.wall_time_s, fit_time_s=base.fit_time_s,
+            acquisition_time_s=base.acquisition_time_s, objective_time_s=base.objective_time_s,
+        )
+        violations = {lab: float(s) for lab, s in zip(self.labels, S[best]) if s > 0}
+        return ConstrainedTuningResult(chosen, self.labels, S, feasible, best, violations)

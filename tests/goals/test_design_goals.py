@@ -1,0 +1,66 @@
+"""Goals through design() and the CLI: verdicts in result, evidence and report; exit code 4 when unmet."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+import autoctl
+from autoctl.cli import EXIT_GOALS_UNMET, EXIT_USER_ERROR, main
+from autoctl.evidence import EvidenceRecord
+from support.plants import first_order_metadata, write_first_order
+
+SHORT = ["--budget", "11", "--n-mesh", "2", "--quiet"]  # 1 initial + 4 seed + 2 mesh + 4 BO
+
+
+def test_unmet_goal_gives_exit_4_with_least_violating_design_in_evidence_and_report(tmp_path, capsys):
+    model = write_first_order(tmp_path)
+    goals = tmp_path / "goals.toml"
+    # The lag's time constant is 5 s and the local box keeps the initial gains' scale: 0.3 s is out of reach.
+    goals.write_text("[cvs.y]\nsettling_time_max = 0.3\novershoot_max_percent = 50\n")
+    code = main(["design", str(model), "--out", str(tmp_path / "run"), "--goals", str(goals), "--preset", "simc",
+                 *SHORT])
+    out = capsys.readouterr()
+    assert code == EXIT_GOALS_UNMET == 4
+    assert "✗" in out.out and "y.settling_time_max" in out.out and "least-violating" in out.out
+    assert "not every goal is met (exit 4)" in out.err
+    evidence = EvidenceRecord.read(tmp_path / "run")
+    g = evidence.goals
+    assert g["all_met"] is False and g["feasible_found"] is False and g["feasible_evaluations"] == 0
+    assert "y.settling_time_max" in g["infeasible"] and g["infeasible"]["y.settling_time_max"] > 0
+    assert [v["goal"] for v in g["optimized"]] == ["settling_time_max", "overshoot_max_percent"]
+    assert all(e.constraints is not None and len(e.constraints) == 2 for e in evidence.tuning.evaluations)
+    # The chosen evaluation is the one with the smallest total violation.
+    totals = [sum(max(c, 0) for c in e.constraints) for e in evidence.tuning.evaluations]
+    assert totals[evidence.tuning.best_index] == min(totals)
+    report = (tmp_path / "run" / "report" / "report.md").read_text()
+    assert "## Design goals" in report and "✗ missed" in report and "`y.settling_time_max`" in report
+
+
+def test_malformed_goals_file_is_a_user_error_before_any_tuning(tmp_path, capsys):
+    model = write_first_order(tmp_path)
+    goals = tmp_path / "goals.json"
+    goals.write_text(json.dumps({"cvs": {"y": {"settling_time": 3}}}))
+    assert main(["design", str(model), "--out", str(tmp_path / "run"), "--goals", str(goals), *SHORT]) == EXIT_USER_ERROR
+    err = capsys.readouterr().err
+    assert "goals.json:goals.cvs.y.settling_time" in err and "spelling" in err
+    run = tmp_path / "run"
+    if (run / "evidence.json").exists():  # a failed design records why, and has tuned nothing
+        evidence = EvidenceRecord.read(run)
+        assert evidence.status == "failed" and evidence.tuning is None
+
+
+def test_metadata_goals_met_by_design_with_verdicts_on_the_result(tmp_path):
+    meta = first_order_metadata(goals={"cvs": {"y": {"settling_time_max": 15.0, "steady_state_error_max_percent": 2.0}},
+                                       "mvs": {"u": {"rate_max": 100.0}}})
+    result = autoctl.design(write_first_order(tmp_path, meta), out_dir=tmp_path / "run", preset="simc", budget=11,
+                            n_mesh=2)
+    assert result.goals_met is True
+    assert [v.label for v in result.goal_verdicts] == ["y.settling_time_max", "y.steady_state_error_max_percent",
+                                                      "u.rate_max"]
+    assert result.evidence.goals["all_met"] and result.evidence.goals["feasible_found"]
+    assert result.evidence.configuration["goals"]["cvs"]["y"]["settling_time_max"] == 15.0
+    # J is minimized among feasible evaluations only.
+    feasible = [e for e in result.evidence.tuning.evaluations if all(c <= 0 for c in e.constraints)]
+    assert result.evidence.tuning.best_objective == pytest.approx(min(e.objective for e in feasible))
