@@ -86,7 +86,7 @@ def design_task(task, workdir: Path, seed: int) -> dict:
     analyzer = default_analyzer(plant, spec, dt)
     evaluator = GoalEvaluator(goals, engine, analyzer)
     box = local_box(spec.theta_initial, ["kp", "ki"], spec.theta_lower, spec.theta_upper, spec.parameter_names,
-                    kp_factors=(0.1, 10.0), ki_factors=(0.01, 100.0))
+                    kp_factors=design_stage.GOAL_KP_FACTORS, ki_factors=design_stage.GOAL_KI_FACTORS)
     config = TuningConfig(n_mesh=6, n_bo_evaluations=40, seed=seed)
     result = design_stage.tune_to_goals(evaluator, box, config)
     wall, cpu = time.perf_counter() - t0, time.process_time() - c0

@@ -17,25 +17,26 @@ SHORT = ["--budget", "11", "--n-mesh", "2", "--quiet"]  # 1 initial + 4 seed + 2
 def test_unmet_goal_gives_exit_4_with_least_violating_design_in_evidence_and_report(tmp_path, capsys):
     model = write_first_order(tmp_path)
     goals = tmp_path / "goals.toml"
-    # The lag's time constant is 5 s and the local box keeps the initial gains' scale: 0.3 s is out of reach.
-    goals.write_text("[cvs.y]\nsettling_time_max = 0.3\novershoot_max_percent = 50\n")
+    # Settling a 0.4 m step in 15 s needs the MV to move 0.2 m; at 1e-4 m/s that takes 2000 s: infeasible.
+    goals.write_text("[cvs.y]\nsettling_time_max = 15\n\n[mvs.u]\nrate_max = 0.0001\n")
     code = main(["design", str(model), "--out", str(tmp_path / "run"), "--goals", str(goals), "--preset", "simc",
                  *SHORT])
     out = capsys.readouterr()
     assert code == EXIT_GOALS_UNMET == 4
-    assert "✗" in out.out and "y.settling_time_max" in out.out and "least-violating" in out.out
+    assert "✗" in out.out and "u.rate_max" in out.out and "least-violating" in out.out
     assert "not every goal is met (exit 4)" in out.err
     evidence = EvidenceRecord.read(tmp_path / "run")
     g = evidence.goals
     assert g["all_met"] is False and g["feasible_found"] is False and g["feasible_evaluations"] == 0
-    assert "y.settling_time_max" in g["infeasible"] and g["infeasible"]["y.settling_time_max"] > 0
-    assert [v["goal"] for v in g["optimized"]] == ["settling_time_max", "overshoot_max_percent"]
+    assert g["infeasible"] and set(g["infeasible"]) <= {"y.settling_time_max", "u.rate_max"}
+    assert all(v > 0 for v in g["infeasible"].values())
+    assert [v["goal"] for v in g["optimized"]] == ["settling_time_max", "rate_max"]
     assert all(e.constraints is not None and len(e.constraints) == 2 for e in evidence.tuning.evaluations)
     # The chosen evaluation is the one with the smallest total violation.
     totals = [sum(max(c, 0) for c in e.constraints) for e in evidence.tuning.evaluations]
     assert totals[evidence.tuning.best_index] == min(totals)
     report = (tmp_path / "run" / "report" / "report.md").read_text()
-    assert "## Design goals" in report and "✗ missed" in report and "`y.settling_time_max`" in report
+    assert "## Design goals" in report and "✗ missed" in report and "`u.rate_max`" in report
 
 
 def test_malformed_goals_file_is_a_user_error_before_any_tuning(tmp_path, capsys):

@@ -5,6 +5,7 @@ Kept apart from the orchestrator so that ``design()`` only calls these few funct
 * :func:`control_interval`: a control interval fine enough to resolve the tightest settling goal;
 * :func:`goal_scenario`: the generated step-test scenario, with segments long enough to measure the
   settling goals on (and to see whether the response stays settled);
+* ``GOAL_KP_FACTORS`` / ``GOAL_KI_FACTORS``: the wider default tuning box of a design with goals;
 * :func:`tune_to_goals`: the constrained tuner on :class:`~autoctl.goals.evaluation.GoalEvaluator`;
 * :func:`goals_evidence`: the ``goals`` section of evidence.json (definition, verdicts, infeasibility).
 """
@@ -24,6 +25,10 @@ from .verdicts import all_met, total_violation, unmeasured, unmet
 INTERVALS_PER_SETTLING_TIME = 50
 #: Segment length as a multiple of the largest settling_time_max (settle, then stay settled).
 SEGMENT_PER_SETTLING_TIME = 2.5
+#: The tuning box of a design with goals, as factors of the initial gains (log scale): a goal can
+#: ask for a loop two decades away from where J alone would look, so the box spans them.
+GOAL_KP_FACTORS = (0.1, 10.0)
+GOAL_KI_FACTORS = (0.01, 100.0)
 
 
 def control_interval(goals: DesignGoals | None, plant, default: float) -> float:

@@ -192,7 +192,13 @@ def configure(loaded: Loaded, generation: GenerationOutcome, config: DesignConfi
     engine_settings = EngineSettings(dt_control_s=control_interval(config, loaded), rk4_substeps=config.rk4_substeps,
                                      jit=config.jit and loaded.plant.is_traceable)
     tuning = config.tuning_config(spec.n_parameters)
-    box = tuning_box(spec, kp_factors=tuple(config.kp_factors), ki_factors=tuple(config.ki_factors))
+    kp_factors, ki_factors = tuple(config.kp_factors), tuple(config.ki_factors)
+    if loaded.goals is not None:  # goals may need gains far from the initial ones (unless the user set a box)
+        if "kp_factors" not in config.model_fields_set:
+            kp_factors = goal_stage.GOAL_KP_FACTORS
+        if "ki_factors" not in config.model_fields_set:
+            ki_factors = goal_stage.GOAL_KI_FACTORS
+    box = tuning_box(spec, kp_factors=kp_factors, ki_factors=ki_factors)
     configuration = {
         "backend": loaded.backend.name, "preset": config.preset, "anti_windup": config.anti_windup,
         "seed": config.seed, "budget": tuning.total_evaluations(spec.n_parameters), "n_mesh": config.n_mesh,
