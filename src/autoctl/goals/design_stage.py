@@ -80,12 +80,14 @@ def goal_scenario(goals: DesignGoals | None, scenario, plant, dt_control_s: floa
     return longer, note
 
 
-def tune_to_goals(evaluator: GoalEvaluator, box, config, *, history=(), on_evaluation=None):
+def tune_to_goals(evaluator: GoalEvaluator, box, config, *, history=(), on_evaluation=None, trust_region=None,
+                  global_bounds=None):
     """Constrained BO of J subject to every measured goal (see :mod:`autoctl.tuning.constrained`)."""
     from ..tuning.constrained import tune_constrained
 
     return tune_constrained(evaluator.constrained_objective, box, config, labels=evaluator.constraint_labels,
-                            history=history, on_evaluation=on_evaluation)
+                            history=history, on_evaluation=on_evaluation, trust_region=trust_region,
+                            global_bounds=global_bounds)
 
 
 class _Summaries(Mapping):
@@ -126,8 +128,9 @@ class GoalRun:
     def evaluations(self) -> Mapping:
         return _Summaries(self.evaluator)
 
-    def tune(self, box, config, *, history=(), on_evaluation=None):
-        self.constrained = tune_to_goals(self.evaluator, box, config, history=history, on_evaluation=on_evaluation)
+    def tune(self, box, config, *, history=(), on_evaluation=None, trust_region=None, global_bounds=None):
+        self.constrained = tune_to_goals(self.evaluator, box, config, history=history, on_evaluation=on_evaluation,
+                                         trust_region=trust_region, global_bounds=global_bounds)
         return self.constrained.tuning
 
     def stage_summary(self) -> dict:

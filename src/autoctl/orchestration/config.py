@@ -14,6 +14,8 @@ from typing import Any, Callable, Literal
 from pydantic import BaseModel, ConfigDict, Field, StrictBool, StrictInt, ValidationError, field_validator
 
 from ..errors import UserInputError
+from ..simulation.engine import EngineSettings
+from ..strategies.base import DesignOptions
 from ..strategies.controller_spec import PAPER_KI, PAPER_KP
 from ..tuning.box import PAPER_KI_FACTORS, PAPER_KP_FACTORS
 from ..tuning.schedule import TuningConfig
@@ -29,7 +31,7 @@ class DesignConfig(BaseModel):
 
     out_dir: Path | None = Field(None, description="run folder (default autoctl-runs/<plant name>)")
     preset: Literal["paper", "simc"] = Field(
-        "paper", description=f"initial gains: the paper's Kp = {PAPER_KP:g}, Ki = {PAPER_KI:g} per loop, "
+        DesignOptions.preset, description=f"initial gains: the paper's Kp = {PAPER_KP:g}, Ki = {PAPER_KI:g} per loop, "
         "or SIMC from probe fits")
     seed: StrictInt = Field(0, ge=0, description="tuning seed (the same inputs and seed repeat the run exactly)")
     budget: StrictInt | None = Field(
@@ -38,7 +40,7 @@ class DesignConfig(BaseModel):
     n_mesh: StrictInt = Field(TuningConfig.n_mesh, ge=0, description="startup-mesh size")
     q: StrictInt = Field(TuningConfig.q, ge=1, description="BO batch size")
     anti_windup: Literal["clamping", "back_calculation", "none"] = Field(
-        "clamping", description="anti-windup scheme ('none' is the paper's controller)")
+        DesignOptions.anti_windup, description="anti-windup scheme ('none' is the paper's controller)")
     jit: StrictBool = Field(True, description="compile the closed loop with CasADi's JIT (needs gcc)")
     cache_dir: Path | Literal[False] | None = Field(
         None, description="artifact cache (default <out_dir>/cache); False disables it")
@@ -46,8 +48,8 @@ class DesignConfig(BaseModel):
         None, description="Strategy objects replacing built-in pieces by name or adding pieces "
         "(or trusted functions by piece name)")
     backend_options: dict[str, Any] = Field(default_factory=dict, description="keyword options for the backend")
-    dt_control_s: float = Field(0.25, gt=0, allow_inf_nan=False, description="control interval [s]")
-    rk4_substeps: StrictInt = Field(4, ge=1, description="RK4 substeps per control interval")
+    dt_control_s: float = Field(DesignOptions.dt_control_s, gt=0, allow_inf_nan=False, description="control interval [s]")
+    rk4_substeps: StrictInt = Field(EngineSettings.rk4_substeps, ge=1, description="RK4 substeps per control interval")
     kp_factors: tuple[float, float] = Field(
         PAPER_KP_FACTORS, description="local box of every Kp, as (low, high) factors of its initial value")
     ki_factors: tuple[float, float] = Field(
@@ -59,6 +61,16 @@ class DesignConfig(BaseModel):
         120.0, gt=0, allow_inf_nan=False, description="time limit of each sandboxed strategy run [s]")
     solve_steady_state: StrictBool = Field(
         False, description="solve for the nominal steady state when loading a path")
+    allow_weak_sandbox: StrictBool = Field(
+        False, description="run an LLM's (any non-template backend's) generated code even where this host "
+        "cannot isolate it fully (no bubblewrap, user namespaces or seccomp); see docs/threat-model.md")
+    trust_region: StrictBool | dict[str, Any] | None = Field(
+        None, description="move the tuning box when the best gains lie on a face: None = on except for the "
+        "paper preset (which keeps the paper's box), False, True, or TrustRegionConfig fields")
+    margin_requirements: dict[str, float] | None = Field(
+        None, description="minimum margins as MarginRequirements fields (default PM >= 30 deg, GM >= 2, Ms <= 2)")
+    penalize_fragile: StrictBool | None = Field(
+        None, description="penalize candidates below the minimum margins like failed runs (None: the auto preset only)")
     goals: Any = Field(
         None, description="design goals: a DesignGoals, a dict or a .toml/.json path (default: MODEL_METADATA "
         "goals); the tuner then minimizes J subject to every goal and the result has per-goal verdicts")
@@ -72,6 +84,22 @@ class DesignConfig(BaseModel):
         from ..strategies import default_strategies, merge_strategies
 
         merge_strategies(default_strategies(), value)  # names, reads, cycles: refused now, not mid-run
+        return value
+
+    @field_validator("trust_region")
+    @classmethod
+    def _trust_region_settings(cls, value):
+        from .assessment import resolve_trust_region
+
+        resolve_trust_region(value, "auto")  # unknown or out-of-range settings refused now
+        return value
+
+    @field_validator("margin_requirements")
+    @classmethod
+    def _margin_settings(cls, value):
+        from .assessment import resolve_margin_requirements
+
+        resolve_margin_requirements(value)
         return value
 
     @classmethod

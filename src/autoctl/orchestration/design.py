@@ -3,7 +3,12 @@
 ``design(plant, backend="template", out_dir=...)`` validates every option into a
 :class:`~.config.DesignConfig` first, then runs the stages of :mod:`.stages` in order:
 load, generate, configure, scenario, tune, replay, report. Each stage is a function with typed
-inputs and outputs; run them one by one to inspect or replace one.
+inputs and outputs; run them one by one to inspect or replace one. Between replay and report,
+:func:`.assessment.assess` adds the margins of both controllers and the per-CV change.
+
+A design that fails after ``load`` still writes ``evidence.json`` (status ``failed``) with what it
+established (plant, linearization, generation attempts, pairing, ...) and the failing stage
+(:mod:`.failure`), then raises the error.
 """
 
 from __future__ import annotations
@@ -16,8 +21,10 @@ import numpy as np
 from ..backends.base import Backend
 from ..evidence.record import StageSummary
 from ..plant.contract import PlantContract
+from . import assessment
 from . import stages as st
 from .config import DesignConfig
+from .failure import DesignProgress
 from .result import DesignResult
 
 
@@ -45,18 +52,46 @@ def design(plant: str | Path | PlantContract, backend: str | Backend = "template
         config = DesignConfig.from_options({**config.model_dump(exclude_unset=True), **options})
     stages: list[StageSummary] = []
     loaded = st.load(plant, backend, config)
-    generation = st.generate(loaded, config, stages)
-    configured = st.configure(loaded, generation, config, stages)
+    progress = DesignProgress(out_dir=loaded.out_dir, stages=stages, plant={
+        **st.plant_description(loaded.plant), "source_path": loaded.plant.source_path,
+        "source_sha256": loaded.plant.source_sha256}, signals=st.signal_info(loaded.plant))
+    try:
+        return _stages(loaded, config, stages, progress)
+    except Exception as exc:
+        progress.write_failure(exc)
+        raise
+
+
+def _stages(loaded: st.Loaded, config: DesignConfig, stages: list[StageSummary], progress: DesignProgress):
+    """The stages after ``load``, telling ``progress`` what each one established."""
+    progress.enter("linearize")
+    linear, progress.linearization = assessment.linearize_plant(loaded.plant)
+    progress.enter("generate")
+    generation = st.generate(loaded, config, stages, on_attempt=progress.record_attempt, results=progress.artifacts)
+    progress.enter("configure")
+    configured = st.configure(loaded, generation, config, stages, linear=linear)
+    progress.configuration = {**configured.configuration, "configuration_sha256": configured.configuration_sha256}
+    progress.enter("scenario")
     engine = st.scenario(loaded, generation, configured, stages)
+    progress.enter("optimize")
     tuned = st.tune(loaded, configured, engine, config, stages)
+    progress.enter("replay")
     replayed = st.replay(loaded, generation, engine, tuned, stages)
-    evidence = st.report(loaded, generation, configured, tuned, replayed, config, stages)
+    assessed = assessment.assess(
+        linear, progress.linearization, generation.controller_spec, loaded.plant,
+        theta_baseline=generation.controller_spec.theta_initial, theta_best=tuned.result.best_theta,
+        baseline_metrics=replayed.baseline_metrics, best_metrics=replayed.best_metrics,
+        sample_time_s=configured.engine_settings.dt_control_s,
+        requirements=assessment.resolve_margin_requirements(config.margin_requirements),
+        penalized=configured.margin_screen is not None)
+    progress.enter("report")
+    evidence = st.report(loaded, generation, configured, tuned, replayed, config, stages, assessed=assessed)
     return DesignResult(
         plant=loaded.plant, pairing=generation.pairing, controller_spec=generation.controller_spec,
         scenario=generation.scenario, baseline=replayed.baseline, baseline_metrics=replayed.baseline_metrics,
         best=replayed.best, best_metrics=replayed.best_metrics, best_theta=np.asarray(tuned.result.best_theta, float),
         tuning=tuned.result, evidence=evidence, out_dir=loaded.out_dir, engine=engine,
-        results=dict(generation.results),
+        results=dict(generation.results), robustness=assessed.robustness, cv_changes=assessed.cv_changes,
         goal_verdicts=None if tuned.goals is None else tuned.goals.verdicts(tuned.result.best_theta, replayed.best),
         baseline_goal_verdicts=None if tuned.goals is None else tuned.goals.verdicts(
             generation.controller_spec.theta_initial, replayed.baseline),

@@ -30,6 +30,7 @@ from ..errors import UserInputError
 from .bo import EvaluationRecord, TuningResult, _parse_history, _Run, _sanitized, _torch_threads
 from .box import ParameterBox
 from .schedule import TuningConfig
+from .trust_region import BoxMove, TrustRegionConfig, face_positions, trust_region_step
 
 __all__ = ["ConstrainedTuningResult", "tune_constrained"]
 
@@ -99,6 +100,8 @@ def tune_constrained(
     labels: Sequence[str],
     history: Iterable[Any] = (),
     on_evaluation: Callable[[EvaluationRecord], None] | None = None,
+    trust_region: TrustRegionConfig | None = None,
+    global_bounds: tuple[Sequence[float], Sequence[float]] | None = None,
 ) -> ConstrainedTuningResult:
     """Minimize ``J`` over ``box`` subject to ``slack_i(theta) <= 0`` for every label.
 
@@ -107,6 +110,8 @@ def tune_constrained(
         labels: the ``m`` constraint names (goal labels), for the result and the report.
         history: an interrupted run's evaluations (records or mappings) with their ``constraints``.
         on_evaluation: called with each new record, its ``constraints`` (the slacks) filled in.
+        trust_region, global_bounds: as for :func:`~autoctl.tuning.bo.tune`; the box is re-centred on
+            the constrained incumbent (lowest feasible J, else least violation), not on the lowest J.
     """
     if not isinstance(box, ParameterBox):
         raise UserInputError("box", f"must be a ParameterBox, got {type(box).__name__}.")
@@ -128,7 +133,10 @@ def tune_constrained(
         past_slacks.append(row)
     if len(past) > config.total_evaluations(box.dim):
         raise UserInputError("history", "has more evaluations than this configuration runs.")
-    run = _ConstrainedRun(objective, box, config, past, past_slacks, labels, on_evaluation)
+    if global_bounds is None:
+        global_bounds = ((-np.inf,) * box.dim, (np.inf,) * box.dim)
+    bounds = tuple(np.asarray(b, float).reshape(-1) for b in global_bounds)
+    run = _ConstrainedRun(objective, box, config, past, past_slacks, labels, on_evaluation, trust_region, bounds)
     with _torch_threads(config.n_threads):
         run.execute()
     return run.constrained_result()
@@ -137,13 +145,15 @@ def tune_constrained(
 class _ConstrainedRun(_Run):
     """The unconstrained run's schedule and replay, with constraint outputs in the surrogate."""
 
-    def __init__(self, objective, box, config, past, past_slacks, labels, on_evaluation) -> None:
+    def __init__(self, objective, box, config, past, past_slacks, labels, on_evaluation, trust_region=None,
+                 global_bounds=None) -> None:
         self.labels = labels
         self.slack_rows: list[np.ndarray] = list(past_slacks)
         self._stash: dict[bytes, np.ndarray] = {}
         self._user_callback = on_evaluation
         self._constrained = objective
-        super().__init__(self._call, box, config, past, self._report if on_evaluation else None)
+        super().__init__(self._call, box, config, past, self._report if on_evaluation else None, trust_region,
+                         global_bounds)
 
     def _call(self, thetas: np.ndarray) -> np.ndarray:
         out = self._constrained(thetas)
@@ -173,6 +183,18 @@ class _ConstrainedRun(_Run):
     def _slacks(self) -> np.ndarray:
         return np.array(self.slack_rows[: len(self.records)]).reshape(len(self.records), len(self.labels))
 
+    def _move_box(self) -> None:
+        """The trust-region check of the unconstrained run, centred on the constrained incumbent."""
+        tr = self.trust_region
+        if len(self.box_history) - 1 >= tr.max_moves:
+            return
+        best, _ = choose_best(np.array([r.J for r in self.records]), self._slacks())
+        step = trust_region_step(self.box, np.asarray(self.records[best].theta), *self.global_bounds, tr)
+        if step.any_moved:
+            self.box = step.box
+            self.box_history.append(BoxMove(len(self.records), step.box, step.faces, step.moved))
+            self.hyperparameters, self.force_fit = None, True  # length scales belong to the old box
+
     # -- surrogate ---------------------------------------------------------------------------------
 
     def _fit(self, fit: bool):
@@ -185,7 +207,10 @@ class _ConstrainedRun(_Run):
         from gpytorch.mlls import ExactMarginalLogLikelihood
 
         d, m = self.box.dim, len(self.labels)
-        X = torch.tensor(np.array([r.z for r in self.records]), dtype=torch.double)
+        # After a box move, earlier points in the current box's coordinates (some outside [0, 1]).
+        z = np.array([r.z for r in self.records]) if len(self.box_history) == 1 else \
+            self.box.to_unit(np.array([r.theta for r in self.records]))
+        X = torch.tensor(z, dtype=torch.double)
         y = self._training_targets()
         S = squash(np.array(self.slack_rows[: len(self.records)]).reshape(len(self.records), m))
         Y = torch.tensor(np.column_stack([y, S]), dtype=torch.double)
@@ -196,6 +221,7 @@ class _ConstrainedRun(_Run):
             from botorch.exceptions.warnings import InputDataWarning
 
             warnings.simplefilter("ignore", InputDataWarning)
+            warnings.filterwarnings("ignore", message=".*not contained to the unit cube.*")
             model = SingleTaskGP(X, Y, input_transform=Normalize(d, bounds=unit),
                                  outcome_transform=Standardize(m=m + 1))
         if self.config.warm_start and self.hyperparameters is not None:
@@ -238,11 +264,14 @@ class _ConstrainedRun(_Run):
         J = np.array([r.J for r in self.records])
         S = self._slacks()
         best, feasible = choose_best(J, S)
+        tolerance = self.trust_region.face_tolerance if self.trust_region else 0.02
+        faces = face_positions(self.box, self.records[best].theta, tolerance)
         chosen = TuningResult(
             records=base.records, best_index=best, best_theta=np.array(self.records[best].theta),
             best_J=float(self.records[best].J), incumbent_trace=base.incumbent_trace,
             wall_time_s=base.wall_time_s, fit_time_s=base.fit_time_s,
             acquisition_time_s=base.acquisition_time_s, objective_time_s=base.objective_time_s,
+            box_history=base.box_history, interior=tuple(f is None for f in faces),
         )
         violations = {lab: float(s) for lab, s in zip(self.labels, S[best]) if s > 0}
         return ConstrainedTuningResult(chosen, self.labels, S, feasible, best, violations)
