@@ -71,6 +71,12 @@ class DesignConfig(BaseModel):
         None, description="minimum margins as MarginRequirements fields (default PM >= 30 deg, GM >= 2, Ms <= 2)")
     penalize_fragile: StrictBool | None = Field(
         None, description="penalize candidates below the minimum margins like failed runs (None: the auto preset only)")
+    goals: Any = Field(
+        None, description="design goals: a DesignGoals, a dict or a .toml/.json path (default: MODEL_METADATA "
+        "goals); the tuner then minimizes J subject to every goal and the result has per-goal verdicts")
+    frequency_analyzer: Callable | None = Field(
+        None, description="f(plant, spec, dt_control_s) -> (theta -> FrequencyFigures) for frequency-domain "
+        "goals (default: autoctl.analysis.robustness)")
 
     @field_validator("strategies")
     @classmethod

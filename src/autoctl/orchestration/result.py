@@ -71,6 +71,17 @@ class DesignResult:
     def worse_cvs(self) -> list[str]:
         """CVs whose MAE grew from baseline to optimized (J pools all CVs and can hide this)."""
         return [cv for cv, change in self.cv_changes.items() if change.worse]
+    goal_verdicts: list | None = None           # per goal, the optimized controller (None: no goals)
+    baseline_goal_verdicts: list | None = None  # per goal, the baseline
+
+    @property
+    def goals_met(self) -> bool | None:
+        """True when the optimized controller meets every goal; None when the design has no goals."""
+        if self.goal_verdicts is None:
+            return None
+        from ..goals import all_met
+
+        return all_met(self.goal_verdicts)
 
     @property
     def improvement_percent(self) -> float:
