@@ -10,12 +10,16 @@ checkout's (default ``/work/main``), alternating, so both see the same machine l
 the median wall time of each and their ratio.
 
 Usage (repository root): ``.venv/bin/python bench/bench_sandbox.py [--reference /work/main]
-[--runs 10] [--designs 3]``
+[--reference-python PATH] [--runs 10] [--designs 3]``. To compare with a commit before the OS
+layer, unpack it (``git archive <commit> | tar -x -C /tmp/base``) and give an interpreter whose
+``sys.path`` puts ``/tmp/base/src`` first (a venv with a ``.pth`` listing it and this ``.venv``'s
+site-packages).
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import statistics
 import subprocess
@@ -59,22 +63,28 @@ def per_run(runs: int) -> dict[str, dict[str, float]]:
     return {name: {mode: statistics.median(values) for mode, values in by_mode.items()} for name, by_mode in times.items()}
 
 
-def per_design(reference: Path, designs: int) -> dict[str, float]:
-    times: dict[str, list[float]] = {"this checkout": [], "reference": []}
+def per_design(reference: Path, reference_python: Path, designs: int) -> dict[str, dict[str, float]]:
+    """Median wall time of the whole CLI run and of its generate stage (from evidence.json)."""
+    runs = (("this checkout", REPO, REPO / ".venv/bin/python"), ("reference", reference, reference_python))
+    times: dict[str, dict[str, list[float]]] = {label: {"total": [], "generate": []} for label, _, _ in runs}
     for _ in range(designs):
-        for label, root in (("this checkout", REPO), ("reference", reference)):
+        for label, root, python in runs:
             with tempfile.TemporaryDirectory() as out:
                 start = time.perf_counter()
-                subprocess.run([str(root / ".venv/bin/autoctl"), "design", MODEL, "--backend", "template", "--out", out,
+                subprocess.run([str(python), "-m", "autoctl.cli", "design", MODEL, "--backend", "template", "--out", out,
                                 "--quiet", "--no-cache"], cwd=root, check=True, capture_output=True,
                                env={**os.environ, "PYTHONDONTWRITEBYTECODE": "1"})
-                times[label].append(time.perf_counter() - start)
-    return {label: statistics.median(values) for label, values in times.items()}
+                times[label]["total"].append(time.perf_counter() - start)
+                stages = json.loads((Path(out) / "evidence.json").read_text())["stages"]
+                times[label]["generate"].append(next(s["wall_time_s"] for s in stages if s["name"] == "generate"))
+    return {label: {k: statistics.median(v) for k, v in by.items()} for label, by in times.items()}
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--reference", type=Path, default=Path("/work/main"))
+    parser.add_argument("--reference", type=Path, default=Path("/work/main"), help="checkout to compare with")
+    parser.add_argument("--reference-python", type=Path, default=None,
+                        help="interpreter whose `import autoctl` is the reference's (default <reference>/.venv/bin/python)")
     parser.add_argument("--runs", type=int, default=10)
     parser.add_argument("--designs", type=int, default=3)
     options = parser.parse_args()
@@ -83,10 +93,11 @@ def main() -> None:
         print(f"per run, {name}: full {by_mode['full'] * 1e3:.0f} ms, degraded {by_mode['degraded'] * 1e3:.0f} ms, "
               f"overhead {(by_mode['full'] - by_mode['degraded']) * 1e3:+.0f} ms")
     if options.designs:
-        design = per_design(options.reference, options.designs)
-        ratio = design["this checkout"] / design["reference"]
-        print(f"template design: this checkout {design['this checkout']:.2f} s, reference {design['reference']:.2f} s, "
-              f"ratio {ratio:.3f}")
+        python = options.reference_python or options.reference / ".venv/bin/python"
+        design = per_design(options.reference, python, options.designs)
+        for part in ("total", "generate"):
+            ours, theirs = design["this checkout"][part], design["reference"][part]
+            print(f"template design, {part}: this checkout {ours:.2f} s, reference {theirs:.2f} s, ratio {ours / theirs:.3f}")
 
 
 if __name__ == "__main__":

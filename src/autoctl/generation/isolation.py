@@ -195,14 +195,29 @@ def seccomp_program() -> bytes:
 
 @lru_cache(maxsize=1)
 def import_roots() -> tuple[str, ...]:
-    """Folders the isolated interpreter needs: its prefixes and what ``python -I`` puts on ``sys.path``."""
-    try:
-        text = subprocess.run([sys.executable, "-I", "-c", "import sys, json; print(json.dumps(sys.path))"],
-                              capture_output=True, timeout=30, check=True).stdout
-        paths = [p for p in json.loads(text) if p]
-    except (OSError, subprocess.SubprocessError, ValueError):
-        paths = [p for p in sys.path if p]
-    candidates = [sys.prefix, sys.base_prefix, sys.exec_prefix, os.path.dirname(os.path.abspath(sys.executable)), *paths]
+    """Folders the isolated interpreter needs: its prefixes, site-packages and their ``.pth`` paths.
+
+    That is what ``python -I`` puts on ``sys.path`` (an editable install's ``src`` comes from a
+    ``.pth`` file), computed without starting an interpreter; the parent's own ``sys.path``
+    extras (a test runner's folders, the cwd) are deliberately not included.
+    """
+    import site
+
+    candidates = [sys.prefix, sys.base_prefix, sys.exec_prefix, os.path.dirname(os.path.abspath(sys.executable))]
+    for packages in site.getsitepackages():
+        candidates.append(packages)
+        try:
+            names = sorted(name for name in os.listdir(packages) if name.endswith(".pth"))
+        except OSError:
+            continue
+        for name in names:
+            try:
+                with open(os.path.join(packages, name), encoding="utf-8") as file:
+                    lines = [line.strip() for line in file]
+            except (OSError, UnicodeDecodeError):
+                continue
+            candidates += [os.path.join(packages, line) for line in lines
+                           if line and not line.startswith(("#", "import ", "import\t"))]
     roots: list[str] = []
     for path in candidates:
         for variant in (os.path.abspath(path), os.path.realpath(path)):
