@@ -3,10 +3,12 @@
     autoctl design MODEL.py --backend template --out DIR [--budget N] [--preset paper|simc] [--seed S]
                    [--quiet] [--json]
     autoctl report DIR
+    autoctl campaign SPEC.toml [--scheduler tcp://host:8786] [--workers N] [--status]
 
-Exit codes: 0 success; 2 user error (bad arguments, malformed model, bad option values);
-3 the design failed (no valid generated artifact within the repair budget, a CV that never
-settles); 1 anything unexpected.
+Exit codes: 0 success; 2 user error (bad arguments, malformed model, bad option values, a malformed
+goals file); 3 the design failed (no valid generated artifact within the repair budget, a CV that
+never settles); 4 the design finished but at least one design goal is not met (the goals table says
+which, and by how much); 1 anything unexpected.
 """
 
 from __future__ import annotations
@@ -15,7 +17,7 @@ import argparse
 import sys
 import time
 
-EXIT_OK, EXIT_UNEXPECTED, EXIT_USER_ERROR, EXIT_DESIGN_FAILED = 0, 1, 2, 3
+EXIT_OK, EXIT_UNEXPECTED, EXIT_USER_ERROR, EXIT_DESIGN_FAILED, EXIT_GOALS_UNMET = 0, 1, 2, 3, 4
 
 
 class _ArgumentParser(argparse.ArgumentParser):
@@ -41,7 +43,7 @@ def _parser() -> argparse.ArgumentParser:
     p = _ArgumentParser(
         prog="autoctl",
         description="Turn a dynamic process model into a tuned, validated multi-loop PI controller.",
-        epilog="Exit codes: 0 ok, 2 user error, 3 design failed, 1 unexpected error. "
+        epilog="Exit codes: 0 ok, 2 user error, 3 design failed, 4 finished with a goal unmet, 1 unexpected error. "
         "Docs: docs/quickstart.md.",
     )
     sub = p.add_subparsers(dest="command", metavar="COMMAND")
@@ -60,15 +62,41 @@ def _parser() -> argparse.ArgumentParser:
     d.add_argument("--anti-windup", choices=("clamping", "back_calculation", "none"), default=_default("anti_windup"),
                    help=_help("anti_windup"))
     d.add_argument("--seed", type=int, default=_default("seed"), help=f"{_help('seed')} (default {_default('seed')})")
+    d.add_argument("--goals", default=None, metavar="FILE",
+                   help="design goals, .toml or .json (replaces MODEL_METADATA['goals']); exit 4 if one is unmet")
     d.add_argument("--no-jit", action="store_true", help="do not JIT-compile the closed loop")
     d.add_argument("--no-cache", action="store_true", help="do not replay cached generated artifacts")
     d.add_argument("--fresh", action="store_true", help="ignore an interrupted run in DIR and start over")
     d.add_argument("--no-report", action="store_true", help="skip writing report.md/report.html")
+    d.add_argument("--allow-weak-sandbox", action="store_true",
+                   help="run an LLM's code even where this host cannot isolate it fully (see docs/threat-model.md)")
     d.add_argument("--quiet", action="store_true", help="no progress display (errors are still shown)")
     d.add_argument("--json", action="store_true",
                    help="print a machine-readable summary (JSON) on stdout instead of the table")
+    d.add_argument("--trust-region", action=argparse.BooleanOptionalAction, default=None,
+                   help="move the tuning box when the best gains lie on a face (default: on, except --preset paper)")
+    d.add_argument("--penalize-fragile", action=argparse.BooleanOptionalAction, default=None,
+                   help="penalize candidates below the minimum margins like failed runs (default: on for --preset auto)")
+    d.add_argument("--min-phase-margin", type=float, default=None, metavar="DEG",
+                   help="minimum phase margin per loop, degrees (default 30)")
+    d.add_argument("--min-gain-margin", type=float, default=None, metavar="FACTOR",
+                   help="minimum gain-margin factor per loop (default 2)")
+    d.add_argument("--max-ms", type=float, default=None, metavar="MS", help="maximum peak sensitivity per loop (default 2)")
     r = sub.add_parser("report", help="regenerate the report of a finished run from its evidence record")
     r.add_argument("run_dir", help="a run folder written by 'autoctl design'")
+    c = sub.add_parser("campaign", help="run many designs (plants x presets x seeds x ...) on Dask",
+                       description="Run every unfinished design of a campaign spec as a Dask task, then write "
+                       "campaign.csv and report.md into its folder. A rerun skips finished designs and resumes "
+                       "interrupted ones. Docs: docs/campaigns.md.")
+    c.add_argument("spec", help="the campaign spec (.toml)")
+    c.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                   help="an existing Dask scheduler, e.g. tcp://host:8786 (default: $DASK_SCHEDULER_ADDRESS, "
+                   "else a local cluster); 'serial' runs the designs one by one in this process")
+    c.add_argument("--workers", type=int, default=None, metavar="N", help="local cluster size (default: one per core)")
+    c.add_argument("--status", action="store_true", help="show the campaign's progress (live while it runs) and exit")
+    c.add_argument("--retry-failed", action="store_true",
+                   help="run designs that failed in an earlier run again (they count as finished otherwise)")
+    c.add_argument("--quiet", action="store_true", help="no progress bar")
     return p
 
 
@@ -84,10 +112,23 @@ def _design(args) -> int:
         "out_dir": args.out, "preset": args.preset, "seed": args.seed, "anti_windup": args.anti_windup,
         "jit": not args.no_jit, "resume": not args.fresh, "n_mesh": args.n_mesh, "budget": args.budget,
     }
+    if args.goals is not None:
+        options["goals"] = args.goals
     if args.no_cache:
         options["cache_dir"] = False
     if args.api_base:
         options["backend_options"] = {"api_base": args.api_base}
+    if args.allow_weak_sandbox:
+        options["allow_weak_sandbox"] = True
+    if args.trust_region is not None:
+        options["trust_region"] = args.trust_region
+    if args.penalize_fragile is not None:
+        options["penalize_fragile"] = args.penalize_fragile
+    requirements = {name: value for name, value in (("min_phase_margin_deg", args.min_phase_margin),
+                                                    ("min_gain_margin", args.min_gain_margin),
+                                                    ("max_sensitivity_peak", args.max_ms)) if value is not None}
+    if requirements:
+        options["margin_requirements"] = requirements
     sink = None
     handler = None
     if not args.quiet:
@@ -113,14 +154,20 @@ def _design(args) -> int:
             sink.close()
         if handler is not None:
             logging.getLogger("autoctl").removeHandler(handler)
+    goals_unmet = result.goal_verdicts is not None and result.goals_met is not True
     if args.json:
         print(json.dumps(_summary(result, files), indent=1))
-        return EXIT_OK
+        return EXIT_GOALS_UNMET if goals_unmet else EXIT_OK
     print(result.summary_table())
     pairs = ", ".join(f"{p.cv}<->{p.mv}" for p in result.pairing.pairs)
     print(f"pairing: {pairs}; evaluations: {len(result.tuning.records)}; evidence: {result.out_dir / 'evidence.json'}")
+    if result.goal_verdicts is not None:
+        _print_goals(result)
     if files is not None:
         print(f"report: {getattr(files, 'markdown', files)}")
+    if result.goal_verdicts is not None and result.goals_met is not True:
+        print("autoctl: the design finished, but not every goal is met (exit 4)", file=sys.stderr)
+        return EXIT_GOALS_UNMET
     return EXIT_OK
 
 
@@ -146,12 +193,84 @@ def _summary(result, files) -> dict:
     }
 
 
+def _print_goals(result) -> None:
+    """The goals table: per goal the bound, baseline and optimized values, a check mark, the margin."""
+    marks = {True: "✓", False: "✗", None: "?"}
+    header = ("goal", "bound", "baseline", "optimized", "", "margin")
+
+    def value(v):
+        return "—" if v.measured is None else f"{v.measured:.4g}"
+
+    rows = [(o.label, f"{'<=' if o.sense == 'max' else '>='} {o.bound:g} {o.unit}".rstrip(), value(b), value(o),
+             marks[o.met], "" if o.margin is None else f"{o.margin:+.3g}")
+            for b, o in zip(result.baseline_goal_verdicts, result.goal_verdicts)]
+    widths = [max(len(r[i]) for r in rows + [header]) for i in range(len(header))]
+    print()
+    for row in [header] + rows:
+        print("  ".join(cell.ljust(w) for cell, w in zip(row, widths)).rstrip())
+    for verdict in result.goal_verdicts:
+        if verdict.met is not True:
+            print(f"  {verdict.describe()}")
+    if not result.evidence.goals["feasible_found"]:
+        print("no evaluation met every goal; reported: the least-violating design")
+
+
 def _report(args) -> int:
     from .report.writer import write_report
 
     files = write_report(args.run_dir)
     print(f"report: {getattr(files, 'markdown', files)}")
     return EXIT_OK
+
+
+def _failure_hint(args, started: float) -> None:
+    """Point at the evidence this failed design left (what it established, the failing stage)."""
+    from pathlib import Path
+
+    evidence = Path(args.out) / "evidence.json" if args.command == "design" else None
+    # Only a record written by this command: an error before any work leaves an older one alone.
+    if evidence is not None and evidence.is_file() and evidence.stat().st_mtime >= started:
+        print(f"autoctl: what the design established is in {evidence}; render it with "
+              f"'autoctl report {args.out}'.", file=sys.stderr)
+
+
+def _campaign(args) -> int:
+    import threading
+
+    from .campaign.spec import load_campaign
+    from .campaign.status import watch
+
+    campaign = load_campaign(args.spec)
+    if args.status:
+        watch(campaign, stream=sys.stdout)
+        return EXIT_OK
+    if args.workers is not None and args.workers < 1:
+        from .errors import UserInputError
+
+        raise UserInputError("--workers", f"must be at least 1, got {args.workers}.")
+    from .campaign.execution import run_campaign
+
+    tasks = campaign.expand()
+    print(f"autoctl: campaign {campaign.name!r}: {len(tasks)} designs into {campaign.out_dir}", file=sys.stderr)
+    stop = threading.Event()
+    bar = None
+    if not args.quiet:
+        bar = threading.Thread(target=watch, args=(campaign,), kwargs={"stop": stop, "interval_s": 1.0},
+                               daemon=True, name="autoctl-campaign-bar")
+        bar.start()
+    try:
+        run = run_campaign(campaign, scheduler=args.scheduler, n_workers=args.workers, retry_failed=args.retry_failed)
+    finally:
+        stop.set()
+        if bar is not None:
+            bar.join(timeout=5)
+    counts = {s: sum(r["status"] == s for r in run.rows) for s in ("completed", "failed", "error", "pending")}
+    print(f"ran {len(run.ran)}, skipped {len(run.skipped)} finished; " + ", ".join(f"{n} {s}" for s, n in counts.items())
+          + f"; {run.wall_time_s:.1f} s")
+    print(f"table: {run.table}")
+    if run.report:
+        print(f"report: {run.report}")
+    return EXIT_OK if not counts["error"] and not counts["failed"] else EXIT_DESIGN_FAILED
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -161,16 +280,20 @@ def main(argv: list[str] | None = None) -> int:
     if args.command is None:
         _parser().print_help()
         return EXIT_USER_ERROR
+    started = time.time() - 1.0  # file times may be rounded down to the second
     try:
-        return _design(args) if args.command == "design" else _report(args)
+        return {"design": _design, "report": _report, "campaign": _campaign}[args.command](args)
     except UserInputError as exc:
         print(f"autoctl: error: {exc}", file=sys.stderr)
+        _failure_hint(args, started)
         return EXIT_USER_ERROR
     except (GenerationError, ScenarioError) as exc:
         print(f"autoctl: design failed: {exc}", file=sys.stderr)
+        _failure_hint(args, started)
         return EXIT_DESIGN_FAILED
     except AutoctlError as exc:
         print(f"autoctl: design failed: {exc}", file=sys.stderr)
+        _failure_hint(args, started)
         return EXIT_DESIGN_FAILED
     except KeyboardInterrupt:
         print("\nautoctl: interrupted; run the same command again to resume.", file=sys.stderr)

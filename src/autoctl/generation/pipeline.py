@@ -22,13 +22,14 @@ import hashlib
 import json
 import re
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any, Callable, Mapping, Sequence
 
 from ..backends.base import Backend, GenerationRequest
 from ..errors import ArtifactRejected, BackendError, GenerationError, UserInputError
 from ..evidence.atomic import atomic_write_text
+from ..plant.description import describe_plant
 from ..strategies import default_strategies
 from ..strategies.base import DesignOptions, Strategy, merge_strategies
 from . import prompts
@@ -68,6 +69,8 @@ class AttemptRecord:
     module_path: str | None = None
     retries: int = 0
     transient_errors: list[str] = field(default_factory=list)
+    #: The sandbox confinement the parent measured for this attempt's run (None: not run).
+    isolation: list[str] | None = None
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -135,6 +138,7 @@ def run_design_generation(
     on_attempt: Callable[[AttemptRecord], None] | None = None,
     on_request: Callable[[str, int], None] | None = None,
     solve_steady_state: bool = False,
+    results: dict[str, Any] | None = None,
 ) -> GenerationOutcome:
     """Produce the validated result of every strategy for ``plant``.
 
@@ -150,6 +154,8 @@ def run_design_generation(
             ``fn(ctx, *upstream results)``.
         on_attempt: called after every attempt (for evidence written as it happens).
         on_request: called as ``f(task_name, attempt)`` just before the backend is asked (progress).
+        results: a dict the validated result of each strategy is stored in as soon as it is
+            accepted, so a caller keeps the pairing when a later strategy fails.
 
     Raises:
         GenerationError: a strategy exhausted its attempts; the message holds the last error.
@@ -158,10 +164,17 @@ def run_design_generation(
     """
     if plant.source_path is None:
         raise UserInputError("plant", "generation needs a plant loaded from a source file.", "use load_plant(path).")
+    if backend.name == "template":
+        # The template backend's modules are the library's own text: they may run under whatever
+        # confinement the host offers (the evidence records which).
+        limits = replace(limits, require_full_isolation=False)
     run = _GenerationRun(plant, backend, Path(workdir), dict(metadata), options,
                          ArtifactCache(cache_dir) if cache_dir is not None else None, limits, on_attempt,
                          {"plant_path": plant.source_path, "dt_control_s": options.dt_control_s,
-                          "solve_steady_state": solve_steady_state}, on_request=on_request)
+                          "solve_steady_state": solve_steady_state, "plant_description": describe_plant(plant)},
+                         on_request=on_request)
+    if results is not None:
+        run.results = results
     for strategy in merge_strategies(default_strategies(), strategies):
         if strategy.hand_written:
             run.hand_written(strategy)
@@ -209,7 +222,7 @@ class _GenerationRun:
         outcome = run_in_sandbox(source, entry=task.entry, context_spec=self.context_spec,
                                  args={k: _as_json(v) for k, v in upstream.items()}, limits=self.limits,
                                  filename=task.target_module)
-        return strategy.validate(outcome.result, self.plant, upstream, self.options)
+        return strategy.validate(outcome.result, self.plant, upstream, self.options), list(outcome.isolation)
 
     def hand_written(self, strategy: Strategy) -> None:
         """A trusted, user-supplied strategy: run in-process, validate its result like any other."""
@@ -257,7 +270,7 @@ class _GenerationRun:
         if self.on_request is not None:
             self.on_request(strategy.name, 0)
         try:
-            value = self.validate(strategy, cached["source"])
+            value, isolation = self.validate(strategy, cached["source"])
         except ArtifactRejected as exc:
             self.record(AttemptRecord(strategy.name, 0, self.backend.name, None, prompt_hash, None, None, False,
                                       exc.stage, f"cached artifact failed re-validation: {exc.reason}", cached=True))
@@ -269,14 +282,14 @@ class _GenerationRun:
             # cached: the accounting of a design does not vanish on a rerun.
             for rec in original:
                 rec.cached = True
-            original[-1].module_path = str(target)
+            original[-1].module_path, original[-1].isolation = str(target), isolation
             for rec in original:
                 self.record(rec)
         else:  # an entry written before attempts were cached
             self.record(AttemptRecord(strategy.name, 0, self.backend.name, cached.get("model"), prompt_hash,
                                       prompts.sha256_text(cached["source"]), None, True,
                                       validation_time_s=time.perf_counter() - t0, cached=True,
-                                      module_path=str(target)))
+                                      module_path=str(target), isolation=isolation))
         self.accept(strategy, value, cached["source"], target)
         return True
 
@@ -324,7 +337,7 @@ class _GenerationRun:
                 transient_errors=list(response.transient_errors),
             )
             try:
-                value = self.validate(strategy, source)
+                value, rec.isolation = self.validate(strategy, source)
             except ArtifactRejected as exc:
                 rec.error_stage, rec.error_reason = exc.stage, exc.reason
                 rec.validation_time_s = time.perf_counter() - t0

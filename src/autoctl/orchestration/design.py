@@ -3,7 +3,12 @@
 ``design(plant, backend="template", out_dir=...)`` validates every option into a
 :class:`~.config.DesignConfig` first, then runs the stages of :mod:`.stages` in order:
 load, generate, configure, scenario, tune, replay, report. Each stage is a function with typed
-inputs and outputs; run them one by one to inspect or replace one.
+inputs and outputs; run them one by one to inspect or replace one. Between replay and report,
+:func:`.assessment.assess` adds the margins of both controllers and the per-CV change.
+
+A design that fails after ``load`` still writes ``evidence.json`` (status ``failed``) with what it
+established (plant, linearization, generation attempts, pairing, ...) and the failing stage
+(:mod:`.failure`), then raises the error.
 """
 
 from __future__ import annotations
@@ -16,10 +21,13 @@ import numpy as np
 from ..backends.base import Backend
 from ..evidence.record import StageSummary
 from ..plant.contract import PlantContract
-from ..progress import as_sink
+from ..errors import RunFolderError
+from ..progress import ProgressSink, as_sink
 from ..runfolder import RunFolderLock, clean_temporaries
+from . import assessment
 from . import stages as st
 from .config import DesignConfig
+from .failure import DesignProgress
 from .folder import claim_folder, run_options
 from .result import DesignResult
 
@@ -35,7 +43,8 @@ def design(plant: str | Path | PlantContract, backend: str | Backend = "template
             (``out_dir``, ``preset``, ``seed``, ``budget``, ``n_mesh``, ``q``, ``anti_windup``, ``jit``,
             ``cache_dir``, ``strategies``, ``backend_options``, ``dt_control_s``, ``rk4_substeps``,
             ``kp_factors``, ``ki_factors``, ``tuning_options``, ``resume``, ``progress``,
-            ``sandbox_timeout_s``, ``solve_steady_state``; each field's description says what it does).
+            ``sandbox_timeout_s``, ``solve_steady_state``, ``goals``, ``frequency_analyzer``; each field's
+            description says what it does).
             ``strategies=[MyPairing(), ...]`` replaces built-in pieces by name or adds pieces of your own.
 
     A run folder holds one run: it is locked while a design runs, a folder holding a run with
@@ -57,18 +66,54 @@ def design(plant: str | Path | PlantContract, backend: str | Backend = "template
     loaded = st.load(plant, backend, config)  # everything checked before anything is spent
     with RunFolderLock(loaded.out_dir):  # one run per folder, for the whole run
         clean_temporaries(loaded.out_dir)
+        # A refusal here or later (RunFolderError) leaves the folder's run as it was: no failure
+        # record may overwrite the evidence of the run the folder holds.
         claim_folder(loaded.out_dir, run_options(config, loaded.plant.source_sha256, loaded.backend.name),
                      config.resume, sink)
-        generation = st.generate(loaded, config, stages)
-        configured = st.configure(loaded, generation, config, stages)
-        engine = st.scenario(loaded, generation, configured, stages, sink)
-        tuned = st.tune(loaded, configured, engine, config, stages)
-        replayed = st.replay(loaded, generation, engine, tuned, stages, sink)
-        evidence = st.report(loaded, generation, configured, tuned, replayed, config, stages)
+        progress = DesignProgress(out_dir=loaded.out_dir, stages=stages, plant={
+            **st.plant_description(loaded.plant), "source_path": loaded.plant.source_path,
+            "source_sha256": loaded.plant.source_sha256}, signals=st.signal_info(loaded.plant))
+        try:
+            return _stages(loaded, config, stages, progress, sink)
+        except RunFolderError:
+            raise
+        except Exception as exc:
+            progress.write_failure(exc)
+            raise
+
+
+def _stages(loaded: st.Loaded, config: DesignConfig, stages: list[StageSummary], progress: DesignProgress,
+            sink: ProgressSink):
+    """The stages after ``load``, telling ``progress`` what each one established."""
+    progress.enter("linearize")
+    linear, progress.linearization = assessment.linearize_plant(loaded.plant)
+    progress.enter("generate")
+    generation = st.generate(loaded, config, stages, on_attempt=progress.record_attempt, results=progress.artifacts)
+    progress.enter("configure")
+    configured = st.configure(loaded, generation, config, stages, linear=linear)
+    progress.configuration = {**configured.configuration, "configuration_sha256": configured.configuration_sha256}
+    progress.enter("scenario")
+    engine = st.scenario(loaded, generation, configured, stages, sink)
+    progress.enter("optimize")
+    tuned = st.tune(loaded, configured, engine, config, stages)
+    progress.enter("replay")
+    replayed = st.replay(loaded, generation, engine, tuned, stages, sink)
+    assessed = assessment.assess(
+        linear, progress.linearization, generation.controller_spec, loaded.plant,
+        theta_baseline=generation.controller_spec.theta_initial, theta_best=tuned.result.best_theta,
+        baseline_metrics=replayed.baseline_metrics, best_metrics=replayed.best_metrics,
+        sample_time_s=configured.engine_settings.dt_control_s,
+        requirements=assessment.resolve_margin_requirements(config.margin_requirements),
+        penalized=configured.margin_screen is not None)
+    progress.enter("report")
+    evidence = st.report(loaded, generation, configured, tuned, replayed, config, stages, assessed=assessed)
     return DesignResult(
         plant=loaded.plant, pairing=generation.pairing, controller_spec=generation.controller_spec,
         scenario=generation.scenario, baseline=replayed.baseline, baseline_metrics=replayed.baseline_metrics,
         best=replayed.best, best_metrics=replayed.best_metrics, best_theta=np.asarray(tuned.result.best_theta, float),
         tuning=tuned.result, evidence=evidence, out_dir=loaded.out_dir, engine=engine,
-        results=dict(generation.results),
+        results=dict(generation.results), robustness=assessed.robustness, cv_changes=assessed.cv_changes,
+        goal_verdicts=None if tuned.goals is None else tuned.goals.verdicts(tuned.result.best_theta, replayed.best),
+        baseline_goal_verdicts=None if tuned.goals is None else tuned.goals.verdicts(
+            generation.controller_spec.theta_initial, replayed.baseline),
     )

@@ -27,7 +27,9 @@ from pydantic import ValidationError
 from ..errors import UserInputError
 from ..evidence.atomic import atomic_write_text
 from ..evidence.record import EvidenceRecord, load_trajectories
-from . import control_quality, tables
+from . import control_quality
+from . import robustness_section as robustness_tables
+from . import tables
 from .figures import FIGURE_CAPTIONS, write_figures
 from .tables import format_number, format_percent, html_table, markdown_table
 
@@ -195,6 +197,18 @@ def load_run(run_dir: str | Path) -> tuple[EvidenceRecord, dict[str, dict[str, A
     return evidence, trajectories
 
 
+def _read_failed(run_dir: Path) -> EvidenceRecord | None:
+    """The evidence of a failed design in ``run_dir`` (which has no trajectories), else None."""
+    path = run_dir / EVIDENCE_FILE
+    if not path.is_file():
+        return None
+    try:
+        evidence = EvidenceRecord.read(path)
+    except (ValidationError, ValueError):
+        return None  # load_run reports an unreadable record with its own message
+    return evidence if evidence.status == "failed" else None
+
+
 # --------------------------------------------------------------------------- sections
 def _n(value: Any) -> str:
     try:
@@ -245,6 +259,33 @@ def _summary(evidence: EvidenceRecord) -> list[Any]:
         if run.metrics.get("failed"):
             items.append(f"**The {label} replay failed:** {run.metrics.get('failure_reason') or 'no reason given'}.")
     return [_Heading(2, "Summary"), _Bullets(tuple(items))]
+
+
+def _goals(evidence: EvidenceRecord) -> list[Any]:
+    """The goals table: per goal the bound, baseline and optimized values, met or missed and by how much."""
+    g = evidence.goals
+    if not g:
+        return []
+    mark = {True: "✓ met", False: "✗ missed", None: "? not measured"}
+    rows = []
+    for b, o in zip(g.get("baseline", []), g.get("optimized", [])):
+        label = f"{o['channel']}.{o['goal']}" if o.get("channel") else o["goal"]
+        op = "≤" if o["sense"] == "max" else "≥"
+        rows.append((f"`{label}`", f"{op} {_n(o['bound'])} {o.get('unit', '')}".rstrip(),
+                     "—" if b.get("measured") is None else _n(b["measured"]),
+                     "—" if o.get("measured") is None else _n(o["measured"]), mark[o.get("met")],
+                     "—" if o.get("margin") is None else _n(o["margin"]),
+                     "; ".join(x for x in (o.get("where", ""), o.get("note", "")) if x) or "—"))
+    verdict = ("Every goal is met by the optimized controller." if g.get("all_met") else
+               f"Not every goal is met: {len(g.get('unmet', []))} missed, {len(g.get('unmeasured', []))} not measured.")
+    text = (f"{verdict} Selection: {g.get('selection', '')}; {g.get('feasible_evaluations', 0)} of "
+            f"{len(evidence.tuning.evaluations)} evaluations met every measured goal. Margin = bound − measured "
+            "for a maximum, measured − bound for a minimum (negative: missed by that much).")
+    if g.get("note"):
+        text += f" Scenario: {g['note']}."
+    return [_Heading(2, "Design goals"), _Paragraph(text),
+            _Table(("goal", "bound", "baseline", "optimized", "verdict", "margin", "where"), tuple(rows),
+                   numeric=(2, 3, 5))]
 
 
 def _matrix_table(matrix: Any, rows: Sequence[str], cols: Sequence[str]) -> _Table | None:
@@ -431,6 +472,71 @@ def _figures(figures: dict[str, Path], skipped: dict[str, str], out_dir: Path) -
     return blocks
 
 
+def _robustness(evidence: EvidenceRecord) -> list[Any]:
+    """Stability margins of both controllers, per-CV change and the tuning boxes."""
+    blocks: list[Any] = [_Heading(2, "Robustness and per-CV change")]
+    lines = robustness_tables.summary_lines(evidence)
+    if lines:
+        blocks.append(_Bullets(tuple(lines)))
+        blocks.append(_Table(robustness_tables.MARGIN_COLUMNS, tuple(robustness_tables.margin_rows(evidence)),
+                             numeric=(2, 3, 4, 5)))
+        blocks.append(_Paragraph("Each loop is broken at its MV with the other loops closed, on the plant linearized "
+                                 "at nominal; gain margin is the factor the loop gain may rise or fall by "
+                                 "(∞: no phase crossover), Ms the peak of |1 / (1 + L)|."))
+    else:
+        blocks.append(_Paragraph("Margins were not computed (no linearization of this plant)."))
+    rows = robustness_tables.cv_change_rows(evidence)
+    if rows:
+        worse = [r[0] for r in rows if r[-1]]
+        blocks.append(_Paragraph("**Per-CV change, baseline → optimized** (same scenario): "
+                                 + (f"worse: {', '.join(worse)}." if worse else "no CV got worse.")))
+        blocks.append(_Table(robustness_tables.CV_COLUMNS, tuple(rows), numeric=(1, 2, 3, 4, 5, 6)))
+    interior = robustness_tables.interior_line(evidence)
+    if interior:
+        blocks.append(_Paragraph(f"**Tuning box:** {interior}"))
+        blocks.append(_Table(robustness_tables.BOX_COLUMNS, tuple(robustness_tables.box_rows(evidence)),
+                             numeric=(0, 2, 3)))
+    return blocks
+
+
+def _failure_blocks(evidence: EvidenceRecord, run_dir: Path) -> list[Any]:
+    """The report of a failed design: where it stopped, and everything it had established."""
+    name = evidence.plant.get("name", "unnamed plant")
+    f = evidence.failure
+    blocks: list[Any] = [_Heading(1, f"Control design report — {name} (FAILED)")]
+    blocks.append(_Paragraph(f"autoctl {evidence.autoctl_version}, run created {evidence.created_utc}."))
+    items = [f"**Failed in stage** `{f.stage}` with `{f.error_type}`." if f else "**Failed** (no failure record).",
+             f"**Message:** {f.message}" if f else ""]
+    if f and f.field:
+        items.append(f"**Field:** `{f.field}`.")
+    if f and f.fix:
+        items.append(f"**Fix:** {f.fix}")
+    done = [s.name for s in evidence.stages if s.status == "completed"]
+    items.append(f"**Stages completed before the failure:** {', '.join(done) if done else 'none'}.")
+    blocks += [_Heading(2, "Failure"), _Bullets(tuple(i for i in items if i))]
+    lin = evidence.linearization or {}
+    if lin.get("eigenvalues") is not None:
+        eig = [complex(re, im) for re, im in lin["eigenvalues"]]
+        unstable = [e for e in eig if e.real > 0]
+        text = ", ".join(f"{e.real:.4g}" + (f"{e.imag:+.4g}j" if e.imag else "") for e in eig)
+        blocks += [_Heading(2, "Linearization at nominal"),
+                   _Paragraph(f"Open-loop eigenvalues (per time unit): {text or 'none'}; "
+                              + (f"{len(unstable)} in the right half-plane." if unstable else "none in the right half-plane."))]
+    elif lin.get("error"):
+        blocks += [_Heading(2, "Linearization at nominal"), _Paragraph(f"Not available: {lin['error']}")]
+    if evidence.pairing:
+        blocks += _pairing(evidence)
+    if evidence.controller_spec:
+        blocks += _controller(evidence)
+    if evidence.scenario:
+        blocks += _scenario(evidence)
+    blocks += _attempts(evidence) + _stages(evidence)
+    blocks += [_Heading(2, "How to reproduce"),
+               _Paragraph(f"Regenerate this report with `autoctl report {run_dir}`; the evidence it reads is "
+                          f"`{run_dir / EVIDENCE_FILE}` (schema `{evidence.schema_id}`, status `failed`).")]
+    return blocks
+
+
 def _build_blocks(evidence: EvidenceRecord, figures: dict[str, Path], skipped: dict[str, str], out_dir: Path,
                  run_dir: Path, trajectories: dict[str, Any] | None = None) -> list[Any]:
     name = evidence.plant.get("name", "unnamed plant")
@@ -439,7 +545,7 @@ def _build_blocks(evidence: EvidenceRecord, figures: dict[str, Path], skipped: d
     if evidence.plant.get("description"):
         meta = f"{evidence.plant['description']} — {meta}"
     blocks.append(_Paragraph(meta))
-    blocks += _summary(evidence) + _pairing(evidence) + _controller(evidence) + _scenario(evidence)
+    blocks += _summary(evidence) + _goals(evidence) + _pairing(evidence) + _controller(evidence) + _scenario(evidence)
     base, opt = evidence.comparison.baseline.metrics, evidence.comparison.optimized.metrics
     tail = base.get("tail_fraction", opt.get("tail_fraction"))
     blocks += [
@@ -460,10 +566,12 @@ def _build_blocks(evidence: EvidenceRecord, figures: dict[str, Path], skipped: d
     blocks += [
         _Heading(2, "Table II — Controller parameters"),
         _Paragraph("Baseline: the parameters the controller generation proposed. Optimized: the tuner's best. "
-                   "The local box is the region the tuner searched."),
+                   "The local box is the region the tuner searched (the last one, where the trust region "
+                   "moved it; see the tuning boxes below)."),
         _RawTable(tables.to_markdown(rows_ii), tables.to_html(rows_ii)),
     ]
-    blocks += _failures(evidence) + _figures(figures, skipped, out_dir) + _attempts(evidence) + _stages(evidence)
+    blocks += _robustness(evidence) + _failures(evidence)
+    blocks += _figures(figures, skipped, out_dir) + _attempts(evidence) + _stages(evidence)
     blocks += [_Heading(2, "How to reproduce"),
                _Paragraph(f"Regenerate this report with `autoctl report {run_dir}`; the evidence it reads is "
                           f"`{run_dir / EVIDENCE_FILE}` (schema `{evidence.schema_id}`).")]
@@ -500,20 +608,27 @@ def write_report(run_dir: str | Path, *, out_dir: str | Path | None = None,
     if unknown or not formats:
         raise UserInputError("formats", f"{unknown or 'nothing'} requested.", f"use one or more of {list(FORMATS)}.")
     run_dir = Path(run_dir)
-    evidence, trajectories = load_run(run_dir)
     out_dir = Path(out_dir) if out_dir is not None else run_dir / "report"
     from ..runfolder import RunFolderLock, clean_temporaries
 
     if not out_dir.resolve().is_relative_to(run_dir.resolve()):  # elsewhere: the run folder is only read
-        return _write_report_files(evidence, trajectories, run_dir, out_dir, formats)
+        return _write_report_files(run_dir, out_dir, formats)
     # Written into the run folder: not while a design is writing there.
     with RunFolderLock(run_dir, purpose="report"):
         if out_dir.is_dir():
             clean_temporaries(out_dir)
-        return _write_report_files(evidence, trajectories, run_dir, out_dir, formats)
+        return _write_report_files(run_dir, out_dir, formats)
 
 
-def _write_report_files(evidence, trajectories, run_dir: Path, out_dir: Path, formats) -> ReportFiles:
+def _write_report_files(run_dir: Path, out_dir: Path, formats) -> ReportFiles:
+    failed = _read_failed(run_dir)
+    if failed is not None:
+        blocks = _failure_blocks(failed, run_dir)
+        title = f"Control design report — {failed.plant.get('name', 'unnamed plant')} (FAILED)"
+        md_path = _write_shared(out_dir / "report.md", _render_markdown(blocks)) if "md" in formats else None
+        html_path = _write_shared(out_dir / "report.html", _render_html(blocks, title)) if "html" in formats else None
+        return ReportFiles(out_dir=out_dir, markdown=md_path, html=html_path)
+    evidence, trajectories = load_run(run_dir)
     figure_set = write_figures(evidence, trajectories, out_dir / "figures")
     figures = {k: p for k, p in figure_set.items() if p is not None}
     skipped = {k: "the plant has no measured disturbances." for k, p in figure_set.items() if p is None}
