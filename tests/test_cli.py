@@ -23,7 +23,12 @@ def test_design_then_report_through_the_cli(tmp_path):
     assert proc.returncode == EXIT_OK, proc.stderr
     assert "objective J" in proc.stdout and "P<->m_out" in proc.stdout
     assert (out / "evidence.json").is_file() and (out / "report" / "report.md").is_file()
-    assert "tuning [" in proc.stderr  # the progress bar
+    # Not a terminal: plain progress lines, one per event, no carriage returns or escape codes.
+    assert "\r" not in proc.stderr and "\x1b[" not in proc.stderr
+    for line in ("load: started", "generate pairing (probes the plant): attempt 1", "generate scenario: attempt 1",
+                 "scenario: done", "tuning eval 1/14", "tuning eval 14/14", "replay: done", "report: done"):
+        assert line in proc.stderr, line
+    assert all(len(line) < 200 for line in proc.stderr.splitlines())
     (out / "report" / "report.md").unlink()
     proc = _cli("report", out)
     assert proc.returncode == EXIT_OK, proc.stderr
@@ -65,6 +70,69 @@ def test_a_design_failure_has_its_own_exit_code(tmp_path, capsys, monkeypatch):
     monkeypatch.setattr(design_module, "design", failing_design)
     assert main(["design", str(GAS_PREHEATER), "--out", str(tmp_path / "o"), "--quiet"]) == EXIT_DESIGN_FAILED
     assert "design failed" in capsys.readouterr().err
+
+
+def test_json_summary_and_quiet(tmp_path):
+    import json
+
+    out = tmp_path / "run"
+    proc = _cli("design", GAS_PREHEATER, "--out", out, "--budget", "14", "--n-mesh", "2", "--quiet", "--json",
+                "--no-report")
+    assert proc.returncode == EXIT_OK, proc.stderr
+    assert proc.stderr == ""  # --quiet
+    summary = json.loads(proc.stdout)  # nothing but the JSON on stdout
+    evidence = json.loads((out / "evidence.json").read_text())
+    assert summary["evaluations"] == 14 and summary["best_index"] == evidence["tuning"]["best_index"]
+    assert summary["best_evaluation"] == summary["best_index"] + 1
+    assert summary["objective"]["optimized"] == evidence["comparison"]["optimized"]["metrics"]["objective"]
+    assert summary["pairing"] == [{"cv": "P", "mv": "m_out"}, {"cv": "T", "mv": "Q"}]
+
+
+def test_bad_out_folders_are_named_errors_without_a_traceback(tmp_path):
+    (tmp_path / "a_file").write_text("x")
+    cases = {"": "out_dir (--out): is empty",
+             str(tmp_path / "a_file"): "is a file, not a folder",
+             str(tmp_path / "a_file" / "run"): "which is a file",
+             "/sys/kernel/autoctl-run": "cannot be written"}
+    for out, expected in cases.items():
+        proc = _cli("design", GAS_PREHEATER, "--out", out, "--budget", "14", "--n-mesh", "2", "--quiet")
+        assert proc.returncode == EXIT_USER_ERROR, (out, proc.stderr)
+        assert expected in proc.stderr and "Traceback" not in proc.stderr, proc.stderr
+    assert not (tmp_path.parent / "autoctl-runs").exists()
+
+
+def test_two_concurrent_designs_into_one_folder_the_second_is_refused(tmp_path):
+    import time
+
+    from autoctl.runfolder import EvaluationLog
+
+    out = tmp_path / "shared"
+    args = [sys.executable, "-m", "autoctl.cli", "design", str(GAS_PREHEATER), "--out", str(out), "--budget", "30",
+            "--n-mesh", "2", "--quiet", "--no-report"]
+    first = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 120
+    while not (out / ".autoctl.lock.holder.json").exists():  # the first run holds the folder
+        assert first.poll() is None and time.monotonic() < deadline, first.stderr.read() if first.poll() else "slow"
+        time.sleep(0.05)
+    second = subprocess.run(args, capture_output=True, text=True, timeout=300)
+    assert first.wait(timeout=300) == EXIT_OK, first.stderr.read()
+    assert second.returncode == EXIT_USER_ERROR, second.stderr
+    assert f"is in use by another autoctl run: pid {first.pid}" in second.stderr and "--out" in second.stderr
+    assert "Fix: pass the history" not in second.stderr
+    assert [r.index for r in EvaluationLog(out / "evaluations.jsonl").read()] == list(range(30))  # no index twice
+
+
+@pytest.mark.allow_network
+def test_a_budget_too_small_costs_no_request_through_the_cli(openai_server, tmp_path):
+    import os
+
+    env = {**os.environ, "OPENAI_API_KEY": "sk-test-cli"}
+    proc = subprocess.run([sys.executable, "-m", "autoctl.cli", "design", str(GAS_PREHEATER), "--backend",
+                           "litellm:openai/test-model", "--api-base", openai_server.url + "/v1", "--out",
+                           str(tmp_path / "o"), "--budget", "5"], capture_output=True, text=True, timeout=120, env=env)
+    assert proc.returncode == EXIT_USER_ERROR
+    assert "budget (--budget): must be an integer of at least" in proc.stderr and "TuningConfig" not in proc.stderr
+    assert openai_server.requests == []
 
 
 def test_margin_and_trust_region_flags_are_checked_before_any_work(tmp_path, capsys):

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import re
+
 import pytest
 
 from autoctl.cli import _parser
@@ -51,7 +53,8 @@ def test_the_budget_counts_the_design_points_the_schedule_really_has():
 def test_bad_options_are_refused_naming_the_field(options, field):
     with pytest.raises(UserInputError) as info:
         DesignConfig.from_options(options)
-    assert info.value.field.split(".")[0] == field.split(".")[0] and info.value.field.startswith(field), info.value
+    bare = re.sub(r" \(--[a-z-]+\)", "", info.value.field)  # "seed (--seed)": the option and its CLI flag
+    assert bare.split(".")[0] == field.split(".")[0] and bare.startswith(field), info.value
 
 
 def test_options_passed_next_to_a_config_override_it(tmp_path):
@@ -60,3 +63,10 @@ def test_options_passed_next_to_a_config_override_it(tmp_path):
     assert (merged.seed, merged.n_mesh) == (4, 2)
     assert config.cache_path(tmp_path) == tmp_path / "cache"
     assert DesignConfig(cache_dir=False).cache_path(tmp_path) is None
+
+
+@pytest.mark.parametrize("options", [{"dt_control_s": "0.25"}, {"kp_factors": ("0.5", 1.5)},
+                                     {"sandbox_timeout_s": "60"}, {"budget": "20"}, {"n_mesh": "2"}])
+def test_strings_are_not_numbers(options):
+    with pytest.raises(UserInputError, match="valid number|valid integer"):
+        DesignConfig.from_options(options)

@@ -75,7 +75,7 @@ def test_report_sections_and_summary(report, run_dir):
     assert "**Evaluations:** 55 (1 initial, 8 seed, 6 mesh, 40 bo); **failures:** 2" in md
     assert "183.4 s" in md
     assert "Niederlinski index NI = 1.000" in md and "Relative gain array" in md
-    assert "| 0 | P | m_out | -1 |" in md and "`m_in`" in md and "**Anti-windup:** `none`." in md
+    assert "| 1 | P | m_out | -1 |" in md and "`m_in`" in md and "**Anti-windup:** `none`." in md
     assert "Segment length T_block: 60 s." in md and "`P` 40 s" in md and "Segments: 9." in md
     assert f"`autoctl report {run_dir}`" in md
 
@@ -153,3 +153,41 @@ def test_missing_folder_and_corrupt_evidence(tmp_path, run_dir):
     (copy / "evidence.json").write_text("not json", encoding="utf-8")
     with pytest.raises(UserInputError, match="evidence.json"):
         write_report(copy)
+
+
+def test_control_quality_section_and_failed_evaluations(report):
+    md = report.markdown.read_text(encoding="utf-8")
+    assert "## Control quality per set-point step" in md and "## Failed evaluations" in md
+    table_one = md.split("## Table I")[1].split("## Control quality")[0]
+    assert table_one.count("Worst end offset (% of step)") == 2  # one row per CV
+    steps = md.split("## Control quality per set-point step")[1].split("## Table II")[0]
+    assert "| Segment | Set-point | Step (normalized) | End offset % | Overshoot % | Settling time |" in steps
+    assert "**MV total variation**" in steps
+    failures = md.split("## Failed evaluations")[1].split("## Figures")[0]
+    assert "| Reason | Count | Evaluations |" in failures and "#" in failures
+
+
+def test_no_report_is_written_into_a_folder_a_design_is_running_in(run_dir, tmp_path):
+    import subprocess
+    import sys
+    import textwrap
+
+    from autoctl.errors import RunFolderError
+
+    code = textwrap.dedent(f"""
+        import time
+        from autoctl.runfolder import RunFolderLock
+        with RunFolderLock({str(run_dir)!r}):
+            print("held", flush=True)
+            time.sleep(30)
+    """)
+    child = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True)
+    try:
+        assert child.stdout.readline().strip() == "held"
+        with pytest.raises(RunFolderError, match=f"in use by another autoctl run: pid {child.pid}"):
+            write_report(run_dir)
+        elsewhere = write_report(run_dir, out_dir=tmp_path / "copy", formats=("md",))  # only reads the run folder
+        assert elsewhere.markdown.is_file()
+    finally:
+        child.kill()
+        child.wait()

@@ -27,7 +27,7 @@ from pathlib import Path
 from typing import Any, Callable, Mapping, Sequence
 
 from ..backends.base import Backend, GenerationRequest
-from ..errors import ArtifactRejected, GenerationError, UserInputError
+from ..errors import ArtifactRejected, BackendError, GenerationError, UserInputError
 from ..evidence.atomic import atomic_write_text
 from ..plant.description import describe_plant
 from ..strategies import default_strategies
@@ -67,11 +67,19 @@ class AttemptRecord:
     validation_time_s: float = 0.0
     cached: bool = False
     module_path: str | None = None
+    retries: int = 0
+    transient_errors: list[str] = field(default_factory=list)
     #: The sandbox confinement the parent measured for this attempt's run (None: not run).
     isolation: list[str] | None = None
 
     def as_dict(self) -> dict:
         return asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> AttemptRecord:
+        """Inverse of :meth:`as_dict`; unknown keys (a newer cache entry) are ignored."""
+        known = {f for f in cls.__dataclass_fields__}
+        return cls(**{k: v for k, v in data.items() if k in known})
 
 
 @dataclass
@@ -128,6 +136,7 @@ def run_design_generation(
     strategies: Sequence[Strategy] | Mapping[str, Callable] | None = None,
     limits: SandboxLimits = SandboxLimits(),
     on_attempt: Callable[[AttemptRecord], None] | None = None,
+    on_request: Callable[[str, int], None] | None = None,
     solve_steady_state: bool = False,
     results: dict[str, Any] | None = None,
 ) -> GenerationOutcome:
@@ -144,6 +153,7 @@ def run_design_generation(
             functions by piece name (``{"pairing": select_pairing}``) called in-process as
             ``fn(ctx, *upstream results)``.
         on_attempt: called after every attempt (for evidence written as it happens).
+        on_request: called as ``f(task_name, attempt)`` just before the backend is asked (progress).
         results: a dict the validated result of each strategy is stored in as soon as it is
             accepted, so a caller keeps the pairing when a later strategy fails.
 
@@ -161,7 +171,8 @@ def run_design_generation(
     run = _GenerationRun(plant, backend, Path(workdir), dict(metadata), options,
                          ArtifactCache(cache_dir) if cache_dir is not None else None, limits, on_attempt,
                          {"plant_path": plant.source_path, "dt_control_s": options.dt_control_s,
-                          "solve_steady_state": solve_steady_state, "plant_description": describe_plant(plant)})
+                          "solve_steady_state": solve_steady_state, "plant_description": describe_plant(plant)},
+                         on_request=on_request)
     if results is not None:
         run.results = results
     for strategy in merge_strategies(default_strategies(), strategies):
@@ -176,9 +187,11 @@ def run_design_generation(
 class _GenerationRun:
     """The state of one :func:`run_design_generation` call: results so far, records, cache."""
 
-    def __init__(self, plant, backend, workdir, metadata, options, cache, limits, on_attempt, context_spec):
+    def __init__(self, plant, backend, workdir, metadata, options, cache, limits, on_attempt, context_spec,
+                 on_request=None):
         self.plant, self.backend, self.workdir, self.metadata = plant, backend, workdir, metadata
         self.options, self.cache, self.limits, self.on_attempt = options, cache, limits, on_attempt
+        self.on_request = on_request
         self.context_spec = context_spec
         self.results: dict[str, Any] = {}
         self.sources: dict[str, str] = {}  # validated generated module text by strategy name
@@ -254,6 +267,8 @@ class _GenerationRun:
             return False
         t0 = time.perf_counter()
         target = self.workdir / strategy.task.target_module
+        if self.on_request is not None:
+            self.on_request(strategy.name, 0)
         try:
             value, isolation = self.validate(strategy, cached["source"])
         except ArtifactRejected as exc:
@@ -261,10 +276,20 @@ class _GenerationRun:
                                       exc.stage, f"cached artifact failed re-validation: {exc.reason}", cached=True))
             return False
         atomic_write_text(target, cached["source"])
-        self.record(AttemptRecord(strategy.name, 0, self.backend.name, cached.get("model"), prompt_hash,
-                                  prompts.sha256_text(cached["source"]), None, True,
-                                  validation_time_s=time.perf_counter() - t0, cached=True, module_path=str(target),
-                                  isolation=isolation))
+        original = [AttemptRecord.from_dict(a) for a in cached.get("attempts") or []]
+        if original:
+            # The attempts that produced the artifact, with their original tokens and cost, marked
+            # cached: the accounting of a design does not vanish on a rerun.
+            for rec in original:
+                rec.cached = True
+            original[-1].module_path, original[-1].isolation = str(target), isolation
+            for rec in original:
+                self.record(rec)
+        else:  # an entry written before attempts were cached
+            self.record(AttemptRecord(strategy.name, 0, self.backend.name, cached.get("model"), prompt_hash,
+                                      prompts.sha256_text(cached["source"]), None, True,
+                                      validation_time_s=time.perf_counter() - t0, cached=True,
+                                      module_path=str(target), isolation=isolation))
         self.accept(strategy, value, cached["source"], target)
         return True
 
@@ -279,9 +304,19 @@ class _GenerationRun:
             offline = strategy.offline_text()
             if offline is not None:
                 context["offline_template"] = offline
-            response = self.backend.generate(GenerationRequest(
-                task_name=task.name, system_prompt=self.system, user_prompt=user_prompt,
-                max_output_tokens=task.max_output_tokens, attempt=attempt, context=context))
+            if self.on_request is not None:
+                self.on_request(task.name, attempt)
+            t_request = time.perf_counter()
+            try:
+                response = self.backend.generate(GenerationRequest(
+                    task_name=task.name, system_prompt=self.system, user_prompt=user_prompt,
+                    max_output_tokens=task.max_output_tokens, attempt=attempt, context=context))
+            except BackendError as exc:
+                # Recorded before it propagates, so a failed design still says what the backend did.
+                self.record(AttemptRecord(task.name, attempt, self.backend.name, None,
+                                          prompts.sha256_text(self.system + user_prompt), None, None, False,
+                                          "backend", str(exc), generation_time_s=time.perf_counter() - t_request))
+                raise
             source = strip_code_fence(response.text)
             if last_error is not None and prompts.sha256_text(source) == last_failed_hash:
                 # A deterministic backend answering a repair with the same failed module will not
@@ -298,7 +333,8 @@ class _GenerationRun:
                 prompts.sha256_text(source), response.text, False,
                 prompt_tokens=response.usage.prompt_tokens, completion_tokens=response.usage.completion_tokens,
                 cost_usd=response.usage.cost_usd, generation_time_s=response.wall_time_s,
-                module_path=str(attempt_path),
+                module_path=str(attempt_path), retries=response.retries,
+                transient_errors=list(response.transient_errors),
             )
             try:
                 value, rec.isolation = self.validate(strategy, source)
@@ -317,9 +353,10 @@ class _GenerationRun:
             self.record(rec)
             self.accept(strategy, value, source, target)
             if self.cache is not None:
+                task_attempts = [a.as_dict() for a in self.attempts if a.task == task.name and not a.cached]
                 self.cache.put(key, {"task": task.name, "source": source, "backend": self.backend.name,
                                      "model": response.model, "prompt_sha256": prompt_hash,
-                                     "prompt_version": prompts.PROMPT_VERSION})
+                                     "prompt_version": prompts.PROMPT_VERSION, "attempts": task_attempts})
             return
         raise GenerationError(
             f"task {task.name!r}: no valid module after {task.max_attempts} attempts; last error "

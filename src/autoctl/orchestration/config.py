@@ -11,7 +11,7 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any, Callable, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, StrictBool, StrictInt, ValidationError, field_validator
+from pydantic import BaseModel, ConfigDict, Field, StrictBool, StrictFloat, StrictInt, ValidationError, field_validator
 
 from ..errors import UserInputError
 from ..simulation.engine import EngineSettings
@@ -19,6 +19,16 @@ from ..strategies.base import DesignOptions
 from ..strategies.controller_spec import PAPER_KI, PAPER_KP
 from ..tuning.box import PAPER_KI_FACTORS, PAPER_KP_FACTORS
 from ..tuning.schedule import TuningConfig
+
+#: The CLI flag of each option that has one, so an error names what the user typed in either form.
+CLI_FLAGS = {"out_dir": "--out", "preset": "--preset", "seed": "--seed", "budget": "--budget", "n_mesh": "--n-mesh",
+             "anti_windup": "--anti-windup", "jit": "--no-jit", "cache_dir": "--no-cache", "resume": "--fresh"}
+
+
+def option_name(name: str) -> str:
+    """``budget (--budget)`` for an option with a CLI flag, the bare name otherwise."""
+    return f"{name} ({CLI_FLAGS[name]})" if name in CLI_FLAGS else name
+
 
 #: BO evaluations when no budget is given: the paper's 40 EI iterations.
 DEFAULT_BO_EVALUATIONS = TuningConfig.n_bo_evaluations
@@ -48,16 +58,16 @@ class DesignConfig(BaseModel):
         None, description="Strategy objects replacing built-in pieces by name or adding pieces "
         "(or trusted functions by piece name)")
     backend_options: dict[str, Any] = Field(default_factory=dict, description="keyword options for the backend")
-    dt_control_s: float = Field(DesignOptions.dt_control_s, gt=0, allow_inf_nan=False, description="control interval [s]")
+    dt_control_s: StrictFloat = Field(DesignOptions.dt_control_s, gt=0, allow_inf_nan=False, description="control interval [s]")
     rk4_substeps: StrictInt = Field(EngineSettings.rk4_substeps, ge=1, description="RK4 substeps per control interval")
-    kp_factors: tuple[float, float] = Field(
+    kp_factors: tuple[StrictFloat, StrictFloat] = Field(
         PAPER_KP_FACTORS, description="local box of every Kp, as (low, high) factors of its initial value")
-    ki_factors: tuple[float, float] = Field(
+    ki_factors: tuple[StrictFloat, StrictFloat] = Field(
         PAPER_KI_FACTORS, description="local box of every Ki, as (low, high) factors of its initial value")
     tuning_options: dict[str, Any] = Field(default_factory=dict, description="further TuningConfig fields")
     resume: StrictBool = Field(True, description="continue an interrupted run in out_dir")
     progress: Callable | None = Field(None, description="f(record, total), called after every evaluation")
-    sandbox_timeout_s: float = Field(
+    sandbox_timeout_s: StrictFloat = Field(
         120.0, gt=0, allow_inf_nan=False, description="time limit of each sandboxed strategy run [s]")
     solve_steady_state: StrictBool = Field(
         False, description="solve for the nominal steady state when loading a path")
@@ -77,6 +87,14 @@ class DesignConfig(BaseModel):
     frequency_analyzer: Callable | None = Field(
         None, description="f(plant, spec, dt_control_s) -> (theta -> FrequencyFigures) for frequency-domain "
         "goals (default: autoctl.analysis.robustness)")
+
+    @field_validator("out_dir", mode="before")
+    @classmethod
+    def _out_dir_not_empty(cls, value):
+        # Path("") is ".", which would quietly write into the current folder.
+        if isinstance(value, str) and not value.strip():
+            raise ValueError("is empty; name a folder, e.g. --out runs/my_plant")
+        return value
 
     @field_validator("strategies")
     @classmethod
@@ -114,9 +132,9 @@ class DesignConfig(BaseModel):
         except ValidationError as exc:
             err = exc.errors()[0]
             name = str(err["loc"][0]) if err["loc"] else "options"
-            where = ".".join(str(p) for p in err["loc"]) or "options"
+            where = ".".join([option_name(name), *map(str, err["loc"][1:])]) if err["loc"] else "options"
             about = cls.model_fields[name].description if name in cls.model_fields else None
-            raise UserInputError(where, f"{err['msg']} (got {err.get('input')!r}).",
+            raise UserInputError(where, f"{err['msg'].removeprefix('Value error, ')} (got {err.get('input')!r}).",
                                  f"{name} is the {about}." if about else None) from None
         config.tuning_config(dim=0)  # tuning_options checked now; the budget again once the dimension is known
         return config
@@ -141,9 +159,9 @@ class DesignConfig(BaseModel):
         if self.budget < fixed + 1:
             seeds = fixed - int(base.include_initial) - base.n_mesh
             raise UserInputError(
-                "budget", f"must be an integer of at least {fixed + 1} ({int(base.include_initial)} initial + "
+                option_name("budget"), f"must be an integer of at least {fixed + 1} ({int(base.include_initial)} initial + "
                 f"{seeds} seed points + {base.n_mesh} mesh for {dim} parameters, + 1 BO), got {self.budget!r}.",
-                "raise the budget or lower n_mesh.")
+                f"raise --budget to {fixed + 1} or more, or lower --n-mesh.")
         return replace(base, n_bo_evaluations=self.budget - fixed)
 
     def cache_path(self, out_dir: Path) -> Path | None:

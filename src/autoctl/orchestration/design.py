@@ -21,10 +21,14 @@ import numpy as np
 from ..backends.base import Backend
 from ..evidence.record import StageSummary
 from ..plant.contract import PlantContract
+from ..errors import RunFolderError
+from ..progress import ProgressSink, as_sink
+from ..runfolder import RunFolderLock, clean_temporaries
 from . import assessment
 from . import stages as st
 from .config import DesignConfig
 from .failure import DesignProgress
+from .folder import claim_folder, run_options
 from .result import DesignResult
 
 
@@ -43,26 +47,43 @@ def design(plant: str | Path | PlantContract, backend: str | Backend = "template
             description says what it does).
             ``strategies=[MyPairing(), ...]`` replaces built-in pieces by name or adds pieces of your own.
 
+    A run folder holds one run: it is locked while a design runs, a folder holding a run with
+    other options is refused (``resume=False`` moves that run to ``out_dir/previous/<UTC>/``),
+    and an interrupted run's log is verified before it is resumed (:mod:`autoctl.runfolder`).
+    ``progress`` may be a :class:`~autoctl.progress.ProgressSink` (stages, generation requests,
+    evaluations, notices) or a callable ``f(record, total)``.
+
     Raises:
         UserInputError: an unknown option or a bad value, naming it, before any work starts.
+        RunFolderError: ``out_dir`` is unusable, locked by another run, or holds another run.
     """
     if config is None:
         config = DesignConfig.from_options(options)
     elif options:
         config = DesignConfig.from_options({**config.model_dump(exclude_unset=True), **options})
     stages: list[StageSummary] = []
-    loaded = st.load(plant, backend, config)
-    progress = DesignProgress(out_dir=loaded.out_dir, stages=stages, plant={
-        **st.plant_description(loaded.plant), "source_path": loaded.plant.source_path,
-        "source_sha256": loaded.plant.source_sha256}, signals=st.signal_info(loaded.plant))
-    try:
-        return _stages(loaded, config, stages, progress)
-    except Exception as exc:
-        progress.write_failure(exc)
-        raise
+    sink = as_sink(config.progress)
+    loaded = st.load(plant, backend, config)  # everything checked before anything is spent
+    with RunFolderLock(loaded.out_dir):  # one run per folder, for the whole run
+        clean_temporaries(loaded.out_dir)
+        # A refusal here or later (RunFolderError) leaves the folder's run as it was: no failure
+        # record may overwrite the evidence of the run the folder holds.
+        claim_folder(loaded.out_dir, run_options(config, loaded.plant.source_sha256, loaded.backend.name),
+                     config.resume, sink)
+        progress = DesignProgress(out_dir=loaded.out_dir, stages=stages, plant={
+            **st.plant_description(loaded.plant), "source_path": loaded.plant.source_path,
+            "source_sha256": loaded.plant.source_sha256}, signals=st.signal_info(loaded.plant))
+        try:
+            return _stages(loaded, config, stages, progress, sink)
+        except RunFolderError:
+            raise
+        except Exception as exc:
+            progress.write_failure(exc)
+            raise
 
 
-def _stages(loaded: st.Loaded, config: DesignConfig, stages: list[StageSummary], progress: DesignProgress):
+def _stages(loaded: st.Loaded, config: DesignConfig, stages: list[StageSummary], progress: DesignProgress,
+            sink: ProgressSink):
     """The stages after ``load``, telling ``progress`` what each one established."""
     progress.enter("linearize")
     linear, progress.linearization = assessment.linearize_plant(loaded.plant)
@@ -72,11 +93,11 @@ def _stages(loaded: st.Loaded, config: DesignConfig, stages: list[StageSummary],
     configured = st.configure(loaded, generation, config, stages, linear=linear)
     progress.configuration = {**configured.configuration, "configuration_sha256": configured.configuration_sha256}
     progress.enter("scenario")
-    engine = st.scenario(loaded, generation, configured, stages)
+    engine = st.scenario(loaded, generation, configured, stages, sink)
     progress.enter("optimize")
     tuned = st.tune(loaded, configured, engine, config, stages)
     progress.enter("replay")
-    replayed = st.replay(loaded, generation, engine, tuned, stages)
+    replayed = st.replay(loaded, generation, engine, tuned, stages, sink)
     assessed = assessment.assess(
         linear, progress.linearization, generation.controller_spec, loaded.plant,
         theta_baseline=generation.controller_spec.theta_initial, theta_best=tuned.result.best_theta,
