@@ -9,11 +9,13 @@
 from .atomic import atomic_write_text
 from .jsonable import jsonable, plain
 from .record import (
-    EVIDENCE_SCHEMA, Comparison, ControllerRun, EvaluationLog, EvaluationRecord, EvidenceRecord, SignalInfo,
+    EVIDENCE_SCHEMA, Comparison, ControllerRun, EvaluationLog, EvaluationRecord, EvidenceRecord, FailureRecord,
+    SignalInfo,
     StageSummary, TuningRecord, load_trajectories, save_trajectories,
 )
 
 __all__ = [
     "EVIDENCE_SCHEMA", "Comparison", "ControllerRun", "EvaluationLog", "EvaluationRecord", "EvidenceRecord",
-    "SignalInfo", "StageSummary", "TuningRecord", "atomic_write_text", "jsonable", "load_trajectories", "plain", "save_trajectories",
+    "FailureRecord", "SignalInfo", "StageSummary", "TuningRecord", "atomic_write_text", "jsonable",
+    "load_trajectories", "plain", "save_trajectories",
 ]
