@@ -30,6 +30,9 @@ class DesignResult:
 
     Attributes:
         results: every strategy's validated result by name (pieces of your own included).
+        robustness: ``{"baseline": RobustnessResult, "optimized": ...}``, the margins of both
+            controllers on the linearized plant (empty when the plant could not be linearized).
+        cv_changes: per CV, the :class:`~autoctl.simulation.metrics.CVChange` baseline -> optimized.
     """
 
     plant: PlantContract
@@ -46,6 +49,39 @@ class DesignResult:
     out_dir: Path
     engine: ClosedLoopEngine = field(repr=False)
     results: dict[str, Any] = field(default_factory=dict, repr=False)
+    robustness: dict[str, Any] = field(default_factory=dict, repr=False)  # label -> analysis.robustness.RobustnessResult
+    cv_changes: dict[str, Any] = field(default_factory=dict, repr=False)  # CV -> simulation.metrics.CVChange
+
+    def margins(self, theta=None, *, requirements=None):
+        """Stability margins of any candidate ``theta`` (default the best), on request.
+
+        The same analysis as ``robustness`` (linearized plant at nominal, sampled at the control
+        interval, each loop broken with the others closed); returns a
+        :class:`~autoctl.analysis.robustness.RobustnessResult`.
+        """
+        from ..analysis.linear import linearize
+        from ..analysis.robustness import MarginRequirements, analyze_robustness, pi_loops_from_spec
+
+        theta = self.best_theta if theta is None else theta
+        loops = pi_loops_from_spec(self.controller_spec, self.plant, theta)
+        return analyze_robustness(linearize(self.plant), loops, sample_time_s=self.engine.settings.dt_control_s,
+                                  requirements=requirements or MarginRequirements())
+
+    @property
+    def worse_cvs(self) -> list[str]:
+        """CVs whose MAE grew from baseline to optimized (J pools all CVs and can hide this)."""
+        return [cv for cv, change in self.cv_changes.items() if change.worse]
+    goal_verdicts: list | None = None           # per goal, the optimized controller (None: no goals)
+    baseline_goal_verdicts: list | None = None  # per goal, the baseline
+
+    @property
+    def goals_met(self) -> bool | None:
+        """True when the optimized controller meets every goal; None when the design has no goals."""
+        if self.goal_verdicts is None:
+            return None
+        from ..goals import all_met
+
+        return all_met(self.goal_verdicts)
 
     @property
     def improvement_percent(self) -> float:
@@ -58,14 +94,21 @@ class DesignResult:
         return write_report(self.out_dir, out_dir=out_dir)
 
     def summary_rows(self) -> list[tuple[str, str, str, str]]:
-        """``(quantity, baseline, optimized, change)`` rows: J, every gain, every CV's MAE."""
+        """``(quantity, baseline, optimized, change)`` rows: J, every gain, every CV's MAE, the margins."""
         rows = [("objective J", f"{self.baseline_metrics.objective:.4g}", f"{self.best_metrics.objective:.4g}",
                  f"{self.improvement_percent:+.2f}%")]
         for name, b, o in zip(self.controller_spec.parameter_names, self.controller_spec.theta_initial, self.best_theta):
             rows.append((name, f"{b:.4g}", f"{o:.4g}", f"{(o - b) / abs(b) * 100:+.1f}%" if b else "—"))
         for cv in self.baseline_metrics.per_cv:
             b, o = self.baseline_metrics.per_cv[cv].mae, self.best_metrics.per_cv[cv].mae
-            rows.append((f"MAE {cv}", f"{b:.4g}", f"{o:.4g}", f"{(o - b) / abs(b) * 100:+.1f}%" if b else "—"))
+            worse = " WORSE" if cv in self.worse_cvs else ""
+            rows.append((f"MAE {cv}", f"{b:.4g}", f"{o:.4g}", (f"{(o - b) / abs(b) * 100:+.1f}%" if b else "—") + worse))
+        for label in ("baseline", "optimized"):
+            res = self.robustness.get(label)
+            if res is not None:
+                rows.append((f"margins ({label})", "stable" if res.stable else "UNSTABLE",
+                             f"PM {res.min_phase_margin_deg:.0f} deg, GM {res.min_gain_margin:.3g}, "
+                             f"Ms {res.max_sensitivity_peak:.2f}", "ok" if res.meets_requirements else "BELOW MIN"))
         return rows
 
     def summary_table(self) -> str:
