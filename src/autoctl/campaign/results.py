@@ -8,8 +8,10 @@ always agrees with the run folders, and a rerun that skips finished designs stil
 Columns: ``design_id``, the factors (``plant``, ``operating_point``, ``preset``, ``backend``,
 ``seed``, ``budget``, ``goals``), ``status`` (``completed`` | ``failed`` | ``error`` | ``pending``),
 ``success``, ``J0``, ``J_star``, ``reduction_percent`` (``(J* − J0)/J0 · 100``, negative is better),
-``evaluations``, ``failed_evaluations``, ``goals_met`` and ``margin_*`` (empty until the evidence
-carries them), ``wall_time_s``, ``rss_peak_mb`` (worker process at its peak during the design),
+``evaluations``, ``failed_evaluations``, ``goals_met`` (the evidence's ``goals.all_met``; empty
+for a design without goals), the optimized controller's ``phase_margin_deg``, ``gain_margin``,
+``sensitivity_peak`` (smallest / smallest / largest over the loops) and ``margins_ok`` (the
+evidence's ``robustness.optimized``; empty when the plant could not be linearized), ``wall_time_s``, ``rss_peak_mb`` (worker process at its peak during the design),
 ``design_rss_increase_mb`` (that peak less the worker's size when the design started),
 ``sandbox_rss_peak_mb`` (the sandbox children together), ``worker``, ``error``.
 """
@@ -29,7 +31,7 @@ MARKER_NAME = "campaign-design.json"
 TABLE_NAME = "campaign.csv"
 FACTOR_COLUMNS = ("plant", "operating_point", "preset", "backend", "seed", "budget", "goals")
 OUTCOME_COLUMNS = ("status", "success", "J0", "J_star", "reduction_percent", "evaluations", "failed_evaluations",
-                   "goals_met")
+                   "goals_met", "phase_margin_deg", "gain_margin", "sensitivity_peak", "margins_ok")
 RUN_COLUMNS = ("wall_time_s", "rss_peak_mb", "design_rss_increase_mb", "sandbox_rss_peak_mb", "worker", "error")
 
 
@@ -56,55 +58,31 @@ def outcome_from_evidence(evidence) -> dict[str, Any]:
     """The outcome figures of one finished design, read from its evidence record."""
     raw = evidence.model_dump(mode="json")
     baseline, optimized = raw["comparison"]["baseline"]["metrics"], raw["comparison"]["optimized"]["metrics"]
-    goals_met = _find(raw, "goals_met")
-    margins = _find(raw, "margins")
-    outcome = {
+    goals = raw.get("goals") or {}
+    margins = (raw.get("robustness") or {}).get("optimized") or {}
+    return {
         "J0": baseline.get("objective"),
         "J_star": optimized.get("objective"),
         "reduction_percent": raw["comparison"]["objective_change_percent"],
         "evaluations": len(raw["tuning"]["evaluations"]),
         "failed_evaluations": sum(bool(e.get("failed")) for e in raw["tuning"]["evaluations"]),
-        "goals_met": goals_met if isinstance(goals_met, bool) else None,
+        "goals_met": goals.get("all_met") if goals else None,
+        # the optimized controller's loop margins on the linearization (None: not linearizable)
+        "phase_margin_deg": margins.get("min_phase_margin_deg"),
+        "gain_margin": margins.get("min_gain_margin"),
+        "sensitivity_peak": margins.get("max_sensitivity_peak"),
+        "margins_ok": margins.get("meets_requirements"),
         "optimized_failed": bool(optimized.get("failed")),
     }
-    outcome.update({f"margin_{k}": v for k, v in _flat_numbers(margins).items()})
-    return outcome
 
 
 def is_success(status: str, outcome: dict[str, Any]) -> bool:
-    """Completed, the optimized replay did not fail, J* did not get worse, and no goal was missed."""
+    """Completed, the optimized replay did not fail, J* did not get worse, no goal missed, margins met."""
     if status != "completed":
         return False
     j0, js = outcome.get("J0"), outcome.get("J_star")
     return (not outcome.get("optimized_failed") and j0 is not None and js is not None and js <= j0
-            and outcome.get("goals_met") is not False)
-
-
-def _find(tree: Any, key: str, depth: int = 4):
-    """First value under ``key`` anywhere in the evidence (margins and goals come with other issues)."""
-    if depth < 0:
-        return None
-    if isinstance(tree, dict):
-        if key in tree:
-            return tree[key]
-        for value in tree.values():
-            found = _find(value, key, depth - 1)
-            if found is not None:
-                return found
-    return None
-
-
-def _flat_numbers(tree: Any, prefix: str = "") -> dict[str, float]:
-    if isinstance(tree, bool) or tree is None:
-        return {}
-    if isinstance(tree, (int, float)):
-        return {prefix or "value": float(tree)}
-    if isinstance(tree, dict):
-        out: dict[str, float] = {}
-        for k, v in tree.items():
-            out.update(_flat_numbers(v, f"{prefix}_{k}" if prefix else str(k)))
-        return out
-    return {}
+            and outcome.get("goals_met") is not False and outcome.get("margins_ok") is not False)
 
 
 def design_row(task: DesignTask, marker: dict[str, Any] | None, error: str | None = None) -> dict[str, Any]:
@@ -135,8 +113,7 @@ def collect_rows(out_dir: Path, tasks: list[DesignTask], errors: dict[str, str] 
 
 
 def table_columns(rows: list[dict[str, Any]]) -> list[str]:
-    margins = sorted({k for r in rows for k in r if k.startswith("margin_")})
-    return ["design_id", *FACTOR_COLUMNS, *OUTCOME_COLUMNS, *margins, *RUN_COLUMNS]
+    return ["design_id", *FACTOR_COLUMNS, *OUTCOME_COLUMNS, *RUN_COLUMNS]
 
 
 def write_table(out_dir: Path, rows: list[dict[str, Any]]) -> Path:
