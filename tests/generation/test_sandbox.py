@@ -149,7 +149,7 @@ def test_timeout_kills_the_worker(monkeypatch):
     assert error.stage == "timeout"
     assert "2 s wall-clock limit" in error.reason
     assert time.monotonic() - begin < 6.0
-    (process,) = started
+    process = started[-1]  # the worker (the first run may also start a host-support probe)
     assert process.returncode is not None  # reaped by the sandbox, not left to us
     assert not os.path.exists(f"/proc/{process.pid}")  # no orphan, no zombie
 
@@ -198,8 +198,22 @@ def test_limits_are_validated(field, value):
         SandboxLimits(**{field: value})
 
 
+def test_start_up_does_not_count_against_the_module_timeout(monkeypatch):
+    # A slow start (a loaded machine) must not be charged to the module: its clock starts at "ready".
+    real_popen = subprocess.Popen
+
+    def slow_popen(*args, **kwargs):
+        time.sleep(1.5)
+        return real_popen(*args, **kwargs)
+
+    monkeypatch.setattr(sandbox.subprocess, "Popen", slow_popen)
+    source = "import time\n\ndef select_pairing(ctx):\n    time.sleep(0.8)\n    return {}\n"
+    outcome = sandbox.run_unrestricted_in_sandbox(source, entry="select_pairing", limits=SandboxLimits(timeout_s=1.0))
+    assert outcome.result == {}
+
+
 def test_default_cpu_limit_follows_the_timeout():
-    assert SandboxLimits(timeout_s=2.5).effective_cpu_s == 4
+    assert SandboxLimits(timeout_s=2.5).effective_cpu_s == 5  # ceil(2.5) + 2 s for start-up imports
     assert SandboxLimits(timeout_s=2.5, cpu_s=9).effective_cpu_s == 9
 
 

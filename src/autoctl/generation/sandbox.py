@@ -66,11 +66,16 @@ class SandboxLimits:
     """Resource limits and isolation requirements of one sandboxed run.
 
     Attributes:
-        timeout_s: wall-clock limit, including interpreter start-up (~0.2-0.5 s), in seconds.
+        timeout_s: wall-clock limit of the module's own work, in seconds. It starts when the worker
+            reports ready (interpreter, imports and plant loaded), so a slow start on a loaded
+            machine does not eat into the module's time.
+        startup_timeout_s: wall-clock limit for the worker to report ready, in seconds (bubblewrap,
+            interpreter start-up and imports take ~0.3-1 s on an idle machine, several seconds
+            on a loaded one).
         memory_mb: address-space limit (``RLIMIT_AS``) of the child in MiB. Importing numpy,
             RestrictedPython and casadi and running a CVODES integrator and IPOPT peaks at about
             330 MiB of address space; 2048 leaves room for real numerical work.
-        cpu_s: CPU-time limit (``RLIMIT_CPU``) in seconds; ``None`` derives ``ceil(timeout_s) + 1``.
+        cpu_s: CPU-time limit (``RLIMIT_CPU``) in seconds; ``None`` derives ``ceil(timeout_s) + 2``.
             The wall clock normally fires first; this is the backstop if the parent dies.
         max_result_bytes: maximum size of the JSON-encoded result.
         stdout_tail_chars: how much of the module's stdout is kept in the outcome.
@@ -81,6 +86,7 @@ class SandboxLimits:
     """
 
     timeout_s: float = 60.0
+    startup_timeout_s: float = 30.0
     memory_mb: int = 2048
     cpu_s: int | None = None
     max_result_bytes: int = 2_000_000
@@ -90,6 +96,10 @@ class SandboxLimits:
     def __post_init__(self) -> None:
         if not (self.timeout_s > 0 and math.isfinite(self.timeout_s)):
             raise UserInputError("SandboxLimits.timeout_s", f"must be a positive number of seconds, got {self.timeout_s!r}")
+        if not (self.startup_timeout_s > 0 and math.isfinite(self.startup_timeout_s)):
+            raise UserInputError(
+                "SandboxLimits.startup_timeout_s", f"must be a positive number of seconds, got {self.startup_timeout_s!r}"
+            )
         if self.memory_mb < 128:
             raise UserInputError("SandboxLimits.memory_mb", f"must be at least 128 MiB (numpy alone needs more), got {self.memory_mb!r}")
         if self.cpu_s is not None and self.cpu_s < 1:
@@ -99,7 +109,8 @@ class SandboxLimits:
 
     @property
     def effective_cpu_s(self) -> int:
-        return self.cpu_s if self.cpu_s is not None else math.ceil(self.timeout_s) + 1
+        # Start-up (imports) costs CPU too; about 1 s of it on this kind of machine.
+        return self.cpu_s if self.cpu_s is not None else math.ceil(self.timeout_s) + 2
 
 
 @dataclass(frozen=True)
@@ -384,7 +395,8 @@ def _communicate(child: _Child, channel_fd: int, stdin_data: bytes, limits: Sand
                  handshake: bool) -> _RawRun:
     """Pump stdin, stdout, stderr and the channel until the child is done or the deadline passes."""
     process = child.process
-    deadline = started + limits.timeout_s
+    # Until the worker is ready only the start-up allowance runs; the module's own clock starts then.
+    deadline = started + (limits.startup_timeout_s if handshake else limits.startup_timeout_s + limits.timeout_s)
     stdout = _Tail(max(limits.stdout_tail_chars * 4, 1))  # UTF-8: up to 4 bytes per character
     stderr = _Tail(_STDERR_TAIL_BYTES)
     channel = bytearray()
@@ -434,6 +446,7 @@ def _communicate(child: _Child, channel_fd: int, stdin_data: bytes, limits: Sand
                 if fd == channel_fd and handshake and not facts and b"\n" in channel:
                     # The worker is ready and blocks on stdin: no generated code has run yet.
                     facts = child.measure()
+                    deadline = time.monotonic() + limits.timeout_s
                     if limits.require_full_isolation and not isolation.isolation_is_full(facts):
                         raise SandboxUnavailable(_weak_isolation_message(facts))
                     selector.register(stdin_fd, selectors.EVENT_WRITE)
@@ -530,7 +543,7 @@ def _interpret(raw: _RawRun, limits: SandboxLimits, filename: str) -> SandboxOut
     if raw.timed_out:
         if not ready:
             raise SandboxUnavailable(
-                f"the sandbox worker did not start within {limits.timeout_s:g} s; stderr: {raw.stderr_tail[-1500:]}"
+                f"the sandbox worker did not start within {limits.startup_timeout_s:g} s; stderr: {raw.stderr_tail[-1500:]}"
             )
         raise ArtifactRejected(
             "timeout",
