@@ -611,7 +611,8 @@ def write_report(run_dir: str | Path, *, out_dir: str | Path | None = None,
     out_dir = Path(out_dir) if out_dir is not None else run_dir / "report"
     from ..runfolder import RunFolderLock, clean_temporaries
 
-    if not out_dir.resolve().is_relative_to(run_dir.resolve()):  # elsewhere: the run folder is only read
+    if not run_dir.is_dir() or not out_dir.resolve().is_relative_to(run_dir.resolve()):
+        # Nothing to lock (the error names the folder), or written elsewhere: the run folder is only read.
         return _write_report_files(run_dir, out_dir, formats)
     # Written into the run folder: not while a design is writing there.
     with RunFolderLock(run_dir, purpose="report"):
