@@ -1,6 +1,7 @@
 """The ``autoctl`` command line.
 
-    autoctl design MODEL.py --backend template --out DIR [--budget N] [--preset paper|simc] [--seed S]
+    autoctl design MODEL.py --backend template --out DIR [--budget N] [--preset auto|paper|simc] [--seed S]
+                   [--dt DT] [--max-horizon T] [--kp-box LO,HI] [--ki-box LO,HI]
     autoctl report DIR
 
 Exit codes: 0 success; 2 user error (bad arguments, malformed model, bad option values);
@@ -41,8 +42,18 @@ def _parser() -> argparse.ArgumentParser:
     d.add_argument("--api-base", default=None, help="LiteLLM: base URL of an OpenAI-compatible server")
     d.add_argument("--budget", type=int, default=None, help="tuning evaluations (default 55 for 2 loops)")
     d.add_argument("--n-mesh", type=int, default=6, help="startup-mesh size (default 6)")
-    d.add_argument("--preset", choices=("paper", "simc"), default="paper",
-                   help="initial gains: the paper's Kp=1, Ki=0.001, or SIMC from probe fits")
+    d.add_argument("--preset", choices=("auto", "paper", "simc"), default="auto",
+                   help="auto (default): time scales, initial gains and stability from the plant, settling against "
+                   "the set-point; paper: the paper's Kp=1, Ki=0.001, fixed time scales and final-level settling; "
+                   "simc: SIMC from probe fits")
+    d.add_argument("--dt", type=float, default=None, metavar="DT",
+                   help="control interval in the model's time unit (default: from the plant; 0.25 with --preset paper)")
+    d.add_argument("--max-horizon", type=float, default=None, metavar="T",
+                   help="longest closed-loop settling window in the model's time unit (default: from the plant)")
+    d.add_argument("--kp-box", type=_factor_pair, default=None, metavar="LO,HI",
+                   help="tuning box of each Kp as factors of its initial value (default 0.5,1.5)")
+    d.add_argument("--ki-box", type=_factor_pair, default=None, metavar="LO,HI",
+                   help="tuning box of each Ki as factors of its initial value (default 0.25,4)")
     d.add_argument("--anti-windup", choices=("clamping", "back_calculation", "none"), default="clamping")
     d.add_argument("--seed", type=int, default=0, help="tuning seed (default 0)")
     d.add_argument("--no-jit", action="store_true", help="do not JIT-compile the closed loop")
@@ -53,6 +64,16 @@ def _parser() -> argparse.ArgumentParser:
     r = sub.add_parser("report", help="regenerate the report of a finished run from its evidence record")
     r.add_argument("run_dir", help="a run folder written by 'autoctl design'")
     return p
+
+
+def _factor_pair(text: str) -> tuple[float, float]:
+    try:
+        lo, hi = (float(v) for v in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected LO,HI (two numbers), got {text!r}") from None
+    if not (0 < lo < hi):
+        raise argparse.ArgumentTypeError(f"expected 0 < LO < HI, got {text!r}")
+    return lo, hi
 
 
 class _Progress:
@@ -82,6 +103,10 @@ def _design(args) -> int:
     }
     if args.budget is not None:
         options["budget"] = args.budget
+    for flag, name in (("dt", "dt_control_s"), ("max_horizon", "max_horizon"), ("kp_box", "kp_factors"),
+                       ("ki_box", "ki_factors")):
+        if getattr(args, flag) is not None:
+            options[name] = getattr(args, flag)
     if args.no_cache:
         options["cache_dir"] = False
     if args.api_base:

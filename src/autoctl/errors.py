@@ -57,6 +57,10 @@ class ScenarioError(AutoctlError):
     """A scenario cannot be built, e.g. a controlled variable never settles within the horizon."""
 
 
+class DesignError(AutoctlError):
+    """The method cannot serve this plant as set up (e.g. no decentralized PI stabilizes it); says why."""
+
+
 class ArtifactRejected(AutoctlError):
     """A generated artifact failed one validation stage; the message is repair feedback.
 

@@ -10,6 +10,8 @@ data (floats, lists, dicts) so that strategy code stays small and needs no NumPy
 * ``relative_gain_array(G)``, ``niederlinski_index(G, pairing)``, ``rga_pairing(G)``;
 * ``static_feedforward(G_u, G_d, pairs)``: steady-state inversion rules ``u_ff = u_nom - G_u^-1 G_d (d - d_nom)``;
 * ``simc_pi(cv, mv, ...)``: SIMC PI gains fitted from the probe response of one pair;
+* ``linear_gains()``: steady-state (or, for integrating plants, finite-horizon) gains of the linearization;
+* ``auto_pi(pairs)``: initial gains from the plant (SIMC / unstable rule, multi-loop detuning);
 * ``closed_loop_step_probe(spec, cv, step_n, horizon_s)`` and ``settling_time(spec, cv, ...)``;
 * ``step_test_scenario(t_block_s, ...)``: the paper's scenario as a dict.
 
@@ -28,7 +30,9 @@ from .analysis.interaction import relative_gain_array as _rga
 from .analysis.interaction import rga_pairing as _rga_pairing
 from .analysis.probes import ProbeSettings, closed_loop_step_probe, held_step_response, step_gain_matrix
 from .analysis.settling import measure_settling_time
+from .analysis.pi_rules import auto_pi_gains
 from .analysis.simc import fit_step_response, simc_pi
+from .analysis.timescales import analyze_dynamics, json_safe, linear_gain_matrices
 from .controller.spec import ControllerSpec
 from .simulation.scenario import step_test_scenario
 
@@ -51,14 +55,16 @@ def _plain(value):
 class StrategyContext:
     """What a strategy sees of the plant, and the tools it may call (see the module docstring)."""
 
-    def __init__(self, plant, *, dt_control_s: float = 0.25) -> None:
+    def __init__(self, plant, *, dt_control_s: float = 0.25, rk4_substeps: int = 4) -> None:
         self._plant = plant
         self._dt = float(dt_control_s)
+        self._rk4 = int(rk4_substeps)
         self._probe_cache: dict = {}
+        self._dynamics = None
 
     @classmethod
-    def from_plant(cls, plant, *, dt_control_s: float = 0.25) -> "StrategyContext":
-        return cls(plant, dt_control_s=dt_control_s)
+    def from_plant(cls, plant, *, dt_control_s: float = 0.25, rk4_substeps: int = 4) -> "StrategyContext":
+        return cls(plant, dt_control_s=dt_control_s, rk4_substeps=rk4_substeps)
 
     # ------------------------------------------------------------------ description
     @property
@@ -80,6 +86,10 @@ class StrategyContext:
     @property
     def dt_control_s(self) -> float:
         return self._dt
+
+    @property
+    def time_unit(self) -> str:
+        return self._plant.time_unit
 
     @property
     def constants(self) -> dict[str, float]:
@@ -120,13 +130,40 @@ class StrategyContext:
 
     def _probe(self, settings: ProbeSettings):
         if settings not in self._probe_cache:
-            self._probe_cache[settings] = step_gain_matrix(self._plant, settings)
+            self._probe_cache[settings] = step_gain_matrix(self._plant, settings, rk4_substeps=self._rk4)
         return self._probe_cache[settings]
 
     def held_step_response(self, channel: str, step_n: float, horizon_s: float) -> dict:
         """Open-loop response to a held step on an MV or disturbance: ``{"t", "y_n": {cv: [...]}}``."""
-        r = held_step_response(self._plant, channel, step_n, horizon_s, dt_control_s=self._dt)
+        r = held_step_response(self._plant, channel, step_n, horizon_s, dt_control_s=self._dt, rk4_substeps=self._rk4)
         return {"t": _plain(r.t), "y_n": {n: _plain(r.y_n[:, i]) for i, n in enumerate(r.cv_names)}}
+
+    def _linear_dynamics(self):
+        if self._dynamics is None:
+            self._dynamics = analyze_dynamics(self._plant)
+        return self._dynamics
+
+    def linear_gains(self) -> dict:
+        """Gains from the linearization at the nominal point (normalized), for RGA and feedforward.
+
+        ``{"G_u", "G_d", "method", "horizon_s", "open_loop_unstable", "eigenvalues"}``: steady-state
+        gains ``-C A^-1 B + D`` when ``A`` is non-singular (``method="steady_state"``, also for unstable
+        plants), else the exact step gains at the horizon where the self-regulating modes have settled
+        (``method="finite_horizon"``, integrating plants).
+        """
+        return _plain(linear_gain_matrices(self._linear_dynamics()))
+
+    def auto_pi(self, pairs) -> dict:
+        """Initial PI gains from the plant for the pairing ``pairs`` (``[{"cv", "mv"}]``), detuned until the
+        linearized loop with all loops closed is stable (see :mod:`autoctl.analysis.pi_rules`).
+
+        Returns ``{"loops": [{"cv", "mv", "sign", "kp", "ki", "tau_c", "model"}], "detune_factor", "closed_loop"}``.
+        Raises DesignError when no decentralized PI from the rules stabilizes the plant.
+        """
+        dyn = self._linear_dynamics()
+        out = auto_pi_gains(dyn.linear, [dict(p) for p in pairs], dt=self._dt, cv_names=self.cv_names,
+                            mv_names=self.mv_names, describe=dyn.describe())
+        return json_safe(out)
 
     def relative_gain_array(self, G) -> list[list[float]]:
         return _plain(_rga(np.asarray(G, float)))
@@ -184,7 +221,7 @@ class StrategyContext:
     def closed_loop_step_probe(self, spec, cv: str, step_n: float = 0.1, horizon_s: float = 200.0) -> dict:
         """Closed-loop set-point step on ``cv`` under ``spec`` (dict): ``{"t", "y_n", "u_n", "failed"}``."""
         s = spec if isinstance(spec, ControllerSpec) else ControllerSpec.model_validate(spec)
-        r = closed_loop_step_probe(self._plant, s, cv, step_n, horizon_s, dt_control_s=self._dt)
+        r = closed_loop_step_probe(self._plant, s, cv, step_n, horizon_s, dt_control_s=self._dt, rk4_substeps=self._rk4)
         return {
             "t": _plain(r.t),
             "y_n": {n: _plain(r.y_n[:, i]) for i, n in enumerate(r.cv_names)},
@@ -195,23 +232,29 @@ class StrategyContext:
 
     def settling_time(
         self, spec, cv: str, step_n: float = 0.1, band_fraction: float = 0.02,
-        initial_horizon_s: float = 50.0, max_horizon_s: float = 2000.0,
+        initial_horizon_s: float = 50.0, max_horizon_s: float = 2000.0, rule: str = "final_level",
     ) -> dict:
-        """The paper's settling probe: departure-then-settle of ``cv`` after a ``step_n`` set-point step.
+        """Settling probe of ``cv`` after a ``step_n`` set-point step under ``spec``.
 
-        Raises ScenarioError if ``cv`` never settles within ``max_horizon_s``.
+        ``rule="setpoint"``: settled once ``|y - r|`` stays within ``band_fraction`` of the step to the end
+        of the window; ``"final_level"``: the paper's departure-then-settle against the window's final level.
+        Raises ScenarioError if ``cv`` never settles within ``max_horizon_s`` or levels off at an offset.
         """
         s = spec if isinstance(spec, ControllerSpec) else ControllerSpec.model_validate(spec)
         i = self.cv_names.index(cv)
+        start = self._plant.cvs[i].nominal_n
 
         def probe(horizon_s):
-            r = closed_loop_step_probe(self._plant, s, cv, step_n, horizon_s, dt_control_s=self._dt)
+            r = closed_loop_step_probe(self._plant, s, cv, step_n, horizon_s, dt_control_s=self._dt,
+                                       rk4_substeps=self._rk4)
             return r.t, r.y_n[:, i]
 
         ev = measure_settling_time(probe, step_n, channel=cv, band_fraction=band_fraction,
-                                   initial_horizon_s=initial_horizon_s, max_horizon_s=max_horizon_s)
+                                   initial_horizon_s=initial_horizon_s, max_horizon_s=max_horizon_s, rule=rule,
+                                   start=start, time_unit=self.time_unit,
+                                   raise_hint="design(max_horizon=...), --max-horizon or MODEL_METADATA.control.max_horizon")
         return {"departed_s": ev.departed_s, "settled_s": ev.settled_s, "band": ev.band,
-                "horizon_s": ev.horizon_s, "final_level_n": ev.final_level}
+                "horizon_s": ev.horizon_s, "final_level_n": ev.final_level, "rule": rule}
 
     def step_test_scenario(self, t_block_s: float, step_n: float = 0.1, settling_times_s: dict | None = None) -> dict:
         """The paper's scenario (each set-point and disturbance +step, back, -step, back) as a dict."""
@@ -223,7 +266,7 @@ class StrategyContext:
 def make_context(spec: Mapping[str, Any]) -> Any:
     """Build the strategy context from the JSON spec sent to the sandbox worker.
 
-    ``{"plant_path": str, "solve_steady_state": bool, "dt_control_s": float}``; an empty spec gives
+    ``{"plant_path": str, "solve_steady_state": bool, "dt_control_s": float, "rk4_substeps": int}``; an empty spec gives
     an empty namespace (used by tests of the sandbox itself).
     """
     if not spec:
@@ -233,4 +276,5 @@ def make_context(spec: Mapping[str, Any]) -> Any:
     from .plant.adapter import load_plant
 
     plant = load_plant(spec["plant_path"], solve_steady_state=bool(spec.get("solve_steady_state", False)))
-    return StrategyContext(plant, dt_control_s=float(spec.get("dt_control_s", 0.25)))
+    return StrategyContext(plant, dt_control_s=float(spec.get("dt_control_s", 0.25)),
+                           rk4_substeps=int(spec.get("rk4_substeps", 4)))

@@ -19,6 +19,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..errors import DesignError
 from ..simulation.engine import ClosedLoopEngine, EngineSettings
 from ..simulation.result import SimulationResult
 from ..simulation.scenario import Scenario, ScenarioEvent
@@ -89,14 +90,31 @@ def _settle_index(y: np.ndarray, fraction: float) -> int | None:
     return 0 if outside.size == 0 else int(outside[-1] + 1)
 
 
-def step_gain_matrix(plant, settings: ProbeSettings | None = None) -> GainProbe:
-    """Central-difference held-step gains of every MV and disturbance on every CV (see module doc)."""
+def step_gain_matrix(plant, settings: ProbeSettings | None = None, *, rk4_substeps: int = 4) -> GainProbe:
+    """Central-difference held-step gains of every MV and disturbance on every CV (see module doc).
+
+    Raises:
+        DesignError: the plant is open-loop unstable (an open-loop probe would only measure its
+            divergence), or the probed gains disagree with the linearization's step response at the
+            same horizon (an unstable fixed-step integration, or a strongly nonlinear plant).
+    """
     s = settings or ProbeSettings()
+    from .timescales import analyze_dynamics
+
+    dynamics = analyze_dynamics(plant)
+    unit = plant.time_unit
+    if dynamics.open_loop_unstable:
+        raise DesignError(
+            f"{plant.name} is open-loop unstable ({dynamics.describe()}): open-loop step probes only measure "
+            "its divergence. Use the auto preset (preset='auto', --preset auto), which reads the gains from the "
+            "linearization and probes only in closed loop under a stabilizing controller.")
     inputs = [c.name for c in plant.mvs] + [c.name for c in plant.disturbances]
     responses = {}
     for name in inputs:
-        up = held_step_response(plant, name, +s.step_n, s.max_horizon_s, dt_control_s=s.dt_control_s)
-        down = held_step_response(plant, name, -s.step_n, s.max_horizon_s, dt_control_s=s.dt_control_s)
+        up = held_step_response(plant, name, +s.step_n, s.max_horizon_s, dt_control_s=s.dt_control_s,
+                                rk4_substeps=rk4_substeps)
+        down = held_step_response(plant, name, -s.step_n, s.max_horizon_s, dt_control_s=s.dt_control_s,
+                                  rk4_substeps=rk4_substeps)
         responses[name] = (up, down)
     t = next(iter(responses.values()))[0].t
     # Horizon: cut where any output leaves the excursion band (integrating channels) ...
@@ -132,6 +150,7 @@ def step_gain_matrix(plant, settings: ProbeSettings | None = None) -> GainProbe:
         up, down = responses[c.name]
         G_d[:, j] = (up.y_n[k_read] - down.y_n[k_read]) / (2 * s.step_n)
     integ = np.array([[integrating[(i, c.name)] for c in plant.mvs] for i in range(plant.n_cvs)])
+    _check_against_linearization(G_u, dynamics.linear.step_gain(horizon), horizon, s, unit)
     return GainProbe(
         G_u=G_u,
         G_d=G_d,
@@ -145,6 +164,20 @@ def step_gain_matrix(plant, settings: ProbeSettings | None = None) -> GainProbe:
     )
 
 
+def _check_against_linearization(G_probe, G_lin, horizon, s: ProbeSettings, unit: str) -> None:
+    """Refuse an absurd probe: off the linearization's step gain at the same horizon by more than half its size."""
+    scale = float(np.max(np.abs(G_lin), initial=0.0))
+    worst = float(np.max(np.abs(G_probe - G_lin), initial=0.0))
+    if not np.all(np.isfinite(G_probe)) or worst > 0.5 * scale + 1e-9:
+        raise DesignError(
+            f"the held-step probe gains {np.array2string(np.asarray(G_probe), precision=4)} disagree with the "
+            f"linearization's step response {np.array2string(np.asarray(G_lin), precision=4)} at the same horizon "
+            f"({horizon:g} {unit}; probe step {s.step_n:g}, control interval {s.dt_control_s:g} {unit}). The fixed-step "
+            "integration is probably unstable (a stiff plant) or the plant is strongly nonlinear at this step. "
+            "Use the auto preset, which derives the control interval and substeps from the plant, or set a "
+            "shorter control interval (design(dt_control_s=...), --dt or MODEL_METADATA.control.dt).")
+
+
 def closed_loop_step_probe(
     plant,
     spec,
@@ -154,6 +187,7 @@ def closed_loop_step_probe(
     *,
     theta=None,
     dt_control_s: float = 0.25,
+    rk4_substeps: int = 4,
 ) -> SimulationResult:
     """Closed-loop response to a set-point step of ``step_n`` on ``cv`` at t = 0 under ``spec``."""
     c = plant.channel(cv)
@@ -162,5 +196,5 @@ def closed_loop_step_probe(
         duration_s=horizon_s,
         events=[ScenarioEvent(time_s=0.0, signal="setpoint", channel=cv, value_n=c.nominal_n + step_n)],
     )
-    engine = ClosedLoopEngine(plant, spec, scenario, EngineSettings(dt_control_s=dt_control_s))
+    engine = ClosedLoopEngine(plant, spec, scenario, EngineSettings(dt_control_s=dt_control_s, rk4_substeps=rk4_substeps))
     return engine.simulate(spec.theta_initial if theta is None else theta)

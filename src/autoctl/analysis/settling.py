@@ -1,6 +1,15 @@
-"""Settling-time detection: the paper's departure-then-settle event.
+"""Settling-time detection: against the set-point (default) or the paper's final level.
 
-A response *departs* when it first moves more than ``band`` away from where it started, and it has
+Two rules, recorded in the evidence as ``settling_rule``:
+
+* ``"setpoint"`` (the ``auto`` preset): a response has *settled* at the first instant from which
+  ``|y - r|`` stays within ``band`` until the end of the window. A response that levels off outside
+  the band (no integral action, saturation) is not settled; :func:`measure_settling_time` reports it
+  as an offset ("levels off at 0.585 against 0.6, offset 15 % of the step").
+* ``"final_level"`` (``--preset paper``, the paper's event): the response is compared with its own
+  final level in the window, so a response sitting at an offset counts as settled.
+
+With the final-level rule a response *departs* when it first moves more than ``band`` away from where it started, and it has
 *settled* at the first later instant from which it stays within ``band`` of its final level for the
 rest of the window. ``band`` is ``band_fraction`` (2 %) of the step size.
 
@@ -20,6 +29,9 @@ import numpy as np
 from ..errors import ScenarioError
 
 
+SETTLING_RULES = ("setpoint", "final_level")
+
+
 @dataclass(frozen=True)
 class SettlingEvent:
     departed_s: float | None
@@ -27,6 +39,26 @@ class SettlingEvent:
     final_level: float
     band: float
     horizon_s: float
+    rule: str = "final_level"
+    target: float | None = None  # the set-point (setpoint rule)
+
+
+def setpoint_settling_time(t: np.ndarray, y: np.ndarray, target: float, step: float, *,
+                           band_fraction: float = 0.02) -> SettlingEvent:
+    """First instant from which ``|y - target|`` stays within ``band_fraction |step|`` to the end (None if never)."""
+    t = np.asarray(t, float)
+    y = np.asarray(y, float)
+    band = band_fraction * abs(step)
+    horizon = float(t[-1])
+    if not np.all(np.isfinite(y)):
+        return SettlingEvent(None, None, float("nan"), band, horizon, "setpoint", float(target))
+    departed = np.flatnonzero(np.abs(y - y[0]) > band)
+    k_dep = int(departed[0]) if departed.size else None
+    outside = np.flatnonzero(np.abs(y - target) > band)
+    k_settle = 0 if outside.size == 0 else int(outside[-1]) + 1
+    settled = float(t[k_settle]) if k_settle < len(t) else None
+    return SettlingEvent(None if k_dep is None else float(t[k_dep]), settled, float(y[-1]), band, horizon,
+                         "setpoint", float(target))
 
 
 def settling_time(t: np.ndarray, y: np.ndarray, step: float, *, band_fraction: float = 0.02) -> SettlingEvent:
@@ -60,12 +92,26 @@ def measure_settling_time(
     band_fraction: float = 0.02,
     initial_horizon_s: float = 50.0,
     max_horizon_s: float = 2000.0,
+    rule: str = "final_level",
+    start: float = 0.0,
+    time_unit: str = "s",
+    raise_hint: str = "max_horizon_s",
 ) -> SettlingEvent:
     """Run ``probe(horizon_s) -> (t, y)`` on growing windows until a settling event is confirmed.
 
+    ``rule="setpoint"`` judges ``y`` against the set-point ``start + step``; ``"final_level"`` against
+    its own final level (the paper). ``raise_hint`` names the setting that raises the window.
+
     Raises:
-        ScenarioError: if ``channel`` does not depart, or does not settle within ``max_horizon_s``.
+        ScenarioError: ``channel`` does not respond, levels off away from the set-point (with the
+            offset), or does not settle within ``max_horizon_s``.
     """
+    if rule not in SETTLING_RULES:
+        raise ValueError(f"unknown settling rule {rule!r}; use one of {SETTLING_RULES}")
+    if rule == "setpoint":
+        return _measure_against_setpoint(probe, step, channel=channel, band_fraction=band_fraction,
+                                         initial_horizon_s=initial_horizon_s, max_horizon_s=max_horizon_s,
+                                         start=start, time_unit=time_unit, raise_hint=raise_hint)
     horizon = float(initial_horizon_s)
     last = None
     while True:
@@ -87,3 +133,54 @@ def measure_settling_time(
         f"{channel} never settles within the maximum horizon of {max_horizon_s:g} s under the initial "
         f"controller: it {detail}. Raise max_horizon_s, or revise the initial gains."
     )
+
+
+def _measure_against_setpoint(probe, step, *, channel, band_fraction, initial_horizon_s, max_horizon_s, start,
+                              time_unit, raise_hint) -> SettlingEvent:
+    target = start + step
+    horizon = float(initial_horizon_s)
+    while True:
+        t, y = probe(horizon)
+        event = setpoint_settling_time(t, y, target, step, band_fraction=band_fraction)
+        if not np.all(np.isfinite(y)):
+            raise ScenarioError(f"{channel} diverges (non-finite output) after a {step:+g} set-point step under the "
+                                "initial controller; revise the initial gains.")
+        if event.settled_s is not None and event.settled_s <= horizon / 2:
+            return event
+        half = y[len(y) // 2:]
+        levelled = float(np.max(np.abs(half - y[-1]))) <= event.band
+        if levelled and event.settled_s is None:
+            offset = abs(y[-1] - target) / abs(step) * 100
+            raise ScenarioError(
+                f"{channel} levels off at {y[-1]:.4g} against the set-point {target:.4g} (normalized), an offset of "
+                f"{offset:.1f} % of the step, after {horizon:g} {time_unit}: the initial controller does not remove "
+                "the offset (no integral action, or a saturated MV). Revise the initial gains or the step size.")
+        if horizon >= max_horizon_s:
+            break
+        horizon = min(2 * horizon, max_horizon_s)
+    offset = abs(y[-1] - target) / abs(step) * 100
+    raise ScenarioError(
+        f"{channel} does not settle within {band_fraction * 100:g} % of the step around its set-point in the maximum "
+        f"window of {max_horizon_s:g} {time_unit} under the initial controller (still {offset:.1f} % of the step away "
+        f"and moving at the end). Raise the window ({raise_hint}), or revise the initial gains.")
+
+
+def setpoint_offsets(result, scenario, *, step_n: float | None = None) -> dict:
+    """End-of-segment set-point offsets ``|y - r| / step`` (fractions) of every CV in every set-point segment.
+
+    ``step_n`` defaults to the largest segment offset of the scenario. Returns ``{"per_segment":
+    [{"label", "cv", "offset"}], "max": float}`` (``max`` over CVs and segments; 0 without segments).
+    """
+    segs = [s for s in scenario.segments if s.channel in result.cv_names]
+    step = step_n if step_n is not None else max((abs(s.offset_n) for s in scenario.segments), default=0.0)
+    rows = []
+    if step <= 0:
+        return {"per_segment": rows, "max": 0.0}
+    t = np.asarray(result.t)
+    for seg in segs:
+        k = int(np.searchsorted(t, seg.end_s - 1e-9)) - 1
+        k = min(max(k, 0), len(t) - 1)
+        for i, cv in enumerate(result.cv_names):
+            rows.append({"label": seg.label, "cv": cv,
+                         "offset": float(abs(result.y_n[k, i] - result.r_n[k, i]) / step)})
+    return {"per_segment": rows, "max": max((r["offset"] for r in rows), default=0.0)}

@@ -16,6 +16,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from ..analysis.interaction import niederlinski_index, relative_gain_array
 from ..analysis.probes import ProbeSettings, step_gain_matrix
+from ..analysis.timescales import analyze_dynamics, linear_gain_matrices
 from ..controller.spec import ControllerSpec
 from ..errors import ArtifactRejected, AutoctlError
 from ..simulation.scenario import Scenario
@@ -37,9 +38,11 @@ class PairingResult(BaseModel):
     disturbance_gain_matrix: list[list[float]] = Field(default_factory=list)
     rga: list[list[float]]
     niederlinski_index: float
-    probe: dict[str, Any] = Field(description="probe settings (step_n, max_horizon_s, ...)")
+    probe: dict[str, Any] = Field(description="probe settings (step_n, max_horizon_s, ...), or "
+                                  "{'method': 'linearization'} for gains from the linearization")
     probe_horizon_s: float
     rationale: str = ""
+    open_loop_unstable: bool = Field(default=False, description="set by the validator from the linearization")
 
     def mv_for(self, cv: str) -> str:
         return next(p.mv for p in self.pairs if p.cv == cv)
@@ -63,7 +66,7 @@ def _finite_matrix(name: str, M, shape) -> np.ndarray:
     return arr
 
 
-def validate_pairing(raw: Any, plant, *, dt_control_s: float = 0.25) -> PairingResult:
+def validate_pairing(raw: Any, plant, *, dt_control_s: float = 0.25, rk4_substeps: int = 4) -> PairingResult:
     """Schema, permutation, and evidence checks; returns the result with recomputed evidence."""
     try:
         result = PairingResult.model_validate(raw)
@@ -91,25 +94,37 @@ def validate_pairing(raw: Any, plant, *, dt_control_s: float = 0.25) -> PairingR
         raise ArtifactRejected("semantics", f"pairs: CVs {missing} have no MV; every CV needs one.")
     G = _finite_matrix("gain_matrix", result.gain_matrix, (len(cvs), len(mvs)))
     Gd = _finite_matrix("disturbance_gain_matrix", result.disturbance_gain_matrix, (len(cvs), plant.n_disturbances))
-    # Verify the evidence with the trusted probe at the declared settings.
+    dynamics = analyze_dynamics(plant)
+    if result.probe.get("method") == "linearization":
+        # Verify against the library's own linearization.
+        lin = linear_gain_matrices(dynamics)
+        G_ref, Gd_ref, horizon, settings_dict = lin["G_u"], lin["G_d"], float(lin["horizon_s"] or 0.0), {
+            "method": "linearization", "kind": lin["method"]}
+        if not np.allclose(G, G_ref, rtol=1e-6, atol=1e-9) or not np.allclose(Gd, Gd_ref, rtol=1e-6, atol=1e-9):
+            raise ArtifactRejected(
+                "semantics", "gain_matrix/disturbance_gain_matrix do not match the linearization's gains; report the "
+                "matrices plant.linear_gains returns.")
+    else:
+        # Verify the evidence with the trusted probe at the declared settings.
+        try:
+            settings = ProbeSettings(**{k: float(v) for k, v in result.probe.items()})
+        except (TypeError, ValueError) as exc:
+            raise ArtifactRejected("semantics", f"probe: not valid probe settings ({exc}).") from None
+        if settings.dt_control_s != dt_control_s:
+            raise ArtifactRejected("semantics", f"probe.dt_control_s is {settings.dt_control_s}, the design uses {dt_control_s}.")
+        try:
+            probe = step_gain_matrix(plant, settings, rk4_substeps=rk4_substeps)
+        except AutoctlError as exc:
+            raise ArtifactRejected("semantics", f"probe settings cannot be replayed: {exc}") from None
+        if not np.allclose(G, probe.G_u, rtol=1e-6, atol=1e-9) or not np.allclose(Gd, probe.G_d, rtol=1e-6, atol=1e-9):
+            raise ArtifactRejected(
+                "semantics",
+                "gain_matrix/disturbance_gain_matrix do not match held-step probes of the normalized plant at the "
+                f"declared probe settings ({settings.as_dict()}); report the matrices plant.probe_gains returns.",
+            )
+        G_ref, Gd_ref, horizon, settings_dict = probe.G_u, probe.G_d, probe.horizon_s, settings.as_dict()
     try:
-        settings = ProbeSettings(**{k: float(v) for k, v in result.probe.items()})
-    except (TypeError, ValueError) as exc:
-        raise ArtifactRejected("semantics", f"probe: not valid probe settings ({exc}).") from None
-    if settings.dt_control_s != dt_control_s:
-        raise ArtifactRejected("semantics", f"probe.dt_control_s is {settings.dt_control_s}, the design uses {dt_control_s}.")
-    try:
-        probe = step_gain_matrix(plant, settings)
-    except AutoctlError as exc:
-        raise ArtifactRejected("semantics", f"probe settings cannot be replayed: {exc}") from None
-    if not np.allclose(G, probe.G_u, rtol=1e-6, atol=1e-9) or not np.allclose(Gd, probe.G_d, rtol=1e-6, atol=1e-9):
-        raise ArtifactRejected(
-            "semantics",
-            "gain_matrix/disturbance_gain_matrix do not match held-step probes of the normalized plant at the "
-            f"declared probe settings ({settings.as_dict()}); report the matrices plant.probe_gains returns.",
-        )
-    try:
-        rga = relative_gain_array(probe.G_u)
+        rga = relative_gain_array(G_ref)
     except ValueError as exc:
         raise ArtifactRejected("semantics", f"gain_matrix: {exc}.") from None
     pairing = [mvs.index(result.mv_for(cv)) for cv in cvs]
@@ -121,12 +136,13 @@ def validate_pairing(raw: Any, plant, *, dt_control_s: float = 0.25) -> PairingR
     ordered = [Pair(cv=cv, mv=result.mv_for(cv)) for cv in cvs]
     return result.model_copy(update={
         "pairs": ordered,
-        "gain_matrix": probe.G_u.tolist(),
-        "disturbance_gain_matrix": probe.G_d.tolist(),
+        "gain_matrix": np.asarray(G_ref).tolist(),
+        "disturbance_gain_matrix": np.asarray(Gd_ref).tolist(),
         "rga": rga.tolist(),
-        "niederlinski_index": niederlinski_index(probe.G_u, pairing),
-        "probe_horizon_s": probe.horizon_s,
-        "probe": settings.as_dict(),
+        "niederlinski_index": niederlinski_index(G_ref, pairing),
+        "probe_horizon_s": horizon,
+        "probe": settings_dict,
+        "open_loop_unstable": dynamics.open_loop_unstable,
     })
 
 
@@ -146,7 +162,9 @@ def validate_controller_spec(raw: Any, plant, pairing: PairingResult) -> Control
         if lp.mv != expected:
             raise ArtifactRejected("semantics", f"loops[{i}]: {lp.cv} is paired with {expected}, not {lp.mv}.")
         gain = pairing.gain_matrix[cvs.index(lp.cv)][mvs.index(lp.mv)]
-        if np.sign(gain) != lp.sign:
+        # An unstable channel's stabilizing sign can be opposite to its steady-state gain (an odd number of
+        # unstable real poles); there the linearized closed-loop check, not the gain's sign, decides.
+        if np.sign(gain) != lp.sign and not pairing.open_loop_unstable:
             raise ArtifactRejected(
                 "semantics", f"loops[{i}].sign is {lp.sign} but the probed gain {lp.cv}/{lp.mv} is {gain:.4g}."
             )

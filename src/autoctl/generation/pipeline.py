@@ -86,6 +86,10 @@ class GenerationOutcome:
     prompt_version: str = prompts.PROMPT_VERSION
 
 
+#: Initial-gain presets: plant-derived rules (default), the paper's constants, SIMC from probe fits.
+PRESETS = ("auto", "paper", "simc")
+
+
 @dataclass(frozen=True)
 class DesignOptions:
     """Choices that shape the generated artifacts (they go to the backend as task values)."""
@@ -93,16 +97,24 @@ class DesignOptions:
     preset: str = "paper"
     anti_windup: str = "clamping"
     dt_control_s: float = 0.25
+    rk4_substeps: int = 4
     probe_step_n: float = ProbeSettings.step_n
     probe_max_horizon_s: float = ProbeSettings.max_horizon_s
     probe_max_excursion_n: float = ProbeSettings.max_excursion_n
     scenario_step_n: float = 0.1
     settling_band_fraction: float = 0.02
+    settling_initial_horizon_s: float = 50.0
     settling_max_horizon_s: float = 2000.0
+    #: "setpoint" (auto) or "final_level" (the paper's rule), see analysis/settling.py.
+    settling_rule: str = "final_level"
+    #: T_block as a multiple of the slowest measured settling time (1 in the paper).
+    t_block_factor: float = 1.0
 
     def __post_init__(self) -> None:
-        if self.preset not in ("paper", "simc"):
-            raise UserInputError("preset", f"unknown preset {self.preset!r}.", "use 'paper' or 'simc'.")
+        if self.preset not in PRESETS:
+            raise UserInputError("preset", f"unknown preset {self.preset!r}.", "use 'auto', 'paper' or 'simc'.")
+        if self.settling_rule not in ("setpoint", "final_level"):
+            raise UserInputError("settling_rule", f"unknown rule {self.settling_rule!r}.", "use 'setpoint' or 'final_level'.")
         if self.anti_windup not in ("none", "clamping", "back_calculation"):
             raise UserInputError(
                 "anti_windup", f"unknown scheme {self.anti_windup!r}.", "use 'none', 'clamping' or 'back_calculation'."
@@ -111,7 +123,7 @@ class DesignOptions:
 
 def _validate_result(task: TaskSpec, raw: Any, plant, upstream: dict, options: DesignOptions):
     if task.name == "pairing":
-        return validate_pairing(raw, plant, dt_control_s=options.dt_control_s)
+        return validate_pairing(raw, plant, dt_control_s=options.dt_control_s, rk4_substeps=options.rk4_substeps)
     if task.name == "controller_spec":
         return validate_controller_spec(raw, plant, upstream["pairing"])
     if task.name == "scenario":
@@ -134,10 +146,16 @@ def _task_values(task: TaskSpec, plant, options: DesignOptions) -> dict:
         "step_n": options.scenario_step_n,
         "band_fraction": options.settling_band_fraction,
         "max_horizon_s": options.settling_max_horizon_s,
+        "initial_horizon_s": options.settling_initial_horizon_s,
+        "settling_rule": options.settling_rule,
+        "t_block_factor": options.t_block_factor,
         "feedforward_names": ", ".join(feedforward_names(plant)),
-        "preset_text": "Kp = 1.0 and Ki = 0.001 per loop (the paper's conservative preset)"
-        if options.preset == "paper"
-        else "SIMC PI gains fitted from the probe responses (plant.simc_pi)",
+        "preset_text": {
+            "paper": "Kp = 1.0 and Ki = 0.001 per loop (the paper's conservative preset)",
+            "simc": "SIMC PI gains fitted from the probe responses (plant.simc_pi)",
+            "auto": "gains from the plant's linearization: SIMC / unstable-process rules, detuned until the "
+                    "linearized loop with all loops closed is stable (plant.auto_pi)",
+        }[options.preset],
     }
     return values
 
@@ -196,7 +214,7 @@ def run_design_generation(
     workdir = Path(workdir)
     cache = ArtifactCache(cache_dir) if cache_dir is not None else None
     context_spec = {"plant_path": plant.source_path, "dt_control_s": options.dt_control_s,
-                    "solve_steady_state": solve_steady_state}
+                    "rk4_substeps": options.rk4_substeps, "solve_steady_state": solve_steady_state}
     outcome_values: dict[str, Any] = {}
     upstream_modules: dict[str, str] = {}
     upstream_hashes: dict[str, str] = {}
@@ -329,7 +347,7 @@ def _run_hand_written(task, fn, plant, upstream_values, options):
 
     if not callable(fn):
         raise UserInputError(f"strategies[{task.name!r}]", "must be a callable strategy function.")
-    ctx = StrategyContext.from_plant(plant, dt_control_s=options.dt_control_s)
+    ctx = StrategyContext.from_plant(plant, dt_control_s=options.dt_control_s, rk4_substeps=options.rk4_substeps)
     raw = fn(ctx, *[_as_json(upstream_values[name]) for name in task.reads])
     raw = json.loads(json.dumps(_as_json(raw), default=float))
     try:

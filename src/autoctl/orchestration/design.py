@@ -37,17 +37,12 @@ from ..plant.adapter import load_plant
 from ..plant.contract import PlantContract
 from ..simulation.engine import ClosedLoopEngine, EngineSettings
 from ..simulation.metrics import compute_metrics
+from .options import check_design_options
+from .time_plan import plan_time_scales, plant_analysis
 from .evidence import (
     Comparison, ControllerRun, EvaluationLog, EvaluationRecord, EvidenceRecord, StageSummary, TuningRecord,
     save_trajectories,
 )
-
-_DESIGN_OPTIONS = (
-    "out_dir", "preset", "seed", "budget", "n_mesh", "q", "anti_windup", "jit", "cache_dir", "strategies",
-    "backend_options", "dt_control_s", "rk4_substeps", "kp_factors", "ki_factors", "tuning_options",
-    "resume", "progress", "sandbox_timeout_s", "solve_steady_state",
-)
-
 
 @dataclass
 class DesignResult:
@@ -133,7 +128,9 @@ def design(plant: str | Path | PlantContract, backend: str | Backend = "template
         plant: a source-model path or a :class:`PlantContract` loaded from one.
         backend: ``"template"``, ``"litellm:<provider/model>"`` or a Backend object.
         out_dir: run folder (default ``autoctl-runs/<plant name>``).
-        preset: initial gains, ``"paper"`` (Kp = 1, Ki = 0.001) or ``"simc"``.
+        preset: ``"auto"`` (default: time scales, gains and stability from the plant's linearization,
+            settling judged against the set-point), ``"paper"`` (Kp = 1, Ki = 0.001, the paper's fixed
+            time scales and final-level settling rule) or ``"simc"`` (SIMC from probe fits).
         seed: tuning seed (the same inputs and seed repeat the evaluation sequence exactly).
         budget: total tuning evaluations (default 55: 1 initial + 2d seeds + 6 mesh + the rest BO).
         n_mesh, q: startup-mesh size and BO batch size.
@@ -142,8 +139,12 @@ def design(plant: str | Path | PlantContract, backend: str | Backend = "template
         cache_dir: artifact cache (default ``<out_dir>/cache``); ``False`` disables it.
         strategies: hand-written strategies by task name.
         backend_options: keyword options for the backend (e.g. ``api_base``).
-        dt_control_s, rk4_substeps: engine settings (0.25 s, 4).
+        dt_control_s, rk4_substeps: engine settings (default: from the plant; 0.25 and 4 with ``paper``),
+            in the model's ``time_unit``.
+        max_horizon: longest closed-loop settling window; probe_horizon: longest open-loop probe window.
+        settling_band: settling band as a fraction of the step (0.02).
         kp_factors, ki_factors: the local box (default (0.5, 1.5) and (0.25, 4.0)).
+        Overrides also come from ``MODEL_METADATA["control"]`` (docs/source-model.md); arguments win.
         tuning_options: further :class:`~autoctl.tuning.TuningConfig` fields.
         resume: continue an interrupted run in ``out_dir`` (default True).
         progress: callable ``f(record, total)`` called after every evaluation (the CLI's bar).
@@ -153,10 +154,7 @@ def design(plant: str | Path | PlantContract, backend: str | Backend = "template
     Raises:
         UserInputError: an unknown option or a bad value, naming it.
     """
-    unknown = sorted(set(options) - set(_DESIGN_OPTIONS))
-    if unknown:
-        raise UserInputError(f"design({unknown[0]}=...)", f"unknown option(s) {unknown}.",
-                             f"valid options: {', '.join(_DESIGN_OPTIONS)}.")
+    check_design_options(options)
     from ..tuning import TuningConfig, tune
 
     stages: list[StageSummary] = []
@@ -170,14 +168,24 @@ def design(plant: str | Path | PlantContract, backend: str | Backend = "template
     out_dir = Path(options.get("out_dir") or Path("autoctl-runs") / contract.name)
     out_dir.mkdir(parents=True, exist_ok=True)
     backend_obj = resolve_backend(backend, **dict(options.get("backend_options") or {}))
+    preset = options.get("preset") or "auto"
+    plan = plan_time_scales(contract, preset, options)
+    ts = plan.time_scales
     design_opts = DesignOptions(
-        preset=options.get("preset", "paper"),
+        preset=preset,
         anti_windup=options.get("anti_windup", "clamping"),
-        dt_control_s=float(options.get("dt_control_s", 0.25)),
+        dt_control_s=float(ts.dt_control),
+        rk4_substeps=int(ts.rk4_substeps),
+        probe_max_horizon_s=float(ts.probe_horizon),
+        settling_band_fraction=plan.settling_band,
+        settling_initial_horizon_s=float(ts.settling_initial_horizon),
+        settling_max_horizon_s=float(ts.settling_max_horizon),
+        settling_rule=plan.settling_rule,
+        t_block_factor=plan.t_block_factor,
     )
     engine_settings = EngineSettings(
         dt_control_s=design_opts.dt_control_s,
-        rk4_substeps=int(options.get("rk4_substeps", 4)),
+        rk4_substeps=design_opts.rk4_substeps,
         jit=bool(options.get("jit", True)) and contract.is_traceable,
     )
     seed = options.get("seed", 0)
@@ -198,6 +206,7 @@ def design(plant: str | Path | PlantContract, backend: str | Backend = "template
     _stage(stages, out_dir, "generate", t0, {
         "backend": backend_obj.name, "attempts": len(generation.attempts),
         "pairs": [p.model_dump() for p in pairing.pairs], "t_block_s": scenario.t_block_s,
+        "time_unit": contract.time_unit, "open_loop_unstable": pairing.open_loop_unstable,
         "cached": all(a.cached for a in generation.attempts if a.backend != "hand-written"),
     })
 
@@ -219,10 +228,12 @@ def design(plant: str | Path | PlantContract, backend: str | Backend = "template
                               **tuning_extra)
     except TypeError as exc:
         raise UserInputError("tuning_options", str(exc)) from None
-    box = tuning_box(spec, kp_factors=tuple(options.get("kp_factors", (0.5, 1.5))),
-                     ki_factors=tuple(options.get("ki_factors", (0.25, 4.0))))
+    box = tuning_box(spec, kp_factors=plan.kp_factors, ki_factors=plan.ki_factors)
     configuration = {
         "backend": backend_obj.name, "preset": design_opts.preset, "anti_windup": design_opts.anti_windup,
+        "settling_rule": design_opts.settling_rule, "settling_band": design_opts.settling_band_fraction,
+        "t_block_factor": design_opts.t_block_factor, "time_unit": contract.time_unit,
+        "time_scales": plan.time_scales.as_dict(),
         "seed": seed, "budget": budget, "n_mesh": n_mesh, "q": config.q,
         "engine": {"dt_control_s": engine_settings.dt_control_s, "rk4_substeps": engine_settings.rk4_substeps,
                    "jit": engine_settings.jit},
@@ -297,6 +308,8 @@ def design(plant: str | Path | PlantContract, backend: str | Backend = "template
     baseline = engine.simulate(spec.theta_initial)
     best = engine.simulate(result.best_theta)
     m_base, m_best = compute_metrics(baseline), compute_metrics(best)
+    analysis = plant_analysis(contract, plan, spec, scenario, {"baseline": baseline, "optimized": best},
+                              step_n=design_opts.scenario_step_n)
     save_trajectories(out_dir / "trajectories.npz", {"baseline": baseline, "optimized": best})
     change = (m_best.objective - m_base.objective) / abs(m_base.objective) * 100 if m_base.objective else 0.0
     comparison = Comparison(
@@ -331,6 +344,7 @@ def design(plant: str | Path | PlantContract, backend: str | Backend = "template
         ),
         comparison=comparison,
         stages=stages,
+        plant_analysis=analysis,
     )
     evidence.write(out_dir)
     return DesignResult(

@@ -102,6 +102,9 @@ class EvidenceRecord(_Model):
     tuning: TuningRecord
     comparison: Comparison
     stages: list[StageSummary]
+    plant_analysis: dict[str, Any] | None = Field(
+        default=None, description="linearization (eigenvalues, open-loop stability, steady-state gains), time scales "
+        "in the model's unit, settling rule, and per replay the linearized closed loop and set-point offsets")
 
     def write(self, folder: str | Path) -> Path:
         return atomic_write_text(Path(folder) / "evidence.json", self.model_dump_json(indent=1))

@@ -77,6 +77,7 @@ def load_plant(
         outputs=outputs,
         constants=dict(meta.constants),
         time_unit=meta.time_unit,
+        control={k: v for k, v in meta.control.model_dump().items() if v is not None},
         symbolic=meta.symbolic,
         steady_state_tolerance=meta.steady_state_tolerance,
         source_path=str(path) if path else None,

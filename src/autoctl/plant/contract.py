@@ -45,6 +45,7 @@ class PlantContract:
         outputs: ``h(t, x, u, d) -> y`` (CVs, physical units).
         constants: named plant constants (usable in feedforward expressions).
         time_unit: the model's time unit (``"s"``); all ``*_s`` quantities in autoctl use it.
+        control: the set fields of ``MODEL_METADATA.control`` (overrides of derived design settings).
         symbolic: ``"auto"`` traces ``rhs``/``outputs`` with CasADi symbols; ``"callback"`` wraps a
             NumPy-only model in a CasADi callback (slower, no JIT).
         steady_state_tolerance: largest admissible ``|dx_i/dt| / max(|x_i|, 1)`` at the nominal point.
@@ -61,6 +62,7 @@ class PlantContract:
     constants: Mapping[str, float] = field(default_factory=dict)
     description: str = ""
     time_unit: str = "s"
+    control: Mapping[str, Any] = field(default_factory=dict)  # MODEL_METADATA.control overrides (set fields only)
     symbolic: Literal["auto", "callback"] = "auto"
     steady_state_tolerance: float = 1e-6
     source_path: str | None = None

@@ -78,6 +78,18 @@ class FunctionNames(_Strict):
     outputs: str = Field(description="name of h(t, x, u, d) -> controlled variables, physical units")
 
 
+class ControlSpec(_Strict):
+    """Optional overrides of the plant-derived design settings, all times in the model's ``time_unit``."""
+
+    dt: float | None = Field(default=None, gt=0, description="control interval")
+    rk4_substeps: int | None = Field(default=None, ge=1, description="RK4 substeps per control interval")
+    probe_horizon: float | None = Field(default=None, gt=0, description="longest open-loop probe window")
+    max_horizon: float | None = Field(default=None, gt=0, description="longest closed-loop settling window")
+    settling_band: float | None = Field(default=None, gt=0, lt=1, description="settling band, fraction of the step")
+    kp_box: tuple[float, float] | None = Field(default=None, description="tuning box of each Kp, factors of its initial value")
+    ki_box: tuple[float, float] | None = Field(default=None, description="tuning box of each Ki, factors of its initial value")
+
+
 class ModelMetadata(_Strict):
     """The whole ``MODEL_METADATA`` dict."""
 
@@ -95,6 +107,7 @@ class ModelMetadata(_Strict):
         description="'auto' traces the model with CasADi symbols; 'callback' wraps a NumPy-only model",
     )
     steady_state_tolerance: float = Field(default=1e-6, gt=0)
+    control: ControlSpec = ControlSpec()
 
     @field_validator("states", "mvs", "cvs", "disturbances")
     @classmethod

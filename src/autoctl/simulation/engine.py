@@ -58,6 +58,20 @@ class EngineSettings:
             raise UserInputError("batch_threads", f"must be an integer >= 1, got {self.batch_threads!r}.")
 
 
+#: A state bound is violated only beyond this fraction of the state's scale (see :func:`bound_slack`).
+BOUND_SLACK_FRACTION = 1e-4
+
+
+def bound_slack(state) -> float:
+    """Tolerance of a state's bounds: :data:`BOUND_SLACK_FRACTION` of its scale, ``max(|nominal|, |scale|,
+    upper - lower)``. A fixed-step integrator undershoots a bound a state sits on (an empty tank, 0.0)
+    by round-off-sized amounts (3e-6 cm); that is not a failure, while a real excursion is."""
+    scale = max(abs(state.nominal), abs(state.scale))
+    if state.lower is not None and state.upper is not None:
+        scale = max(scale, state.upper - state.lower)
+    return BOUND_SLACK_FRACTION * scale
+
+
 def rk4_step(rhs: ca.Function, t, x, u_n, d_n, h: float, substeps: int):
     """Integrate ``dx/dt = rhs(t, x, u_n, d_n)`` over ``h`` with ``substeps`` classic RK4 steps."""
     dt = h / substeps
@@ -204,10 +218,11 @@ class ClosedLoopEngine:
         domain = 0
         for i, s in enumerate(p.states):
             xi = Z[i, :] * s.scale
+            slack = bound_slack(s)
             if s.lower is not None:
-                domain = domain + ca.sum2(xi < s.lower)
+                domain = domain + ca.sum2(xi < s.lower - slack)
             if s.upper is not None:
-                domain = domain + ca.sum2(xi > s.upper)
+                domain = domain + ca.sum2(xi > s.upper + slack)
         stats = ca.vertcat(mae, max_abs, nonfinite + domain)
         return self._compile("closed_loop_summary", [theta], [stats], ["theta"], ["stats"])
 
@@ -357,16 +372,19 @@ class ClosedLoopEngine:
             candidates.append((k, "non-finite output or MV"))
         for i, s in enumerate(self.plant.states):
             col = x_phys_all[:, i]
+            slack = bound_slack(s)
             with np.errstate(invalid="ignore"):
-                below = col < s.lower if s.lower is not None else np.zeros_like(col, bool)
-                above = col > s.upper if s.upper is not None else np.zeros_like(col, bool)
+                below = col < s.lower - slack if s.lower is not None else np.zeros_like(col, bool)
+                above = col > s.upper + slack if s.upper is not None else np.zeros_like(col, bool)
             if below.any():
                 k = int(np.argmax(below))
-                candidates.append((k, f"state {s.name} fell below its lower bound {s.lower} {s.unit} ({col[k]:.4g})"))
+                candidates.append((k, f"state {s.name} fell below its lower bound {s.lower} {s.unit} ({col[k]:.4g}, "
+                                      f"beyond the slack {slack:.3g})"))
             if above.any():
                 k = int(np.argmax(above))
-                candidates.append((k, f"state {s.name} rose above its upper bound {s.upper} {s.unit} ({col[k]:.4g})"))
+                candidates.append((k, f"state {s.name} rose above its upper bound {s.upper} {s.unit} ({col[k]:.4g}, "
+                                      f"beyond the slack {slack:.3g})"))
         if not candidates:
             return False, None, None
         k, reason = min(candidates, key=lambda c: c[0])
-        return True, f"{reason} at t = {k * dt:g} s", k * dt
+        return True, f"{reason} at t = {k * dt:g} {self.plant.time_unit}", k * dt

@@ -1,0 +1,110 @@
+"""Stability of the linearized closed loop with every decentralized PI loop closed, as the engine runs it.
+
+The engine samples on a fixed grid ``Δt``: at instant ``k`` it measures ``y[k] = C x[k] + D u[k-1]``,
+sets ``u[k] = u_ff + S (Kp e[k] + Ki c[k])`` with ``e = r - y`` and ``c[k+1] = c[k] + Δt e[k]``, and
+holds ``u[k]`` over the interval (zero-order hold). The plant is the CasADi linearization discretized
+exactly (``expm`` of ``[[A, B], [0, 0]] Δt``). With the closed-loop state ``ξ = [x; c; u_prev]`` the
+loop is ``ξ[k+1] = M ξ[k]``; it is stable when every eigenvalue of ``M`` lies inside the unit circle.
+Saturation and anti-windup are nonlinear and not part of this check.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.linalg import expm
+
+from .linear import LinearModel
+
+
+@dataclass(frozen=True)
+class LoopStability:
+    """Eigenvalues of the sampled closed loop and their continuous-time equivalents ``log(z)/Δt``."""
+
+    eigenvalues_z: np.ndarray
+    dt: float
+
+    @property
+    def spectral_radius(self) -> float:
+        return float(np.max(np.abs(self.eigenvalues_z), initial=0.0))
+
+    @property
+    def stable(self) -> bool:
+        return self.spectral_radius < 1.0 - 1e-9
+
+    @property
+    def eigenvalues_s(self) -> np.ndarray:
+        z = self.eigenvalues_z.astype(complex)
+        with np.errstate(divide="ignore"):
+            return np.log(np.where(np.abs(z) > 0, z, 1e-300)) / self.dt
+
+    @property
+    def slowest_decay_time(self) -> float:
+        """``-1 / max Re(s)``: the closed loop's slowest time constant (inf when not stable)."""
+        if not self.stable:
+            return float("inf")
+        re = float(np.max(self.eigenvalues_s.real))
+        return float("inf") if re >= 0 else -1.0 / re
+
+    def as_dict(self) -> dict:
+        return {"stable": self.stable, "spectral_radius": self.spectral_radius, "dt": self.dt,
+                "eigenvalues_s": [[float(v.real), float(v.imag)] for v in self.eigenvalues_s]}
+
+
+def discretize(lin: LinearModel, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """Zero-order-hold ``(Φ, Γ)`` of ``dx = A x + B u`` over ``dt``."""
+    nx, nu = lin.B.shape
+    M = np.zeros((nx + nu, nx + nu))
+    M[:nx, :nx], M[:nx, nx:] = lin.A, lin.B
+    E = expm(M * dt)
+    return E[:nx, :nx], E[:nx, nx:]
+
+
+def closed_loop_matrix(lin: LinearModel, loops, kp, ki, dt: float, *, cv_index, mv_index) -> np.ndarray:
+    """``M`` of the module docstring; ``loops`` are ``(cv, mv, sign)`` triples, gains one per loop."""
+    nx, nu = lin.B.shape
+    ny = lin.C.shape[0]
+    nl = len(loops)
+    Phi, Gam = discretize(lin, dt)
+    E = np.zeros((nl, ny))
+    S = np.zeros((nu, nl))
+    for l, (cv, mv, sign) in enumerate(loops):
+        E[l, cv_index[cv]] = 1.0
+        S[mv_index[mv], l] = float(sign)
+    Kp, Ki = np.diag(np.asarray(kp, float)), np.diag(np.asarray(ki, float))
+    C, D = lin.C, lin.D
+    # u = -S Kp E C x + S Ki c - S Kp E D u_prev
+    Ux, Uc, Uu = -S @ Kp @ E @ C, S @ Ki, -S @ Kp @ E @ D
+    n = nx + nl + nu
+    M = np.zeros((n, n))
+    M[:nx, :nx] = Phi + Gam @ Ux
+    M[:nx, nx:nx + nl] = Gam @ Uc
+    M[:nx, nx + nl:] = Gam @ Uu
+    M[nx:nx + nl, :nx] = -dt * E @ C
+    M[nx:nx + nl, nx:nx + nl] = np.eye(nl)
+    M[nx:nx + nl, nx + nl:] = -dt * E @ D
+    M[nx + nl:, :nx] = Ux
+    M[nx + nl:, nx:nx + nl] = Uc
+    M[nx + nl:, nx + nl:] = Uu
+    return M
+
+
+def loop_stability(lin: LinearModel, loops, kp, ki, dt: float, *, cv_names, mv_names) -> LoopStability:
+    """Stability of the sampled loop (see module docstring)."""
+    M = closed_loop_matrix(lin, loops, kp, ki, dt, cv_index={n: i for i, n in enumerate(cv_names)},
+                           mv_index={n: j for j, n in enumerate(mv_names)})
+    return LoopStability(np.linalg.eigvals(M), float(dt))
+
+
+def spec_stability(plant, spec, theta, dt: float, lin: LinearModel | None = None) -> LoopStability:
+    """:func:`loop_stability` for a :class:`ControllerSpec` and parameter vector ``theta``."""
+    from .linear import linearize
+
+    lin = lin if lin is not None else linearize(plant)
+    theta = np.asarray(theta, float)
+    loops = [(lp.cv, lp.mv, lp.sign) for lp in spec.loops]
+    kp = [theta[spec.parameter_index(i, "kp")] for i in range(len(loops))]
+    ki = [theta[spec.parameter_index(i, "ki")] for i in range(len(loops))]
+    return loop_stability(lin, loops, kp, ki, dt, cv_names=[c.name for c in plant.cvs],
+                          mv_names=[c.name for c in plant.mvs])
