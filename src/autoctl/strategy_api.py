@@ -162,7 +162,7 @@ class StrategyContext:
         """
         dyn = self._linear_dynamics()
         out = auto_pi_gains(dyn.linear, [dict(p) for p in pairs], dt=self._dt, cv_names=self.cv_names,
-                            mv_names=self.mv_names, describe=dyn.describe())
+                            mv_names=self.mv_names, describe=dyn.describe(), slow_time=dyn.slow_time)
         return json_safe(out)
 
     def relative_gain_array(self, G) -> list[list[float]]:

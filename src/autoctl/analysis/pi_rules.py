@@ -26,6 +26,7 @@ Loop sign: a channel's feedback sign is the sign of ``g(0)`` times ``(-1)`` per 
 
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import dataclass
 
@@ -33,10 +34,13 @@ import numpy as np
 
 from ..errors import DesignError
 from .linear import LinearModel
+from .loop_design import closed_channel, frequency_grid, ms_constrained_pi, peak_sensitivity
 from .loop_stability import loop_stability
 
 #: Multipliers of every loop's τc tried in turn until the closed loop is stable.
-DETUNE_FACTORS = (1.0, 1.5, 2.25, 3.4, 5.0, 7.5, 11.0, 17.0, 25.0, 0.67, 0.45, 0.3)
+DETUNE_FACTORS = (1.0, 1.5, 2.25, 3.4, 5.0, 7.5, 11.0, 0.67, 0.45)
+#: Largest loop-at-a-time peak sensitivity (others closed) an initial design may have (GM >= 2, PM >= 29 deg).
+MS_ACCEPT = 2.0
 
 
 @dataclass(frozen=True)
@@ -156,46 +160,98 @@ def initial_tau_c(model: ChannelModel, dt: float) -> float:
     return max(model.dead_time, 4.0 * dt)
 
 
-def auto_pi_gains(lin: LinearModel, pairs, *, dt: float, cv_names, mv_names, describe=None) -> dict:
-    """Initial gains for the paired loops, detuned until the linearized loop is stable.
+def _loop_peaks(lin, dt, loops, omega) -> list[float]:
+    """Loop-at-a-time Ms of each loop with all the other loops closed (inf where not stable)."""
+    out = []
+    for k, (i, j, sign, kp, ki) in enumerate(loops):
+        ch = closed_channel(lin, dt, [lp for m, lp in enumerate(loops) if m != k], i, j)
+        out.append(peak_sensitivity(ch, ch.frequency_response(omega), omega, sign, kp, ki)[1])
+    return out
 
-    Returns ``{"loops": [{"cv", "mv", "sign", "kp", "ki", "tau_c", "model"}], "detune_factor",
-    "closed_loop": LoopStability.as_dict(), "tried": [...]}``.
+
+def _sequential_ms_design(lin, dt, idx, order, omega, ms_max):
+    """Close the loops one at a time in ``order``, each designed by :func:`ms_constrained_pi` on its
+    channel with the earlier loops closed; None when a loop has no admissible PI."""
+    designed = {}
+    for k in order:
+        i, j = idx[k]
+        closed = [(idx[m][0], idx[m][1], *designed[m]) for m in designed]
+        ch = closed_channel(lin, dt, closed, i, j)
+        res = ms_constrained_pi(ch, omega, ms_max=ms_max)
+        if res is None:
+            return None
+        designed[k] = res[:3]
+    return [(idx[k][0], idx[k][1], *designed[k]) for k in range(len(idx))]
+
+
+def auto_pi_gains(lin: LinearModel, pairs, *, dt: float, cv_names, mv_names, describe=None,
+                  slow_time: float | None = None) -> dict:
+    """Initial gains for the paired loops: the rules first, the Ms-constrained design if they fail.
+
+    1. SIMC / unstable-process rules on each channel's low-order model, ``τc`` scaled by
+       :data:`DETUNE_FACTORS` until the sampled, linearized loop with *all* loops closed is stable and
+       every loop's peak sensitivity (others closed) is at most :data:`MS_ACCEPT`;
+    2. otherwise loops are closed one at a time (every order for up to 3 loops), each with the
+       largest-Ki PI of Ms ≤ 1.6 on its channel with the earlier loops closed (:mod:`.loop_design`),
+       accepted under the same test.
+
+    Returns ``{"method", "loops": [{"cv", "mv", "sign", "kp", "ki", "tau_c", "model", "ms"}],
+    "detune_factor", "closed_loop": LoopStability.as_dict(), "tried": [...]}``.
 
     Raises:
-        DesignError: no factor of :data:`DETUNE_FACTORS` makes the linearized loop stable.
+        DesignError: neither stage gives a stable loop (with the linearization's figures).
     """
-    models, base_tc = [], []
-    for pair in pairs:
-        i, j = cv_names.index(pair["cv"]), mv_names.index(pair["mv"])
-        m = fit_channel(lin, i, j, dt=dt)
-        if m.gain == 0:
-            raise DesignError(f"loop {pair['cv']}<->{pair['mv']}: the linearized channel has zero gain, so no rule "
-                              f"can tune it ({describe or ''}). Check the pairing and the nominal point.")
-        models.append(m)
-        base_tc.append(initial_tau_c(m, dt))
-    loops = [(p["cv"], p["mv"], m.sign) for p, m in zip(pairs, models)]
-    tried = []
-    for factor in DETUNE_FACTORS:
-        gains = [rule_gains(m, tc * factor) for m, tc in zip(models, base_tc)]
-        stab = loop_stability(lin, loops, [g[0] for g in gains], [g[1] for g in gains], dt,
-                              cv_names=cv_names, mv_names=mv_names)
-        tried.append({"factor": factor, "spectral_radius": stab.spectral_radius, "stable": stab.stable})
-        if stab.stable:
-            return {
-                "loops": [{"cv": cv, "mv": mv, "sign": sign, "kp": g[0], "ki": g[1], "tau_c": tc * factor,
-                           "model": m.as_dict()}
-                          for (cv, mv, sign), g, m, tc in zip(loops, gains, models, base_tc)],
-                "detune_factor": factor,
-                "closed_loop": stab.as_dict(),
-                "tried": tried,
-            }
+    idx = [(cv_names.index(p["cv"]), mv_names.index(p["mv"])) for p in pairs]
+    slow = slow_time if slow_time and np.isfinite(slow_time) else 1000.0 * dt
+    omega = frequency_grid(dt, slow)
+    tried: list[dict] = []
+    models = [fit_channel(lin, i, j, dt=dt) for i, j in idx]
+    base_tc = [initial_tau_c(m, dt) for m in models]
+
+    def accept(loops):
+        stab = loop_stability(lin, [(cv_names[i], mv_names[j], sg) for i, j, sg, _, _ in loops],
+                              [lp[3] for lp in loops], [lp[4] for lp in loops], dt, cv_names=cv_names,
+                              mv_names=mv_names)
+        peaks = _loop_peaks(lin, dt, loops, omega) if stab.stable else [math.inf] * len(loops)
+        return stab, peaks, stab.stable and max(peaks) <= MS_ACCEPT
+
+    def result(method, loops, stab, peaks, factor, tcs):
+        return {
+            "method": method,
+            "loops": [{"cv": cv_names[i], "mv": mv_names[j], "sign": int(sg), "kp": float(kp), "ki": float(ki),
+                       "tau_c": None if tc is None else float(tc), "model": m.as_dict(), "ms": float(ms)}
+                      for (i, j, sg, kp, ki), m, tc, ms in zip(loops, models, tcs, peaks)],
+            "detune_factor": factor, "closed_loop": stab.as_dict(), "tried": tried,
+        }
+
+    if all(m.gain != 0 and math.isfinite(m.gain) for m in models):
+        for factor in DETUNE_FACTORS:
+            gains = [rule_gains(m, tc * factor) for m, tc in zip(models, base_tc)]
+            loops = [(i, j, m.sign, g[0], g[1]) for (i, j), m, g in zip(idx, models, gains)]
+            stab, peaks, ok = accept(loops)
+            tried.append({"method": "rules", "factor": factor, "spectral_radius": stab.spectral_radius,
+                          "max_ms": float(max(peaks))})
+            if ok:
+                return result("rules", loops, stab, peaks, factor, [tc * factor for tc in base_tc])
+    n = len(idx)
+    orders = list(itertools.permutations(range(n))) if n <= 3 else [tuple(range(n)), tuple(reversed(range(n)))]
+    for ms_max in (1.6, 1.4):
+        for order in orders:
+            loops = _sequential_ms_design(lin, dt, idx, order, omega, ms_max)
+            if loops is None:
+                tried.append({"method": "ms_constrained", "ms_max": ms_max, "order": list(order), "admissible": False})
+                continue
+            stab, peaks, ok = accept(loops)
+            tried.append({"method": "ms_constrained", "ms_max": ms_max, "order": list(order),
+                          "spectral_radius": stab.spectral_radius, "max_ms": float(max(peaks))})
+            if ok:
+                return result("ms_constrained", loops, stab, peaks, None, [None] * n)
     fits = "; ".join(f"{p['cv']}<->{p['mv']}: {m.kind} k={m.gain:.4g}, tau={m.time_constant}, theta={m.dead_time:.4g}"
                      for p, m in zip(pairs, models))
     raise DesignError(
-        "no decentralized PI from the tuning rules stabilizes the linearized plant with all loops closed "
-        f"(closed-loop time constants scaled by {DETUNE_FACTORS[0]}..{max(DETUNE_FACTORS)}; smallest spectral radius "
-        f"{min(t['spectral_radius'] for t in tried):.4g} > 1). Channel fits: {fits}. Linearization: {describe or ''}. "
-        "Decentralized PI is not enough for this plant at this pairing: consider another pairing, "
-        "a shorter control interval, or a multivariable controller."
+        "no decentralized PI stabilizes the linearized plant with all loops closed: neither the tuning rules "
+        f"(closed-loop time constants scaled by {min(DETUNE_FACTORS)}..{max(DETUNE_FACTORS)}) nor the Ms-constrained "
+        f"sequential design (every loop order) gives a stable loop with Ms <= {MS_ACCEPT}. Channel fits: {fits}. "
+        f"Linearization: {describe or ''}. Decentralized PI is not enough for this plant at this pairing: consider "
+        "another pairing, a shorter control interval, or a multivariable controller."
     )

@@ -324,7 +324,7 @@ def choose_time_scales(
     pick("settling_max_horizon", max(200.0 * slow, 400 * dt), "plant")
     # Keep windows on the control grid.
     for name in ("probe_horizon", "settling_initial_horizon", "settling_max_horizon"):
-        values[name] = math.ceil(values[name] / dt - 1e-9) * dt
+        values[name] = round(math.ceil(values[name] / dt - 1e-9) * dt, 12)
     return TimeScales(**values, time_unit=time_unit, sources=sources, fast_time=_finite(t_fast),
                       slow_time=_finite(t_slow), fastest_time=_finite(t_all))
 

@@ -1,0 +1,130 @@
+"""Sampled single-loop analysis and design on the linearization: channels with other loops closed,
+peak sensitivity, and the Ms-constrained PI design used when the tuning rules fail.
+
+Everything is in discrete time, exactly as the engine runs the loop (:mod:`.loop_stability`): the
+plant discretized with a zero-order hold, the measurement from the previous interval's MVs, and the
+PI law ``u = s (Kp e + Ki c)``, ``c[k+1] = c[k] + Δt e[k]``, i.e. ``C(z) = Kp + Ki Δt / (z - 1)``.
+
+* :func:`closed_channel`: the state space from one MV to one CV while other loops are closed.
+* :func:`peak_sensitivity`: ``Ms = max_ω |1 / (1 + s C G)|`` on a frequency grid up to Nyquist, and
+  whether that loop is stable (eigenvalues).
+* :func:`ms_constrained_pi`: the PI that maximizes the integral gain subject to a stable loop and
+  ``Ms ≤ Ms_max`` (the MIGO design of Åström, Panagopoulos & Hägglund, Automatica 34(5), 1998). It
+  needs no low-order model, so it serves unstable, integrating, non-minimum-phase and dead-time
+  channels alike.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .linear import LinearModel
+from .loop_stability import discretize
+
+
+@dataclass(frozen=True)
+class Channel:
+    """``ξ[k+1] = M ξ + b v``, ``y = c ξ``: one MV (``v`` added to it) to one CV, other loops closed."""
+
+    M: np.ndarray
+    b: np.ndarray
+    c: np.ndarray
+    dt: float
+
+    def frequency_response(self, omega: np.ndarray) -> np.ndarray:
+        z = np.exp(1j * omega * self.dt)
+        lam, V = np.linalg.eig(self.M)
+        if np.linalg.cond(V) < 1e8:
+            cv, wb = self.c @ V, np.linalg.solve(V, self.b)
+            return np.array([np.sum(cv * wb / (zk - lam)) for zk in z])
+        n = self.M.shape[0]
+        return np.array([self.c @ np.linalg.solve(zk * np.eye(n) - self.M, self.b) for zk in z])
+
+    def close(self, sign: int, kp: float, ki: float) -> np.ndarray:
+        """Closed-loop matrix with the PI on this channel (state ``[ξ; c]``)."""
+        n = self.M.shape[0]
+        A = np.zeros((n + 1, n + 1))
+        A[:n, :n] = self.M - sign * kp * np.outer(self.b, self.c)
+        A[:n, n] = sign * ki * self.b
+        A[n, :n] = -self.dt * self.c
+        A[n, n] = 1.0
+        return A
+
+
+def closed_channel(lin: LinearModel, dt: float, closed_loops, cv: int, mv: int) -> Channel:
+    """:class:`Channel` from MV ``mv`` to CV ``cv`` with ``closed_loops`` = ``[(cv, mv, sign, kp, ki)]`` closed."""
+    nx, nu = lin.B.shape
+    ny = lin.C.shape[0]
+    nl = len(closed_loops)
+    Phi, Gam = discretize(lin, dt)
+    E, S = np.zeros((nl, ny)), np.zeros((nu, nl))
+    kp, ki = np.zeros(nl), np.zeros(nl)
+    for l, (i, j, sign, p, q) in enumerate(closed_loops):
+        E[l, i], S[j, l], kp[l], ki[l] = 1.0, float(sign), p, q
+    Kp, Ki = np.diag(kp), np.diag(ki)
+    C, D = lin.C, lin.D
+    Ux, Uc, Uu = -S @ Kp @ E @ C, S @ Ki, -S @ Kp @ E @ D
+    n = nx + nl + nu
+    M = np.zeros((n, n))
+    M[:nx, :nx], M[:nx, nx:nx + nl], M[:nx, nx + nl:] = Phi + Gam @ Ux, Gam @ Uc, Gam @ Uu
+    M[nx:nx + nl, :nx], M[nx:nx + nl, nx:nx + nl], M[nx:nx + nl, nx + nl:] = -dt * E @ C, np.eye(nl), -dt * E @ D
+    M[nx + nl:, :nx], M[nx + nl:, nx:nx + nl], M[nx + nl:, nx + nl:] = Ux, Uc, Uu
+    ej = np.zeros(nu)
+    ej[mv] = 1.0
+    b = np.concatenate([Gam @ ej, np.zeros(nl), ej])
+    c = np.concatenate([C[cv], np.zeros(nl), D[cv]])
+    return Channel(M, b, c, float(dt))
+
+
+def frequency_grid(dt: float, slow_time: float, n: int = 400) -> np.ndarray:
+    """Log-spaced frequencies from ``1e-3 / slow_time`` (at most ``1e-4 / dt``) up to Nyquist ``π / Δt``."""
+    w_lo = min(1e-3 / max(slow_time, dt), 1e-4 / dt)
+    return np.logspace(np.log10(w_lo), np.log10(np.pi / dt * 0.999), n)
+
+
+def peak_sensitivity(channel: Channel, G: np.ndarray, omega: np.ndarray, sign: int, kp: float, ki: float):
+    """(stable, Ms) of the loop ``sign (Kp + Ki Δt/(z-1))`` on ``channel`` (``G`` its response on ``omega``)."""
+    stable = float(np.max(np.abs(np.linalg.eigvals(channel.close(sign, kp, ki))))) < 1.0 - 1e-9
+    if not stable:
+        return False, np.inf
+    z = np.exp(1j * omega * channel.dt)
+    L = sign * (kp + ki * channel.dt / (z - 1.0)) * G
+    return True, float(np.max(np.abs(1.0 / (1.0 + L))))
+
+
+def ms_constrained_pi(channel: Channel, omega: np.ndarray, *, ms_max: float = 1.6, signs=(1, -1)):
+    """The largest-Ki PI with a stable loop and ``Ms <= ms_max`` (see module doc); None if none is found.
+
+    Returns ``(sign, kp, ki, ms)``.
+    """
+    G = channel.frequency_response(omega)
+    kg = float(np.max(np.abs(G)))
+    if not np.isfinite(kg) or kg <= 0:
+        return None
+    dt = channel.dt
+    best = None
+    for sign in signs:
+        for kp in np.logspace(-3, 2.5, 45) / kg:
+            def ok(ki):
+                st, ms = peak_sensitivity(channel, G, omega, sign, kp, ki)
+                return st and ms <= ms_max, ms
+
+            lo, hi = np.log10(1e-7 / (kg * dt)), np.log10(1e2 / (kg * dt))
+            feasible, _ = ok(10 ** lo)
+            if not feasible:
+                continue
+            if ok(10 ** hi)[0]:
+                lo = hi
+            else:
+                for _ in range(24):
+                    mid = (lo + hi) / 2
+                    if ok(10 ** mid)[0]:
+                        lo = mid
+                    else:
+                        hi = mid
+            ki = 10 ** lo
+            if best is None or ki > best[2] * (1 + 1e-9):
+                best = (sign, float(kp), float(ki), ok(ki)[1])
+    return best
