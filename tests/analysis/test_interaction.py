@@ -75,7 +75,7 @@ def test_rga_pairing_avoids_a_negative_diagonal():
     G = np.array([[1.0, 2.0], [3.0, 1.0]])  # lambda_11 = -0.2
     pairing, evidence = rga_pairing(G)
     assert pairing == [1, 0]
-    assert evidence["score"] == pytest.approx(2 * abs(1.2 - 1))
+    assert evidence["score"] == pytest.approx(2 * abs(np.log(1.2)))
     assert evidence["niederlinski_index"] == pytest.approx(niederlinski_index(G, [1, 0]))
     np.testing.assert_allclose(evidence["rga"], relative_gain_array(G))
 
@@ -87,7 +87,7 @@ def test_rga_pairing_never_picks_negative_relative_gains_and_is_optimal():
         n = int(rng.integers(2, 5))
         G = rng.normal(size=(n, n))
         L = relative_gain_array(G)
-        admissible = {p: sum(abs(L[i, j] - 1) for i, j in enumerate(p))
+        admissible = {p: sum(abs(np.log(L[i, j])) for i, j in enumerate(p))
                       for p in itertools.permutations(range(n)) if all(L[i, j] > 0 for i, j in enumerate(p))}
         if not admissible:
             with pytest.raises(ValueError, match="negative relative gain"):
@@ -98,6 +98,13 @@ def test_rga_pairing_never_picks_negative_relative_gains_and_is_optimal():
         assert all(L[i, j] > 0 for i, j in enumerate(pairing))
         assert evidence["score"] == pytest.approx(min(admissible.values()))
     assert refused > 0  # the sample did include plants with no admissible pairing
+
+
+def test_rga_pairing_avoids_a_near_zero_relative_gain():
+    # The 3x3 tank network: |lambda - 1| would pair L3 with q1 (lambda = 0) over the diagonal (1.5, 3.1, 2.7).
+    G = np.array([[1.7748, 0.822, 0.6933], [0.822, 1.1964, 1.0091], [0.6933, 1.0091, 1.3625]])
+    pairing, _ = rga_pairing(G)
+    assert pairing == [0, 1, 2]
 
 
 def test_rga_pairing_refuses_when_every_pairing_is_negative():

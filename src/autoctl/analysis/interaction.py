@@ -36,16 +36,19 @@ def niederlinski_index(G: np.ndarray, pairing) -> float:
 def rga_pairing(G: np.ndarray) -> tuple[list[int], dict]:
     """The pairing whose relative gains are closest to 1, never on negative relative gains.
 
-    For up to 8 loops every permutation is scored (sum of ``|lambda - 1|``, negative elements
+    For up to 8 loops every permutation is scored (sum of ``|ln lambda|``, non-positive elements
     excluded, ties broken by a positive Niederlinski index); beyond that the Hungarian assignment
-    on the same cost is used.
+    on the same cost is used. The logarithm makes a relative gain of 0.5 as bad as one of 2 and a
+    relative gain near 0 (an MV with almost no steady-state effect on its CV) prohibitively bad;
+    ``|lambda - 1|`` would rate lambda = 0 like lambda = 2.
 
     Returns:
         (pairing, evidence) where evidence holds the RGA, the score and the Niederlinski index.
     """
     L = relative_gain_array(G)
     n = L.shape[0]
-    cost = np.where(L > 0, np.abs(L - 1.0), np.inf)
+    with np.errstate(divide="ignore"):
+        cost = np.where(L > 1e-9, np.abs(np.log(np.where(L > 1e-9, L, 1.0))), np.inf)
     if n <= 8:
         best, best_key = None, None
         for perm in itertools.permutations(range(n)):

@@ -104,6 +104,7 @@ def _metadata_for_prompt(plant: PlantContract) -> dict:
     return {
         "name": plant.name,
         "description": plant.description,
+        "time_unit": plant.time_unit,
         "states": [{"name": s.name, "unit": s.unit, "scale": s.scale, "nominal": s.nominal,
                     "lower": s.lower, "upper": s.upper} for s in plant.states],
         "channels": {c.name: {"role": c.role, "unit": c.unit, "nominal": c.nominal, "lower": c.lower,
@@ -165,6 +166,13 @@ def design(plant: str | Path | PlantContract, backend: str | Backend = "template
         contract = load_plant(plant, solve_steady_state=solve_ss)
     else:
         raise UserInputError("plant", f"expected a path or a PlantContract, got {type(plant).__name__}.")
+    # The budget's lower bound depends only on the number of loops (one PI per CV): check it before any work.
+    n_mesh_early = options.get("n_mesh", 6)
+    minimum = 1 + 2 * (2 * contract.n_cvs) + n_mesh_early + 1
+    if options.get("budget") is not None and options["budget"] < minimum:
+        raise UserInputError("budget", f"must be an integer of at least {minimum} (1 initial + {4 * contract.n_cvs} "
+                             f"seed points + {n_mesh_early} mesh + 1 BO for {contract.n_cvs} PI loops), got "
+                             f"{options['budget']!r}.", "raise the budget or lower n_mesh.")
     out_dir = Path(options.get("out_dir") or Path("autoctl-runs") / contract.name)
     out_dir.mkdir(parents=True, exist_ok=True)
     backend_obj = resolve_backend(backend, **dict(options.get("backend_options") or {}))

@@ -122,7 +122,7 @@ def _segment_boundaries(scenario: dict[str, Any] | None, t_end: float) -> list[f
     return sorted(t for t in starts if 0.0 < t < t_end)
 
 
-def _decorate_time_axis(axes, t: np.ndarray, boundaries: Sequence[float]) -> None:
+def _decorate_time_axis(axes, t: np.ndarray, boundaries: Sequence[float], unit: str = "s") -> None:
     for i, ax in enumerate(axes):
         for k, tb in enumerate(boundaries):
             ax.axvline(tb, color="0.45", lw=0.7, ls=(0, (4, 3)), alpha=0.35, zorder=0,
@@ -131,7 +131,7 @@ def _decorate_time_axis(axes, t: np.ndarray, boundaries: Sequence[float]) -> Non
         if t.size:  # a small left margin keeps a step at t = 0 off the axis spine
             span = float(t[-1] - t[0]) or 1.0
             ax.set_xlim(float(t[0]) - 0.01 * span, float(t[-1]))
-    axes[-1].set_xlabel("time [s]")
+    axes[-1].set_xlabel(f"time [{unit}]")
 
 
 def _panels(n: int, *, title: str):
@@ -276,7 +276,8 @@ def _compare_panels(trajectories, kind: str, field: str, *, title: str, ylabel: 
             ax.set_ylim(*_bounded_limits(ax.get_ylim(), lo, hi))
         ax.set_title(channel_title(name, plant), fontsize=10, loc="left")
         ax.set_ylabel(ylabel)
-    _decorate_time_axis(axes, t, _segment_boundaries(scenario, float(t[-1]) if t.size else 0.0))
+    _decorate_time_axis(axes, t, _segment_boundaries(scenario, float(t[-1]) if t.size else 0.0),
+                        (plant or {}).get("time_unit", "s"))
     return _finish(fig, axes, path, n_legend_cols=4)
 
 
@@ -378,7 +379,8 @@ def disturbance_figure(trajectories, path: str | Path, *, plant=None, scenario=N
             ax.plot(t, d_opt[:, j], **{**_OPTIMIZED, "label": "optimized run"}, drawstyle="steps-post")
         ax.set_title(channel_title(name, plant), fontsize=10, loc="left")
         ax.set_ylabel("normalized [–]")
-    _decorate_time_axis(axes, t, _segment_boundaries(scenario, float(t[-1]) if t.size else 0.0))
+    _decorate_time_axis(axes, t, _segment_boundaries(scenario, float(t[-1]) if t.size else 0.0),
+                        (plant or {}).get("time_unit", "s"))
     return _finish(fig, axes, Path(path), n_legend_cols=4)
 
 

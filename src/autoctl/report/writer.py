@@ -215,6 +215,17 @@ def _seconds(value: Any) -> str:
     return f"{value:.3g} s"
 
 
+def _model_time(evidence: EvidenceRecord, value: Any) -> str:
+    """A time of the model (scenario, settling, probe) in the model's own ``time_unit``."""
+    unit = (evidence.plant or {}).get("time_unit") or (evidence.configuration or {}).get("time_unit") or "s"
+    if unit == "s":
+        return _seconds(value)
+    try:
+        return f"{float(value):.4g} {unit}"
+    except (TypeError, ValueError):
+        return tables.NOT_AVAILABLE
+
+
 def _channel(evidence: EvidenceRecord, name: str) -> str:
     """``P (header pressure, Pa)`` from the plant's channel table; the bare name when unknown."""
     info = (evidence.plant.get("channels") or {}).get(name) or {}
@@ -272,7 +283,11 @@ def _pairing(evidence: EvidenceRecord) -> list[Any]:
         blocks.append(_Table(("CV", "MV"), rows, numeric=()))
     cvs = _roles(evidence, "cv") or [x.get("cv", "?") for x in pairs]
     mvs = _roles(evidence, "mv") or [x.get("mv", "?") for x in pairs]
-    for key, title in (("gain_matrix", "Finite-horizon gain matrix G (normalized, held-step probe)"),
+    from_linearization = (p.get("probe") or {}).get("method") == "linearization"
+    gain_title = ("Gain matrix G (normalized, from the linearization: "
+                  + ("steady state" if (p.get("probe") or {}).get("kind") == "steady_state" else "finite horizon") + ")"
+                  if from_linearization else "Finite-horizon gain matrix G (normalized, held-step probe)")
+    for key, title in (("gain_matrix", gain_title),
                        ("rga", "Relative gain array (RGA)")):
         table = _matrix_table(p.get(key), cvs, mvs)
         if table is not None:
@@ -280,11 +295,18 @@ def _pairing(evidence: EvidenceRecord) -> list[Any]:
     facts = []
     if p.get("niederlinski_index") is not None:
         ni = float(p["niederlinski_index"])
-        facts.append(f"Niederlinski index NI = {_n(ni)}" + (" (> 0: no instability from closing the loops "
-                                                           "with integral action)" if ni > 0 else
-                                                           " (≤ 0: this pairing is unstable under integral action)"))
+        unstable = bool(p.get("open_loop_unstable"))
+        if unstable:
+            # Niederlinski's theorem assumes a stable plant; for an unstable one its sign proves nothing.
+            facts.append(f"Niederlinski index NI = {_n(ni)} (computed from the linearization's steady-state gains; "
+                         "the plant is open-loop unstable, so NI's stability test does not apply: closed-loop "
+                         "stability is checked on the linearized loop instead)")
+        else:
+            facts.append(f"Niederlinski index NI = {_n(ni)}" + (" (> 0: no instability from closing the loops "
+                                                               "with integral action)" if ni > 0 else
+                                                               " (≤ 0: this pairing is unstable under integral action)"))
     if p.get("probe_horizon_s") is not None:
-        facts.append(f"probe horizon {_seconds(p['probe_horizon_s'])}")
+        facts.append(f"probe horizon {_model_time(evidence, p['probe_horizon_s'])}")
     if facts:
         blocks.append(_Paragraph("; ".join(facts) + "."))
     if p.get("rationale"):
@@ -314,7 +336,7 @@ def _controller(evidence: EvidenceRecord) -> list[Any]:
     kind = aw.get("kind", "none") if isinstance(aw, dict) else str(aw)
     text = f"**Anti-windup:** `{kind}`"
     if isinstance(aw, dict) and aw.get("tracking_time_s") is not None:
-        text += f", tracking time {_seconds(aw['tracking_time_s'])}"
+        text += f", tracking time {_model_time(evidence, aw['tracking_time_s'])}"
     elif kind == "back_calculation":
         text += ", tracking time Ti = Kp/Ki per loop"
     blocks.append(_Paragraph(text + "."))
@@ -329,12 +351,12 @@ def _scenario(evidence: EvidenceRecord) -> list[Any]:
     if s.get("name"):
         items.append(f"Name: `{s['name']}`.")
     if s.get("duration_s") is not None:
-        items.append(f"Duration: {_seconds(s['duration_s'])}.")
-    block = _seconds(s["t_block_s"]) if s.get("t_block_s") else "not block-built"
+        items.append(f"Duration: {_model_time(evidence, s['duration_s'])}.")
+    block = _model_time(evidence, s["t_block_s"]) if s.get("t_block_s") else "not block-built"
     items.append(f"Segment length T_block: {block}.")
     settle = s.get("settling_times_s") or {}
     if settle:
-        items.append("Settling times: " + ", ".join(f"`{k}` {_seconds(v)}" for k, v in settle.items()) + ".")
+        items.append("Settling times: " + ", ".join(f"`{k}` {_model_time(evidence, v)}" for k, v in settle.items()) + ".")
     text = f"Segments: {len(s.get('segments') or [])}"
     if "events" in s:
         text += f"; events: {len(s.get('events') or [])}"
