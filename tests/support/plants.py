@@ -207,3 +207,35 @@ def gas_preheater_spec_dict(**top_level) -> dict:
     }
     spec.update(copy.deepcopy(top_level))
     return spec
+
+
+# ---------------------------------------------------------------------- linear state space (any A, B, C)
+def write_state_space(directory: Path, A, B, C, *, time_unit: str = "s", name: str = "state_space",
+                      u_half_range: float = 1.0, span: float = 1.0, filename: str | None = None,
+                      state_bounds: tuple | None = None) -> Path:
+    """``dx/dt = A x + B (u - u_nom)``, ``y = y_nom + C x`` around ``x = 0`` (stable or not), no disturbances.
+
+    MVs are minmax-normalized over ``u_nom ± u_half_range`` (``u_nom = 0``), CVs nominal-centered with
+    ``span``, so the normalized gain is ``G_physical * u_half_range / span``.
+    """
+    A, B, C = (np.atleast_2d(np.asarray(M, float)) for M in (A, B, C))
+    nx, nu, ny = A.shape[0], B.shape[1], C.shape[0]
+    lo, hi = state_bounds if state_bounds is not None else (None, None)
+    meta = {
+        "name": name,
+        "functions": {"rhs": "rhs", "outputs": "outputs"},
+        "time_unit": time_unit,
+        "states": [{"name": f"x{i}", "nominal": 0.0, "lower": lo, "upper": hi} for i in range(nx)],
+        "mvs": [{"name": f"u{j}", "nominal": 0.0, "bounds": [-u_half_range, u_half_range]} for j in range(nu)],
+        "cvs": [{"name": f"y{i}", "nominal": 1.0, "normalization": {"kind": "nominal_centered", "span": span}}
+                for i in range(ny)],
+        "disturbances": [],
+    }
+    return write_model(
+        directory, meta,
+        preamble=f"A = {A.tolist()!r}\nB = {B.tolist()!r}\nC = {C.tolist()!r}\n",
+        rhs=f"return [sum(A[i][k] * x[k] for k in range({nx})) + sum(B[i][j] * u[j] for j in range({nu})) "
+            f"for i in range({nx})]",
+        outputs=f"return [1.0 + sum(C[i][k] * x[k] for k in range({nx})) for i in range({ny})]",
+        filename=filename or f"{name}.py",
+    )

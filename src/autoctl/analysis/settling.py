@@ -147,17 +147,17 @@ def _measure_against_setpoint(probe, step, *, channel, band_fraction, initial_ho
                                 "initial controller; revise the initial gains.")
         if event.settled_s is not None and event.settled_s <= horizon / 2:
             return event
-        half = y[len(y) // 2:]
-        levelled = float(np.max(np.abs(half - y[-1]))) <= event.band
-        if levelled and event.settled_s is None:
-            offset = abs(y[-1] - target) / abs(step) * 100
-            raise ScenarioError(
-                f"{channel} levels off at {y[-1]:.4g} against the set-point {target:.4g} (normalized), an offset of "
-                f"{offset:.1f} % of the step, after {horizon:g} {time_unit}: the initial controller does not remove "
-                "the offset (no integral action, or a saturated MV). Revise the initial gains or the step size.")
         if horizon >= max_horizon_s:
             break
         horizon = min(2 * horizon, max_horizon_s)
+    # Only the longest window can tell a slow approach from a response that has levelled off.
+    gap_end, gap_mid = abs(y[-1] - target), abs(y[len(y) // 2] - target)
+    if event.settled_s is None and abs(gap_mid - gap_end) <= 0.05 * gap_end:
+        raise ScenarioError(
+            f"{channel} levels off at {y[-1]:.4g} against the set-point {target:.4g} (normalized), an offset of "
+            f"{gap_end / abs(step) * 100:.1f} % of the step, after {horizon:g} {time_unit}: the initial controller "
+            "does not remove the offset (no integral action, or a saturated MV). Revise the initial gains or the "
+            "step size.")
     offset = abs(y[-1] - target) / abs(step) * 100
     raise ScenarioError(
         f"{channel} does not settle within {band_fraction * 100:g} % of the step around its set-point in the maximum "

@@ -1,0 +1,64 @@
+"""The sampled, linearized closed loop: checked against python-control and the engine itself."""
+
+import control
+import numpy as np
+import pytest
+
+from autoctl import load_plant
+from autoctl.analysis.linear import linearize
+from autoctl.analysis.loop_design import closed_channel, frequency_grid, loop_margins
+from autoctl.analysis.loop_stability import loop_stability
+from tests.support.plants import write_state_space
+
+
+def test_sampled_pi_loop_matches_python_control(tmp_path):
+    # dx = -x + u, y = 1 + x; PI u = Kp e + Ki c with c[k+1] = c[k] + dt e[k], dt = 0.1.
+    plant = load_plant(write_state_space(tmp_path, [[-1.0]], [[1.0]], [[1.0]]))
+    lin = linearize(plant)
+    dt, kp, ki = 0.1, 2.0, 3.0
+    ours = loop_stability(lin, [("y0", "u0", 1)], [kp], [ki], dt, cv_names=["y0"], mv_names=["u0"])
+    g = control.c2d(control.ss(lin.A, lin.B, lin.C, lin.D), dt, method="zoh")
+    z = control.tf("z")
+    pi = kp + ki * dt / (z - 1)
+    cl = control.feedback(pi * control.tf(g), 1)
+    expected = np.sort_complex(np.asarray(cl.poles(), complex))
+    got = np.sort_complex(ours.eigenvalues_z[np.abs(ours.eigenvalues_z) > 1e-12])
+    np.testing.assert_allclose(got, expected, atol=1e-9)
+    assert ours.stable
+
+
+def test_a_gain_beyond_the_sampling_limit_is_unstable(tmp_path):
+    plant = load_plant(write_state_space(tmp_path, [[-1.0]], [[1.0]], [[1.0]]))
+    lin = linearize(plant)
+    # Nearly P-only (a small Ki keeps the integrator pole inside): pole at exp(-dt) - Kp (1 - exp(-dt)); |.| > 1 for Kp > (1 + e^-dt) / (1 - e^-dt) = 20.0 at dt = 0.1.
+    assert loop_stability(lin, [("y0", "u0", 1)], [19.0], [0.01], 0.1, cv_names=["y0"], mv_names=["u0"]).stable
+    assert not loop_stability(lin, [("y0", "u0", 1)], [21.0], [0.01], 0.1, cv_names=["y0"], mv_names=["u0"]).stable
+
+
+def test_margins_of_a_sampled_loop_match_python_control(tmp_path):
+    plant = load_plant(write_state_space(tmp_path, [[-1.0, 0.0], [1.0, -1.0]], [[1.0], [0.0]], [[0.0, 1.0]]))
+    lin = linearize(plant)
+    dt, kp, ki = 0.05, 1.5, 0.8
+    omega = frequency_grid(dt, 1.0, n=4000)
+    ours = loop_margins(lin, dt, [(0, 0, 1, kp, ki)], omega)[0]
+    g = control.c2d(control.ss(lin.A, lin.B, lin.C, lin.D), dt, method="zoh")
+    z = control.tf("z")
+    L = (kp + ki * dt / (z - 1)) * control.tf(g)
+    gm, pm, *_ = control.stability_margins(L)
+    assert ours["stable"]
+    assert ours["gm"] == pytest.approx(gm, rel=1e-3)
+    assert ours["pm_deg"] == pytest.approx(pm, rel=1e-3)
+    S = 1 / (1 + L)
+    ms = max(abs(complex(S(np.exp(1j * w * dt)))) for w in omega)
+    assert ours["ms"] == pytest.approx(ms, rel=1e-6)
+
+
+def test_closed_channel_with_no_loops_is_the_zoh_plant(tmp_path):
+    plant = load_plant(write_state_space(tmp_path, [[-2.0]], [[1.0]], [[3.0]]))
+    lin = linearize(plant)
+    ch = closed_channel(lin, 0.1, [], 0, 0)
+    omega = np.array([0.5, 2.0])
+    g = control.c2d(control.ss(lin.A, lin.B, lin.C, lin.D), 0.1, method="zoh")
+    # The engine measures with last interval's MV, so its channel is the ZOH plant (D = 0 here).
+    expected = [complex(control.tf(g)(np.exp(1j * w * 0.1))) for w in omega]
+    np.testing.assert_allclose(ch.frequency_response(omega), expected, rtol=1e-9)
