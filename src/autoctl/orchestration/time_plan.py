@@ -16,7 +16,7 @@ from dataclasses import dataclass
 from ..analysis.timescales import TimeScales, analyze_dynamics, choose_time_scales, json_safe
 
 #: Segment length of the auto preset's scenario, in slowest set-point settling times.
-AUTO_T_BLOCK_FACTOR = 2.0
+AUTO_T_BLOCK_FACTOR = 3.0
 DEFAULT_KP_FACTORS = (0.5, 1.5)
 DEFAULT_KI_FACTORS = (0.25, 4.0)
 
