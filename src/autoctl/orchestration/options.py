@@ -45,8 +45,8 @@ def _factor_pair(name, v):
 
 def check_design_options(options: dict) -> None:
     """Raise :class:`UserInputError` for the first unknown or malformed option (see module doc)."""
-    from ..generation.pipeline import PRESETS
-    from ..generation.tasks import DESIGN_TASKS
+    from ..strategies import default_strategies
+    from ..strategies.base import PRESETS, merge_strategies
 
     unknown = sorted(set(options) - set(DESIGN_OPTIONS))
     if unknown:
@@ -74,14 +74,11 @@ def check_design_options(options: dict) -> None:
     if "cache_dir" in o and not (o["cache_dir"] is False or isinstance(o["cache_dir"], (str, Path))):
         raise UserInputError(_field("cache_dir"), f"must be a path or False, got {o['cache_dir']!r}.")
     if "strategies" in o:
-        if not isinstance(o["strategies"], dict):
-            raise UserInputError(_field("strategies"), "must be a dict {task name: callable}.")
-        tasks = [t.name for t in DESIGN_TASKS]
-        for k, fn in o["strategies"].items():
-            if k not in tasks:
-                raise UserInputError(_field("strategies"), f"unknown task name {k!r}.", f"use {tasks}.")
-            if not callable(fn):
-                raise UserInputError(f"strategies[{k!r}]", "must be a callable strategy function.")
+        if isinstance(o["strategies"], dict):
+            for k, fn in o["strategies"].items():
+                if not callable(fn):
+                    raise UserInputError(f"strategies[{k!r}]", "must be a callable strategy function.")
+        merge_strategies(default_strategies(), o["strategies"])  # names and types, as the pipeline will
     for name in ("backend_options", "tuning_options"):
         if name in o and not isinstance(o[name], dict):
             raise UserInputError(_field(name), f"must be a dict of keyword options, got {type(o[name]).__name__}.")
