@@ -305,7 +305,7 @@ def _pairing(evidence: EvidenceRecord) -> list[Any]:
             facts.append(f"Niederlinski index NI = {_n(ni)}" + (" (> 0: no instability from closing the loops "
                                                                "with integral action)" if ni > 0 else
                                                                " (≤ 0: this pairing is unstable under integral action)"))
-    if p.get("probe_horizon_s") is not None:
+    if p.get("probe_horizon_s") and not from_linearization:
         facts.append(f"probe horizon {_model_time(evidence, p['probe_horizon_s'])}")
     if facts:
         blocks.append(_Paragraph("; ".join(facts) + "."))
@@ -343,6 +343,42 @@ def _controller(evidence: EvidenceRecord) -> list[Any]:
     if spec.get("rationale"):
         blocks.append(_Paragraph(f"**Rationale:** {spec['rationale']}"))
     return blocks
+
+
+def _dynamics(evidence: EvidenceRecord) -> list[Any]:
+    """Open-loop dynamics, time scales, settling rule and the linearized closed loop (``plant_analysis``)."""
+    a = evidence.plant_analysis
+    if not a:
+        return []
+    unit = a.get("time_unit", "s")
+    items = []
+    lin = a.get("linearization") or {}
+    if lin:
+        eig = ", ".join(f"{re:.4g}" + (f"{im:+.4g}j" if abs(im) > 1e-12 else "") for re, im in lin.get("eigenvalues", []))
+        verdict = ("**open-loop unstable**: every probe ran in closed loop and the gains come from the linearization"
+                   if lin.get("open_loop_unstable") else "open-loop stable" + (" with integrating modes"
+                                                                               if lin.get("integrating_modes") else ""))
+        items.append(f"Linearization at the nominal point: {verdict}; eigenvalues [{eig}] 1/{unit}.")
+    ts = a.get("time_scales") or {}
+    if ts:
+        src = ts.get("sources") or {}
+        items.append(f"Time scales ({src.get('dt_control', 'plant')}): control interval {ts.get('dt_control'):.4g} {unit}, "
+                     f"{ts.get('rk4_substeps')} RK4 substeps, settling windows {ts.get('settling_initial_horizon'):.4g} "
+                     f"to {ts.get('settling_max_horizon'):.4g} {unit}.")
+    rule = a.get("settling_rule")
+    if rule:
+        items.append("Settling rule: " + ("against the set-point (|y − r| within "
+                                          f"{100 * a.get('settling_band', 0.02):g} % of the step to the window's end)"
+                                          if rule == "setpoint" else "the paper's, against the window's final level")
+                     + f"; T_block = {a.get('t_block_factor', 1):g} × the slowest settling time.")
+    for label, cl in (a.get("closed_loop") or {}).items():
+        off = ((a.get("setpoint_offsets") or {}).get(label) or {}).get("max")
+        items.append(f"{label.capitalize()} controller: linearized closed loop "
+                     + ("stable" if cl.get("stable") else "**unstable**")
+                     + f" (spectral radius {cl.get('spectral_radius', float('nan')):.4g})"
+                     + ("" if off is None else f"; largest end-of-segment set-point offset {100 * off:.2f} % of the step")
+                     + ".")
+    return [_Heading(2, "Plant dynamics and time scales"), _Bullets(tuple(items))] if items else []
 
 
 def _scenario(evidence: EvidenceRecord) -> list[Any]:
@@ -418,7 +454,8 @@ def _build_blocks(evidence: EvidenceRecord, figures: dict[str, Path], skipped: d
     if evidence.plant.get("description"):
         meta = f"{evidence.plant['description']} — {meta}"
     blocks.append(_Paragraph(meta))
-    blocks += _summary(evidence) + _pairing(evidence) + _controller(evidence) + _scenario(evidence)
+    blocks += (_summary(evidence) + _dynamics(evidence) + _pairing(evidence) + _controller(evidence)
+               + _scenario(evidence))
     base, opt = evidence.comparison.baseline.metrics, evidence.comparison.optimized.metrics
     tail = base.get("tail_fraction", opt.get("tail_fraction"))
     blocks += [
