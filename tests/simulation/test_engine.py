@@ -439,3 +439,37 @@ def test_manual_mv_events_are_refused_in_closed_loop(gas_plant, gas_spec):
         ClosedLoopEngine(gas_plant, gas_spec, scenario)
     assert info.value.field == "scenario.events[0].signal"
     ClosedLoopEngine(gas_plant, None, scenario).simulate()  # open loop: the event is what drives the MV
+
+
+def _drain_tank(tmp_path, rhs):
+    from autoctl import load_plant
+    from tests.support.plants import write_model
+
+    meta = {
+        "name": "drain", "functions": {"rhs": "rhs", "outputs": "outputs"},
+        "states": [{"name": "h", "unit": "cm", "nominal": 4.0, "lower": 0.0, "upper": 10.0}],
+        "mvs": [{"name": "q", "unit": "cm/s", "nominal": 2.0, "bounds": [0.0, 4.0]}],
+        "cvs": [{"name": "L", "unit": "cm", "nominal": 4.0, "normalization": {"kind": "nominal_centered", "span": 2.0}}],
+        "disturbances": [],
+    }
+    return load_plant(write_model(tmp_path, meta, rhs=rhs, outputs="return [x[0]]"))
+
+
+def test_an_empty_tank_is_not_a_bound_violation(tmp_path):
+    # Torricelli drain: with the pump off the level reaches 0 in finite time; RK4 undershoots 0 by a hair.
+    from autoctl.analysis.probes import held_step_response
+    from autoctl.simulation.engine import bound_slack
+
+    plant = _drain_tank(tmp_path, "return [u[0] - sm.sqrt(sm.fmax(x[0], 0.0))]")
+    r = held_step_response(plant, "q", -0.5, 20.0, dt_control_s=0.25)
+    assert not r.failed, r.failure_reason
+    assert r.x_physical[:, 0].min() >= -bound_slack(plant.states[0])
+    assert r.x_physical[-1, 0] == pytest.approx(0.0, abs=1e-3)
+
+
+def test_a_real_excursion_below_a_bound_still_fails(tmp_path):
+    from autoctl.analysis.probes import held_step_response
+
+    plant = _drain_tank(tmp_path, "return [u[0] - 2.0]")  # no self-regulation: the level runs through 0
+    r = held_step_response(plant, "q", -0.5, 20.0, dt_control_s=0.25)
+    assert r.failed and "fell below its lower bound 0.0 cm" in r.failure_reason and "beyond the slack" in r.failure_reason

@@ -1,0 +1,34 @@
+"""Short end-to-end designs of the new example plants with the default preset (small budgets).
+
+Each must finish, pair as its docstring says, keep the linearized closed loop stable for baseline
+and best, and end every set-point segment within 1 % of the step.
+"""
+
+import pytest
+
+import autoctl
+from tests.support.plants import EXAMPLES
+
+CASES = [
+    ("cstr_unstable/cstr_model.py", {"C_A": "q", "T": "T_c"}, True, "min"),
+    ("three_tank/three_tank_model.py", {"L1": "q1", "L2": "q2", "L3": "q3"}, False, "s"),
+    ("wood_berry/wood_berry_model.py", {"x_D": "R", "x_B": "S"}, False, "min"),
+    ("quadruple_tank_nmp/quadruple_tank_nmp_model.py", {"y1": "v2", "y2": "v1"}, False, "s"),
+]
+
+
+@pytest.mark.parametrize("model, pairing, unstable, unit", CASES, ids=[c[0].split("/")[0] for c in CASES])
+def test_example_plant_designs_with_the_default_preset(tmp_path, model, pairing, unstable, unit):
+    n_loops = len(pairing)
+    result = autoctl.design(EXAMPLES / model, "template", out_dir=tmp_path / "run", budget=1 + 4 * n_loops + 6 + 1,
+                            resume=False)
+    assert {p.cv: p.mv for p in result.pairing.pairs} == pairing
+    analysis = result.evidence.plant_analysis
+    assert analysis["linearization"]["open_loop_unstable"] is unstable
+    assert analysis["time_unit"] == unit and analysis["settling_rule"] == "setpoint"
+    assert result.evidence.configuration["preset"] == "auto"
+    assert not result.baseline.failed and not result.best.failed
+    for label in ("baseline", "optimized"):
+        assert analysis["closed_loop"][label]["stable"]
+        assert analysis["setpoint_offsets"][label]["max"] <= 0.01
+    assert result.best_metrics.objective <= result.baseline_metrics.objective
