@@ -63,3 +63,26 @@ def test_a_design_failure_has_its_own_exit_code(tmp_path, capsys, monkeypatch):
     monkeypatch.setattr(design_module, "design", failing_design)
     assert main(["design", str(GAS_PREHEATER), "--out", str(tmp_path / "o"), "--quiet"]) == EXIT_DESIGN_FAILED
     assert "design failed" in capsys.readouterr().err
+
+
+def test_time_scale_and_box_flags_reach_the_design(tmp_path, monkeypatch):
+    import autoctl.orchestration.design  # noqa: F401
+    design_module = sys.modules["autoctl.orchestration.design"]
+    seen = {}
+
+    def recording_design(model, backend, **options):
+        seen.update(options)
+        raise KeyboardInterrupt  # stop before any work; the CLI answers 130
+
+    monkeypatch.setattr(design_module, "design", recording_design)
+    code = main(["design", str(QUADRUPLE_TANK), "--out", str(tmp_path / "o"), "--dt", "0.5", "--max-horizon", "900",
+                 "--kp-box", "0.2,5", "--ki-box", "0.1,10", "--quiet"])
+    assert code == 130
+    assert seen["dt_control_s"] == 0.5 and seen["max_horizon"] == 900.0
+    assert seen["kp_factors"] == (0.2, 5.0) and seen["ki_factors"] == (0.1, 10.0)
+    assert seen["preset"] == "auto"
+
+
+def test_a_malformed_box_flag_is_a_user_error(tmp_path):
+    proc = _cli("design", QUADRUPLE_TANK, "--out", tmp_path / "o", "--kp-box", "5,0.2")
+    assert proc.returncode == EXIT_USER_ERROR and "0 < LO < HI" in proc.stderr
