@@ -120,7 +120,7 @@ def measure_settling_time(
         last = event
         if event.departed_s is None and np.all(np.isfinite(y)) and horizon >= max_horizon_s:
             raise ScenarioError(
-                f"{channel} does not respond to a {step:+g} set-point step within {max_horizon_s:g} s "
+                f"{channel} does not respond to a {step:+g} set-point step within {max_horizon_s:g} {time_unit} "
                 "(it never leaves the settling band); check the pairing and the controller gains."
             )
         if event.settled_s is not None and event.settled_s <= horizon / 2:
@@ -130,8 +130,8 @@ def measure_settling_time(
         horizon = min(2 * horizon, max_horizon_s)
     detail = "diverges (non-finite output)" if not np.isfinite(last.final_level) else "is still moving at the end"
     raise ScenarioError(
-        f"{channel} never settles within the maximum horizon of {max_horizon_s:g} s under the initial "
-        f"controller: it {detail}. Raise max_horizon_s, or revise the initial gains."
+        f"{channel} never settles within the maximum horizon of {max_horizon_s:g} {time_unit} under the initial "
+        f"controller: it {detail}. Raise the window ({raise_hint}), or revise the initial gains."
     )
 
 
