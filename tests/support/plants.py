@@ -239,3 +239,13 @@ def write_state_space(directory: Path, A, B, C, *, time_unit: str = "s", name: s
         outputs=f"return [1.0 + sum(C[i][k] * x[k] for k in range({nx})) for i in range({ny})]",
         filename=filename or f"{name}.py",
     )
+def load_error(source, **kwargs):
+    """The :class:`PlantContractError` that loading ``source`` raises (the test fails if none is)."""
+    import pytest
+
+    from autoctl.errors import PlantContractError
+    from autoctl.plant import load_plant
+
+    with pytest.raises(PlantContractError) as info:
+        load_plant(source, **kwargs)
+    return info.value

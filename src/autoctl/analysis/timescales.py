@@ -348,20 +348,3 @@ def linear_gain_matrices(dynamics: LinearDynamics) -> dict:
             "open_loop_unstable": dynamics.open_loop_unstable,
             "eigenvalues": [[float(v.real), float(v.imag)] for v in dynamics.eigenvalues]}
 
-
-def json_safe(value):
-    """Plain JSON data: NumPy scalars/arrays to floats/lists, NaN/inf to None."""
-    if isinstance(value, dict):
-        return {str(k): json_safe(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [json_safe(v) for v in value]
-    if isinstance(value, np.ndarray):
-        return json_safe(value.tolist())
-    if isinstance(value, (np.bool_, bool)):
-        return bool(value)
-    if isinstance(value, (np.integer, int)):
-        return int(value)
-    if isinstance(value, (np.floating, float)):
-        v = float(value)
-        return v if math.isfinite(v) else None
-    return value

@@ -13,12 +13,13 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from ..analysis.timescales import TimeScales, analyze_dynamics, choose_time_scales, json_safe
+from ..analysis.timescales import TimeScales, analyze_dynamics, choose_time_scales
+from ..evidence.jsonable import jsonable
+from ..tuning.box import PAPER_KI_FACTORS, PAPER_KP_FACTORS
 
 #: Segment length of the auto preset's scenario, in slowest set-point settling times.
 AUTO_T_BLOCK_FACTOR = 3.0
-DEFAULT_KP_FACTORS = (0.5, 1.5)
-DEFAULT_KI_FACTORS = (0.25, 4.0)
+
 
 
 @dataclass(frozen=True)
@@ -67,8 +68,8 @@ def plan_time_scales(contract, preset: str, options: dict) -> TimePlan:
         settling_rule="final_level" if paper else "setpoint",
         settling_band=float(band),
         t_block_factor=1.0 if paper else AUTO_T_BLOCK_FACTOR,
-        kp_factors=box("kp_factors", "kp_box", DEFAULT_KP_FACTORS),
-        ki_factors=box("ki_factors", "ki_box", DEFAULT_KI_FACTORS),
+        kp_factors=box("kp_factors", "kp_box", PAPER_KP_FACTORS),
+        ki_factors=box("ki_factors", "ki_box", PAPER_KI_FACTORS),
         dynamics=dynamics,
     )
 
@@ -94,4 +95,4 @@ def plant_analysis(contract, plan: TimePlan, spec, scenario, replays: dict, *, s
             stab = spec_stability(contract, spec, result.theta, plan.time_scales.dt_control, lin=plan.dynamics.linear)
             out["closed_loop"][label] = stab.as_dict()
         out["setpoint_offsets"][label] = setpoint_offsets(result, scenario, step_n=step_n)
-    return json_safe(out)
+    return jsonable(out)

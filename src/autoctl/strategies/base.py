@@ -21,6 +21,7 @@ from typing import Any, Callable, ClassVar, Mapping, Sequence
 from pydantic import BaseModel, ValidationError
 
 from ..analysis.probes import ProbeSettings
+from ..controller.spec import feedforward_names
 from ..errors import ArtifactRejected, UserInputError
 
 
@@ -114,8 +115,6 @@ def schema_error(what: str, exc: ValidationError) -> ArtifactRejected:
 
 def design_values(plant, options: DesignOptions) -> dict:
     """The task values every built-in template and prompt may use (plain JSON data)."""
-    from ..controller.spec import feedforward_names
-
     return {
         "plant_name": plant.name,
         "preset": options.preset,
@@ -130,12 +129,6 @@ def design_values(plant, options: DesignOptions) -> dict:
         "settling_rule": options.settling_rule,
         "t_block_factor": options.t_block_factor,
         "feedforward_names": ", ".join(feedforward_names(plant)),
-        "preset_text": {
-            "paper": "Kp = 1.0 and Ki = 0.001 per loop (the paper's conservative preset)",
-            "simc": "SIMC PI gains fitted from the probe responses (ctx.simc_pi)",
-            "auto": "gains from the plant's linearization: SIMC / unstable-process rules, detuned until the "
-                    "linearized loop with all loops closed is stable (ctx.auto_pi)",
-        }[options.preset],
     }
 
 
@@ -302,13 +295,23 @@ def merge_strategies(defaults: Sequence[Strategy], overrides) -> list[Strategy]:
         if unknown:
             raise UserInputError("strategies", f"unknown task names {unknown}.", f"use {list(by_name)}.")
         items = [by_name[name].with_function(fn) for name, fn in overrides.items()]
-    else:
+    elif isinstance(overrides, Strategy):
+        items = [overrides]
+    elif isinstance(overrides, Sequence) and not isinstance(overrides, str):
         items = list(overrides)
+    else:
+        raise UserInputError("strategies", f"expected a list of Strategy objects, got {type(overrides).__name__}.",
+                             "pass strategies=[MyPairing(), ...].")
     result = list(defaults)
     for i, item in enumerate(items):
         if not isinstance(item, Strategy):
             raise UserInputError(f"strategies[{i}]", f"expected a Strategy object, got {type(item).__name__}.",
                                  "subclass autoctl.strategies.Strategy (or a built-in such as PairingStrategy).")
+    names = [item.name for item in items]
+    duplicated = sorted({n for n in names if names.count(n) > 1})
+    if duplicated:
+        raise UserInputError("strategies", f"more than one strategy is named {duplicated}.", "give each piece one strategy.")
+    for item in items:
         names = [s.name for s in result]
         if item.name in names:
             result[names.index(item.name)] = item

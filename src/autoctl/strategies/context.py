@@ -32,24 +32,12 @@ from ..analysis.probes import ProbeSettings, closed_loop_step_probe, held_step_r
 from ..analysis.settling import measure_settling_time
 from ..analysis.pi_rules import auto_pi_gains
 from ..analysis.simc import fit_step_response, simc_pi
-from ..analysis.timescales import analyze_dynamics, json_safe, linear_gain_matrices
+from ..analysis.timescales import analyze_dynamics, linear_gain_matrices
 from ..controller.spec import ControllerSpec
+from ..evidence.jsonable import jsonable, plain
 from ..simulation.scenario import step_test_scenario
 
 __all__ = ["StrategyContext", "make_context"]
-
-
-def _plain(value):
-    """NumPy containers and scalars -> plain lists and floats."""
-    if isinstance(value, np.ndarray):
-        return value.tolist()
-    if isinstance(value, (np.floating, np.integer, np.bool_)):
-        return value.item()
-    if isinstance(value, dict):
-        return {k: _plain(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_plain(v) for v in value]
-    return value
 
 
 class StrategyContext:
@@ -121,10 +109,10 @@ class StrategyContext:
         settings = ProbeSettings(step_n, max_horizon_s, max_excursion_n, settle_fraction, self._dt)
         probe = self._probe(settings)
         return {
-            "G_u": _plain(probe.G_u),
-            "G_d": _plain(probe.G_d),
+            "G_u": plain(probe.G_u),
+            "G_d": plain(probe.G_d),
             "horizon_s": probe.horizon_s,
-            "integrating": _plain(probe.integrating_u),
+            "integrating": plain(probe.integrating_u),
             "settings": settings.as_dict(),
         }
 
@@ -136,7 +124,7 @@ class StrategyContext:
     def held_step_response(self, channel: str, step_n: float, horizon_s: float) -> dict:
         """Open-loop response to a held step on an MV or disturbance: ``{"t", "y_n": {cv: [...]}}``."""
         r = held_step_response(self._plant, channel, step_n, horizon_s, dt_control_s=self._dt, rk4_substeps=self._rk4)
-        return {"t": _plain(r.t), "y_n": {n: _plain(r.y_n[:, i]) for i, n in enumerate(r.cv_names)}}
+        return {"t": plain(r.t), "y_n": {n: plain(r.y_n[:, i]) for i, n in enumerate(r.cv_names)}}
 
     def _linear_dynamics(self):
         if self._dynamics is None:
@@ -151,7 +139,7 @@ class StrategyContext:
         plants), else the exact step gains at the horizon where the self-regulating modes have settled
         (``method="finite_horizon"``, integrating plants).
         """
-        return _plain(linear_gain_matrices(self._linear_dynamics()))
+        return plain(linear_gain_matrices(self._linear_dynamics()))
 
     def auto_pi(self, pairs) -> dict:
         """Initial PI gains from the plant for the pairing ``pairs`` (``[{"cv", "mv"}]``), detuned until the
@@ -163,10 +151,10 @@ class StrategyContext:
         dyn = self._linear_dynamics()
         out = auto_pi_gains(dyn.linear, [dict(p) for p in pairs], dt=self._dt, cv_names=self.cv_names,
                             mv_names=self.mv_names, describe=dyn.describe(), slow_time=dyn.slow_time)
-        return json_safe(out)
+        return jsonable(out)
 
     def relative_gain_array(self, G) -> list[list[float]]:
-        return _plain(_rga(np.asarray(G, float)))
+        return plain(_rga(np.asarray(G, float)))
 
     def niederlinski_index(self, G, pairing) -> float:
         return float(_ni(np.asarray(G, float), list(pairing)))
@@ -174,7 +162,7 @@ class StrategyContext:
     def rga_pairing(self, G) -> dict:
         """``{"pairing": [mv index per cv], "rga", "score", "niederlinski_index"}``."""
         pairing, evidence = _rga_pairing(np.asarray(G, float))
-        return _plain({"pairing": pairing, **evidence})
+        return plain({"pairing": pairing, **evidence})
 
     # ------------------------------------------------------------------ controller design helpers
     def static_feedforward(self, G_u, G_d, pairs) -> list[dict]:
@@ -223,9 +211,9 @@ class StrategyContext:
         s = spec if isinstance(spec, ControllerSpec) else ControllerSpec.model_validate(spec)
         r = closed_loop_step_probe(self._plant, s, cv, step_n, horizon_s, dt_control_s=self._dt, rk4_substeps=self._rk4)
         return {
-            "t": _plain(r.t),
-            "y_n": {n: _plain(r.y_n[:, i]) for i, n in enumerate(r.cv_names)},
-            "u_n": {n: _plain(r.u_n[:, i]) for i, n in enumerate(r.mv_names)},
+            "t": plain(r.t),
+            "y_n": {n: plain(r.y_n[:, i]) for i, n in enumerate(r.cv_names)},
+            "u_n": {n: plain(r.u_n[:, i]) for i, n in enumerate(r.mv_names)},
             "failed": r.failed,
             "failure_reason": r.failure_reason,
         }

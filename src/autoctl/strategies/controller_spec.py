@@ -19,6 +19,10 @@ from ..errors import ArtifactRejected, AutoctlError
 from .base import DesignOptions, Strategy, TaskSpec
 from .pairing import PairingResult
 
+#: The paper's conservative initial gains, per loop (the "paper" preset).
+PAPER_KP = 1.0
+PAPER_KI = 0.001
+
 CONTROLLER_SPEC = TaskSpec(
     "controller_spec", "controller_strategy.py", "build_controller_spec", ("build_controller_spec",), ("pairing",)
 )
@@ -68,6 +72,16 @@ class ControllerSpecStrategy(Strategy):
             from dataclasses import replace
 
             self.task = replace(CONTROLLER_SPEC, reads=tuple(reads))
+
+    def task_values(self, plant, options: DesignOptions) -> dict:
+        preset_text = {
+            "paper": f"Kp = {PAPER_KP} and Ki = {PAPER_KI} per loop (the paper's conservative preset)",
+            "simc": "SIMC PI gains fitted from the probe responses (ctx.simc_pi)",
+            "auto": "gains from the plant's linearization: SIMC / unstable-process rules, detuned until the "
+                    "linearized loop with all loops closed is stable (ctx.auto_pi)",
+        }[options.preset]
+        return {**super().task_values(plant, options), "paper_kp": PAPER_KP, "paper_ki": PAPER_KI,
+                "preset_text": preset_text}
 
     def check(self, result, plant, upstream: dict[str, Any], options: DesignOptions):
         return check_controller_spec(result, plant, upstream["pairing"])
