@@ -70,8 +70,8 @@ def test_time_scale_and_box_flags_reach_the_design(tmp_path, monkeypatch):
     design_module = sys.modules["autoctl.orchestration.design"]
     seen = {}
 
-    def recording_design(model, backend, **options):
-        seen.update(options)
+    def recording_design(model, backend, config=None, **options):
+        seen.update(config.model_dump())
         raise KeyboardInterrupt  # stop before any work; the CLI answers 130
 
     monkeypatch.setattr(design_module, "design", recording_design)

@@ -14,7 +14,16 @@ from autoctl.tuning.box import PAPER_KI_FACTORS, PAPER_KP_FACTORS
 def test_defaults_are_the_tuner_and_the_paper_defaults():
     config = DesignConfig()
     assert (config.n_mesh, config.q, config.seed) == (TuningConfig.n_mesh, TuningConfig.q, 0)
-    assert (config.kp_factors, config.ki_factors) == (PAPER_KP_FACTORS, PAPER_KI_FACTORS)
+    # Unset box and time scales come from MODEL_METADATA.control, else the paper's box and the plant's time scales.
+    assert (config.kp_factors, config.ki_factors, config.dt_control_s) == (None, None, None)
+    assert config.preset == "auto"
+    from autoctl.orchestration.time_plan import plan_time_scales
+    from autoctl import load_plant
+    from support.plants import GAS_PREHEATER
+
+    plan = plan_time_scales(load_plant(GAS_PREHEATER), "paper", config.model_dump())
+    assert (plan.kp_factors, plan.ki_factors) == (PAPER_KP_FACTORS, PAPER_KI_FACTORS)
+    assert (plan.time_scales.dt_control, plan.time_scales.rk4_substeps) == (0.25, 4)
     # Two loops, four gains: 1 initial + 8 seed points + 6 mesh + 40 BO, the paper's 55.
     assert config.tuning_config(dim=4).total_evaluations(4) == 55
 
