@@ -217,7 +217,7 @@ def _seconds(value: Any) -> str:
 
 def _model_time(evidence: EvidenceRecord, value: Any) -> str:
     """A time of the model (scenario, settling, probe) in the model's own ``time_unit``."""
-    unit = (evidence.plant or {}).get("time_unit") or (evidence.configuration or {}).get("time_unit") or "s"
+    unit = evidence.time_unit or (evidence.plant or {}).get("time_unit") or "s"
     if unit == "s":
         return _seconds(value)
     try:
