@@ -25,6 +25,19 @@ def test_fopdt_half_rule_from_poles_and_a_pade_zero(tmp_path):
     assert m.dead_time == pytest.approx(1.0 + 0.5 + 0.5 + 0.05, rel=1e-6)
 
 
+def test_repeated_poles_use_the_half_rule_without_python_control(tmp_path):
+    # 1/(s + 1)^3 in companion form: a defective A (one eigenvalue, one eigenvector). Inside the sandbox
+    # python-control cannot even be imported (matplotlib's cache), so the fit must not need it.
+    import control
+
+    ss = control.tf2ss(control.tf([1.0], np.poly([-1.0, -1.0, -1.0])))
+    plant = load_plant(write_state_space(tmp_path, ss.A, ss.B, ss.C))
+    m = fit_channel(linearize(plant), 0, 0, dt=0.1)
+    assert m.kind == "first_order" and m.gain == pytest.approx(1.0)
+    assert m.time_constant == pytest.approx(1.5, rel=1e-4)  # 1 + 1/2
+    assert m.dead_time == pytest.approx(0.5 + 1.0 + 0.05, rel=1e-4)  # 1/2 + 1 + dt/2
+
+
 def test_unstable_first_order_channel_gets_the_stabilizing_sign(tmp_path):
     # dx = 0.2 x + u: G0 = -5 (negative), but only positive feedback gain Kc > 1/k stabilizes it.
     plant = load_plant(write_state_space(tmp_path, [[0.2]], [[1.0]], [[1.0]]))

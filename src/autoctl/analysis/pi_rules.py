@@ -60,8 +60,8 @@ class ChannelModel:
 def channel_poles_zeros(lin: LinearModel, i: int, j: int):
     """Poles, zeros and the transfer function ``g(s)`` of the minimal realization of channel (CV ``i``, MV ``j``).
 
-    Modes are kept when their residue ``(C_i v_k)(w_k B_j)`` is not negligible (modal form); a
-    defective ``A`` (repeated, coupled eigenvalues) goes through python-control's ``minreal``.
+    Modes are kept when their residue ``(C_i v_k)(w_k B_j)`` is not negligible (modal form); for a
+    defective ``A`` (repeated, coupled eigenvalues) coincident poles and zeros cancel instead.
     """
     A, b, c, d = lin.A, lin.B[:, j], lin.C[i, :], float(lin.D[i, j])
     if A.size == 0:
@@ -83,16 +83,26 @@ def channel_poles_zeros(lin: LinearModel, i: int, j: int):
         nz = np.trim_zeros(np.where(np.abs(num) > 1e-12 * np.max(np.abs(num), initial=1e-300), num, 0), "f")
         zeros = np.roots(nz) if nz.size > 1 else np.zeros(0, complex)
         return lam_k.astype(complex), np.asarray(zeros, complex), (lambda s: complex(np.sum(r_k / (s - lam_k)) + d))
-    import control
+    # Defective A: poles and zeros of the full channel (scipy), cancelling coincident pole-zero pairs
+    # (modes the MV does not reach or the CV does not see). python-control is not used here: it
+    # imports matplotlib, which cannot write its cache inside the sandbox.
+    import warnings
 
-    sys = control.ss(A, b[:, None], c[None, :], [[d]])
-    tol = 1e-7 * max(float(np.max(np.abs(A))), 1e-12)
-    try:
-        sys = control.minreal(sys, tol=tol, verbose=False)
-    except Exception:  # a degenerate realization: the full one is still correct, only larger
-        pass
-    zeros = np.asarray(sys.zeros(), complex) if sys.nstates else np.zeros(0, complex)
-    return np.asarray(sys.poles(), complex), zeros, (lambda s: complex(np.squeeze(sys(s))))
+    from scipy.signal import BadCoefficients, ss2zpk
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", BadCoefficients)  # near-zero numerator terms of repeated poles
+        zeros, poles, _ = ss2zpk(A, b[:, None], c[None, :], np.array([[d]]))
+    poles, zeros = list(np.asarray(poles, complex)), list(np.asarray(zeros, complex)[np.isfinite(zeros)])
+    tol = 1e-6 * max(float(np.max(np.abs(A))), 1e-12)
+    for z in list(zeros):
+        near = [k for k, p in enumerate(poles) if abs(p - z) <= tol]
+        if near:
+            poles.pop(near[0])
+            zeros.remove(z)
+    n = A.shape[0]
+    return (np.asarray(poles, complex), np.asarray(zeros, complex),
+            lambda s: complex(c @ np.linalg.solve(s * np.eye(n) - A, b) + d))
 
 
 def fit_channel(lin: LinearModel, i: int, j: int, *, dt: float) -> ChannelModel:
