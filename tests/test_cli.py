@@ -5,6 +5,8 @@ from __future__ import annotations
 import subprocess
 import sys
 
+import pytest
+
 from support.plants import GAS_PREHEATER, QUADRUPLE_TANK
 
 from autoctl.cli import EXIT_DESIGN_FAILED, EXIT_OK, EXIT_USER_ERROR, main
@@ -86,3 +88,21 @@ def test_time_scale_and_box_flags_reach_the_design(tmp_path, monkeypatch):
 def test_a_malformed_box_flag_is_a_user_error(tmp_path):
     proc = _cli("design", QUADRUPLE_TANK, "--out", tmp_path / "o", "--kp-box", "5,0.2")
     assert proc.returncode == EXIT_USER_ERROR and "0 < LO < HI" in proc.stderr
+def test_campaign_errors_name_the_spec_field(tmp_path, capsys):
+    spec = tmp_path / "c.toml"
+    spec.write_text(f'out = "o"\nplants = ["{QUADRUPLE_TANK}"]\npresets = ["paper", "fastest"]\n')
+    assert main(["campaign", str(spec)]) == EXIT_USER_ERROR
+    assert f"{spec}: presets[1]: " in capsys.readouterr().err
+    assert main(["campaign", str(tmp_path / "missing.toml")]) == EXIT_USER_ERROR
+    assert "no such campaign file" in capsys.readouterr().err
+    spec.write_text(f'out = "o"\nplants = ["{QUADRUPLE_TANK}"]\n')
+    assert main(["campaign", str(spec), "--status"]) == EXIT_OK
+    assert "0/1 designs (0 completed, 0 failed, 0 interrupted, 1 pending)" in capsys.readouterr().out
+
+
+@pytest.mark.allow_network
+def test_an_unreachable_scheduler_is_a_user_error(tmp_path, capsys):
+    spec = tmp_path / "c.toml"
+    spec.write_text(f'out = "o"\nplants = ["{QUADRUPLE_TANK}"]\n')
+    assert main(["campaign", str(spec), "--scheduler", "tcp://127.0.0.1:9", "--quiet"]) == EXIT_USER_ERROR
+    assert "cannot reach a Dask scheduler" in capsys.readouterr().err

@@ -14,6 +14,8 @@ from typing import Any, Callable, Literal
 from pydantic import BaseModel, ConfigDict, Field, StrictBool, StrictInt, ValidationError, field_validator
 
 from ..errors import UserInputError
+from ..simulation.engine import EngineSettings
+from ..strategies.base import DesignOptions
 from ..strategies.controller_spec import PAPER_KI, PAPER_KP
 from ..tuning.box import PAPER_KI_FACTORS, PAPER_KP_FACTORS
 from ..tuning.schedule import TuningConfig
@@ -40,7 +42,7 @@ class DesignConfig(BaseModel):
     n_mesh: StrictInt = Field(TuningConfig.n_mesh, ge=0, description="startup-mesh size")
     q: StrictInt = Field(TuningConfig.q, ge=1, description="BO batch size")
     anti_windup: Literal["clamping", "back_calculation", "none"] = Field(
-        "clamping", description="anti-windup scheme ('none' is the paper's controller)")
+        DesignOptions.anti_windup, description="anti-windup scheme ('none' is the paper's controller)")
     jit: StrictBool = Field(True, description="compile the closed loop with CasADi's JIT (needs gcc)")
     cache_dir: Path | Literal[False] | None = Field(
         None, description="artifact cache (default <out_dir>/cache); False disables it")
@@ -74,6 +76,9 @@ class DesignConfig(BaseModel):
         120.0, gt=0, allow_inf_nan=False, description="time limit of each sandboxed strategy run [s]")
     solve_steady_state: StrictBool = Field(
         False, description="solve for the nominal steady state when loading a path")
+    allow_weak_sandbox: StrictBool = Field(
+        False, description="run an LLM's (any non-template backend's) generated code even where this host "
+        "cannot isolate it fully (no bubblewrap, user namespaces or seccomp); see docs/threat-model.md")
 
     @field_validator("kp_factors", "ki_factors")
     @classmethod
