@@ -28,7 +28,8 @@ def test_the_product_of_the_factors_gives_one_task_per_combination(tmp_path):
 
 def test_a_scalar_is_one_level_and_a_glob_finds_every_example(tmp_path):
     tasks = Campaign(out=str(tmp_path), plants=str(EXAMPLES / "*" / "*_model.py"), seeds=3).expand()
-    assert sorted(t.plant_name for t in tasks) == ["gas_preheater", "quadruple_tank"]
+    assert sorted(t.plant_name for t in tasks) == ["cstr_unstable", "gas_preheater", "quadruple_tank",
+                                                   "quadruple_tank_nmp", "three_tank", "wood_berry"]
     assert {t.seed for t in tasks} == {3}
 
 
