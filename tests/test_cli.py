@@ -88,6 +88,14 @@ def test_time_scale_and_box_flags_reach_the_design(tmp_path, monkeypatch):
 def test_a_malformed_box_flag_is_a_user_error(tmp_path):
     proc = _cli("design", QUADRUPLE_TANK, "--out", tmp_path / "o", "--kp-box", "5,0.2")
     assert proc.returncode == EXIT_USER_ERROR and "0 < LO < HI" in proc.stderr
+def test_margin_and_trust_region_flags_are_checked_before_any_work(tmp_path, capsys):
+    out = tmp_path / "flags"
+    code = main(["design", str(GAS_PREHEATER), "--out", str(out), "--max-ms", "0.5", "--quiet"])
+    assert code == EXIT_USER_ERROR
+    assert "MarginRequirements.max_sensitivity_peak" in capsys.readouterr().err
+    assert not (out / "generated").exists()
+
+
 def test_campaign_errors_name_the_spec_field(tmp_path, capsys):
     spec = tmp_path / "c.toml"
     spec.write_text(f'out = "o"\nplants = ["{QUADRUPLE_TANK}"]\npresets = ["paper", "fastest"]\n')

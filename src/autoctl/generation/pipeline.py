@@ -129,6 +129,7 @@ def run_design_generation(
     limits: SandboxLimits = SandboxLimits(),
     on_attempt: Callable[[AttemptRecord], None] | None = None,
     solve_steady_state: bool = False,
+    results: dict[str, Any] | None = None,
 ) -> GenerationOutcome:
     """Produce the validated result of every strategy for ``plant``.
 
@@ -143,6 +144,8 @@ def run_design_generation(
             functions by piece name (``{"pairing": select_pairing}``) called in-process as
             ``fn(ctx, *upstream results)``.
         on_attempt: called after every attempt (for evidence written as it happens).
+        results: a dict the validated result of each strategy is stored in as soon as it is
+            accepted, so a caller keeps the pairing when a later strategy fails.
 
     Raises:
         GenerationError: a strategy exhausted its attempts; the message holds the last error.
@@ -160,6 +163,8 @@ def run_design_generation(
                          {"plant_path": plant.source_path, "dt_control_s": options.dt_control_s,
                           "rk4_substeps": options.rk4_substeps,
                           "solve_steady_state": solve_steady_state, "plant_description": describe_plant(plant)})
+    if results is not None:
+        run.results = results
     for strategy in merge_strategies(default_strategies(), strategies):
         if strategy.hand_written:
             run.hand_written(strategy)

@@ -79,6 +79,19 @@ class DesignConfig(BaseModel):
     allow_weak_sandbox: StrictBool = Field(
         False, description="run an LLM's (any non-template backend's) generated code even where this host "
         "cannot isolate it fully (no bubblewrap, user namespaces or seccomp); see docs/threat-model.md")
+    trust_region: StrictBool | dict[str, Any] | None = Field(
+        None, description="move the tuning box when the best gains lie on a face: None = on except for the "
+        "paper preset (which keeps the paper's box), False, True, or TrustRegionConfig fields")
+    margin_requirements: dict[str, float] | None = Field(
+        None, description="minimum margins as MarginRequirements fields (default PM >= 30 deg, GM >= 2, Ms <= 2)")
+    penalize_fragile: StrictBool | None = Field(
+        None, description="penalize candidates below the minimum margins like failed runs (None: the auto preset only)")
+    goals: Any = Field(
+        None, description="design goals: a DesignGoals, a dict or a .toml/.json path (default: MODEL_METADATA "
+        "goals); the tuner then minimizes J subject to every goal and the result has per-goal verdicts")
+    frequency_analyzer: Callable | None = Field(
+        None, description="f(plant, spec, dt_control_s) -> (theta -> FrequencyFigures) for frequency-domain "
+        "goals (default: autoctl.analysis.robustness)")
 
     @field_validator("kp_factors", "ki_factors")
     @classmethod
@@ -93,6 +106,22 @@ class DesignConfig(BaseModel):
         from ..strategies import default_strategies, merge_strategies
 
         merge_strategies(default_strategies(), value)  # names, reads, cycles: refused now, not mid-run
+        return value
+
+    @field_validator("trust_region")
+    @classmethod
+    def _trust_region_settings(cls, value):
+        from .assessment import resolve_trust_region
+
+        resolve_trust_region(value, "auto")  # unknown or out-of-range settings refused now
+        return value
+
+    @field_validator("margin_requirements")
+    @classmethod
+    def _margin_settings(cls, value):
+        from .assessment import resolve_margin_requirements
+
+        resolve_margin_requirements(value)
         return value
 
     @classmethod

@@ -20,6 +20,7 @@ recorded under the name ``optimize``, as in the evidence schema.
 
 from __future__ import annotations
 
+import dataclasses
 import datetime as _dt
 import hashlib
 import json
@@ -43,19 +44,25 @@ from ..evidence.record import (
 from ..generation.pipeline import GenerationOutcome, run_design_generation
 from ..generation.prompts import PROMPT_VERSION, templates_hash
 from ..generation.sandbox import SandboxLimits
+from ..goals import design_stage as goal_stage
+from ..goals.loading import resolve_goals
 from ..plant.adapter import load_plant
 from ..plant.contract import PlantContract
-from ..simulation.engine import ClosedLoopEngine, EngineSettings
-from ..simulation.metrics import Metrics, compute_metrics
+from ..simulation.engine import ClosedLoopEngine, EngineSettings, Evaluation
+from ..simulation.metrics import FAILURE_PENALTY, Metrics, compute_metrics
 from ..simulation.result import SimulationResult
 from ..strategies import default_strategies
 from ..strategies.base import DesignOptions, merge_strategies
 from ..tuning.box import PAPER_KI_FACTORS, PAPER_KP_FACTORS
+from . import assessment
 from .config import DesignConfig
 from .time_plan import TimePlan, plan_time_scales, plant_analysis
 
 if TYPE_CHECKING:
+    from ..analysis.linear import LinearModel
+    from ..analysis.robustness import MarginCheck
     from ..tuning import ParameterBox, TuningConfig, TuningResult
+    from ..tuning.trust_region import TrustRegionConfig
 
 
 @dataclass(frozen=True)
@@ -66,6 +73,7 @@ class Loaded:
     backend: Backend
     out_dir: Path
     plan: TimePlan  # time scales, settling rule and box of the preset (from the plant, or the paper's)
+    goals: Any = None  # DesignGoals, or None for a design without goals
 
 
 @dataclass(frozen=True)
@@ -77,6 +85,8 @@ class Configured:
     box: ParameterBox
     configuration: dict[str, Any]
     configuration_sha256: str
+    trust_region: TrustRegionConfig | None = None  # None: the fixed box (the paper preset)
+    margin_screen: MarginCheck | None = None  # set: candidates below the minimum margins are penalized
 
 
 @dataclass(frozen=True)
@@ -86,6 +96,7 @@ class Tuned:
     result: TuningResult
     records: list[EvaluationRecord]
     resumed_from: int
+    goals: Any = None  # goals.design_stage.GoalRun when the design has goals
 
 
 @dataclass(frozen=True)
@@ -139,17 +150,32 @@ def load(plant: str | Path | PlantContract, backend: str | Backend, config: Desi
         raise UserInputError("plant", f"expected a path or a PlantContract, got {type(plant).__name__}.")
     # A PI loop per CV has two gains: a budget too small for them is refused before generation.
     config.tuning_config(dim=2 * len(contract.cvs))
+    goals = resolve_goals(config.goals, contract)  # bad goals are refused before any work
     out_dir = Path(config.out_dir or Path("autoctl-runs") / contract.name)
     out_dir.mkdir(parents=True, exist_ok=True)
     plan = plan_time_scales(contract, config.preset, config.model_dump())
-    return Loaded(contract, resolve_backend(backend, **config.backend_options), out_dir, plan)
+    return Loaded(contract, resolve_backend(backend, **config.backend_options), out_dir, plan=plan, goals=goals)
 
 
-def design_options(config: DesignConfig, plan: TimePlan) -> DesignOptions:
+def control_interval(config: DesignConfig, loaded: Loaded | None = None) -> float:
+    """The control interval: the preset's (from the plant, or the paper's 0.25, unless set), made finer where
+    a settling goal needs it."""
+    if loaded is None:
+        return config.dt_control_s if config.dt_control_s is not None else DesignOptions.dt_control_s
+    base = float(loaded.plan.time_scales.dt_control)
+    if loaded.goals is None or "dt_control_s" in config.model_fields_set:
+        return base
+    return goal_stage.control_interval(loaded.goals, loaded.plant, base)
+
+
+def design_options(config: DesignConfig, loaded: Loaded | None = None) -> DesignOptions:
     """The choices the strategies see, from the design's configuration and the preset's time plan."""
-    ts = plan.time_scales
+    if loaded is None:
+        return DesignOptions(preset=config.preset, anti_windup=config.anti_windup,
+                             dt_control_s=control_interval(config))
+    plan, ts = loaded.plan, loaded.plan.time_scales
     return DesignOptions(
-        preset=config.preset, anti_windup=config.anti_windup, dt_control_s=float(ts.dt_control),
+        preset=config.preset, anti_windup=config.anti_windup, dt_control_s=control_interval(config, loaded),
         rk4_substeps=int(ts.rk4_substeps), probe_max_horizon_s=float(ts.probe_horizon),
         settling_band_fraction=plan.settling_band, settling_initial_horizon_s=float(ts.settling_initial_horizon),
         settling_max_horizon_s=float(ts.settling_max_horizon), settling_rule=plan.settling_rule,
@@ -157,35 +183,65 @@ def design_options(config: DesignConfig, plan: TimePlan) -> DesignOptions:
     )
 
 
-def generate(loaded: Loaded, config: DesignConfig, stages: list[StageSummary]) -> GenerationOutcome:
-    """Every strategy's validated result (generated in the sandbox, cached, or hand-written)."""
+def generate(loaded: Loaded, config: DesignConfig, stages: list[StageSummary], *, on_attempt=None,
+             results: dict[str, Any] | None = None) -> GenerationOutcome:
+    """Every strategy's validated result (generated in the sandbox, cached, or hand-written).
+
+    ``on_attempt`` and ``results`` see each attempt and each accepted result as they happen (so a
+    failed design keeps them; see :mod:`.failure`).
+    """
     t0 = time.perf_counter()
+    metadata = plant_description(loaded.plant)
+    if loaded.goals is not None:  # an LLM sees the goals with the plant
+        metadata["design_goals"] = loaded.goals.model_dump(mode="json", exclude_defaults=True)
+    options = design_options(config, loaded)
     generation = run_design_generation(
-        loaded.plant, loaded.backend, workdir=loaded.out_dir / "generated", metadata=plant_description(loaded.plant),
-        options=design_options(config, loaded.plan), cache_dir=config.cache_path(loaded.out_dir), strategies=config.strategies,
+        loaded.plant, loaded.backend, workdir=loaded.out_dir / "generated", metadata=metadata,
+        options=options, cache_dir=config.cache_path(loaded.out_dir), strategies=config.strategies,
         limits=SandboxLimits(timeout_s=config.sandbox_timeout_s, require_full_isolation=not config.allow_weak_sandbox),
         solve_steady_state=config.solve_steady_state,
+        on_attempt=on_attempt, results=results,
     )
+    scenario, note = goal_stage.goal_scenario(loaded.goals, generation.scenario, loaded.plant, options.dt_control_s)
+    if note:
+        generation = dataclasses.replace(generation, results={**generation.results, "scenario": scenario})
     record_stage(stages, loaded.out_dir, "generate", t0, {
         "backend": loaded.backend.name, "attempts": len(generation.attempts),
         "pairs": [p.model_dump() for p in generation.pairing.pairs], "t_block_s": generation.scenario.t_block_s,
         "time_unit": loaded.plant.time_unit, "open_loop_unstable": generation.pairing.open_loop_unstable,
         "cached": all(a.cached for a in generation.attempts if a.backend != "hand-written"),
+        **({"goal_scenario_note": note} if note else {}),
     })
     return generation
 
 
 def configure(loaded: Loaded, generation: GenerationOutcome, config: DesignConfig,
-              stages: list[StageSummary]) -> Configured:
-    """Engine settings, tuning configuration, the local box and the run's configuration hash."""
+              stages: list[StageSummary], *, linear: LinearModel | None = None) -> Configured:
+    """Engine settings, tuning configuration, the local box and the run's configuration hash.
+
+    Also the trust region and the margin screen (which needs the plant's linearization ``linear``).
+    """
     t0 = time.perf_counter()
     spec = generation.controller_spec
     plan = loaded.plan
-    engine_settings = EngineSettings(dt_control_s=float(plan.time_scales.dt_control),
+    engine_settings = EngineSettings(dt_control_s=control_interval(config, loaded),
                                      rk4_substeps=int(plan.time_scales.rk4_substeps),
                                      jit=config.jit and loaded.plant.is_traceable)
     tuning = config.tuning_config(spec.n_parameters)
-    box = tuning_box(spec, kp_factors=plan.kp_factors, ki_factors=plan.ki_factors)
+    kp_factors, ki_factors = plan.kp_factors, plan.ki_factors
+    if loaded.goals is not None:  # goals may need gains far from the initial ones (unless the user set a box)
+        if "kp_factors" not in config.model_fields_set:
+            kp_factors = goal_stage.GOAL_KP_FACTORS
+        if "ki_factors" not in config.model_fields_set:
+            ki_factors = goal_stage.GOAL_KI_FACTORS
+    box = tuning_box(spec, kp_factors=kp_factors, ki_factors=ki_factors)
+    trust_region = assessment.resolve_trust_region(config.trust_region, config.preset)
+    requirements = assessment.resolve_margin_requirements(config.margin_requirements)
+    penalize = assessment.resolve_penalize_fragile(config.penalize_fragile, config.preset)
+    screen = None
+    if penalize and linear is not None:
+        screen = assessment.margin_screen(linear, spec, loaded.plant, sample_time_s=engine_settings.dt_control_s,
+                                          requirements=requirements)
     configuration = {
         "backend": loaded.backend.name, "preset": config.preset, "anti_windup": config.anti_windup,
         "settling_rule": plan.settling_rule, "settling_band": plan.settling_band,
@@ -198,14 +254,19 @@ def configure(loaded: Loaded, generation: GenerationOutcome, config: DesignConfi
         "box": {"names": list(box.names), "lower": list(map(float, box.lower)), "upper": list(map(float, box.upper)),
                 "log_scale": list(map(bool, box.log_scale))},
         "tuning": jsonable(tuning.__dict__),
+        "trust_region": None if trust_region is None else jsonable(trust_region.__dict__),
+        "margin_screen": {"penalize_fragile": penalize, "requirements": jsonable(requirements.__dict__),
+                          "available": linear is not None},
         "module_hashes": generation.module_hashes,
         "plant_sha256": loaded.plant.source_sha256,
         "autoctl_version": __version__,
     }
+    if loaded.goals is not None:  # only then, so a design without goals keeps its configuration hash
+        configuration["goals"] = loaded.goals.model_dump(mode="json", exclude_defaults=True)
     config_hash = hashlib.sha256(json.dumps(configuration, sort_keys=True).encode()).hexdigest()
     record_stage(stages, loaded.out_dir, "configure", t0,
                  {"configuration_sha256": config_hash, "evaluations": configuration["budget"]})
-    return Configured(engine_settings, tuning, box, configuration, config_hash)
+    return Configured(engine_settings, tuning, box, configuration, config_hash, trust_region, screen)
 
 
 def scenario(loaded: Loaded, generation: GenerationOutcome, configured: Configured,
@@ -249,11 +310,19 @@ def tune(loaded: Loaded, configured: Configured, engine: ClosedLoopEngine, confi
     log = EvaluationLog(loaded.out_dir / "evaluations.jsonl")
     details: dict[bytes, Any] = {}  # the engine's evaluation of each θ, to complete the tuner's record
 
+    screen = configured.margin_screen
+
     def objective(thetas: np.ndarray) -> np.ndarray:
-        evaluations = engine.evaluate_batch(thetas)
-        for th, ev in zip(thetas, evaluations):
-            details[np.asarray(th, float).tobytes()] = ev
-        return np.array([ev.objective for ev in evaluations])
+        # A candidate below the minimum margins is penalized like a failed run, unsimulated.
+        reasons = [None if screen is None else screen.failure_reason(th) for th in thetas]
+        keep = [i for i, why in enumerate(reasons) if why is None]
+        evaluations = dict(zip(keep, engine.evaluate_batch(thetas[keep]) if keep else []))
+        for i, why in enumerate(reasons):
+            if why is not None:
+                evaluations[i] = Evaluation(FAILURE_PENALTY, float("nan"), float("nan"), True, why)
+        for i, th in enumerate(thetas):
+            details[np.asarray(th, float).tobytes()] = evaluations[i]
+        return np.array([evaluations[i].objective for i in range(len(thetas))])
 
     total = configured.tuning.total_evaluations(configured.box.dim)
     records: list[EvaluationRecord] = list(history)
@@ -266,13 +335,30 @@ def tune(loaded: Loaded, configured: Configured, engine: ClosedLoopEngine, confi
         if config.progress is not None:
             config.progress(item, total)
 
-    result = run_tuner(objective, configured.box, configured.tuning, history=history, on_evaluation=on_evaluation)
+    spec = engine.controller
+    bounds = (spec.theta_lower, spec.theta_upper)
+    goal_run = None
+    if loaded.goals is None:
+        result = run_tuner(objective, configured.box, configured.tuning, history=history, on_evaluation=on_evaluation,
+                           trust_region=configured.trust_region, global_bounds=bounds)
+    else:
+        goal_run = goal_stage.GoalRun.start(loaded.goals, engine, config.frequency_analyzer, _stage_note(stages))
+        details = goal_run.evaluations  # the goal evaluator simulates each θ; its summaries complete the records
+        result = goal_run.tune(configured.box, configured.tuning, history=history, on_evaluation=on_evaluation,
+                               trust_region=configured.trust_region, global_bounds=bounds)
     record_stage(stages, loaded.out_dir, "optimize", t0, {
         "evaluations": len(result.records), "resumed_from": len(history), "best_objective": result.best_J,
         "best_index": result.best_index, "failures": sum(r.failed for r in records),
         "tuning_wall_time_s": result.wall_time_s, "surrogate_fit_time_s": result.fit_time_s,
+        "box_moves": len(result.box_history) - 1, "best_interior": list(result.interior),
+        **({} if goal_run is None else goal_run.stage_summary()),
     })
-    return Tuned(result, records, len(history))
+    return Tuned(result, records, len(history), goal_run)
+
+
+def _stage_note(stages: list[StageSummary]) -> str:
+    """The generate stage's note on a scenario lengthened for the goals ('' if none)."""
+    return next((s.summary.get("goal_scenario_note", "") for s in stages if s.name == "generate"), "")
 
 
 def replay(loaded: Loaded, generation: GenerationOutcome, engine: ClosedLoopEngine, tuned: Tuned,
@@ -312,9 +398,14 @@ def signal_info(plant: PlantContract) -> list[SignalInfo]:
 
 
 def report(loaded: Loaded, generation: GenerationOutcome, configured: Configured, tuned: Tuned,
-           replayed: Replayed, config: DesignConfig, stages: list[StageSummary]) -> EvidenceRecord:
-    """Assemble the evidence record of the run and write ``evidence.json``."""
+           replayed: Replayed, config: DesignConfig, stages: list[StageSummary], *,
+           assessed: assessment.Assessment | None = None) -> EvidenceRecord:
+    """Assemble the evidence record of the run and write ``evidence.json``.
+
+    ``assessed`` adds the linearization, the margins of both controllers and the per-CV change.
+    """
     box, result = configured.box, tuned.result
+    final_box = result.final_box or box
     strategies = merge_strategies(default_strategies(), config.strategies)
     evidence = EvidenceRecord(
         autoctl_version=__version__,
@@ -337,6 +428,10 @@ def report(loaded: Loaded, generation: GenerationOutcome, configured: Configured
             best_index=int(result.best_index), best_theta=[float(v) for v in result.best_theta],
             best_objective=float(result.best_J), status="completed", wall_time_s=float(result.wall_time_s),
             surrogate_fit_time_s=float(result.fit_time_s),
+            trust_region=configured.configuration.get("trust_region"),
+            box_history=[jsonable(m.to_dict()) for m in result.box_history],
+            final_box_lower=list(map(float, final_box.lower)), final_box_upper=list(map(float, final_box.upper)),
+            best_interior=list(map(bool, result.interior)),
         ),
         comparison=replayed.comparison,
         stages=stages,
@@ -344,7 +439,9 @@ def report(loaded: Loaded, generation: GenerationOutcome, configured: Configured
         signals=signal_info(loaded.plant),
         plant_analysis=plant_analysis(loaded.plant, loaded.plan, generation.controller_spec, generation.scenario,
                                       {"baseline": replayed.baseline, "optimized": replayed.best},
-                                      step_n=design_options(config, loaded.plan).scenario_step_n),
+                                      step_n=design_options(config, loaded).scenario_step_n),
+        **({} if assessed is None else assessed.evidence_fields()),
+        goals=None if tuned.goals is None else tuned.goals.evidence(replayed, generation.controller_spec.theta_initial),
     )
     evidence.write(loaded.out_dir)
     return evidence
