@@ -39,7 +39,7 @@ def test_bad_safeguard_options_are_refused_before_any_work(tmp_path):
 
 @pytest.fixture(scope="module")
 def gas_paper(tmp_path_factory):
-    return autoctl.design(GAS_PREHEATER, out_dir=tmp_path_factory.mktemp("gp"), seed=3, **SHORT)
+    return autoctl.design(GAS_PREHEATER, out_dir=tmp_path_factory.mktemp("gp"), seed=3, preset="paper", **SHORT)
 
 
 def test_paper_preset_keeps_its_box_and_records_margins_and_cv_changes(gas_paper):
@@ -71,7 +71,7 @@ def test_fragile_candidates_are_penalized_like_failed_runs(tmp_path):
     # The integrating tank under PI: its sampled-loop phase margin is about 90 deg - Kp * dt / 2,
     # so a minimum of 82 deg caps Kp near 1.1, while J keeps falling as Kp rises. Kp = 10 x (the
     # upper seed point) is closed-loop unstable.
-    common = dict(budget=14, n_mesh=2, kp_factors=(0.5, 10.0), jit=False, trust_region=False,
+    common = dict(preset="paper", budget=14, n_mesh=2, kp_factors=(0.5, 10.0), jit=False, trust_region=False,
                   margin_requirements={"min_phase_margin_deg": 82.0})
     screened = autoctl.design(FRAGILE_TANK, out_dir=tmp_path / "screened", penalize_fragile=True, **common)
     evaluations = screened.evidence.tuning.evaluations
@@ -89,7 +89,7 @@ def test_fragile_candidates_are_penalized_like_failed_runs(tmp_path):
 
 
 def test_trust_region_moves_the_box_and_records_it(tmp_path):
-    result = autoctl.design(FRAGILE_TANK, out_dir=tmp_path / "tr", budget=16, n_mesh=2, jit=False,
+    result = autoctl.design(FRAGILE_TANK, out_dir=tmp_path / "tr", preset="paper", budget=16, n_mesh=2, jit=False,
                             trust_region={"check_every": 2}, kp_factors=(0.5, 1.5))
     tuning = result.evidence.tuning
     assert tuning.trust_region["check_every"] == 2

@@ -87,7 +87,8 @@ def test_quadruple_tank_short_design(tmp_path, cache_dir):
 def test_a_simulation_failure_is_a_penalised_evaluation_and_the_run_continues(tmp_path):
     # Kp up to 10x its initial value: the discrete P loop is unstable above Kp = 8, so the seed
     # point at the upper Kp bound drives the level out of its guard band.
-    result = autoctl.design(FRAGILE_TANK, out_dir=tmp_path / "ft", budget=10, n_mesh=2, kp_factors=(0.5, 10.0), jit=False)
+    result = autoctl.design(FRAGILE_TANK, out_dir=tmp_path / "ft", preset="paper", budget=10, n_mesh=2,
+                            kp_factors=(0.5, 10.0), jit=False)
     evaluations = result.evidence.tuning.evaluations
     failed = [e for e in evaluations if e.failed]
     assert failed, "the unstable seed point should fail"

@@ -80,7 +80,8 @@ def cache_dir(tmp_path_factory):
 
 
 def test_a_custom_piece_is_consumed_by_the_generated_controller_spec(tmp_path, cache_dir):
-    result = autoctl.design(GAS_PREHEATER, out_dir=tmp_path / "custom", cache_dir=cache_dir, seed=1,
+    # The paper preset: the custom piece replaces its constant gains (the template's paper branch).
+    result = autoctl.design(GAS_PREHEATER, out_dir=tmp_path / "custom", cache_dir=cache_dir, seed=1, preset="paper",
                             strategies=[SpecFromInitialGains(), InitialGainsStrategy()], **SHORT)
 
     assert result.results["initial_gains"] == InitialGains(kp=0.8, ki=0.002)
