@@ -37,7 +37,8 @@ result  # in a notebook this cell renders the baseline/optimized table (DesignRe
 print(repr(result))
 print("pairing:", ", ".join(f"{p.cv}<->{p.mv}" for p in result.pairing.pairs))
 print(result.summary_table())
-print("evaluations:", len(result.tuning.records), " best at index", result.tuning.best_index)
+print("evaluations:", len(result.tuning.records), " best: evaluation #", result.tuning.best_index + 1,
+      "(index", result.tuning.best_index, "in evidence.json, 0-based)")
 
 # %% Plot one trajectory: the normalized temperature under the baseline and the optimized gains
 import sys

@@ -12,12 +12,18 @@ from .base import Backend, GenerationRequest, GenerationResponse, TokenUsage
 from .network import block_network, install_guard, uninstall_guard
 from .registry import resolve_backend
 from .scripted import ScriptedBackend
+from ..errors import BackendAuthenticationError, BackendError, BackendResponseError
+
+# The backend errors are re-exported here because a backend's author and caller meet them here.
 
 if TYPE_CHECKING:
     from .litellm_backend import LiteLLMBackend
 
 __all__ = [
     "Backend",
+    "BackendAuthenticationError",
+    "BackendError",
+    "BackendResponseError",
     "GenerationRequest",
     "GenerationResponse",
     "LiteLLMBackend",

@@ -4,8 +4,9 @@ A run folder holds:
 
 * ``evidence.json``: the :class:`EvidenceRecord` (configuration, hashes, generation attempts,
   pairing diagnostics, every evaluation, incumbent trace, final comparison, stage summaries);
-* ``evaluations.jsonl``: one :class:`EvaluationRecord` per line, appended and flushed as each
-  evaluation happens, so an interrupted run loses nothing and can resume;
+* ``evaluations.jsonl``: one checksummed :class:`EvaluationRecord` per line, appended and flushed as
+  each evaluation happens, so an interrupted run loses nothing and can resume
+  (:class:`autoctl.runfolder.EvaluationLog`);
 * ``trajectories.npz``: baseline and optimized replays (see :func:`save_trajectories`);
 * ``stages/<name>.json``: the machine-readable summary of each stage;
 * ``generated/``: the validated modules and every attempt.
@@ -41,7 +42,7 @@ class EvaluationRecord(BaseModel):
 
     model_config = ConfigDict(extra="forbid", frozen=True, populate_by_name=True)
 
-    index: int = Field(description="position in the run, from 0")
+    index: int = Field(description="position in the run, from 0 (the report's evaluation #index + 1)")
     phase: str = Field(description="initial | seed | mesh | bo")
     theta: tuple[float, ...] = Field(description="the parameters, physical units")
     z: tuple[float, ...] = Field((), description="position in the unit cube")
@@ -105,7 +106,7 @@ class TuningRecord(_Model):
     config: dict[str, Any]
     evaluations: list[EvaluationRecord]
     incumbent_trace: list[float]
-    best_index: int
+    best_index: int = Field(description="index (0-based) of the best record in evaluations; the report says #best_index + 1")
     best_theta: list[float]
     best_objective: float
     status: Literal["completed", "interrupted"]
@@ -191,37 +192,6 @@ class EvidenceRecord(_Model):
         return cls.model_validate_json(path.read_text(encoding="utf-8"))
 
 
-class EvaluationLog:
-    """Append-only JSON-lines log of evaluations, flushed to disk after every line."""
-
-    def __init__(self, path: str | Path) -> None:
-        self.path = Path(path)
-
-    def read(self) -> list[EvaluationRecord]:
-        if not self.path.is_file():
-            return []
-        records = []
-        for line in self.path.read_text(encoding="utf-8").splitlines():
-            line = line.strip()
-            if not line:
-                continue
-            try:
-                records.append(EvaluationRecord.model_validate_json(line))
-            except ValueError:
-                break  # a torn last line from an interrupted write: everything before it stands
-        return records
-
-    def append(self, record: EvaluationRecord) -> None:
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        with open(self.path, "a", encoding="utf-8") as handle:
-            handle.write(record.model_dump_json() + "\n")
-            handle.flush()
-            os.fsync(handle.fileno())
-
-    def rewrite(self, records: list[EvaluationRecord]) -> None:
-        atomic_write_text(self.path, "".join(r.model_dump_json() + "\n" for r in records))
-
-
 def save_trajectories(path: str | Path, runs: dict[str, Any]) -> Path:
     """Save replays as ``<label>__<field>`` arrays plus ``<label>__names`` (JSON of channel names)."""
     arrays: dict[str, np.ndarray] = {}
@@ -233,9 +203,12 @@ def save_trajectories(path: str | Path, runs: dict[str, Any]) -> Path:
         arrays[f"{label}__names"] = np.array(json.dumps(names))
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(".tmp.npz")
-    np.savez_compressed(tmp, **arrays)
-    os.replace(tmp, path)
+    tmp = path.with_name(f".{path.stem}.tmp.npz")
+    try:
+        np.savez_compressed(tmp, **arrays)
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
     return path
 
 

@@ -34,12 +34,12 @@ import numpy as np
 from .. import __version__
 from ..backends.base import Backend
 from ..backends.registry import resolve_backend
-from ..errors import UserInputError
+from ..errors import AutoctlError, UserInputError
 from ..evidence.atomic import atomic_write_text
 from ..evidence.jsonable import jsonable
 from ..evidence.record import (
-    Comparison, ControllerRun, EvaluationLog, EvaluationRecord, EvidenceRecord, SignalInfo, StageSummary,
-    TuningRecord, save_trajectories,
+    Comparison, ControllerRun, EvaluationRecord, EvidenceRecord, SignalInfo, StageSummary, TuningRecord,
+    save_trajectories,
 )
 from ..generation.pipeline import GenerationOutcome, run_design_generation
 from ..generation.prompts import PROMPT_VERSION, templates_hash
@@ -53,8 +53,10 @@ from ..simulation.metrics import FAILURE_PENALTY, Metrics, compute_metrics
 from ..simulation.result import SimulationResult
 from ..strategies import default_strategies
 from ..strategies.base import DesignOptions, merge_strategies
+from ..progress import ProgressSink, as_sink
+from ..runfolder import EvaluationLog, check_out_dir
 from ..tuning.box import PAPER_KI_FACTORS, PAPER_KP_FACTORS
-from . import assessment
+from . import assessment, folder
 from .config import DesignConfig
 from .time_plan import TimePlan, plan_time_scales, plant_analysis
 
@@ -141,7 +143,15 @@ def tuning_box(spec, *, kp_factors=PAPER_KP_FACTORS, ki_factors=PAPER_KI_FACTORS
 
 
 def load(plant: str | Path | PlantContract, backend: str | Backend, config: DesignConfig) -> Loaded:
-    """Read the plant, resolve the backend and create the run folder; check the budget for its loops."""
+    """Read the plant, resolve the backend and create the run folder; check the budget for its loops.
+
+    Everything that can be checked before anything is spent is checked here: the numbers, the
+    folder (:func:`~autoctl.runfolder.check_out_dir`) and the backend's credentials
+    (:meth:`~autoctl.backends.Backend.preflight`).
+    """
+    sink = as_sink(config.progress)
+    t0 = time.perf_counter()
+    sink.stage_started("load", str(plant) if isinstance(plant, (str, Path)) else getattr(plant, "name", ""))
     if isinstance(plant, PlantContract):
         contract = plant
     elif isinstance(plant, (str, Path)):
@@ -151,10 +161,12 @@ def load(plant: str | Path | PlantContract, backend: str | Backend, config: Desi
     # A PI loop per CV has two gains: a budget too small for them is refused before generation.
     config.tuning_config(dim=2 * len(contract.cvs))
     goals = resolve_goals(config.goals, contract)  # bad goals are refused before any work
-    out_dir = Path(config.out_dir or Path("autoctl-runs") / contract.name)
-    out_dir.mkdir(parents=True, exist_ok=True)
+    out_dir = check_out_dir(config.out_dir if config.out_dir is not None else Path("autoctl-runs") / contract.name)
+    backend_obj = resolve_backend(backend, **config.backend_options)
+    backend_obj.preflight()
+    sink.stage_finished("load", time.perf_counter() - t0, contract.name)
     plan = plan_time_scales(contract, config.preset, config.model_dump())
-    return Loaded(contract, resolve_backend(backend, **config.backend_options), out_dir, plan=plan, goals=goals)
+    return Loaded(contract, backend_obj, out_dir, plan=plan, goals=goals)
 
 
 def control_interval(config: DesignConfig, loaded: Loaded | None = None) -> float:
@@ -191,17 +203,35 @@ def generate(loaded: Loaded, config: DesignConfig, stages: list[StageSummary], *
     failed design keeps them; see :mod:`.failure`).
     """
     t0 = time.perf_counter()
+    sink = as_sink(config.progress)
+    sink.stage_started("generate", loaded.backend.name)
+    attempts: list[dict] = []
+
+    def record_attempt(record) -> None:
+        # Written after every attempt, so a failed or killed design still records what the
+        # backend was asked, answered and cost.
+        attempts.append(jsonable(record.as_dict()))
+        folder.write_generation_record(loaded.out_dir, "running", attempts)
+        if on_attempt is not None:
+            on_attempt(record)
+
     metadata = plant_description(loaded.plant)
     if loaded.goals is not None:  # an LLM sees the goals with the plant
         metadata["design_goals"] = loaded.goals.model_dump(mode="json", exclude_defaults=True)
     options = design_options(config, loaded)
-    generation = run_design_generation(
-        loaded.plant, loaded.backend, workdir=loaded.out_dir / "generated", metadata=metadata,
-        options=options, cache_dir=config.cache_path(loaded.out_dir), strategies=config.strategies,
-        limits=SandboxLimits(timeout_s=config.sandbox_timeout_s, require_full_isolation=not config.allow_weak_sandbox),
-        solve_steady_state=config.solve_steady_state,
-        on_attempt=on_attempt, results=results,
-    )
+    try:
+        generation = run_design_generation(
+            loaded.plant, loaded.backend, workdir=loaded.out_dir / "generated", metadata=metadata,
+            options=options, cache_dir=config.cache_path(loaded.out_dir), strategies=config.strategies,
+            limits=SandboxLimits(timeout_s=config.sandbox_timeout_s,
+                                 require_full_isolation=not config.allow_weak_sandbox),
+            solve_steady_state=config.solve_steady_state,
+            on_attempt=record_attempt, on_request=sink.generation_request, results=results,
+        )
+    except AutoctlError as exc:
+        folder.write_generation_record(loaded.out_dir, "failed", attempts, error=f"{type(exc).__name__}: {exc}")
+        raise
+    folder.write_generation_record(loaded.out_dir, "completed", attempts)
     scenario, note = goal_stage.goal_scenario(loaded.goals, generation.scenario, loaded.plant, options.dt_control_s)
     if note:
         generation = dataclasses.replace(generation, results={**generation.results, "scenario": scenario})
@@ -212,6 +242,7 @@ def generate(loaded: Loaded, config: DesignConfig, stages: list[StageSummary], *
         "cached": all(a.cached for a in generation.attempts if a.backend != "hand-written"),
         **({"goal_scenario_note": note} if note else {}),
     })
+    sink.stage_finished("generate", stages[-1].wall_time_s, f"{len(generation.attempts)} attempt(s)")
     return generation
 
 
@@ -266,38 +297,24 @@ def configure(loaded: Loaded, generation: GenerationOutcome, config: DesignConfi
     config_hash = hashlib.sha256(json.dumps(configuration, sort_keys=True).encode()).hexdigest()
     record_stage(stages, loaded.out_dir, "configure", t0,
                  {"configuration_sha256": config_hash, "evaluations": configuration["budget"]})
+    folder.refuse_changed_modules(loaded.out_dir, configuration, config_hash)
     return Configured(engine_settings, tuning, box, configuration, config_hash, trust_region, screen)
 
 
 def scenario(loaded: Loaded, generation: GenerationOutcome, configured: Configured,
-             stages: list[StageSummary]) -> ClosedLoopEngine:
+             stages: list[StageSummary], sink: ProgressSink | None = None) -> ClosedLoopEngine:
     """The closed loop of the plant, the spec and the scenario, compiled once."""
     t0 = time.perf_counter()
+    sink = sink or ProgressSink()
+    sink.stage_started("scenario", f"{generation.scenario.duration_s:g} s, {len(generation.scenario.segments)} segments")
     engine = ClosedLoopEngine(loaded.plant, generation.controller_spec, generation.scenario,
                               configured.engine_settings)
     _ = engine.summary_function  # compile now, so the tuning stage times tuning only
     record_stage(stages, loaded.out_dir, "scenario", t0, {
         "duration_s": generation.scenario.duration_s, "n_steps": engine.n_steps,
         "segments": len(generation.scenario.segments), "jit": configured.engine_settings.jit})
+    sink.stage_finished("scenario", stages[-1].wall_time_s)
     return engine
-
-
-def _history(out_dir: Path, configured: Configured, resume: bool) -> list[EvaluationRecord]:
-    """The logged evaluations of an interrupted run with this configuration (else none, log reset)."""
-    log = EvaluationLog(out_dir / "evaluations.jsonl")
-    run_file = out_dir / "run.json"
-    history: list[EvaluationRecord] = []
-    if run_file.is_file() and resume:
-        previous = json.loads(run_file.read_text())
-        if previous.get("configuration_sha256") == configured.configuration_sha256:
-            history = log.read()
-        else:
-            log.rewrite([])
-    else:
-        log.rewrite([])
-    atomic_write_text(run_file, json.dumps({"configuration_sha256": configured.configuration_sha256,
-                                            "configuration": configured.configuration}, indent=1))
-    return history
 
 
 def tune(loaded: Loaded, configured: Configured, engine: ClosedLoopEngine, config: DesignConfig,
@@ -306,7 +323,11 @@ def tune(loaded: Loaded, configured: Configured, engine: ClosedLoopEngine, confi
     from ..tuning import tune as run_tuner
 
     t0 = time.perf_counter()
-    history = _history(loaded.out_dir, configured, config.resume)
+    sink = as_sink(config.progress)
+    sink.stage_started("tuning", f"{configured.tuning.total_evaluations(configured.box.dim)} evaluations")
+    history, notices = folder.verified_history(loaded.out_dir, configured.configuration_sha256, engine, sink)
+    folder.write_run_file(loaded.out_dir, folder.run_options(config, loaded.plant.source_sha256, loaded.backend.name),
+                          configured.configuration, configured.configuration_sha256)
     log = EvaluationLog(loaded.out_dir / "evaluations.jsonl")
     details: dict[bytes, Any] = {}  # the engine's evaluation of each θ, to complete the tuner's record
 
@@ -332,8 +353,7 @@ def tune(loaded: Loaded, configured: Configured, engine: ClosedLoopEngine, confi
                                    penalty_threshold=configured.tuning.penalty_threshold)
         log.append(item)
         records.append(item)
-        if config.progress is not None:
-            config.progress(item, total)
+        sink.evaluation(item, total)
 
     spec = engine.controller
     bounds = (spec.theta_lower, spec.theta_upper)
@@ -350,9 +370,11 @@ def tune(loaded: Loaded, configured: Configured, engine: ClosedLoopEngine, confi
         "evaluations": len(result.records), "resumed_from": len(history), "best_objective": result.best_J,
         "best_index": result.best_index, "failures": sum(r.failed for r in records),
         "tuning_wall_time_s": result.wall_time_s, "surrogate_fit_time_s": result.fit_time_s,
+        "log_notices": notices,
         "box_moves": len(result.box_history) - 1, "best_interior": list(result.interior),
         **({} if goal_run is None else goal_run.stage_summary()),
     })
+    sink.stage_finished("tuning", stages[-1].wall_time_s, f"best J {result.best_J:.4e}")
     return Tuned(result, records, len(history), goal_run)
 
 
@@ -362,9 +384,11 @@ def _stage_note(stages: list[StageSummary]) -> str:
 
 
 def replay(loaded: Loaded, generation: GenerationOutcome, engine: ClosedLoopEngine, tuned: Tuned,
-           stages: list[StageSummary]) -> Replayed:
+           stages: list[StageSummary], sink: ProgressSink | None = None) -> Replayed:
     """The initial and the best controller on the identical scenario; trajectories to ``.npz``."""
     t0 = time.perf_counter()
+    sink = sink or ProgressSink()
+    sink.stage_started("replay", "baseline and best")
     spec = generation.controller_spec
     baseline = engine.simulate(spec.theta_initial)
     best = engine.simulate(tuned.result.best_theta)
@@ -382,6 +406,7 @@ def replay(loaded: Loaded, generation: GenerationOutcome, engine: ClosedLoopEngi
     record_stage(stages, loaded.out_dir, "replay", t0, {
         "baseline_objective": m_base.objective, "optimized_objective": m_best.objective,
         "objective_change_percent": change})
+    sink.stage_finished("replay", stages[-1].wall_time_s, f"J {change:+.2f} %")
     return Replayed(baseline, best, m_base, m_best, comparison)
 
 
