@@ -30,7 +30,7 @@ from tests.support.plants import QUADRUPLE_TANK
 def test_bad_options_are_refused_by_name(options, field):
     with pytest.raises(UserInputError) as info:
         DesignConfig.from_options(options)
-    assert info.value.field.split(".")[0] == field
+    assert info.value.field.split(" ")[0].split(".")[0] == field
 
 
 def test_progress_false_is_refused_before_any_work(tmp_path):

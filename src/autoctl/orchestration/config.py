@@ -73,10 +73,10 @@ class DesignConfig(BaseModel):
         None, gt=0, allow_inf_nan=False, description="longest open-loop probe window in the model's time unit")
     settling_band: float | None = Field(
         None, gt=0, lt=1, description="settling band as a fraction of the set-point step (default 0.02)")
-    kp_factors: tuple[float, float] | None = Field(
+    kp_factors: tuple[StrictFloat, StrictFloat] | None = Field(
         None, description=f"local box of every Kp, as (low, high) factors of its initial value (default "
         f"{PAPER_KP_FACTORS})")
-    ki_factors: tuple[float, float] | None = Field(
+    ki_factors: tuple[StrictFloat, StrictFloat] | None = Field(
         None, description=f"local box of every Ki, as (low, high) factors of its initial value (default "
         f"{PAPER_KI_FACTORS})")
     tuning_options: dict[str, Any] = Field(default_factory=dict, description="further TuningConfig fields")
