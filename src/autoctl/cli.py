@@ -1,7 +1,7 @@
 """The ``autoctl`` command line.
 
-    autoctl design MODEL.py --backend template --out DIR [--budget N] [--preset paper|simc] [--seed S]
-                   [--quiet] [--json]
+    autoctl design MODEL.py --backend template --out DIR [--budget N] [--preset auto|paper|simc] [--seed S]
+                   [--dt DT] [--max-horizon T] [--kp-box LO,HI] [--ki-box LO,HI] [--quiet] [--json]
     autoctl report DIR
     autoctl campaign SPEC.toml [--scheduler tcp://host:8786] [--workers N] [--status]
 
@@ -58,7 +58,15 @@ def _parser() -> argparse.ArgumentParser:
     d.add_argument("--budget", type=int, default=_default("budget"), help=_help("budget"))
     d.add_argument("--n-mesh", type=int, default=_default("n_mesh"),
                    help=f"{_help('n_mesh')} (default {_default('n_mesh')})")
-    d.add_argument("--preset", choices=("paper", "simc"), default=_default("preset"), help=_help("preset"))
+    d.add_argument("--preset", choices=("auto", "paper", "simc"), default=_default("preset"), help=_help("preset"))
+    d.add_argument("--dt", type=float, default=None, metavar="DT",
+                   help="control interval in the model's time unit (default: from the plant; 0.25 with --preset paper)")
+    d.add_argument("--max-horizon", type=float, default=None, metavar="T",
+                   help="longest closed-loop settling window in the model's time unit (default: from the plant)")
+    d.add_argument("--kp-box", type=_factor_pair, default=None, metavar="LO,HI",
+                   help="tuning box of each Kp as factors of its initial value (default 0.5,1.5)")
+    d.add_argument("--ki-box", type=_factor_pair, default=None, metavar="LO,HI",
+                   help="tuning box of each Ki as factors of its initial value (default 0.25,4)")
     d.add_argument("--anti-windup", choices=("clamping", "back_calculation", "none"), default=_default("anti_windup"),
                    help=_help("anti_windup"))
     d.add_argument("--seed", type=int, default=_default("seed"), help=f"{_help('seed')} (default {_default('seed')})")
@@ -100,6 +108,16 @@ def _parser() -> argparse.ArgumentParser:
     return p
 
 
+def _factor_pair(text: str) -> tuple[float, float]:
+    try:
+        lo, hi = (float(v) for v in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected LO,HI (two numbers), got {text!r}") from None
+    if not (0 < lo < hi):
+        raise argparse.ArgumentTypeError(f"expected 0 < LO < HI, got {text!r}")
+    return lo, hi
+
+
 def _design(args) -> int:
     import json
     import logging
@@ -112,6 +130,10 @@ def _design(args) -> int:
         "out_dir": args.out, "preset": args.preset, "seed": args.seed, "anti_windup": args.anti_windup,
         "jit": not args.no_jit, "resume": not args.fresh, "n_mesh": args.n_mesh, "budget": args.budget,
     }
+    for flag, name in (("dt", "dt_control_s"), ("max_horizon", "max_horizon"), ("kp_box", "kp_factors"),
+                       ("ki_box", "ki_factors")):
+        if getattr(args, flag) is not None:
+            options[name] = getattr(args, flag)
     if args.goals is not None:
         options["goals"] = args.goals
     if args.no_cache:

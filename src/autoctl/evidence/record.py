@@ -170,6 +170,9 @@ class EvidenceRecord(_Model):
     robustness: dict[str, Any] | None = Field(
         default=None, description="margins of baseline and optimized on the linearization (analysis.robustness)")
     cv_changes: dict[str, Any] | None = Field(default=None, description="per-CV change, baseline to optimized")
+    plant_analysis: dict[str, Any] | None = Field(
+        default=None, description="linearization (eigenvalues, open-loop stability, steady-state gains), time scales "
+        "in the model's unit, settling rule, and per replay the linearized closed loop and set-point offsets")
     time_unit: str = Field("s", description="unit of every time in the record and the trajectories")
     signals: list[SignalInfo] = Field(default_factory=list, description="every channel, for the report")
     goals: dict[str, Any] | None = Field(None, description="design goals and per-goal verdicts, if any")

@@ -171,6 +171,7 @@ def run_design_generation(
     run = _GenerationRun(plant, backend, Path(workdir), dict(metadata), options,
                          ArtifactCache(cache_dir) if cache_dir is not None else None, limits, on_attempt,
                          {"plant_path": plant.source_path, "dt_control_s": options.dt_control_s,
+                          "rk4_substeps": options.rk4_substeps,
                           "solve_steady_state": solve_steady_state, "plant_description": describe_plant(plant)},
                          on_request=on_request)
     if results is not None:
@@ -228,7 +229,8 @@ class _GenerationRun:
         """A trusted, user-supplied strategy: run in-process, validate its result like any other."""
         from ..strategies.context import StrategyContext
 
-        ctx = StrategyContext.from_plant(self.plant, dt_control_s=self.options.dt_control_s)
+        ctx = StrategyContext.from_plant(self.plant, dt_control_s=self.options.dt_control_s,
+                                        rk4_substeps=self.options.rk4_substeps)
         upstream = self.upstream(strategy)
         raw = strategy.run(ctx, *[_as_json(upstream[name]) for name in strategy.reads])
         raw = json.loads(json.dumps(_as_json(raw), default=float))

@@ -224,13 +224,14 @@ def _plant_description(context_spec: Mapping[str, Any]) -> dict[str, Any] | None
     spec = dict(context_spec)
     if not spec:
         return None
-    unknown = sorted(set(spec) - {"plant_path", "plant_description", "dt_control_s", "solve_steady_state"})
+    unknown = sorted(set(spec) - {"plant_path", "plant_description", "dt_control_s", "rk4_substeps", "solve_steady_state"})
     if unknown or "plant_path" not in spec:
         raise UserInputError("context_spec", f"unknown or missing keys: {unknown or ['plant_path']}",
                              "pass {'plant_path', 'plant_description', 'dt_control_s', 'solve_steady_state'}.")
     if spec.get("plant_description") is not None:
         # The contract as data (autoctl.plant.description): the model file is not executed again.
-        return {"description": spec["plant_description"], "dt_control_s": float(spec.get("dt_control_s", 0.25))}
+        return {"description": spec["plant_description"], "dt_control_s": float(spec.get("dt_control_s", 0.25)),
+                "rk4_substeps": int(spec.get("rk4_substeps", 4))}
     path = Path(spec["plant_path"])
     try:
         text = path.read_text(encoding="utf-8")
@@ -240,6 +241,7 @@ def _plant_description(context_spec: Mapping[str, Any]) -> dict[str, Any] | None
         "source": text,
         "filename": path.name,
         "dt_control_s": float(spec.get("dt_control_s", 0.25)),
+        "rk4_substeps": int(spec.get("rk4_substeps", 4)),
         "solve_steady_state": bool(spec.get("solve_steady_state", False)),
     }
 

@@ -40,9 +40,11 @@ class DesignConfig(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True, arbitrary_types_allowed=True)
 
     out_dir: Path | None = Field(None, description="run folder (default autoctl-runs/<plant name>)")
-    preset: Literal["paper", "simc"] = Field(
-        DesignOptions.preset, description=f"initial gains: the paper's Kp = {PAPER_KP:g}, Ki = {PAPER_KI:g} per loop, "
-        "or SIMC from probe fits")
+    preset: Literal["auto", "paper", "simc"] = Field(
+        "auto", description="auto: time scales, initial gains (SIMC / unstable-process rules, detuned until the "
+        "linearized loop is stable) and settling against the set-point, all from the plant; paper: the paper's "
+        f"Kp = {PAPER_KP:g}, Ki = {PAPER_KI:g} per loop, fixed time scales and final-level settling; simc: "
+        "plant time scales and SIMC from probe fits")
     seed: StrictInt = Field(0, ge=0, description="tuning seed (the same inputs and seed repeat the run exactly)")
     budget: StrictInt | None = Field(
         None, ge=1, description=f"total tuning evaluations (default: the fixed design points + "
@@ -58,12 +60,25 @@ class DesignConfig(BaseModel):
         None, description="Strategy objects replacing built-in pieces by name or adding pieces "
         "(or trusted functions by piece name)")
     backend_options: dict[str, Any] = Field(default_factory=dict, description="keyword options for the backend")
-    dt_control_s: StrictFloat = Field(DesignOptions.dt_control_s, gt=0, allow_inf_nan=False, description="control interval [s]")
-    rk4_substeps: StrictInt = Field(EngineSettings.rk4_substeps, ge=1, description="RK4 substeps per control interval")
-    kp_factors: tuple[StrictFloat, StrictFloat] = Field(
-        PAPER_KP_FACTORS, description="local box of every Kp, as (low, high) factors of its initial value")
-    ki_factors: tuple[StrictFloat, StrictFloat] = Field(
-        PAPER_KI_FACTORS, description="local box of every Ki, as (low, high) factors of its initial value")
+    dt_control_s: StrictFloat | None = Field(
+        None, gt=0, allow_inf_nan=False, description="control interval in the model's time unit "
+        "(default: from the plant; 0.25 with preset 'paper'; also MODEL_METADATA.control.dt)")
+    rk4_substeps: StrictInt | None = Field(
+        None, ge=1, description="RK4 substeps per control interval (default: from the plant's fastest mode; 4 with "
+        "'paper')")
+    max_horizon: float | None = Field(
+        None, gt=0, allow_inf_nan=False, description="longest closed-loop settling window in the model's time unit "
+        "(default: 200 x the slowest relevant time constant; 2000 with 'paper')")
+    probe_horizon: float | None = Field(
+        None, gt=0, allow_inf_nan=False, description="longest open-loop probe window in the model's time unit")
+    settling_band: float | None = Field(
+        None, gt=0, lt=1, description="settling band as a fraction of the set-point step (default 0.02)")
+    kp_factors: tuple[StrictFloat, StrictFloat] | None = Field(
+        None, description=f"local box of every Kp, as (low, high) factors of its initial value (default "
+        f"{PAPER_KP_FACTORS})")
+    ki_factors: tuple[StrictFloat, StrictFloat] | None = Field(
+        None, description=f"local box of every Ki, as (low, high) factors of its initial value (default "
+        f"{PAPER_KI_FACTORS})")
     tuning_options: dict[str, Any] = Field(default_factory=dict, description="further TuningConfig fields")
     resume: StrictBool = Field(True, description="continue an interrupted run in out_dir")
     progress: Callable | None = Field(None, description="f(record, total), called after every evaluation")
@@ -87,6 +102,13 @@ class DesignConfig(BaseModel):
     frequency_analyzer: Callable | None = Field(
         None, description="f(plant, spec, dt_control_s) -> (theta -> FrequencyFigures) for frequency-domain "
         "goals (default: autoctl.analysis.robustness)")
+
+    @field_validator("kp_factors", "ki_factors")
+    @classmethod
+    def _factors_ordered(cls, value):
+        if value is not None and not (0 < value[0] < value[1]):
+            raise ValueError("must be (low, high) with 0 < low < high")
+        return value
 
     @field_validator("out_dir", mode="before")
     @classmethod

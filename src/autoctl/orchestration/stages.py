@@ -58,6 +58,7 @@ from ..runfolder import EvaluationLog, check_out_dir
 from ..tuning.box import PAPER_KI_FACTORS, PAPER_KP_FACTORS
 from . import assessment, folder
 from .config import DesignConfig
+from .time_plan import TimePlan, plan_time_scales, plant_analysis
 
 if TYPE_CHECKING:
     from ..analysis.linear import LinearModel
@@ -73,6 +74,7 @@ class Loaded:
     plant: PlantContract
     backend: Backend
     out_dir: Path
+    plan: TimePlan  # time scales, settling rule and box of the preset (from the plant, or the paper's)
     goals: Any = None  # DesignGoals, or None for a design without goals
 
 
@@ -122,6 +124,7 @@ def plant_description(plant: PlantContract) -> dict:
     return {
         "name": plant.name,
         "description": plant.description,
+        "time_unit": plant.time_unit,
         "states": [{"name": s.name, "unit": s.unit, "scale": s.scale, "nominal": s.nominal,
                     "lower": s.lower, "upper": s.upper} for s in plant.states],
         "channels": {c.name: {"role": c.role, "unit": c.unit, "nominal": c.nominal, "lower": c.lower,
@@ -162,20 +165,34 @@ def load(plant: str | Path | PlantContract, backend: str | Backend, config: Desi
     backend_obj = resolve_backend(backend, **config.backend_options)
     backend_obj.preflight()
     sink.stage_finished("load", time.perf_counter() - t0, contract.name)
-    return Loaded(contract, backend_obj, out_dir, goals)
+    plan = plan_time_scales(contract, config.preset, config.model_dump())
+    return Loaded(contract, backend_obj, out_dir, plan=plan, goals=goals)
 
 
 def control_interval(config: DesignConfig, loaded: Loaded | None = None) -> float:
-    """``dt_control_s``: as set, else the default, made finer where a settling goal needs it."""
-    if loaded is None or loaded.goals is None or "dt_control_s" in config.model_fields_set:
-        return config.dt_control_s
-    return goal_stage.control_interval(loaded.goals, loaded.plant, config.dt_control_s)
+    """The control interval: the preset's (from the plant, or the paper's 0.25, unless set), made finer where
+    a settling goal needs it."""
+    if loaded is None:
+        return config.dt_control_s if config.dt_control_s is not None else DesignOptions.dt_control_s
+    base = float(loaded.plan.time_scales.dt_control)
+    if loaded.goals is None or "dt_control_s" in config.model_fields_set:
+        return base
+    return goal_stage.control_interval(loaded.goals, loaded.plant, base)
 
 
 def design_options(config: DesignConfig, loaded: Loaded | None = None) -> DesignOptions:
-    """The choices the strategies see, from the design's configuration."""
-    return DesignOptions(preset=config.preset, anti_windup=config.anti_windup,
-                         dt_control_s=control_interval(config, loaded))
+    """The choices the strategies see, from the design's configuration and the preset's time plan."""
+    if loaded is None:
+        return DesignOptions(preset=config.preset, anti_windup=config.anti_windup,
+                             dt_control_s=control_interval(config))
+    plan, ts = loaded.plan, loaded.plan.time_scales
+    return DesignOptions(
+        preset=config.preset, anti_windup=config.anti_windup, dt_control_s=control_interval(config, loaded),
+        rk4_substeps=int(ts.rk4_substeps), probe_max_horizon_s=float(ts.probe_horizon),
+        settling_band_fraction=plan.settling_band, settling_initial_horizon_s=float(ts.settling_initial_horizon),
+        settling_max_horizon_s=float(ts.settling_max_horizon), settling_rule=plan.settling_rule,
+        t_block_factor=plan.t_block_factor,
+    )
 
 
 def generate(loaded: Loaded, config: DesignConfig, stages: list[StageSummary], *, on_attempt=None,
@@ -221,6 +238,7 @@ def generate(loaded: Loaded, config: DesignConfig, stages: list[StageSummary], *
     record_stage(stages, loaded.out_dir, "generate", t0, {
         "backend": loaded.backend.name, "attempts": len(generation.attempts),
         "pairs": [p.model_dump() for p in generation.pairing.pairs], "t_block_s": generation.scenario.t_block_s,
+        "time_unit": loaded.plant.time_unit, "open_loop_unstable": generation.pairing.open_loop_unstable,
         "cached": all(a.cached for a in generation.attempts if a.backend != "hand-written"),
         **({"goal_scenario_note": note} if note else {}),
     })
@@ -236,10 +254,12 @@ def configure(loaded: Loaded, generation: GenerationOutcome, config: DesignConfi
     """
     t0 = time.perf_counter()
     spec = generation.controller_spec
-    engine_settings = EngineSettings(dt_control_s=control_interval(config, loaded), rk4_substeps=config.rk4_substeps,
+    plan = loaded.plan
+    engine_settings = EngineSettings(dt_control_s=control_interval(config, loaded),
+                                     rk4_substeps=int(plan.time_scales.rk4_substeps),
                                      jit=config.jit and loaded.plant.is_traceable)
     tuning = config.tuning_config(spec.n_parameters)
-    kp_factors, ki_factors = tuple(config.kp_factors), tuple(config.ki_factors)
+    kp_factors, ki_factors = plan.kp_factors, plan.ki_factors
     if loaded.goals is not None:  # goals may need gains far from the initial ones (unless the user set a box)
         if "kp_factors" not in config.model_fields_set:
             kp_factors = goal_stage.GOAL_KP_FACTORS
@@ -255,6 +275,9 @@ def configure(loaded: Loaded, generation: GenerationOutcome, config: DesignConfi
                                           requirements=requirements)
     configuration = {
         "backend": loaded.backend.name, "preset": config.preset, "anti_windup": config.anti_windup,
+        "settling_rule": plan.settling_rule, "settling_band": plan.settling_band,
+        "t_block_factor": plan.t_block_factor, "time_unit": loaded.plant.time_unit,
+        "time_scales": jsonable(plan.time_scales.as_dict()),
         "seed": config.seed, "budget": tuning.total_evaluations(spec.n_parameters), "n_mesh": config.n_mesh,
         "q": tuning.q,
         "engine": {"dt_control_s": engine_settings.dt_control_s, "rk4_substeps": engine_settings.rk4_substeps,
@@ -437,8 +460,11 @@ def report(loaded: Loaded, generation: GenerationOutcome, configured: Configured
         ),
         comparison=replayed.comparison,
         stages=stages,
-        time_unit="s",
+        time_unit=loaded.plant.time_unit,
         signals=signal_info(loaded.plant),
+        plant_analysis=plant_analysis(loaded.plant, loaded.plan, generation.controller_spec, generation.scenario,
+                                      {"baseline": replayed.baseline, "optimized": replayed.best},
+                                      step_n=design_options(config, loaded).scenario_step_n),
         **({} if assessed is None else assessed.evidence_fields()),
         goals=None if tuned.goals is None else tuned.goals.evidence(replayed, generation.controller_spec.theta_initial),
     )

@@ -67,6 +67,10 @@ class TaskSpec:
 
 
 
+#: Initial-gain presets: plant-derived rules (the design default), the paper's constants, SIMC from probe fits.
+PRESETS = ("auto", "paper", "simc")
+
+
 @dataclass(frozen=True)
 class DesignOptions:
     """Choices that shape the generated artifacts (they go to the backend as task values)."""
@@ -74,16 +78,25 @@ class DesignOptions:
     preset: str = "paper"
     anti_windup: str = "clamping"
     dt_control_s: float = 0.25
+    rk4_substeps: int = 4
     probe_step_n: float = ProbeSettings.step_n
     probe_max_horizon_s: float = ProbeSettings.max_horizon_s
     probe_max_excursion_n: float = ProbeSettings.max_excursion_n
     scenario_step_n: float = 0.1
     settling_band_fraction: float = 0.02
+    settling_initial_horizon_s: float = 50.0
     settling_max_horizon_s: float = 2000.0
+    #: "setpoint" (auto) or "final_level" (the paper's rule), see analysis/settling.py.
+    settling_rule: str = "final_level"
+    #: T_block as a multiple of the slowest measured settling time (1 in the paper).
+    t_block_factor: float = 1.0
 
     def __post_init__(self) -> None:
-        if self.preset not in ("paper", "simc"):
-            raise UserInputError("preset", f"unknown preset {self.preset!r}.", "use 'paper' or 'simc'.")
+        if self.preset not in PRESETS:
+            raise UserInputError("preset", f"unknown preset {self.preset!r}.", "use 'auto', 'paper' or 'simc'.")
+        if self.settling_rule not in ("setpoint", "final_level"):
+            raise UserInputError("settling_rule", f"unknown rule {self.settling_rule!r}.",
+                                 "use 'setpoint' or 'final_level'.")
         if self.anti_windup not in ("none", "clamping", "back_calculation"):
             raise UserInputError(
                 "anti_windup", f"unknown scheme {self.anti_windup!r}.", "use 'none', 'clamping' or 'back_calculation'."
@@ -112,6 +125,9 @@ def design_values(plant, options: DesignOptions) -> dict:
         "step_n": options.scenario_step_n,
         "band_fraction": options.settling_band_fraction,
         "max_horizon_s": options.settling_max_horizon_s,
+        "initial_horizon_s": options.settling_initial_horizon_s,
+        "settling_rule": options.settling_rule,
+        "t_block_factor": options.t_block_factor,
         "feedforward_names": ", ".join(feedforward_names(plant)),
     }
 

@@ -40,7 +40,9 @@ def check_controller_spec(spec: ControllerSpec, plant, pairing: PairingResult) -
         if lp.mv != expected:
             raise ArtifactRejected("semantics", f"loops[{i}]: {lp.cv} is paired with {expected}, not {lp.mv}.")
         gain = pairing.gain_matrix[cvs.index(lp.cv)][mvs.index(lp.mv)]
-        if np.sign(gain) != lp.sign:
+        # An unstable channel's stabilizing sign can be opposite to its steady-state gain (an odd number of
+        # unstable real poles); there the linearized closed-loop check, not the gain's sign, decides.
+        if np.sign(gain) != lp.sign and not getattr(pairing, "open_loop_unstable", False):
             raise ArtifactRejected(
                 "semantics", f"loops[{i}].sign is {lp.sign} but the probed gain {lp.cv}/{lp.mv} is {gain:.4g}."
             )
@@ -72,8 +74,12 @@ class ControllerSpecStrategy(Strategy):
             self.task = replace(CONTROLLER_SPEC, reads=tuple(reads))
 
     def task_values(self, plant, options: DesignOptions) -> dict:
-        preset_text = (f"Kp = {PAPER_KP} and Ki = {PAPER_KI} per loop (the paper's conservative preset)"
-                       if options.preset == "paper" else "SIMC PI gains fitted from the probe responses (ctx.simc_pi)")
+        preset_text = {
+            "paper": f"Kp = {PAPER_KP} and Ki = {PAPER_KI} per loop (the paper's conservative preset)",
+            "simc": "SIMC PI gains fitted from the probe responses (ctx.simc_pi)",
+            "auto": "gains from the plant's linearization: SIMC / unstable-process rules, detuned until the "
+                    "linearized loop with all loops closed is stable (ctx.auto_pi)",
+        }[options.preset]
         return {**super().task_values(plant, options), "paper_kp": PAPER_KP, "paper_ki": PAPER_KI,
                 "preset_text": preset_text}
 

@@ -21,6 +21,7 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from ..analysis.interaction import niederlinski_index, relative_gain_array
 from ..analysis.probes import ProbeSettings, step_gain_matrix
+from ..analysis.timescales import analyze_dynamics, linear_gain_matrices
 from ..errors import ArtifactRejected, AutoctlError
 from .base import DesignOptions, Strategy, TaskSpec
 
@@ -41,9 +42,11 @@ class PairingResult(BaseModel):
     disturbance_gain_matrix: list[list[float]] = Field(default_factory=list)
     rga: list[list[float]]
     niederlinski_index: float
-    probe: dict[str, Any] = Field(description="probe settings (step_n, max_horizon_s, ...)")
+    probe: dict[str, Any] = Field(description="probe settings (step_n, max_horizon_s, ...), or "
+                                  "{'method': 'linearization'} for gains from the linearization")
     probe_horizon_s: float
     rationale: str = ""
+    open_loop_unstable: bool = Field(default=False, description="set by the validator from the linearization")
 
     def mv_for(self, cv: str) -> str:
         return next(p.mv for p in self.pairs if p.cv == cv)
@@ -58,12 +61,13 @@ def _finite_matrix(name: str, M, shape) -> np.ndarray:
     return arr
 
 
-def validate_pairing(raw: Any, plant, *, dt_control_s: float = 0.25) -> PairingResult:
+def validate_pairing(raw: Any, plant, *, dt_control_s: float = 0.25, rk4_substeps: int = 4) -> PairingResult:
     """Schema, then :func:`check_pairing` (for direct calls and tests)."""
-    return PairingStrategy().validate(raw, plant, {}, DesignOptions(dt_control_s=dt_control_s))
+    return PairingStrategy().validate(raw, plant, {}, DesignOptions(dt_control_s=dt_control_s,
+                                                                    rk4_substeps=rk4_substeps))
 
 
-def check_pairing(result: PairingResult, plant, *, dt_control_s: float = 0.25) -> PairingResult:
+def check_pairing(result: PairingResult, plant, *, dt_control_s: float = 0.25, rk4_substeps: int = 4) -> PairingResult:
     """The semantic rules on a schema-valid pairing; returns it with recomputed evidence."""
     cvs, mvs = [c.name for c in plant.cvs], [c.name for c in plant.mvs]
     for p in result.pairs:
@@ -87,25 +91,38 @@ def check_pairing(result: PairingResult, plant, *, dt_control_s: float = 0.25) -
         raise ArtifactRejected("semantics", f"pairs: CVs {missing} have no MV; every CV needs one.")
     G = _finite_matrix("gain_matrix", result.gain_matrix, (len(cvs), len(mvs)))
     Gd = _finite_matrix("disturbance_gain_matrix", result.disturbance_gain_matrix, (len(cvs), plant.n_disturbances))
-    # Verify the evidence with the trusted probe at the declared settings.
+    dynamics = analyze_dynamics(plant)
+    if result.probe.get("method") == "linearization":
+        # Verify against the library's own linearization.
+        lin = linear_gain_matrices(dynamics)
+        G_ref, Gd_ref, horizon = lin["G_u"], lin["G_d"], float(lin["horizon_s"] or 0.0)
+        settings_dict = {"method": "linearization", "kind": lin["method"]}
+        if not np.allclose(G, G_ref, rtol=1e-6, atol=1e-9) or not np.allclose(Gd, Gd_ref, rtol=1e-6, atol=1e-9):
+            raise ArtifactRejected(
+                "semantics", "gain_matrix/disturbance_gain_matrix do not match the linearization's gains; report the "
+                "matrices ctx.linear_gains returns.")
+    else:
+        # Verify the evidence with the trusted probe at the declared settings.
+        try:
+            settings = ProbeSettings(**{k: float(v) for k, v in result.probe.items()})
+        except (TypeError, ValueError) as exc:
+            raise ArtifactRejected("semantics", f"probe: not valid probe settings ({exc}).") from None
+        if settings.dt_control_s != dt_control_s:
+            raise ArtifactRejected("semantics",
+                                   f"probe.dt_control_s is {settings.dt_control_s}, the design uses {dt_control_s}.")
+        try:
+            probe = step_gain_matrix(plant, settings, rk4_substeps=rk4_substeps)
+        except AutoctlError as exc:
+            raise ArtifactRejected("semantics", f"probe settings cannot be replayed: {exc}") from None
+        if not np.allclose(G, probe.G_u, rtol=1e-6, atol=1e-9) or not np.allclose(Gd, probe.G_d, rtol=1e-6, atol=1e-9):
+            raise ArtifactRejected(
+                "semantics",
+                "gain_matrix/disturbance_gain_matrix do not match held-step probes of the normalized plant at the "
+                f"declared probe settings ({settings.as_dict()}); report the matrices plant.probe_gains returns.",
+            )
+        G_ref, Gd_ref, horizon, settings_dict = probe.G_u, probe.G_d, probe.horizon_s, settings.as_dict()
     try:
-        settings = ProbeSettings(**{k: float(v) for k, v in result.probe.items()})
-    except (TypeError, ValueError) as exc:
-        raise ArtifactRejected("semantics", f"probe: not valid probe settings ({exc}).") from None
-    if settings.dt_control_s != dt_control_s:
-        raise ArtifactRejected("semantics", f"probe.dt_control_s is {settings.dt_control_s}, the design uses {dt_control_s}.")
-    try:
-        probe = step_gain_matrix(plant, settings)
-    except AutoctlError as exc:
-        raise ArtifactRejected("semantics", f"probe settings cannot be replayed: {exc}") from None
-    if not np.allclose(G, probe.G_u, rtol=1e-6, atol=1e-9) or not np.allclose(Gd, probe.G_d, rtol=1e-6, atol=1e-9):
-        raise ArtifactRejected(
-            "semantics",
-            "gain_matrix/disturbance_gain_matrix do not match held-step probes of the normalized plant at the "
-            f"declared probe settings ({settings.as_dict()}); report the matrices plant.probe_gains returns.",
-        )
-    try:
-        rga = relative_gain_array(probe.G_u)
+        rga = relative_gain_array(G_ref)
     except ValueError as exc:
         raise ArtifactRejected("semantics", f"gain_matrix: {exc}.") from None
     pairing = [mvs.index(result.mv_for(cv)) for cv in cvs]
@@ -117,12 +134,13 @@ def check_pairing(result: PairingResult, plant, *, dt_control_s: float = 0.25) -
     ordered = [Pair(cv=cv, mv=result.mv_for(cv)) for cv in cvs]
     return result.model_copy(update={
         "pairs": ordered,
-        "gain_matrix": probe.G_u.tolist(),
-        "disturbance_gain_matrix": probe.G_d.tolist(),
+        "gain_matrix": np.asarray(G_ref).tolist(),
+        "disturbance_gain_matrix": np.asarray(Gd_ref).tolist(),
         "rga": rga.tolist(),
-        "niederlinski_index": niederlinski_index(probe.G_u, pairing),
-        "probe_horizon_s": probe.horizon_s,
-        "probe": settings.as_dict(),
+        "niederlinski_index": niederlinski_index(G_ref, pairing),
+        "probe_horizon_s": horizon,
+        "probe": settings_dict,
+        "open_loop_unstable": dynamics.open_loop_unstable,
     })
 
 
@@ -139,4 +157,4 @@ class PairingStrategy(Strategy):
     offline_template = "pairing.py.j2"
 
     def check(self, result, plant, upstream, options: DesignOptions):
-        return check_pairing(result, plant, dt_control_s=options.dt_control_s)
+        return check_pairing(result, plant, dt_control_s=options.dt_control_s, rk4_substeps=options.rk4_substeps)
