@@ -49,7 +49,7 @@ def test_status_prints_once_when_nothing_runs(tmp_path):
     campaign = small_campaign(tmp_path)
     stream = io.StringIO()
     progress = watch(campaign, stream=stream, interval_s=0.01)
-    assert progress.pending == 4 and stream.getvalue().count("\n") == 1 and "stopped" in stream.getvalue()
+    assert progress.pending == 4 and stream.getvalue().count("\n") == 1 and "not started" in stream.getvalue()
 
 
 def test_status_stays_live_while_a_runner_holds_the_campaign(tmp_path):

@@ -91,7 +91,12 @@ def campaign_progress(campaign: Campaign, tasks: list[DesignTask] | None = None)
 
 def render(progress: CampaignProgress, width: int = 30) -> str:
     filled = int(round(width * progress.fraction))
-    state = "running" if progress.running else ("done" if progress.finished == progress.total else "stopped")
+    if progress.running:
+        state = "running"
+    elif progress.finished == progress.total:
+        state = "done"
+    else:
+        state = "not started" if progress.finished == progress.started == 0 else "stopped"
     started = "started" if progress.running else "interrupted"
     return (f"campaign [{'#' * filled}{'-' * (width - filled)}] {progress.finished}/{progress.total} designs "
             f"({progress.completed} completed, {progress.failed} failed, {progress.started} {started}, "
