@@ -1,6 +1,7 @@
 """The ``autoctl`` command line.
 
     autoctl design MODEL.py --backend template --out DIR [--budget N] [--preset paper|simc] [--seed S]
+                   [--quiet] [--json]
     autoctl report DIR
     autoctl campaign SPEC.toml [--scheduler tcp://host:8786] [--workers N] [--status]
 
@@ -69,7 +70,9 @@ def _parser() -> argparse.ArgumentParser:
     d.add_argument("--no-report", action="store_true", help="skip writing report.md/report.html")
     d.add_argument("--allow-weak-sandbox", action="store_true",
                    help="run an LLM's code even where this host cannot isolate it fully (see docs/threat-model.md)")
-    d.add_argument("--quiet", action="store_true", help="no progress bar")
+    d.add_argument("--quiet", action="store_true", help="no progress display (errors are still shown)")
+    d.add_argument("--json", action="store_true",
+                   help="print a machine-readable summary (JSON) on stdout instead of the table")
     d.add_argument("--trust-region", action=argparse.BooleanOptionalAction, default=None,
                    help="move the tuning box when the best gains lie on a face (default: on, except --preset paper)")
     d.add_argument("--penalize-fragile", action=argparse.BooleanOptionalAction, default=None,
@@ -97,25 +100,11 @@ def _parser() -> argparse.ArgumentParser:
     return p
 
 
-class _Progress:
-    """A one-line progress bar on stderr with the incumbent objective."""
-
-    def __init__(self, stream=sys.stderr, width: int = 28) -> None:
-        self.stream, self.width, self.t0 = stream, width, time.perf_counter()
-
-    def __call__(self, record, total: int) -> None:
-        done = record.index + 1
-        filled = int(self.width * done / max(total, 1))
-        bar = "#" * filled + "-" * (self.width - filled)
-        fail = " (failed)" if record.failed else ""
-        self.stream.write(f"\rtuning [{bar}] {done}/{total}  best J {record.incumbent:.4e}  "
-                          f"{record.phase:<7}{fail}  {time.perf_counter() - self.t0:5.1f} s")
-        if done >= total:
-            self.stream.write("\n")
-        self.stream.flush()
-
-
 def _design(args) -> int:
+    import json
+    import logging
+
+    from .cli_progress import NoticeHandler, make_progress
     from .orchestration.config import DesignConfig
     from .orchestration.design import design
 
@@ -131,8 +120,6 @@ def _design(args) -> int:
         options["backend_options"] = {"api_base": args.api_base}
     if args.allow_weak_sandbox:
         options["allow_weak_sandbox"] = True
-    if not args.quiet:
-        options["progress"] = _Progress()
     if args.trust_region is not None:
         options["trust_region"] = args.trust_region
     if args.penalize_fragile is not None:
@@ -142,21 +129,68 @@ def _design(args) -> int:
                                                     ("max_sensitivity_peak", args.max_ms)) if value is not None}
     if requirements:
         options["margin_requirements"] = requirements
-    config = DesignConfig.from_options(options)  # every value checked before any work starts
-    print(f"autoctl: designing a controller for {args.model} with the {args.backend} backend", file=sys.stderr)
-    result = design(args.model, args.backend, config=config)
+    sink = None
+    handler = None
+    if not args.quiet:
+        sink = make_progress(sys.stderr)
+        options["progress"] = sink
+        handler = NoticeHandler(sink)
+        logging.getLogger("autoctl").addHandler(handler)
+    try:
+        config = DesignConfig.from_options(options)  # every value checked before any work starts
+        if sink is not None:
+            print(f"autoctl: designing a controller for {args.model} with the {args.backend} backend", file=sys.stderr)
+        result = design(args.model, args.backend, config=config)
+        files = None
+        if not args.no_report:
+            t0 = time.perf_counter()
+            if sink is not None:
+                sink.stage_started("report", str(result.out_dir / "report"))
+            files = result.write_report()
+            if sink is not None:
+                sink.stage_finished("report", time.perf_counter() - t0)
+    finally:
+        if sink is not None:
+            sink.close()
+        if handler is not None:
+            logging.getLogger("autoctl").removeHandler(handler)
+    goals_unmet = result.goal_verdicts is not None and result.goals_met is not True
+    if args.json:
+        print(json.dumps(_summary(result, files), indent=1))
+        return EXIT_GOALS_UNMET if goals_unmet else EXIT_OK
     print(result.summary_table())
     pairs = ", ".join(f"{p.cv}<->{p.mv}" for p in result.pairing.pairs)
     print(f"pairing: {pairs}; evaluations: {len(result.tuning.records)}; evidence: {result.out_dir / 'evidence.json'}")
     if result.goal_verdicts is not None:
         _print_goals(result)
-    if not args.no_report:
-        files = result.write_report()
+    if files is not None:
         print(f"report: {getattr(files, 'markdown', files)}")
     if result.goal_verdicts is not None and result.goals_met is not True:
         print("autoctl: the design finished, but not every goal is met (exit 4)", file=sys.stderr)
         return EXIT_GOALS_UNMET
     return EXIT_OK
+
+
+def _summary(result, files) -> dict:
+    """The ``--json`` summary. Evaluation numbers are 1-based (``best_evaluation``), like the report;
+    ``best_index`` is the 0-based index of ``evidence.json``'s ``tuning.evaluations``."""
+    tuning = result.evidence.tuning
+    return {
+        "schema": "autoctl.design-summary/1",
+        "plant": result.plant.name,
+        "out_dir": str(result.out_dir),
+        "evidence": str(result.out_dir / "evidence.json"),
+        "report": None if files is None else str(getattr(files, "markdown", files)),
+        "pairing": [{"cv": p.cv, "mv": p.mv} for p in result.pairing.pairs],
+        "evaluations": len(tuning.evaluations),
+        "failed_evaluations": sum(e.failed for e in tuning.evaluations),
+        "best_evaluation": tuning.best_index + 1,
+        "best_index": tuning.best_index,
+        "objective": {"baseline": result.baseline_metrics.objective, "optimized": result.best_metrics.objective,
+                      "change_percent": result.improvement_percent},
+        "theta": {"baseline": result.evidence.comparison.baseline.theta,
+                  "optimized": result.evidence.comparison.optimized.theta},
+    }
 
 
 def _print_goals(result) -> None:

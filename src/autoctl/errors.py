@@ -41,6 +41,10 @@ class UserInputError(AutoctlError, ValueError):
         return (type(self), (self.field, self.problem, self.fix))
 
 
+class RunFolderError(UserInputError):
+    """The run folder (``--out``) cannot be used as asked: not writable, busy, or holding another run."""
+
+
 class PlantContractError(UserInputError):
     """The source model or its ``MODEL_METADATA`` violates the plant contract."""
 
@@ -89,6 +93,18 @@ class GenerationError(AutoctlError):
 
 class BackendError(AutoctlError):
     """A backend failed to answer (transport error, provider error, exhausted retries)."""
+
+
+class BackendAuthenticationError(BackendError):
+    """The provider refused the credentials (HTTP 401/403). Never retried: a retry cannot fix a key."""
+
+
+class BackendResponseError(BackendError):
+    """The provider answered, but not with a readable completion (e.g. HTTP 200 with a malformed body).
+
+    Never retried: a server that sends a broken body for a request tends to send it again, and each
+    try may be billed.
+    """
 
 
 class BackendUnavailable(BackendError, ImportError):

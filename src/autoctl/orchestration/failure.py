@@ -18,7 +18,8 @@ from typing import Any
 
 from .. import __version__
 from ..evidence.jsonable import jsonable
-from ..evidence.record import EvaluationLog, EvidenceRecord, FailureRecord, StageSummary
+from ..evidence.record import EvidenceRecord, FailureRecord, StageSummary
+from ..runfolder import EvaluationLog
 
 __all__ = ["DesignProgress"]
 
