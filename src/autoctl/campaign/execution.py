@@ -29,7 +29,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable
 
-from ..errors import AutoctlError, GenerationError, ScenarioError, UserInputError
+from ..errors import AutoctlError, GenerationError, RunFolderError, ScenarioError, UserInputError
 from ..evidence.atomic import atomic_write_text
 from .results import MARKER_NAME, collect_rows, is_finished, is_success, outcome_from_evidence, read_marker, run_dir_of, write_table
 from .spec import Campaign, DesignTask, LLMLimits, campaign_json
@@ -218,6 +218,8 @@ def execute_design(task_json: str, run_dir: str, key: str, limits_json: str) -> 
         try:
             result = run_design_task(task, folder, backend)
             status, error, outcome = "completed", None, outcome_from_evidence(result.evidence)
+        except RunFolderError:
+            raise  # busy (another process runs this design) or unwritable: not finished, retried, rerun
         except (UserInputError, GenerationError, ScenarioError) as exc:
             status, error, outcome = "failed", f"{type(exc).__name__}: {exc}", {}
         except AutoctlError:
