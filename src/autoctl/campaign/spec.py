@@ -317,13 +317,16 @@ def _check_design_options(campaign: Campaign, entry: DesignEntry, n_loops: int, 
     try:
         check_design_config(options, n_loops=n_loops)
     except UserInputError as exc:
-        head = exc.field.split(".")[0].split("(")[-1].rstrip("=.)")
+        # design()'s names read "budget", "budget (--budget)", "design(n_mesh_=...)", "tuning_options.x"
+        match = re.match(r"(?:design\()?([A-Za-z_]\w*)", exc.field)
+        head = match.group(1) if match else exc.field
         if head in ("budget", "preset", "seed"):
             field = f"{where}.{head}" if where else {"budget": f"budgets[{campaign.budgets.index(entry.budget)}]",
                                                       "preset": f"presets[{campaign.presets.index(entry.preset)}]",
                                                       "seed": f"seeds[{campaign.seeds.index(entry.seed)}]"}[head]
         else:
-            field = f"design_options.{exc.field.removeprefix('design(').rstrip('=.)')}"
+            rest = exc.field.split(" (")[0].removeprefix("design(").rstrip("=.)")
+            field = f"design_options.{rest}"
         raise UserInputError(field, exc.problem, exc.fix) from None
 
 
