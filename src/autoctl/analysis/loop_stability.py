@@ -103,6 +103,16 @@ def spec_stability(plant, spec, theta, dt: float, lin: LinearModel | None = None
 
     lin = lin if lin is not None else linearize(plant)
     theta = np.asarray(theta, float)
+    if getattr(spec, "pid_loops", None):
+        # PID loops carry filter states this PI matrix has no place for: the sampled closed loop of
+        # analysis.robustness (the same ZOH plant and controller as the engine) gives the eigenvalues.
+        import control
+
+        from .robustness import loop_systems, pi_loops_from_spec
+
+        P, K = loop_systems(lin, pi_loops_from_spec(spec, plant, theta), sample_time_s=dt)
+        closed = control.feedback(P * K, np.eye(P.noutputs))
+        return LoopStability(np.linalg.eigvals(np.asarray(closed.A)), float(dt))
     loops = [(lp.cv, lp.mv, lp.sign) for lp in spec.loops]
     kp = [theta[spec.parameter_index(i, "kp")] for i in range(len(loops))]
     ki = [theta[spec.parameter_index(i, "ki")] for i in range(len(loops))]

@@ -1,4 +1,4 @@
-"""Stability and robustness of a decentralized PI controller on the linearized plant.
+"""Stability and robustness of a decentralized PI (or PID) controller on the linearized plant.
 
 Given the linearization of the normalized plant at its nominal point (:class:`LinearModel`, from
 :func:`autoctl.analysis.linear.linearize`) and the PI gains of each loop, this module computes
@@ -14,6 +14,11 @@ from the exact frequency response, see :func:`_loop_margins` for why):
 The controller is the one the engine runs (:mod:`autoctl.controller.pi`), in normalized units::
 
     e = r_n[cv] - y_n[cv],   u_n[mv] = u_ff + sign * (Kp * e + Ki * I),   dI/dt = e
+
+A PID loop (``kd > 0``) adds the filtered derivative on the measurement,
+``- sign * Kd s / (Tf s + 1) y`` (discrete: its zero-order-hold equivalent, as the engine runs it).
+With ``r = 0`` that is ``+ sign * Kd s / (Tf s + 1) e``, so for eigenvalues and margins (which do
+not depend on where the set-point enters) the derivative acts on ``e`` here.
 
 Feedforward acts on set-points and measured disturbances only, so it does not move a closed-loop
 eigenvalue and is left out; so are actuator limits and anti-windup (small-signal analysis).
@@ -81,6 +86,9 @@ class PILoop:
         kp: proportional gain (dimensionless, normalized MV per normalized CV), >= 0.
         ki: integral gain, 1 / model time unit, >= 0 (0 gives a P-only loop).
         name: a label for reports, e.g. ``"T_out<-F_fuel"``.
+        kd: derivative gain, normalized MV x time unit per normalized CV, >= 0 (0: a PI loop).
+        derivative_filter_s: the derivative filter's time constant ``Tf`` (model time unit), > 0;
+            required when ``kd > 0``.
     """
 
     cv_index: int
@@ -89,14 +97,25 @@ class PILoop:
     kp: float
     ki: float
     name: str = ""
+    kd: float = 0.0
+    derivative_filter_s: float | None = None
 
     def __post_init__(self) -> None:
         if self.sign not in (1, -1):
             raise UserInputError("PILoop.sign", f"must be +1 or -1, got {self.sign!r}.")
-        for label, value in (("kp", self.kp), ("ki", self.ki)):
+        for label, value in (("kp", self.kp), ("ki", self.ki), ("kd", self.kd)):
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
                 raise UserInputError(f"PILoop.{label}", f"must be a finite number >= 0, got {value!r}.",
                                      "gains are magnitudes; the loop sign carries the direction.")
+        if self.kd > 0:
+            tf = self.derivative_filter_s
+            if not (isinstance(tf, (int, float)) and math.isfinite(tf) and tf > 0):
+                raise UserInputError("PILoop.derivative_filter_s", f"must be a positive number when kd > 0, got {tf!r}.",
+                                     "give the derivative filter's time constant Tf (e.g. Td / 10).")
+
+    @property
+    def has_derivative(self) -> bool:
+        return self.kd > 0
 
 
 @dataclass(frozen=True)
@@ -239,10 +258,17 @@ def pi_loops_from_spec(spec, plant, theta: Sequence[float] | None = None) -> tup
         raise UserInputError("theta", f"has {theta_arr.size} entries, the controller has {spec.n_parameters}.")
     cv_index = {c.name: j for j, c in enumerate(plant.cvs)}
     mv_index = {m.name: j for j, m in enumerate(plant.mvs)}
+    pid = set(getattr(spec, "pid_loops", ()))
+
+    def derivative(i: int, lp) -> dict:
+        if i not in pid:
+            return {}
+        return {"kd": float(theta_arr[spec.parameter_index(i, "kd")]), "derivative_filter_s": lp.derivative_filter_s}
+
     return tuple(
         PILoop(cv_index=cv_index[lp.cv], mv_index=mv_index[lp.mv], sign=int(lp.sign),
                kp=float(theta_arr[spec.parameter_index(i, "kp")]), ki=float(theta_arr[spec.parameter_index(i, "ki")]),
-               name=f"{lp.cv}<-{lp.mv}")
+               name=f"{lp.cv}<-{lp.mv}", **derivative(i, lp))
         for i, lp in enumerate(spec.loops)
     )
 
@@ -286,13 +312,18 @@ def loop_systems(linear: LinearModel, loops: Sequence[PILoop], *, sample_time_s:
         lp = loops[i]
         Ck[lp.mv_index, state] = lp.sign * lp.ki
         Bk[state, lp.cv_index] = 1.0
+    if sample_time_s is not None:
+        dt = float(sample_time_s)
+        if not (math.isfinite(dt) and dt > 0):
+            raise UserInputError("sample_time_s", f"must be a positive number, got {sample_time_s!r}.")
+    derivative = [i for i, lp in enumerate(loops) if lp.has_derivative]
+    if derivative:
+        return _plant_system(linear, sample_time_s), _pid_controller(loops, n_cv, n_mv, integrating, derivative,
+                                                                     sample_time_s)
     if sample_time_s is None:
         P = control.ss(linear.A, linear.B, linear.C, linear.D)
         K = control.ss(np.zeros((n_l, n_l)), Bk, Ck, Dk)
         return P, K
-    dt = float(sample_time_s)
-    if not (math.isfinite(dt) and dt > 0):
-        raise UserInputError("sample_time_s", f"must be a positive number, got {sample_time_s!r}.")
     P = control.c2d(control.ss(linear.A, linear.B, linear.C, np.zeros_like(linear.D)), dt, method="zoh")
     if np.any(linear.D):
         # The engine measures y[k] = h(x[k], u[k-1]): feedthrough arrives one interval late.
@@ -300,6 +331,66 @@ def loop_systems(linear: LinearModel, loops: Sequence[PILoop], *, sample_time_s:
         P = P + delay
     K = control.ss(np.eye(n_l), Bk * dt, Ck, Dk, dt)  # I[k+1] = I[k] + dt e[k]
     return P, K
+
+
+def _plant_system(linear: LinearModel, sample_time_s: float | None):
+    """``P`` as :func:`loop_systems` builds it (ZOH and the feedthrough delay when sampled)."""
+    import control
+
+    if sample_time_s is None:
+        return control.ss(linear.A, linear.B, linear.C, linear.D)
+    dt = float(sample_time_s)
+    n_cv, n_mv = linear.C.shape[0], linear.B.shape[1]
+    P = control.c2d(control.ss(linear.A, linear.B, linear.C, np.zeros_like(linear.D)), dt, method="zoh")
+    if np.any(linear.D):
+        P = P + control.ss(np.zeros((n_mv, n_mv)), np.eye(n_mv), linear.D, np.zeros((n_cv, n_mv)), dt)
+    return P
+
+
+def _derivative_filter(tf: float, dt: float | None) -> tuple[float, float]:
+    """``(a, b)`` of the filter state ``w' = a w + b e`` (continuous) or ``w+ = a w + b e`` (ZOH)."""
+    if dt is None:
+        return -1.0 / tf, 1.0 / tf
+    a = math.exp(-dt / tf)
+    return a, 1.0 - a
+
+
+def _pid_controller(loops: Sequence[PILoop], n_cv: int, n_mv: int, integrating: Sequence[int],
+                    derivative: Sequence[int], dt: float | None):
+    """``K`` (MVs x CVs, error in) with integrator states, then one filter state per PID loop.
+
+    The filter ``w`` tracks ``e`` (``w' = (e - w) / Tf``) and the derivative term is
+    ``sign * Kd (e - w) / Tf``, i.e. ``sign * Kd s / (Tf s + 1) e``; sampled, both are the ZOH
+    equivalent the engine runs (:mod:`autoctl.controller.pi`).
+    """
+    import control
+
+    n_i, n_f = len(integrating), len(derivative)
+    n = n_i + n_f
+    A, B, C, D = np.zeros((n, n)), np.zeros((n, n_cv)), np.zeros((n_mv, n)), np.zeros((n_mv, n_cv))
+    if dt is not None:
+        A[:n_i, :n_i] = np.eye(n_i)
+    for lp in loops:
+        D[lp.mv_index, lp.cv_index] = lp.sign * lp.kp
+    for state, i in enumerate(integrating):
+        lp = loops[i]
+        C[lp.mv_index, state] = lp.sign * lp.ki
+        B[state, lp.cv_index] = 1.0 if dt is None else dt
+    for k, i in enumerate(derivative):
+        lp, state = loops[i], n_i + k
+        a, b = _derivative_filter(float(lp.derivative_filter_s), dt)
+        A[state, state], B[state, lp.cv_index] = a, b
+        gain = lp.sign * lp.kd / float(lp.derivative_filter_s)
+        C[lp.mv_index, state] = -gain
+        D[lp.mv_index, lp.cv_index] += gain
+    return control.ss(A, B, C, D) if dt is None else control.ss(A, B, C, D, dt)
+
+
+def _single_loop_controller(lp: PILoop, dt: float | None):
+    """One loop's PID controller (1 x 1), as :func:`_pid_controller` builds it."""
+    single = PILoop(cv_index=0, mv_index=0, sign=lp.sign, kp=lp.kp, ki=lp.ki, kd=lp.kd,
+                    derivative_filter_s=lp.derivative_filter_s)
+    return _pid_controller([single], 1, 1, [0] if lp.ki > 0 else [], [0], dt)
 
 
 def _unstable(poles: np.ndarray, discrete: bool) -> np.ndarray:
@@ -331,6 +422,10 @@ def _frequency_grid(P, K, loops: Sequence[PILoop], dt: float | None) -> np.ndarr
             corners.append(lp.ki / lp.kp)
         if dt is None:
             corners.append(lp.kp * abs(float(high_frequency_gain[lp.cv_index, lp.mv_index])))
+        if lp.has_derivative:
+            # The filter's corner, and where the filtered derivative's high-frequency gain crosses.
+            tf = float(lp.derivative_filter_s)
+            corners += [1.0 / tf, lp.kd / tf * abs(float(high_frequency_gain[lp.cv_index, lp.mv_index]))]
     corners = np.array([c for c in corners if np.isfinite(c) and c > 0] or [1.0])
     low, high = corners.min() / 1e4, corners.max() * 1e4
     if dt is not None:
@@ -491,7 +586,9 @@ def analyze_robustness(
         K_others.D[lp.mv_index, :] = 0.0
         P_others = control.feedback(P, K_others)  # y from u with the other loops closed
         Pii = P_others[lp.cv_index, lp.mv_index]
-        if lp.ki > 0:
+        if lp.has_derivative:
+            ctrl = _single_loop_controller(lp, sample_time_s)
+        elif lp.ki > 0:
             ctrl = control.ss(np.eye(1) if discrete else np.zeros((1, 1)),
                               [[sample_time_s if discrete else 1.0]], [[lp.sign * lp.ki]], [[lp.sign * lp.kp]], K.dt)
         else:

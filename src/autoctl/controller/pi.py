@@ -5,7 +5,8 @@ The controller is called once per control interval by the closed-loop engine::
     controller_step(theta, c, y_n, r_n, d_n, t) -> (u_n, c_next, u_cmd_n)
 
 ``theta`` is the parameter vector (layout from the spec), ``c`` the controller state (one error
-integrator per loop), ``y_n``/``r_n``/``d_n`` the measured CVs, set-points and measured disturbances
+integrator per loop, then one derivative-filter state per PID loop, see
+:mod:`autoctl.controller.spec`), ``y_n``/``r_n``/``d_n`` the measured CVs, set-points and measured disturbances
 (normalized), ``t`` the time in the model's unit; ``u_n`` is the applied (saturated) MV vector and
 ``u_cmd_n`` the unsaturated command (used for saturation metrics). An *open-loop* controller with the
 same signature passes a manual MV signal through; it is how probes share the one simulation path.
@@ -40,11 +41,12 @@ def _feedforward_env(nplant: NormalizedPlant, y_n, r_n, d_n, t, coordinates: str
 
 
 def build_controller_step(spec: ControllerSpec, nplant: NormalizedPlant, dt_control_s: float) -> ca.Function:
-    """The decentralized PI law of ``spec`` as a CasADi SX function (see module docstring)."""
+    """The decentralized PI(D) law of ``spec`` as a CasADi SX function (see module docstring)."""
     p = nplant.plant
     spec.check_against(p)
     n_loops, n_theta = len(spec.loops), spec.n_parameters
-    theta, c = ca.SX.sym("theta", n_theta), ca.SX.sym("c", n_loops)
+    pid_loops = spec.pid_loops
+    theta, c = ca.SX.sym("theta", n_theta), ca.SX.sym("c", spec.n_controller_states)
     y_n, r_n = ca.SX.sym("y_n", p.n_cvs), ca.SX.sym("r_n", p.n_cvs)
     d_n, t = ca.SX.sym("d_n", p.n_disturbances), ca.SX.sym("t")
     mv_index = {m.name: j for j, m in enumerate(p.mvs)}
@@ -63,12 +65,22 @@ def build_controller_step(spec: ControllerSpec, nplant: NormalizedPlant, dt_cont
     u_cmd = list(u_ff)
     c_next = []
     loop_terms = []
+    filter_next = []
     for i, lp in enumerate(spec.loops):
         kp = theta[spec.parameter_index(i, "kp")]
         ki = theta[spec.parameter_index(i, "ki")]
         e = r_n[cv_index[lp.cv]] - y_n[cv_index[lp.cv]]
         j = mv_index[lp.mv]
-        u_cmd[j] = u_ff[j] + lp.sign * (kp * e + ki * c[i])
+        if i in pid_loops:
+            # Derivative on the measurement through the ZOH-discretized first-order filter.
+            kd = theta[spec.parameter_index(i, "kd")]
+            tf = float(lp.derivative_filter_s)
+            f = c[n_loops + pid_loops.index(i)]
+            y = y_n[cv_index[lp.cv]]
+            u_cmd[j] = u_ff[j] + lp.sign * (kp * e + ki * c[i] - kd * (y - f) / tf)
+            filter_next.append(f + (1.0 - np.exp(-dt_control_s / tf)) * (y - f))
+        else:
+            u_cmd[j] = u_ff[j] + lp.sign * (kp * e + ki * c[i])
         loop_terms.append((i, j, e, kp, ki))
 
     u_cmd_vec = ca.vertcat(*u_cmd)
@@ -97,7 +109,7 @@ def build_controller_step(spec: ControllerSpec, nplant: NormalizedPlant, dt_cont
     return ca.Function(
         "controller_step",
         [theta, c, y_n, r_n, d_n, t],
-        [u_sat, ca.vertcat(*c_next), u_cmd_vec],
+        [u_sat, ca.vertcat(*c_next, *filter_next), u_cmd_vec],
         ["theta", "c", "y_n", "r_n", "d_n", "t"],
         ["u_n", "c_next", "u_cmd_n"],
     )
@@ -121,5 +133,19 @@ def build_open_loop_step(nplant: NormalizedPlant) -> ca.Function:
     )
 
 
-def initial_controller_state(spec: ControllerSpec | None) -> np.ndarray:
-    return np.zeros(0 if spec is None else len(spec.loops))
+def initial_controller_state(spec: ControllerSpec | None, y0_n=None, cv_names=None) -> np.ndarray:
+    """Integrators at zero; each PID loop's filter state at its CV's first measurement ``y0_n``.
+
+    Starting the filter at the measurement means the derivative term starts at zero (no kick from
+    the filter's own transient). ``y0_n`` and ``cv_names`` are needed only for a spec with PID loops.
+    """
+    if spec is None:
+        return np.zeros(0)
+    pid_loops = spec.pid_loops
+    if not pid_loops:
+        return np.zeros(len(spec.loops))
+    if y0_n is None or cv_names is None:
+        raise ValueError("initial_controller_state: a PID spec needs the first measurement y0_n and cv_names")
+    y0 = np.asarray(y0_n, float).ravel()
+    filters = [y0[list(cv_names).index(spec.loops[i].cv)] for i in pid_loops]
+    return np.concatenate([np.zeros(len(spec.loops)), filters])

@@ -18,6 +18,18 @@ The control law of loop ``i`` (CV ``c``, MV ``m``), in normalized coordinates, i
 
 with ``I`` in normalized error × seconds, ``Kp`` dimensionless and ``Ki`` in 1/s. ``sign`` is the
 sign of the steady-state gain from ``m`` to ``c`` so that positive gains act in the right direction.
+
+A loop with a ``kd`` parameter is a PID loop: derivative on the measurement (no kick on a set-point
+step) through a first-order filter of time constant ``Tf = loop.derivative_filter_s``, discretized
+step-invariantly (zero-order hold) on the engine's control interval ``dt``::
+
+    a      = exp(-dt / Tf)
+    D      = Kd * (y_n[c] - F) / Tf              # filtered dy/dt, normalized CV per s, times Kd
+    u_cmd  = u_ff_n[m] + sign * (Kp * e + Ki * I - D)
+    F     += (1 - a) * (y_n[c] - F)              # filter state, starts at the first measurement
+
+which is exactly the ZOH equivalent of ``Kd s / (Tf s + 1)`` acting on ``-y``. ``Kd`` is in
+normalized MV × s per normalized CV. Loops without ``kd`` are PI, compiled exactly as before.
 """
 
 from __future__ import annotations
@@ -41,6 +53,9 @@ class Loop(_Model):
     cv: str
     mv: str
     sign: Literal[1, -1] = Field(description="sign of the steady-state gain d(cv)/d(mv)")
+    derivative_filter_s: float | None = Field(
+        default=None, gt=0, description="PID loops only: the derivative filter's time constant Tf (model time unit)"
+    )
 
 
 class ParameterSpec(_Model):
@@ -48,7 +63,7 @@ class ParameterSpec(_Model):
 
     name: str
     loop: int = Field(ge=0, description="index into ControllerSpec.loops")
-    kind: Literal["kp", "ki"]
+    kind: Literal["kp", "ki", "kd"]
     initial: float
     lower: float = Field(description="global admissible lower bound")
     upper: float = Field(description="global admissible upper bound")
@@ -114,6 +129,14 @@ class ControllerSpec(_Model):
         missing = [(i, k) for i in range(len(self.loops)) for k in ("kp", "ki") if (i, k) not in seen]
         if missing:
             raise ValueError(f"parameters: missing {['%s of loop %d' % (k, i) for i, k in missing]}")
+        for i, lp in enumerate(self.loops):
+            has_kd = (i, "kd") in seen
+            if has_kd and lp.derivative_filter_s is None:
+                raise ValueError(f"loops[{i}].derivative_filter_s: a loop with a kd parameter needs its derivative "
+                                 "filter time constant (e.g. Td / 10 with Td = Kd / Kp)")
+            if not has_kd and lp.derivative_filter_s is not None:
+                raise ValueError(f"loops[{i}].derivative_filter_s: set on a loop without a kd parameter; "
+                                 "add a kd parameter or remove the filter")
         names = [p.name for p in self.parameters]
         if len(set(names)) != len(names):
             raise ValueError("parameters: names must be unique")
@@ -144,9 +167,20 @@ class ControllerSpec(_Model):
         return np.array([p.upper for p in self.parameters], float)
 
     @property
+    def pid_loops(self) -> list[int]:
+        """Indices of the loops with derivative action (a ``kd`` parameter), in loop order."""
+        kinds = {(p.loop, p.kind) for p in self.parameters}
+        return [i for i in range(len(self.loops)) if (i, "kd") in kinds]
+
+    @property
+    def n_controller_states(self) -> int:
+        """One integrator per loop, then one derivative-filter state per PID loop."""
+        return len(self.loops) + len(self.pid_loops)
+
+    @property
     def controller_state_names(self) -> list[str]:
-        """One error integrator per loop (normalized error × s)."""
-        return [f"I_{lp.cv}" for lp in self.loops]
+        """One error integrator per loop (normalized error × s), then each PID loop's filter state."""
+        return [f"I_{lp.cv}" for lp in self.loops] + [f"F_{self.loops[i].cv}" for i in self.pid_loops]
 
     def parameter_index(self, loop: int, kind: str) -> int:
         for j, p in enumerate(self.parameters):

@@ -7,7 +7,8 @@ Kept apart from the orchestrator so that ``design()`` only calls these few funct
   settling goals on (and to see whether the response stays settled);
 * ``GOAL_KP_FACTORS`` / ``GOAL_KI_FACTORS``: the wider default tuning box of a design with goals;
 * :func:`tune_to_goals`: the constrained tuner on :class:`~autoctl.goals.evaluation.GoalEvaluator`;
-* :func:`goals_evidence`: the ``goals`` section of evidence.json (definition, verdicts, infeasibility).
+* :func:`goals_evidence`: the ``goals`` section of evidence.json (definition, verdicts, infeasibility);
+* :func:`controller_structure`: PI or PID per loop (:mod:`autoctl.controller.structure`), with the reason.
 """
 
 from __future__ import annotations
@@ -78,6 +79,24 @@ def goal_scenario(goals: DesignGoals | None, scenario, plant, dt_control_s: floa
     note = (f"segments lengthened from {scenario.t_block_s:g} to {longer.t_block_s:g} {plant.time_unit} "
             "to measure the settling goals")
     return longer, note
+
+
+def controller_structure(goals: DesignGoals, spec, plant, dt_control_s: float, linear=None):
+    """``(spec, record)``: the spec with PID where a loop's channel needs it, and one record per loop.
+
+    PI stays the default (the same spec object comes back); the record (``cv``, ``mv``,
+    ``structure``, ``reason``, ``unstable_poles``) goes into the generate stage's evidence. The PID
+    placement speed honours the loop's ``settling_time_max`` goal where one is set.
+    """
+    from ..analysis.linear import linearize
+    from ..controller.structure import with_structures
+
+    linear = linear if linear is not None else linearize(plant)
+    cv_names, mv_names = [c.name for c in plant.cvs], [m.name for m in plant.mvs]
+    settling = {cv: goals.smallest_settling_time_max([cv]) for cv in cv_names}
+    converted, choices = with_structures(spec, linear, cv_names, mv_names, dt_control_s,
+                                         settling_time_max={k: v for k, v in settling.items() if v is not None})
+    return converted, [c.as_dict() for c in choices]
 
 
 def tune_to_goals(evaluator: GoalEvaluator, box, config, *, history=(), on_evaluation=None, trust_region=None,

@@ -138,8 +138,11 @@ def tuning_box(spec, *, kp_factors=PAPER_KP_FACTORS, ki_factors=PAPER_KI_FACTORS
     """The paper's local box around ``spec``'s initial gains, clipped to its global ranges."""
     from ..tuning import local_box
 
-    return local_box(spec.theta_initial, [p.kind for p in spec.parameters], spec.theta_lower, spec.theta_upper,
-                     spec.parameter_names, kp_factors=kp_factors, ki_factors=ki_factors)
+    kinds = [p.kind for p in spec.parameters]
+    # A PID loop's Kd gets the Kp factors (both scale the loop's gain): only then, so PI boxes stay as they were.
+    other = {"kd": kp_factors} if "kd" in kinds else None
+    return local_box(spec.theta_initial, kinds, spec.theta_lower, spec.theta_upper,
+                     spec.parameter_names, kp_factors=kp_factors, ki_factors=ki_factors, other_factors=other)
 
 
 def load(plant: str | Path | PlantContract, backend: str | Backend, config: DesignConfig) -> Loaded:
@@ -235,12 +238,19 @@ def generate(loaded: Loaded, config: DesignConfig, stages: list[StageSummary], *
     scenario, note = goal_stage.goal_scenario(loaded.goals, generation.scenario, loaded.plant, options.dt_control_s)
     if note:
         generation = dataclasses.replace(generation, results={**generation.results, "scenario": scenario})
+    structure = None
+    if loaded.goals is not None:  # PI by default; PID where the channel needs it (goals.design_stage)
+        spec, structure = goal_stage.controller_structure(loaded.goals, generation.controller_spec, loaded.plant,
+                                                          options.dt_control_s)
+        if spec is not generation.controller_spec:
+            generation = dataclasses.replace(generation, results={**generation.results, "controller_spec": spec})
     record_stage(stages, loaded.out_dir, "generate", t0, {
         "backend": loaded.backend.name, "attempts": len(generation.attempts),
         "pairs": [p.model_dump() for p in generation.pairing.pairs], "t_block_s": generation.scenario.t_block_s,
         "time_unit": loaded.plant.time_unit, "open_loop_unstable": generation.pairing.open_loop_unstable,
         "cached": all(a.cached for a in generation.attempts if a.backend != "hand-written"),
         **({"goal_scenario_note": note} if note else {}),
+        **({"controller_structure": structure} if structure is not None else {}),
     })
     sink.stage_finished("generate", stages[-1].wall_time_s, f"{len(generation.attempts)} attempt(s)")
     return generation

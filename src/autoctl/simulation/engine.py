@@ -143,7 +143,8 @@ class ClosedLoopEngine:
             raise SpecError("scenario.duration_s", "is shorter than one control interval.")
         self.signals = exogenous_signals(scenario, self.nplant, settings.dt_control_s)
         self.n_theta = 0 if controller is None else controller.n_parameters
-        self.n_loops = 0 if controller is None else len(controller.loops)
+        # Controller states: one integrator per loop (plus a filter state per PID loop).
+        self.n_loops = 0 if controller is None else controller.n_controller_states
         if settings.jit and not self.plant.is_traceable:
             raise UserInputError("jit", "JIT needs a traceable model; this plant uses a NumPy callback.", "set jit=False.")
         self._batch_cache: dict[tuple[str, int], ca.Function] = {}
@@ -244,9 +245,15 @@ class ClosedLoopEngine:
 
     @cached_property
     def _z0(self) -> np.ndarray:
-        return np.concatenate(
-            [self.plant.x_nominal, initial_controller_state(self.controller), self.nplant.u_nominal_n]
-        )
+        if self.controller is not None and self.controller.pid_loops:
+            # PID filters start at the first measurement, y[0] = h(x0, u_nominal, d[0]).
+            sig = self.signals
+            y0 = np.asarray(self.nplant.output_function(sig["t"][0], self.plant.x_nominal, self.nplant.u_nominal_n,
+                                                        sig["d_n"][0]), float).ravel()
+            c0 = initial_controller_state(self.controller, y0, [c.name for c in self.plant.cvs])
+        else:
+            c0 = initial_controller_state(self.controller)
+        return np.concatenate([self.plant.x_nominal, c0, self.nplant.u_nominal_n])
 
     def _theta_matrix(self, thetas) -> np.ndarray:
         arr = np.asarray(thetas, dtype=float)

@@ -188,8 +188,8 @@ def local_box(
     Each parameter's local range is ``[f_lo, f_hi] x`` its initial value (``kp_factors`` for
     ``kind == "kp"``, ``ki_factors`` for ``"ki"``, ``other_factors[kind]`` otherwise), then
     intersected with the controller's global admissible range ``[global_lower, global_upper]``.
-    Integral gains, and any positive dimension whose upper/lower ratio is at least 10, are
-    searched on a log scale.
+    Integral and derivative gains, and any positive dimension whose upper/lower ratio is at least 10,
+    are searched on a log scale.
 
     Args:
         initial: the controller's initial parameters, length ``d``, physical units.
@@ -251,6 +251,6 @@ def local_box(
             )
         lower.append(lo)
         upper.append(hi)
-        log_scale.append(lo > 0.0 and (kind == "ki" or hi / lo >= LOG_SCALE_RATIO))
+        log_scale.append(lo > 0.0 and (kind in ("ki", "kd") or hi / lo >= LOG_SCALE_RATIO))
 
     return ParameterBox(tuple(names), tuple(lower), tuple(upper), initial_t, tuple(log_scale))

@@ -1,0 +1,192 @@
+"""Which structure each loop gets, PI or PID, and the PID's initial gains; with the reason.
+
+PI is the default. A loop gets PID where its own channel (its MV to its CV, on the linearization at
+the nominal point) has two or more unstable poles: a PI controller adds one pole at the origin and
+one zero, which cannot move two right-half-plane poles to the left with usable margins (a
+second-order unstable process needs phase lead, the derivative). Poles are counted on the channel's
+controllable and observable part (the PBH rank test), so an unstable mode the loop cannot see or
+move is not counted.
+
+A PID loop's initial gains place the closed loop of the channel's second-order model
+``(b1 s + b0) / (s^2 + a1 s + a0)`` under ideal PID at a triple pole ``-w`` (a rule for unstable
+second-order processes): ``w`` is :data:`PLACEMENT_SPEED_FACTOR` times the fastest unstable rate,
+or faster where a settling goal asks for it, and at most :data:`MAX_W_DT` per control interval. The
+derivative filter is ``Tf = Td / N`` with ``Td = Kd / Kp`` and ``N =`` :data:`DERIVATIVE_FILTER_N`.
+
+Public API: :func:`channel_unstable_poles`, :func:`choose_structures` (a :class:`LoopStructure` per
+loop) and :func:`with_structures` (the spec with its PID loops converted, and the record).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+from ..errors import DesignError
+from .spec import ControllerSpec, Loop, ParameterSpec
+
+#: A pole counts as unstable when its real part exceeds this (1 / model time unit), relative to the
+#: plant's fastest mode.
+UNSTABLE_TOLERANCE = 1e-9
+#: Unstable poles in a channel from which PID is chosen.
+PID_UNSTABLE_POLES = 2
+#: The placed closed-loop pole, as a multiple of the fastest unstable rate.
+PLACEMENT_SPEED_FACTOR = 3.0
+#: The placed pole's speed times the control interval, at most (the sampled loop stays close to the
+#: continuous design it came from).
+MAX_W_DT = 0.1
+#: Triple-pole 2 % settling time is about 8.4 / w; a settling goal Ts asks for w >= this / Ts.
+SETTLING_W_FACTOR = 8.4
+#: ``Tf = Td / N``: a derivative filter ten times faster than the derivative time.
+DERIVATIVE_FILTER_N = 10.0
+#: Global admissible range of a PID loop's gains, as factors of their initial values.
+PID_GLOBAL_RANGE_FACTORS = (0.01, 100.0)
+
+
+@dataclass(frozen=True)
+class LoopStructure:
+    """The structure chosen for one loop and why."""
+
+    cv: str
+    mv: str
+    structure: str  # "pi" or "pid"
+    reason: str
+    unstable_poles: tuple[tuple[float, float], ...] = ()  # (re, im) of the channel's unstable poles
+
+    def as_dict(self) -> dict:
+        return asdict(self)
+
+
+def channel_unstable_poles(A, B, C, cv_index: int, mv_index: int) -> np.ndarray:
+    """Unstable eigenvalues of ``A`` both controllable from ``B[:, mv]`` and observable from ``C[cv]``."""
+    A = np.atleast_2d(np.asarray(A, float))
+    n = A.shape[0]
+    if n == 0:
+        return np.zeros(0, complex)
+    b = np.asarray(B, float)[:, [mv_index]]
+    c = np.asarray(C, float)[[cv_index], :]
+    eig = np.linalg.eigvals(A)
+    scale = max(1.0, float(np.max(np.abs(eig))))
+    out = []
+    for lam in eig[eig.real > UNSTABLE_TOLERANCE * scale]:
+        M = lam * np.eye(n) - A
+        # PBH: lam is uncontrollable when [lam I - A, b] loses rank, unobservable likewise.
+        tol = 1e-8 * scale * n
+        controllable = np.linalg.svd(np.hstack([M, b]), compute_uv=False)[-1] > tol
+        observable = np.linalg.svd(np.vstack([M, c]), compute_uv=False)[-1] > tol
+        if controllable and observable:
+            out.append(lam)
+    return np.array(out, complex)
+
+
+def choose_structures(spec: ControllerSpec, linear, cv_names, mv_names) -> list[LoopStructure]:
+    """PI or PID for each loop of ``spec`` from the linearization ``linear`` (A, B, C of the normalized plant)."""
+    out = []
+    for lp in spec.loops:
+        poles = channel_unstable_poles(linear.A, linear.B, linear.C, list(cv_names).index(lp.cv),
+                                       list(mv_names).index(lp.mv))
+        listed = tuple((float(p.real), float(p.imag)) for p in poles)
+        if poles.size >= PID_UNSTABLE_POLES:
+            reason = (f"channel {lp.mv}->{lp.cv} has {poles.size} unstable poles "
+                      f"({', '.join(f'{p.real:.4g}{p.imag:+.4g}j' for p in poles)} per time unit): PI cannot "
+                      "stabilize it with margins, derivative action is needed")
+            out.append(LoopStructure(lp.cv, lp.mv, "pid", reason, listed))
+        else:
+            reason = ("PI (the default): the channel has " + ("no unstable pole" if poles.size == 0 else
+                      "one unstable pole, which PI can stabilize"))
+            out.append(LoopStructure(lp.cv, lp.mv, "pi", reason, listed))
+    return out
+
+
+def _second_order_channel(linear, cv_index: int, mv_index: int):
+    """``(b1, b0, a1, a0)`` of the channel's minimal realization, which must be second order."""
+    import control
+
+    sys = control.ss(linear.A, linear.B[:, [mv_index]], linear.C[[cv_index], :], linear.D[[cv_index]][:, [mv_index]])
+    minimal = control.minreal(sys, verbose=False)
+    tf = control.ss2tf(minimal)
+    num = np.trim_zeros(np.atleast_1d(np.squeeze(tf.num[0][0])), "f")
+    den = np.atleast_1d(np.squeeze(tf.den[0][0]))
+    if den.size != 3 or num.size > 2:
+        return None
+    num = num / den[0]
+    den = den / den[0]
+    b1, b0 = (0.0, float(num[0])) if num.size == 1 else (float(num[0]), float(num[1]))
+    return b1, b0, float(den[1]), float(den[2])
+
+
+def placement_gains(b1: float, b0: float, a1: float, a0: float, w: float) -> tuple[float, float, float]:
+    """Signed ``(Kp, Ki, Kd)`` of ideal PID placing ``(b1 s + b0)/(s^2 + a1 s + a0)``'s loop at ``(s + w)^3``.
+
+    The characteristic polynomial ``(1 + b1 Kd) s^3 + (a1 + b0 Kd + b1 Kp) s^2 + (a0 + b0 Kp + b1 Ki) s
+    + b0 Ki`` is matched to ``(1 + b1 Kd) (s + w)^3``: three linear equations.
+    """
+    M = np.array([[b1, b0 - 3 * w * b1, 0.0],          # unknowns (Kp, Kd, Ki)
+                  [b0, -3 * w * w * b1, b1],
+                  [0.0, -w ** 3 * b1, b0]])
+    rhs = np.array([3 * w - a1, 3 * w * w - a0, w ** 3])
+    kp, kd, ki = np.linalg.solve(M, rhs)
+    return float(kp), float(ki), float(kd)
+
+
+def with_structures(spec: ControllerSpec, linear, cv_names, mv_names, dt_control_s: float,
+                    settling_time_max: dict | None = None) -> tuple[ControllerSpec, list[LoopStructure]]:
+    """``spec`` with each loop :func:`choose_structures` marks PID converted, and the choices.
+
+    A converted loop keeps its name scheme (``Kp_<cv>``, ``Ki_<cv>``, new ``Kd_<cv>``) and gets the
+    placement rule's gains; its sign becomes the sign the placement needs (for an unstable process the
+    steady-state gain's sign, which the PI convention uses, says nothing about the stabilizing
+    direction). A spec without PID loops is returned unchanged (the same object).
+
+    Raises:
+        DesignError: a loop needs PID but its channel is not second order, or the placement gives
+            gains of mixed signs (no PID with one loop sign can realize it).
+    """
+    choices = choose_structures(spec, linear, cv_names, mv_names)
+    if all(c.structure == "pi" for c in choices):
+        return spec, choices
+    loops = list(spec.loops)
+    params = [p for p in spec.parameters]
+    for index, choice in enumerate(choices):
+        if choice.structure != "pid":
+            continue
+        i, j = list(cv_names).index(choice.cv), list(mv_names).index(choice.mv)
+        model = _second_order_channel(linear, i, j)
+        if model is None:
+            raise DesignError(f"loop {choice.cv}<-{choice.mv}: {choice.reason}, but its channel is not second "
+                              "order, so the PID placement rule has no model; give the controller spec's PID gains "
+                              "yourself (a kd parameter and loops[i].derivative_filter_s).")
+        fastest = max(abs(re) for re, _ in choice.unstable_poles)
+        w = PLACEMENT_SPEED_FACTOR * fastest
+        ts = (settling_time_max or {}).get(choice.cv)
+        if ts:
+            w = max(w, SETTLING_W_FACTOR / float(ts))
+        w = min(w, MAX_W_DT / dt_control_s)
+        kp, ki, kd = placement_gains(*model, w)
+        signs = {int(np.sign(v)) for v in (kp, ki, kd) if v != 0}
+        if len(signs) != 1 or kp == 0 or kd == 0 or ki == 0:
+            raise DesignError(f"loop {choice.cv}<-{choice.mv}: the PID placement at w = {w:.4g} gives gains of "
+                              f"mixed sign (Kp {kp:.4g}, Ki {ki:.4g}, Kd {kd:.4g}); give the PID gains yourself.")
+        sign = signs.pop()
+        kp, ki, kd = abs(kp), abs(ki), abs(kd)
+        tf = kd / kp / DERIVATIVE_FILTER_N
+        loops[index] = Loop(cv=choice.cv, mv=choice.mv, sign=sign, derivative_filter_s=tf)
+        lo, hi = PID_GLOBAL_RANGE_FACTORS
+        kept = [p for p in params if p.loop != index]
+        new = [ParameterSpec(name=f"{label}_{choice.cv}", loop=index, kind=kind, initial=value, lower=value * lo,
+                             upper=value * hi)
+               for label, kind, value in (("Kp", "kp", kp), ("Ki", "ki", ki), ("Kd", "kd", kd))]
+        params = kept + new
+        choices[index] = LoopStructure(choice.cv, choice.mv, "pid", choice.reason + (
+            f"; initial gains by pole placement at a triple pole -{w:.4g} per time unit, Tf = Td/"
+            f"{DERIVATIVE_FILTER_N:g} = {tf:.4g}, sign {sign:+d}"), choice.unstable_poles)
+    params.sort(key=lambda p: (p.loop, ("kp", "ki", "kd").index(p.kind)))
+    rationale = (spec.rationale + "; " if spec.rationale else "") + "PID on " + ", ".join(
+        c.cv for c in choices if c.structure == "pid") + " (controller/structure.py)"
+    if not math.isfinite(sum(p.initial for p in params)):
+        raise DesignError("controller structure: non-finite PID gains from the placement rule.")
+    converted = ControllerSpec(loops=loops, parameters=params, feedforward=list(spec.feedforward),
+                               anti_windup=spec.anti_windup, rationale=rationale)
+    return converted, choices
