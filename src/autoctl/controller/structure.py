@@ -101,20 +101,28 @@ def choose_structures(spec: ControllerSpec, linear, cv_names, mv_names) -> list[
 
 
 def _second_order_channel(linear, cv_index: int, mv_index: int):
-    """``(b1, b0, a1, a0)`` of the channel's minimal realization, which must be second order."""
-    import control
+    """``(b1, b0, a1, a0)`` of the channel's transfer function after pole-zero cancellation, or None
+    when it is not (at most) second order over second order with a strictly proper part."""
+    from scipy.signal import ss2tf
 
-    sys = control.ss(linear.A, linear.B[:, [mv_index]], linear.C[[cv_index], :], linear.D[[cv_index]][:, [mv_index]])
-    minimal = control.minreal(sys, verbose=False)
-    tf = control.ss2tf(minimal)
-    num = np.trim_zeros(np.atleast_1d(np.squeeze(tf.num[0][0])), "f")
-    den = np.atleast_1d(np.squeeze(tf.den[0][0]))
-    if den.size != 3 or num.size > 2:
+    num, den = ss2tf(np.asarray(linear.A, float), np.asarray(linear.B, float)[:, [mv_index]],
+                     np.asarray(linear.C, float)[[cv_index], :], np.asarray(linear.D, float)[[cv_index]][:, [mv_index]])
+    num = np.trim_zeros(np.where(np.abs(num[0]) > 1e-12 * np.max(np.abs(num[0]), initial=1.0), num[0], 0.0), "f")
+    if num.size == 0:
         return None
-    num = num / den[0]
-    den = den / den[0]
-    b1, b0 = (0.0, float(num[0])) if num.size == 1 else (float(num[0]), float(num[1]))
-    return b1, b0, float(den[1]), float(den[2])
+    zeros, poles = list(np.roots(num)), list(np.roots(den))
+    scale = max(1.0, max((abs(p) for p in poles), default=1.0))
+    for z in list(zeros):  # cancel the modes the channel cannot see or move
+        near = [k for k, p in enumerate(poles) if abs(p - z) <= 1e-6 * scale]
+        if near:
+            zeros.remove(z)
+            poles.pop(near[0])
+    if len(poles) != 2 or len(zeros) > 1:
+        return None
+    num_c = np.real(num[0] / den[0] * np.poly(zeros)) if zeros else np.array([num[0] / den[0]])
+    den_c = np.real(np.poly(poles))
+    b1, b0 = (0.0, float(num_c[0])) if num_c.size == 1 else (float(num_c[0]), float(num_c[1]))
+    return b1, b0, float(den_c[1]), float(den_c[2])
 
 
 def placement_gains(b1: float, b0: float, a1: float, a0: float, w: float) -> tuple[float, float, float]:

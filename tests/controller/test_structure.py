@@ -1,0 +1,96 @@
+"""Structure choice: PI by default, PID for a channel with two unstable poles, which then meets its
+goals under the constrained tuner (small budget); a first-order plant keeps its PI spec untouched."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from autoctl.analysis.linear import linearize
+from autoctl.analysis.robustness import analyze_robustness, pi_loops_from_spec
+from autoctl.controller import ControllerSpec
+from autoctl.controller.structure import channel_unstable_poles, placement_gains
+from autoctl.errors import DesignError
+from autoctl.goals import design_stage
+from autoctl.goals.loading import resolve_goals
+from autoctl.plant import load_plant
+from autoctl.simulation import ClosedLoopEngine, step_test_scenario
+from autoctl.simulation.engine import EngineSettings
+from autoctl.tuning.schedule import TuningConfig
+from tests.support.plants import write_first_order, write_state_space
+
+DT = 0.01
+#: 1 / ((s - 1)(s - 2)) = 1 / (s^2 - 3 s + 2): two real unstable poles.
+UNSTABLE_A = [[0.0, 1.0], [-2.0, 3.0]]
+
+
+def pi_spec(cv: str, mv: str, sign: int = 1) -> ControllerSpec:
+    return ControllerSpec(
+        loops=[{"cv": cv, "mv": mv, "sign": sign}],
+        parameters=[{"name": f"Kp_{cv}", "loop": 0, "kind": "kp", "initial": 1.0, "lower": 0.01, "upper": 100.0},
+                    {"name": f"Ki_{cv}", "loop": 0, "kind": "ki", "initial": 0.1, "lower": 0.001, "upper": 10.0}],
+    )
+
+
+def test_first_order_plant_keeps_pi(tmp_path):
+    plant = load_plant(write_first_order(tmp_path))
+    spec = pi_spec("y", "u")
+    goals = resolve_goals({"cvs": {"y": {"settling_time_max": 20.0}}}, plant)
+    converted, record = design_stage.controller_structure(goals, spec, plant, 0.25)
+    assert converted is spec
+    assert record[0]["structure"] == "pi" and "no unstable pole" in record[0]["reason"]
+
+
+def test_unstable_poles_counted_on_the_channel_only():
+    # Mode 2 is unstable but not driven by u0: the channel sees one unstable pole, not two.
+    A = np.diag([1.0, 2.0])
+    assert channel_unstable_poles(A, [[1.0], [0.0]], [[1.0, 1.0]], 0, 0).size == 1
+    assert channel_unstable_poles(A, [[1.0], [1.0]], [[1.0, 1.0]], 0, 0).size == 2
+    assert channel_unstable_poles(A, [[1.0], [1.0]], [[1.0, 0.0]], 0, 0).size == 1
+
+
+def test_placement_gains_give_the_triple_pole():
+    b1, b0, a1, a0, w = 0.3, 2.0, -3.0, 2.0, 4.0
+    kp, ki, kd = placement_gains(b1, b0, a1, a0, w)
+    # (s^2 + a1 s + a0) s + (b1 s + b0)(kd s^2 + kp s + ki)
+    char = np.polyadd(np.polymul([1, a1, a0], [1, 0]), np.polymul([b1, b0], [kd, kp, ki]))
+    np.testing.assert_allclose(np.sort_complex(np.roots(char)), [-w] * 3, atol=1e-4)
+
+
+def test_unstable_second_order_plant_gets_pid_and_meets_its_goals(tmp_path):
+    plant = load_plant(write_state_space(tmp_path, UNSTABLE_A, [[0.0], [1.0]], [[1.0, 0.0]], u_half_range=5.0,
+                                         name="unstable_pair"))
+    goals = resolve_goals({"cvs": {"y0": {"settling_time_max": 5.0, "phase_margin_min_deg": 30.0,
+                                          "steady_state_error_max_percent": 2.0}}}, plant)
+    lin = linearize(plant)
+    spec = pi_spec("y0", "u0", sign=1)
+    # PI cannot stabilize it: the baseline's sampled loop is unstable.
+    assert not analyze_robustness(lin, pi_loops_from_spec(spec, plant), sample_time_s=DT).stable
+
+    converted, record = design_stage.controller_structure(goals, spec, plant, DT, linear=lin)
+    assert record[0]["structure"] == "pid" and "2 unstable poles" in record[0]["reason"]
+    assert [p.kind for p in converted.parameters] == ["kp", "ki", "kd"]
+    assert converted.loops[0].derivative_filter_s > 0
+    initial = analyze_robustness(lin, pi_loops_from_spec(converted, plant), sample_time_s=DT)
+    assert initial.stable, initial.verdict
+
+    scenario = step_test_scenario(plant, 12.0, step_n=0.05, include_disturbances=False, dt_control_s=DT)
+    engine = ClosedLoopEngine(plant, converted, scenario, EngineSettings(dt_control_s=DT, rk4_substeps=2, jit=False))
+    run = design_stage.GoalRun.start(goals, engine)
+    from autoctl.orchestration.stages import tuning_box
+
+    box = tuning_box(converted, kp_factors=design_stage.GOAL_KP_FACTORS, ki_factors=design_stage.GOAL_KI_FACTORS)
+    assert box.log_scale[converted.parameter_index(0, "kd")]
+    config = TuningConfig(n_mesh=2, n_bo_evaluations=3, seed=0)
+    run.tune(box, config)
+    replay = engine.simulate(run.constrained.best_theta)
+    verdicts = run.verdicts(run.constrained.best_theta, replay)
+    assert run.constrained.feasible and all(v.met for v in verdicts), [v.describe() for v in verdicts]
+
+
+def test_pid_needed_but_not_second_order_is_refused_with_the_reason(tmp_path):
+    A = [[1.0, 0.0, 0.0], [1.0, 2.0, 0.0], [0.0, 1.0, -5.0]]
+    plant = load_plant(write_state_space(tmp_path, A, [[1.0], [0.0], [0.0]], [[0.0, 0.0, 1.0]], name="third"))
+    goals = resolve_goals({"cvs": {"y0": {"settling_time_max": 5.0}}}, plant)
+    with pytest.raises(DesignError, match="not second order"):
+        design_stage.controller_structure(goals, pi_spec("y0", "u0"), plant, DT)
