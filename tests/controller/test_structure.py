@@ -94,3 +94,22 @@ def test_pid_needed_but_not_second_order_is_refused_with_the_reason(tmp_path):
     goals = resolve_goals({"cvs": {"y0": {"settling_time_max": 5.0}}}, plant)
     with pytest.raises(DesignError, match="not second order"):
         design_stage.controller_structure(goals, pi_spec("y0", "u0"), plant, DT)
+
+
+def test_design_picks_pid_for_an_unstable_pair_and_records_why(tmp_path):
+    import autoctl
+
+    # 1 / ((s - 0.2)(s - 0.5)): the auto rules refuse PI, the controller spec gets PID, goals are met.
+    model = write_state_space(tmp_path, [[0.0, 1.0], [-0.1, 0.7]], [[0.0], [1.0]], [[1.0, 0.0]], u_half_range=5.0,
+                              name="unstable_pair")
+    goals = {"cvs": {"y0": {"settling_time_max": 60.0, "phase_margin_min_deg": 30.0,
+                            "steady_state_error_max_percent": 2.0}}}
+    result = autoctl.design(model, out_dir=tmp_path / "run", goals=goals, budget=11, n_mesh=2)
+    spec = result.controller_spec
+    assert spec.pid_loops == [0] and [p.kind for p in spec.parameters] == ["kp", "ki", "kd"]
+    generate = next(s for s in result.evidence.stages if s.name == "generate")
+    (choice,) = generate.summary["controller_structure"]
+    assert choice["structure"] == "pid" and "2 unstable poles" in choice["reason"]
+    # The sampled interval was refined for the unstable pair (1/0.5 time units x 0.02).
+    assert result.evidence.configuration["engine"]["dt_control_s"] <= 0.04
+    assert result.evidence.goals["all_met"], result.evidence.goals["unmet"]

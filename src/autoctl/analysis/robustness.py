@@ -64,7 +64,7 @@ from .linear import LinearModel
 
 __all__ = [
     "LoopMargins", "MarginCheck", "MarginRequirements", "PILoop", "RobustnessResult", "analyze_robustness", "loop_systems",
-    "pi_loops_from_spec",
+    "pi_loops_from_spec", "pid_loop_score",
 ]
 
 #: Points of the frequency grid used for sensitivity peaks and disk margins.
@@ -271,6 +271,20 @@ def pi_loops_from_spec(spec, plant, theta: Sequence[float] | None = None) -> tup
                name=f"{lp.cv}<-{lp.mv}", **derivative(i, lp))
         for i, lp in enumerate(spec.loops)
     )
+
+
+def pid_loop_score(linear: LinearModel, cv_index: int, mv_index: int, sample_time_s: float | None):
+    """``score(sign, kp, ki, kd, tf) -> (stable, phase margin deg)`` of one PID loop alone on the plant.
+
+    What :func:`autoctl.controller.structure.pid_loop_gains` ranks its candidates by (the other
+    loops open; the design's own margin check sees them all closed).
+    """
+    def score(sign: int, kp: float, ki: float, kd: float, tf: float) -> tuple[bool, float]:
+        loop = PILoop(cv_index=cv_index, mv_index=mv_index, sign=sign, kp=kp, ki=ki, kd=kd, derivative_filter_s=tf)
+        result = analyze_robustness(linear, [loop], sample_time_s=sample_time_s, mimo=False)
+        return result.stable, float(result.loops[0].phase_margin_deg)
+
+    return score
 
 
 def _check_loops(linear: LinearModel, loops: Sequence[PILoop]) -> None:

@@ -12,6 +12,8 @@ A PID loop's initial gains place the closed loop of the channel's second-order m
 second-order processes): ``w`` is :data:`PLACEMENT_SPEED_FACTOR` times the fastest unstable rate,
 or faster where a settling goal asks for it, and at most :data:`MAX_W_DT` per control interval. The
 derivative filter is ``Tf = Td / N`` with ``Td = Kd / Kp`` and ``N =`` :data:`DERIVATIVE_FILTER_N`.
+Given a margin score of the sampled loop (the callers pass :mod:`autoctl.analysis.robustness`, which
+this bottom-layer module does not import), speeds and filters are tried and the best kept.
 
 Public API: :func:`channel_unstable_poles`, :func:`choose_structures` (a :class:`LoopStructure` per
 loop) and :func:`with_structures` (the spec with its PID loops converted, and the record).
@@ -41,6 +43,9 @@ MAX_W_DT = 0.1
 SETTLING_W_FACTOR = 8.4
 #: ``Tf = Td / N``: a derivative filter ten times faster than the derivative time.
 DERIVATIVE_FILTER_N = 10.0
+#: With a margin score: placement speeds tried (x the fastest unstable rate) and filter ratios N.
+SPEED_FACTORS = (1.25, 1.5, 2.0, 3.0, 4.0, 6.0)
+FILTER_NS = (5.0, 10.0, 20.0, 40.0)
 #: Global admissible range of a PID loop's gains, as factors of their initial values.
 PID_GLOBAL_RANGE_FACTORS = (0.01, 100.0)
 
@@ -139,8 +144,62 @@ def placement_gains(b1: float, b0: float, a1: float, a0: float, w: float) -> tup
     return float(kp), float(ki), float(kd)
 
 
+def pid_loop_gains(choice: LoopStructure, linear, cv_names, mv_names, dt_control_s: float,
+                   settling_time_max: float | None = None, score=None) -> dict:
+    """The placement rule's PID for one loop: ``{"sign", "kp", "ki", "kd", "derivative_filter_s", "w",
+    "phase_margin_deg"}``.
+
+    Without ``score`` the triple pole is at :data:`PLACEMENT_SPEED_FACTOR` x the fastest unstable rate
+    with ``N =`` :data:`DERIVATIVE_FILTER_N`. With ``score(sign, kp, ki, kd, tf) -> (stable, phase
+    margin deg)`` (the sampled loop as the engine runs it; callers pass analysis.robustness) every
+    speed of :data:`SPEED_FACTORS` and filter of :data:`FILTER_NS` is tried and the stable one with the
+    largest phase margin kept, among those fast enough for the settling goal where any is: the sampled
+    loop's margins depend on the control interval more than the continuous design shows.
+
+    Raises:
+        DesignError: the channel is not second order, the placement's gains have mixed signs, or no
+            candidate is stable.
+    """
+    i, j = list(cv_names).index(choice.cv), list(mv_names).index(choice.mv)
+    model = _second_order_channel(linear, i, j)
+    if model is None:
+        raise DesignError(f"loop {choice.cv}<-{choice.mv}: {choice.reason}, but its channel is not second "
+                          "order, so the PID placement rule has no model; give the controller spec's PID gains "
+                          "yourself (a kd parameter and loops[i].derivative_filter_s).")
+    fastest = max(abs(re) for re, _ in choice.unstable_poles)
+    wanted = SETTLING_W_FACTOR / float(settling_time_max) if settling_time_max else 0.0
+    if score is None:
+        candidates = [(min(max(PLACEMENT_SPEED_FACTOR * fastest, wanted), MAX_W_DT / dt_control_s),
+                       DERIVATIVE_FILTER_N)]
+    else:
+        candidates = [(f * fastest, n) for f in SPEED_FACTORS for n in FILTER_NS]
+    best, last_error = None, None
+    for w, n in candidates:
+        kp, ki, kd = placement_gains(*model, w)
+        signs = {int(np.sign(v)) for v in (kp, ki, kd) if v != 0}
+        if len(signs) != 1 or kp == 0 or kd == 0 or ki == 0 or not all(map(math.isfinite, (kp, ki, kd))):
+            last_error = (f"the PID placement at w = {w:.4g} gives gains of mixed sign (Kp {kp:.4g}, Ki {ki:.4g}, "
+                          f"Kd {kd:.4g})")
+            continue
+        sign = signs.pop()
+        kp, ki, kd = abs(kp), abs(ki), abs(kd)
+        tf = kd / kp / n
+        stable, pm = (True, math.nan) if score is None else score(sign, kp, ki, kd, tf)
+        if not stable:
+            last_error = last_error or f"no placement speed gives a stable sampled loop at dt = {dt_control_s:g}"
+            continue
+        key = (w >= wanted, -math.inf if math.isnan(pm) else pm)
+        if best is None or key > best[0]:
+            best = (key, {"sign": sign, "kp": kp, "ki": ki, "kd": kd, "derivative_filter_s": tf, "w": w,
+                          "filter_n": n, "phase_margin_deg": pm})
+    if best is None:
+        raise DesignError(f"loop {choice.cv}<-{choice.mv}: {last_error}; give the PID gains yourself, or a "
+                          "shorter control interval (dt_control_s) for this unstable channel.")
+    return best[1]
+
+
 def with_structures(spec: ControllerSpec, linear, cv_names, mv_names, dt_control_s: float,
-                    settling_time_max: dict | None = None) -> tuple[ControllerSpec, list[LoopStructure]]:
+                    settling_time_max: dict | None = None, score=None) -> tuple[ControllerSpec, list[LoopStructure]]:
     """``spec`` with each loop :func:`choose_structures` marks PID converted, and the choices.
 
     A converted loop keeps its name scheme (``Kp_<cv>``, ``Ki_<cv>``, new ``Kd_<cv>``) and gets the
@@ -153,33 +212,22 @@ def with_structures(spec: ControllerSpec, linear, cv_names, mv_names, dt_control
             gains of mixed signs (no PID with one loop sign can realize it).
     """
     choices = choose_structures(spec, linear, cv_names, mv_names)
-    if all(c.structure == "pi" for c in choices):
-        return spec, choices
+    if all(c.structure == "pi" or i in spec.pid_loops for i, c in enumerate(choices)):
+        return spec, [c if i not in spec.pid_loops else LoopStructure(c.cv, c.mv, "pid", c.reason + "; PID and its "
+                      "gains from the controller spec", c.unstable_poles) for i, c in enumerate(choices)]
     loops = list(spec.loops)
     params = [p for p in spec.parameters]
     for index, choice in enumerate(choices):
+        if index in spec.pid_loops:  # already PID (the controller-spec strategy chose it): kept as given
+            choices[index] = LoopStructure(choice.cv, choice.mv, "pid", choice.reason + "; PID and its gains "
+                                           "from the controller spec", choice.unstable_poles)
+            continue
         if choice.structure != "pid":
             continue
-        i, j = list(cv_names).index(choice.cv), list(mv_names).index(choice.mv)
-        model = _second_order_channel(linear, i, j)
-        if model is None:
-            raise DesignError(f"loop {choice.cv}<-{choice.mv}: {choice.reason}, but its channel is not second "
-                              "order, so the PID placement rule has no model; give the controller spec's PID gains "
-                              "yourself (a kd parameter and loops[i].derivative_filter_s).")
-        fastest = max(abs(re) for re, _ in choice.unstable_poles)
-        w = PLACEMENT_SPEED_FACTOR * fastest
-        ts = (settling_time_max or {}).get(choice.cv)
-        if ts:
-            w = max(w, SETTLING_W_FACTOR / float(ts))
-        w = min(w, MAX_W_DT / dt_control_s)
-        kp, ki, kd = placement_gains(*model, w)
-        signs = {int(np.sign(v)) for v in (kp, ki, kd) if v != 0}
-        if len(signs) != 1 or kp == 0 or kd == 0 or ki == 0:
-            raise DesignError(f"loop {choice.cv}<-{choice.mv}: the PID placement at w = {w:.4g} gives gains of "
-                              f"mixed sign (Kp {kp:.4g}, Ki {ki:.4g}, Kd {kd:.4g}); give the PID gains yourself.")
-        sign = signs.pop()
-        kp, ki, kd = abs(kp), abs(ki), abs(kd)
-        tf = kd / kp / DERIVATIVE_FILTER_N
+        loop_score = None if score is None else (lambda *g, c=choice: score(c, *g))
+        gains = pid_loop_gains(choice, linear, cv_names, mv_names, dt_control_s,
+                               (settling_time_max or {}).get(choice.cv), loop_score)
+        sign, kp, ki, kd, tf, w = (gains[k] for k in ("sign", "kp", "ki", "kd", "derivative_filter_s", "w"))
         loops[index] = Loop(cv=choice.cv, mv=choice.mv, sign=sign, derivative_filter_s=tf)
         lo, hi = PID_GLOBAL_RANGE_FACTORS
         kept = [p for p in params if p.loop != index]
@@ -189,12 +237,11 @@ def with_structures(spec: ControllerSpec, linear, cv_names, mv_names, dt_control
         params = kept + new
         choices[index] = LoopStructure(choice.cv, choice.mv, "pid", choice.reason + (
             f"; initial gains by pole placement at a triple pole -{w:.4g} per time unit, Tf = Td/"
-            f"{DERIVATIVE_FILTER_N:g} = {tf:.4g}, sign {sign:+d}"), choice.unstable_poles)
+            f"{gains.get('filter_n', DERIVATIVE_FILTER_N):g} = {tf:.4g}, sign {sign:+d}, sampled-loop PM "
+            f"{gains['phase_margin_deg']:.1f} deg"), choice.unstable_poles)
     params.sort(key=lambda p: (p.loop, ("kp", "ki", "kd").index(p.kind)))
     rationale = (spec.rationale + "; " if spec.rationale else "") + "PID on " + ", ".join(
         c.cv for c in choices if c.structure == "pid") + " (controller/structure.py)"
-    if not math.isfinite(sum(p.initial for p in params)):
-        raise DesignError("controller structure: non-finite PID gains from the placement rule.")
     converted = ControllerSpec(loops=loops, parameters=params, feedforward=list(spec.feedforward),
                                anti_windup=spec.anti_windup, rationale=rationale)
     return converted, choices

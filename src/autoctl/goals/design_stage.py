@@ -24,6 +24,8 @@ from .verdicts import all_met, total_violation, unmeasured, unmet
 
 #: Control intervals per tightest settling_time_max (so the settling time is resolved to ~2 %).
 INTERVALS_PER_SETTLING_TIME = 50
+#: A PID loop's control interval, at most this fraction of the fastest unstable time constant.
+PID_INTERVAL_PER_UNSTABLE_TIME = 0.02
 #: Segment length as a multiple of the largest settling_time_max (settle, then stay settled).
 SEGMENT_PER_SETTLING_TIME = 2.5
 #: The tuning box of a design with goals, as factors of the initial gains (log scale): a goal can
@@ -33,22 +35,42 @@ GOAL_KI_FACTORS = (0.01, 100.0)
 
 
 def control_interval(goals: DesignGoals | None, plant, default: float) -> float:
-    """``default``, or finer where a settling goal needs it.
+    """``default``, or finer where a settling goal, or a PID loop's unstable pair, needs it.
 
     The finer interval is a 1-2-5 number (0.2, 0.1, 0.05, ...), so the round horizons the settling
-    probes use (50, 100, ... time units) stay whole numbers of intervals.
+    probes use (50, 100, ... time units) stay whole numbers of intervals. A plant with two or more
+    unstable modes (where :mod:`autoctl.controller.structure` picks PID) gets at most
+    ``PID_INTERVAL_PER_UNSTABLE_TIME`` of its fastest unstable time constant: the sampled PID loop
+    keeps usable margins only well inside it.
     """
     if goals is None:
         return default
     tightest = goals.smallest_settling_time_max([c.name for c in plant.cvs])
-    if tightest is None:
-        return default
-    wanted = tightest / INTERVALS_PER_SETTLING_TIME
+    wanted = default if tightest is None else tightest / INTERVALS_PER_SETTLING_TIME
+    fastest_unstable = _fastest_unstable_pair_rate(plant)
+    if fastest_unstable is not None:
+        wanted = min(wanted, PID_INTERVAL_PER_UNSTABLE_TIME / fastest_unstable)
     if wanted >= default:
         return default
     exponent = math.floor(math.log10(wanted))
     mantissa = max(m for m in (1.0, 2.0, 5.0) if m * 10.0 ** exponent <= wanted)
     return float(f"{mantissa * 10.0 ** exponent:.3g}")
+
+
+def _fastest_unstable_pair_rate(plant) -> float | None:
+    """The fastest unstable rate (1 / time unit) of a plant with at least two unstable modes, else None."""
+    import numpy as np
+
+    from ..analysis.linear import linearize
+    from ..controller.structure import PID_UNSTABLE_POLES, UNSTABLE_TOLERANCE
+
+    try:
+        eig = np.linalg.eigvals(np.asarray(linearize(plant).A, float))
+    except Exception:  # a plant the linearization cannot handle keeps its interval; the design reports it later
+        return None
+    scale = max(1.0, float(np.max(np.abs(eig), initial=0.0)))
+    unstable = eig[eig.real > UNSTABLE_TOLERANCE * scale]
+    return float(np.max(unstable.real)) if unstable.size >= PID_UNSTABLE_POLES else None
 
 
 def goal_scenario(goals: DesignGoals | None, scenario, plant, dt_control_s: float):
@@ -89,13 +111,19 @@ def controller_structure(goals: DesignGoals, spec, plant, dt_control_s: float, l
     placement speed honours the loop's ``settling_time_max`` goal where one is set.
     """
     from ..analysis.linear import linearize
+    from ..analysis.robustness import pid_loop_score
     from ..controller.structure import with_structures
 
     linear = linear if linear is not None else linearize(plant)
     cv_names, mv_names = [c.name for c in plant.cvs], [m.name for m in plant.mvs]
     settling = {cv: goals.smallest_settling_time_max([cv]) for cv in cv_names}
+
+    def score(choice, *gains):
+        return pid_loop_score(linear, cv_names.index(choice.cv), mv_names.index(choice.mv), dt_control_s)(*gains)
+
     converted, choices = with_structures(spec, linear, cv_names, mv_names, dt_control_s,
-                                         settling_time_max={k: v for k, v in settling.items() if v is not None})
+                                         settling_time_max={k: v for k, v in settling.items() if v is not None},
+                                         score=score)
     return converted, [c.as_dict() for c in choices]
 
 

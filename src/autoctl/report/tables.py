@@ -238,7 +238,7 @@ def parameter_table(evidence) -> list[ParameterRow]:
     for p in (evidence.controller_spec or {}).get("parameters", []):
         try:
             lp = loops[int(p["loop"])]
-            kind = {"kp": "Kp", "ki": "Ki"}.get(p.get("kind"), str(p.get("kind", "")))
+            kind = {"kp": "Kp", "ki": "Ki", "kd": "Kd"}.get(p.get("kind"), str(p.get("kind", "")))
             where[p["name"]] = f"{lp['cv']} → {lp['mv']}, {kind}"
         except (KeyError, IndexError, TypeError, ValueError):
             continue

@@ -34,6 +34,7 @@ from ..analysis.pi_rules import auto_pi_gains
 from ..analysis.simc import fit_step_response, simc_pi
 from ..analysis.timescales import analyze_dynamics, linear_gain_matrices
 from ..controller.spec import ControllerSpec
+from ..errors import DesignError
 from ..evidence.jsonable import jsonable, plain
 from ..simulation.scenario import step_test_scenario
 
@@ -149,9 +150,47 @@ class StrategyContext:
         Raises DesignError when no decentralized PI from the rules stabilizes the plant.
         """
         dyn = self._linear_dynamics()
-        out = auto_pi_gains(dyn.linear, [dict(p) for p in pairs], dt=self._dt, cv_names=self.cv_names,
-                            mv_names=self.mv_names, describe=dyn.describe(), slow_time=dyn.slow_time)
+        try:
+            out = auto_pi_gains(dyn.linear, [dict(p) for p in pairs], dt=self._dt, cv_names=self.cv_names,
+                                mv_names=self.mv_names, describe=dyn.describe(), slow_time=dyn.slow_time)
+        except DesignError as refusal:
+            # PI cannot; where every loop's channel needs derivative action, PID (controller.structure) can.
+            out = self._auto_pid(dyn.linear, pairs, refusal)
         return jsonable(out)
+
+    def _auto_pid(self, linear, pairs, refusal: DesignError) -> dict:
+        """PID loops by the placement rule when every paired channel has two unstable poles, else ``refusal``.
+
+        Each loop dict carries ``kd``, ``derivative_filter_s``, ``structure`` and ``reason`` on top of
+        the PI keys; ``closed_loop`` is the sampled loop with every PID loop closed.
+        """
+        from ..analysis.robustness import PILoop, analyze_robustness, pid_loop_score
+        from ..controller.structure import LoopStructure, channel_unstable_poles, pid_loop_gains
+
+        loops, checked = [], []
+        for p in pairs:
+            i, j = self.cv_names.index(p["cv"]), self.mv_names.index(p["mv"])
+            poles = channel_unstable_poles(linear.A, linear.B, linear.C, i, j)
+            if poles.size < 2:
+                raise refusal
+            choice = LoopStructure(p["cv"], p["mv"], "pid",
+                                   f"PI refused ({refusal}); channel {p['mv']}->{p['cv']} has {poles.size} unstable "
+                                   "poles: PID", tuple((float(z.real), float(z.imag)) for z in poles))
+            g = pid_loop_gains(choice, linear, self.cv_names, self.mv_names, self._dt,
+                               score=pid_loop_score(linear, i, j, self._dt))
+            loops.append({"cv": p["cv"], "mv": p["mv"], "sign": g["sign"], "kp": g["kp"], "ki": g["ki"], "kd": g["kd"],
+                          "derivative_filter_s": g["derivative_filter_s"], "tau_c": 1.0 / g["w"],
+                          "model": {"kind": "unstable_second_order"}, "ms": None, "structure": "pid",
+                          "reason": choice.reason})
+            checked.append(PILoop(cv_index=i, mv_index=j, sign=g["sign"], kp=g["kp"], ki=g["ki"], kd=g["kd"],
+                                  derivative_filter_s=g["derivative_filter_s"], name=f"{p['cv']}<-{p['mv']}"))
+        result = analyze_robustness(linear, checked, sample_time_s=self._dt, mimo=False)
+        if not result.stable:
+            raise refusal
+        for lp, margins in zip(loops, result.loops):
+            lp["ms"] = float(margins.sensitivity_peak)
+        return {"method": "pid_placement", "loops": loops, "detune_factor": None,
+                "closed_loop": {"stable": True, "verdict": result.verdict}, "tried": []}
 
     def relative_gain_array(self, G) -> list[list[float]]:
         return plain(_rga(np.asarray(G, float)))
