@@ -26,6 +26,7 @@ def _workdir(block: Block, factory) -> Path:
     if block.page not in _workdirs:
         folder = factory.mktemp(block.page.stem.replace(".", "_"))
         (folder / "examples").symlink_to(REPO / "examples")
+        (folder / "bench").symlink_to(REPO / "bench")  # pages run the comparison scripts on their own runs
         _workdirs[block.page] = folder
     return _workdirs[block.page]
 
