@@ -1,7 +1,9 @@
 """A campaign on a 2-worker LocalCluster against the same designs run serially in one process.
 
-The campaign: every example plant x presets {paper, simc} x seeds {0, 1, 2} (12 designs), template
-backend, design()'s default budget (55 evaluations) or ``--budget``. Timed:
+The campaign: every example plant x presets {auto, paper} x seeds {0, 1, 2}, template backend,
+design()'s default budget (55 evaluations) or ``--budget``. The paper preset cannot serve every plant
+(it probes open loop, so the unstable CSTR fails by design): such a design is a failed row in both
+runs, and its failure evidence is compared like any other. Timed:
 
 a. serial: ``run_campaign(scheduler="serial")``, every design one after another in this process;
 b. distributed: ``run_campaign(n_workers=2)``, a fresh LocalCluster (2 processes, one thread each),
@@ -39,16 +41,15 @@ ROOT = Path(__file__).resolve().parents[1]
 
 def _campaign(out: Path, budget: int | None) -> Campaign:
     return Campaign(name="bench", out=str(out), plants=[str(ROOT / "examples" / "*" / "*_model.py")],
-                    presets=["paper", "simc"], seeds=[0, 1, 2], budgets=[budget])
+                    presets=["auto", "paper"], seeds=[0, 1, 2], budgets=[budget])
 
 
-def _timed(campaign: Campaign, **kwargs) -> tuple[float, tuple[float, float, float], tuple[float, float, float]]:
+def _timed(campaign: Campaign, **kwargs) -> tuple[float, dict[str, str], tuple[float, float, float], tuple[float, float, float]]:
     load_before = os.getloadavg()
     t0 = time.perf_counter()
     run = run_campaign(campaign, write_report=False, **kwargs)
     wall = time.perf_counter() - t0
-    assert all(r["status"] == "completed" for r in run.rows), [r["error"] for r in run.rows if r["status"] != "completed"]
-    return wall, load_before, os.getloadavg()
+    return wall, {r["design_id"]: r["status"] for r in run.rows}, load_before, os.getloadavg()
 
 
 def main() -> None:
@@ -61,9 +62,10 @@ def main() -> None:
     tasks = serial.expand()
     print(f"{len(tasks)} designs, budget {args.budget}; {machine_cores()} cores; load average "
           f"{os.getloadavg()[0]:.2f} (1 min)")
-    wall_d, load_d0, load_d1 = _timed(distributed, n_workers=2)
+    wall_d, status_d, load_d0, load_d1 = _timed(distributed, n_workers=2)
     print(f"distributed (LocalCluster, 2 workers): {wall_d:.1f} s")
-    wall_s, load_s0, load_s1 = _timed(serial, scheduler="serial")
+    wall_s, status_s, load_s0, load_s1 = _timed(serial, scheduler="serial")
+    assert status_d == status_s, "a design ended differently on the cluster than in one process"
     print(f"serial (one process):                  {wall_s:.1f} s")
 
     mismatches = {t.design_id: d for t in tasks
@@ -83,6 +85,7 @@ def main() -> None:
                                  "distributed": round(statistics.median(m["wall_time_s"] for m in markers_d), 1)},
         "load_average_1min": {"distributed": [round(load_d0[0], 2), round(load_d1[0], 2)],
                               "serial": [round(load_s0[0], 2), round(load_s1[0], 2)]},
+        "statuses": {status: list(status_s.values()).count(status) for status in sorted(set(status_s.values()))},
         "evidence_identical": not mismatches, "mismatches": mismatches,
         "memory_mb": {"worker_peak_rss": per_worker,
                       "serial_process_peak_rss": max(m["memory"]["rss_peak_mb"] for m in markers_s),
