@@ -306,9 +306,13 @@ def _bwrap_launch(bwrap: str, command: Sequence[str], result_fd: int, memory_mb:
             argv += ["--ro-bind", link, link]
     if os.path.exists("/etc/ld.so.cache"):
         argv += ["--ro-bind", "/etc/ld.so.cache", "/etc/ld.so.cache"]
+    # The private /tmp (and /proc, /dev) first: bwrap applies its operations in order, so a root that
+    # lives under /tmp (a checkout or venv in /tmp, as CI may use) is bound on top of the tmpfs
+    # instead of being hidden by it.
+    argv += ["--proc", "/proc", "--dev", "/dev", "--size", str(_TMPFS_BYTES), "--tmpfs", "/tmp"]
     for root in roots:
         argv += ["--ro-bind", root, root]
-    argv += ["--proc", "/proc", "--dev", "/dev", "--size", str(_TMPFS_BYTES), "--tmpfs", "/tmp", "--chdir", "/tmp"]
+    argv += ["--chdir", "/tmp"]
     info_read, info_write = os.pipe()
     pass_fds = [result_fd, info_write]
     close_after = [info_write]
