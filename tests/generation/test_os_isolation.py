@@ -476,8 +476,11 @@ def test_file_descriptors_of_the_host_are_not_inherited():
     )
     linked = " ".join(report["targets"].values())
     assert "/root" not in linked and "/work" not in linked and "/home" not in linked, report
+    # The root holds the system folders plus the first component of each folder the interpreter
+    # is bound from (the venv and the editable src live wherever the checkout is: /work, /check...).
+    bound_tops = {Path(root).parts[1] for root in isolation.import_roots()}
     assert set(report["root"]) <= {"bin", "dev", "etc", "lib", "lib32", "lib64", "libx32", "proc", "root", "sbin", "tmp",
-                                   "usr", "work", "home", "opt", "srv", "var", "mnt"}
+                                   "usr", "opt", "srv", "var", "mnt"} | bound_tops, report["root"]
     assert "home" not in report["root"] or not os.listdir("/home")
 
 
