@@ -1,14 +1,20 @@
 """A seeded generator of SISO design-to-goals tasks, and their independent check with python-control.
 
 Each task is a transfer function of one class (below), written as a real source-model file (a
-state-space realization, Padé for dead time), with goals a PI can meet *by construction*: a
-python-control search over physical PI gains finds reference controllers of the plant, one is drawn
-whose settling time falls in the class's window, and the goals are loosened from its figures:
+state-space realization, Padé for dead time), with goals a reference controller meets *by
+construction*: a python-control search over physical PI gains (PID gains for the last two
+classes) finds reference controllers of the plant (stable, PM >= 45 deg, overshoot <= 25 %, settled
+inside the window), one is drawn whose settling time falls in the class's window, and the goals are
+loosened from its figures:
 
 * ``settling_time_max`` = reference settling x U(1.25, 1.6) (and, for the slow window,
   ``settling_time_min`` = reference x U(0.5, 0.7)): a window the reference meets;
 * ``phase_margin_min_deg`` = U(35, min(55, reference PM - 5));
-* ``steady_state_error_max_percent`` = U(0.5, 2).
+* ``steady_state_error_max_percent`` = U(0.5, 2);
+* ``lightly_damped`` only: ``overshoot_max_percent`` = reference overshoot + U(5, 10).
+
+The PID is ``C(s) = Kp + Ki / s + Kd s / (Tf s + 1)`` with ``Tf = Td / N``, ``Td = Kd / Kp``,
+derivative on the measurement (autoctl's PID: set-point weights b = 1, c = 0).
 
 Classes (time unit s; gains and time constants drawn per task):
 
@@ -23,11 +29,25 @@ fopdt_pade                K e^{-theta s} / (tau s + 1), Padé (2, 2)   any
 second_order_stable       K / ((tau1 s + 1)(tau2 s + 1))              any
 second_order_unstable     K / ((tau1 s - 1)(tau2 s + 1)), tau2 << tau1 any
 higher_order              K / (tau s + 1)^n, n = 3..4                 any
+second_order_unstable_pair K / ((tau1 s - 1)(tau2 s - 1)),            any (PID reference)
+                          tau1 / tau2 = U(1.5, 5)
+lightly_damped            K w^2 / (s^2 + 2 zeta w s + w^2),           any (PID reference; no PI
+                          zeta = U(0.05, 0.2), tau = 1 / w            of a search meets the goals)
 ========================  =========================================  ==========================
 
+``second_order_unstable_pair`` has two right-half-plane poles: a PI cannot stabilize it with the
+margins asked, so it tests that autoctl picks PID where the dynamics need it. ``lightly_damped`` is
+stable and a slow PI does stabilize it, but its goals come from a PID reference and are kept only
+where no PI of a random search meets them even with a settling time 1.5 x the maximum (otherwise
+the reference, then the plant, is redrawn): it tests that autoctl picks PID where a goal cannot be
+met with PI. The new classes come last in :data:`CLASSES`, so the random streams (seeded by the
+class index) of the first eight are those they always had.
+
 :func:`verify` is the independent check: the tuned normalized gains are turned into the physical
-PI ``C(s) = Kp + Ki / s`` and judged with python-control alone (``feedback``, ``step_info``,
-``stability_margins``, ``dcgain``) on the original transfer function, not with autoctl's numbers.
+PI or PID (:func:`physical_controller`) and judged with python-control alone (``step_info``,
+``stability_margins``, ``dcgain``) on the original transfer function, not with autoctl's numbers:
+the set-point response ``Y/R = G (Kp + Ki/s) / (1 + G C)`` (the derivative acts on the
+measurement only), the margins of ``L = G C``.
 """
 
 from __future__ import annotations
@@ -40,7 +60,10 @@ import control
 import numpy as np
 
 CLASSES = ("first_order_fast", "first_order_moderate", "first_order_slow", "first_order_unstable", "fopdt_pade",
-           "second_order_stable", "second_order_unstable", "higher_order")
+           "second_order_stable", "second_order_unstable", "higher_order",
+           # PID classes: appended, so the classes above keep their random streams (seeded by index)
+           "second_order_unstable_pair", "lightly_damped")
+PID_CLASSES = ("second_order_unstable_pair", "lightly_damped")
 WINDOWS = {"first_order_fast": (0.15, 0.35), "first_order_moderate": (0.5, 1.0), "first_order_slow": (1.5, 3.0)}
 CV_SPAN = 1.0          # nominal-centered span of the CV (physical = normalized, step 0.1)
 MV_RANGE_FACTOR = 50.0  # MV bounds +- this x (CV span / |K|): wide enough never to saturate a 0.1 step
@@ -75,19 +98,32 @@ def _plant(klass: str, rng: np.random.Generator):
     if klass == "second_order_unstable":
         tau2 = float(tau * rng.uniform(0.02, 0.1))
         return K / ((tau * s - 1) * (tau2 * s + 1)), K, tau
+    if klass == "second_order_unstable_pair":
+        tau2 = float(tau / rng.uniform(1.5, 5.0))
+        return K / ((tau * s - 1) * (tau2 * s - 1)), K, tau
+    if klass == "lightly_damped":
+        zeta, w = float(rng.uniform(0.05, 0.2)), 1.0 / tau
+        return K * w ** 2 / (s ** 2 + 2 * zeta * w * s + w ** 2), K, tau
     n = int(rng.integers(3, 5))
     return K / (tau * s + 1) ** n, K, tau * n
 
 
-def closed_loop_figures(G, kp: float, ki: float, horizon: float, band: float = 0.02) -> dict | None:
-    """python-control figures of the unity-feedback loop with ``C = kp + ki / s`` (None: unstable).
+def closed_loop_figures(G, kp: float, ki: float, horizon: float, band: float = 0.02, kd: float = 0.0,
+                        tf: float | None = None) -> dict | None:
+    """python-control figures of the unity-feedback loop with ``C = kp + ki / s [+ kd s / (tf s + 1)]``.
 
-    ``horizon`` (s) is the step-response window; a response that has not settled inside it gets
-    an infinite settling time.
+    None when the closed loop is unstable. ``horizon`` (s) is the step-response window; a response
+    that has not settled inside it gets an infinite settling time. With ``kd`` the derivative acts
+    on the measurement only: the set-point response is ``G (kp + ki / s) / (1 + G C)``.
     """
-    s = control.tf("s")
-    L = (kp + ki / s) * G
-    T = control.feedback(L, 1)
+    if kd:
+        if not tf or tf <= 0:
+            raise ValueError("a PID (kd != 0) needs its derivative filter time constant tf > 0")
+        T, L = _pid_loop(G, kp, ki, kd, tf)
+    else:
+        s = control.tf("s")
+        L = (kp + ki / s) * G
+        T = control.feedback(L, 1)
     poles = control.poles(T)
     if np.max(poles.real) >= -1e-9:
         return None
@@ -104,6 +140,23 @@ def closed_loop_figures(G, kp: float, ki: float, horizon: float, band: float = 0
             "pole_real_max": float(np.max(poles.real))}
 
 
+def _pid_loop(G, kp: float, ki: float, kd: float, tf: float):
+    """``(T, L)`` of the PID with derivative on the measurement, as polynomials (no cancelled poles).
+
+    ``C = (kp s (tf s + 1) + ki (tf s + 1) + kd s^2) / (s (tf s + 1))``; the set-point path is
+    ``(kp s + ki) / s``, so ``T = Ng (kp s + ki)(tf s + 1) / (Dg s (tf s + 1) + Ng Nc)``: built from
+    the characteristic polynomial directly, because ``feedback`` times ``kp + ki / s`` would keep a
+    pole and a zero at the origin that cancel.
+    """
+    ng, dg = np.asarray(G.num[0][0], float), np.asarray(G.den[0][0], float)
+    nc = np.polyadd(np.polyadd(kp * np.array([tf, 1.0, 0.0]), ki * np.array([tf, 1.0])), kd * np.array([1.0, 0.0, 0.0]))
+    dc = np.array([tf, 1.0, 0.0])
+    characteristic = np.polyadd(np.polymul(dg, dc), np.polymul(ng, nc))
+    T = control.tf(np.polymul(ng, np.polymul([kp, ki], [tf, 1.0])), characteristic)
+    L = control.tf(np.polymul(ng, nc), np.polymul(dg, dc))
+    return T, L
+
+
 def _references(G, K: float, tau: float, rng: np.random.Generator, n: int = 120) -> list[dict]:
     """Random stable PIs of ``G`` with PM >= 45 deg and overshoot <= 25 % (python-control)."""
     out = []
@@ -118,9 +171,80 @@ def _references(G, K: float, tau: float, rng: np.random.Generator, n: int = 120)
     return out
 
 
+def _pid_references(G, K: float, tau: float, rng: np.random.Generator, n: int = 200,
+                    kp_decades: tuple[float, float] = (-1.5, 1.5)) -> list[dict]:
+    """Random stable PIDs of ``G`` (``Tf = Td / N``, N in 5..40) with PM >= 45 deg and overshoot <= 25 %."""
+    out = []
+    sign = math.copysign(1.0, K)
+    for _ in range(n):
+        kp = sign * 10 ** rng.uniform(*kp_decades) / abs(K)
+        ti, td = tau * 10 ** rng.uniform(-1.3, 1.5), tau * 10 ** rng.uniform(-1.5, 0.5)
+        tf = td / 10 ** rng.uniform(0.7, 1.6)
+        fig = closed_loop_figures(G, kp, kp / ti, horizon=40 * tau, kd=kp * td, tf=tf)
+        if fig and fig["phase_margin_deg"] >= 45 and fig["overshoot_percent"] <= 25 and math.isfinite(
+                fig["settling_time"]):
+            out.append({"kp": kp, "ki": kp / ti, "kd": kp * td, "tf": tf, **fig})
+    return out
+
+
+#: PID reference gains' range (decades of ``Kp |K|``): two unstable poles need ``Kp |K| > 1``.
+PID_KP_DECADES = {"second_order_unstable_pair": (0.0, 2.0), "lightly_damped": (-1.5, 1.5)}
+#: lightly_damped: a PI of the search "meets" the goals when it settles within this x the maximum
+#: (a margin for what the random search may have missed).
+PI_SEARCH_SETTLING_SLACK = 1.5
+
+
+#: The PI search's step-response window (x tau): a PI settles a lightly damped plant slowly (the
+#: open loop's own 2 % settling is 4 / (zeta w), up to 80 tau), and must not be missed for that.
+PI_SEARCH_HORIZON_TAU = 400.0
+
+
+def _pi_candidates(G, K: float, tau: float, rng: np.random.Generator, n: int = 150) -> list[dict]:
+    """Stable, settled PIs of a random search wider than :func:`_references`' (the "PI cannot" check)."""
+    sign = math.copysign(1.0, K)
+    out = []
+    for _ in range(n):
+        kp = sign * 10 ** rng.uniform(-2.0, 1.5) / abs(K)
+        ti = tau * 10 ** rng.uniform(-1.5, 1.5)
+        fig = closed_loop_figures(G, kp, kp / ti, horizon=PI_SEARCH_HORIZON_TAU * tau)
+        if fig and math.isfinite(fig["settling_time"]):
+            out.append(fig)
+    return out
+
+
+def _pi_meets(candidates: list[dict], goals: dict) -> bool:
+    return any(f["phase_margin_deg"] >= goals["phase_margin_min_deg"]
+               and f["settling_time"] <= PI_SEARCH_SETTLING_SLACK * goals["settling_time_max"]
+               and f["overshoot_percent"] <= goals.get("overshoot_max_percent", math.inf)
+               and f["steady_state_error_percent"] <= goals["steady_state_error_max_percent"]
+               for f in candidates)
+
+
+def _pi_best_settling(candidates: list[dict], goals: dict) -> float:
+    """The searched PIs' shortest settling time among those meeting every goal but settling (inf: none)."""
+    return min((f["settling_time"] for f in candidates
+                if f["phase_margin_deg"] >= goals["phase_margin_min_deg"]
+                and f["overshoot_percent"] <= goals.get("overshoot_max_percent", math.inf)), default=math.inf)
+
+
+def _loosened_goals(klass: str, ref: dict, rng: np.random.Generator) -> dict:
+    goals = {"settling_time_max": round(ref["settling_time"] * rng.uniform(1.25, 1.6), 4),
+             "phase_margin_min_deg": round(float(rng.uniform(35, min(55, ref["phase_margin_deg"] - 5))), 1),
+             "steady_state_error_max_percent": round(float(rng.uniform(0.5, 2.0)), 2)}
+    if klass == "first_order_slow":
+        goals["settling_time_min"] = round(ref["settling_time"] * rng.uniform(0.5, 0.7), 4)
+    if klass == "lightly_damped":
+        goals["overshoot_max_percent"] = round(max(0.0, ref["overshoot_percent"]) + float(rng.uniform(5, 10)), 1)
+    return goals
+
+
 def generate(klass: str, seed: int) -> Task:
-    """One task of ``klass`` from ``seed`` (redraws the plant until a reference PI exists)."""
+    """One task of ``klass`` from ``seed`` (redraws the plant until a reference controller exists)."""
+    if klass not in CLASSES:
+        raise ValueError(f"unknown class {klass!r}; the classes are {', '.join(CLASSES)}")
     rng = np.random.default_rng([CLASSES.index(klass), seed])
+    if klass in PID_CLASSES:
+        return _generate_pid(klass, seed, rng)
     for _ in range(50):
         G, K, tau = _plant(klass, rng)
         refs = _references(G, K, tau, rng)
@@ -132,12 +256,23 @@ def generate(klass: str, seed: int) -> Task:
     else:  # pragma: no cover - the draws above always find one in practice
         raise RuntimeError(f"no PI reference for {klass} seed {seed}")
     ref = refs[int(rng.integers(len(refs)))]
-    goals = {"settling_time_max": round(ref["settling_time"] * rng.uniform(1.25, 1.6), 4),
-             "phase_margin_min_deg": round(float(rng.uniform(35, min(55, ref["phase_margin_deg"] - 5))), 1),
-             "steady_state_error_max_percent": round(float(rng.uniform(0.5, 2.0)), 2)}
-    if klass == "first_order_slow":
-        goals["settling_time_min"] = round(ref["settling_time"] * rng.uniform(0.5, 0.7), 4)
+    goals = _loosened_goals(klass, ref, rng)
     return Task(f"{klass}_{seed}", klass, G, K, tau, {"cvs": {"y": goals}}, ref)
+
+
+def _generate_pid(klass: str, seed: int, rng: np.random.Generator) -> Task:
+    """A PID-class task: goals from a PID reference (lightly_damped: only goals no searched PI meets)."""
+    for _ in range(20):
+        G, K, tau = _plant(klass, rng)
+        refs = _pid_references(G, K, tau, rng, kp_decades=PID_KP_DECADES[klass])
+        pis = _pi_candidates(G, K, tau, rng) if klass == "lightly_damped" else []
+        order = rng.permutation(len(refs))
+        for i in order[:10]:  # a few references of this plant, then a new plant
+            goals = _loosened_goals(klass, refs[i], rng)
+            if not _pi_meets(pis, goals):
+                ref = {**refs[i], "pi_candidates": len(pis), "pi_best_settling_time": _pi_best_settling(pis, goals)}
+                return Task(f"{klass}_{seed}", klass, G, K, tau, {"cvs": {"y": goals}}, ref)
+    raise RuntimeError(f"no PID reference for {klass} seed {seed}")  # pragma: no cover
 
 
 # ------------------------------------------------------------------ the task as a source model
@@ -167,21 +302,35 @@ def write_model(task: Task, directory: Path) -> Path:
     return path
 
 
-def physical_pi(plant, spec, theta) -> tuple[float, float]:
-    """The normalized PI of ``spec`` at ``theta`` as physical ``(Kp, Ki)`` (MV unit per CV unit [per s])."""
+def physical_controller(plant, spec, theta) -> tuple[float, float, float, float | None]:
+    """Loop 0 of ``spec`` at ``theta`` as physical ``(Kp, Ki, Kd, Tf)``.
+
+    Units: Kp in MV unit per CV unit, Ki per s, Kd times s; ``Tf`` (s, the model time unit) is the
+    loop's derivative filter. Kp, Ki and Kd share the normalization scale (``u_n = g_u u + o_u``,
+    ``e_n = g_y e``, so a normalized gain is ``g_y / g_u`` times the physical one) and the loop sign.
+    A PI loop returns ``Kd = 0`` and ``Tf = None``.
+    """
     mv, cv = plant.mvs[0], plant.cvs[0]
     sign = spec.loops[0].sign
-    kp_n, ki_n = theta[spec.parameter_index(0, "kp")], theta[spec.parameter_index(0, "ki")]
-    scale = cv.normalization.gain / mv.normalization.gain  # u_n = g_u u + o_u, e_n = g_y e
-    return sign * kp_n * scale, sign * ki_n * scale
+    scale = sign * cv.normalization.gain / mv.normalization.gain
+    kp, ki = (theta[spec.parameter_index(0, kind)] * scale for kind in ("kp", "ki"))
+    if 0 not in spec.pid_loops:
+        return float(kp), float(ki), 0.0, None
+    return float(kp), float(ki), float(theta[spec.parameter_index(0, "kd")] * scale), float(spec.loops[0].derivative_filter_s)
 
 
-def verify(task: Task, kp: float, ki: float) -> dict:
-    """python-control's verdict on the physical PI: every goal met or not, with the figures."""
+def physical_pi(plant, spec, theta) -> tuple[float, float]:
+    """The normalized PI of ``spec`` at ``theta`` as physical ``(Kp, Ki)`` (MV unit per CV unit [per s])."""
+    return physical_controller(plant, spec, theta)[:2]
+
+
+def verify(task: Task, kp: float, ki: float, kd: float = 0.0, tf: float | None = None) -> dict:
+    """python-control's verdict on the physical PI or PID: every goal met or not, with the figures."""
     goals = task.goals["cvs"]["y"]
-    fig = closed_loop_figures(task.plant, kp, ki, horizon=max(40 * task.tau, 20 * goals["settling_time_max"]))
+    fig = closed_loop_figures(task.plant, kp, ki, horizon=max(40 * task.tau, 20 * goals["settling_time_max"]),
+                              kd=kd, tf=tf)
     if fig is None:
-        return {"met": False, "reason": "closed loop unstable"}
+        return {"met": False, "missed": ["closed loop unstable"], "reason": "closed loop unstable"}
     checks = {
         "settling_time_max": fig["settling_time"] <= goals["settling_time_max"],
         "phase_margin_min_deg": fig["phase_margin_deg"] >= goals["phase_margin_min_deg"],
@@ -189,5 +338,7 @@ def verify(task: Task, kp: float, ki: float) -> dict:
     }
     if "settling_time_min" in goals:
         checks["settling_time_min"] = fig["settling_time"] >= goals["settling_time_min"]
+    if "overshoot_max_percent" in goals:
+        checks["overshoot_max_percent"] = fig["overshoot_percent"] <= goals["overshoot_max_percent"]
     missed = [k for k, ok in checks.items() if not ok]
     return {"met": not missed, "missed": missed, **fig}
