@@ -1,27 +1,32 @@
-"""Design to goals on a seeded SISO suite: share of tasks whose goals are all met, per class.
+"""Design to goals on a seeded SISO suite, through ``autoctl.design()``: the share of tasks met, per class.
 
 Every task (bench/goal_suite.py: first order fast/moderate/slow windows, first order unstable,
-FOPDT via Padé, second order stable and unstable, higher order) is a source-model file with a
-``goals`` section (PM minimum, settling window, steady-state-error maximum). For each, autoctl:
+FOPDT via Padé, second order stable and unstable, higher order, and the PID classes
+second_order_unstable_pair and lightly_damped) is a source-model file whose ``MODEL_METADATA``
+holds its goals (PM minimum, settling window, steady-state-error maximum; overshoot for
+lightly_damped). Each is designed by the product itself::
 
-1. loads the model and its goals (``load_plant`` + ``resolve_goals``: the MODEL_METADATA path);
-2. picks the control interval and the step-test segments from the settling goal
-   (``goals.design_stage``) and an initial PI from the model's own linearization: crossover
-   ``w_c = 4 / settling_time_max``, ``Kp = 1 / |G_n(j w_c)|``, ``Ki = Kp w_c / 4``, the loop sign
-   from the first non-zero Markov parameter; box Kp x [0.1, 10], Ki x [0.01, 100], log scale;
-3. tunes with the constrained LogEI tuner (51 evaluations: 1 + 4 seed + 6 mesh + 40 BO), the PM
-   measured on the sampled linearized loop by ``autoctl.analysis.robustness`` (the design default);
-4. is judged *independently*: the tuned gains in physical units, python-control ``step_info``,
-   ``stability_margins`` and ``dcgain`` on the task's transfer function.
+    autoctl.design(model, backend="template", out_dir=..., seed=seed)
 
-The pairing / controller-spec / scenario generation of ``design()`` is not used here: on plants
-like these it belongs to issue 8 (plant-derived time scales, unstable plants).
+i.e. the whole pipeline with the ``auto`` preset: pairing, controller spec (PI or PID per loop,
+the choice recorded in the evidence), the goal-aware scenario and control interval, constrained
+tuning, replay and report. The tuned controller is then judged *independently*: its gains in
+physical units (``goal_suite.physical_controller``), python-control ``step_info``,
+``stability_margins`` and ``dcgain`` on the task's transfer function (``goal_suite.verify``), not
+autoctl's numbers. A design that raises counts as a failed task (its exception recorded), never
+stops the bench.
 
-Plus the multi-loop examples (gas preheater, quadruple tank) through ``design()`` with the
-template backend and per-CV goals (MULTI_LOOP below), judged by autoctl's own verdicts.
+Plus the multi-loop examples (gas preheater, quadruple tank) through ``design()`` with per-CV
+goals (MULTI_LOOP below), judged by autoctl's own verdicts.
+
+Per task: met (python-control) and autoctl's own verdict, evaluations, wall and CPU time of the
+design (CPU of the worker plus its finished children: the sandbox runs generated code in child
+processes), the structure per loop. ``--workers N`` runs N designs at once in "spawn" worker
+processes, each with one thread for torch/BLAS (so every task runs alike for any N: the results
+are ordered and the same whatever N; only the times change, and the table says how many ran at once).
 
     .venv/bin/python bench/bench_goals.py [--tasks 5] [--classes first_order_fast,...] [--seed0 0]
-                                          [--multi-loop gas_preheater,quadruple_tank] [--json FILE]
+        [--multi-loop gas_preheater,quadruple_tank] [--workers 1] [--json FILE] [--runs DIR]
 """
 
 from __future__ import annotations
@@ -29,9 +34,13 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import multiprocessing
+import os
+import resource
 import sys
 import tempfile
 import time
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 
 import numpy as np
@@ -40,66 +49,11 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import goal_suite  # noqa: E402
 
-from autoctl.controller.spec import ControllerSpec  # noqa: E402
-from autoctl.goals import design_stage  # noqa: E402
-from autoctl.goals.evaluation import GoalEvaluator  # noqa: E402
-from autoctl.goals.frequency_domain import default_analyzer  # noqa: E402
-from autoctl.goals.loading import resolve_goals  # noqa: E402
-from autoctl.plant.adapter import load_plant  # noqa: E402
-from autoctl.simulation.engine import ClosedLoopEngine, EngineSettings  # noqa: E402
-from autoctl.simulation.scenario import step_test_scenario  # noqa: E402
-from autoctl.tuning import TuningConfig, local_box  # noqa: E402
-
-
-def initial_pi(plant, settling_time_max: float) -> tuple[int, float, float]:
-    """Loop sign and normalized (Kp, Ki) from the linearization and the settling goal (see docstring)."""
-    from autoctl.analysis.linear import linearize
-
-    lin = linearize(plant)
-    markov = [float((lin.C @ np.linalg.matrix_power(lin.A, k) @ lin.B)[0, 0]) for k in range(lin.A.shape[0])]
-    first = next(m for m in markov if abs(m) > 1e-12 * max(1.0, max(abs(v) for v in markov)))
-    sign = 1 if first > 0 else -1
-    wc = 4.0 / settling_time_max
-    G = (lin.C @ np.linalg.solve(1j * wc * np.eye(lin.A.shape[0]) - lin.A, lin.B) + lin.D)[0, 0]
-    kp = 1.0 / abs(G)
-    return sign, kp, kp * wc / 4.0
-
-
-def design_task(task, workdir: Path, seed: int) -> dict:
-    t0, c0 = time.perf_counter(), time.process_time()
-    plant = load_plant(goal_suite.write_model(task, workdir))
-    goals = resolve_goals(None, plant)
-    ts_max = goals.for_cv("y").settling_time_max
-    dt = design_stage.control_interval(goals, plant, 0.25)
-    sign, kp, ki = initial_pi(plant, ts_max)
-    spec = ControllerSpec.model_validate({
-        "loops": [{"cv": "y", "mv": "u", "sign": sign}],
-        "parameters": [
-            {"name": "Kp_y", "loop": 0, "kind": "kp", "initial": kp, "lower": kp * 1e-3, "upper": kp * 1e3},
-            {"name": "Ki_y", "loop": 0, "kind": "ki", "initial": ki, "lower": ki * 1e-3, "upper": ki * 1e3},
-        ],
-        "feedforward": [], "anti_windup": {"kind": "clamping"},
-    })
-    block = design_stage.SEGMENT_PER_SETTLING_TIME * ts_max
-    scenario = step_test_scenario(plant, block, include_disturbances=False, dt_control_s=dt)
-    engine = ClosedLoopEngine(plant, spec, scenario, EngineSettings(dt_control_s=dt, jit=False))
-    analyzer = default_analyzer(plant, spec, dt)
-    evaluator = GoalEvaluator(goals, engine, analyzer)
-    box = local_box(spec.theta_initial, ["kp", "ki"], spec.theta_lower, spec.theta_upper, spec.parameter_names,
-                    kp_factors=design_stage.GOAL_KP_FACTORS, ki_factors=design_stage.GOAL_KI_FACTORS)
-    config = TuningConfig(n_mesh=6, n_bo_evaluations=40, seed=seed)
-    result = design_stage.tune_to_goals(evaluator, box, config)
-    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
-    own = evaluator.verdicts(result.best_theta)
-    kp_phys, ki_phys = goal_suite.physical_pi(plant, spec, result.best_theta)
-    check = goal_suite.verify(task, kp_phys, ki_phys)
-    first_feasible = next((i for i, row in enumerate(result.slacks) if np.all(row <= 0)), None)
-    return {"task": task.name, "class": task.klass, "goals": task.goals["cvs"]["y"], "met_python_control": check["met"],
-            "missed": check.get("missed", [check.get("reason")]), "met_autoctl": all(v.met for v in own),
-            "feasible_found": result.feasible, "first_feasible_evaluation": first_feasible,
-            "evaluations": len(result.tuning.records), "wall_time_s": wall, "cpu_time_s": cpu, "kp": kp_phys, "ki": ki_phys,
-            "figures": {k: check.get(k) for k in ("settling_time", "phase_margin_deg", "steady_state_error_percent")}}
-
+REPO = Path(__file__).resolve().parents[1]
+#: A worker's thread caps: one design per core, and the same arithmetic in every worker.
+THREAD_ENV = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+#: A class passes when this share of its tasks meets every goal (the issue's target).
+TARGET_SHARE = 0.95
 
 #: Per-CV goals of the multi-loop examples (design() with the template backend, default preset).
 MULTI_LOOP = {
@@ -111,19 +65,177 @@ MULTI_LOOP = {
 }
 
 
-def design_multi_loop(name: str, workdir: Path, seed: int) -> dict:
-    """A multi-loop example through design(); verdicts are autoctl's own (time and frequency domain)."""
+def _cpu_s() -> float:
+    """CPU seconds (user + system) of this process and of its children that have finished."""
+    own, children = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
+    return own.ru_utime + own.ru_stime + children.ru_utime + children.ru_stime
+
+
+def _structures(result) -> tuple[list[str], list[str]]:
+    """Per loop ``pi``/``pid`` (from the spec) and the reason the generate stage recorded."""
+    spec = result.controller_spec
+    structure = ["pid" if i in spec.pid_loops else "pi" for i in range(len(spec.loops))]
+    generate = next((s for s in result.evidence.stages if s.name == "generate"), None)
+    records = (generate.summary.get("controller_structure") or []) if generate is not None else []
+    return structure, [f"{r['cv']}: {r['reason']}" for r in records]
+
+
+def _timed_design(model: Path, out_dir: Path, seed: int, **options):
+    """``(result or None, error or None, wall_s, cpu_s)`` of one ``autoctl.design`` call."""
     import autoctl
 
-    repo = Path(__file__).resolve().parents[1]
+    t0, c0 = time.perf_counter(), _cpu_s()
+    try:
+        result, error = autoctl.design(model, backend="template", out_dir=out_dir, seed=seed, **options), None
+    except Exception as exc:  # a failed design is a failed task, recorded, never the bench's end
+        result, error = None, {"class": type(exc).__name__, "message": str(exc)}
+    return result, error, time.perf_counter() - t0, _cpu_s() - c0
+
+
+def design_task(klass: str, seed: int, workdir: Path) -> dict:
+    """One SISO task: generated, designed by ``autoctl.design``, judged by python-control."""
+    task = goal_suite.generate(klass, seed)
+    model = goal_suite.write_model(task, workdir)
+    row = {"task": task.name, "class": klass, "seed": seed, "goals": task.goals["cvs"]["y"],
+           "met_python_control": False, "met_autoctl": None, "evaluations": 0, "structure": [], "error": None}
+    result, error, wall, cpu = _timed_design(model, workdir / task.name, seed)
+    row.update(wall_time_s=wall, cpu_time_s=cpu, error=error)
+    if result is None:
+        row["missed"] = [f"design raised {error['class']}"]
+        return row
+    structure, reasons = _structures(result)
+    kp, ki, kd, tf = goal_suite.physical_controller(result.plant, result.controller_spec, result.best_theta)
+    try:
+        check = goal_suite.verify(task, kp, ki, kd, tf)
+    except Exception as exc:  # python-control could not judge it: not met, and said why
+        check = {"met": False, "missed": [f"verify raised {type(exc).__name__}: {exc}"]}
+    row.update(met_python_control=bool(check["met"]), missed=check["missed"], met_autoctl=result.goals_met,
+               autoctl_missed=[v.describe() for v in result.goal_verdicts or [] if not v.met],
+               evaluations=len(result.tuning.records), structure=structure, structure_reasons=reasons,
+               best_theta=[float(v) for v in result.best_theta], physical={"kp": kp, "ki": ki, "kd": kd, "tf": tf},
+               figures={k: check.get(k) for k in ("settling_time", "phase_margin_deg", "overshoot_percent",
+                                                  "steady_state_error_percent")},
+               # autoctl's own figures (the sampled loop, the simulated steps) beside python-control's
+               autoctl_measured={f"{v.goal} ({v.where})": v.measured for v in result.goal_verdicts or []},
+               dt_control_s=float(result.engine.settings.dt_control_s),
+               # the linear check cannot see MV saturation: the share of the best replay's samples that hit a bound
+               mv_saturated_share=float(np.mean(np.abs(result.best.u_cmd_n - result.best.u_n) > 1e-9)))
+    return row
+
+
+def design_multi_loop(name: str, workdir: Path, seed: int) -> dict:
+    """A multi-loop example through design(); verdicts are autoctl's own (time and frequency domain)."""
     model, goals = MULTI_LOOP[name]
-    t0, c0 = time.perf_counter(), time.process_time()
-    result = autoctl.design(repo / model, goals=goals, out_dir=workdir / name, seed=seed)
-    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
-    return {"task": name, "met_autoctl": bool(result.goals_met), "evaluations": len(result.tuning.records),
-            "wall_time_s": wall, "cpu_time_s": cpu, "J_change_percent": result.improvement_percent,
-            "verdicts": [v.describe() for v in result.goal_verdicts],
-            "baseline_met": bool(result.evidence.goals["baseline_all_met"])}
+    row = {"task": name, "met_autoctl": False, "evaluations": 0, "structure": []}
+    result, error, wall, cpu = _timed_design(REPO / model, workdir / name, seed, goals=goals)
+    row.update(wall_time_s=wall, cpu_time_s=cpu, error=error)
+    if result is None:
+        return row
+    structure, reasons = _structures(result)
+    row.update(met_autoctl=bool(result.goals_met), evaluations=len(result.tuning.records), structure=structure,
+               structure_reasons=reasons, J_change_percent=result.improvement_percent,
+               verdicts=[v.describe() for v in result.goal_verdicts],
+               baseline_met=bool(result.evidence.goals["baseline_all_met"]))
+    return row
+
+
+def run_job(job: tuple, workdir: str) -> dict:
+    """A worker's entry: one job (``("siso", class, seed)`` or ``("multi", name, seed)``) in its own folder."""
+    kind, name, seed = job
+    folder = Path(workdir) / (f"{name}_{seed}" if kind == "siso" else name)
+    folder.mkdir(parents=True, exist_ok=True)
+    if kind == "siso":
+        return design_task(name, seed, folder)
+    return design_multi_loop(name, folder, seed)
+
+
+def _init_worker() -> None:
+    os.environ.update(THREAD_ENV)
+    import torch  # the design imports it anyway; one thread, as in every other worker
+
+    torch.set_num_threads(1)
+
+
+def run_jobs(jobs: list[tuple], workdir: Path, workers: int, on_row) -> list[dict]:
+    """Every job in ``workers`` spawned processes; rows in job order (``on_row`` as each finishes)."""
+    os.environ.update(THREAD_ENV)  # read by BLAS when a spawned worker imports NumPy, before its initializer
+    rows: list[dict | None] = [None] * len(jobs)
+    ctx = multiprocessing.get_context("spawn")
+    with ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_init_worker) as pool:
+        futures = {pool.submit(run_job, job, str(workdir)): i for i, job in enumerate(jobs)}
+        for future in as_completed(futures):
+            i = futures[future]
+            try:
+                rows[i] = future.result()
+            except Exception as exc:  # the worker itself died (memory, a crash): a failed task too
+                kind, name, seed = jobs[i]
+                rows[i] = {"task": f"{name}_{seed}" if kind == "siso" else name, "class": name, "seed": seed,
+                           "met_python_control": False, "met_autoctl": False, "evaluations": 0, "structure": [],
+                           "wall_time_s": math.nan, "cpu_time_s": math.nan, "missed": ["worker failed"],
+                           "error": {"class": type(exc).__name__, "message": str(exc)}}
+            on_row(jobs[i], rows[i])
+    return rows
+
+
+def _print_row(job: tuple, row: dict) -> None:
+    error = f"  ERROR {row['error']['class']}: {row['error']['message'][:160]}" if row.get("error") else ""
+    times = f"{row['wall_time_s']:5.1f} s wall {row['cpu_time_s']:5.1f} s CPU"
+    structure = "/".join(row["structure"]) or "-"
+    if job[0] == "multi":
+        change = f"J {row['J_change_percent']:+.1f} %" if "J_change_percent" in row else ""
+        print(f"{row['task']:<30} met(autoctl)={row['met_autoctl']!s:<5} {structure:<8} {change} "
+              f"{row['evaluations']} evals {times}{error}", flush=True)
+        for line in row.get("verdicts", []):
+            print(f"    {line}")
+        return
+    print(f"{row['task']:<30} met(python-control)={row['met_python_control']!s:<5} "
+          f"met(autoctl)={row['met_autoctl']!s:<5} {structure:<4} {row['evaluations']:3d} evals {times}  "
+          f"missed={row.get('missed', [])}{error}", flush=True)
+
+
+def _median_max(values, unit: str = "", digits: int = 1) -> str:
+    values = [v for v in values if v is not None and math.isfinite(v)]
+    if not values:
+        return "—"
+    return f"{np.median(values):.{digits}f}{unit} / {max(values):.{digits}f}{unit}"
+
+
+def _class_line(label: str, rs: list[dict]) -> str:
+    n = len(rs)
+    met = sum(r["met_python_control"] for r in rs)
+    own = sum(bool(r["met_autoctl"]) for r in rs)
+    agree = sum(bool(r["met_autoctl"]) == r["met_python_control"] for r in rs if r.get("error") is None)
+    loops = [s for r in rs for s in r["structure"]]
+    failures = sum(r.get("error") is not None for r in rs)
+    done = [r for r in rs if r.get("error") is None]
+    share = met / n if n else 0.0
+    return (f"| {label} | {n} | {met}/{n} ({100 * share:.0f} %) | {'yes' if share >= TARGET_SHARE else 'no'} | "
+            f"{own}/{n} | {agree}/{len(done)} | {loops.count('pi')} / {loops.count('pid')} | "
+            f"{_median_max([r['evaluations'] for r in done], digits=0)} | "
+            f"{_median_max([r['wall_time_s'] for r in done], ' s')} | "
+            f"{_median_max([r['cpu_time_s'] for r in done], ' s')} | {failures} |")
+
+
+def print_tables(siso: list[dict], multi: list[dict], classes: list[str], workers: int) -> None:
+    print(f"\n{workers} design(s) ran concurrently ({workers} spawned worker process(es), one torch/BLAS thread "
+          f"each) on a machine with {os.cpu_count()} CPU cores; times are per design.")
+    if siso:
+        print("\n| class | tasks | all goals met (python-control) | >= 95 % | autoctl's own verdict | verdicts agree | "
+              "structure (PI / PID) | evaluations (median / max) | wall time (median / max) | "
+              "CPU time (median / max) | failures |")
+        print("| --- | ---: | ---: | :---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |")
+        for klass in classes:
+            print(_class_line(klass, [r for r in siso if r["class"] == klass]))
+        print(_class_line("**all SISO**", siso))
+    if multi:
+        print("\n| multi-loop example | goals met (autoctl) | structure | evaluations | wall time | CPU time | "
+              "J change | failure |")
+        print("| --- | :---: | --- | ---: | ---: | ---: | ---: | --- |")
+        for r in multi:
+            change = f"{r['J_change_percent']:+.1f} %" if "J_change_percent" in r else "—"
+            failure = f"{r['error']['class']}" if r.get("error") else ""
+            print(f"| {r['task']} | {'yes' if r['met_autoctl'] else 'no'} | {'/'.join(r['structure']) or '—'} | "
+                  f"{r['evaluations']} | {r['wall_time_s']:.1f} s | {r['cpu_time_s']:.1f} s | {change} | {failure} |")
 
 
 def main() -> None:
@@ -133,42 +245,30 @@ def main() -> None:
     ap.add_argument("--classes", default=",".join(goal_suite.CLASSES))
     ap.add_argument("--json", default=None, help="write every task's result to this file")
     ap.add_argument("--multi-loop", default=",".join(MULTI_LOOP), help="multi-loop examples ('' for none)")
+    ap.add_argument("--workers", type=int, default=1, help="designs run at once, each in its own process")
+    ap.add_argument("--runs", default=None, help="keep every design's run folder under this folder "
+                                                 "(default: a temporary folder, removed at the end)")
     args = ap.parse_args()
-    rows = []
     classes = [c for c in args.classes.split(",") if c]
-    multi = []
+    unknown = [c for c in classes if c not in goal_suite.CLASSES]
+    multi_names = [n for n in args.multi_loop.split(",") if n]
+    unknown += [n for n in multi_names if n not in MULTI_LOOP]
+    if unknown:
+        ap.error(f"unknown class or example {', '.join(unknown)}; classes: {', '.join(goal_suite.CLASSES)}; "
+                 f"examples: {', '.join(MULTI_LOOP)}")
+    if args.workers < 1:
+        ap.error("--workers must be at least 1")
+    jobs = [("multi", name, args.seed0) for name in multi_names]
+    jobs += [("siso", klass, seed) for klass in classes for seed in range(args.seed0, args.seed0 + args.tasks)]
     with tempfile.TemporaryDirectory() as tmp:
-        for name in [n for n in args.multi_loop.split(",") if n]:
-            row = design_multi_loop(name, Path(tmp), args.seed0)
-            multi.append(row)
-            print(f"{name:<28} met(autoctl)={row['met_autoctl']!s:<5} baseline met={row['baseline_met']!s:<5} "
-                  f"J {row['J_change_percent']:+.1f} %  {row['wall_time_s']:5.1f} s wall {row['cpu_time_s']:5.1f} s CPU",
-                  flush=True)
-            for line in row["verdicts"]:
-                print(f"    {line}")
-        for klass in classes:
-            for seed in range(args.seed0, args.seed0 + args.tasks):
-                task = goal_suite.generate(klass, seed)
-                row = design_task(task, Path(tmp), seed)
-                rows.append(row)
-                print(f"{row['task']:<28} met(python-control)={row['met_python_control']!s:<5} "
-                      f"met(autoctl)={row['met_autoctl']!s:<5} first feasible #{row['first_feasible_evaluation']} "
-                      f"{row['wall_time_s']:5.1f} s wall {row['cpu_time_s']:5.1f} s CPU  missed={row['missed']}", flush=True)
+        workdir = Path(args.runs) if args.runs else Path(tmp)
+        rows = run_jobs(jobs, workdir, args.workers, _print_row)
+    multi = [r for job, r in zip(jobs, rows) if job[0] == "multi"]
+    siso = [r for job, r in zip(jobs, rows) if job[0] == "siso"]
     if args.json:
-        Path(args.json).write_text(json.dumps({"siso": rows, "multi_loop": multi}, indent=1, default=float))
-    print("\n| class | tasks | all goals met (python-control) | autoctl's own verdict | evaluations | "
-          "first feasible (median) | wall time per design (median / max) | CPU time (median / max) |")
-    print("| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: |")
-    for klass in classes:
-        rs = [r for r in rows if r["class"] == klass]
-        met = sum(r["met_python_control"] for r in rs)
-        own = sum(r["met_autoctl"] for r in rs)
-        ff = [r["first_feasible_evaluation"] for r in rs if r["first_feasible_evaluation"] is not None]
-        walls = [r["wall_time_s"] for r in rs]
-        cpus = [r["cpu_time_s"] for r in rs]
-        print(f"| {klass} | {len(rs)} | {met}/{len(rs)} ({100 * met / len(rs):.0f} %) | {own}/{len(rs)} | "
-              f"{rs[0]['evaluations']} | {np.median(ff) if ff else math.nan:.0f} | "
-              f"{np.median(walls):.1f} s / {max(walls):.1f} s | {np.median(cpus):.1f} s / {max(cpus):.1f} s |")
+        Path(args.json).write_text(json.dumps({"workers": args.workers, "cpu_count": os.cpu_count(), "siso": siso,
+                                               "multi_loop": multi}, indent=1, default=float))
+    print_tables(siso, multi, classes, args.workers)
 
 
 if __name__ == "__main__":
