@@ -13,8 +13,11 @@ the choice recorded in the evidence), the goal-aware scenario and control interv
 tuning, replay and report. The tuned controller is then judged *independently*: its gains in
 physical units (``goal_suite.physical_controller``), python-control ``step_info``,
 ``stability_margins`` and ``dcgain`` on the task's transfer function (``goal_suite.verify``), not
-autoctl's numbers. A design that raises counts as a failed task (its exception recorded), never
-stops the bench.
+autoctl's numbers. A second python-control check judges the digital loop autoctl runs (the plant
+under zero-order hold at the design's control interval, the engine's difference equations):
+where the two disagree, the design depends on its sampling (e.g. a PID whose crossover is not
+slow against the control interval). A design that raises counts as a failed task (its exception
+recorded), never stops the bench.
 
 Plus the multi-loop examples (gas preheater, quadruple tank) through ``design()`` with per-CV
 goals (MULTI_LOOP below), judged by autoctl's own verdicts.
@@ -105,10 +108,8 @@ def design_task(klass: str, seed: int, workdir: Path) -> dict:
         return row
     structure, reasons = _structures(result)
     kp, ki, kd, tf = goal_suite.physical_controller(result.plant, result.controller_spec, result.best_theta)
-    try:
-        check = goal_suite.verify(task, kp, ki, kd, tf)
-    except Exception as exc:  # python-control could not judge it: not met, and said why
-        check = {"met": False, "missed": [f"verify raised {type(exc).__name__}: {exc}"]}
+    dt = float(result.engine.settings.dt_control_s)
+    check, sampled = (_verified(task, kp, ki, kd, tf, dt=d) for d in (None, dt))
     row.update(met_python_control=bool(check["met"]), missed=check["missed"], met_autoctl=result.goals_met,
                autoctl_missed=[v.describe() for v in result.goal_verdicts or [] if not v.met],
                evaluations=len(result.tuning.records), structure=structure, structure_reasons=reasons,
@@ -116,11 +117,21 @@ def design_task(klass: str, seed: int, workdir: Path) -> dict:
                figures={k: check.get(k) for k in ("settling_time", "phase_margin_deg", "overshoot_percent",
                                                   "steady_state_error_percent")},
                # autoctl's own figures (the sampled loop, the simulated steps) beside python-control's
+               met_python_control_sampled=bool(sampled["met"]), missed_sampled=sampled["missed"],
+               figures_sampled={k: sampled.get(k) for k in ("settling_time", "phase_margin_deg", "overshoot_percent",
+                                                            "steady_state_error_percent")},
                autoctl_measured={f"{v.goal} ({v.where})": v.measured for v in result.goal_verdicts or []},
-               dt_control_s=float(result.engine.settings.dt_control_s),
+               dt_control_s=dt,
                # the linear check cannot see MV saturation: the share of the best replay's samples that hit a bound
                mv_saturated_share=float(np.mean(np.abs(result.best.u_cmd_n - result.best.u_n) > 1e-9)))
     return row
+
+
+def _verified(task, kp, ki, kd, tf, *, dt) -> dict:
+    try:
+        return goal_suite.verify(task, kp, ki, kd, tf, dt=dt)
+    except Exception as exc:  # python-control could not judge it: not met, and said why
+        return {"met": False, "missed": [f"verify raised {type(exc).__name__}: {exc}"]}
 
 
 def design_multi_loop(name: str, workdir: Path, seed: int) -> dict:
@@ -189,6 +200,7 @@ def _print_row(job: tuple, row: dict) -> None:
             print(f"    {line}")
         return
     print(f"{row['task']:<30} met(python-control)={row['met_python_control']!s:<5} "
+          f"sampled={row.get('met_python_control_sampled', False)!s:<5} "
           f"met(autoctl)={row['met_autoctl']!s:<5} {structure:<4} {row['evaluations']:3d} evals {times}  "
           f"missed={row.get('missed', [])}{error}", flush=True)
 
@@ -203,6 +215,7 @@ def _median_max(values, unit: str = "", digits: int = 1) -> str:
 def _class_line(label: str, rs: list[dict]) -> str:
     n = len(rs)
     met = sum(r["met_python_control"] for r in rs)
+    sampled = sum(bool(r.get("met_python_control_sampled")) for r in rs)
     own = sum(bool(r["met_autoctl"]) for r in rs)
     agree = sum(bool(r["met_autoctl"]) == r["met_python_control"] for r in rs if r.get("error") is None)
     loops = [s for r in rs for s in r["structure"]]
@@ -210,7 +223,7 @@ def _class_line(label: str, rs: list[dict]) -> str:
     done = [r for r in rs if r.get("error") is None]
     share = met / n if n else 0.0
     return (f"| {label} | {n} | {met}/{n} ({100 * share:.0f} %) | {'yes' if share >= TARGET_SHARE else 'no'} | "
-            f"{own}/{n} | {agree}/{len(done)} | {loops.count('pi')} / {loops.count('pid')} | "
+            f"{sampled}/{n} | {own}/{n} | {agree}/{len(done)} | {loops.count('pi')} / {loops.count('pid')} | "
             f"{_median_max([r['evaluations'] for r in done], digits=0)} | "
             f"{_median_max([r['wall_time_s'] for r in done], ' s')} | "
             f"{_median_max([r['cpu_time_s'] for r in done], ' s')} | {failures} |")
@@ -220,13 +233,16 @@ def print_tables(siso: list[dict], multi: list[dict], classes: list[str], worker
     print(f"\n{workers} design(s) ran concurrently ({workers} spawned worker process(es), one torch/BLAS thread "
           f"each) on a machine with {os.cpu_count()} CPU cores; times are per design.")
     if siso:
-        print("\n| class | tasks | all goals met (python-control) | >= 95 % | autoctl's own verdict | verdicts agree | "
-              "structure (PI / PID) | evaluations (median / max) | wall time (median / max) | "
-              "CPU time (median / max) | failures |")
-        print("| --- | ---: | ---: | :---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |")
+        print("\n| class | tasks | all goals met (python-control) | >= 95 % | met, sampled loop (python-control) | "
+              "autoctl's own verdict | verdicts agree | structure (PI / PID) | evaluations (median / max) | "
+              "wall time (median / max) | CPU time (median / max) | failures |")
+        print("| --- | ---: | ---: | :---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |")
         for klass in classes:
             print(_class_line(klass, [r for r in siso if r["class"] == klass]))
         print(_class_line("**all SISO**", siso))
+        print("\nall goals met: python-control on the continuous PI/PID in physical units (the headline); sampled "
+              "loop: python-control on the digital loop autoctl runs (zero-order hold, the design's control "
+              "interval); verdicts agree: autoctl's own verdict equals the headline.")
     if multi:
         print("\n| multi-loop example | goals met (autoctl) | structure | evaluations | wall time | CPU time | "
               "J change | failure |")

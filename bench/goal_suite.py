@@ -47,12 +47,16 @@ class index) of the first eight are those they always had.
 PI or PID (:func:`physical_controller`) and judged with python-control alone (``step_info``,
 ``stability_margins``, ``dcgain``) on the original transfer function, not with autoctl's numbers:
 the set-point response ``Y/R = G (Kp + Ki/s) / (1 + G C)`` (the derivative acts on the
-measurement only), the margins of ``L = G C``.
+measurement only), the margins of ``L = G C``. ``verify(..., dt=...)`` judges the digital loop
+autoctl actually runs instead (the plant under zero-order hold, the engine's difference
+equations): its figures are the ones autoctl's own verdicts measure, so the two checks together
+tell a tuning miss from a continuous-versus-sampled difference.
 """
 
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -324,11 +328,61 @@ def physical_pi(plant, spec, theta) -> tuple[float, float]:
     return physical_controller(plant, spec, theta)[:2]
 
 
-def verify(task: Task, kp: float, ki: float, kd: float = 0.0, tf: float | None = None) -> dict:
-    """python-control's verdict on the physical PI or PID: every goal met or not, with the figures."""
+def sampled_loop_figures(G, kp: float, ki: float, dt: float, horizon: float, band: float = 0.02, kd: float = 0.0,
+                         tf: float | None = None) -> dict | None:
+    """The figures of the *digital* loop autoctl runs: ``G`` under zero-order hold, sampled every ``dt``.
+
+    The controller is the engine's difference equation (``autoctl.controller.pi``): ``u_k = kp e_k +
+    ki I_k`` with ``I_{k+1} = I_k + dt e_k``, i.e. ``ki dt / (z - 1)``; the derivative on the
+    measurement is the step-invariant ``(kd / tf)(z - 1) / (z - a)``, ``a = exp(-dt / tf)``. Same
+    keys as :func:`closed_loop_figures` (None: unstable); settling on the samples.
+    """
+    Gd = control.tf(control.c2d(control.ss(G), dt, "zoh"))
+    ng, dg = np.asarray(Gd.num[0][0], float), np.asarray(Gd.den[0][0], float)
+    setpoint = np.array([kp, ki * dt - kp])  # kp (z - 1) + ki dt
+    if kd:
+        a = math.exp(-dt / tf)
+        filt = np.array([1.0, -a])
+        nc = np.polyadd(np.polymul(setpoint, filt), (kd / tf) * np.array([1.0, -2.0, 1.0]))
+        dc = np.polymul([1.0, -1.0], filt)
+        nt = np.polymul(ng, np.polymul(setpoint, filt))
+    else:
+        nc, dc, nt = setpoint, np.array([1.0, -1.0]), np.polymul(ng, setpoint)
+    characteristic = np.polyadd(np.polymul(dg, dc), np.polymul(ng, nc))
+    poles = np.roots(characteristic)
+    if np.max(np.abs(poles)) >= 1.0 - 1e-12:
+        return None
+    T = control.tf(nt, characteristic, dt)
+    L = control.tf(np.polymul(ng, nc), np.polymul(dg, dc), dt)
+    n = int(min(horizon / dt, 200_000))
+    try:
+        info = control.step_info(T, timepts=np.arange(n) * dt, SettlingTimeThreshold=band)
+    except IndexError:
+        info = {"SettlingTime": math.inf, "RiseTime": math.inf, "Overshoot": math.nan}
+    if info["SettlingTime"] >= 0.95 * n * dt:
+        info = {**info, "SettlingTime": math.inf}
+    with warnings.catch_warnings():  # python-control's note that it falls back to the frequency response
+        warnings.filterwarnings("ignore", message="stability_margins: Falling back", category=UserWarning)
+        gm, pm = control.stability_margins(L)[:2]
+    return {"settling_time": float(info["SettlingTime"]), "rise_time": float(info["RiseTime"]),
+            "overshoot_percent": float(info["Overshoot"]), "phase_margin_deg": float(pm),
+            "gain_margin": float(gm), "steady_state_error_percent": abs(1.0 - float(control.dcgain(T))) * 100.0,
+            "pole_abs_max": float(np.max(np.abs(poles)))}
+
+
+def verify(task: Task, kp: float, ki: float, kd: float = 0.0, tf: float | None = None, *,
+           dt: float | None = None) -> dict:
+    """python-control's verdict on the physical PI or PID: every goal met or not, with the figures.
+
+    The continuous controller by default; with ``dt`` the digital loop autoctl runs
+    (:func:`sampled_loop_figures`), which is what its own frequency-domain verdicts measure.
+    """
     goals = task.goals["cvs"]["y"]
-    fig = closed_loop_figures(task.plant, kp, ki, horizon=max(40 * task.tau, 20 * goals["settling_time_max"]),
-                              kd=kd, tf=tf)
+    horizon = max(40 * task.tau, 20 * goals["settling_time_max"])
+    if dt is None:
+        fig = closed_loop_figures(task.plant, kp, ki, horizon=horizon, kd=kd, tf=tf)
+    else:
+        fig = sampled_loop_figures(task.plant, kp, ki, dt, horizon=horizon, kd=kd, tf=tf)
     if fig is None:
         return {"met": False, "missed": ["closed loop unstable"], "reason": "closed loop unstable"}
     checks = {
