@@ -44,6 +44,7 @@ import sys
 import tempfile
 import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures.process import BrokenProcessPool
 from pathlib import Path
 
 import numpy as np
@@ -168,24 +169,47 @@ def _init_worker() -> None:
 
 
 def run_jobs(jobs: list[tuple], workdir: Path, workers: int, on_row) -> list[dict]:
-    """Every job in ``workers`` spawned processes; rows in job order (``on_row`` as each finishes)."""
+    """Every job in ``workers`` spawned processes; rows in job order (``on_row`` as each finishes).
+
+    A worker that dies (memory, a crash) breaks the pool for every job in flight: those jobs are
+    run again one at a time, each in a fresh process, so only the one that kills its process again
+    is recorded as failed.
+    """
     os.environ.update(THREAD_ENV)  # read by BLAS when a spawned worker imports NumPy, before its initializer
     rows: list[dict | None] = [None] * len(jobs)
+    broken = _run_pool(jobs, range(len(jobs)), workdir, workers, rows, on_row)
+    for i in broken:
+        _run_pool(jobs, [i], workdir, 1, rows, on_row, last_try=True)
+    return rows
+
+
+def _run_pool(jobs, indices, workdir: Path, workers: int, rows: list, on_row, *, last_try: bool = False) -> list[int]:
+    """Run ``jobs[indices]`` in one pool; fill ``rows``; return the indices a broken pool left undone."""
+    broken = []
     ctx = multiprocessing.get_context("spawn")
     with ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_init_worker) as pool:
-        futures = {pool.submit(run_job, job, str(workdir)): i for i, job in enumerate(jobs)}
+        futures = {pool.submit(run_job, jobs[i], str(workdir)): i for i in indices}
         for future in as_completed(futures):
             i = futures[future]
             try:
                 rows[i] = future.result()
-            except Exception as exc:  # the worker itself died (memory, a crash): a failed task too
-                kind, name, seed = jobs[i]
-                rows[i] = {"task": f"{name}_{seed}" if kind == "siso" else name, "class": name, "seed": seed,
-                           "met_python_control": False, "met_autoctl": False, "evaluations": 0, "structure": [],
-                           "wall_time_s": math.nan, "cpu_time_s": math.nan, "missed": ["worker failed"],
-                           "error": {"class": type(exc).__name__, "message": str(exc)}}
+            except BrokenProcessPool as exc:
+                if not last_try:
+                    broken.append(i)
+                    continue
+                rows[i] = _failed_row(jobs[i], exc)
+            except Exception as exc:  # the job raised outside the design (generation, writing the model)
+                rows[i] = _failed_row(jobs[i], exc)
             on_row(jobs[i], rows[i])
-    return rows
+    return sorted(broken)
+
+
+def _failed_row(job: tuple, exc: BaseException) -> dict:
+    kind, name, seed = job
+    return {"task": f"{name}_{seed}" if kind == "siso" else name, "class": name, "seed": seed,
+            "met_python_control": False, "met_autoctl": False, "evaluations": 0, "structure": [],
+            "wall_time_s": math.nan, "cpu_time_s": math.nan, "missed": ["job failed"],
+            "error": {"class": type(exc).__name__, "message": str(exc)}}
 
 
 def _print_row(job: tuple, row: dict) -> None:
