@@ -18,22 +18,20 @@ derivative on the measurement (autoctl's PID: set-point weights b = 1, c = 0).
 
 Classes (time unit s; gains and time constants drawn per task):
 
-========================  =========================================  ==========================
-class                     G(s)                                        settling window (x 4 tau)
-========================  =========================================  ==========================
-first_order_fast          K / (tau s + 1)                             0.15 - 0.35
-first_order_moderate      K / (tau s + 1)                             0.5 - 1.0
-first_order_slow          K / (tau s + 1)                             1.5 - 3.0 (plus a minimum)
-first_order_unstable      K / (tau s - 1)                             any
-fopdt_pade                K e^{-theta s} / (tau s + 1), Padé (2, 2)   any
-second_order_stable       K / ((tau1 s + 1)(tau2 s + 1))              any
-second_order_unstable     K / ((tau1 s - 1)(tau2 s + 1)), tau2 << tau1 any
-higher_order              K / (tau s + 1)^n, n = 3..4                 any
-second_order_unstable_pair K / ((tau1 s - 1)(tau2 s - 1)),            any (PID reference)
-                          tau1 / tau2 = U(1.5, 5)
-lightly_damped            K w^2 / (s^2 + 2 zeta w s + w^2),           any (PID reference; no PI
-                          zeta = U(0.05, 0.2), tau = 1 / w            of a search meets the goals)
-========================  =========================================  ==========================
+==========================  ================================================  ===========================
+class                       G(s)                                              settling window (x 4 tau)
+==========================  ================================================  ===========================
+first_order_fast            K / (tau s + 1)                                   0.15 - 0.35
+first_order_moderate        K / (tau s + 1)                                   0.5 - 1.0
+first_order_slow            K / (tau s + 1)                                   1.5 - 3.0 (plus a minimum)
+first_order_unstable        K / (tau s - 1)                                   any
+fopdt_pade                  K e^{-theta s} / (tau s + 1), Padé (2, 2)         any
+second_order_stable         K / ((tau1 s + 1)(tau2 s + 1))                    any
+second_order_unstable       K / ((tau1 s - 1)(tau2 s + 1)), tau2 << tau1      any
+higher_order                K / (tau s + 1)^n, n = 3..4                       any
+second_order_unstable_pair  K / ((tau1 s - 1)(tau2 s - 1)), tau1/tau2 1.5-5   any (PID reference)
+lightly_damped              K w^2 / (s^2 + 2 zeta w s + w^2), zeta 0.05-0.2   any (PID reference)
+==========================  ================================================  ===========================
 
 ``second_order_unstable_pair`` has two right-half-plane poles: a PI cannot stabilize it with the
 margins asked, so it tests that autoctl picks PID where the dynamics need it. ``lightly_damped`` is
@@ -131,17 +129,26 @@ def closed_loop_figures(G, kp: float, ki: float, horizon: float, band: float = 0
     poles = control.poles(T)
     if np.max(poles.real) >= -1e-9:
         return None
+    return {**_step_and_margins(T, L, np.linspace(0.0, horizon, 6000), band), "pole_real_max": float(np.max(poles.real))}
+
+
+def _step_and_margins(T, L, timepts: np.ndarray, band: float) -> dict:
+    """``step_info`` of the stable closed loop ``T`` on ``timepts``, margins of ``L``, steady-state error.
+
+    A response not settled before 95 % of the window gets an infinite settling time.
+    """
     try:
-        info = control.step_info(T, timepts=np.linspace(0.0, horizon, 6000), SettlingTimeThreshold=band)
+        info = control.step_info(T, timepts=timepts, SettlingTimeThreshold=band)
     except IndexError:  # the response never reached 90 % of its final value inside the window
         info = {"SettlingTime": math.inf, "RiseTime": math.inf, "Overshoot": math.nan}
-    if info["SettlingTime"] >= 0.95 * horizon:
+    if not info["SettlingTime"] < 0.95 * timepts[-1]:  # NaN too: step_info's word for "never settled"
         info = {**info, "SettlingTime": math.inf}
-    gm, pm = control.stability_margins(L)[:2]
+    with warnings.catch_warnings():  # python-control's note that it falls back to the frequency response
+        warnings.filterwarnings("ignore", message="stability_margins: Falling back", category=UserWarning)
+        gm, pm = control.stability_margins(L)[:2]
     return {"settling_time": float(info["SettlingTime"]), "rise_time": float(info["RiseTime"]),
             "overshoot_percent": float(info["Overshoot"]), "phase_margin_deg": float(pm),
-            "gain_margin": float(gm), "steady_state_error_percent": abs(1.0 - float(control.dcgain(T))) * 100.0,
-            "pole_real_max": float(np.max(poles.real))}
+            "gain_margin": float(gm), "steady_state_error_percent": abs(1.0 - float(control.dcgain(T))) * 100.0}
 
 
 def _pid_loop(G, kp: float, ki: float, kd: float, tf: float):
@@ -355,19 +362,7 @@ def sampled_loop_figures(G, kp: float, ki: float, dt: float, horizon: float, ban
     T = control.tf(nt, characteristic, dt)
     L = control.tf(np.polymul(ng, nc), np.polymul(dg, dc), dt)
     n = int(min(horizon / dt, 200_000))
-    try:
-        info = control.step_info(T, timepts=np.arange(n) * dt, SettlingTimeThreshold=band)
-    except IndexError:
-        info = {"SettlingTime": math.inf, "RiseTime": math.inf, "Overshoot": math.nan}
-    if info["SettlingTime"] >= 0.95 * n * dt:
-        info = {**info, "SettlingTime": math.inf}
-    with warnings.catch_warnings():  # python-control's note that it falls back to the frequency response
-        warnings.filterwarnings("ignore", message="stability_margins: Falling back", category=UserWarning)
-        gm, pm = control.stability_margins(L)[:2]
-    return {"settling_time": float(info["SettlingTime"]), "rise_time": float(info["RiseTime"]),
-            "overshoot_percent": float(info["Overshoot"]), "phase_margin_deg": float(pm),
-            "gain_margin": float(gm), "steady_state_error_percent": abs(1.0 - float(control.dcgain(T))) * 100.0,
-            "pole_abs_max": float(np.max(np.abs(poles)))}
+    return {**_step_and_margins(T, L, np.arange(n) * dt, band), "pole_abs_max": float(np.max(np.abs(poles)))}
 
 
 def verify(task: Task, kp: float, ki: float, kd: float = 0.0, tf: float | None = None, *,
