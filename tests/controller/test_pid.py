@@ -69,6 +69,42 @@ def test_engine_pid_step_response_matches_python_control(lightly_damped_plant):
     assert du == pytest.approx(KP * r_step, rel=1e-6)
 
 
+@pytest.mark.parametrize("b, c", [(0.5, 0.0), (1.0, 1.0), (0.7, 0.3)])
+def test_setpoint_weights_match_python_controls_two_degree_of_freedom_pid(lightly_damped_plant, b, c):
+    # ISA form: u = Kp (b r - y) + Ki/s (r - y) + Kd s / (Tf s + 1) (c r - y), sampled as the engine runs it.
+    plant = lightly_damped_plant
+    spec = pid_spec(setpoint_weight_b=b, setpoint_weight_c=c)
+    step_time, r_step = 1.0, 0.05
+    scenario = Scenario(duration_s=20.0, events=[ScenarioEvent(time_s=step_time, signal="setpoint", channel="y0",
+                                                               value_n=plant.cvs[0].nominal_n + r_step)])
+    engine = ClosedLoopEngine(plant, spec, scenario, EngineSettings(dt_control_s=DT, rk4_substeps=20, jit=False))
+    result = engine.simulate(spec.theta_initial)
+    lin = linearize(plant)
+    P = control.c2d(control.ss(lin.A, lin.B, lin.C, np.zeros((1, 1))), DT, method="zoh")
+    integral = control.ss([[1.0]], [[DT]], [[KI]], [[0.0]], DT)
+    derivative = control.c2d(control.tf([KD, 0.0], [TF, 1.0]), DT, method="zoh")
+    feedback_part = integral + KP + derivative              # acts on -y
+    reference_part = integral + b * KP + c * derivative     # acts on r
+    T = control.feedback(P, feedback_part) * reference_part
+    r = result.r_n[:, 0] - result.r_n[0, 0]
+    reference = control.forced_response(T, T=result.t - result.t[0], U=r).outputs
+    y = result.y_n[:, 0] - result.y_n[0, 0]
+    assert np.ptp(y) > 0.02
+    assert np.max(np.abs(y - reference)) < 1e-6 * np.ptp(y)
+    # The MV's first move after the step: b Kp dr plus the derivative kick c Kd (1 - exp(-dt/Tf)) / Tf dr.
+    k = int(round(step_time / DT))
+    kick = c * KD / TF * r_step
+    assert result.u_n[k, 0] - result.u_n[k - 1, 0] == pytest.approx(b * KP * r_step + kick, rel=1e-6)
+
+
+def test_setpoint_weights_belong_to_pid_loops():
+    with pytest.raises(ValueError, match="setpoint_weight"):
+        ControllerSpec(loops=[{"cv": "y0", "mv": "u0", "sign": 1, "setpoint_weight_b": 0.5}],
+                       parameters=pid_spec().model_dump()["parameters"][:2])
+    with pytest.raises(ValueError, match="setpoint_weight_c"):
+        pid_spec(setpoint_weight_c=1.5)
+
+
 def test_pid_spec_needs_its_filter_and_a_pi_spec_refuses_one():
     with pytest.raises(ValueError, match="derivative_filter_s"):
         ControllerSpec(loops=[{"cv": "y0", "mv": "u0", "sign": 1}],

@@ -113,3 +113,42 @@ def test_design_picks_pid_for_an_unstable_pair_and_records_why(tmp_path):
     # The sampled interval was refined for the unstable pair (1/0.5 time units x 0.02).
     assert result.evidence.configuration["engine"]["dt_control_s"] <= 0.04
     assert result.evidence.goals["all_met"], result.evidence.goals["unmet"]
+
+
+def test_pid_where_no_pi_meets_the_goals_and_pi_where_one_does(tmp_path):
+    # 5 / ((s + 1)(s + 0.2)): settling within 3 s at PM >= 45 deg takes PID; within 30 s a PI does.
+    plant = load_plant(write_state_space(tmp_path, [[-1.0, 0.0], [1.0, -0.2]], [[1.0], [0.0]], [[0.0, 1.0]],
+                                         u_half_range=5.0, name="lag2"))
+    tight = resolve_goals({"cvs": {"y0": {"settling_time_max": 3.0, "phase_margin_min_deg": 45.0}}}, plant)
+    converted, record = design_stage.controller_structure(tight, pi_spec("y0", "u0"), plant, 0.05)
+    assert record[0]["structure"] == "pid" and "no PI of" in record[0]["reason"] and "a PID does" in record[0]["reason"]
+    assert converted.pid_loops == [0] and converted.loops[0].setpoint_weight_c == 1.0
+    loose = resolve_goals({"cvs": {"y0": {"settling_time_max": 30.0, "phase_margin_min_deg": 45.0}}}, plant)
+    kept, record = design_stage.controller_structure(loose, pi_spec("y0", "u0"), plant, 0.25)
+    assert kept.pid_loops == [] and "a PI from the rules meets" in record[0]["reason"]
+
+
+def test_a_lightly_damped_pair_gets_pid(tmp_path):
+    plant = load_plant(write_state_space(tmp_path, [[0.0, 1.0], [-1.0, -0.2]], [[0.0], [1.0]], [[1.0, 0.0]],
+                                         u_half_range=5.0, name="light"))
+    goals = resolve_goals({"cvs": {"y0": {"settling_time_max": 15.0, "phase_margin_min_deg": 45.0}}}, plant)
+    converted, record = design_stage.controller_structure(goals, pi_spec("y0", "u0"), plant, 0.25)
+    assert record[0]["structure"] == "pid" and "lightly damped pole pair (damping 0.1" in record[0]["reason"]
+    lin = linearize(plant)
+    assert analyze_robustness(lin, pi_loops_from_spec(converted, plant), sample_time_s=0.25).stable
+
+
+def test_design_mixes_a_pid_loop_and_a_pi_loop(tmp_path):
+    import autoctl
+
+    # y0 <- u0: the unstable pair 1 / ((s - 1)(s - 2)); y1 <- u1: a first-order lag that also sees x0.
+    model = write_state_space(tmp_path, [[0, 1, 0], [-2, 3, 0], [0.2, 0, -1]], [[0, 0], [1, 0], [0, 1]],
+                              [[1, 0, 0], [0, 0, 1]], u_half_range=5.0, name="mixed_pair")
+    goals = {"all_cvs": {"phase_margin_min_deg": 30, "steady_state_error_max_percent": 2},
+             "cvs": {"y0": {"settling_time_max": 5.0}, "y1": {"settling_time_max": 3.0}}}
+    result = autoctl.design(model, out_dir=tmp_path / "run", goals=goals, budget=14, n_mesh=2)
+    assert result.controller_spec.pid_loops == [0]
+    generate = next(s for s in result.evidence.stages if s.name == "generate")
+    assert [c["structure"] for c in generate.summary["controller_structure"]] == ["pid", "pi"]
+    assert "pid_placement+rules" in result.controller_spec.rationale
+    assert result.evidence.goals["all_met"], result.evidence.goals["unmet"]

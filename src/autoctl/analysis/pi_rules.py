@@ -14,7 +14,9 @@ reduced to its minimal realization (python-control ``minreal``) and classified f
   inverse-response time into ``θ``); SIMC: ``Kc = τ/(k(τc + θ))``, ``τI = min(τ, 4(τc + θ))``.
 
 ``θ`` also holds half a control interval (the zero-order hold). ``τc`` starts at SIMC's tight
-choice ``max(θ, 4Δt)``. The gains are then checked on the sampled, linearized loop with *all* loops
+choice ``max(θ, 4Δt)``, or, where the loop's CV has a settling goal, at the ``τc`` whose closed loop
+settles at the goal's target (:func:`goal_tau_c`: the window's geometric middle, or two thirds of a
+maximum alone), never below the tight choice. The gains are then checked on the sampled, linearized loop with *all* loops
 closed (:mod:`.loop_stability`); when that is not stable (interaction), every ``τc`` is scaled by
 the next factor of :data:`DETUNE_FACTORS` (slower first, then faster, which unstable loops may need)
 until it is. If no factor gives a stable loop, :class:`DesignError` says so with the linearization's
@@ -39,6 +41,14 @@ from .loop_stability import loop_stability
 
 #: Multipliers of every loop's τc tried in turn until the closed loop is stable.
 DETUNE_FACTORS = (1.0, 1.5, 2.25, 3.4, 5.0, 7.5, 11.0, 0.67, 0.45)
+#: 2 % settling time of the rule's closed loop per ``τc`` (after the dead time): ``e^{-θs}/(τc s + 1)``
+#: for a first-order channel (3.9), slower for the integrating rule's and the unstable rule's
+#: overshooting loops (python-control ``step_info`` on the rules' closed loops without dead time:
+#: 10.8 for the integrating rule, 5.5-7.3 for the unstable rule over tau / tau_c = 10 ... 0.3).
+SETTLING_PER_TAU_C = {"first_order": 3.9, "integrating": 10.8, "unstable_first_order": 6.4}
+#: With only a settling maximum, the target settling time is this fraction of it (room for the
+#: tuner and for what the low-order model leaves out).
+SETTLING_TARGET_FRACTION = 2.0 / 3.0
 #: Largest loop-at-a-time peak sensitivity (others closed) an initial design may have (GM >= 2, PM >= 29 deg).
 MS_ACCEPT = 2.0
 
@@ -170,6 +180,22 @@ def initial_tau_c(model: ChannelModel, dt: float) -> float:
     return max(model.dead_time, 4.0 * dt)
 
 
+def goal_tau_c(model: ChannelModel, dt: float, window: tuple[float | None, float | None] | None) -> float:
+    """``τc`` for the settling ``window`` ``(min, max)`` (model time unit) of the loop, else :func:`initial_tau_c`.
+
+    The target settling time is ``sqrt(min * max)`` for a window, ``SETTLING_TARGET_FRACTION * max``
+    for a maximum alone, ``1.5 * min`` for a minimum alone; ``τc = (target - θ) /
+    SETTLING_PER_TAU_C[kind]``, at least the tight choice (a faster loop than that has no margins left,
+    and the goal is then reported as unmet rather than bought with an unstable design).
+    """
+    tight = initial_tau_c(model, dt)
+    lo, hi = window if window else (None, None)
+    if lo is None and hi is None:
+        return tight
+    target = math.sqrt(lo * hi) if lo and hi else (SETTLING_TARGET_FRACTION * hi if hi else 1.5 * lo)
+    return max(tight, (target - model.dead_time) / SETTLING_PER_TAU_C[model.kind])
+
+
 def _loop_peaks(lin, dt, loops, omega) -> list[float]:
     """Loop-at-a-time Ms of each loop with all the other loops closed (inf where not stable)."""
     out = []
@@ -195,7 +221,7 @@ def _sequential_ms_design(lin, dt, idx, order, omega, ms_max):
 
 
 def auto_pi_gains(lin: LinearModel, pairs, *, dt: float, cv_names, mv_names, describe=None,
-                  slow_time: float | None = None) -> dict:
+                  slow_time: float | None = None, settling_windows: dict | None = None) -> dict:
     """Initial gains for the paired loops: the rules first, the Ms-constrained design if they fail.
 
     1. SIMC / unstable-process rules on each channel's low-order model, ``τc`` scaled by
@@ -205,7 +231,10 @@ def auto_pi_gains(lin: LinearModel, pairs, *, dt: float, cv_names, mv_names, des
        largest-Ki PI of Ms ≤ 1.6 on its channel with the earlier loops closed (:mod:`.loop_design`),
        accepted under the same test.
 
-    Returns ``{"method", "loops": [{"cv", "mv", "sign", "kp", "ki", "tau_c", "model", "ms"}],
+    ``settling_windows`` (``{cv: (min, max)}``, model time unit) sets a loop's starting ``τc`` from
+    its settling goal (:func:`goal_tau_c`).
+
+    Returns ``{"method", "loops": [{"cv", "mv", "sign", "kp", "ki", "tau_c", "tau_c_from", "model", "ms"}],
     "detune_factor", "closed_loop": LoopStability.as_dict(), "tried": [...]}``.
 
     Raises:
@@ -216,7 +245,9 @@ def auto_pi_gains(lin: LinearModel, pairs, *, dt: float, cv_names, mv_names, des
     omega = frequency_grid(dt, slow)
     tried: list[dict] = []
     models = [fit_channel(lin, i, j, dt=dt) for i, j in idx]
-    base_tc = [initial_tau_c(m, dt) for m in models]
+    windows = [(settling_windows or {}).get(p["cv"]) for p in pairs]
+    base_tc = [goal_tau_c(m, dt, w) for m, w in zip(models, windows)]
+    tc_from = ["settling goal" if w else "SIMC tight choice" for w in windows]
 
     def accept(loops):
         stab = loop_stability(lin, [(cv_names[i], mv_names[j], sg) for i, j, sg, _, _ in loops],
@@ -229,8 +260,9 @@ def auto_pi_gains(lin: LinearModel, pairs, *, dt: float, cv_names, mv_names, des
         return {
             "method": method,
             "loops": [{"cv": cv_names[i], "mv": mv_names[j], "sign": int(sg), "kp": float(kp), "ki": float(ki),
-                       "tau_c": None if tc is None else float(tc), "model": m.as_dict(), "ms": float(ms)}
-                      for (i, j, sg, kp, ki), m, tc, ms in zip(loops, models, tcs, peaks)],
+                       "tau_c": None if tc is None else float(tc), "tau_c_from": None if tc is None else src,
+                       "model": m.as_dict(), "ms": float(ms)}
+                      for (i, j, sg, kp, ki), m, tc, ms, src in zip(loops, models, tcs, peaks, tc_from)],
             "detune_factor": factor, "closed_loop": stab.as_dict(), "tried": tried,
         }
 

@@ -72,13 +72,18 @@ def build_controller_step(spec: ControllerSpec, nplant: NormalizedPlant, dt_cont
         e = r_n[cv_index[lp.cv]] - y_n[cv_index[lp.cv]]
         j = mv_index[lp.mv]
         if i in pid_loops:
-            # Derivative on the measurement through the ZOH-discretized first-order filter.
+            # ISA form: set-point weights b (proportional) and c (derivative; 0 = on the measurement),
+            # the derivative through the ZOH-discretized first-order filter.
             kd = theta[spec.parameter_index(i, "kd")]
             tf = float(lp.derivative_filter_s)
             f = c[n_loops + pid_loops.index(i)]
-            y = y_n[cv_index[lp.cv]]
-            u_cmd[j] = u_ff[j] + lp.sign * (kp * e + ki * c[i] - kd * (y - f) / tf)
-            filter_next.append(f + (1.0 - np.exp(-dt_control_s / tf)) * (y - f))
+            y, r = y_n[cv_index[lp.cv]], r_n[cv_index[lp.cv]]
+            v = y - lp.setpoint_weight_c * r
+            # b weighs set-point moves from the CV's nominal (no proportional offset at the operating point).
+            r_nom = p.cvs[cv_index[lp.cv]].nominal_n
+            r_b = r_nom + lp.setpoint_weight_b * (r - r_nom)
+            u_cmd[j] = u_ff[j] + lp.sign * (kp * (r_b - y) + ki * c[i] - kd * (v - f) / tf)
+            filter_next.append(f + (1.0 - np.exp(-dt_control_s / tf)) * (v - f))
         else:
             u_cmd[j] = u_ff[j] + lp.sign * (kp * e + ki * c[i])
         loop_terms.append((i, j, e, kp, ki))
@@ -133,11 +138,12 @@ def build_open_loop_step(nplant: NormalizedPlant) -> ca.Function:
     )
 
 
-def initial_controller_state(spec: ControllerSpec | None, y0_n=None, cv_names=None) -> np.ndarray:
-    """Integrators at zero; each PID loop's filter state at its CV's first measurement ``y0_n``.
+def initial_controller_state(spec: ControllerSpec | None, y0_n=None, cv_names=None, r0_n=None) -> np.ndarray:
+    """Integrators at zero; each PID loop's filter state at its first ``v = y - c r`` (``y0_n``, ``r0_n``).
 
-    Starting the filter at the measurement means the derivative term starts at zero (no kick from
-    the filter's own transient). ``y0_n`` and ``cv_names`` are needed only for a spec with PID loops.
+    Starting the filter at ``v`` means the derivative term starts at zero (no kick from the filter's
+    own transient). ``y0_n`` and ``cv_names`` are needed only for a spec with PID loops; ``r0_n``
+    (the first set-point, default ``y0_n``) only where a loop's ``setpoint_weight_c`` is not 0.
     """
     if spec is None:
         return np.zeros(0)
@@ -147,5 +153,8 @@ def initial_controller_state(spec: ControllerSpec | None, y0_n=None, cv_names=No
     if y0_n is None or cv_names is None:
         raise ValueError("initial_controller_state: a PID spec needs the first measurement y0_n and cv_names")
     y0 = np.asarray(y0_n, float).ravel()
-    filters = [y0[list(cv_names).index(spec.loops[i].cv)] for i in pid_loops]
+    r0 = y0 if r0_n is None else np.asarray(r0_n, float).ravel()
+    index = list(cv_names).index
+    filters = [y0[index(spec.loops[i].cv)] - spec.loops[i].setpoint_weight_c * r0[index(spec.loops[i].cv)]
+               for i in pid_loops]
     return np.concatenate([np.zeros(len(spec.loops)), filters])

@@ -19,17 +19,25 @@ The control law of loop ``i`` (CV ``c``, MV ``m``), in normalized coordinates, i
 with ``I`` in normalized error × seconds, ``Kp`` dimensionless and ``Ki`` in 1/s. ``sign`` is the
 sign of the steady-state gain from ``m`` to ``c`` so that positive gains act in the right direction.
 
-A loop with a ``kd`` parameter is a PID loop: derivative on the measurement (no kick on a set-point
-step) through a first-order filter of time constant ``Tf = loop.derivative_filter_s``, discretized
-step-invariantly (zero-order hold) on the engine's control interval ``dt``::
+A loop with a ``kd`` parameter is a PID loop in the ISA form with set-point weights ``b``
+(``loop.setpoint_weight_b``, proportional) and ``c`` (``loop.setpoint_weight_c``, derivative): by
+default ``b = 1``, ``c = 0``, the derivative on the measurement (no kick on a set-point step). The
+derivative goes through a first-order filter of time constant ``Tf = loop.derivative_filter_s``,
+discretized step-invariantly (zero-order hold) on the engine's control interval ``dt``::
 
+    v      = y_n[c] - c * r_n[c]                 # what the derivative acts on (minus)
     a      = exp(-dt / Tf)
-    D      = Kd * (y_n[c] - F) / Tf              # filtered dy/dt, normalized CV per s, times Kd
-    u_cmd  = u_ff_n[m] + sign * (Kp * e + Ki * I - D)
-    F     += (1 - a) * (y_n[c] - F)              # filter state, starts at the first measurement
+    D      = Kd * (v - F) / Tf                   # filtered dv/dt, normalized CV per s, times Kd
+    r_b    = r_nom + b * (r_n[c] - r_nom)            # r_nom: the CV's nominal (normalized)
+    u_cmd  = u_ff_n[m] + sign * (Kp * (r_b - y_n[c]) + Ki * I - D)
+    F     += (1 - a) * (v - F)                   # filter state, starts at the first v
 
-which is exactly the ZOH equivalent of ``Kd s / (Tf s + 1)`` acting on ``-y``. ``Kd`` is in
-normalized MV × s per normalized CV. Loops without ``kd`` are PI, compiled exactly as before.
+which is exactly the ZOH equivalent of ``Kd s / (Tf s + 1)`` acting on ``c r - y``; ``b`` weighs
+set-point moves away from the nominal operating point, so a loop at its nominal has no proportional
+offset whatever ``b`` is (bumpless). The integrator
+always integrates the full error ``e`` (the weights change the set-point response, never the loop
+gain, the margins or the steady state). ``Kd`` is in normalized MV × s per normalized CV. Loops
+without ``kd`` are PI, compiled exactly as before.
 """
 
 from __future__ import annotations
@@ -56,6 +64,11 @@ class Loop(_Model):
     derivative_filter_s: float | None = Field(
         default=None, gt=0, description="PID loops only: the derivative filter's time constant Tf (model time unit)"
     )
+    setpoint_weight_b: float = Field(default=1.0, ge=0, le=1,
+                                     description="PID loops only: proportional set-point weight b (ISA form)")
+    setpoint_weight_c: float = Field(default=0.0, ge=0, le=1,
+                                     description="PID loops only: derivative set-point weight c (0: derivative "
+                                                 "on the measurement)")
 
 
 class ParameterSpec(_Model):
@@ -137,6 +150,9 @@ class ControllerSpec(_Model):
             if not has_kd and lp.derivative_filter_s is not None:
                 raise ValueError(f"loops[{i}].derivative_filter_s: set on a loop without a kd parameter; "
                                  "add a kd parameter or remove the filter")
+            if not has_kd and (lp.setpoint_weight_b != 1.0 or lp.setpoint_weight_c != 0.0):
+                raise ValueError(f"loops[{i}].setpoint_weight_b/c: set-point weights are for PID loops (a kd "
+                                 "parameter); a PI loop keeps b = 1, c = 0")
         names = [p.name for p in self.parameters]
         if len(set(names)) != len(names):
             raise ValueError("parameters: names must be unique")

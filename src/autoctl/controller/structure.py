@@ -16,7 +16,9 @@ Given a margin score of the sampled loop (the callers pass :mod:`autoctl.analysi
 this bottom-layer module does not import), speeds and filters are tried and the best kept.
 
 Public API: :func:`channel_unstable_poles`, :func:`choose_structures` (a :class:`LoopStructure` per
-loop) and :func:`with_structures` (the spec with its PID loops converted, and the record).
+loop), :func:`with_structures` (the spec with its PID loops converted, and the record),
+:func:`as_pid_loop` and :func:`rebuilt` (one loop made PID, for the goal-driven choice of
+:mod:`autoctl.goals.design_stage`) and :func:`second_order_channel`.
 """
 
 from __future__ import annotations
@@ -105,7 +107,7 @@ def choose_structures(spec: ControllerSpec, linear, cv_names, mv_names) -> list[
     return out
 
 
-def _second_order_channel(linear, cv_index: int, mv_index: int):
+def second_order_channel(linear, cv_index: int, mv_index: int):
     """``(b1, b0, a1, a0)`` of the channel's transfer function after pole-zero cancellation, or None
     when it is not (at most) second order over second order with a strictly proper part."""
     from scipy.signal import ss2tf
@@ -161,7 +163,7 @@ def pid_loop_gains(choice: LoopStructure, linear, cv_names, mv_names, dt_control
             candidate is stable.
     """
     i, j = list(cv_names).index(choice.cv), list(mv_names).index(choice.mv)
-    model = _second_order_channel(linear, i, j)
+    model = second_order_channel(linear, i, j)
     if model is None:
         raise DesignError(f"loop {choice.cv}<-{choice.mv}: {choice.reason}, but its channel is not second "
                           "order, so the PID placement rule has no model; give the controller spec's PID gains "
@@ -228,20 +230,35 @@ def with_structures(spec: ControllerSpec, linear, cv_names, mv_names, dt_control
         gains = pid_loop_gains(choice, linear, cv_names, mv_names, dt_control_s,
                                (settling_time_max or {}).get(choice.cv), loop_score)
         sign, kp, ki, kd, tf, w = (gains[k] for k in ("sign", "kp", "ki", "kd", "derivative_filter_s", "w"))
-        loops[index] = Loop(cv=choice.cv, mv=choice.mv, sign=sign, derivative_filter_s=tf)
-        lo, hi = PID_GLOBAL_RANGE_FACTORS
-        kept = [p for p in params if p.loop != index]
-        new = [ParameterSpec(name=f"{label}_{choice.cv}", loop=index, kind=kind, initial=value, lower=value * lo,
-                             upper=value * hi)
-               for label, kind, value in (("Kp", "kp", kp), ("Ki", "ki", ki), ("Kd", "kd", kd))]
-        params = kept + new
+        loops, params = as_pid_loop(loops, params, index, sign, kp, ki, kd, tf)
         choices[index] = LoopStructure(choice.cv, choice.mv, "pid", choice.reason + (
             f"; initial gains by pole placement at a triple pole -{w:.4g} per time unit, Tf = Td/"
             f"{gains.get('filter_n', DERIVATIVE_FILTER_N):g} = {tf:.4g}, sign {sign:+d}, sampled-loop PM "
             f"{gains['phase_margin_deg']:.1f} deg"), choice.unstable_poles)
-    params.sort(key=lambda p: (p.loop, ("kp", "ki", "kd").index(p.kind)))
+    return rebuilt(spec, loops, params, choices), choices
+
+
+def as_pid_loop(loops: list, params: list, index: int, sign: int, kp: float, ki: float, kd: float,
+                tf: float, *, setpoint_weight_b: float = 1.0, setpoint_weight_c: float = 0.0) -> tuple[list, list]:
+    """``(loops, params)`` with loop ``index`` made PID: sign, filter ``tf``, set-point weights and
+    ``Kp/Ki/Kd_<cv>`` parameters at the given initial gains, each with the global range
+    :data:`PID_GLOBAL_RANGE_FACTORS`."""
+    old = loops[index]
+    loops = list(loops)
+    loops[index] = Loop(cv=old.cv, mv=old.mv, sign=sign, derivative_filter_s=tf, setpoint_weight_b=setpoint_weight_b,
+                        setpoint_weight_c=setpoint_weight_c)
+    lo, hi = PID_GLOBAL_RANGE_FACTORS
+    kept = [p for p in params if p.loop != index]
+    new = [ParameterSpec(name=f"{label}_{old.cv}", loop=index, kind=kind, initial=value, lower=value * lo,
+                         upper=value * hi)
+           for label, kind, value in (("Kp", "kp", kp), ("Ki", "ki", ki), ("Kd", "kd", kd))]
+    return loops, kept + new
+
+
+def rebuilt(spec: ControllerSpec, loops: list, params: list, choices: list[LoopStructure]) -> ControllerSpec:
+    """``spec`` with new ``loops`` and ``params`` (sorted by loop), its rationale naming the PID loops."""
+    params = sorted(params, key=lambda p: (p.loop, ("kp", "ki", "kd").index(p.kind)))
     rationale = (spec.rationale + "; " if spec.rationale else "") + "PID on " + ", ".join(
         c.cv for c in choices if c.structure == "pid") + " (controller/structure.py)"
-    converted = ControllerSpec(loops=loops, parameters=params, feedforward=list(spec.feedforward),
-                               anti_windup=spec.anti_windup, rationale=rationale)
-    return converted, choices
+    return ControllerSpec(loops=loops, parameters=params, feedforward=list(spec.feedforward),
+                          anti_windup=spec.anti_windup, rationale=rationale)

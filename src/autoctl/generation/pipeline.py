@@ -172,7 +172,9 @@ def run_design_generation(
                          ArtifactCache(cache_dir) if cache_dir is not None else None, limits, on_attempt,
                          {"plant_path": plant.source_path, "dt_control_s": options.dt_control_s,
                           "rk4_substeps": options.rk4_substeps,
-                          "solve_steady_state": solve_steady_state, "plant_description": describe_plant(plant)},
+                          "solve_steady_state": solve_steady_state, "plant_description": describe_plant(plant),
+                          # the goals reach the strategy code as ctx.design_goals (the prompt has them too)
+                          "design_goals": metadata.get("design_goals")},
                          on_request=on_request)
     if results is not None:
         run.results = results
@@ -230,7 +232,8 @@ class _GenerationRun:
         from ..strategies.context import StrategyContext
 
         ctx = StrategyContext.from_plant(self.plant, dt_control_s=self.options.dt_control_s,
-                                        rk4_substeps=self.options.rk4_substeps)
+                                        rk4_substeps=self.options.rk4_substeps,
+                                        design_goals=self.context_spec.get("design_goals"))
         upstream = self.upstream(strategy)
         raw = strategy.run(ctx, *[_as_json(upstream[name]) for name in strategy.reads])
         raw = json.loads(json.dumps(_as_json(raw), default=float))

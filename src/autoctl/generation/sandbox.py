@@ -147,7 +147,7 @@ def run_in_sandbox(
         source: the generated module's text.
         entry: name of the top-level function to call.
         context_spec: ``{}`` (no plant: an empty context) or ``{"plant_path", "plant_description",
-            "dt_control_s", "solve_steady_state"}``. The parent sends the plant description
+            "dt_control_s", "solve_steady_state", "design_goals"}`` (the goals as JSON data, optional). The parent sends the plant description
             (:func:`autoctl.plant.description.describe_plant`) or, for a NumPy-only model, the
             text of the file it names; the child never opens a path of anyone's choosing.
         args: JSON-compatible keyword arguments for the entry function.
@@ -224,14 +224,15 @@ def _plant_description(context_spec: Mapping[str, Any]) -> dict[str, Any] | None
     spec = dict(context_spec)
     if not spec:
         return None
-    unknown = sorted(set(spec) - {"plant_path", "plant_description", "dt_control_s", "rk4_substeps", "solve_steady_state"})
+    unknown = sorted(set(spec) - {"plant_path", "plant_description", "dt_control_s", "rk4_substeps", "solve_steady_state",
+                                  "design_goals"})
     if unknown or "plant_path" not in spec:
         raise UserInputError("context_spec", f"unknown or missing keys: {unknown or ['plant_path']}",
-                             "pass {'plant_path', 'plant_description', 'dt_control_s', 'solve_steady_state'}.")
+                             "pass {'plant_path', 'plant_description', 'dt_control_s', 'solve_steady_state', 'design_goals'}.")
     if spec.get("plant_description") is not None:
         # The contract as data (autoctl.plant.description): the model file is not executed again.
         return {"description": spec["plant_description"], "dt_control_s": float(spec.get("dt_control_s", 0.25)),
-                "rk4_substeps": int(spec.get("rk4_substeps", 4))}
+                "rk4_substeps": int(spec.get("rk4_substeps", 4)), "design_goals": spec.get("design_goals")}
     path = Path(spec["plant_path"])
     try:
         text = path.read_text(encoding="utf-8")
@@ -243,6 +244,7 @@ def _plant_description(context_spec: Mapping[str, Any]) -> dict[str, Any] | None
         "dt_control_s": float(spec.get("dt_control_s", 0.25)),
         "rk4_substeps": int(spec.get("rk4_substeps", 4)),
         "solve_steady_state": bool(spec.get("solve_steady_state", False)),
+        "design_goals": spec.get("design_goals"),
     }
 
 

@@ -104,15 +104,22 @@ def goal_scenario(goals: DesignGoals | None, scenario, plant, dt_control_s: floa
 
 
 def controller_structure(goals: DesignGoals, spec, plant, dt_control_s: float, linear=None):
-    """``(spec, record)``: the spec with PID where a loop's channel needs it, and one record per loop.
+    """``(spec, record)``: the spec with PID where a loop needs it, and one record per loop.
 
-    PI stays the default (the same spec object comes back); the record (``cv``, ``mv``,
-    ``structure``, ``reason``, ``unstable_poles``) goes into the generate stage's evidence. The PID
-    placement speed honours the loop's ``settling_time_max`` goal where one is set.
+    PI stays the default (the same spec object comes back). A loop becomes PID when
+
+    1. its channel has two or more unstable poles (:mod:`autoctl.controller.structure`); or
+    2. its CV has goals that no PI candidate meets on the sampled linearized channel while a PID
+       candidate does, or its channel has a lightly damped pole pair and a PID candidate meets the
+       goals (:mod:`autoctl.analysis.loop_targets`); the PID candidate's gains become the loop's
+       initial gains.
+
+    The record (``cv``, ``mv``, ``structure``, ``reason``, ``unstable_poles``) goes into the generate
+    stage's evidence. The PID placement speed honours the loop's ``settling_time_max`` goal.
     """
     from ..analysis.linear import linearize
     from ..analysis.robustness import pid_loop_score
-    from ..controller.structure import with_structures
+    from ..controller.structure import LoopStructure, as_pid_loop, rebuilt, with_structures
 
     linear = linear if linear is not None else linearize(plant)
     cv_names, mv_names = [c.name for c in plant.cvs], [m.name for m in plant.mvs]
@@ -124,7 +131,63 @@ def controller_structure(goals: DesignGoals, spec, plant, dt_control_s: float, l
     converted, choices = with_structures(spec, linear, cv_names, mv_names, dt_control_s,
                                          settling_time_max={k: v for k, v in settling.items() if v is not None},
                                          score=score)
+    loops, params, changed = list(converted.loops), list(converted.parameters), False
+    for index, choice in enumerate(choices):
+        if choice.structure != "pi":
+            continue
+        i, j = cv_names.index(choice.cv), mv_names.index(choice.mv)
+        pid, reason = _goal_driven_structure(linear, i, j, dt_control_s, loop_targets(goals, choice.cv),
+                                             plant.time_unit)
+        if pid is not None:
+            loops, params = as_pid_loop(loops, params, index, pid.sign, pid.kp, pid.ki, pid.kd,
+                                        pid.derivative_filter_s, setpoint_weight_b=pid.setpoint_weight_b,
+                                        setpoint_weight_c=pid.setpoint_weight_c)
+            changed = True
+        choices[index] = LoopStructure(choice.cv, choice.mv, "pid" if pid is not None else "pi",
+                                       reason if pid is not None else choice.reason + (f"; {reason}" if reason else ""),
+                                       choice.unstable_poles)
+    if changed:
+        converted = rebuilt(spec, loops, params, choices)
     return converted, [c.as_dict() for c in choices]
+
+
+def loop_targets(goals: DesignGoals, cv: str):
+    """The :class:`~autoctl.analysis.loop_targets.LoopTargets` of CV ``cv``'s loop from ``goals``."""
+    from ..analysis.loop_targets import LoopTargets
+
+    g = goals.for_cv(cv)
+    if g is None:
+        return LoopTargets(sensitivity_peak_max=goals.sensitivity_peak_max)
+    return LoopTargets(settling_time_max=g.settling_time_max, settling_time_min=g.settling_time_min,
+                       settling_band_percent=g.settling_band_percent, rise_time_max=g.rise_time_max,
+                       overshoot_max_percent=g.overshoot_max_percent, phase_margin_min_deg=g.phase_margin_min_deg,
+                       gain_margin_min_db=g.gain_margin_min_db, sensitivity_peak_max=goals.sensitivity_peak_max)
+
+
+def _goal_driven_structure(linear, i: int, j: int, dt: float, targets, time_unit: str):
+    """``(the PID candidate to use or None, the reason)`` for a loop the pole rule left PI."""
+    from ..analysis import loop_targets as lt
+
+    damped = lt.lightly_damped_pair(linear, i, j)
+    if targets.is_empty and damped is None:
+        return None, ""
+    pi, pi_tried = (None, []) if damped is not None else lt.first_meeting(
+        linear, i, j, dt, lt.pi_candidates(linear, i, j, dt, targets), targets)
+    if pi is not None:
+        return None, f"a PI from the rules meets the loop's goals on the linearization ({pi.describe(time_unit)})"
+    pid, pid_tried = lt.first_meeting(linear, i, j, dt, lt.pid_candidates(linear, i, j, dt, targets), targets)
+    if damped is not None:
+        why = f"the channel has a lightly damped pole pair (damping {damped[0]:.3g}, {damped[1]:.4g} rad/{time_unit})"
+        if pid is None:
+            return None, why + f", but no PID candidate ({len(pid_tried)} tried) meets the goals on the linearization"
+        return pid, f"{why}: PID, initial gains {pid.describe(time_unit)}"
+    closest = min(pi_tried, key=lambda c: len(c.missed), default=None)
+    missed = "" if closest is None else f" (closest: {closest.describe(time_unit)}, misses {', '.join(closest.missed)})"
+    if pid is None:
+        return None, (f"neither a PI ({len(pi_tried)} tried) nor a PID ({len(pid_tried)} tried) meets the goals on "
+                      f"the linearization{missed}: PI kept, the tuner reports what it cannot meet")
+    return pid, (f"no PI of {len(pi_tried)} tried meets the loop's goals on the linearization{missed}; a PID does: "
+                 f"{pid.describe(time_unit)}")
 
 
 def tune_to_goals(evaluator: GoalEvaluator, box, config, *, history=(), on_evaluation=None, trust_region=None,

@@ -246,11 +246,11 @@ class ClosedLoopEngine:
     @cached_property
     def _z0(self) -> np.ndarray:
         if self.controller is not None and self.controller.pid_loops:
-            # PID filters start at the first measurement, y[0] = h(x0, u_nominal, d[0]).
+            # PID filters start at the first y[0] - c r[0], y[0] = h(x0, u_nominal, d[0]).
             sig = self.signals
             y0 = np.asarray(self.nplant.output_function(sig["t"][0], self.plant.x_nominal, self.nplant.u_nominal_n,
                                                         sig["d_n"][0]), float).ravel()
-            c0 = initial_controller_state(self.controller, y0, [c.name for c in self.plant.cvs])
+            c0 = initial_controller_state(self.controller, y0, [c.name for c in self.plant.cvs], sig["r_n"][0])
         else:
             c0 = initial_controller_state(self.controller)
         return np.concatenate([self.plant.x_nominal, c0, self.nplant.u_nominal_n])

@@ -115,6 +115,8 @@ def schema_error(what: str, exc: ValidationError) -> ArtifactRejected:
 
 def design_values(plant, options: DesignOptions) -> dict:
     """The task values every built-in template and prompt may use (plain JSON data)."""
+    from ..goals.design_stage import SEGMENT_PER_SETTLING_TIME
+
     return {
         "plant_name": plant.name,
         "preset": options.preset,
@@ -128,6 +130,7 @@ def design_values(plant, options: DesignOptions) -> dict:
         "initial_horizon_s": options.settling_initial_horizon_s,
         "settling_rule": options.settling_rule,
         "t_block_factor": options.t_block_factor,
+        "goal_segment_factor": SEGMENT_PER_SETTLING_TIME,
         "feedforward_names": ", ".join(feedforward_names(plant)),
     }
 

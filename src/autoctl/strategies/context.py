@@ -11,7 +11,10 @@ data (floats, lists, dicts) so that strategy code stays small and needs no NumPy
 * ``static_feedforward(G_u, G_d, pairs)``: steady-state inversion rules ``u_ff = u_nom - G_u^-1 G_d (d - d_nom)``;
 * ``simc_pi(cv, mv, ...)``: SIMC PI gains fitted from the probe response of one pair;
 * ``linear_gains()``: steady-state (or, for integrating plants, finite-horizon) gains of the linearization;
-* ``auto_pi(pairs)``: initial gains from the plant (SIMC / unstable rule, multi-loop detuning);
+* ``auto_pi(pairs)``: initial gains from the plant (SIMC / unstable rule, multi-loop detuning, PID
+  for a channel with two unstable poles), with each loop's closed-loop time constant taken from its
+  settling goal where the design has one;
+* ``design_goals`` and ``settling_window(cv)``: the design's goals (:mod:`autoctl.goals`), as data;
 * ``closed_loop_step_probe(spec, cv, step_n, horizon_s)`` and ``settling_time(spec, cv, ...)``;
 * ``step_test_scenario(t_block_s, ...)``: the paper's scenario as a dict.
 
@@ -44,16 +47,23 @@ __all__ = ["StrategyContext", "make_context"]
 class StrategyContext:
     """What a strategy sees of the plant, and the tools it may call (see the module docstring)."""
 
-    def __init__(self, plant, *, dt_control_s: float = 0.25, rk4_substeps: int = 4) -> None:
+    def __init__(self, plant, *, dt_control_s: float = 0.25, rk4_substeps: int = 4,
+                 design_goals: Mapping[str, Any] | None = None) -> None:
         self._plant = plant
         self._dt = float(dt_control_s)
         self._rk4 = int(rk4_substeps)
         self._probe_cache: dict = {}
         self._dynamics = None
+        self._goals = None
+        if design_goals:
+            from ..goals.spec import DesignGoals
+
+            self._goals = DesignGoals.model_validate(dict(design_goals))
 
     @classmethod
-    def from_plant(cls, plant, *, dt_control_s: float = 0.25, rk4_substeps: int = 4) -> "StrategyContext":
-        return cls(plant, dt_control_s=dt_control_s, rk4_substeps=rk4_substeps)
+    def from_plant(cls, plant, *, dt_control_s: float = 0.25, rk4_substeps: int = 4,
+                   design_goals: Mapping[str, Any] | None = None) -> "StrategyContext":
+        return cls(plant, dt_control_s=dt_control_s, rk4_substeps=rk4_substeps, design_goals=design_goals)
 
     # ------------------------------------------------------------------ description
     @property
@@ -97,6 +107,24 @@ class StrategyContext:
                 "description": c.description,
             }
         return out
+
+    # ------------------------------------------------------------------ goals
+    @property
+    def design_goals(self) -> dict:
+        """The design's goals as JSON data (the :class:`~autoctl.goals.spec.DesignGoals` fields set), or ``{}``."""
+        return {} if self._goals is None else plain(self._goals.model_dump(mode="json", exclude_defaults=True))
+
+    def settling_window(self, cv: str) -> dict:
+        """``{"min", "max", "band_percent"}`` of CV ``cv``'s settling goal (model time unit; ``None`` where
+        unset), after merging ``all_cvs``; ``{}`` when the CV has no settling goal."""
+        goals = None if self._goals is None else self._goals.for_cv(cv)
+        if goals is None or (goals.settling_time_max is None and goals.settling_time_min is None):
+            return {}
+        return {"min": goals.settling_time_min, "max": goals.settling_time_max,
+                "band_percent": goals.settling_band_percent}
+
+    def _settling_windows(self) -> dict:
+        return {cv: (w["min"], w["max"]) for cv in self.cv_names if (w := self.settling_window(cv))}
 
     # ------------------------------------------------------------------ open-loop analysis
     def probe_gains(
@@ -152,45 +180,24 @@ class StrategyContext:
         dyn = self._linear_dynamics()
         try:
             out = auto_pi_gains(dyn.linear, [dict(p) for p in pairs], dt=self._dt, cv_names=self.cv_names,
-                                mv_names=self.mv_names, describe=dyn.describe(), slow_time=dyn.slow_time)
+                                mv_names=self.mv_names, describe=dyn.describe(), slow_time=dyn.slow_time,
+                                settling_windows=self._settling_windows())
         except DesignError as refusal:
-            # PI cannot; where every loop's channel needs derivative action, PID (controller.structure) can.
+            # PI cannot; where some loops' channels need derivative action, PID on those can.
             out = self._auto_pid(dyn.linear, pairs, refusal)
         return jsonable(out)
 
     def _auto_pid(self, linear, pairs, refusal: DesignError) -> dict:
-        """PID loops by the placement rule when every paired channel has two unstable poles, else ``refusal``.
+        """PID by the placement rule on the channels with two unstable poles, PI by the rules on the rest
+        (:func:`autoctl.analysis.pid_rules.mixed_pid_gains`), else ``refusal``.
 
-        Each loop dict carries ``kd``, ``derivative_filter_s``, ``structure`` and ``reason`` on top of
-        the PI keys; ``closed_loop`` is the sampled loop with every PID loop closed.
+        Each PID loop dict carries ``kd``, ``derivative_filter_s``, ``structure`` and ``reason`` on top of
+        the PI keys; ``closed_loop`` is the sampled loop with every loop closed.
         """
-        from ..analysis.robustness import PILoop, analyze_robustness, pid_loop_score
-        from ..controller.structure import LoopStructure, channel_unstable_poles, pid_loop_gains
+        from ..analysis.pid_rules import mixed_pid_gains
 
-        loops, checked = [], []
-        for p in pairs:
-            i, j = self.cv_names.index(p["cv"]), self.mv_names.index(p["mv"])
-            poles = channel_unstable_poles(linear.A, linear.B, linear.C, i, j)
-            if poles.size < 2:
-                raise refusal
-            choice = LoopStructure(p["cv"], p["mv"], "pid",
-                                   f"PI refused ({refusal}); channel {p['mv']}->{p['cv']} has {poles.size} unstable "
-                                   "poles: PID", tuple((float(z.real), float(z.imag)) for z in poles))
-            g = pid_loop_gains(choice, linear, self.cv_names, self.mv_names, self._dt,
-                               score=pid_loop_score(linear, i, j, self._dt))
-            loops.append({"cv": p["cv"], "mv": p["mv"], "sign": g["sign"], "kp": g["kp"], "ki": g["ki"], "kd": g["kd"],
-                          "derivative_filter_s": g["derivative_filter_s"], "tau_c": 1.0 / g["w"],
-                          "model": {"kind": "unstable_second_order"}, "ms": None, "structure": "pid",
-                          "reason": choice.reason})
-            checked.append(PILoop(cv_index=i, mv_index=j, sign=g["sign"], kp=g["kp"], ki=g["ki"], kd=g["kd"],
-                                  derivative_filter_s=g["derivative_filter_s"], name=f"{p['cv']}<-{p['mv']}"))
-        result = analyze_robustness(linear, checked, sample_time_s=self._dt, mimo=False)
-        if not result.stable:
-            raise refusal
-        for lp, margins in zip(loops, result.loops):
-            lp["ms"] = float(margins.sensitivity_peak)
-        return {"method": "pid_placement", "loops": loops, "detune_factor": None,
-                "closed_loop": {"stable": True, "verdict": result.verdict}, "tried": []}
+        return mixed_pid_gains(linear, [dict(p) for p in pairs], dt=self._dt, cv_names=self.cv_names,
+                               mv_names=self.mv_names, refusal=refusal, settling_windows=self._settling_windows())
 
     def relative_gain_array(self, G) -> list[list[float]]:
         return plain(_rga(np.asarray(G, float)))
@@ -313,4 +320,4 @@ def make_context(plant: Mapping[str, Any] | None) -> Any:
         contract = load_plant_text(plant["source"], plant["filename"],
                                    solve_steady_state=bool(plant.get("solve_steady_state", False)))
     return StrategyContext(contract, dt_control_s=float(plant.get("dt_control_s", 0.25)),
-                           rk4_substeps=int(plant.get("rk4_substeps", 4)))
+                           rk4_substeps=int(plant.get("rk4_substeps", 4)), design_goals=plant.get("design_goals"))

@@ -1,0 +1,305 @@
+"""Can a PI meet one loop's targets on the linearization, or does it take a PID?
+
+The structure choice of a design with goals (:mod:`autoctl.goals.design_stage`) asks this per loop
+before any simulation: each candidate controller is closed around the loop's own channel (the other
+loops open), sampled as the engine runs it (zero-order hold, the integrator ``I[k+1] = I[k] + Δt e[k]``,
+the derivative on the measurement through the ZOH filter of :mod:`autoctl.controller.pi`), and its
+set-point step response is measured against the set-point: settling time in the band, rise time
+(10 % to 90 %), overshoot. Candidates that meet the time-domain targets then get their phase and gain
+margins from :func:`autoctl.analysis.robustness.analyze_robustness`, the same figures the goal
+verdicts use.
+
+Candidates (normalized coordinates, the model's time unit):
+
+* PI: the rules of :mod:`.pi_rules` on the channel's low-order fit, ``τc`` from the settling target
+  times :data:`TAU_C_FACTORS`, and the integral time of the rule times :data:`TI_FACTORS`;
+* PID on a second-order channel ``(b1 s + b0) / (s^2 + a1 s + a0)``: where it is stable, the IMC
+  (pole-cancelling) PID ``Kp = a1 / (b0 τc)``, ``Ki = a0 / (b0 τc)``, ``Kd = 1 / (b0 τc)`` whose loop is
+  ``1 / (τc s)`` (real or complex poles alike: it is how a lightly damped pair is damped), ``τc`` from
+  the settling target times :data:`TAU_C_FACTORS`; then pole placement
+  (:func:`autoctl.controller.structure.placement_gains`) at a triple pole ``-w`` for
+  :data:`PLACEMENT_SPEEDS` around the settling target (the only rule for an unstable pair);
+* PID on a stable channel of higher order: SIMC PID on its half-rule second-order fit
+  (:func:`.pid_rules.simc_pid`);
+* the IMC PID with the derivative on the error (set-point weight ``c = 1``), the others on the
+  measurement (``c = 0``), ``b = 1``;
+* filters ``Tf = Td / N`` for :data:`FILTER_NS`, never below half a control interval (a faster
+  filter only amplifies the sampled measurement's steps).
+
+This is a prediction on the linear channel, not a guarantee: interaction with the other loops and
+actuator limits are what the constrained tuner then sees on the one simulation path.
+
+Public API: :class:`LoopTargets`, :class:`Candidate`, :func:`measure_candidate`,
+:func:`pi_candidates`, :func:`pid_candidates`, :func:`first_meeting`, :func:`lightly_damped_pair`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .linear import LinearModel
+from .pi_rules import channel_poles_zeros, fit_channel, goal_tau_c, rule_gains
+from .pid_rules import simc_pid, stable_sopdt_fit
+
+#: Multiples of the goal's closed-loop time constant tried for PI (nearest first).
+TAU_C_FACTORS = (1.0, 0.7, 1.4, 0.5, 2.0, 0.35, 2.8, 0.25)
+#: Multiples of the rule's integral time tried for PI.
+TI_FACTORS = (1.0, 2.0, 0.5)
+#: Triple-pole speeds for PID placement, as multiples of ``SETTLING_W / target settling time``.
+PLACEMENT_SPEEDS = (1.0, 1.4, 0.7, 2.0, 2.8)
+#: Triple-pole 2 % settling time is about 8.4 / w.
+SETTLING_W = 8.4
+#: Derivative filter ratios ``N = Td / Tf``.
+FILTER_NS = (10.0, 5.0, 20.0)
+#: A complex pole pair with damping below this is "lightly damped" (a resonance PI cannot damp).
+LIGHT_DAMPING = 0.2
+#: Step-response window, as a multiple of the settling target (or of the slowest channel time).
+HORIZON_FACTOR = 4.0
+
+
+@dataclass(frozen=True)
+class LoopTargets:
+    """What one loop must achieve (model time unit; percentages of the step); ``None``: not asked."""
+
+    settling_time_max: float | None = None
+    settling_time_min: float | None = None
+    settling_band_percent: float = 2.0
+    rise_time_max: float | None = None
+    overshoot_max_percent: float | None = None
+    phase_margin_min_deg: float | None = None
+    gain_margin_min_db: float | None = None
+    sensitivity_peak_max: float | None = None
+
+    @property
+    def is_empty(self) -> bool:
+        return all(getattr(self, name) is None for name in (
+            "settling_time_max", "settling_time_min", "rise_time_max", "overshoot_max_percent",
+            "phase_margin_min_deg", "gain_margin_min_db", "sensitivity_peak_max"))
+
+    @property
+    def settling_target(self) -> float | None:
+        lo, hi = self.settling_time_min, self.settling_time_max
+        if lo and hi:
+            return math.sqrt(lo * hi)
+        return 2.0 / 3.0 * hi if hi else (1.5 * lo if lo else None)
+
+
+@dataclass
+class Candidate:
+    """One controller for the loop and, once measured, its figures."""
+
+    structure: str  # "pi" | "pid"
+    sign: int
+    kp: float
+    ki: float
+    kd: float = 0.0
+    derivative_filter_s: float | None = None
+    setpoint_weight_b: float = 1.0  # ISA set-point weights (controller.spec): proportional
+    setpoint_weight_c: float = 0.0  # and derivative (0: on the measurement)
+    origin: str = ""
+    figures: dict = field(default_factory=dict)
+    missed: list = field(default_factory=list)  # target names not met ([] once met)
+
+    @property
+    def meets(self) -> bool:
+        return bool(self.figures) and not self.missed
+
+    def describe(self, time_unit: str) -> str:
+        f = self.figures
+        if not f.get("stable", False):
+            return f"{self.structure.upper()} ({self.origin}): unstable"
+        parts = [f"Ts {f['settling_time']:.3g} {time_unit}", f"overshoot {f['overshoot_percent']:.3g} %"]
+        if "phase_margin_deg" in f:
+            parts.append(f"PM {f['phase_margin_deg']:.3g} deg")
+        return f"{self.structure.upper()} ({self.origin}): " + ", ".join(parts)
+
+
+def _channel_system(lin: LinearModel, i: int, j: int, dt: float):
+    """ZOH discretization of the channel: ``(Ad, bd, c)``."""
+    from scipy.linalg import expm
+
+    A, b, c = np.asarray(lin.A, float), np.asarray(lin.B, float)[:, j], np.asarray(lin.C, float)[i, :]
+    n = A.shape[0]
+    M = np.zeros((n + 1, n + 1))
+    M[:n, :n], M[:n, n] = A * dt, b * dt
+    E = expm(M)
+    return E[:n, :n], E[:n, n], c
+
+
+def _step_figures(system, cand: Candidate, dt: float, horizon: float, band_percent: float) -> dict:
+    """The sampled closed loop's set-point step (r = 1), as the engine's law computes it."""
+    Ad, bd, c = system
+    n = Ad.shape[0]
+    pid = cand.kd > 0
+    size = n + 1 + (1 if pid else 0)
+    M, N = np.zeros((size, size)), np.zeros(size)
+    s = cand.sign
+    # u = s (kp (b r - y) + ki I - kd (v - f) / tf), v = y - c_w r, y = c x (controller.spec's law)
+    b_w, c_w = (cand.setpoint_weight_b, cand.setpoint_weight_c) if pid else (1.0, 0.0)
+    kd_tf = cand.kd / cand.derivative_filter_s if pid else 0.0
+    M[:n, :n] = Ad + np.outer(bd, -s * (cand.kp + kd_tf) * c)
+    M[:n, n] = bd * s * cand.ki
+    N[:n] = bd * s * (cand.kp * b_w + kd_tf * c_w)
+    M[n, :n], M[n, n], N[n] = -dt * c, 1.0, dt
+    if pid:
+        alpha = 1.0 - math.exp(-dt / cand.derivative_filter_s)
+        M[:n, n + 1] = bd * s * kd_tf
+        M[n + 1, :n], M[n + 1, n + 1], N[n + 1] = alpha * c, 1.0 - alpha, -alpha * c_w
+    radius = float(np.max(np.abs(np.linalg.eigvals(M))))
+    if not radius < 1.0 - 1e-9:
+        return {"stable": False, "spectral_radius": radius}
+    steps = max(int(math.ceil(horizon / dt)), 10)
+    z, y = np.zeros(size), np.empty(steps + 1)
+    for k in range(steps + 1):
+        y[k] = c @ z[:n]
+        z = M @ z + N
+    t = np.arange(steps + 1) * dt
+    outside = np.nonzero(np.abs(y - 1.0) > band_percent / 100.0)[0]
+    settled = outside.size == 0 or outside[-1] < steps
+    settling = (0.0 if outside.size == 0 else float(t[outside[-1] + 1])) if settled else math.inf
+    reach = [np.nonzero(y >= level)[0] for level in (0.1, 0.9)]
+    rise = float(t[reach[1][0]] - t[reach[0][0]]) if reach[1].size else math.inf
+    return {"stable": True, "spectral_radius": radius, "settling_time": settling, "rise_time": rise,
+            "overshoot_percent": max(0.0, float(np.max(y)) - 1.0) * 100.0}
+
+
+def _time_missed(fig: dict, targets: LoopTargets) -> list[str]:
+    if not fig.get("stable"):
+        return ["stability"]
+    checks = {"settling_time_max": (targets.settling_time_max, fig["settling_time"], "max"),
+              "settling_time_min": (targets.settling_time_min, fig["settling_time"], "min"),
+              "rise_time_max": (targets.rise_time_max, fig["rise_time"], "max"),
+              "overshoot_max_percent": (targets.overshoot_max_percent, fig["overshoot_percent"], "max")}
+    return [name for name, (bound, value, kind) in checks.items()
+            if bound is not None and (value > bound if kind == "max" else value < bound)]
+
+
+def measure_candidate(lin: LinearModel, i: int, j: int, dt: float, cand: Candidate, targets: LoopTargets,
+                      *, horizon: float, system=None) -> Candidate:
+    """Fill ``cand.figures`` and ``cand.missed`` (margins only when the time-domain targets are met)."""
+    from .robustness import PILoop, analyze_robustness
+
+    system = system if system is not None else _channel_system(lin, i, j, dt)
+    cand.figures = _step_figures(system, cand, dt, horizon, targets.settling_band_percent)
+    cand.missed = _time_missed(cand.figures, targets)
+    wants_margins = any(v is not None for v in (targets.phase_margin_min_deg, targets.gain_margin_min_db,
+                                                targets.sensitivity_peak_max))
+    if cand.missed or not wants_margins:
+        return cand
+    loop = PILoop(cv_index=i, mv_index=j, sign=cand.sign, kp=cand.kp, ki=cand.ki, kd=cand.kd,
+                  derivative_filter_s=cand.derivative_filter_s if cand.kd > 0 else None)
+    result = analyze_robustness(lin, [loop], sample_time_s=dt, mimo=False)
+    m = result.loops[0]
+    gm_db = 20 * math.log10(m.gain_margin) if math.isfinite(m.gain_margin) else math.inf
+    cand.figures.update(phase_margin_deg=float(m.phase_margin_deg), gain_margin_db=gm_db,
+                        sensitivity_peak=float(m.sensitivity_peak))
+    if not result.stable:
+        cand.missed.append("stability")
+    for name, bound, value, kind in (("phase_margin_min_deg", targets.phase_margin_min_deg, m.phase_margin_deg, "min"),
+                                     ("gain_margin_min_db", targets.gain_margin_min_db, gm_db, "min"),
+                                     ("sensitivity_peak_max", targets.sensitivity_peak_max, m.sensitivity_peak, "max")):
+        if bound is not None and (value > bound if kind == "max" else value < bound):
+            cand.missed.append(name)
+    return cand
+
+
+def pi_candidates(lin: LinearModel, i: int, j: int, dt: float, targets: LoopTargets) -> list[Candidate]:
+    """PI candidates from the rules (module doc), nearest to the settling target first."""
+    model = fit_channel(lin, i, j, dt=dt)
+    if model.gain == 0 or not math.isfinite(model.gain):
+        return []
+    base = goal_tau_c(model, dt, (targets.settling_time_min, targets.settling_time_max))
+    out = []
+    for factor in TAU_C_FACTORS:
+        kp, ki = rule_gains(model, base * factor)
+        for ti_factor in TI_FACTORS:
+            out.append(Candidate("pi", model.sign, kp, ki / ti_factor,
+                                 origin=f"{model.kind} rule, tau_c {base * factor:.3g}, Ti x {ti_factor:g}"))
+    return out
+
+
+def pid_candidates(lin: LinearModel, i: int, j: int, dt: float, targets: LoopTargets) -> list[Candidate]:
+    """PID candidates: placement on a second-order channel, else SIMC PID on a stable channel."""
+    from ..controller.structure import placement_gains, second_order_channel
+
+    out = []
+    model = second_order_channel(lin, i, j)
+    poles, _, _ = channel_poles_zeros(lin, i, j)
+    target = targets.settling_target
+
+    def filtered(kp, kd, n):
+        return max(kd / kp / n, dt / 2)
+
+    if model is not None:
+        b1, b0, a1, a0 = model
+        natural = math.sqrt(abs(a0)) if a0 else max(float(np.max(np.abs(poles), initial=0.0)), 1e-9)
+        if a1 > 0 and a0 > 0 and b0 != 0 and (b1 == 0 or b1 / b0 > 0):  # stable, minimum phase: IMC
+            tau_c0 = (target - dt / 2) / 3.9 if target else 1.0 / (2.0 * natural)
+            for factor in TAU_C_FACTORS:
+                tau_c = max(tau_c0 * factor, 2 * dt)
+                kp, ki, kd = a1 / (abs(b0) * tau_c), a0 / (abs(b0) * tau_c), 1.0 / (abs(b0) * tau_c)
+                for n in FILTER_NS:
+                    # c = 1: the derivative acts on the error, so the set-point path keeps the
+                    # cancellation (on the measurement, the plant's slow poles return in it).
+                    out.append(Candidate("pid", 1 if b0 > 0 else -1, kp, ki, kd, filtered(kp, kd, n),
+                                         setpoint_weight_c=1.0, origin=f"IMC PID, tau_c {tau_c:.3g}, N {n:g}"))
+        w0 = SETTLING_W / target if target else 2.0 * natural
+        for speed in PLACEMENT_SPEEDS:
+            w = w0 * speed
+            try:
+                kp, ki, kd = placement_gains(*model, w)
+            except np.linalg.LinAlgError:
+                continue
+            signs = {int(np.sign(v)) for v in (kp, ki, kd)}
+            if len(signs) != 1 or 0 in signs or not all(map(math.isfinite, (kp, ki, kd))):
+                continue
+            sign = signs.pop()
+            for n in FILTER_NS:
+                out.append(Candidate("pid", sign, abs(kp), abs(ki), abs(kd), filtered(abs(kp), abs(kd), n),
+                                     origin=f"placement at a triple pole -{w:.3g}, N {n:g}"))
+        return out
+    fit = stable_sopdt_fit(lin, i, j, dt=dt)
+    if fit is None:
+        return out
+    k, tau1, tau2, theta = fit
+    base = max(theta, 4 * dt) if not target else max(theta, 4 * dt, (target - theta) / 3.9)
+    for factor in TAU_C_FACTORS:
+        for n in FILTER_NS:
+            g = simc_pid(fit, base * factor, n)
+            out.append(Candidate("pid", g["sign"], g["kp"], g["ki"], g["kd"], filtered(g["kp"], g["kd"], n),
+                                 origin=f"SIMC PID, tau_c {base * factor:.3g}, N {n:g}"))
+    return out
+
+
+def horizon_for(lin: LinearModel, i: int, j: int, targets: LoopTargets) -> float:
+    """The step-response window: ``HORIZON_FACTOR`` x the settling bound, or x the slowest channel time."""
+    bound = targets.settling_time_max or targets.settling_time_min
+    if bound:
+        return HORIZON_FACTOR * bound
+    poles, _, _ = channel_poles_zeros(lin, i, j)
+    finite = np.abs(poles[np.abs(poles) > 1e-9])
+    return HORIZON_FACTOR * 10.0 * (1.0 / float(finite.min()) if finite.size else 100.0)
+
+
+def first_meeting(lin: LinearModel, i: int, j: int, dt: float, candidates, targets: LoopTargets):
+    """``(the first candidate that meets every target or None, the candidates measured)``."""
+    system = _channel_system(lin, i, j, dt)
+    horizon = horizon_for(lin, i, j, targets)
+    measured = []
+    for cand in candidates:
+        measured.append(measure_candidate(lin, i, j, dt, cand, targets, horizon=horizon, system=system))
+        if cand.meets:
+            return cand, measured
+    return None, measured
+
+
+def lightly_damped_pair(lin: LinearModel, i: int, j: int) -> tuple[float, float] | None:
+    """``(damping, natural frequency)`` of the channel's least-damped complex pole pair below
+    :data:`LIGHT_DAMPING`, or None."""
+    poles, _, _ = channel_poles_zeros(lin, i, j)
+    pairs = [(float(-p.real / abs(p)), float(abs(p))) for p in poles if p.imag > 1e-12 * max(abs(p), 1.0)]
+    light = [pz for pz in pairs if pz[0] < LIGHT_DAMPING]
+    return min(light) if light else None
