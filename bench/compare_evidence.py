@@ -21,7 +21,8 @@ TIME_KEYS = {"created_utc", "wall_time_s", "generation_time_s", "validation_time
              "tuning_wall_time_s", "surrogate_fit_time_s"}
 PATH_KEYS = {"source_path", "module_path", "modules"}
 GENERATED_TEXT_KEYS = {"module_hashes", "configuration_sha256", "response_text", "response_sha256", "prompt_sha256",
-                       "task_prompt_sha256", "templates_sha256", "version", "model"}
+                       "task_prompt_sha256", "templates_sha256", "version", "model",
+                       "chain"}  # the resume log's sha256 chain starts from the configuration hash
 
 
 def _clean(value, ignored: set[str]):
