@@ -108,13 +108,13 @@ def design_task(klass: str, seed: int, workdir: Path) -> dict:
         row["missed"] = [f"design raised {error['class']}"]
         return row
     structure, reasons = _structures(result)
-    kp, ki, kd, tf = goal_suite.physical_controller(result.plant, result.controller_spec, result.best_theta)
+    controller = goal_suite.physical_controller(result.plant, result.controller_spec, result.best_theta)
     dt = float(result.engine.settings.dt_control_s)
-    check, sampled = (_verified(task, kp, ki, kd, tf, dt=d) for d in (None, dt))
+    check, sampled = (_verified(task, controller, dt=d) for d in (None, dt))
     row.update(met_python_control=bool(check["met"]), missed=check["missed"], met_autoctl=result.goals_met,
                autoctl_missed=[v.describe() for v in result.goal_verdicts or [] if not v.met],
                evaluations=len(result.tuning.records), structure=structure, structure_reasons=reasons,
-               best_theta=[float(v) for v in result.best_theta], physical={"kp": kp, "ki": ki, "kd": kd, "tf": tf},
+               best_theta=[float(v) for v in result.best_theta], physical=controller._asdict(),
                figures={k: check.get(k) for k in ("settling_time", "phase_margin_deg", "overshoot_percent",
                                                   "steady_state_error_percent")},
                # autoctl's own figures (the sampled loop, the simulated steps) beside python-control's
@@ -128,9 +128,10 @@ def design_task(klass: str, seed: int, workdir: Path) -> dict:
     return row
 
 
-def _verified(task, kp, ki, kd, tf, *, dt) -> dict:
+def _verified(task, controller, *, dt) -> dict:
     try:
-        return goal_suite.verify(task, kp, ki, kd, tf, dt=dt)
+        return goal_suite.verify(task, controller.kp, controller.ki, controller.kd, controller.tf, b=controller.b,
+                                 c=controller.c, dt=dt)
     except Exception as exc:  # python-control could not judge it: not met, and said why
         return {"met": False, "missed": [f"verify raised {type(exc).__name__}: {exc}"]}
 

@@ -57,6 +57,7 @@ import math
 import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import NamedTuple
 
 import control
 import numpy as np
@@ -111,17 +112,18 @@ def _plant(klass: str, rng: np.random.Generator):
 
 
 def closed_loop_figures(G, kp: float, ki: float, horizon: float, band: float = 0.02, kd: float = 0.0,
-                        tf: float | None = None) -> dict | None:
+                        tf: float | None = None, b: float = 1.0, c: float = 0.0) -> dict | None:
     """python-control figures of the unity-feedback loop with ``C = kp + ki / s [+ kd s / (tf s + 1)]``.
 
     None when the closed loop is unstable. ``horizon`` (s) is the step-response window; a response
-    that has not settled inside it gets an infinite settling time. With ``kd`` the derivative acts
-    on the measurement only: the set-point response is ``G (kp + ki / s) / (1 + G C)``.
+    that has not settled inside it gets an infinite settling time. A PID has the ISA set-point
+    weights ``b`` (proportional) and ``c`` (derivative; 0, the default: on the measurement only), so
+    the set-point response is ``G (b kp + ki / s + c kd s / (tf s + 1)) / (1 + G C)``.
     """
     if kd:
         if not tf or tf <= 0:
             raise ValueError("a PID (kd != 0) needs its derivative filter time constant tf > 0")
-        T, L = _pid_loop(G, kp, ki, kd, tf)
+        T, L = _pid_loop(G, kp, ki, kd, tf, b, c)
     else:
         s = control.tf("s")
         L = (kp + ki / s) * G
@@ -151,19 +153,22 @@ def _step_and_margins(T, L, timepts: np.ndarray, band: float) -> dict:
             "gain_margin": float(gm), "steady_state_error_percent": abs(1.0 - float(control.dcgain(T))) * 100.0}
 
 
-def _pid_loop(G, kp: float, ki: float, kd: float, tf: float):
-    """``(T, L)`` of the PID with derivative on the measurement, as polynomials (no cancelled poles).
+def _pid_loop(G, kp: float, ki: float, kd: float, tf: float, b: float = 1.0, c: float = 0.0):
+    """``(T, L)`` of the ISA PID with set-point weights ``b``, ``c``, as polynomials (no cancelled poles).
 
-    ``C = (kp s (tf s + 1) + ki (tf s + 1) + kd s^2) / (s (tf s + 1))``; the set-point path is
-    ``(kp s + ki) / s``, so ``T = Ng (kp s + ki)(tf s + 1) / (Dg s (tf s + 1) + Ng Nc)``: built from
-    the characteristic polynomial directly, because ``feedback`` times ``kp + ki / s`` would keep a
-    pole and a zero at the origin that cancel.
+    ``C = (kp s (tf s + 1) + ki (tf s + 1) + kd s^2) / (s (tf s + 1))``; the set-point path ``Cr`` is
+    the same with ``b kp`` and ``c kd``, so ``T = Ng Nr / (Dg s (tf s + 1) + Ng Nc)``: built from the
+    characteristic polynomial directly, because ``feedback`` times ``Cr`` would keep a pole and a
+    zero at the origin that cancel.
     """
     ng, dg = np.asarray(G.num[0][0], float), np.asarray(G.den[0][0], float)
-    nc = np.polyadd(np.polyadd(kp * np.array([tf, 1.0, 0.0]), ki * np.array([tf, 1.0])), kd * np.array([1.0, 0.0, 0.0]))
-    dc = np.array([tf, 1.0, 0.0])
+
+    def numerator(p, d):  # p s (tf s + 1) + ki (tf s + 1) + d s^2
+        return np.polyadd(np.polyadd(p * np.array([tf, 1.0, 0.0]), ki * np.array([tf, 1.0])), d * np.array([1.0, 0.0, 0.0]))
+
+    nc, dc = numerator(kp, kd), np.array([tf, 1.0, 0.0])
     characteristic = np.polyadd(np.polymul(dg, dc), np.polymul(ng, nc))
-    T = control.tf(np.polymul(ng, np.polymul([kp, ki], [tf, 1.0])), characteristic)
+    T = control.tf(np.polymul(ng, numerator(b * kp, c * kd)), characteristic)
     L = control.tf(np.polymul(ng, nc), np.polymul(dg, dc))
     return T, L
 
@@ -313,21 +318,34 @@ def write_model(task: Task, directory: Path) -> Path:
     return path
 
 
-def physical_controller(plant, spec, theta) -> tuple[float, float, float, float | None]:
-    """Loop 0 of ``spec`` at ``theta`` as physical ``(Kp, Ki, Kd, Tf)``.
+class PhysicalController(NamedTuple):
+    """Loop 0's controller in physical units: Kp (MV unit per CV unit), Ki (per s), Kd (times s),
+    the derivative filter Tf (s; None for PI) and the ISA set-point weights b, c."""
 
-    Units: Kp in MV unit per CV unit, Ki per s, Kd times s; ``Tf`` (s, the model time unit) is the
-    loop's derivative filter. Kp, Ki and Kd share the normalization scale (``u_n = g_u u + o_u``,
-    ``e_n = g_y e``, so a normalized gain is ``g_y / g_u`` times the physical one) and the loop sign.
-    A PI loop returns ``Kd = 0`` and ``Tf = None``.
+    kp: float
+    ki: float
+    kd: float
+    tf: float | None
+    b: float = 1.0
+    c: float = 0.0
+
+
+def physical_controller(plant, spec, theta) -> PhysicalController:
+    """Loop 0 of ``spec`` at ``theta`` as physical ``(kp, ki, kd, tf, b, c)``.
+
+    Kp, Ki and Kd share the normalization scale (``u_n = g_u u + o_u``, ``e_n = g_y e``, so a
+    normalized gain is ``g_y / g_u`` times the physical one) and the loop sign; ``tf`` is the loop's
+    derivative filter, already in the model time unit. A PI loop has ``kd = 0``, ``tf = None``.
     """
     mv, cv = plant.mvs[0], plant.cvs[0]
-    sign = spec.loops[0].sign
-    scale = sign * cv.normalization.gain / mv.normalization.gain
-    kp, ki = (theta[spec.parameter_index(0, kind)] * scale for kind in ("kp", "ki"))
+    loop = spec.loops[0]
+    scale = loop.sign * cv.normalization.gain / mv.normalization.gain
+    kp, ki = (float(theta[spec.parameter_index(0, kind)] * scale) for kind in ("kp", "ki"))
     if 0 not in spec.pid_loops:
-        return float(kp), float(ki), 0.0, None
-    return float(kp), float(ki), float(theta[spec.parameter_index(0, "kd")] * scale), float(spec.loops[0].derivative_filter_s)
+        return PhysicalController(kp, ki, 0.0, None)
+    return PhysicalController(kp, ki, float(theta[spec.parameter_index(0, "kd")] * scale),
+                              float(loop.derivative_filter_s), float(loop.setpoint_weight_b),
+                              float(loop.setpoint_weight_c))
 
 
 def physical_pi(plant, spec, theta) -> tuple[float, float]:
@@ -336,25 +354,28 @@ def physical_pi(plant, spec, theta) -> tuple[float, float]:
 
 
 def sampled_loop_figures(G, kp: float, ki: float, dt: float, horizon: float, band: float = 0.02, kd: float = 0.0,
-                         tf: float | None = None) -> dict | None:
+                         tf: float | None = None, b: float = 1.0, c: float = 0.0) -> dict | None:
     """The figures of the *digital* loop autoctl runs: ``G`` under zero-order hold, sampled every ``dt``.
 
     The controller is the engine's difference equation (``autoctl.controller.pi``): ``u_k = kp e_k +
     ki I_k`` with ``I_{k+1} = I_k + dt e_k``, i.e. ``ki dt / (z - 1)``; the derivative on the
-    measurement is the step-invariant ``(kd / tf)(z - 1) / (z - a)``, ``a = exp(-dt / tf)``. Same
-    keys as :func:`closed_loop_figures` (None: unstable); settling on the samples.
+    measurement is the step-invariant ``(kd / tf)(z - 1) / (z - a)``, ``a = exp(-dt / tf)``; the
+    set-point path weighs kp by ``b`` and the derivative by ``c``. Same keys as
+    :func:`closed_loop_figures` (None: unstable); settling on the samples.
     """
     Gd = control.tf(control.c2d(control.ss(G), dt, "zoh"))
     ng, dg = np.asarray(Gd.num[0][0], float), np.asarray(Gd.den[0][0], float)
-    setpoint = np.array([kp, ki * dt - kp])  # kp (z - 1) + ki dt
     if kd:
-        a = math.exp(-dt / tf)
-        filt = np.array([1.0, -a])
-        nc = np.polyadd(np.polymul(setpoint, filt), (kd / tf) * np.array([1.0, -2.0, 1.0]))
-        dc = np.polymul([1.0, -1.0], filt)
-        nt = np.polymul(ng, np.polymul(setpoint, filt))
+        filt = np.array([1.0, -math.exp(-dt / tf)])
+
+        def numerator(p, d):  # over (z - 1)(z - a): p (z - 1)(z - a) + ki dt (z - a) + (d / tf)(z - 1)^2
+            return np.polyadd(np.polymul(np.array([p, ki * dt - p]), filt), (d / tf) * np.array([1.0, -2.0, 1.0]))
+
+        nc, dc = numerator(kp, kd), np.polymul([1.0, -1.0], filt)
+        nt = np.polymul(ng, numerator(b * kp, c * kd))
     else:
-        nc, dc, nt = setpoint, np.array([1.0, -1.0]), np.polymul(ng, setpoint)
+        nc, dc = np.array([kp, ki * dt - kp]), np.array([1.0, -1.0])  # kp (z - 1) + ki dt over (z - 1)
+        nt = np.polymul(ng, nc)
     characteristic = np.polyadd(np.polymul(dg, dc), np.polymul(ng, nc))
     poles = np.roots(characteristic)
     if np.max(np.abs(poles)) >= 1.0 - 1e-12:
@@ -365,8 +386,8 @@ def sampled_loop_figures(G, kp: float, ki: float, dt: float, horizon: float, ban
     return {**_step_and_margins(T, L, np.arange(n) * dt, band), "pole_abs_max": float(np.max(np.abs(poles)))}
 
 
-def verify(task: Task, kp: float, ki: float, kd: float = 0.0, tf: float | None = None, *,
-           dt: float | None = None) -> dict:
+def verify(task: Task, kp: float, ki: float, kd: float = 0.0, tf: float | None = None, *, b: float = 1.0,
+           c: float = 0.0, dt: float | None = None) -> dict:
     """python-control's verdict on the physical PI or PID: every goal met or not, with the figures.
 
     The continuous controller by default; with ``dt`` the digital loop autoctl runs
@@ -375,9 +396,9 @@ def verify(task: Task, kp: float, ki: float, kd: float = 0.0, tf: float | None =
     goals = task.goals["cvs"]["y"]
     horizon = max(40 * task.tau, 20 * goals["settling_time_max"])
     if dt is None:
-        fig = closed_loop_figures(task.plant, kp, ki, horizon=horizon, kd=kd, tf=tf)
+        fig = closed_loop_figures(task.plant, kp, ki, horizon=horizon, kd=kd, tf=tf, b=b, c=c)
     else:
-        fig = sampled_loop_figures(task.plant, kp, ki, dt, horizon=horizon, kd=kd, tf=tf)
+        fig = sampled_loop_figures(task.plant, kp, ki, dt, horizon=horizon, kd=kd, tf=tf, b=b, c=c)
     if fig is None:
         return {"met": False, "missed": ["closed loop unstable"], "reason": "closed loop unstable"}
     checks = {
