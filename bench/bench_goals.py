@@ -114,6 +114,7 @@ def design_task(klass: str, seed: int, workdir: Path) -> dict:
     row.update(met_python_control=bool(check["met"]), missed=check["missed"], met_autoctl=result.goals_met,
                autoctl_missed=[v.describe() for v in result.goal_verdicts or [] if not v.met],
                evaluations=len(result.tuning.records), structure=structure, structure_reasons=reasons,
+               feasible_evaluations=(result.evidence.goals or {}).get("feasible_evaluations"),
                best_theta=[float(v) for v in result.best_theta], physical=controller._asdict(),
                figures={k: check.get(k) for k in ("settling_time", "phase_margin_deg", "overshoot_percent",
                                                   "steady_state_error_percent")},
