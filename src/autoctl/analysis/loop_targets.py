@@ -7,7 +7,7 @@ the derivative on the measurement through the ZOH filter of :mod:`autoctl.contro
 set-point step response is measured against the set-point: settling time in the band, rise time
 (10 % to 90 %), overshoot. Candidates that meet the time-domain targets then get their phase and gain
 margins from :func:`autoctl.analysis.robustness.analyze_robustness`, the same figures the goal
-verdicts use.
+verdicts use (for a PID, the worse of the sampled and the continuous reading).
 
 Candidates (normalized coordinates, the model's time unit):
 
@@ -21,10 +21,12 @@ Candidates (normalized coordinates, the model's time unit):
   :data:`PLACEMENT_SPEEDS` around the settling target (the only rule for an unstable pair);
 * PID on a stable channel of higher order: SIMC PID on its half-rule second-order fit
   (:func:`.pid_rules.simc_pid`);
-* the IMC PID with the derivative on the error (set-point weight ``c = 1``), the others on the
-  measurement (``c = 0``), ``b = 1``;
-* filters ``Tf = Td / N`` for :data:`FILTER_NS`, never below half a control interval (a faster
-  filter only amplifies the sampled measurement's steps).
+* the IMC PID with the derivative on the error (set-point weight ``c = 1``) and a filter ``Tf`` of
+  :data:`IMC_FILTER_RATIOS` times ``τc``; the placement with the derivative on the measurement
+  (``c = 0``) and the proportional weights ``b`` of :data:`PLACEMENT_WEIGHTS_B`; SIMC PID with
+  ``b = 1``, ``c = 0``;
+* other filters ``Tf = Td / N`` for :data:`FILTER_NS`; no filter below half a control interval (a
+  faster filter only amplifies the sampled measurement's steps).
 
 This is a prediction on the linear channel, not a guarantee: interaction with the other loops and
 actuator limits are what the constrained tuner then sees on the one simulation path.
@@ -54,6 +56,10 @@ PLACEMENT_SPEEDS = (1.0, 1.4, 0.7, 2.0, 2.8)
 SETTLING_W = 8.4
 #: Derivative filter ratios ``N = Td / Tf``.
 FILTER_NS = (10.0, 5.0, 20.0)
+#: The IMC PID's filter ``Tf`` as a fraction of its ``τc`` (loop damping 1, 0.7, 1.4 for 1/4, 1/2, 1/8).
+IMC_FILTER_RATIOS = (0.25, 0.5, 0.125)
+#: Proportional set-point weights ``b`` tried with the placement rule.
+PLACEMENT_WEIGHTS_B = (1.0, 0.5, 0.0)
 #: A complex pole pair with damping below this is "lightly damped" (a resonance PI cannot damp).
 LIGHT_DAMPING = 0.2
 #: Step-response window, as a multiple of the settling target (or of the slowest channel time).
@@ -191,16 +197,20 @@ def measure_candidate(lin: LinearModel, i: int, j: int, dt: float, cand: Candida
         return cand
     loop = PILoop(cv_index=i, mv_index=j, sign=cand.sign, kp=cand.kp, ki=cand.ki, kd=cand.kd,
                   derivative_filter_s=cand.derivative_filter_s if cand.kd > 0 else None)
-    result = analyze_robustness(lin, [loop], sample_time_s=dt, mimo=False)
-    m = result.loops[0]
-    gm_db = 20 * math.log10(m.gain_margin) if math.isfinite(m.gain_margin) else math.inf
-    cand.figures.update(phase_margin_deg=float(m.phase_margin_deg), gain_margin_db=gm_db,
-                        sensitivity_peak=float(m.sensitivity_peak))
-    if not result.stable:
+    # A PID is read sampled and as its continuous design, the worse of the two counting (as the goal
+    # verdicts of autoctl.goals.frequency_domain do).
+    readings = [analyze_robustness(lin, [loop], sample_time_s=step, mimo=False)
+                for step in ((dt, None) if cand.kd > 0 else (dt,))]
+    pm = min(float(r.loops[0].phase_margin_deg) for r in readings)
+    gm_db = min(20 * math.log10(r.loops[0].gain_margin) if math.isfinite(r.loops[0].gain_margin) else math.inf
+                for r in readings)
+    ms = max(float(r.loops[0].sensitivity_peak) for r in readings)
+    cand.figures.update(phase_margin_deg=pm, gain_margin_db=gm_db, sensitivity_peak=ms)
+    if not all(r.stable for r in readings):
         cand.missed.append("stability")
-    for name, bound, value, kind in (("phase_margin_min_deg", targets.phase_margin_min_deg, m.phase_margin_deg, "min"),
+    for name, bound, value, kind in (("phase_margin_min_deg", targets.phase_margin_min_deg, pm, "min"),
                                      ("gain_margin_min_db", targets.gain_margin_min_db, gm_db, "min"),
-                                     ("sensitivity_peak_max", targets.sensitivity_peak_max, m.sensitivity_peak, "max")):
+                                     ("sensitivity_peak_max", targets.sensitivity_peak_max, ms, "max")):
         if bound is not None and (value > bound if kind == "max" else value < bound):
             cand.missed.append(name)
     return cand
@@ -241,11 +251,14 @@ def pid_candidates(lin: LinearModel, i: int, j: int, dt: float, targets: LoopTar
             for factor in TAU_C_FACTORS:
                 tau_c = max(tau_c0 * factor, 2 * dt)
                 kp, ki, kd = a1 / (abs(b0) * tau_c), a0 / (abs(b0) * tau_c), 1.0 / (abs(b0) * tau_c)
-                for n in FILTER_NS:
-                    # c = 1: the derivative acts on the error, so the set-point path keeps the
-                    # cancellation (on the measurement, the plant's slow poles return in it).
-                    out.append(Candidate("pid", 1 if b0 > 0 else -1, kp, ki, kd, filtered(kp, kd, n),
-                                         setpoint_weight_c=1.0, origin=f"IMC PID, tau_c {tau_c:.3g}, N {n:g}"))
+                for ratio in IMC_FILTER_RATIOS:
+                    # The loop is 1 / (tau_c s (Tf s + 1)): Tf is a fraction of tau_c (Td / N can be far
+                    # slower than the loop on a slow resonance). c = 1: the derivative acts on the error,
+                    # so the set-point path keeps the cancellation (on the measurement, the plant's
+                    # poles return in it).
+                    out.append(Candidate("pid", 1 if b0 > 0 else -1, kp, ki, kd, max(tau_c * ratio, dt / 2),
+                                         setpoint_weight_c=1.0,
+                                         origin=f"IMC PID, tau_c {tau_c:.3g}, Tf = tau_c x {ratio:g}"))
         w0 = SETTLING_W / target if target else 2.0 * natural
         for speed in PLACEMENT_SPEEDS:
             w = w0 * speed
@@ -257,9 +270,13 @@ def pid_candidates(lin: LinearModel, i: int, j: int, dt: float, targets: LoopTar
             if len(signs) != 1 or 0 in signs or not all(map(math.isfinite, (kp, ki, kd))):
                 continue
             sign = signs.pop()
-            for n in FILTER_NS:
-                out.append(Candidate("pid", sign, abs(kp), abs(ki), abs(kd), filtered(abs(kp), abs(kd), n),
-                                     origin=f"placement at a triple pole -{w:.3g}, N {n:g}"))
+            for b in PLACEMENT_WEIGHTS_B:
+                for n in FILTER_NS:
+                    # b < 1 takes the controller zeros (and their overshoot) out of the set-point path;
+                    # b = 0 is I-PD, whose set-point response is the placed triple pole's alone.
+                    out.append(Candidate("pid", sign, abs(kp), abs(ki), abs(kd), filtered(abs(kp), abs(kd), n),
+                                         setpoint_weight_b=b,
+                                         origin=f"placement at a triple pole -{w:.3g}, N {n:g}, b {b:g}"))
         return out
     fit = stable_sopdt_fit(lin, i, j, dt=dt)
     if fit is None:

@@ -53,7 +53,9 @@ def default_analyzer(plant, spec, dt_control_s: float) -> FrequencyAnalyzer:
 
     The plant is linearized once at its nominal point; each ``theta`` is analysed as the sampled
     loop the engine runs (zero-order hold at ``dt_control_s``), loop at a time with the other loops
-    closed. The gain margin is robustness's two-sided factor, in dB.
+    closed. The gain margin is robustness's two-sided factor, in dB. A spec with PID loops is also
+    read as the continuous loop it stands for, and each margin is the worse of the two readings
+    (the closed loop must be stable in both).
     """
     from ..analysis.linear import linearize
     from ..analysis.robustness import analyze_robustness, pi_loops_from_spec
@@ -61,17 +63,31 @@ def default_analyzer(plant, spec, dt_control_s: float) -> FrequencyAnalyzer:
     linear = linearize(plant)
     cache: dict[bytes, FrequencyFigures] = {}
 
+    def figures(res) -> dict[str, LoopFigures]:
+        return {lp.cv: LoopFigures(m.phase_margin_deg,
+                                   20 * math.log10(m.gain_margin) if math.isfinite(m.gain_margin) else math.inf,
+                                   m.sensitivity_peak)
+                for lp, m in zip(spec.loops, res.loops)}
+
     def analyze(theta) -> FrequencyFigures:
         key = np.asarray(theta, float).tobytes()
         if key not in cache:
-            res = analyze_robustness(linear, pi_loops_from_spec(spec, plant, theta), sample_time_s=dt_control_s,
-                                     mimo=False)
-            loops = {lp.cv: LoopFigures(m.phase_margin_deg,
-                                        20 * math.log10(m.gain_margin) if math.isfinite(m.gain_margin) else math.inf,
-                                        m.sensitivity_peak)
-                     for lp, m in zip(spec.loops, res.loops)}
+            loops_ = pi_loops_from_spec(spec, plant, theta)
+            res = analyze_robustness(linear, loops_, sample_time_s=dt_control_s, mimo=False)
+            loops = figures(res)
+            rate = res.slowest_rate if res.stable else max(res.slowest_rate, 0.0)
+            if spec.pid_loops:
+                # A derivative filter a few control intervals long reads differently sampled and as the
+                # continuous design it stands for; a PID's margins must hold in both readings.
+                cont = analyze_robustness(linear, loops_, sample_time_s=None, mimo=False)
+                if not cont.stable:
+                    rate = max(rate, cont.slowest_rate, 0.0)
+                loops = {cv: LoopFigures(min(f.phase_margin_deg, c.phase_margin_deg),
+                                         min(f.gain_margin_db, c.gain_margin_db),
+                                         max(f.sensitivity_peak, c.sensitivity_peak))
+                         for (cv, f), c in zip(loops.items(), figures(cont).values())}
             # An unstable loop's margins mean nothing; the slowest rate says it (>= 0).
-            cache[key] = FrequencyFigures(loops, res.slowest_rate if res.stable else max(res.slowest_rate, 0.0))
+            cache[key] = FrequencyFigures(loops, rate)
         return cache[key]
 
     return analyze
