@@ -13,7 +13,8 @@ Candidates (normalized coordinates, the model's time unit):
 
 * PI: the rules of :mod:`.pi_rules` on the channel's low-order fit, ``τc`` from the settling target
   times :data:`TAU_C_FACTORS`, and the integral time of the rule times :data:`TI_FACTORS`;
-* PID on a second-order channel ``(b1 s + b0) / (s^2 + a1 s + a0)``: where it is stable, the IMC
+* PID on a second-order channel ``(b1 s + b0) / (s^2 + a1 s + a0)`` (placement first where the pair
+  is lightly damped, IMC first otherwise): where it is stable, the IMC
   (pole-cancelling) PID ``Kp = a1 / (b0 τc)``, ``Ki = a0 / (b0 τc)``, ``Kd = 1 / (b0 τc)`` whose loop is
   ``1 / (τc s)`` (real or complex poles alike: it is how a lightly damped pair is damped), ``τc`` from
   the settling target times :data:`TAU_C_FACTORS`; then pole placement
@@ -246,6 +247,7 @@ def pid_candidates(lin: LinearModel, i: int, j: int, dt: float, targets: LoopTar
     if model is not None:
         b1, b0, a1, a0 = model
         natural = math.sqrt(abs(a0)) if a0 else max(float(np.max(np.abs(poles), initial=0.0)), 1e-9)
+        imc = []
         if a1 > 0 and a0 > 0 and b0 != 0 and (b1 == 0 or b1 / b0 > 0):  # stable, minimum phase: IMC
             tau_c0 = (target - dt / 2) / 3.9 if target else 1.0 / (2.0 * natural)
             for factor in TAU_C_FACTORS:
@@ -256,7 +258,7 @@ def pid_candidates(lin: LinearModel, i: int, j: int, dt: float, targets: LoopTar
                     # slower than the loop on a slow resonance). c = 1: the derivative acts on the error,
                     # so the set-point path keeps the cancellation (on the measurement, the plant's
                     # poles return in it).
-                    out.append(Candidate("pid", 1 if b0 > 0 else -1, kp, ki, kd, max(tau_c * ratio, dt / 2),
+                    imc.append(Candidate("pid", 1 if b0 > 0 else -1, kp, ki, kd, max(tau_c * ratio, dt / 2),
                                          setpoint_weight_c=1.0,
                                          origin=f"IMC PID, tau_c {tau_c:.3g}, Tf = tau_c x {ratio:g}"))
         w0 = SETTLING_W / target if target else 2.0 * natural
@@ -277,7 +279,9 @@ def pid_candidates(lin: LinearModel, i: int, j: int, dt: float, targets: LoopTar
                     out.append(Candidate("pid", sign, abs(kp), abs(ki), abs(kd), filtered(abs(kp), abs(kd), n),
                                          setpoint_weight_b=b,
                                          origin=f"placement at a triple pole -{w:.3g}, N {n:g}, b {b:g}"))
-        return out
+        # A lightly damped pair is better moved (placement) than cancelled (IMC): a cancelled resonance
+        # still rings after a disturbance, and how well it cancels depends on the sampling.
+        return out + imc if lightly_damped_pair(lin, i, j) is not None else imc + out
     fit = stable_sopdt_fit(lin, i, j, dt=dt)
     if fit is None:
         return out

@@ -24,6 +24,9 @@ from .verdicts import all_met, total_violation, unmeasured, unmet
 
 #: Control intervals per tightest settling_time_max (so the settling time is resolved to ~2 %).
 INTERVALS_PER_SETTLING_TIME = 50
+#: A plant with a lightly damped pole pair gets this many times more intervals per settling time:
+#: the PID that damps it needs a filter and a closed-loop time constant well inside the interval.
+LIGHTLY_DAMPED_INTERVAL_FACTOR = 4
 #: A PID loop's control interval, at most this fraction of the fastest unstable time constant.
 PID_INTERVAL_PER_UNSTABLE_TIME = 0.02
 #: Segment length as a multiple of the largest settling_time_max (settle, then stay settled).
@@ -41,13 +44,16 @@ def control_interval(goals: DesignGoals | None, plant, default: float) -> float:
     probes use (50, 100, ... time units) stay whole numbers of intervals. A plant with two or more
     unstable modes (where :mod:`autoctl.controller.structure` picks PID) gets at most
     ``PID_INTERVAL_PER_UNSTABLE_TIME`` of its fastest unstable time constant: the sampled PID loop
-    keeps usable margins only well inside it.
+    keeps usable margins only well inside it. A plant with a lightly damped pole pair (where the
+    structure choice looks for a PID) gets ``LIGHTLY_DAMPED_INTERVAL_FACTOR`` times more intervals.
     """
     if goals is None:
         return default
     tightest = goals.smallest_settling_time_max([c.name for c in plant.cvs])
-    wanted = default if tightest is None else tightest / INTERVALS_PER_SETTLING_TIME
-    fastest_unstable = _fastest_unstable_pair_rate(plant)
+    eig = _eigenvalues(plant)
+    per_settling = INTERVALS_PER_SETTLING_TIME * (LIGHTLY_DAMPED_INTERVAL_FACTOR if _lightly_damped(eig) else 1)
+    wanted = default if tightest is None else tightest / per_settling
+    fastest_unstable = _fastest_unstable_pair_rate(eig)
     if fastest_unstable is not None:
         wanted = min(wanted, PID_INTERVAL_PER_UNSTABLE_TIME / fastest_unstable)
     if wanted >= default:
@@ -57,16 +63,34 @@ def control_interval(goals: DesignGoals | None, plant, default: float) -> float:
     return float(f"{mantissa * 10.0 ** exponent:.3g}")
 
 
-def _fastest_unstable_pair_rate(plant) -> float | None:
-    """The fastest unstable rate (1 / time unit) of a plant with at least two unstable modes, else None."""
+def _eigenvalues(plant):
+    """Eigenvalues of the plant's linearization at the nominal point (None when it cannot be linearized)."""
     import numpy as np
 
     from ..analysis.linear import linearize
-    from ..controller.structure import PID_UNSTABLE_POLES, UNSTABLE_TOLERANCE
 
     try:
-        eig = np.linalg.eigvals(np.asarray(linearize(plant).A, float))
+        return np.linalg.eigvals(np.asarray(linearize(plant).A, float))
     except Exception:  # a plant the linearization cannot handle keeps its interval; the design reports it later
+        return None
+
+
+def _lightly_damped(eig) -> bool:
+    """Whether the plant has a complex pole pair with damping below analysis.loop_targets.LIGHT_DAMPING."""
+    from ..analysis.loop_targets import LIGHT_DAMPING
+
+    if eig is None:
+        return False
+    return any(-lam.real / abs(lam) < LIGHT_DAMPING for lam in eig if lam.imag > 1e-12 * max(abs(lam), 1.0))
+
+
+def _fastest_unstable_pair_rate(eig) -> float | None:
+    """The fastest unstable rate (1 / time unit) of a plant with at least two unstable modes, else None."""
+    import numpy as np
+
+    from ..controller.structure import PID_UNSTABLE_POLES, UNSTABLE_TOLERANCE
+
+    if eig is None or eig.size == 0:
         return None
     scale = max(1.0, float(np.max(np.abs(eig), initial=0.0)))
     unstable = eig[eig.real > UNSTABLE_TOLERANCE * scale]

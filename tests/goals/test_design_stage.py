@@ -1,0 +1,26 @@
+"""The control interval of a design with goals: resolves the tightest settling goal, finer for a
+lightly damped pair and for an unstable pair; a design without goals keeps the default."""
+
+from __future__ import annotations
+
+import pytest
+
+from autoctl.goals import design_stage
+from autoctl.goals.loading import resolve_goals
+from autoctl.plant import load_plant
+from tests.support.plants import write_state_space
+
+CASES = {  # A of a two-state plant, expected interval for settling_time_max = 10 s and default 0.25
+    "well_damped": ([[0.0, 1.0], [-1.0, -1.4]], 0.2),          # 10 / 50 = 0.2
+    "lightly_damped": ([[0.0, 1.0], [-1.0, -0.2]], 0.05),      # 10 / 200 = 0.05
+    "unstable_pair": ([[0.0, 1.0], [-2.0, 3.0]], 0.01),        # 0.02 / 2 (fastest unstable rate 2)
+}
+
+
+@pytest.mark.parametrize("name", sorted(CASES))
+def test_control_interval_from_the_goals_and_the_plant(tmp_path, name):
+    A, expected = CASES[name]
+    plant = load_plant(write_state_space(tmp_path, A, [[0.0], [1.0]], [[1.0, 0.0]], name=name))
+    goals = resolve_goals({"cvs": {"y0": {"settling_time_max": 10.0}}}, plant)
+    assert design_stage.control_interval(goals, plant, 0.25) == pytest.approx(expected)
+    assert design_stage.control_interval(None, plant, 0.25) == 0.25
