@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import control
 import numpy as np
+import pytest
 
 from autoctl.analysis.linear import linearize
 from support.modules import example_plant
@@ -16,3 +17,22 @@ def test_python_control_state_space_matches_the_linear_model():
     assert np.allclose(dc, -lin.C @ np.linalg.solve(lin.A, lin.B) + lin.D, rtol=1e-9)
     # A long horizon's step gain approaches the DC gain.
     assert np.allclose(lin.step_gain(5000.0), dc, rtol=1e-3)
+
+
+def test_channel_realization_keeps_only_what_the_loop_moves_and_sees():
+    from autoctl.analysis.linear import LinearModel, channel_realization
+
+    # x0, x1: an unstable pair driven by u0; x2: a lag driven by u1 that also sees x0 (y1 = x2).
+    A = np.array([[0.0, 1.0, 0.0], [-2.0, 3.0, 0.0], [0.2, 0.0, -1.0]])
+    B = np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]])
+    C = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
+    lin = LinearModel(A=A, B=B, Bd=np.zeros((3, 0)), C=C, D=np.zeros((2, 2)), Dd=np.zeros((2, 0)))
+    lag = channel_realization(lin, 1, 1)
+    assert lag.A.shape == (1, 1) and lag.A[0, 0] == pytest.approx(-1.0)
+    pair = channel_realization(lin, 0, 0)
+    assert np.sort(np.linalg.eigvals(pair.A).real) == pytest.approx([1.0, 2.0])
+    # The transfer function is kept: g(s) = c (sI - A)^-1 b at s = 0.7j.
+    s = 0.7j
+    full = C[0] @ np.linalg.solve(s * np.eye(3) - A, B[:, 0])
+    small = (pair.C @ np.linalg.solve(s * np.eye(2) - pair.A, pair.B))[0, 0]
+    assert small == pytest.approx(full)

@@ -60,3 +60,42 @@ def linearize(plant) -> LinearModel:
     args = (0.0, p.x_nominal, nplant.u_nominal_n, nplant.d_nominal_n)
     A, B, Bd, C, D, Dd = (np.asarray(m, float).reshape(m.shape) for m in jac(*args))
     return LinearModel(A, B, Bd, C, D, Dd)
+
+
+def _krylov_basis(A: np.ndarray, v: np.ndarray, tol: float) -> np.ndarray:
+    """Orthonormal basis of ``span{v, A v, A^2 v, ...}`` (Arnoldi with re-orthogonalization)."""
+    n = A.shape[0]
+    norm = float(np.linalg.norm(v))
+    if norm <= tol:
+        return np.zeros((n, 0))
+    basis = [v / norm]
+    while len(basis) < n:
+        w = A @ basis[-1]
+        for _ in range(2):  # twice: one Gram-Schmidt pass loses orthogonality on stiff A
+            for q in basis:
+                w = w - (q @ w) * q
+        size = float(np.linalg.norm(w))
+        if size <= tol:
+            break
+        basis.append(w / size)
+    return np.column_stack(basis)
+
+
+def channel_realization(lin: LinearModel, cv_index: int, mv_index: int) -> LinearModel:
+    """The minimal realization of one channel (MV ``mv_index`` to CV ``cv_index``): one MV, one CV.
+
+    Modes the MV cannot move or the CV cannot see are removed (the controllable subspace, then its
+    observable part, by Krylov bases), so a single loop closed on the channel is judged on what it
+    acts on: an unstable mode another loop must stabilize does not make this loop "unstable".
+    """
+    A = np.asarray(lin.A, float)
+    b = np.asarray(lin.B, float)[:, mv_index]
+    c = np.asarray(lin.C, float)[cv_index, :]
+    d = np.asarray(lin.D, float)[[cv_index]][:, [mv_index]]
+    scale = max(1.0, float(np.max(np.abs(A), initial=0.0)))
+    Q = _krylov_basis(A, b, 1e-10 * scale * max(1.0, float(np.linalg.norm(b))))
+    A1, b1, c1 = Q.T @ A @ Q, Q.T @ b, c @ Q
+    W = _krylov_basis(A1.T, c1, 1e-10 * scale * max(1.0, float(np.linalg.norm(c1)))) if Q.size else Q[:0, :0]
+    A2, b2, c2 = W.T @ A1 @ W, W.T @ b1, c1 @ W
+    r = A2.shape[0]
+    return LinearModel(A=A2, B=b2.reshape(r, 1), Bd=np.zeros((r, 0)), C=c2.reshape(1, r), D=d, Dd=np.zeros((1, 0)))

@@ -191,7 +191,10 @@ def loop_targets(goals: DesignGoals, cv: str):
 def _goal_driven_structure(linear, i: int, j: int, dt: float, targets, time_unit: str):
     """``(the PID candidate to use or None, the reason)`` for a loop the pole rule left PI."""
     from ..analysis import loop_targets as lt
+    from ..analysis.linear import channel_realization
 
+    # The loop alone on what it acts on: modes its MV cannot move or its CV cannot see are left out.
+    linear, i, j = channel_realization(linear, i, j), 0, 0
     damped = lt.lightly_damped_pair(linear, i, j)
     if targets.is_empty and damped is None:
         return None, ""

@@ -361,10 +361,28 @@ def _controller(evidence: EvidenceRecord) -> list[Any]:
     blocks.append(_Paragraph(f"Kind `{spec.get('kind', 'decentralized_pi')}`, in normalized coordinates: "
                              "`u = u_ff + sign · (Kp · e + Ki · ∫e dt)`, clipped to the actuator bounds."))
     loops = spec.get("loops") or []
+    pid = [lp for lp in loops if lp.get("derivative_filter_s") is not None]
+    if pid:
+        blocks.append(_Paragraph("PID loops (ISA form): `u = u_ff + sign · (Kp · (r_b − y) + Ki · ∫e dt − Kd · D)`, "
+                                 "`r_b = r_nom + b · (r − r_nom)`, `D` the derivative of `y − c · r` through the "
+                                 "filter `1 / (Tf · s + 1)`."))
+
+    def structure(lp) -> str:
+        if lp.get("derivative_filter_s") is None:
+            return "PI"
+        return (f"PID (Tf {_model_time(evidence, lp['derivative_filter_s'])}, b {_n(lp.get('setpoint_weight_b', 1.0))}, "
+                f"c {_n(lp.get('setpoint_weight_c', 0.0))})")
+
     if loops:
-        blocks.append(_Table(("Loop", "CV", "MV", "Sign"), tuple(
-            (str(i), lp.get("cv", "?"), lp.get("mv", "?"), f"{int(lp.get('sign', 1)):+d}")
+        blocks.append(_Table(("Loop", "CV", "MV", "Sign", "Structure"), tuple(
+            (str(i), lp.get("cv", "?"), lp.get("mv", "?"), f"{int(lp.get('sign', 1)):+d}", structure(lp))
             for i, lp in enumerate(loops, start=1)), numeric=(0, 3)))
+    generate = next((st for st in evidence.stages or [] if st.name == "generate"), None)
+    reasons = (generate.summary.get("controller_structure") if generate is not None else None) or []
+    if reasons:
+        blocks.append(_Paragraph("**Why each structure:**"))
+        blocks.append(_Bullets(tuple(f"{r.get('cv', '?')}: {str(r.get('structure', 'pi')).upper()}: {r.get('reason', '')}"
+                                     for r in reasons)))
     ff = spec.get("feedforward") or []
     if ff:
         blocks.append(_Paragraph("**Feedforward rules:**"))
