@@ -152,3 +152,9 @@ def test_design_mixes_a_pid_loop_and_a_pi_loop(tmp_path):
     assert [c["structure"] for c in generate.summary["controller_structure"]] == ["pid", "pi"]
     assert "pid_placement+rules" in result.controller_spec.rationale
     assert result.evidence.goals["all_met"], result.evidence.goals["unmet"]
+    # The report says which loop is PID, with its law's settings, and why each loop got its structure.
+    from autoctl.report.writer import write_report
+
+    text = write_report(tmp_path / "run", formats=("md",)).markdown.read_text()
+    assert "| 1 | y0 | u0 | +1 | PID (Tf" in text and "| 2 | y1 | u1 | +1 | PI |" in text
+    assert "**Why each structure:**" in text and "2 unstable poles" in text
