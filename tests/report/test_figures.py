@@ -91,3 +91,26 @@ def test_channel_titles_use_the_plant_table(loaded):
     assert channel_title("P", evidence.plant) == "P — header pressure [Pa]"
     assert channel_title("unknown", evidence.plant) == "unknown"
     assert channel_title("P", None) == "P"
+
+
+def test_goal_markers_per_setpoint_step():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from autoctl.goals.spec import CVGoals
+    from autoctl.report.figures import _goal_markers
+
+    t = np.arange(0.0, 30.0, 0.1)
+    r = np.where(t < 10.0, 0.5, np.where(t < 20.0, 0.6, 0.5))  # two steps: at 10 and at 20
+    fig, ax = plt.subplots()
+    goals = CVGoals(settling_time_max=4.0, settling_time_min=1.0, overshoot_max_percent=10.0)
+    _goal_markers(ax, goals, t, r, r, lambda v: 100.0 * np.asarray(v, float))  # physical = 100 x normalized
+    overshoot = [line.get_ydata() for line in ax.get_lines() if line.get_linestyle() == "--"]
+    # +0.1 step: the limit 10 % above 0.6; -0.1 step: 10 % below 0.5 (physical: x 100).
+    assert [float(y[0]) for y in overshoot] == pytest.approx([61.0, 49.0])
+    windows = [p for p in ax.patches]  # the settling-time windows (axvspan), one per step
+    assert len(windows) == 2
+    assert len(ax.collections) == 2  # the settling bands (fill_between), one per step
+    plt.close(fig)

@@ -271,7 +271,7 @@ def _physical_map(run: dict[str, Any], kind: str, j: int) -> tuple[float, float]
 def _compare_panels(trajectories, kind: str, field: str, *, title: str, ylabel: str, path: Path, plant,
                     scenario, setpoint_field: str | None = None, bounds: list[tuple[float, float] | None] | None = None,
                     zero_line: bool = False, show_command: bool = False, held: bool = False,
-                    physical: bool = True, difference: bool = False) -> Path:
+                    physical: bool = True, difference: bool = False, goals=None) -> Path:
     """One panel per channel of ``kind``: baseline and optimized ``field``; ``held`` draws zero-order holds.
 
     With ``physical`` the left axis is in the channel's physical unit and the right axis gives the
@@ -303,6 +303,9 @@ def _compare_panels(trajectories, kind: str, field: str, *, title: str, ylabel: 
                             alpha=0.75, label=f"{style['label']} command (before clipping)", **hold)
         if setpoint_field:
             ax.plot(t, conv(_column(opt, setpoint_field, j)), **_SETPOINT)
+            cv_goals = goals.for_cv(name) if goals is not None else None
+            if cv_goals is not None:
+                _goal_markers(ax, cv_goals, t, _column(opt, setpoint_field, j), _column(opt, field, j), conv)
         if bounds and j < len(bounds) and bounds[j] is not None:
             lo, hi = sorted(float(v) for v in conv(bounds[j]))
             ax.axhline(lo, **_BOUND)
@@ -322,6 +325,36 @@ def _compare_panels(trajectories, kind: str, field: str, *, title: str, ylabel: 
     return _finish(fig, axes, path, n_legend_cols=4)
 
 
+def _goal_markers(ax, goals, t: np.ndarray, r_n: np.ndarray, y_n: np.ndarray, conv) -> None:
+    """Per set-point step: the settling band around the new set-point, the overshoot limit and the
+    settling-time window (``goals`` is the CV's merged :class:`~autoctl.goals.spec.CVGoals`)."""
+    if not r_n.size:
+        return
+    steps = list(np.nonzero(np.abs(np.diff(r_n)) > 1e-12)[0] + 1)
+    before = {k: float(r_n[k - 1]) for k in steps}
+    if abs(float(r_n[0]) - float(y_n[0])) > 1e-12:  # a step at the first sample: from where the CV starts
+        steps, before[0] = [0] + steps, float(y_n[0])
+    ends = steps[1:] + [len(t) - 1]
+    labels = {"band": f"settling band ±{goals.settling_band_percent:g} %", "over": "overshoot max",
+              "window": "settling-time window"}
+    for k, end in zip(steps, ends):
+        t0, t1, r0, r1 = float(t[k]), float(t[end]), before[k], float(r_n[k])
+        step = r1 - r0
+        if goals.settling_time_max is not None or goals.settling_time_min is not None:
+            half = goals.settling_band_percent / 100.0 * abs(step)
+            lo, hi = sorted(float(v) for v in conv([r1 - half, r1 + half]))
+            ax.fill_between([t0, t1], lo, hi, color="tab:green", alpha=0.12, lw=0, label=labels.pop("band", "_nolegend_"))
+            start = t0 + (goals.settling_time_min or 0.0)
+            stop = min(t1, t0 + goals.settling_time_max) if goals.settling_time_max is not None else t1
+            if stop > start:
+                ax.axvspan(start, stop, color="tab:green", alpha=0.06, lw=0, label=labels.pop("window", "_nolegend_"))
+            if goals.settling_time_max is not None and t0 + goals.settling_time_max <= t1:
+                ax.axvline(t0 + goals.settling_time_max, color="tab:green", lw=0.8, ls=":")
+        if goals.overshoot_max_percent is not None:
+            limit = float(conv([r1 + np.sign(step) * goals.overshoot_max_percent / 100.0 * abs(step)])[0])
+            ax.plot([t0, t1], [limit, limit], color="tab:purple", lw=0.9, ls="--", label=labels.pop("over", "_nolegend_"))
+
+
 def _bounded_limits(current: tuple[float, float], lo: float, hi: float) -> tuple[float, float]:
     """Show both bounds, but do not squash a trajectory that moves in a small part of the range."""
     ymin, ymax = min(current[0], lo), max(current[1], hi)
@@ -329,11 +362,15 @@ def _bounded_limits(current: tuple[float, float], lo: float, hi: float) -> tuple
     return ymin - pad, ymax + pad
 
 
-def cv_tracking_figure(trajectories, path: str | Path, *, plant=None, scenario=None) -> Path:
-    """CVs, baseline vs optimized, with the set-point; physical units left, normalized right."""
+def cv_tracking_figure(trajectories, path: str | Path, *, plant=None, scenario=None, goals=None) -> Path:
+    """CVs, baseline vs optimized, with the set-point; physical units left, normalized right.
+
+    With ``goals`` (a :class:`~autoctl.goals.spec.DesignGoals`), each set-point step also shows its
+    settling band, settling-time window and overshoot limit.
+    """
     return _compare_panels(trajectories, "cv", "y_n", title="Controlled variables (physical; normalized on the right)",
                            ylabel="normalized [–]", path=Path(path), plant=plant, scenario=scenario,
-                           setpoint_field="r_n")
+                           setpoint_field="r_n", goals=goals)
 
 
 def tracking_error_figure(trajectories, path: str | Path, *, plant=None, scenario=None) -> Path:
@@ -388,6 +425,16 @@ def disturbance_figure(trajectories, path: str | Path, *, plant=None, scenario=N
 
 
 # --------------------------------------------------------------------------- all of them
+def _design_goals(evidence):
+    """The run's :class:`~autoctl.goals.spec.DesignGoals` from its evidence, or None (no goals)."""
+    definition = (getattr(evidence, "goals", None) or {}).get("definition")
+    if not definition:
+        return None
+    from ..goals.spec import DesignGoals
+
+    return DesignGoals.model_validate(definition)
+
+
 def write_figures(evidence, trajectories: dict[str, Any], out_dir: str | Path) -> FigureSet:
     """Write the five figures (four without disturbances) into ``out_dir``; returns their paths."""
     out_dir = Path(out_dir)
@@ -399,7 +446,7 @@ def write_figures(evidence, trajectories: dict[str, Any], out_dir: str | Path) -
     return FigureSet(
         objective=objective_trace_figure(evidence, out_dir / FIGURE_FILES["objective"]),
         cv_tracking=cv_tracking_figure(trajectories, out_dir / FIGURE_FILES["cv_tracking"], plant=plant,
-                                       scenario=scenario),
+                                       scenario=scenario, goals=_design_goals(evidence)),
         tracking_error=tracking_error_figure(trajectories, out_dir / FIGURE_FILES["tracking_error"], plant=plant,
                                              scenario=scenario),
         mv=mv_figure(trajectories, out_dir / FIGURE_FILES["mv"], plant=plant, scenario=scenario,
