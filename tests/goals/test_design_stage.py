@@ -24,3 +24,12 @@ def test_control_interval_from_the_goals_and_the_plant(tmp_path, name):
     goals = resolve_goals({"cvs": {"y0": {"settling_time_max": 10.0}}}, plant)
     assert design_stage.control_interval(goals, plant, 0.25) == pytest.approx(expected)
     assert design_stage.control_interval(None, plant, 0.25) == 0.25
+
+
+def test_a_slow_settling_window_lengthens_the_initial_settling_probe(tmp_path):
+    plant = load_plant(write_state_space(tmp_path, [[-1.0]], [[1.0]], [[1.0]], name="lag"))
+    slow = resolve_goals({"cvs": {"y0": {"settling_time_max": 400.0, "settling_time_min": 100.0}}}, plant)
+    assert design_stage.settling_probe_horizon(slow, plant, 50.0) == 5 * 400.0
+    fast = resolve_goals({"cvs": {"y0": {"settling_time_max": 4.0}}}, plant)
+    assert design_stage.settling_probe_horizon(fast, plant, 50.0) == 50.0
+    assert design_stage.settling_probe_horizon(None, plant, 50.0) == 50.0

@@ -5,6 +5,8 @@ Kept apart from the orchestrator so that ``design()`` only calls these few funct
 * :func:`control_interval`: a control interval fine enough to resolve the tightest settling goal;
 * :func:`goal_scenario`: the generated step-test scenario, with segments long enough to measure the
   settling goals on (and to see whether the response stays settled);
+* :func:`settling_probe_horizon`: the initial controller's settling probe window, long enough for
+  the slow loop a slow settling window asks for;
 * ``GOAL_KP_FACTORS`` / ``GOAL_KI_FACTORS``: the wider default tuning box of a design with goals;
 * :func:`tune_to_goals`: the constrained tuner on :class:`~autoctl.goals.evaluation.GoalEvaluator`;
 * :func:`goals_evidence`: the ``goals`` section of evidence.json (definition, verdicts, infeasibility);
@@ -31,6 +33,9 @@ LIGHTLY_DAMPED_INTERVAL_FACTOR = 4
 PID_INTERVAL_PER_UNSTABLE_TIME = 0.02
 #: Segment length as a multiple of the largest settling_time_max (settle, then stay settled).
 SEGMENT_PER_SETTLING_TIME = 2.5
+#: The initial controller's settling probe (the scenario strategy's) runs up to this multiple of
+#: the largest settling_time_max: a goal may ask for a slower loop than the plant's time scales.
+SETTLING_PROBE_PER_SETTLING_TIME = 5.0
 #: The tuning box of a design with goals, as factors of the initial gains (log scale): a goal can
 #: ask for a loop two decades away from where J alone would look, so the box spans them.
 GOAL_KP_FACTORS = (0.1, 10.0)
@@ -95,6 +100,16 @@ def _fastest_unstable_pair_rate(eig) -> float | None:
     scale = max(1.0, float(np.max(np.abs(eig), initial=0.0)))
     unstable = eig[eig.real > UNSTABLE_TOLERANCE * scale]
     return float(np.max(unstable.real)) if unstable.size >= PID_UNSTABLE_POLES else None
+
+
+def settling_probe_horizon(goals: DesignGoals | None, plant, default: float) -> float:
+    """``default``, or ``SETTLING_PROBE_PER_SETTLING_TIME`` x the largest settling goal where that is longer.
+
+    The initial gains follow the settling goal (``ctx.auto_pi``), so a slow window (a maximum far
+    above the plant's own time scales) gives a loop slower than the time plan's probe window.
+    """
+    largest = None if goals is None else goals.largest_settling_time_max([c.name for c in plant.cvs])
+    return default if largest is None else max(default, SETTLING_PROBE_PER_SETTLING_TIME * largest)
 
 
 def goal_scenario(goals: DesignGoals | None, scenario, plant, dt_control_s: float):

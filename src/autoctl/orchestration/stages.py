@@ -189,11 +189,14 @@ def design_options(config: DesignConfig, loaded: Loaded | None = None) -> Design
         return DesignOptions(preset=config.preset, anti_windup=config.anti_windup,
                              dt_control_s=control_interval(config))
     plan, ts = loaded.plan, loaded.plan.time_scales
+    max_horizon = float(ts.settling_max_horizon)
+    if config.max_horizon is None and "max_horizon" not in (getattr(loaded.plant, "control", None) or {}):
+        max_horizon = goal_stage.settling_probe_horizon(loaded.goals, loaded.plant, max_horizon)
     return DesignOptions(
         preset=config.preset, anti_windup=config.anti_windup, dt_control_s=control_interval(config, loaded),
         rk4_substeps=int(ts.rk4_substeps), probe_max_horizon_s=float(ts.probe_horizon),
         settling_band_fraction=plan.settling_band, settling_initial_horizon_s=float(ts.settling_initial_horizon),
-        settling_max_horizon_s=float(ts.settling_max_horizon), settling_rule=plan.settling_rule,
+        settling_max_horizon_s=max_horizon, settling_rule=plan.settling_rule,
         t_block_factor=plan.t_block_factor,
     )
 
