@@ -106,7 +106,10 @@ def test_ctrl_c_then_rerun_runs_only_the_unfinished_designs(tmp_path, serial_ref
     campaign = small_campaign(tmp_path / "interrupted")
     spec = _spec_file(campaign, tmp_path / "campaign.toml")
     tasks = campaign.expand()
-    proc = subprocess.Popen([sys.executable, "-m", "autoctl.cli", "campaign", str(spec), "--workers", "2", "--quiet"],
+    # One worker: Ctrl-C lets the design that is running finish (the worker drains its task while the
+    # cluster shuts down), so with two workers a quiet machine could finish all four before the
+    # cancel; with one, at least the last design is still unstarted.
+    proc = subprocess.Popen([sys.executable, "-m", "autoctl.cli", "campaign", str(spec), "--workers", "1", "--quiet"],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     deadline = time.monotonic() + 240
     finished: list[str] = []
