@@ -33,7 +33,8 @@ This is a prediction on the linear channel, not a guarantee: interaction with th
 actuator limits are what the constrained tuner then sees on the one simulation path.
 
 Public API: :class:`LoopTargets`, :class:`Candidate`, :func:`measure_candidate`,
-:func:`pi_candidates`, :func:`pid_candidates`, :func:`first_meeting`, :func:`lightly_damped_pair`.
+:func:`pi_candidates`, :func:`pid_candidates`, :func:`first_meeting`, :func:`lightly_damped_pair`,
+:func:`least_damped_light_pair`.
 """
 
 from __future__ import annotations
@@ -295,20 +296,21 @@ def pid_candidates(lin: LinearModel, i: int, j: int, dt: float, targets: LoopTar
     return out
 
 
-def horizon_for(lin: LinearModel, i: int, j: int, targets: LoopTargets) -> float:
-    """The step-response window: ``HORIZON_FACTOR`` x the settling bound, or x the slowest channel time."""
+def horizon_for(lin: LinearModel, i: int, j: int, targets: LoopTargets, dt: float) -> float:
+    """The step-response window: ``HORIZON_FACTOR`` x the settling bound, else 10 x the slowest
+    channel time (a channel of pure integrators: 1000 control intervals, as :mod:`.pi_rules` does)."""
     bound = targets.settling_time_max or targets.settling_time_min
     if bound:
         return HORIZON_FACTOR * bound
     poles, _, _ = channel_poles_zeros(lin, i, j)
     finite = np.abs(poles[np.abs(poles) > 1e-9])
-    return HORIZON_FACTOR * 10.0 * (1.0 / float(finite.min()) if finite.size else 100.0)
+    return HORIZON_FACTOR * (10.0 / float(finite.min()) if finite.size else 1000.0 * dt)
 
 
 def first_meeting(lin: LinearModel, i: int, j: int, dt: float, candidates, targets: LoopTargets):
     """``(the first candidate that meets every target or None, the candidates measured)``."""
     system = _channel_system(lin, i, j, dt)
-    horizon = horizon_for(lin, i, j, targets)
+    horizon = horizon_for(lin, i, j, targets, dt)
     measured = []
     for cand in candidates:
         measured.append(measure_candidate(lin, i, j, dt, cand, targets, horizon=horizon, system=system))
@@ -317,10 +319,15 @@ def first_meeting(lin: LinearModel, i: int, j: int, dt: float, candidates, targe
     return None, measured
 
 
-def lightly_damped_pair(lin: LinearModel, i: int, j: int) -> tuple[float, float] | None:
-    """``(damping, natural frequency)`` of the channel's least-damped complex pole pair below
-    :data:`LIGHT_DAMPING`, or None."""
-    poles, _, _ = channel_poles_zeros(lin, i, j)
-    pairs = [(float(-p.real / abs(p)), float(abs(p))) for p in poles if p.imag > 1e-12 * max(abs(p), 1.0)]
+def least_damped_light_pair(poles) -> tuple[float, float] | None:
+    """``(damping, natural frequency)`` of the least-damped complex pair among ``poles`` whose damping
+    is below :data:`LIGHT_DAMPING`, or None."""
+    pairs = [(float(-p.real / abs(p)), float(abs(p))) for p in np.asarray(poles, complex)
+             if p.imag > 1e-12 * max(abs(p), 1.0)]
     light = [pz for pz in pairs if pz[0] < LIGHT_DAMPING]
     return min(light) if light else None
+
+
+def lightly_damped_pair(lin: LinearModel, i: int, j: int) -> tuple[float, float] | None:
+    """:func:`least_damped_light_pair` of the channel's poles (CV ``i``, MV ``j``)."""
+    return least_damped_light_pair(channel_poles_zeros(lin, i, j)[0])

@@ -81,12 +81,10 @@ def _eigenvalues(plant):
 
 
 def _lightly_damped(eig) -> bool:
-    """Whether the plant has a complex pole pair with damping below analysis.loop_targets.LIGHT_DAMPING."""
-    from ..analysis.loop_targets import LIGHT_DAMPING
+    """Whether the plant has a lightly damped complex pole pair (analysis.loop_targets)."""
+    from ..analysis.loop_targets import least_damped_light_pair
 
-    if eig is None:
-        return False
-    return any(-lam.real / abs(lam) < LIGHT_DAMPING for lam in eig if lam.imag > 1e-12 * max(abs(lam), 1.0))
+    return eig is not None and least_damped_light_pair(eig) is not None
 
 
 def _fastest_unstable_pair_rate(eig) -> float | None:
