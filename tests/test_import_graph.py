@@ -79,6 +79,9 @@ def test_the_layers_point_down():
             assert not nx.has_path(graph, low, high), f"{low} reaches {high}: {nx.shortest_path(graph, low, high)}"
     assert not nx.has_path(graph, "report", "orchestration")
     assert not nx.has_path(graph, "generation", "orchestration")
+    # Exports are built from the plant, the controller law and the evidence, never from a design run.
+    for high in ("generation", "orchestration", "report", "cli", "backends", "tuning", "strategies"):
+        assert not nx.has_path(graph, "export", high), f"export reaches {high}: {nx.shortest_path(graph, 'export', high)}"
 
 
 def test_imports_inside_the_package_are_relative():

@@ -39,6 +39,7 @@ _EXPORTS = {
     "Campaign": "autoctl.campaign.spec",
     "load_campaign": "autoctl.campaign.spec",
     "run_campaign": "autoctl.campaign.execution",
+    "load_controller": "autoctl.export.runtime",
 }
 
 __all__ = sorted(_EXPORTS) + ["__version__"]

@@ -57,6 +57,10 @@ class ExpressionError(SpecError):
     """A feedforward expression uses something outside the safe expression language."""
 
 
+class ExportError(UserInputError):
+    """A design cannot be exported or run as asked: a failed run, a changed model, a wrong signal."""
+
+
 class ScenarioError(AutoctlError):
     """A scenario cannot be built, e.g. a controlled variable never settles within the horizon."""
 

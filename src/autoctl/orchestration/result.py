@@ -68,6 +68,23 @@ class DesignResult:
                                   requirements=requirements or MarginRequirements())
 
     @property
+    def controller(self):
+        """The tuned controller as a :class:`~autoctl.export.RuntimeController` (``step(y, r, d) -> u``,
+        physical units, the engine's control interval); a fresh, reset instance on each access."""
+        from ..export import ControllerLaw, RuntimeController
+
+        law = ControllerLaw.from_design(self.plant, self.controller_spec, self.best_theta,
+                                        self.engine.settings.dt_control_s)
+        return RuntimeController(law)
+
+    def to_control(self):
+        """python-control systems of the design: each loop's controller (continuous and sampled), the
+        linearized plant and the closed loop with every loop closed (:mod:`autoctl.export.python_control`)."""
+        from ..export.python_control import control_systems
+
+        return control_systems(self.plant, self.controller_spec, self.best_theta, self.engine.settings.dt_control_s)
+
+    @property
     def worse_cvs(self) -> list[str]:
         """CVs whose MAE grew from baseline to optimized (J pools all CVs and can hide this)."""
         return [cv for cv, change in self.cv_changes.items() if change.worse]
