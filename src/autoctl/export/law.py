@@ -71,6 +71,7 @@ class ControllerLaw:
         time_unit: the model's time unit.
         measurements, setpoints, disturbances, mvs: the ports, in the plant's channel order.
         step, start: the CasADi functions of the module docstring (SX, physical units).
+        plant: the plant the law was built for (its channels; the dynamics are not part of the law).
     """
 
     name: str
@@ -84,6 +85,7 @@ class ControllerLaw:
     mvs: tuple[SignalPort, ...]
     step: ca.Function = field(repr=False)
     start: ca.Function = field(repr=False)
+    plant: PlantContract = field(repr=False)
 
     @property
     def n_states(self) -> int:
@@ -127,7 +129,7 @@ class ControllerLaw:
             setpoints=tuple(port(f"{ch.name}_sp", "setpoint", ch.unit, ch.lower, ch.upper) for ch in p.cvs),
             disturbances=tuple(port(ch.name, "disturbance", ch.unit, ch.lower, ch.upper) for ch in p.disturbances),
             mvs=tuple(port(ch.name, "mv", ch.unit, ch.lower, ch.upper) for ch in p.mvs),
-            step=step, start=start,
+            step=step, start=start, plant=p,
         )
 
 
