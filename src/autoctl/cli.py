@@ -3,6 +3,7 @@
     autoctl design MODEL.py --backend template --out DIR [--budget N] [--preset auto|paper|simc] [--seed S]
                    [--dt DT] [--max-horizon T] [--kp-box LO,HI] [--ki-box LO,HI] [--quiet] [--json]
     autoctl report DIR
+    autoctl export DIR --to c|st --out EXPORT_DIR [--name NAME]
     autoctl campaign SPEC.toml [--scheduler tcp://host:8786] [--workers N] [--status]
 
 Exit codes: 0 success; 2 user error (bad arguments, malformed model, bad option values, a malformed
@@ -105,7 +106,24 @@ def _parser() -> argparse.ArgumentParser:
     c.add_argument("--retry-failed", action="store_true",
                    help="run designs that failed in an earlier run again (they count as finished otherwise)")
     c.add_argument("--quiet", action="store_true", help="no progress bar")
+    e = sub.add_parser("export", help="export a finished design's controller: C source or IEC 61131-3 Structured Text",
+                       description="Write the tuned controller of a run folder as C (CasADi code generation, "
+                       "with an init/step API) or as IEC 61131-3 Structured Text plus PLCopen XML. Docs: docs/export.md.")
+    e.add_argument("run_dir", help="a run folder written by 'autoctl design'")
+    e.add_argument("--to", required=True, choices=("c", "st"), help="c: C99 source + header; st: Structured Text + PLCopen XML")
+    e.add_argument("--out", required=True, metavar="DIR", help="folder for the exported files (created)")
+    e.add_argument("--name", default=None, help="prefix of every exported symbol (default: the plant's name)")
+    e.add_argument("--plant", default=None, metavar="MODEL.py",
+                   help="the model the design ran on, if it is no longer where the evidence says")
     return p
+
+
+def _export(args) -> int:
+    from .export.files import export_run
+
+    for path in export_run(args.run_dir, to=args.to, out_dir=args.out, name=args.name, plant=args.plant):
+        print(path)
+    return EXIT_OK
 
 
 def _factor_pair(text: str) -> tuple[float, float]:
@@ -304,7 +322,7 @@ def main(argv: list[str] | None = None) -> int:
         return EXIT_USER_ERROR
     started = time.time() - 1.0  # file times may be rounded down to the second
     try:
-        return {"design": _design, "report": _report, "campaign": _campaign}[args.command](args)
+        return {"design": _design, "report": _report, "campaign": _campaign, "export": _export}[args.command](args)
     except UserInputError as exc:
         print(f"autoctl: error: {exc}", file=sys.stderr)
         _failure_hint(args, started)

@@ -95,12 +95,23 @@ class ControllerLaw:
     def state_names(self) -> list[str]:
         return list(self.spec.controller_state_names)
 
+    @property
+    def identifier(self) -> str:
+        """The prefix of the CasADi functions (``<identifier>_law_step``), a C identifier."""
+        return self.step.name().removesuffix("_law_step")
+
+    def renamed(self, name: str) -> "ControllerLaw":
+        """The same law with functions named ``<name>_law_step`` / ``<name>_law_start`` (for exports)."""
+        return ControllerLaw.from_design(self.plant, self.spec, self.theta, self.dt_control_s, name=name)
+
     @classmethod
     def from_design(cls, plant: PlantContract | NormalizedPlant, spec: ControllerSpec, theta, dt_control_s: float,
-                    ) -> "ControllerLaw":
-        """The law of ``spec`` at ``theta`` for ``plant``, sampled at ``dt_control_s``."""
+                    *, name: str | None = None) -> "ControllerLaw":
+        """The law of ``spec`` at ``theta`` for ``plant``, sampled at ``dt_control_s``; ``name`` (default
+        the plant's) prefixes the CasADi functions and so every exported identifier."""
         nplant = plant if isinstance(plant, NormalizedPlant) else NormalizedPlant(plant)
         p = nplant.plant
+        ident = c_identifier(p.name if name is None else name, what="name")
         theta_arr = np.asarray(theta, float).reshape(-1)
         if theta_arr.shape != (spec.n_parameters,):
             raise ExportError("theta", f"has {theta_arr.size} entries; the controller has {spec.n_parameters} "
@@ -117,10 +128,10 @@ class ControllerLaw:
         d, t = ca.SX.sym("d", p.n_disturbances), ca.SX.sym("t")
         y_n, r_n, d_n = nplant.normalize_y(y), nplant.normalize_y(r), nplant.normalize_d(d)
         u_n, c_next, u_cmd_n = normalized_step(ca.DM(theta_arr), c, y_n, r_n, d_n, t)
-        step = ca.Function(f"{c_identifier(p.name)}_law_step", [c, y, r, d, t],
+        step = ca.Function(f"{ident}_law_step", [c, y, r, d, t],
                            [nplant.u_physical(u_n), c_next, nplant.u_physical(u_cmd_n)],
                            ["c", "y", "r", "d", "t"], ["u", "c_next", "u_cmd"])
-        start = ca.Function(f"{c_identifier(p.name)}_law_start", [y, r], [_start_state(spec, p, y_n, r_n)],
+        start = ca.Function(f"{ident}_law_start", [y, r], [_start_state(spec, p, y_n, r_n)],
                             ["y", "r"], ["c0"])
         port = SignalPort
         return cls(

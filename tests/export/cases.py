@@ -1,0 +1,71 @@
+"""Controllers the export tests run without tuning: a PID loop and saturating feedforward designs.
+
+Each case is a plant, a spec with fixed parameters, a short scenario and the engine's own
+simulation of it (the reference every export must reproduce).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from autoctl.controller import ControllerSpec
+from autoctl.export import ControllerLaw
+from autoctl.plant import load_plant
+from autoctl.simulation import ClosedLoopEngine, Scenario, ScenarioEvent
+from autoctl.simulation.engine import EngineSettings
+from support.plants import write_state_space
+
+
+@dataclass
+class Case:
+    plant: object
+    law: ControllerLaw
+    settings: EngineSettings
+    reference: object  # the engine's SimulationResult
+
+
+def _case(plant, spec, theta, scenario, settings) -> Case:
+    reference = ClosedLoopEngine(plant, spec, scenario, settings).simulate(np.asarray(theta, float))
+    assert not reference.failed, reference.failure_reason
+    return Case(plant, ControllerLaw.from_design(plant, spec, theta, settings.dt_control_s), settings, reference)
+
+
+def pid_case(tmp_path) -> Case:
+    """A PID loop with set-point weights (b 0.7, c 0.3) on a lightly damped plant, a set-point step."""
+    plant = load_plant(write_state_space(tmp_path, [[0.0, 1.0], [-1.0, -0.4]], [[0.0], [1.0]], [[1.0, 0.0]],
+                                         u_half_range=2.0, span=1.0))
+    spec = ControllerSpec(
+        loops=[{"cv": "y0", "mv": "u0", "sign": 1, "derivative_filter_s": 0.2, "setpoint_weight_b": 0.7,
+                "setpoint_weight_c": 0.3}],
+        parameters=[{"name": "Kp_y0", "loop": 0, "kind": "kp", "initial": 0.5, "lower": 0.0, "upper": 100.0},
+                    {"name": "Ki_y0", "loop": 0, "kind": "ki", "initial": 0.2, "lower": 0.0, "upper": 100.0},
+                    {"name": "Kd_y0", "loop": 0, "kind": "kd", "initial": 0.4, "lower": 0.0, "upper": 100.0}],
+        anti_windup={"kind": "none"})
+    scenario = Scenario(duration_s=20.0, events=[ScenarioEvent(time_s=1.0, signal="setpoint", channel="y0",
+                                                               value_n=plant.cvs[0].nominal_n + 0.05)])
+    return _case(plant, spec, spec.theta_initial, scenario, EngineSettings(dt_control_s=0.05, rk4_substeps=4, jit=False))
+
+
+def saturating_case(gas_run, anti_windup: dict) -> Case:
+    """The gas run's feedforward PI design with ``anti_windup``, held against an MV limit.
+
+    Inlet flow to its maximum and inlet temperature to its minimum (the feedforward rules move both
+    MVs), then a temperature set-point the heater cannot reach: Q sits at its upper limit for over
+    100 s, until the set-point returns; 1200 control intervals (300 s).
+    """
+    plant = gas_run.plant
+    spec = ControllerSpec.model_validate({**gas_run.controller_spec.model_dump(), "anti_windup": anti_windup})
+    scenario = Scenario(duration_s=300.0, events=[
+        ScenarioEvent(time_s=10.0, signal="disturbance", channel="m_in", value_n=1.0),
+        ScenarioEvent(time_s=10.0, signal="disturbance", channel="T_in", value_n=0.0),
+        ScenarioEvent(time_s=60.0, signal="setpoint", channel="T", value_n=1.0),
+        ScenarioEvent(time_s=200.0, signal="setpoint", channel="T", value_n=0.5),
+    ])
+    settings = EngineSettings(dt_control_s=gas_run.engine.settings.dt_control_s,
+                              rk4_substeps=gas_run.engine.settings.rk4_substeps, jit=False)
+    case = _case(plant, spec, gas_run.best_theta, scenario, settings)
+    saturated = np.abs(case.reference.u_cmd_n - case.reference.u_n) > 1e-9
+    assert saturated.sum() > 400, "the scenario must hold an MV at its limit for a while"
+    return case
