@@ -12,4 +12,4 @@ from support.plants import GAS_PREHEATER
 def gas_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("export_gas_run")
     return autoctl.design(GAS_PREHEATER, backend="template", out_dir=out, cache_dir=out / "cache", seed=0,
-                          budget=10, n_mesh=0, jit=False)
+                          budget=10, n_mesh=0)

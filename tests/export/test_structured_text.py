@@ -70,10 +70,12 @@ def test_pid_block_in_closed_loop_equals_the_engine_and_the_c_step(tmp_path):
 
 
 def test_saturating_feedforward_block_equals_the_c_step_bit_for_bit(gas_run, tmp_path):
-    case = saturating_case(gas_run, {"kind": "back_calculation", "tracking_time_s": 20.0})
-    st = STController(FunctionBlockInstance(write_st(case.law, tmp_path / "st").structured_text.read_text()), case.law)
-    compiled = CompiledController(compile_export(write_c(case.law, tmp_path / "c"), tmp_path / "b"),
-                                  case.law.identifier, n_u=2)
+    # The run's own law (clamping), held against the heater's limit: the same block as the CLI's export.
+    case = saturating_case(gas_run, gas_run.controller_spec.anti_windup.model_dump())
+    st_source = write_st(case.law, tmp_path / "st", name="gas_ctrl").structured_text.read_text()
+    st = STController(FunctionBlockInstance(st_source), case.law)
+    compiled = CompiledController(compile_export(write_c(case.law, tmp_path / "c", name="gas_ctrl"), tmp_path / "b"),
+                                  "gas_ctrl", n_u=2)
     ref = case.reference
     y, u = run_closed_loop(st.step, case.plant, ref.t, ref.r, ref.d, dt_control_s=case.settings.dt_control_s,
                            rk4_substeps=case.settings.rk4_substeps)
@@ -87,7 +89,7 @@ def test_saturating_feedforward_block_equals_the_c_step_bit_for_bit(gas_run, tmp
 
 def test_reset_and_a_non_finite_input(tmp_path):
     case = pid_case(tmp_path)
-    fb = FunctionBlockInstance(write_st(case.law, tmp_path / "st").structured_text.read_text())
+    fb = FunctionBlockInstance(write_st(case.law, tmp_path / "st", name="pid_ctrl").structured_text.read_text())
     first = fb.call(y0=1.0, y0_sp=1.2, Reset=False)
     second = fb.call(y0=1.0, y0_sp=1.2, Reset=False)
     assert second["U0"] != first["U0"], "the integrator moved"
