@@ -161,6 +161,9 @@ def load(plant: str | Path | PlantContract, backend: str | Backend, config: Desi
         contract = load_plant(plant, solve_steady_state=config.solve_steady_state)
     else:
         raise UserInputError("plant", f"expected a path or a PlantContract, got {type(plant).__name__}.")
+    from ..plant.fmu import refuse_fmu_design
+
+    refuse_fmu_design(contract)
     # A PI loop per CV has two gains: a budget too small for them is refused before generation.
     config.tuning_config(dim=2 * len(contract.cvs))
     goals = resolve_goals(config.goals, contract)  # bad goals are refused before any work

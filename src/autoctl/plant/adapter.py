@@ -53,6 +53,11 @@ def load_plant(
         >>> [c.name for c in plant.cvs]  # doctest: +SKIP
         ['P', 'T']
     """
+    if not isinstance(source, ModuleType) and str(source).lower().endswith(".fmu"):
+        from .fmu import load_fmu_plant  # an FMI model-exchange FMU and its side file (docs/fmu-plants.md)
+
+        return load_fmu_plant(source, solve_steady_state=solve_steady_state,
+                              steady_state_tolerance=steady_state_tolerance)
     module, path = _import_source(source)
     if not hasattr(module, "MODEL_METADATA"):
         raise PlantContractError(

@@ -1,0 +1,130 @@
+"""FMI 2.0 model-exchange FMUs as plants: the gas preheater built as an FMU from C by this test."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+import autoctl
+from autoctl.analysis.linear import linearize
+from autoctl.controller import ControllerSpec
+from autoctl.errors import PlantContractError
+from autoctl.simulation import ClosedLoopEngine, Scenario, ScenarioEvent
+from autoctl.simulation.engine import EngineSettings
+from fmu_build import GAS_SIDE_FILE, HERE, build_fmu
+from support.plants import GAS_PREHEATER
+
+pytest.importorskip("fmpy")
+
+
+@pytest.fixture(scope="module")
+def gas_fmu(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("fmu")
+    fmu = build_fmu(folder)
+    (folder / "gas_preheater.fmu.toml").write_text(GAS_SIDE_FILE)
+    return fmu
+
+
+@pytest.fixture(scope="module")
+def plants(gas_fmu):
+    return autoctl.load_plant(gas_fmu), autoctl.load_plant(GAS_PREHEATER)
+
+
+def test_channels_come_from_the_fmu_and_the_side_file(plants, gas_fmu):
+    fmu, python = plants
+    assert fmu.source_path == str(gas_fmu) and len(fmu.source_sha256) == 64
+    assert [s.name for s in fmu.states] == ["m", "T_gas"] and [s.unit for s in fmu.states] == ["kg", "K"]
+    for ours, theirs in zip(fmu.channels, python.channels):
+        assert (ours.name, ours.role, ours.unit, ours.lower, ours.upper) == \
+            (theirs.name, theirs.role, theirs.unit, theirs.lower, theirs.upper)
+        assert ours.nominal == pytest.approx(theirs.nominal, rel=1e-15)
+        assert ours.normalization.kind == theirs.normalization.kind
+    assert fmu.channel("Q").description == "heat input"  # from the FMU, the side file left it out
+
+
+def test_closed_loop_through_the_fmu_equals_the_python_model(plants):
+    """Same law, same RK4 on the engine's path; the states differ only by the Python model's scaling."""
+    fmu, python = plants
+    evidence_spec = {"loops": [{"cv": "P", "mv": "m_out", "sign": -1}, {"cv": "T", "mv": "Q", "sign": 1}],
+                     "parameters": [{"name": n, "loop": i // 2, "kind": k, "initial": v, "lower": 0.0, "upper": 10.0}
+                                    for i, (n, k, v) in enumerate([("Kp_P", "kp", 0.1), ("Ki_P", "ki", 0.01),
+                                                                   ("Kp_T", "kp", 0.35), ("Ki_T", "ki", 0.1)])],
+                     "feedforward": [{"mv": "m_out", "expression": "m_out_nom + 0.667 * (m_in - m_in_nom)"}],
+                     "anti_windup": {"kind": "clamping"}}
+    spec = ControllerSpec.model_validate(evidence_spec)
+    scenario = Scenario(duration_s=100.0, events=[
+        ScenarioEvent(time_s=10.0, signal="setpoint", channel="P", value_n=0.6),
+        ScenarioEvent(time_s=50.0, signal="disturbance", channel="m_in", value_n=0.7)])
+    settings = EngineSettings(dt_control_s=0.25, rk4_substeps=2, jit=False)
+    a = ClosedLoopEngine(fmu, spec, scenario, settings).simulate(spec.theta_initial)
+    b = ClosedLoopEngine(python, spec, scenario, settings).simulate(spec.theta_initial)
+    assert not a.failed and not b.failed
+    for field in ("y", "u"):
+        ref = getattr(b, field)
+        assert np.max(np.abs(getattr(a, field) - ref) / np.max(np.abs(ref), axis=0)) < 1e-12, field
+    np.testing.assert_allclose(a.x_physical, b.x_physical, rtol=1e-12)
+
+
+def test_linearization_through_the_fmu_matches_to_finite_difference_accuracy(plants):
+    fmu, python = plants
+    scales = np.array([s.scale for s in python.states])
+    lf, lp = linearize(fmu), linearize(python)
+    # Python states are scaled (x_s = x / scale): A is similar under the scaling, B and C rescale.
+    np.testing.assert_allclose(lf.A, lp.A, rtol=1e-5, atol=1e-8)
+    np.testing.assert_allclose(lf.B, lp.B * scales[:, None], rtol=1e-5, atol=1e-6)
+    np.testing.assert_allclose(lf.C * scales[None, :], lp.C, rtol=1e-5, atol=1e-6)
+
+
+def test_a_design_from_an_fmu_is_refused_with_the_reason(gas_fmu, tmp_path):
+    with pytest.raises(PlantContractError, match="designing from an FMU is not supported yet") as info:
+        autoctl.design(gas_fmu, out_dir=tmp_path / "run", budget=10, n_mesh=0)
+    assert "load_plant" in info.value.fix
+
+
+def _variant(tmp_path, description: str, side: str = GAS_SIDE_FILE, name: str = "variant"):
+    fmu = build_fmu(tmp_path, description=description, name=name)
+    (tmp_path / f"{name}.fmu.toml").write_text(side)
+    return fmu
+
+
+def test_refusals_name_the_field_and_the_fix(tmp_path, gas_fmu):
+    corrupt = tmp_path / "corrupt.fmu"
+    corrupt.write_bytes(b"PK\x03\x04 not really a zip")
+    with pytest.raises(PlantContractError, match="not a readable FMU") as info:
+        autoctl.load_plant(corrupt)
+    assert info.value.field == "source"
+
+    description = (HERE / "modelDescription.xml").read_text()
+    cosim = description.replace('<ModelExchange modelIdentifier="gas_preheater" canNotUseMemoryManagementFunctions="true"/>',
+                                '<CoSimulation modelIdentifier="gas_preheater" canHandleVariableCommunicationStepSize="true"/>')
+    with pytest.raises(PlantContractError, match="co-simulation-only FMU") as info:
+        autoctl.load_plant(_variant(tmp_path / "cs", cosim))
+    assert "model-exchange" in info.value.fix
+
+    static = description.replace('<Derivatives><Unknown index="2"/><Unknown index="4"/></Derivatives>', "")
+    for state in ("m", "T_gas"):
+        static = static.replace(f'name="der({state})"', f'name="d_{state}"')
+    static = static.replace('<Real derivative="1"/>', "<Real/>").replace('<Real derivative="3"/>', "<Real/>")
+    static = static.replace('<Unknown index="2"/><Unknown index="4"/><Unknown index="9"/>', '<Unknown index="9"/>')
+    with pytest.raises(PlantContractError, match="no continuous states"):
+        autoctl.load_plant(_variant(tmp_path / "static", static))
+
+    missing = GAS_SIDE_FILE.replace('name = "m_out"', 'name = "m_out"\nvariable = "m_outlet"')
+    with pytest.raises(PlantContractError, match="'m_outlet' is not a variable of the FMU") as info:
+        autoctl.load_plant(_variant(tmp_path / "missing", description, missing))
+    assert info.value.field == "side_file.mvs[0].variable"
+    assert info.value.fix == "name one of the FMU's inputs: Q, T_in, m_in, m_out."
+
+    wrong_role = GAS_SIDE_FILE.replace('[[cvs]]\nname = "P"', '[[cvs]]\nname = "P"\nvariable = "m_in"')
+    with pytest.raises(PlantContractError, match="'m_in' is an input, not an output"):
+        autoctl.load_plant(_variant(tmp_path / "role", description, wrong_role))
+
+    lonely = tmp_path / "lonely"
+    lonely.mkdir()
+    fmu = lonely / "gas.fmu"
+    fmu.write_bytes(gas_fmu.read_bytes())
+    with pytest.raises(PlantContractError, match="no side file") as info:
+        autoctl.load_plant(fmu)
+    assert info.value.field == "side_file"
