@@ -13,15 +13,13 @@ Then the gas preheater as an FMU (built from tests/plant/fmu_gas_preheater, as t
 against the Python model: one closed-loop simulation of the design scenario on each (the engine,
 no JIT on either), the wall-time ratio and the largest relative trajectory difference.
 
-    PYTHONPATH=src .venv/bin/python bench/bench_export.py [--budget 10] [--out bench/results/export]
+    PYTHONPATH=src .venv/bin/python bench/bench_export.py [--budget 14] [--out bench/results/export]
 """
 
 from __future__ import annotations
 
 import argparse
-import ctypes
 import json
-import subprocess
 import sys
 import time
 from pathlib import Path
@@ -89,7 +87,7 @@ def fmu_ratio(out: Path) -> dict:
     from autoctl.simulation.engine import EngineSettings
     from fmu_build import GAS_SIDE_FILE, build_fmu
 
-    run = out / "gas_preheater"
+    run = out / "gas_preheater_model"
     evidence = json.loads((run / "evidence.json").read_text())
     spec = ControllerSpec.model_validate(evidence["controller_spec"])
     scenario = Scenario.model_validate(evidence["scenario"])
@@ -119,7 +117,7 @@ def fmu_ratio(out: Path) -> dict:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--budget", type=int, default=10)
+    parser.add_argument("--budget", type=int, default=14)
     parser.add_argument("--out", type=Path, default=REPO / "bench" / "results" / "export")
     args = parser.parse_args()
     args.out.mkdir(parents=True, exist_ok=True)
