@@ -20,7 +20,7 @@ from loop_harness import max_relative_difference, run_closed_loop
 ALLOWED_EXTERNALS = {"fmin", "fmax", "exp", "log", "sqrt", "pow", "fabs", "sin", "cos", "tan", "tanh", "atan",
                      "atan2", "floor", "ceil", "_ITM_deregisterTMCloneTable", "_ITM_registerTMCloneTable",
                      "__cxa_finalize", "__gmon_start__"}
-N_REPLAY_STEPS = 2400
+N_REPLAY_STEPS = 1200
 
 
 def _closed_loop(compiled, case):

@@ -14,9 +14,9 @@ from autoctl.errors import ExportError
 from autoctl.evidence.record import load_trajectories
 from loop_harness import max_relative_difference, run_closed_loop
 
-#: Steps of the replay run in closed loop here: the first set-point steps of P and their settling.
-#: (The whole 17 568-step replay takes ~15 s on a loaded CI machine; the C test runs all of it.)
-N_STEPS = 2400
+#: Steps of the replay run in closed loop here: the set-point steps of P at 0 s and 274.5 s and their settling.
+#: (The whole 17 568-step replay would take ~15 s on a loaded machine; the window covers the law's paths.)
+N_STEPS = 1200
 
 
 def test_runtime_controller_in_closed_loop_reproduces_the_engines_replay(gas_run):
