@@ -3,7 +3,7 @@ peak sensitivity, and the Ms-constrained PI design used when the tuning rules fa
 
 Everything is in discrete time, exactly as the engine runs the loop (:mod:`.loop_stability`): the
 plant discretized with a zero-order hold, the measurement from the previous interval's MVs, and the
-PI law ``u = s (Kp e + Ki c)``, ``c[k+1] = c[k] + Δt e[k]``, i.e. ``C(z) = Kp + Ki Δt / (z - 1)``.
+PI law of :mod:`autoctl.controller.laws.pi` (``C(z) = Kp + Ki Δt / (z - 1)``).
 
 * :func:`closed_channel`: the state space from one MV to one CV while other loops are closed.
 * :func:`peak_sensitivity`: ``Ms = max_ω |1 / (1 + s C G)|`` on a frequency grid up to Nyquist, and
@@ -20,8 +20,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..controller.laws import PILaw
 from .linear import LinearModel
-from .loop_stability import discretize
+from .loop_stability import closed_loop_matrix, discretize
 
 
 @dataclass(frozen=True)
@@ -43,38 +44,33 @@ class Channel:
         return np.array([self.c @ np.linalg.solve(zk * np.eye(n) - self.M, self.b) for zk in z])
 
     def close(self, sign: int, kp: float, ki: float) -> np.ndarray:
-        """Closed-loop matrix with the PI on this channel (state ``[ξ; c]``)."""
-        n = self.M.shape[0]
-        A = np.zeros((n + 1, n + 1))
-        A[:n, :n] = self.M - sign * kp * np.outer(self.b, self.c)
-        A[:n, n] = sign * ki * self.b
-        A[n, :n] = -self.dt * self.c
-        A[n, n] = 1.0
+        """Closed-loop matrix with the PI on this channel (state ``[ξ; c]``).
+
+        The law's error feedback (``v = Ck c + Dk e``, ``c+ = Ak c + Bk e``, ``e = -c ξ``) closed
+        around the channel."""
+        k = PILaw(sign).error_feedback({"kp": kp, "ki": ki}, self.dt)
+        n, m = self.M.shape[0], k.A.shape[0]
+        A = np.zeros((n + m, n + m))
+        A[:n, :n] = self.M - k.D[0, 0] * np.outer(self.b, self.c)
+        A[:n, n:] = np.outer(self.b, k.C[0])
+        A[n:, :n] = np.outer(-k.B[:, 0], self.c)
+        A[n:, n:] = k.A
         return A
 
 
 def closed_channel(lin: LinearModel, dt: float, closed_loops, cv: int, mv: int) -> Channel:
     """:class:`Channel` from MV ``mv`` to CV ``cv`` with ``closed_loops`` = ``[(cv, mv, sign, kp, ki)]`` closed."""
     nx, nu = lin.B.shape
-    ny = lin.C.shape[0]
     nl = len(closed_loops)
     Phi, Gam = discretize(lin, dt)
-    E, S = np.zeros((nl, ny)), np.zeros((nu, nl))
-    kp, ki = np.zeros(nl), np.zeros(nl)
-    for l, (i, j, sign, p, q) in enumerate(closed_loops):
-        E[l, i], S[j, l], kp[l], ki[l] = 1.0, float(sign), p, q
-    Kp, Ki = np.diag(kp), np.diag(ki)
-    C, D = lin.C, lin.D
-    Ux, Uc, Uu = -S @ Kp @ E @ C, S @ Ki, -S @ Kp @ E @ D
-    n = nx + nl + nu
-    M = np.zeros((n, n))
-    M[:nx, :nx], M[:nx, nx:nx + nl], M[:nx, nx + nl:] = Phi + Gam @ Ux, Gam @ Uc, Gam @ Uu
-    M[nx:nx + nl, :nx], M[nx:nx + nl, nx:nx + nl], M[nx:nx + nl, nx + nl:] = -dt * E @ C, np.eye(nl), -dt * E @ D
-    M[nx + nl:, :nx], M[nx + nl:, nx:nx + nl], M[nx + nl:, nx + nl:] = Ux, Uc, Uu
+    index = {i: i for i in range(max(lin.C.shape[0], nu))}
+    M = closed_loop_matrix(lin, [(i, j, sign) for i, j, sign, _, _ in closed_loops],
+                           [p for *_, p, _ in closed_loops], [q for *_, q in closed_loops], dt,
+                           cv_index=index, mv_index=index)
     ej = np.zeros(nu)
     ej[mv] = 1.0
     b = np.concatenate([Gam @ ej, np.zeros(nl), ej])
-    c = np.concatenate([C[cv], np.zeros(nl), D[cv]])
+    c = np.concatenate([lin.C[cv], np.zeros(nl), lin.D[cv]])
     return Channel(M, b, c, float(dt))
 
 
@@ -90,7 +86,7 @@ def peak_sensitivity(channel: Channel, G: np.ndarray, omega: np.ndarray, sign: i
     if not stable:
         return False, np.inf
     z = np.exp(1j * omega * channel.dt)
-    L = sign * (kp + ki * channel.dt / (z - 1.0)) * G
+    L = PILaw(sign).sampled_response({"kp": kp, "ki": ki}, z, channel.dt) * G
     return True, float(np.max(np.abs(1.0 / (1.0 + L))))
 
 
@@ -145,7 +141,7 @@ def loop_margins(lin: LinearModel, dt: float, loops, omega: np.ndarray) -> list[
         G = ch.frequency_response(omega)
         stable, ms = peak_sensitivity(ch, G, omega, sign, kp, ki)
         z = np.exp(1j * omega * dt)
-        L = sign * (kp + ki * dt / (z - 1.0)) * G
+        L = PILaw(sign).sampled_response({"kp": kp, "ki": ki}, z, dt) * G
         gm, pm, *_ = control.stability_margins(control.frd(L, omega))
         out.append({"stable": bool(stable), "ms": float(ms), "gm": float(gm), "pm_deg": float(pm)})
     return out

@@ -63,27 +63,25 @@ def discretize(lin: LinearModel, dt: float) -> tuple[np.ndarray, np.ndarray]:
 
 def closed_loop_matrix(lin: LinearModel, loops, kp, ki, dt: float, *, cv_index, mv_index) -> np.ndarray:
     """``M`` of the module docstring; ``loops`` are ``(cv, mv, sign)`` triples, gains one per loop."""
+    from ..controller.laws import PILaw, decentralized_feedback
+
     nx, nu = lin.B.shape
     ny = lin.C.shape[0]
-    nl = len(loops)
     Phi, Gam = discretize(lin, dt)
-    E = np.zeros((nl, ny))
-    S = np.zeros((nu, nl))
-    for l, (cv, mv, sign) in enumerate(loops):
-        E[l, cv_index[cv]] = 1.0
-        S[mv_index[mv], l] = float(sign)
-    Kp, Ki = np.diag(np.asarray(kp, float)), np.diag(np.asarray(ki, float))
+    # The PI laws as the engine runs them: u = Ck c + Dk e, c+ = Ak c + Bk e, e = -(C x + D u_prev).
+    K = decentralized_feedback([(PILaw(int(sign)), {"kp": float(p), "ki": float(q)}, cv_index[cv], mv_index[mv])
+                                for (cv, mv, sign), p, q in zip(loops, kp, ki)], ny, nu, dt)
+    nl = K.A.shape[0]
     C, D = lin.C, lin.D
-    # u = -S Kp E C x + S Ki c - S Kp E D u_prev
-    Ux, Uc, Uu = -S @ Kp @ E @ C, S @ Ki, -S @ Kp @ E @ D
+    Ux, Uc, Uu = -K.D @ C, K.C, -K.D @ D
     n = nx + nl + nu
     M = np.zeros((n, n))
     M[:nx, :nx] = Phi + Gam @ Ux
     M[:nx, nx:nx + nl] = Gam @ Uc
     M[:nx, nx + nl:] = Gam @ Uu
-    M[nx:nx + nl, :nx] = -dt * E @ C
-    M[nx:nx + nl, nx:nx + nl] = np.eye(nl)
-    M[nx:nx + nl, nx + nl:] = -dt * E @ D
+    M[nx:nx + nl, :nx] = -K.B @ C
+    M[nx:nx + nl, nx:nx + nl] = K.A
+    M[nx:nx + nl, nx + nl:] = -K.B @ D
     M[nx + nl:, :nx] = Ux
     M[nx + nl:, nx:nx + nl] = Uc
     M[nx + nl:, nx + nl:] = Uu

@@ -3,7 +3,7 @@
 The structure choice of a design with goals (:mod:`autoctl.goals.design_stage`) asks this per loop
 before any simulation: each candidate controller is closed around the loop's own channel (the other
 loops open), sampled as the engine runs it (zero-order hold, the integrator ``I[k+1] = I[k] + Δt e[k]``,
-the derivative on the measurement through the ZOH filter of :mod:`autoctl.controller.pi`), and its
+the derivative on the measurement through the ZOH filter of :mod:`autoctl.controller.laws.pid`), and its
 set-point step response is measured against the set-point: settling time in the band, rise time
 (10 % to 90 %), overshoot. Candidates that meet the time-domain targets then get their phase and gain
 margins from :func:`autoctl.analysis.robustness.analyze_robustness`, the same figures the goal
@@ -44,6 +44,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..controller.laws import ControlLaw, PIDLaw, PILaw
 from .linear import LinearModel
 from .pi_rules import channel_poles_zeros, fit_channel, goal_tau_c, rule_gains
 from .pid_rules import simc_pid, stable_sopdt_fit
@@ -115,6 +116,18 @@ class Candidate:
     def meets(self) -> bool:
         return bool(self.figures) and not self.missed
 
+    @property
+    def law(self) -> ControlLaw:
+        """The candidate's law (:mod:`autoctl.controller.laws`): PID where ``kd > 0``, else PI."""
+        if self.kd > 0:
+            return PIDLaw(self.sign, self.derivative_filter_s, self.setpoint_weight_b, self.setpoint_weight_c)
+        return PILaw(self.sign)
+
+    @property
+    def gains(self) -> dict[str, float]:
+        gains = {"kp": self.kp, "ki": self.ki}
+        return {**gains, "kd": self.kd} if self.kd > 0 else gains
+
     def describe(self, time_unit: str) -> str:
         f = self.figures
         if not f.get("stable", False):
@@ -141,21 +154,16 @@ def _step_figures(system, cand: Candidate, dt: float, horizon: float, band_perce
     """The sampled closed loop's set-point step (r = 1), as the engine's law computes it."""
     Ad, bd, c = system
     n = Ad.shape[0]
-    pid = cand.kd > 0
-    size = n + 1 + (1 if pid else 0)
+    # The candidate's law with inputs [r, y]: z+ = A z + B [r; y], u = C z + D [r; y], y = c x.
+    law = cand.law.matrices(cand.gains, dt)
+    size = n + law.A.shape[0]
     M, N = np.zeros((size, size)), np.zeros(size)
-    s = cand.sign
-    # u = s (kp (b r - y) + ki I - kd (v - f) / tf), v = y - c_w r, y = c x (controller.spec's law)
-    b_w, c_w = (cand.setpoint_weight_b, cand.setpoint_weight_c) if pid else (1.0, 0.0)
-    kd_tf = cand.kd / cand.derivative_filter_s if pid else 0.0
-    M[:n, :n] = Ad + np.outer(bd, -s * (cand.kp + kd_tf) * c)
-    M[:n, n] = bd * s * cand.ki
-    N[:n] = bd * s * (cand.kp * b_w + kd_tf * c_w)
-    M[n, :n], M[n, n], N[n] = -dt * c, 1.0, dt
-    if pid:
-        alpha = 1.0 - math.exp(-dt / cand.derivative_filter_s)
-        M[:n, n + 1] = bd * s * kd_tf
-        M[n + 1, :n], M[n + 1, n + 1], N[n + 1] = alpha * c, 1.0 - alpha, -alpha * c_w
+    M[:n, :n] = Ad + np.outer(bd, law.D[0, 1] * c)
+    M[:n, n:] = np.outer(bd, law.C[0])
+    N[:n] = bd * law.D[0, 0]
+    M[n:, :n] = np.outer(law.B[:, 1], c)
+    M[n:, n:] = law.A
+    N[n:] = law.B[:, 0]
     radius = float(np.max(np.abs(np.linalg.eigvals(M))))
     if not radius < 1.0 - 1e-9:
         return {"stable": False, "spectral_radius": radius}

@@ -59,6 +59,7 @@ from typing import Any, Literal
 
 import numpy as np
 
+from ..controller.laws import ControlLaw, PIDLaw, PILaw, decentralized_feedback
 from ..errors import UserInputError
 from .linear import LinearModel
 
@@ -116,6 +117,19 @@ class PILoop:
     @property
     def has_derivative(self) -> bool:
         return self.kd > 0
+
+    @property
+    def law(self) -> ControlLaw:
+        """The loop's law (:mod:`autoctl.controller.laws`): PID with its filter where ``kd > 0``, else PI.
+        The set-point weights do not enter here (margins and eigenvalues act on the error)."""
+        if self.has_derivative:
+            return PIDLaw(self.sign, float(self.derivative_filter_s))
+        return PILaw(self.sign)
+
+    @property
+    def gains(self) -> dict[str, float]:
+        gains = {"kp": self.kp, "ki": self.ki}
+        return {**gains, "kd": self.kd} if self.has_derivative else gains
 
 
 @dataclass(frozen=True)
@@ -310,41 +324,23 @@ def loop_systems(linear: LinearModel, loops: Sequence[PILoop], *, sample_time_s:
     Both are python-control ``StateSpace`` objects, continuous or (with ``sample_time_s``)
     discrete. ``K`` maps the error ``e = r - y`` to MV moves, loop signs included, so the loop
     is closed by negative feedback: ``control.feedback(P * K, I)`` is the set-point response.
+    ``K`` is each loop's law (:mod:`autoctl.controller.laws`, ``error_feedback``) in its MV's row
+    and its CV's column; integrator states only for loops with integral action (a P-only loop's
+    integrator would be an unobservable pole at the stability boundary and spoil the eigenvalue
+    census).
     """
     import control
 
     _check_loops(linear, loops)
     n_cv, n_mv = linear.C.shape[0], linear.B.shape[1]
-    # Integrator states only for loops with integral action: a P-only loop's integrator would be
-    # an unobservable pole at the stability boundary and spoil the eigenvalue census.
-    integrating = [i for i, lp in enumerate(loops) if lp.ki > 0]
-    n_l = len(integrating)
-    Bk, Ck, Dk = np.zeros((n_l, n_cv)), np.zeros((n_mv, n_l)), np.zeros((n_mv, n_cv))
-    for lp in loops:
-        Dk[lp.mv_index, lp.cv_index] = lp.sign * lp.kp
-    for state, i in enumerate(integrating):
-        lp = loops[i]
-        Ck[lp.mv_index, state] = lp.sign * lp.ki
-        Bk[state, lp.cv_index] = 1.0
     if sample_time_s is not None:
         dt = float(sample_time_s)
         if not (math.isfinite(dt) and dt > 0):
             raise UserInputError("sample_time_s", f"must be a positive number, got {sample_time_s!r}.")
-    derivative = [i for i, lp in enumerate(loops) if lp.has_derivative]
-    if derivative:
-        return _plant_system(linear, sample_time_s), _pid_controller(loops, n_cv, n_mv, integrating, derivative,
-                                                                     sample_time_s)
-    if sample_time_s is None:
-        P = control.ss(linear.A, linear.B, linear.C, linear.D)
-        K = control.ss(np.zeros((n_l, n_l)), Bk, Ck, Dk)
-        return P, K
-    P = control.c2d(control.ss(linear.A, linear.B, linear.C, np.zeros_like(linear.D)), dt, method="zoh")
-    if np.any(linear.D):
-        # The engine measures y[k] = h(x[k], u[k-1]): feedthrough arrives one interval late.
-        delay = control.ss(np.zeros((n_mv, n_mv)), np.eye(n_mv), linear.D, np.zeros((n_cv, n_mv)), dt)
-        P = P + delay
-    K = control.ss(np.eye(n_l), Bk * dt, Ck, Dk, dt)  # I[k+1] = I[k] + dt e[k]
-    return P, K
+    k = decentralized_feedback([(lp.law, lp.gains, lp.cv_index, lp.mv_index) for lp in loops], n_cv, n_mv,
+                               sample_time_s, minimal=True)
+    K = control.ss(k.A, k.B, k.C, k.D) if sample_time_s is None else control.ss(k.A, k.B, k.C, k.D, float(sample_time_s))
+    return _plant_system(linear, sample_time_s), K
 
 
 def _plant_system(linear: LinearModel, sample_time_s: float | None):
@@ -357,54 +353,17 @@ def _plant_system(linear: LinearModel, sample_time_s: float | None):
     n_cv, n_mv = linear.C.shape[0], linear.B.shape[1]
     P = control.c2d(control.ss(linear.A, linear.B, linear.C, np.zeros_like(linear.D)), dt, method="zoh")
     if np.any(linear.D):
+        # The engine measures y[k] = h(x[k], u[k-1]): feedthrough arrives one interval late.
         P = P + control.ss(np.zeros((n_mv, n_mv)), np.eye(n_mv), linear.D, np.zeros((n_cv, n_mv)), dt)
     return P
 
 
-def _derivative_filter(tf: float, dt: float | None) -> tuple[float, float]:
-    """``(a, b)`` of the filter state ``w' = a w + b e`` (continuous) or ``w+ = a w + b e`` (ZOH)."""
-    if dt is None:
-        return -1.0 / tf, 1.0 / tf
-    a = math.exp(-dt / tf)
-    return a, 1.0 - a
-
-
-def _pid_controller(loops: Sequence[PILoop], n_cv: int, n_mv: int, integrating: Sequence[int],
-                    derivative: Sequence[int], dt: float | None):
-    """``K`` (MVs x CVs, error in) with integrator states, then one filter state per PID loop.
-
-    The filter ``w`` tracks ``e`` (``w' = (e - w) / Tf``) and the derivative term is
-    ``sign * Kd (e - w) / Tf``, i.e. ``sign * Kd s / (Tf s + 1) e``; sampled, both are the ZOH
-    equivalent the engine runs (:mod:`autoctl.controller.pi`).
-    """
+def _single_loop_controller(lp: PILoop, dt: float | None):
+    """One loop's controller (1 x 1, error in): its law's minimal error feedback."""
     import control
 
-    n_i, n_f = len(integrating), len(derivative)
-    n = n_i + n_f
-    A, B, C, D = np.zeros((n, n)), np.zeros((n, n_cv)), np.zeros((n_mv, n)), np.zeros((n_mv, n_cv))
-    if dt is not None:
-        A[:n_i, :n_i] = np.eye(n_i)
-    for lp in loops:
-        D[lp.mv_index, lp.cv_index] = lp.sign * lp.kp
-    for state, i in enumerate(integrating):
-        lp = loops[i]
-        C[lp.mv_index, state] = lp.sign * lp.ki
-        B[state, lp.cv_index] = 1.0 if dt is None else dt
-    for k, i in enumerate(derivative):
-        lp, state = loops[i], n_i + k
-        a, b = _derivative_filter(float(lp.derivative_filter_s), dt)
-        A[state, state], B[state, lp.cv_index] = a, b
-        gain = lp.sign * lp.kd / float(lp.derivative_filter_s)
-        C[lp.mv_index, state] = -gain
-        D[lp.mv_index, lp.cv_index] += gain
-    return control.ss(A, B, C, D) if dt is None else control.ss(A, B, C, D, dt)
-
-
-def _single_loop_controller(lp: PILoop, dt: float | None):
-    """One loop's PID controller (1 x 1), as :func:`_pid_controller` builds it."""
-    single = PILoop(cv_index=0, mv_index=0, sign=lp.sign, kp=lp.kp, ki=lp.ki, kd=lp.kd,
-                    derivative_filter_s=lp.derivative_filter_s)
-    return _pid_controller([single], 1, 1, [0] if lp.ki > 0 else [], [0], dt)
+    m = lp.law.error_feedback(lp.gains, dt, minimal=True)
+    return control.ss(m.A, m.B, m.C, m.D) if dt is None else control.ss(m.A, m.B, m.C, m.D, dt)
 
 
 def _unstable(poles: np.ndarray, discrete: bool) -> np.ndarray:
@@ -600,14 +559,7 @@ def analyze_robustness(
         K_others.D[lp.mv_index, :] = 0.0
         P_others = control.feedback(P, K_others)  # y from u with the other loops closed
         Pii = P_others[lp.cv_index, lp.mv_index]
-        if lp.has_derivative:
-            ctrl = _single_loop_controller(lp, sample_time_s)
-        elif lp.ki > 0:
-            ctrl = control.ss(np.eye(1) if discrete else np.zeros((1, 1)),
-                              [[sample_time_s if discrete else 1.0]], [[lp.sign * lp.ki]], [[lp.sign * lp.kp]], K.dt)
-        else:
-            ctrl = control.ss([], [], [], [[lp.sign * lp.kp]], K.dt)
-        L = ctrl * Pii
+        L = _single_loop_controller(lp, sample_time_s) * Pii
         margins.append(_loop_margins(L, lp.name or f"loop {i}", discrete, omega))
 
     S_peak, dm = math.nan, math.nan

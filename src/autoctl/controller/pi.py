@@ -4,12 +4,16 @@ The controller is called once per control interval by the closed-loop engine::
 
     controller_step(theta, c, y_n, r_n, d_n, t) -> (u_n, c_next, u_cmd_n)
 
-``theta`` is the parameter vector (layout from the spec), ``c`` the controller state (one error
-integrator per loop, then one derivative-filter state per PID loop, see
-:mod:`autoctl.controller.spec`), ``y_n``/``r_n``/``d_n`` the measured CVs, set-points and measured disturbances
+``theta`` is the parameter vector (layout from the spec), ``c`` the controller state (each loop
+law's states by slot: one error integrator per loop, then one derivative-filter state per PID loop,
+see :func:`autoctl.controller.laws.state_layout`), ``y_n``/``r_n``/``d_n`` the measured CVs, set-points and measured disturbances
 (normalized), ``t`` the time in the model's unit; ``u_n`` is the applied (saturated) MV vector and
 ``u_cmd_n`` the unsaturated command (used for saturation metrics). An *open-loop* controller with the
 same signature passes a manual MV signal through; it is how probes share the one simulation path.
+
+Each loop's law is the spec's :mod:`autoctl.controller.laws` object (``spec.laws``); this module only
+composes them: feedforward plus each law's output, saturation, and the anti-windup scheme, which
+modifies each law's integrand.
 """
 
 from __future__ import annotations
@@ -19,6 +23,7 @@ import numpy as np
 
 from ..plant.normalized import NormalizedPlant
 from .expressions import parse_expression, to_casadi
+from .laws import LoopSignals, state_layout
 from .spec import ControllerSpec, feedforward_names
 
 
@@ -41,12 +46,15 @@ def _feedforward_env(nplant: NormalizedPlant, y_n, r_n, d_n, t, coordinates: str
 
 
 def build_controller_step(spec: ControllerSpec, nplant: NormalizedPlant, dt_control_s: float) -> ca.Function:
-    """The decentralized PI(D) law of ``spec`` as a CasADi SX function (see module docstring)."""
+    """The decentralized law of ``spec`` (one :mod:`autoctl.controller.laws` law per loop) as a CasADi
+    SX function (see module docstring)."""
     p = nplant.plant
     spec.check_against(p)
-    n_loops, n_theta = len(spec.loops), spec.n_parameters
-    pid_loops = spec.pid_loops
-    theta, c = ca.SX.sym("theta", n_theta), ca.SX.sym("c", spec.n_controller_states)
+    n_theta = spec.n_parameters
+    laws = spec.laws
+    layout = state_layout(laws)
+    position = {slot: k for k, slot in enumerate(layout)}
+    theta, c = ca.SX.sym("theta", n_theta), ca.SX.sym("c", len(layout))
     y_n, r_n = ca.SX.sym("y_n", p.n_cvs), ca.SX.sym("r_n", p.n_cvs)
     d_n, t = ca.SX.sym("d_n", p.n_disturbances), ca.SX.sym("t")
     mv_index = {m.name: j for j, m in enumerate(p.mvs)}
@@ -63,36 +71,24 @@ def build_controller_step(spec: ControllerSpec, nplant: NormalizedPlant, dt_cont
         u_ff[j] = p.mvs[j].normalization.normalize(value) if rule.coordinates == "physical" else value * 1.0
 
     u_cmd = list(u_ff)
-    c_next = []
-    loop_terms = []
-    filter_next = []
-    for i, lp in enumerate(spec.loops):
-        kp = theta[spec.parameter_index(i, "kp")]
-        ki = theta[spec.parameter_index(i, "ki")]
-        e = r_n[cv_index[lp.cv]] - y_n[cv_index[lp.cv]]
+    disturbances = {dist.name: d_n[k] for k, dist in enumerate(p.disturbances)}
+    disturbance_nominals = {dist.name: dist.nominal_n for dist in p.disturbances}
+    steps = []
+    for i, (lp, law) in enumerate(zip(spec.loops, laws)):
+        gains = {kind: theta[spec.parameter_index(i, kind)] for kind in law.parameter_kinds}
+        k = cv_index[lp.cv]
+        signals = LoopSignals(y_n[k], r_n[k], p.cvs[k].nominal_n, disturbances, disturbance_nominals)
+        step = law.casadi_step(gains, [c[position[(i, slot)]] for slot in range(law.n_states)], signals, dt_control_s)
         j = mv_index[lp.mv]
-        if i in pid_loops:
-            # ISA form: set-point weights b (proportional) and c (derivative; 0 = on the measurement),
-            # the derivative through the ZOH-discretized first-order filter.
-            kd = theta[spec.parameter_index(i, "kd")]
-            tf = float(lp.derivative_filter_s)
-            f = c[n_loops + pid_loops.index(i)]
-            y, r = y_n[cv_index[lp.cv]], r_n[cv_index[lp.cv]]
-            v = y - lp.setpoint_weight_c * r
-            # b weighs set-point moves from the CV's nominal (no proportional offset at the operating point).
-            r_nom = p.cvs[cv_index[lp.cv]].nominal_n
-            r_b = r_nom + lp.setpoint_weight_b * (r - r_nom)
-            u_cmd[j] = u_ff[j] + lp.sign * (kp * (r_b - y) + ki * c[i] - kd * (v - f) / tf)
-            filter_next.append(f + (1.0 - np.exp(-dt_control_s / tf)) * (v - f))
-        else:
-            u_cmd[j] = u_ff[j] + lp.sign * (kp * e + ki * c[i])
-        loop_terms.append((i, j, e, kp, ki))
+        u_cmd[j] = u_ff[j] + step.u
+        steps.append((i, j, step, gains))
 
     u_cmd_vec = ca.vertcat(*u_cmd)
     u_sat = ca.fmin(ca.fmax(u_cmd_vec, ca.DM(lower_n)), ca.DM(upper_n))
     aw = spec.anti_windup
-    for i, j, e, kp, ki in loop_terms:
-        sign = spec.loops[i].sign
+    c_next = [None] * len(layout)
+    for i, j, step, gains in steps:
+        sign, e = spec.loops[i].sign, step.integrand
         if aw.kind == "none":
             de = e
         elif aw.kind == "clamping":
@@ -105,16 +101,17 @@ def build_controller_step(spec: ControllerSpec, nplant: NormalizedPlant, dt_cont
             # Back-calculation: bleed the integrator by the saturation excess, tracking time Tt.
             # With Tt = Ti = Kp/Ki the correction gain 1/(Ki*Tt) is 1/Kp (guarded for Kp -> 0).
             if aw.tracking_time_s is not None:
-                gain = 1.0 / ca.fmax(ki * aw.tracking_time_s, 1e-12)
+                gain = 1.0 / ca.fmax(gains["ki"] * aw.tracking_time_s, 1e-12)
             else:
-                gain = 1.0 / ca.fmax(kp, 1e-12)
+                gain = 1.0 / ca.fmax(gains["kp"], 1e-12)
             de = e + sign * gain * (u_sat[j] - u_cmd_vec[j])
-        c_next.append(c[i] + dt_control_s * de)
+        for slot, value in enumerate(step.next_state(de)):
+            c_next[position[(i, slot)]] = value
 
     return ca.Function(
         "controller_step",
         [theta, c, y_n, r_n, d_n, t],
-        [u_sat, ca.vertcat(*c_next, *filter_next), u_cmd_vec],
+        [u_sat, ca.vertcat(*c_next), u_cmd_vec],
         ["theta", "c", "y_n", "r_n", "d_n", "t"],
         ["u_n", "c_next", "u_cmd_n"],
     )
@@ -139,22 +136,23 @@ def build_open_loop_step(nplant: NormalizedPlant) -> ca.Function:
 
 
 def initial_controller_state(spec: ControllerSpec | None, y0_n=None, cv_names=None, r0_n=None) -> np.ndarray:
-    """Integrators at zero; each PID loop's filter state at its first ``v = y - c r`` (``y0_n``, ``r0_n``).
-
-    Starting the filter at ``v`` means the derivative term starts at zero (no kick from the filter's
-    own transient). ``y0_n`` and ``cv_names`` are needed only for a spec with PID loops; ``r0_n``
-    (the first set-point, default ``y0_n``) only where a loop's ``setpoint_weight_c`` is not 0.
+    """Each law's start state (:meth:`~autoctl.controller.laws.ControlLaw.initial_state`) in the
+    spec's state layout: integrators at zero; a PID loop's filter at its first ``v = y - c r``
+    (``y0_n``, ``r0_n``), so the derivative term starts at zero (no kick from the filter's own
+    transient). ``y0_n`` and ``cv_names`` are needed only where a law starts from the measurement
+    (PID); ``r0_n`` (the first set-point, default ``y0_n``) only where a loop's ``setpoint_weight_c``
+    is not 0.
     """
     if spec is None:
         return np.zeros(0)
-    pid_loops = spec.pid_loops
-    if not pid_loops:
-        return np.zeros(len(spec.loops))
+    laws = spec.laws
+    layout = state_layout(laws)
+    if not any(law.starts_from_measurement for law in laws):
+        return np.zeros(len(layout))
     if y0_n is None or cv_names is None:
         raise ValueError("initial_controller_state: a PID spec needs the first measurement y0_n and cv_names")
     y0 = np.asarray(y0_n, float).ravel()
     r0 = y0 if r0_n is None else np.asarray(r0_n, float).ravel()
     index = list(cv_names).index
-    filters = [y0[index(spec.loops[i].cv)] - spec.loops[i].setpoint_weight_c * r0[index(spec.loops[i].cv)]
-               for i in pid_loops]
-    return np.concatenate([np.zeros(len(spec.loops)), filters])
+    starts = [law.initial_state(y0[index(lp.cv)], r0[index(lp.cv)]) for lp, law in zip(spec.loops, laws)]
+    return np.array([starts[i][slot] for i, slot in layout], float)

@@ -49,6 +49,7 @@ from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from ..errors import SpecError
 from .expressions import parse_expression
+from .laws import ControlLaw, PIDLaw, PILaw, state_layout
 
 
 class _Model(BaseModel):
@@ -189,14 +190,28 @@ class ControllerSpec(_Model):
         return [i for i in range(len(self.loops)) if (i, "kd") in kinds]
 
     @property
+    def laws(self) -> list[ControlLaw]:
+        """Each loop's control law (:mod:`autoctl.controller.laws`), in loop order."""
+        pid = set(self.pid_loops)
+        return [PIDLaw(lp.sign, lp.derivative_filter_s, lp.setpoint_weight_b, lp.setpoint_weight_c, cv=lp.cv, mv=lp.mv)
+                if i in pid else PILaw(lp.sign, cv=lp.cv, mv=lp.mv) for i, lp in enumerate(self.loops)]
+
+    def loop_gains(self, theta, loop: int) -> dict[str, float]:
+        """Loop ``loop``'s gains by kind (``{"kp": ..., "ki": ...}``) at the parameter vector ``theta``."""
+        theta = np.asarray(theta, float).ravel()
+        kinds = sorted(p.kind for p in self.parameters if p.loop == loop)
+        return {kind: float(theta[self.parameter_index(loop, kind)]) for kind in kinds}
+
+    @property
     def n_controller_states(self) -> int:
-        """One integrator per loop, then one derivative-filter state per PID loop."""
-        return len(self.loops) + len(self.pid_loops)
+        """Every law's states: one integrator per loop, then one derivative-filter state per PID loop."""
+        return len(state_layout(self.laws))
 
     @property
     def controller_state_names(self) -> list[str]:
         """One error integrator per loop (normalized error × s), then each PID loop's filter state."""
-        return [f"I_{lp.cv}" for lp in self.loops] + [f"F_{self.loops[i].cv}" for i in self.pid_loops]
+        laws = self.laws
+        return [laws[i].state_names[slot] for i, slot in state_layout(laws)]
 
     def parameter_index(self, loop: int, kind: str) -> int:
         for j, p in enumerate(self.parameters):

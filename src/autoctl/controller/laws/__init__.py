@@ -1,0 +1,76 @@
+"""Control laws as objects: one module per law, registered here by structure name.
+
+A law (:class:`ControlLaw`, :mod:`.base`) is one loop's controller: its tunable gains
+(:class:`LawParameter`), its states, the discrete step the engine compiles (``casadi_step``), its
+sampled or continuous state-space form (``state_space(dt, gains)``: a python-control ``StateSpace``
+with inputs ``<cv>_sp``, ``<cv>``, output ``<mv>``), its error-feedback part for margins and
+eigenvalues (``error_feedback``) and its description for the report.
+
+    >>> from autoctl.controller.laws import law_class
+    >>> law = law_class("pid")(sign=1, derivative_filter_s=0.1, cv="T", mv="Q")
+    >>> law.state_names, [p.kind for p in law.parameters]
+    (['I_T', 'F_T'], ['kp', 'ki', 'kd'])
+    >>> sys = law.state_space(0.05, {"kp": 1.0, "ki": 0.5, "kd": 0.2})
+    >>> sys.ninputs, sys.noutputs, sys.nstates, sys.dt
+    (2, 1, 2, 0.05)
+
+Adding a law: write ``controller/laws/<name>.py`` (a :class:`ControlLaw` subclass), add it to
+:data:`LAWS` below, and test it (docs/architecture.md, "Adding a control law").
+
+:func:`decentralized_feedback` assembles one law per loop into the decentralized MIMO controller
+(MVs x CVs, error in) the analyses close around the plant.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from .base import CasadiLawStep, ControlLaw, LawParameter, LoopSignals, Matrices
+from .pi import PILaw
+from .pid import PIDLaw
+
+#: Every loop law by its structure name (the spec's loop discriminator).
+LAWS: dict[str, type[ControlLaw]] = {PILaw.structure: PILaw, PIDLaw.structure: PIDLaw}
+
+__all__ = ["CasadiLawStep", "ControlLaw", "LAWS", "LawParameter", "LoopSignals", "Matrices", "PIDLaw", "PILaw",
+           "decentralized_feedback", "law_class", "state_layout"]
+
+
+def law_class(structure: str) -> type[ControlLaw]:
+    """The law registered as ``structure``; KeyError naming the known ones otherwise."""
+    try:
+        return LAWS[structure]
+    except KeyError:
+        raise KeyError(f"no control law {structure!r}; known: {sorted(LAWS)}") from None
+
+
+def state_layout(laws: Sequence[ControlLaw]) -> list[tuple[int, int]]:
+    """``(loop, slot)`` of each controller state of a spec, in the engine's order: every loop's first
+    state (its integrator) in loop order, then every loop's second state, and so on."""
+    depth = max((law.n_states for law in laws), default=0)
+    return [(i, k) for k in range(depth) for i, law in enumerate(laws) if k < law.n_states]
+
+
+def decentralized_feedback(loops: Sequence[tuple[ControlLaw, dict, int, int]], n_cv: int, n_mv: int,
+                           dt: float | None, *, minimal: bool = False) -> Matrices:
+    """The decentralized controller ``K`` (MVs x CVs, error ``e = r - y`` in) of ``loops``.
+
+    ``loops`` are ``(law, gains, cv index, mv index)``; each law's :meth:`ControlLaw.error_feedback`
+    sits in the row of its MV and the column of its CV. States in :func:`state_layout` order (by
+    slot, then loop), ``minimal`` as in :meth:`ControlLaw.error_feedback`.
+    """
+    parts = [law.error_feedback(gains, dt, minimal=minimal) for law, gains, _, _ in loops]
+    order = sorted(((slot, i, row) for i, m in enumerate(parts) for row, slot in enumerate(m.state_slots)))
+    n = len(order)
+    A, B, C, D = np.zeros((n, n)), np.zeros((n, n_cv)), np.zeros((n_mv, n)), np.zeros((n_mv, n_cv))
+    position = {(i, row): k for k, (_, i, row) in enumerate(order)}
+    for i, (m, (_, _, cv, mv)) in enumerate(zip(parts, loops)):
+        rows = [position[(i, row)] for row in range(m.A.shape[0])]
+        if rows:
+            A[np.ix_(rows, rows)] = m.A
+            B[rows, cv] = m.B[:, 0]
+            C[mv, rows] = m.C[0, :]
+        D[mv, cv] = m.D[0, 0]
+    return Matrices(A, B, C, D)
