@@ -71,7 +71,9 @@ def test_no_decentralized_pi_for_an_unstable_mode_no_mv_reaches(tmp_path):
     B = [[0.0], [1.0]]
     C = [[1.0, 1.0]]
     plant = load_plant(write_state_space(tmp_path, A, B, C))
-    with pytest.raises(DesignError, match=r"no decentralized PI stabilizes the linearized plant.*eigenvalues \[0\.3, -1\]"):
+    # Refused by name before any tuning rule runs (analysis/fixed_modes.py), with the linearization's figures.
+    with pytest.raises(DesignError, match=r"cannot reach: x0: uncontrollable .*eigenvalue 0\.3, UNSTABLE.*"
+                                          r"eigenvalues \[0\.3, -1\]"):
         from autoctl.analysis.timescales import analyze_dynamics
 
         dyn = analyze_dynamics(plant)

@@ -62,40 +62,131 @@ def linearize(plant) -> LinearModel:
     return LinearModel(A, B, Bd, C, D, Dd)
 
 
-def _krylov_basis(A: np.ndarray, v: np.ndarray, tol: float) -> np.ndarray:
-    """Orthonormal basis of ``span{v, A v, A^2 v, ...}`` (Arnoldi with re-orthogonalization)."""
+#: Rank decisions of the decomposition: a direction counts when it is above this fraction of the
+#: (balanced) matrix's norm. Relative, and taken after balancing, so no basis or unit choice of the
+#: model moves it (a companion-form realization and a modal one of the same plant decide alike).
+RANK_RTOL = 1e-9
+
+
+def _balance(A: np.ndarray) -> np.ndarray:
+    """Diagonal scaling ``T`` (powers of 2) with ``T⁻¹ A T`` balanced (LAPACK ``gebal``, no permutation)."""
+    from scipy.linalg import matrix_balance
+
+    if A.size == 0:
+        return np.ones(A.shape[0])
+    _, (scale, _) = matrix_balance(A, permute=False, separate=True)
+    return np.asarray(scale, float)
+
+
+def _krylov_basis(A: np.ndarray, V: np.ndarray, rtol: float = RANK_RTOL) -> np.ndarray:
+    """Orthonormal basis of ``span{V, A V, A^2 V, ...}`` (block Arnoldi with re-orthogonalization).
+
+    A start column counts when its singular value is above ``rtol`` times the largest; a new
+    direction ``A q`` (``q`` of unit length) counts when what is left of it after orthogonalization
+    is above ``rtol ||A||``: both relative, so scaling the model does not change the decision.
+    """
     n = A.shape[0]
-    norm = float(np.linalg.norm(v))
-    if norm <= tol:
+    V = np.asarray(V, float).reshape(n, -1)
+    if n == 0 or V.size == 0:
         return np.zeros((n, 0))
-    basis = [v / norm]
-    while len(basis) < n:
-        w = A @ basis[-1]
+    U, sv, _ = np.linalg.svd(V, full_matrices=False)
+    if sv.size == 0 or sv[0] <= 0:
+        return np.zeros((n, 0))
+    block = U[:, sv > rtol * sv[0]]
+    basis = block
+    norm_a = float(np.linalg.norm(A, 2)) if A.size else 0.0
+    while basis.shape[1] < n and block.shape[1] and norm_a > 0:
+        W = A @ block
         for _ in range(2):  # twice: one Gram-Schmidt pass loses orthogonality on stiff A
-            for q in basis:
-                w = w - (q @ w) * q
-        size = float(np.linalg.norm(w))
-        if size <= tol:
-            break
-        basis.append(w / size)
-    return np.column_stack(basis)
+            W = W - basis @ (basis.T @ W)
+        U, sv, _ = np.linalg.svd(W, full_matrices=False)
+        block = U[:, sv > rtol * norm_a][:, : n - basis.shape[1]]
+        block = block - basis @ (basis.T @ block)
+        block, _ = np.linalg.qr(block) if block.shape[1] else (block, None)
+        basis = np.hstack([basis, block])
+    return basis
+
+
+@dataclass(frozen=True)
+class LoopDecomposition:
+    """Kalman decomposition of a linearization with respect to a set of MVs and CVs.
+
+    ``minimal`` is the part the chosen MVs move and the chosen CVs see, with *every* MV column and
+    CV row (and the disturbance channels) projected onto it, so a closed loop built on it has the
+    same transfer functions as on the full model. The rest: ``uncontrollable`` (eigenvalue, left
+    eigenvector ``w`` in the model's state basis: ``w·x`` evolves on its own, whatever the loops do)
+    and ``unobservable`` (eigenvalue, right eigenvector ``v``: a motion along ``v`` no chosen CV sees).
+    """
+
+    minimal: LinearModel
+    uncontrollable: tuple[tuple[complex, np.ndarray], ...]
+    unobservable: tuple[tuple[complex, np.ndarray], ...]
+
+    @property
+    def complete(self) -> bool:
+        """Every mode is moved by the chosen MVs and seen by the chosen CVs."""
+        return not self.uncontrollable and not self.unobservable
+
+
+def _complement(Q: np.ndarray) -> np.ndarray:
+    from scipy.linalg import null_space
+
+    n = Q.shape[0]
+    return np.eye(n) if Q.shape[1] == 0 else null_space(Q.T)
+
+
+def _eigen(M: np.ndarray, left: bool) -> list[tuple[complex, np.ndarray]]:
+    from scipy.linalg import eig
+
+    if M.size == 0:
+        return []
+    if left:
+        lam, vl = eig(M, left=True, right=False)
+        return [(complex(lam[k]), vl[:, k]) for k in range(lam.size)]
+    lam, vr = np.linalg.eig(M)
+    return [(complex(lam[k]), vr[:, k]) for k in range(lam.size)]
+
+
+def decompose_for_loops(lin: LinearModel, mv_indices, cv_indices) -> LoopDecomposition:
+    """The :class:`LoopDecomposition` of ``lin`` for the MVs ``mv_indices`` and CVs ``cv_indices``.
+
+    The state is balanced first (:func:`_balance`), then the controllable subspace of
+    ``(A, B[:, mvs])`` and, inside it, the observable subspace of ``(A, C[cvs, :])`` are found as
+    Krylov bases (:func:`_krylov_basis`); the complements' blocks of the (block-triangular) matrix give
+    the uncontrollable and unobservable eigenvalues exactly.
+    """
+    A = np.asarray(lin.A, float)
+    n = A.shape[0]
+    T = _balance(A)
+    Ab = A / T[:, None] * T[None, :]
+    Bb, Bdb = lin.B / T[:, None], lin.Bd / T[:, None]
+    Cb = lin.C * T[None, :]
+    mv_indices, cv_indices = list(mv_indices), list(cv_indices)
+    Q = _krylov_basis(Ab, Bb[:, mv_indices])
+    Qp = _complement(Q)
+    uncontrollable = [(lam, w_b @ Qp.T / T) for lam, w_b in _eigen(Qp.T @ Ab @ Qp, left=True)] if Qp.shape[1] else []
+    A1 = Q.T @ Ab @ Q
+    C1 = Cb @ Q
+    W = _krylov_basis(A1.T, C1[cv_indices, :].T) if Q.shape[1] else np.zeros((0, 0))
+    Wp = _complement(W) if Q.shape[1] else np.zeros((0, 0))
+    unobservable = ([(lam, T * (Q @ Wp @ z)) for lam, z in _eigen(Wp.T @ A1 @ Wp, left=False)]
+                    if Wp.shape[1] else [])
+    P = Q @ W if Q.shape[1] else np.zeros((n, 0))  # balanced coordinates -> minimal coordinates
+    minimal = LinearModel(A=P.T @ Ab @ P, B=P.T @ Bb, Bd=P.T @ Bdb, C=Cb @ P, D=np.array(lin.D, float),
+                          Dd=np.array(lin.Dd, float))
+    return LoopDecomposition(minimal, tuple(uncontrollable), tuple(unobservable))
 
 
 def channel_realization(lin: LinearModel, cv_index: int, mv_index: int) -> LinearModel:
     """The minimal realization of one channel (MV ``mv_index`` to CV ``cv_index``): one MV, one CV.
 
-    Modes the MV cannot move or the CV cannot see are removed (the controllable subspace, then its
-    observable part, by Krylov bases), so a single loop closed on the channel is judged on what it
-    acts on: an unstable mode another loop must stabilize does not make this loop "unstable".
+    Modes the MV cannot move or the CV cannot see are removed (:func:`decompose_for_loops`), so a
+    single loop closed on the channel is judged on what it acts on: an unstable mode another loop
+    must stabilize does not make this loop "unstable". The numerics do not depend on the model's
+    basis (the state is balanced and every rank decision is relative).
     """
-    A = np.asarray(lin.A, float)
-    b = np.asarray(lin.B, float)[:, mv_index]
-    c = np.asarray(lin.C, float)[cv_index, :]
-    d = np.asarray(lin.D, float)[[cv_index]][:, [mv_index]]
-    scale = max(1.0, float(np.max(np.abs(A), initial=0.0)))
-    Q = _krylov_basis(A, b, 1e-10 * scale * max(1.0, float(np.linalg.norm(b))))
-    A1, b1, c1 = Q.T @ A @ Q, Q.T @ b, c @ Q
-    W = _krylov_basis(A1.T, c1, 1e-10 * scale * max(1.0, float(np.linalg.norm(c1)))) if Q.size else Q[:0, :0]
-    A2, b2, c2 = W.T @ A1 @ W, W.T @ b1, c1 @ W
-    r = A2.shape[0]
-    return LinearModel(A=A2, B=b2.reshape(r, 1), Bd=np.zeros((r, 0)), C=c2.reshape(1, r), D=d, Dd=np.zeros((1, 0)))
+    part = decompose_for_loops(lin, [mv_index], [cv_index]).minimal
+    r = part.A.shape[0]
+    return LinearModel(A=part.A, B=part.B[:, [mv_index]].reshape(r, 1), Bd=np.zeros((r, 0)),
+                       C=part.C[[cv_index], :].reshape(1, r), D=np.asarray(lin.D, float)[[cv_index]][:, [mv_index]],
+                       Dd=np.zeros((1, 0)))

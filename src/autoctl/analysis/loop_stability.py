@@ -6,6 +6,14 @@ holds ``u[k]`` over the interval (zero-order hold). The plant is the CasADi line
 exactly (``expm`` of ``[[A, B], [0, 0]] Δt``). With the closed-loop state ``ξ = [x; c; u_prev]`` the
 loop is ``ξ[k+1] = M ξ[k]``; it is stable when every eigenvalue of ``M`` lies inside the unit circle.
 Saturation and anti-windup are nonlinear and not part of this check.
+
+Only the modes the loops can act on are judged (:mod:`.fixed_modes`): a mode no chosen MV moves or no
+chosen CV sees, or a decentralized fixed mode, is an eigenvalue of ``M`` whatever the gains. ``M`` is
+then built on the loops' minimal part of the plant, the fixed modes are listed by name in
+:attr:`LoopStability.fixed_modes`, and the loop counts as stable when the judged eigenvalues are inside
+the unit circle and no fixed mode is unstable (a marginal one, a conserved total, is left as it is).
+A loop set whose fixed modes are all stable (or that has none) is judged on the full ``M`` exactly as
+before.
 """
 
 from __future__ import annotations
@@ -15,6 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.linalg import expm
 
+from .fixed_modes import ModeCensus, judged_eigenvalues, mode_census
 from .linear import LinearModel
 
 
@@ -22,8 +31,9 @@ from .linear import LinearModel
 class LoopStability:
     """Eigenvalues of the sampled closed loop and their continuous-time equivalents ``log(z)/Δt``."""
 
-    eigenvalues_z: np.ndarray
+    eigenvalues_z: np.ndarray  # the judged ones: fixed modes are not among them
     dt: float
+    fixed_modes: tuple = ()  # FixedMode of the loop set (analysis.fixed_modes), named
 
     @property
     def spectral_radius(self) -> float:
@@ -31,7 +41,7 @@ class LoopStability:
 
     @property
     def stable(self) -> bool:
-        return self.spectral_radius < 1.0 - 1e-9
+        return self.spectral_radius < 1.0 - 1e-9 and not any(m.stability == "unstable" for m in self.fixed_modes)
 
     @property
     def eigenvalues_s(self) -> np.ndarray:
@@ -48,8 +58,11 @@ class LoopStability:
         return float("inf") if re >= 0 else -1.0 / re
 
     def as_dict(self) -> dict:
-        return {"stable": self.stable, "spectral_radius": self.spectral_radius, "dt": self.dt,
-                "eigenvalues_s": [[float(v.real), float(v.imag)] for v in self.eigenvalues_s]}
+        out = {"stable": self.stable, "spectral_radius": self.spectral_radius, "dt": self.dt,
+               "eigenvalues_s": [[float(v.real), float(v.imag)] for v in self.eigenvalues_s]}
+        if self.fixed_modes:  # only where there are any: evidence of other plants stays as it was
+            out["fixed_modes"] = [m.as_dict() for m in self.fixed_modes]
+        return out
 
 
 def discretize(lin: LinearModel, dt: float) -> tuple[np.ndarray, np.ndarray]:
@@ -90,11 +103,22 @@ def closed_loop_matrix(lin: LinearModel, loops, kp, ki, dt: float, *, cv_index, 
     return M
 
 
-def loop_stability(lin: LinearModel, loops, kp, ki, dt: float, *, cv_names, mv_names) -> LoopStability:
-    """Stability of the sampled loop (see module docstring)."""
-    M = closed_loop_matrix(lin, loops, kp, ki, dt, cv_index={n: i for i, n in enumerate(cv_names)},
-                           mv_index={n: j for j, n in enumerate(mv_names)})
-    return LoopStability(np.linalg.eigvals(M), float(dt))
+def loop_census(lin: LinearModel, loops, *, cv_names, mv_names, state_names=None,
+                disturbance_names=None) -> ModeCensus:
+    """:func:`~.fixed_modes.mode_census` for ``(cv, mv, sign)`` loops given by name."""
+    pairs = [(list(cv_names).index(cv), list(mv_names).index(mv)) for cv, mv, *_ in loops]
+    return mode_census(lin, pairs, state_names=state_names, disturbance_names=disturbance_names)
+
+
+def loop_stability(lin: LinearModel, loops, kp, ki, dt: float, *, cv_names, mv_names,
+                   census: ModeCensus | None = None) -> LoopStability:
+    """Stability of the sampled loop (see module docstring); ``census`` (of these loops) saves its recomputation."""
+    census = census if census is not None else loop_census(lin, loops, cv_names=cv_names, mv_names=mv_names)
+    index = {"cv_index": {n: i for i, n in enumerate(cv_names)}, "mv_index": {n: j for j, n in enumerate(mv_names)}}
+    if not census.judged_apart:
+        return LoopStability(np.linalg.eigvals(closed_loop_matrix(lin, loops, kp, ki, dt, **index)), float(dt))
+    M = closed_loop_matrix(census.minimal, loops, kp, ki, dt, **index)
+    return LoopStability(judged_eigenvalues(np.linalg.eigvals(M), census, dt), float(dt), census.fixed)
 
 
 def spec_stability(plant, spec, theta, dt: float, lin: LinearModel | None = None) -> LoopStability:
@@ -103,6 +127,10 @@ def spec_stability(plant, spec, theta, dt: float, lin: LinearModel | None = None
 
     lin = lin if lin is not None else linearize(plant)
     theta = np.asarray(theta, float)
+    cv_names, mv_names = [c.name for c in plant.cvs], [c.name for c in plant.mvs]
+    census = loop_census(lin, [(lp.cv, lp.mv) for lp in spec.loops], cv_names=cv_names, mv_names=mv_names,
+                         state_names=[s.name for s in plant.states],
+                         disturbance_names=[d.name for d in plant.disturbances])
     if getattr(spec, "pid_loops", None):
         # PID loops carry filter states this PI matrix has no place for: the sampled closed loop of
         # analysis.robustness (the same ZOH plant and controller as the engine) gives the eigenvalues.
@@ -110,11 +138,13 @@ def spec_stability(plant, spec, theta, dt: float, lin: LinearModel | None = None
 
         from .robustness import loop_systems, pi_loops_from_spec
 
-        P, K = loop_systems(lin, pi_loops_from_spec(spec, plant, theta), sample_time_s=dt)
+        apart = census.judged_apart
+        P, K = loop_systems(census.minimal if apart else lin, pi_loops_from_spec(spec, plant, theta), sample_time_s=dt)
         closed = control.feedback(P * K, np.eye(P.noutputs))
-        return LoopStability(np.linalg.eigvals(np.asarray(closed.A)), float(dt))
+        eig = np.linalg.eigvals(np.asarray(closed.A))
+        return (LoopStability(judged_eigenvalues(eig, census, dt), float(dt), census.fixed) if apart
+                else LoopStability(eig, float(dt)))
     loops = [(lp.cv, lp.mv, lp.sign) for lp in spec.loops]
     kp = [theta[spec.parameter_index(i, "kp")] for i in range(len(loops))]
     ki = [theta[spec.parameter_index(i, "ki")] for i in range(len(loops))]
-    return loop_stability(lin, loops, kp, ki, dt, cv_names=[c.name for c in plant.cvs],
-                          mv_names=[c.name for c in plant.mvs])
+    return loop_stability(lin, loops, kp, ki, dt, cv_names=cv_names, mv_names=mv_names, census=census)

@@ -37,7 +37,7 @@ import numpy as np
 from ..errors import DesignError
 from .linear import LinearModel
 from .loop_design import closed_channel, frequency_grid, ms_constrained_pi, peak_sensitivity
-from .loop_stability import loop_stability
+from .loop_stability import loop_census, loop_stability
 
 #: Multipliers of every loop's τc tried in turn until the closed loop is stable.
 DETUNE_FACTORS = (1.0, 1.5, 2.25, 3.4, 5.0, 7.5, 11.0, 0.67, 0.45)
@@ -221,7 +221,8 @@ def _sequential_ms_design(lin, dt, idx, order, omega, ms_max):
 
 
 def auto_pi_gains(lin: LinearModel, pairs, *, dt: float, cv_names, mv_names, describe=None,
-                  slow_time: float | None = None, settling_windows: dict | None = None) -> dict:
+                  slow_time: float | None = None, settling_windows: dict | None = None, state_names=None,
+                  disturbance_names=None) -> dict:
     """Initial gains for the paired loops: the rules first, the Ms-constrained design if they fail.
 
     1. SIMC / unstable-process rules on each channel's low-order model, ``τc`` scaled by
@@ -237,10 +238,20 @@ def auto_pi_gains(lin: LinearModel, pairs, *, dt: float, cv_names, mv_names, des
     Returns ``{"method", "loops": [{"cv", "mv", "sign", "kp", "ki", "tau_c", "tau_c_from", "model", "ms"}],
     "detune_factor", "closed_loop": LoopStability.as_dict(), "tried": [...]}``.
 
+    Modes the loops cannot act on (:mod:`.fixed_modes`) are left out of every check and listed under
+    ``"fixed_modes"`` (only when there are any); an unstable one is refused by name before any rule runs.
+
     Raises:
-        DesignError: neither stage gives a stable loop (with the linearization's figures).
+        DesignError: a mode the loops cannot reach is unstable (named), or neither stage gives a
+            stable loop (with the linearization's figures).
     """
     idx = [(cv_names.index(p["cv"]), mv_names.index(p["mv"])) for p in pairs]
+    census = loop_census(lin, [(p["cv"], p["mv"]) for p in pairs], cv_names=cv_names, mv_names=mv_names,
+                         state_names=state_names, disturbance_names=disturbance_names)
+    if census.refusal():
+        raise DesignError(f"{census.refusal()} Linearization: {describe or ''}.")
+    if census.judged_apart and census.reduced:  # judge and fit on what the loops act on (same transfer functions)
+        lin = census.minimal
     slow = slow_time if slow_time and np.isfinite(slow_time) else 1000.0 * dt
     omega = frequency_grid(dt, slow)
     tried: list[dict] = []
@@ -252,12 +263,13 @@ def auto_pi_gains(lin: LinearModel, pairs, *, dt: float, cv_names, mv_names, des
     def accept(loops):
         stab = loop_stability(lin, [(cv_names[i], mv_names[j], sg) for i, j, sg, _, _ in loops],
                               [lp[3] for lp in loops], [lp[4] for lp in loops], dt, cv_names=cv_names,
-                              mv_names=mv_names)
+                              mv_names=mv_names, census=None if census.judged_apart and census.reduced else census)
         peaks = _loop_peaks(lin, dt, loops, omega) if stab.stable else [math.inf] * len(loops)
         return stab, peaks, stab.stable and max(peaks) <= MS_ACCEPT
 
     def result(method, loops, stab, peaks, factor, tcs):
-        return {
+        extra = {"fixed_modes": census.as_list()} if census.judged_apart else {}
+        return extra | {
             "method": method,
             "loops": [{"cv": cv_names[i], "mv": mv_names[j], "sign": int(sg), "kp": float(kp), "ki": float(ki),
                        "tau_c": None if tc is None else float(tc), "tau_c_from": None if tc is None else src,

@@ -60,6 +60,7 @@ from typing import Any, Literal
 import numpy as np
 
 from ..errors import UserInputError
+from .fixed_modes import judged_eigenvalues, mode_census
 from .linear import LinearModel
 
 __all__ = [
@@ -561,6 +562,7 @@ def analyze_robustness(
     sample_time_s: float | None = None,
     requirements: MarginRequirements = MarginRequirements(),
     mimo: bool = True,
+    census=None,
 ) -> RobustnessResult:
     """Closed-loop eigenvalues, loop-at-a-time margins, Ms, disk margin and a verdict.
 
@@ -572,6 +574,9 @@ def analyze_robustness(
         requirements: the minimum margins the verdict checks.
         mimo: also compute the MIMO sensitivity peak and disk margin (NaN when False); the
             verdict does not use them, so a screening check can skip them.
+        census: the loops' :class:`~.fixed_modes.ModeCensus` (computed when None); modes the loops
+            cannot act on are left out of the eigenvalues and the stability verdict, an unstable one
+            makes the loop unstable.
 
     Returns:
         a :class:`RobustnessResult`.
@@ -580,17 +585,23 @@ def analyze_robustness(
 
     if not isinstance(requirements, MarginRequirements):
         raise UserInputError("requirements", f"must be a MarginRequirements, got {type(requirements).__name__}.")
+    # Modes the loops cannot act on are eigenvalues of every closed loop: judged apart (analysis.fixed_modes).
+    _check_loops(linear, loops)  # bad loops are refused before anything indexes with them
+    census = census if census is not None else mode_census(linear, [(lp.cv_index, lp.mv_index) for lp in loops])
+    linear = census.minimal if census.judged_apart else linear
     P, K = loop_systems(linear, loops, sample_time_s=sample_time_s)
     discrete = sample_time_s is not None
     n_cv, n_mv = P.noutputs, P.ninputs
 
     closed = control.feedback(P * K, np.eye(n_cv))
     eig = np.atleast_1d(np.linalg.eigvals(closed.A)) if closed.nstates else np.zeros(0, complex)
+    if census.judged_apart:
+        eig = judged_eigenvalues(eig, census, sample_time_s)
     rates = _continuous_rates(eig, sample_time_s)
     slowest = float(rates.max()) if eig.size else -math.inf
     # Asymptotic stability; a mode on the boundary (an unpaired integrating state) is not stable.
     tolerance = 1e-10 * max(1.0, float(np.max(np.abs(rates[np.isfinite(rates)]), initial=0.0)))
-    stable = bool(slowest < -tolerance)
+    stable = bool(slowest < -tolerance) and not census.unstable
     omega = _frequency_grid(P, K, loops, sample_time_s)
     margins = []
     for i, lp in enumerate(loops):
@@ -625,6 +636,8 @@ def analyze_robustness(
     disk_gain, disk_phase = _disk_to_gain_phase(dm)
 
     violations = _violations(margins, stable, slowest, requirements, sample_time_s)
+    if census.unstable:
+        violations = [census.refusal().rstrip(".")] + violations
     if not stable:
         verdict = f"UNSTABLE: {violations[0]}."
     elif violations:
@@ -676,14 +689,18 @@ class MarginCheck:
         self.linear, self.spec, self.plant = linear, spec, plant
         self.sample_time_s, self.requirements = sample_time_s, requirements
         self._cache: dict[bytes, RobustnessResult] = {}
+        self._census = None  # the loops' fixed modes do not depend on theta: computed once
 
     def check(self, theta: Sequence[float]) -> RobustnessResult:
         theta_arr = np.asarray(theta, float).reshape(-1)
         key = theta_arr.tobytes()
         if key not in self._cache:
+            loops = pi_loops_from_spec(self.spec, self.plant, theta_arr)
+            if self._census is None:
+                self._census = mode_census(self.linear, [(lp.cv_index, lp.mv_index) for lp in loops])
             self._cache[key] = analyze_robustness(
-                self.linear, pi_loops_from_spec(self.spec, self.plant, theta_arr),
-                sample_time_s=self.sample_time_s, requirements=self.requirements, mimo=False)
+                self.linear, loops, sample_time_s=self.sample_time_s, requirements=self.requirements, mimo=False,
+                census=self._census)
         return self._cache[key]
 
     def failure_reason(self, theta: Sequence[float]) -> str | None:

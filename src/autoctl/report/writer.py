@@ -437,6 +437,9 @@ def _dynamics(evidence: EvidenceRecord) -> list[Any]:
                      + f" (spectral radius {cl.get('spectral_radius', float('nan')):.4g})"
                      + ("" if off is None else f"; largest end-of-segment set-point offset {100 * off:.2f} % of the step")
                      + ".")
+    fixed = next((cl.get("fixed_modes") for cl in (a.get("closed_loop") or {}).values() if cl.get("fixed_modes")), None)
+    for mode in fixed or ():  # modes the loops cannot act on (analysis/fixed_modes.py), judged apart
+        items.append(f"Mode the loops cannot act on: {mode.get('description', '')}.")
     return [_Heading(2, "Plant dynamics and time scales"), _Bullets(tuple(items))] if items else []
 
 

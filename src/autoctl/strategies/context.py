@@ -181,8 +181,12 @@ class StrategyContext:
         try:
             out = auto_pi_gains(dyn.linear, [dict(p) for p in pairs], dt=self._dt, cv_names=self.cv_names,
                                 mv_names=self.mv_names, describe=dyn.describe(), slow_time=dyn.slow_time,
-                                settling_windows=self._settling_windows())
+                                settling_windows=self._settling_windows(),
+                                state_names=[x.name for x in self._plant.states],
+                                disturbance_names=self.disturbance_names)
         except DesignError as refusal:
+            if "cannot reach" in str(refusal):  # an unstable mode no loop reaches: no structure helps
+                raise
             # PI cannot; where some loops' channels need derivative action, PID on those can.
             out = self._auto_pid(dyn.linear, pairs, refusal)
         return jsonable(out)
