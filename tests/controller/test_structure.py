@@ -158,3 +158,46 @@ def test_design_mixes_a_pid_loop_and_a_pi_loop(tmp_path):
     text = write_report(tmp_path / "run", formats=("md",)).markdown.read_text()
     assert "| 1 | y0 | u0 | +1 | PID (Tf" in text and "| 2 | y1 | u1 | +1 | PI |" in text
     assert "**Why each structure:**" in text and "2 unstable poles" in text
+
+
+def _siso(A, B, C):
+    from autoctl.analysis.linear import LinearModel
+
+    A, B, C = (np.asarray(m, float) for m in (A, B, C))
+    return LinearModel(A=A, B=B, Bd=np.zeros((A.shape[0], 0)), C=C, D=np.zeros((1, 1)), Dd=np.zeros((1, 0)))
+
+
+@pytest.mark.parametrize("A, expected, origin", [
+    ([[0.0, -0.5], [0.0, 0.0]], "pid", 2),     # double integrator (Jordan block): h'' = -0.5 w
+    ([[0.0, 1.0], [0.0, 0.4]], "pid", 1),      # integrator and an unstable pole
+    ([[0.0, 1.0], [0.0, -0.4]], "pi", 0),      # integrator and a lag: PI copes
+])
+def test_poles_at_the_origin_count_towards_pid(A, expected, origin):
+    from autoctl.controller.structure import loop_structure
+
+    choice = loop_structure("y", "u", _siso(A, [[0.0], [1.0]], [[1.0, 0.0]]), 0, 0)
+    assert choice.structure == expected
+    if expected == "pid":
+        assert choice.origin_poles == origin and "at the origin" in choice.reason
+        assert choice.as_dict()["origin_poles"] == origin
+    else:
+        assert "origin_poles" not in choice.as_dict()  # records of PI loops as before
+
+
+def test_two_separate_integrators_one_reached_do_not_count_twice():
+    from autoctl.controller.structure import loop_structure
+
+    # Two integrating states, only the first moved by u and seen by y: one pole at the origin.
+    choice = loop_structure("y", "u", _siso([[0.0, 0.0], [0.0, 0.0]], [[1.0], [0.0]], [[1.0, 0.0]]), 0, 0)
+    assert choice.structure == "pi"
+
+
+def test_a_double_integrator_gets_a_stabilizing_pid_with_the_reason():
+    from autoctl.analysis.pid_rules import mixed_pid_gains
+
+    lin = _siso([[0.0, -0.5], [0.0, 0.0]], [[0.0], [1.0]], [[1.0, 0.0]])
+    out = mixed_pid_gains(lin, [{"cv": "L", "mv": "w"}], dt=0.05, cv_names=["L"], mv_names=["w"],
+                          refusal=DesignError("PI refused"))
+    loop = out["loops"][0]
+    assert loop["structure"] == "pid" and "2 pole(s) at the origin" in loop["reason"]
+    assert out["closed_loop"]["stable"] and loop["model"]["kind"] == "integrating_second_order"

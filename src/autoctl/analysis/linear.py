@@ -40,6 +40,10 @@ class LinearModel:
         E = expm(M * horizon_s)
         return self.C @ E[:nx, nx:] + D
 
+    def channel(self, cv_index: int, mv_index: int) -> "LinearModel":
+        """The minimal realization of one MV-to-CV channel (:func:`channel_realization`)."""
+        return channel_realization(self, cv_index, mv_index)
+
     def to_control(self):
         """The MV channels as a python-control ``StateSpace``."""
         import control

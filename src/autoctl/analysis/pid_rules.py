@@ -8,7 +8,8 @@ Two rules, both in normalized coordinates and the model's time unit:
   ``τI = min(τ1, 4 (τc + θ))``, ``τD = τ2``, converted to the parallel form the engine runs:
   ``Kp = Kc (1 + τD / τI)``, ``Ki = Kc / τI``, ``Kd = Kc τD``; derivative filter ``Tf = τD / N``.
 * :func:`mixed_pid_gains`: where the decentralized PI rules cannot stabilize a pairing because some
-  channels have two unstable poles (:mod:`autoctl.controller.structure` places those as PID), the
+  channels have two poles in the closed right half plane, the origin included (:mod:`autoctl.controller.structure`
+  places those as PID), the
   other loops stay PI by the rules of :mod:`.pi_rules`, their ``τc`` scaled by
   :data:`~.pi_rules.DETUNE_FACTORS` until the sampled loop with every loop closed is stable.
 
@@ -54,39 +55,38 @@ def simc_pid(fit: tuple[float, float, float, float], tau_c: float, filter_n: flo
 
 def mixed_pid_gains(lin: LinearModel, pairs, *, dt: float, cv_names, mv_names, refusal: DesignError,
                     settling_windows: dict | None = None) -> dict:
-    """PID by pole placement on each channel with two unstable poles, PI by the rules on the others.
+    """PID by pole placement on each channel with two unstable or integrating poles, PI by the rules on the others.
 
     Returns the :func:`~.pi_rules.auto_pi_gains` layout (loops gain ``kd``, ``derivative_filter_s``,
     ``structure`` and ``reason`` where PID), with ``method`` ``"pid_placement"`` (every loop PID) or
     ``"pid_placement+rules"``.
 
     Raises:
-        DesignError: ``refusal`` (the PI rules' own) when no channel has two unstable poles; a
+        DesignError: ``refusal`` (the PI rules' own) when no channel has two unstable or integrating poles; a
             placement's error; or, when no detuning of the PI loops gives a stable sampled loop with
             every loop closed, a message that names the loops.
     """
-    from ..controller.structure import PID_UNSTABLE_POLES, LoopStructure, channel_unstable_poles, pid_loop_gains
+    from ..controller.structure import loop_structure, pid_loop_gains
     from .robustness import PILoop, analyze_robustness, pid_loop_score
 
     windows = settling_windows or {}
     designed: list[dict] = []
     for p in pairs:
         i, j = cv_names.index(p["cv"]), mv_names.index(p["mv"])
-        poles = channel_unstable_poles(lin.A, lin.B, lin.C, i, j)
-        if poles.size < PID_UNSTABLE_POLES:
+        choice = loop_structure(p["cv"], p["mv"], lin, i, j)
+        if choice.structure == "pi":
             model = fit_channel(lin, i, j, dt=dt)
             designed.append({"cv": p["cv"], "mv": p["mv"], "i": i, "j": j, "model": model,
                              "tau_c": goal_tau_c(model, dt, windows.get(p["cv"])), "structure": "pi"})
             continue
-        reason = (f"channel {p['mv']}->{p['cv']} has {poles.size} unstable poles: PI cannot stabilize it with "
-                  f"margins, PID by pole placement")
-        choice = LoopStructure(p["cv"], p["mv"], "pid", reason, tuple((float(z.real), float(z.imag)) for z in poles))
+        reason = choice.reason.replace("derivative action is needed", "PID by pole placement")
         window = windows.get(p["cv"]) or (None, None)
         g = pid_loop_gains(choice, lin, cv_names, mv_names, dt, window[1], score=pid_loop_score(lin, i, j, dt))
         designed.append({"cv": p["cv"], "mv": p["mv"], "i": i, "j": j, "structure": "pid", "reason": reason,
                          "sign": g["sign"], "kp": g["kp"], "ki": g["ki"], "kd": g["kd"],
                          "derivative_filter_s": g["derivative_filter_s"], "tau_c": 1.0 / g["w"],
-                         "model": {"kind": "unstable_second_order"}})
+                         "model": {"kind": "integrating_second_order" if choice.origin_poles else
+                                   "unstable_second_order"}})
     if all(d["structure"] == "pi" for d in designed):
         raise refusal
     tried, best = [], None
@@ -111,7 +111,7 @@ def mixed_pid_gains(lin: LinearModel, pairs, *, dt: float, cv_names, mv_names, r
             break
     if best is None:
         names = ", ".join(f"{d['cv']}<-{d['mv']} ({d['structure'].upper()})" for d in designed)
-        raise DesignError(f"{refusal}. With PID on the channels that have two unstable poles, no detuning of the PI "
+        raise DesignError(f"{refusal}. With PID on the channels that have two unstable or integrating poles, no detuning of the PI "
                           f"loops ({min(DETUNE_FACTORS)}..{max(DETUNE_FACTORS)} x tau_c) gives a stable sampled loop "
                           f"with every loop closed ({names}); consider another pairing, a shorter control interval "
                           "(dt_control_s), or give the controller spec's gains yourself.")
@@ -125,7 +125,7 @@ def mixed_pid_gains(lin: LinearModel, pairs, *, dt: float, cv_names, mv_names, r
                        reason=d["reason"])
         else:
             row.update(tau_c=d["tau_c"] * factor, model=d["model"].as_dict(),
-                       reason="PI by the rules (the channel has fewer than two unstable poles)")
+                       reason="PI by the rules (the channel has fewer than two unstable or integrating poles)")
         out.append(row)
     method = "pid_placement" if all(d["structure"] == "pid" for d in designed) else "pid_placement+rules"
     return {"method": method, "loops": out, "detune_factor": factor,

@@ -1,15 +1,20 @@
 """Which structure each loop gets, PI or PID, and the PID's initial gains; with the reason.
 
 PI is the default. A loop gets PID where its own channel (its MV to its CV, on the linearization at
-the nominal point) has two or more unstable poles: a PI controller adds one pole at the origin and
-one zero, which cannot move two right-half-plane poles to the left with usable margins (a
-second-order unstable process needs phase lead, the derivative). Poles are counted on the channel's
-controllable and observable part (the PBH rank test), so an unstable mode the loop cannot see or
-move is not counted.
+the nominal point) has two or more poles in the closed right half plane, poles at the origin
+included: a PI controller adds one pole at the origin and one zero, which cannot move two such poles
+to the left with usable margins (a second-order unstable process, a double integrator ``k/s^2`` or
+an integrator with an unstable pole needs phase lead, the derivative; for ``k/s^2`` under PI the
+closed-loop polynomial ``s^3 + k Kp s + k Ki`` lacks its ``s^2`` term and is never stable).
+Unstable poles are counted on the channel's controllable and observable part (the PBH rank test),
+poles at the origin on the channel's minimal realization (multiplicity-correct for a Jordan block),
+so a mode the loop cannot see or move is not counted.
 
 A PID loop's initial gains place the closed loop of the channel's second-order model
 ``(b1 s + b0) / (s^2 + a1 s + a0)`` under ideal PID at a triple pole ``-w`` (a rule for unstable
-second-order processes): ``w`` is :data:`PLACEMENT_SPEED_FACTOR` times the fastest unstable rate,
+second-order processes): ``w`` is :data:`PLACEMENT_SPEED_FACTOR` times the fastest unstable rate (for
+a double integrator, which has none, its integrating rate ``sqrt(|b0| / 2)``: the inverse of the
+time a unit normalized MV step needs to move the CV by one normalized unit),
 or faster where a settling goal asks for it, and at most :data:`MAX_W_DT` per control interval. The
 derivative filter is ``Tf = Td / N`` with ``Td = Kd / Kp`` and ``N =`` :data:`DERIVATIVE_FILTER_N`.
 Given a margin score of the sampled loop (the callers pass :mod:`autoctl.analysis.robustness`, which
@@ -36,6 +41,9 @@ from .spec import ControllerSpec, Loop, ParameterSpec
 UNSTABLE_TOLERANCE = 1e-9
 #: Unstable poles in a channel from which PID is chosen.
 PID_UNSTABLE_POLES = 2
+#: A channel pole counts as being at the origin when ``|p|`` is below this, relative to the plant's
+#: fastest mode (a double eigenvalue 0 of a Jordan block is computed to about sqrt(machine eps)).
+ORIGIN_TOLERANCE = 1e-6
 #: The placed closed-loop pole, as a multiple of the fastest unstable rate.
 PLACEMENT_SPEED_FACTOR = 3.0
 #: The placed pole's speed times the control interval, at most (the sampled loop stays close to the
@@ -61,9 +69,18 @@ class LoopStructure:
     structure: str  # "pi" or "pid"
     reason: str
     unstable_poles: tuple[tuple[float, float], ...] = ()  # (re, im) of the channel's unstable poles
+    origin_poles: int = 0  # poles at the origin of the channel (integrators it moves and sees)
 
     def as_dict(self) -> dict:
-        return asdict(self)
+        out = asdict(self)
+        if not self.origin_poles:  # records of channels without integrators stay as they were
+            out.pop("origin_poles")
+        return out
+
+    @property
+    def critical_poles(self) -> int:
+        """Unstable poles plus poles at the origin: what PI cannot handle two of."""
+        return len(self.unstable_poles) + self.origin_poles
 
 
 def channel_unstable_poles(A, B, C, cv_index: int, mv_index: int) -> np.ndarray:
@@ -88,23 +105,38 @@ def channel_unstable_poles(A, B, C, cv_index: int, mv_index: int) -> np.ndarray:
     return np.array(out, complex)
 
 
+def channel_origin_poles(linear, cv_index: int, mv_index: int) -> int:
+    """Poles at the origin of the channel's minimal realization (``linear.channel(i, j)``, the
+    analysis layer's :class:`~autoctl.analysis.linear.LinearModel`); 0 for a model without one."""
+    channel = linear.channel(cv_index, mv_index) if hasattr(linear, "channel") else None
+    if channel is None or channel.A.size == 0:
+        return 0
+    full = np.linalg.eigvals(np.atleast_2d(np.asarray(linear.A, float)))
+    scale = max(1.0, float(np.max(np.abs(full), initial=0.0)))
+    return int(np.sum(np.abs(np.linalg.eigvals(channel.A)) <= ORIGIN_TOLERANCE * scale))
+
+
+def loop_structure(cv: str, mv: str, linear, cv_index: int, mv_index: int) -> LoopStructure:
+    """PI or PID for the loop ``mv -> cv`` from its channel's unstable poles and poles at the origin."""
+    poles = channel_unstable_poles(linear.A, linear.B, linear.C, cv_index, mv_index)
+    origin = channel_origin_poles(linear, cv_index, mv_index)
+    listed = tuple((float(p.real), float(p.imag)) for p in poles)
+    if poles.size + origin >= PID_UNSTABLE_POLES:
+        plural = "s" if poles.size > 1 else ""
+        parts = ([f"{poles.size} unstable pole{plural} ({', '.join(f'{p.real:.4g}{p.imag:+.4g}j' for p in poles)} "
+                  "per time unit)"] if poles.size else []) + ([f"{origin} pole(s) at the origin"] if origin else [])
+        reason = (f"channel {mv}->{cv} has {' and '.join(parts)}: PI cannot stabilize it with margins, derivative "
+                  "action is needed")
+        return LoopStructure(cv, mv, "pid", reason, listed, origin)
+    reason = ("PI (the default): the channel has " + ("no unstable pole" if poles.size == 0 else
+              "one unstable pole, which PI can stabilize"))
+    return LoopStructure(cv, mv, "pi", reason, listed)
+
+
 def choose_structures(spec: ControllerSpec, linear, cv_names, mv_names) -> list[LoopStructure]:
     """PI or PID for each loop of ``spec`` from the linearization ``linear`` (A, B, C of the normalized plant)."""
-    out = []
-    for lp in spec.loops:
-        poles = channel_unstable_poles(linear.A, linear.B, linear.C, list(cv_names).index(lp.cv),
-                                       list(mv_names).index(lp.mv))
-        listed = tuple((float(p.real), float(p.imag)) for p in poles)
-        if poles.size >= PID_UNSTABLE_POLES:
-            reason = (f"channel {lp.mv}->{lp.cv} has {poles.size} unstable poles "
-                      f"({', '.join(f'{p.real:.4g}{p.imag:+.4g}j' for p in poles)} per time unit): PI cannot "
-                      "stabilize it with margins, derivative action is needed")
-            out.append(LoopStructure(lp.cv, lp.mv, "pid", reason, listed))
-        else:
-            reason = ("PI (the default): the channel has " + ("no unstable pole" if poles.size == 0 else
-                      "one unstable pole, which PI can stabilize"))
-            out.append(LoopStructure(lp.cv, lp.mv, "pi", reason, listed))
-    return out
+    return [loop_structure(lp.cv, lp.mv, linear, list(cv_names).index(lp.cv), list(mv_names).index(lp.mv))
+            for lp in spec.loops]
 
 
 def second_order_channel(linear, cv_index: int, mv_index: int):
@@ -168,7 +200,13 @@ def pid_loop_gains(choice: LoopStructure, linear, cv_names, mv_names, dt_control
         raise DesignError(f"loop {choice.cv}<-{choice.mv}: {choice.reason}, but its channel is not second "
                           "order, so the PID placement rule has no model; give the controller spec's PID gains "
                           "yourself (a kd parameter and loops[i].derivative_filter_s).")
-    fastest = max(abs(re) for re, _ in choice.unstable_poles)
+    # The reference rate: the fastest unstable pole; a double integrator's integrating rate where
+    # the poles are at the origin (b0 / s^2: a unit step moves the output by 1 in sqrt(2 / |b0|)).
+    rates = [abs(re) for re, _ in choice.unstable_poles] + ([math.sqrt(abs(model[1]) / 2.0)] if choice.origin_poles else [])
+    fastest = max(rates, default=0.0)
+    if not fastest > 0:
+        raise DesignError(f"loop {choice.cv}<-{choice.mv}: {choice.reason}, but its second-order model "
+                          f"{model} gives no rate to place the PID at; give the controller spec's PID gains yourself.")
     wanted = SETTLING_W_FACTOR / float(settling_time_max) if settling_time_max else 0.0
     if score is None:
         candidates = [(min(max(PLACEMENT_SPEED_FACTOR * fastest, wanted), MAX_W_DT / dt_control_s),
@@ -234,7 +272,7 @@ def with_structures(spec: ControllerSpec, linear, cv_names, mv_names, dt_control
         choices[index] = LoopStructure(choice.cv, choice.mv, "pid", choice.reason + (
             f"; initial gains by pole placement at a triple pole -{w:.4g} per time unit, Tf = Td/"
             f"{gains.get('filter_n', DERIVATIVE_FILTER_N):g} = {tf:.4g}, sign {sign:+d}, sampled-loop PM "
-            f"{gains['phase_margin_deg']:.1f} deg"), choice.unstable_poles)
+            f"{gains['phase_margin_deg']:.1f} deg"), choice.unstable_poles, choice.origin_poles)
     return rebuilt(spec, loops, params, choices), choices
 
 
