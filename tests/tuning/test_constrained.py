@@ -71,8 +71,18 @@ def test_helpers():
     assert choose_best(np.array([1.0, 0.5, 2.0]), np.array([[0.1], [0.3], [-1.0]])) == (2, True)
     assert choose_best(np.array([1.0, 0.5]), np.array([[0.3], [0.3]])) == (1, False)
     assert squash(np.array([-3.0, 0.0, 1e9]))[1] == 0.0 and squash(np.array([1e9]))[0] == pytest.approx(np.log1p(1e3))
-    with pytest.raises(UserInputError, match="q = 1"):
-        tune_constrained(lambda th: (_J(th), th[:, :1]), BOX, TuningConfig(q=2), labels=["x"])
+
+
+def test_a_batch_of_candidates_per_round_keeps_the_budget_the_constraint_and_the_sequence():
+    """Constrained qLogEI (q = 3): the same number of evaluations, feasible best, repeatable."""
+    def objective(th):
+        return _J(th), ((th[:, 0] - 0.5) / 0.5)[:, None]  # a <= 0.5
+
+    config = TuningConfig(n_mesh=4, n_bo_evaluations=9, q=3, mc_samples=64)
+    a = tune_constrained(objective, BOX, config, labels=["a_max"])
+    b = tune_constrained(objective, BOX, config, labels=["a_max"])
+    assert len(a.tuning.records) == config.total_evaluations(2) and a.feasible and a.best_theta[0] <= 0.5
+    assert [r.theta for r in a.tuning.records] == [r.theta for r in b.tuning.records]
 
 
 def test_goal_tuning_meets_a_phase_margin_the_J_optimum_violates(tmp_path):

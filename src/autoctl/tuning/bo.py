@@ -428,9 +428,18 @@ class _Run:
             self.acquisition_time_s += time.perf_counter() - t1
         return candidates
 
+    def _surrogate_targets(self) -> tuple[np.ndarray, float]:
+        """``n x m`` training targets (column 0 the objective, to maximize) and the incumbent ``best_f``.
+
+        The unconstrained run models one output; :mod:`autoctl.tuning.constrained` adds the slacks.
+        """
+        y = self._training_targets()
+        return y[:, None], float(y.max())
+
     def _fit(self, fit: bool):
         import torch
         from botorch.exceptions.errors import ModelFittingError
+        from botorch.exceptions.warnings import InputDataWarning
         from botorch.fit import fit_gpytorch_mll
         from botorch.models import SingleTaskGP
         from botorch.models.transforms.input import Normalize
@@ -444,14 +453,16 @@ class _Run:
             # The box moved: earlier points in the current box's coordinates (some outside [0, 1]).
             z = self.box.to_unit(np.array([r.theta for r in self.records]))
         X = torch.tensor(z, dtype=torch.double)
-        y = self._training_targets()
-        Y = torch.tensor(y, dtype=torch.double).unsqueeze(-1)
+        targets, best_f = self._surrogate_targets()
+        Y = torch.tensor(targets, dtype=torch.double)
         unit = torch.stack([torch.zeros(d, dtype=torch.double), torch.ones(d, dtype=torch.double)])
         with warnings.catch_warnings():
-            # After a box move, old points lie outside the unit cube on purpose.
+            # After a box move, old points lie outside the unit cube on purpose; a constraint met at
+            # every point so far is a constant column, which Standardize copes with (BoTorch only warns).
             warnings.filterwarnings("ignore", message=".*not contained to the unit cube.*")
+            warnings.simplefilter("ignore", InputDataWarning)
             model = SingleTaskGP(X, Y, input_transform=Normalize(d, bounds=unit),
-                                 outcome_transform=Standardize(m=1))
+                                 outcome_transform=Standardize(m=Y.shape[-1]))
         if self.config.warm_start and self.hyperparameters is not None:
             model.load_state_dict(self.hyperparameters, strict=False)
         if fit:
@@ -467,22 +478,27 @@ class _Run:
         self.hyperparameters = {
             k: v.detach().clone() for k, v in model.state_dict().items() if k.startswith(_HYPERPARAMETER_PREFIXES)
         }
-        return model, float(y.max())
+        return model, best_f
+
+    def _acquisition(self, model, best_f: float, q: int, step: int):
+        """LogEI (``q = 1``) or qLogEI of the objective; the constrained run weights it by feasibility."""
+        import torch
+        from botorch.acquisition import LogExpectedImprovement, qLogExpectedImprovement
+        from botorch.sampling import SobolQMCNormalSampler
+
+        if q == 1:
+            return LogExpectedImprovement(model, best_f=best_f)
+        sampler = SobolQMCNormalSampler(torch.Size([self.config.mc_samples]), seed=_step_seed(self.config.seed, step))
+        return qLogExpectedImprovement(model, best_f=best_f, sampler=sampler)
 
     def _maximize_acquisition(self, model, best_f: float, q: int, step: int) -> np.ndarray:
         import torch
-        from botorch.acquisition import LogExpectedImprovement, qLogExpectedImprovement
         from botorch.exceptions.warnings import OptimizationWarning
         from botorch.optim import optimize_acqf
-        from botorch.sampling import SobolQMCNormalSampler
 
         cfg = self.config
         d = self.box.dim
-        if q == 1:
-            acq = LogExpectedImprovement(model, best_f=best_f)
-        else:
-            sampler = SobolQMCNormalSampler(torch.Size([cfg.mc_samples]), seed=_step_seed(cfg.seed, step))
-            acq = qLogExpectedImprovement(model, best_f=best_f, sampler=sampler)
+        acq = self._acquisition(model, best_f, q, step)
         unit = torch.stack([torch.zeros(d, dtype=torch.double), torch.ones(d, dtype=torch.double)])
         with warnings.catch_warnings():
             # L-BFGS-B sometimes ends a restart with an ABNORMAL line search on LogEI's flat

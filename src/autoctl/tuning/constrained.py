@@ -19,7 +19,6 @@ total violation (sum of positive slacks), together with the goals it misses and 
 
 from __future__ import annotations
 
-import warnings
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from typing import Any
 from dataclasses import dataclass
@@ -27,7 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import UserInputError
-from .bo import EvaluationRecord, TuningResult, _parse_history, _Run, _sanitized, _torch_threads
+from .bo import EvaluationRecord, TuningResult, _parse_history, _Run, _sanitized, _step_seed, _torch_threads
 from .box import ParameterBox
 from .schedule import TuningConfig
 from .trust_region import BoxMove, TrustRegionConfig, face_positions, trust_region_step
@@ -117,9 +116,6 @@ def tune_constrained(
         raise UserInputError("box", f"must be a ParameterBox, got {type(box).__name__}.")
     if not isinstance(config, TuningConfig):
         raise UserInputError("config", f"must be a TuningConfig, got {type(config).__name__}.")
-    if config.q != 1:
-        raise UserInputError("q", f"tuning to goals evaluates one candidate at a time (analytic constrained "
-                             f"LogEI), got q = {config.q}.", "use q = 1 with goals.")
     labels = tuple(labels)
     items = list(history)
     past = _parse_history(items, box.dim)
@@ -197,65 +193,33 @@ class _ConstrainedRun(_Run):
 
     # -- surrogate ---------------------------------------------------------------------------------
 
-    def _fit(self, fit: bool):
-        import torch
-        from botorch.exceptions.errors import ModelFittingError
-        from botorch.fit import fit_gpytorch_mll
-        from botorch.models import SingleTaskGP
-        from botorch.models.transforms.input import Normalize
-        from botorch.models.transforms.outcome import Standardize
-        from gpytorch.mlls import ExactMarginalLogLikelihood
-
-        d, m = self.box.dim, len(self.labels)
-        # After a box move, earlier points in the current box's coordinates (some outside [0, 1]).
-        z = np.array([r.z for r in self.records]) if len(self.box_history) == 1 else \
-            self.box.to_unit(np.array([r.theta for r in self.records]))
-        X = torch.tensor(z, dtype=torch.double)
+    def _surrogate_targets(self) -> tuple[np.ndarray, float]:
+        """``[-log J, squashed slacks]`` per row; ``best_f`` is the best *feasible* target (else the worst)."""
         y = self._training_targets()
-        S = squash(np.array(self.slack_rows[: len(self.records)]).reshape(len(self.records), m))
-        Y = torch.tensor(np.column_stack([y, S]), dtype=torch.double)
-        unit = torch.stack([torch.zeros(d, dtype=torch.double), torch.ones(d, dtype=torch.double)])
-        with warnings.catch_warnings():
-            # A goal met (or missed by the cap) at every point so far is a constant column; Standardize
-            # copes with it, BoTorch only warns.
-            from botorch.exceptions.warnings import InputDataWarning
-
-            warnings.simplefilter("ignore", InputDataWarning)
-            warnings.filterwarnings("ignore", message=".*not contained to the unit cube.*")
-            model = SingleTaskGP(X, Y, input_transform=Normalize(d, bounds=unit),
-                                 outcome_transform=Standardize(m=m + 1))
-        if self.config.warm_start and self.hyperparameters is not None:
-            model.load_state_dict(self.hyperparameters, strict=False)
-        if fit:
-            mll = ExactMarginalLogLikelihood(model.likelihood, model)
-            try:
-                fit_gpytorch_mll(mll, optimizer_kwargs={"options": {"maxiter": self.config.fit_maxiter}})
-            except ModelFittingError:
-                pass  # keep the previous (or prior) hyperparameters, as the unconstrained path does
-        model.eval()
-        self.hyperparameters = {k: v.detach().clone() for k, v in model.state_dict().items()
-                                if k.startswith(("covar_module.", "likelihood.", "mean_module."))}
+        S = squash(self._slacks())
         feasible = np.all(S <= 0, axis=1)
         best_f = float(y[feasible].max()) if feasible.any() else float(y.min())
-        return model, best_f
+        return np.column_stack([y, S]), best_f
 
-    def _maximize_acquisition(self, model, best_f: float, q: int, step: int) -> np.ndarray:
+    def _acquisition(self, model, best_f: float, q: int, step: int):
+        """Constrained LogEI (``q = 1``), or qLogEI with the slacks as smoothed feasibility weights."""
+        m = len(self.labels)
+        if q == 1:
+            from botorch.acquisition.analytic import LogConstrainedExpectedImprovement
+
+            return LogConstrainedExpectedImprovement(model, best_f=best_f, objective_index=0,
+                                                     constraints={i + 1: (None, 0.0) for i in range(m)})
         import torch
-        from botorch.acquisition.analytic import LogConstrainedExpectedImprovement
-        from botorch.exceptions.warnings import OptimizationWarning
-        from botorch.optim import optimize_acqf
+        from botorch.acquisition import qLogExpectedImprovement
+        from botorch.acquisition.objective import GenericMCObjective
+        from botorch.sampling import SobolQMCNormalSampler
 
-        cfg, d, m = self.config, self.box.dim, len(self.labels)
-        acq = LogConstrainedExpectedImprovement(model, best_f=best_f, objective_index=0,
-                                                constraints={i + 1: (None, 0.0) for i in range(m)})
-        unit = torch.stack([torch.zeros(d, dtype=torch.double), torch.ones(d, dtype=torch.double)])
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", OptimizationWarning)
-            warnings.filterwarnings("ignore", message="Optimization failed", category=RuntimeWarning)
-            candidates, _ = optimize_acqf(acq, bounds=unit, q=1, num_restarts=cfg.num_restarts,
-                                          raw_samples=cfg.raw_samples, options={"maxiter": cfg.acq_maxiter},
-                                          retry_on_optimization_warning=False)
-        return candidates.detach().numpy().reshape(1, d)
+        sampler = SobolQMCNormalSampler(torch.Size([self.config.mc_samples]), seed=_step_seed(self.config.seed, step))
+        # BoTorch's constraint convention is the slacks' own: a sample is feasible where the value is <= 0.
+        constraints = [lambda Z, i=i: Z[..., i + 1] for i in range(m)]
+        return qLogExpectedImprovement(model, best_f=best_f, sampler=sampler,
+                                       objective=GenericMCObjective(lambda Z, X=None: Z[..., 0]),
+                                       constraints=constraints)
 
     # -- result --------------------------------------------------------------------------------------
 
