@@ -297,6 +297,7 @@ def _campaign(args) -> int:
 
 def main(argv: list[str] | None = None) -> int:
     from .errors import AutoctlError, GenerationError, ScenarioError, UserInputError
+    from .text_safety import clean_text  # messages may quote a provider's or a generated module's text
 
     args = _parser().parse_args(argv)
     if args.command is None:
@@ -306,15 +307,15 @@ def main(argv: list[str] | None = None) -> int:
     try:
         return {"design": _design, "report": _report, "campaign": _campaign}[args.command](args)
     except UserInputError as exc:
-        print(f"autoctl: error: {exc}", file=sys.stderr)
+        print(f"autoctl: error: {clean_text(exc)}", file=sys.stderr)
         _failure_hint(args, started)
         return EXIT_USER_ERROR
     except (GenerationError, ScenarioError) as exc:
-        print(f"autoctl: design failed: {exc}", file=sys.stderr)
+        print(f"autoctl: design failed: {clean_text(exc)}", file=sys.stderr)
         _failure_hint(args, started)
         return EXIT_DESIGN_FAILED
     except AutoctlError as exc:
-        print(f"autoctl: design failed: {exc}", file=sys.stderr)
+        print(f"autoctl: design failed: {clean_text(exc)}", file=sys.stderr)
         _failure_hint(args, started)
         return EXIT_DESIGN_FAILED
     except KeyboardInterrupt:

@@ -14,6 +14,7 @@ import time
 from typing import IO, Any
 
 from .progress import ProgressSink
+from .text_safety import clean_text, rich_text
 
 
 def _evaluation_text(record: Any, total: int) -> str:
@@ -46,7 +47,8 @@ class PlainProgress(ProgressSink):
         if not from_heartbeat:
             self._stop_heartbeat()
         with self._lock:
-            self.stream.write(f"[{time.perf_counter() - self.t0:7.1f} s] {text}\n")
+            # Notices and details may carry a provider's or a module's text: one cleaned line.
+            self.stream.write(f"[{time.perf_counter() - self.t0:7.1f} s] {clean_text(text)}\n")
             self.stream.flush()
 
     def _stop_heartbeat(self) -> None:
@@ -106,13 +108,14 @@ class LiveProgress(ProgressSink):
     def _status(self, text: str, total: int | None = None) -> None:
         if self.task is not None:
             self.progress.remove_task(self.task)
-        self.task, self.total = self.progress.add_task(text, total=total), total
+        self.task, self.total = self.progress.add_task(rich_text(text), total=total), total
 
     def stage_started(self, name: str, detail: str = "") -> None:
         self._status(name + (f" ({detail})" if detail else ""))
 
     def stage_finished(self, name: str, wall_time_s: float, detail: str = "") -> None:
-        self.console.print(f"[green]done[/green] {name} in {wall_time_s:.1f} s" + (f"  {detail}" if detail else ""))
+        self.console.print(f"[green]done[/green] {rich_text(name)} in {wall_time_s:.1f} s"
+                           + (f"  {rich_text(detail)}" if detail else ""))
 
     def generation_request(self, task: str, attempt: int) -> None:
         self._status("generate " + _request_text(task, attempt))
@@ -124,7 +127,7 @@ class LiveProgress(ProgressSink):
                              description="tuning " + _evaluation_text(record, total).split("  ", 1)[1])
 
     def notice(self, text: str) -> None:
-        self.console.print(f"[yellow]note:[/yellow] {text}")
+        self.console.print(f"[yellow]note:[/yellow] {rich_text(text)}")
 
     def close(self) -> None:
         self.progress.stop()

@@ -242,3 +242,26 @@ def test_retries_are_logged_with_task_and_attempt(openai_server, caplog):
     with caplog.at_level(logging.WARNING, logger="autoctl.backends.litellm_backend"):
         make_backend(openai_server).generate(make_request(attempt=2))
     assert "task pairing attempt 2: transient failure" in caplog.text and "retry 1/2" in caplog.text
+
+
+@pytest.mark.allow_network
+def test_a_trickling_server_is_cut_at_the_total_deadline(openai_server):
+    # One byte every 0.5 s keeps every read alive: a per-read timeout of 1 s never fires, and the
+    # ~400-byte answer would take over 3 minutes. The try ends at its 1 s deadline instead.
+    openai_server.enqueue(Reply.trickle(0.5))
+    backend = make_backend(openai_server, timeout_s=1.0, max_retries=0)
+    with pytest.raises(BackendError, match=r"no complete answer within the 1 s deadline") as info:
+        backend.generate(make_request())
+    assert "after 1 attempt(s)" in str(info.value)
+    assert openai_server.trickles_finished == 0  # the answer was still trickling when the try ended
+
+
+@pytest.mark.allow_network
+def test_a_providers_error_text_is_cleaned(openai_server):
+    hostile = "bad \x1b]52;c;Y3VybA==\x07request \x1b]8;;https://evil.example/\x1b\\[link=https://evil.example]x[/link]\x1b[2J"
+    openai_server.enqueue(Reply.error(400, hostile + "\U000e0069" * 5))
+    with pytest.raises(BackendError) as info:
+        make_backend(openai_server).generate(make_request())
+    message = str(info.value)
+    assert "\x1b" not in message and "\x07" not in message and "\U000e0069" not in message
+    assert "bad request" in message and "[5 hidden characters removed]" in message

@@ -99,7 +99,7 @@ PAIRING_CASES = {
     ),
     "non-finite gains": (
         lambda r: r.update(gain_matrix=[[float("nan"), 1.0], [1.0, 1.0]]),
-        "semantics", r"gain_matrix contains non-finite values",
+        "schema", r"non-finite number at gain_matrix\[0\]\[0\]",
     ),
     "negative relative gain": (
         lambda r: r.update(pairs=[{"cv": "P", "mv": "Q"}, {"cv": "T", "mv": "m_out"}]),

@@ -36,6 +36,8 @@ class Reply:
         finish_reason: reported stop reason of a 200 answer.
         headers: extra response headers (e.g. ``{"Retry-After": "1"}`` on a 429).
         raw_body: if set, sent verbatim instead of a JSON answer (a malformed 200 body).
+        trickle_interval_s: if > 0, the body is sent one byte at a time, this many seconds apart
+            (a server that keeps every read alive but never finishes in time).
     """
 
     text: str = ""
@@ -45,6 +47,12 @@ class Reply:
     finish_reason: str = "stop"
     headers: tuple[tuple[str, str], ...] = ()
     raw_body: bytes | None = None
+    trickle_interval_s: float = 0.0
+
+    @classmethod
+    def trickle(cls, interval_s: float, text: str = "x = 1") -> Reply:
+        """A 200 answer sent one byte every ``interval_s`` seconds."""
+        return cls(text=text, trickle_interval_s=interval_s)
 
     @classmethod
     def error(cls, status: int, message: str | None = None) -> Reply:
@@ -93,7 +101,7 @@ class _Handler(BaseHTTPRequestHandler):
         pass
 
     def _send_json(self, status: int, payload: dict[str, Any] | bytes,
-                   headers: tuple[tuple[str, str], ...] = ()) -> None:
+                   headers: tuple[tuple[str, str], ...] = (), trickle_interval_s: float = 0.0) -> None:
         data = payload if isinstance(payload, bytes) else json.dumps(payload).encode()
         self.send_response(status)
         self.send_header("Content-Type", "application/json")
@@ -101,7 +109,15 @@ class _Handler(BaseHTTPRequestHandler):
         for name, value in headers:
             self.send_header(name, value)
         self.end_headers()
-        self.wfile.write(data)
+        if trickle_interval_s <= 0:
+            self.wfile.write(data)
+            return
+        for i in range(len(data)):
+            self.wfile.write(data[i:i + 1])
+            self.wfile.flush()
+            if self.server.owner._stopping.wait(trickle_interval_s):
+                return
+        self.server.owner.trickles_finished += 1
 
     def do_GET(self) -> None:
         self._send_json(404, {"error": {"message": f"no route GET {self.path}", "type": "not_found"}})
@@ -135,7 +151,7 @@ class _Handler(BaseHTTPRequestHandler):
             elif reply.raw_body is not None:
                 self._send_json(200, reply.raw_body, reply.headers)
             else:
-                self._send_json(200, owner._completion(body, reply))
+                self._send_json(200, owner._completion(body, reply), trickle_interval_s=reply.trickle_interval_s)
         except (BrokenPipeError, ConnectionResetError):
             pass  # the client timed out and hung up, which is the point of a stall
 
@@ -167,6 +183,8 @@ class OpenAIServer:
         self._httpd: _HTTPServer | None = None
         self._thread: threading.Thread | None = None
         self._counter = 0
+        #: Trickled answers sent to their last byte (a client that gave up leaves this at 0).
+        self.trickles_finished = 0
 
     # -- lifecycle --------------------------------------------------------------------------------
 

@@ -16,6 +16,7 @@ and are scrubbed from every message this module produces.
 
 from __future__ import annotations
 
+import contextvars
 import datetime as _dt
 import email.utils
 import importlib.util
@@ -34,6 +35,7 @@ from ..errors import (
     BackendAuthenticationError, BackendError, BackendResponseError, BackendUnavailable, NetworkBlockedError,
     UserInputError,
 )
+from ..text_safety import clean_text
 
 __all__ = ["LiteLLMBackend"]
 
@@ -41,6 +43,7 @@ log = logging.getLogger(__name__)
 
 MAX_BACKOFF_S = 60.0
 """Upper bound on one backoff sleep, in seconds, however many retries are configured."""
+_MAX_ERROR_CHARS = 2000  # of a provider's error text kept in a message
 
 # Keyword arguments of ``litellm.completion`` that this backend sets itself; letting
 # ``extra_params`` override them would bypass the retry policy or smuggle a key past scrubbing.
@@ -209,6 +212,10 @@ def _key_hint(api_key_env: str | None) -> str:
     return f" in ${api_key_env}" if api_key_env else " (api_key, api_key_env or the provider's variable)"
 
 
+class _DeadlinePassed(Exception):
+    """One try ran past its total deadline (``timeout_s``)."""
+
+
 class _Transient(Exception):
     """A failure worth retrying; carries the server's requested wait, if any."""
 
@@ -241,7 +248,8 @@ class LiteLLMBackend(Backend):
         api_key: the key itself. Prefer ``api_key_env`` or the provider's usual variable
             (``OPENAI_API_KEY``, ...), which LiteLLM reads when neither is given.
         api_key_env: name of an environment variable holding the key; read at construction.
-        timeout_s: per-attempt request timeout, in seconds.
+        timeout_s: total deadline of one try, request sent to answer complete, in seconds (also the
+            HTTP client's per-read timeout); a server that trickles its answer is cut there.
         max_retries: transient failures retried before giving up (0 = try once).
         backoff_s: sleep before the first retry, in seconds; doubles each retry, capped at
             :data:`MAX_BACKOFF_S`.
@@ -422,7 +430,8 @@ class LiteLLMBackend(Backend):
         code = _status_code(exc)
         kind = type(exc).__name__ + (f" (HTTP {code})" if code is not None and _server_sent_status(exc) else "")
         detail = str(getattr(exc, "message", None) or exc).strip() or "no message"
-        return self._scrub(f"{kind}: {detail}")
+        # The provider's text is hostile too (escape sequences, rich markup, megabytes of body).
+        return clean_text(self._scrub(f"{kind}: {detail}"), _MAX_ERROR_CHARS)
 
     def generate(self, request: GenerationRequest) -> GenerationResponse:
         """Ask the model once, retrying transient failures (timeouts, connection errors, 429, 5xx).
@@ -449,7 +458,10 @@ class LiteLLMBackend(Backend):
         def one_try() -> Any:
             blocked_before = len(network.blocked_attempts())
             try:
-                return litellm.completion(**kwargs)
+                return self._complete_by_deadline(litellm, kwargs)
+            except _DeadlinePassed as exc:
+                failures.append(str(exc))
+                raise _Transient(str(exc), None) from None
             except Exception as exc:  # noqa: BLE001 - every failure is classified below
                 blocked = _blocked_cause(exc)
                 if blocked is None and len(network.blocked_attempts()) > blocked_before:
@@ -492,6 +504,33 @@ class LiteLLMBackend(Backend):
             ) from None
         return self._to_response(litellm, response, retries=len(failures), started=started,
                                  transient_errors=tuple(failures))
+
+    def _complete_by_deadline(self, litellm: ModuleType, kwargs: dict[str, Any]) -> Any:
+        """``litellm.completion`` with a *total* deadline of ``timeout_s`` per try.
+
+        The HTTP client's timeout is per read: a server trickling one byte every 2 s never trips
+        it. The request runs in a daemon thread; at the deadline the try is abandoned (a transient
+        failure, retried like a timeout) and whatever the thread receives later is discarded.
+        """
+        outcome: dict[str, Any] = {}
+        done = threading.Event()
+        context = contextvars.copy_context()
+
+        def request() -> None:
+            try:
+                outcome["response"] = context.run(litellm.completion, **kwargs)
+            except BaseException as exc:  # noqa: BLE001 - handed to the caller's thread
+                outcome["error"] = exc
+            finally:
+                done.set()
+
+        threading.Thread(target=request, name="autoctl-litellm-request", daemon=True).start()
+        if not done.wait(self.timeout_s):
+            raise _DeadlinePassed(f"Timeout: no complete answer within the {self.timeout_s:g} s deadline of one "
+                                  "try (the server is too slow or trickles its answer)")
+        if "error" in outcome:
+            raise outcome["error"]
+        return outcome["response"]
 
     def _to_response(self, litellm: ModuleType, response: Any, *, retries: int, started: float,
                      transient_errors: tuple[str, ...] = ()) -> GenerationResponse:

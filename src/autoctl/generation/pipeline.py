@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import re
 import time
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
@@ -32,18 +31,19 @@ from ..evidence.atomic import atomic_write_text
 from ..plant.description import describe_plant
 from ..strategies import default_strategies
 from ..strategies.base import DesignOptions, Strategy, merge_strategies
+from ..text_safety import clean_text
 from . import prompts
+from .answers import check_answer, quoted_answer, strip_code_fence
 from .cache import ArtifactCache, cache_key
 from .policy import check_policy
-from .sandbox import SandboxLimits, run_in_sandbox
+from .sandbox import MAX_REASON_CHARS, SandboxLimits, run_in_sandbox
 
-_FENCE = re.compile(r"^\s*```[a-zA-Z0-9_+-]*\s*\n(?P<body>.*?)\n\s*```\s*$", re.DOTALL)
+__all__ = ["AttemptRecord", "GenerationOutcome", "run_design_generation", "strip_code_fence"]
 
-
-def strip_code_fence(text: str) -> str:
-    """The module inside a single wrapping markdown fence, or the text unchanged."""
-    match = _FENCE.match(text)
-    return match.group("body") + "\n" if match else text
+# What a hostile result can make the library's own checks raise (an overflow converting a huge
+# horizon to steps, a NaN reaching an integer, ...): a rejected attempt with repair feedback, never
+# a traceback out of the design.
+_CHECK_FAILURES = (ArithmeticError, ValueError, TypeError, LookupError, MemoryError, RecursionError)
 
 
 @dataclass
@@ -225,7 +225,13 @@ class _GenerationRun:
         outcome = run_in_sandbox(source, entry=task.entry, context_spec=self.context_spec,
                                  args={k: _as_json(v) for k, v in upstream.items()}, limits=self.limits,
                                  filename=task.target_module)
-        return strategy.validate(outcome.result, self.plant, upstream, self.options), list(outcome.isolation)
+        try:
+            value = strategy.validate(outcome.result, self.plant, upstream, self.options)
+        except _CHECK_FAILURES as exc:
+            raise ArtifactRejected("semantics", f"the {strategy.name} result could not be checked "
+                                   f"({type(exc).__name__}: {exc}); return finite values within the task's "
+                                   "bounds") from None
+        return value, list(outcome.isolation)
 
     def hand_written(self, strategy: Strategy) -> None:
         """A trusted, user-supplied strategy: run in-process, validate its result like any other."""
@@ -298,6 +304,24 @@ class _GenerationRun:
         self.accept(strategy, value, cached["source"], target)
         return True
 
+    def _attempt(self, task, attempt: int, response, user_prompt: str, text: str, module: str,
+                 module_path: str | None) -> AttemptRecord:
+        """The record of one answered attempt (not yet judged): the answer ``text``, the hash of ``module``."""
+        return AttemptRecord(
+            task.name, attempt, self.backend.name, clean_text(response.model, 200) if response.model else None,
+            prompts.sha256_text(self.system + user_prompt), prompts.sha256_text(module), text, False,
+            prompt_tokens=response.usage.prompt_tokens, completion_tokens=response.usage.completion_tokens,
+            cost_usd=response.usage.cost_usd, generation_time_s=response.wall_time_s, module_path=module_path,
+            retries=response.retries, transient_errors=[clean_text(e, MAX_REASON_CHARS) for e in response.transient_errors],
+        )
+
+    def _reject(self, rec: AttemptRecord, exc: ArtifactRejected, validation_time_s: float) -> None:
+        # The reason may echo generated text (a policy message quotes the offending line): cleaned
+        # before it reaches the evidence, the report or the repair prompt.
+        rec.error_stage, rec.error_reason = exc.stage, clean_text(exc.reason, MAX_REASON_CHARS)
+        rec.validation_time_s = validation_time_s
+        self.record(rec)
+
     def generate(self, strategy: Strategy) -> None:
         """Ask the backend, validate, repair; up to the task's attempt budget."""
         task = strategy.task
@@ -320,35 +344,39 @@ class _GenerationRun:
                 # Recorded before it propagates, so a failed design still says what the backend did.
                 self.record(AttemptRecord(task.name, attempt, self.backend.name, None,
                                           prompts.sha256_text(self.system + user_prompt), None, None, False,
-                                          "backend", str(exc), generation_time_s=time.perf_counter() - t_request))
+                                          "backend", clean_text(exc, MAX_REASON_CHARS),
+                                          generation_time_s=time.perf_counter() - t_request))
                 raise
-            source = strip_code_fence(response.text)
+            try:
+                source = strip_code_fence(check_answer(response.text))
+            except ArtifactRejected as exc:
+                # Nothing of an oversized or undecodable answer is parsed; only a bounded, cleaned
+                # quote of it is stored and sent back.
+                quoted = quoted_answer(response.text)
+                rec = self._attempt(task, attempt, response, user_prompt, quoted, quoted, None)
+                self._reject(rec, exc, 0.0)
+                last_error, last_failed_hash = exc, prompts.sha256_text(quoted)
+                user_prompt = prompts.repair_prompt(strategy, ctx, stage=exc.stage, reason=rec.error_reason,
+                                                    failed_source=quoted)
+                continue
             if last_error is not None and prompts.sha256_text(source) == last_failed_hash:
                 # A deterministic backend answering a repair with the same failed module will not
                 # converge: stop now rather than spend the remaining attempts.
                 raise GenerationError(
                     f"task {task.name!r}: attempt {attempt} repeated the module that failed attempt {attempt - 1} "
-                    f"([{last_error.stage}] {last_error.reason}); the backend does not repair it."
+                    f"([{last_error.stage}] {clean_text(last_error.reason, MAX_REASON_CHARS)}); the backend does not "
+                    "repair it."
                 )
             attempt_path = self.workdir / "attempts" / f"{Path(task.target_module).stem}.attempt{attempt}.py"
             atomic_write_text(attempt_path, source)
             t0 = time.perf_counter()
-            rec = AttemptRecord(
-                task.name, attempt, self.backend.name, response.model, prompts.sha256_text(self.system + user_prompt),
-                prompts.sha256_text(source), response.text, False,
-                prompt_tokens=response.usage.prompt_tokens, completion_tokens=response.usage.completion_tokens,
-                cost_usd=response.usage.cost_usd, generation_time_s=response.wall_time_s,
-                module_path=str(attempt_path), retries=response.retries,
-                transient_errors=list(response.transient_errors),
-            )
+            rec = self._attempt(task, attempt, response, user_prompt, response.text, source, str(attempt_path))
             try:
                 value, rec.isolation = self.validate(strategy, source)
             except ArtifactRejected as exc:
-                rec.error_stage, rec.error_reason = exc.stage, exc.reason
-                rec.validation_time_s = time.perf_counter() - t0
-                self.record(rec)
+                self._reject(rec, exc, time.perf_counter() - t0)
                 last_error, last_failed_hash = exc, prompts.sha256_text(source)
-                user_prompt = prompts.repair_prompt(strategy, ctx, stage=exc.stage, reason=exc.reason,
+                user_prompt = prompts.repair_prompt(strategy, ctx, stage=exc.stage, reason=rec.error_reason,
                                                     failed_source=source)
                 continue
             target = self.workdir / task.target_module
@@ -365,5 +393,5 @@ class _GenerationRun:
             return
         raise GenerationError(
             f"task {task.name!r}: no valid module after {task.max_attempts} attempts; last error "
-            f"[{last_error.stage}] {last_error.reason}"
+            f"[{last_error.stage}] {clean_text(last_error.reason, MAX_REASON_CHARS)}"
         )

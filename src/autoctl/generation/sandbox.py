@@ -39,6 +39,7 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import ArtifactRejected, SandboxUnavailable, UserInputError
+from ..text_safety import clean_text
 from . import isolation
 from .policy import check_policy
 
@@ -515,19 +516,14 @@ def _tail_chars(text: str, limit: int) -> str:
 
 # --- outward text -------------------------------------------------------------------------------
 
-# Terminal escape sequences and control characters (tabs and newlines survive).
-_ESCAPES = re.compile(r"\x1b\[[0-9;?]*[ -/]*[@-~]|\x1b\][^\x07\x1b]*(?:\x07|\x1b\\)?|[\x00-\x08\x0b-\x1f\x7f-\x9f\u2028\u2029\u202a-\u202e\u2066-\u2069]")
-
-
 def outward_text(text: str, limit: int = MAX_REASON_CHARS) -> str:
-    """Text from the child made safe to store, print and send to a provider.
+    """Text from the child made safe to store, print and send to a provider (:func:`autoctl.text_safety.clean_text`).
 
-    Terminal escapes, control and bidirectional-override characters are removed and the text is
-    cut to ``limit`` characters, so a module cannot rewrite a terminal, hide text in a report, or
-    flood the evidence and the repair prompt.
+    Terminal escapes, control characters, bidi, zero-width and tag characters are removed or marked
+    and the text is cut to ``limit`` characters, so a module cannot rewrite a terminal, hide text in
+    a report or a repair prompt, or flood the evidence.
     """
-    text = _ESCAPES.sub("", str(text))
-    return text if len(text) <= limit else text[: max(limit - 16, 0)] + " ...[truncated]"
+    return clean_text(text, limit)
 
 
 # --- interpretation -----------------------------------------------------------------------------

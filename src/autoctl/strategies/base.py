@@ -14,6 +14,7 @@ A *generated* strategy's module runs in the sandbox; a *hand-written* one (a sub
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from importlib import resources
 from typing import Any, Callable, ClassVar, Mapping, Sequence
@@ -113,6 +114,23 @@ def schema_error(what: str, exc: ValidationError) -> ArtifactRejected:
     return ArtifactRejected("schema", f"the returned {what} does not match its schema: " + "; ".join(parts) + more)
 
 
+def reject_non_finite(what: str, result: Any) -> None:
+    """Every number of a schema-valid result is finite (the schema coerces ``"inf"``/``"nan"`` strings to floats).
+
+    Checked before any semantic rule runs, so no rule converts an infinite horizon into steps.
+    """
+    stack: list[tuple[str, Any]] = [("", result.model_dump() if isinstance(result, BaseModel) else result)]
+    while stack:
+        path, value = stack.pop()
+        if isinstance(value, float) and not math.isfinite(value):
+            raise ArtifactRejected("schema", f"the returned {what} has a non-finite number at "
+                                   f"{path.lstrip('.') or '(top level)'} ({value}); every number must be finite.")
+        if isinstance(value, dict):
+            stack += [(f"{path}.{key}", item) for key, item in value.items()]
+        elif isinstance(value, (list, tuple)):
+            stack += [(f"{path}[{i}]", item) for i, item in enumerate(value)]
+
+
 def design_values(plant, options: DesignOptions) -> dict:
     """The task values every built-in template and prompt may use (plain JSON data)."""
     from ..goals.design_stage import SEGMENT_PER_SETTLING_TIME
@@ -206,6 +224,7 @@ class Strategy:
             result = self.result_model.model_validate(raw)
         except ValidationError as exc:
             raise schema_error(self.what or self.name, exc) from None
+        reject_non_finite(self.what or self.name, result)
         return self.check(result, plant, upstream, options)
 
     def check(self, result, plant, upstream: Mapping[str, Any], options: DesignOptions):

@@ -14,6 +14,7 @@ recomputed from it.
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
@@ -67,8 +68,24 @@ def validate_pairing(raw: Any, plant, *, dt_control_s: float = 0.25, rk4_substep
                                                                     rk4_substeps=rk4_substeps))
 
 
-def check_pairing(result: PairingResult, plant, *, dt_control_s: float = 0.25, rk4_substeps: int = 4) -> PairingResult:
-    """The semantic rules on a schema-valid pairing; returns it with recomputed evidence."""
+def _check_probe_bounds(settings: ProbeSettings, max_horizon_s: float | None) -> None:
+    """Declared probe settings are replayed by the library: finite, and no longer than the design allows."""
+    bad = {k: v for k, v in settings.as_dict().items() if not math.isfinite(v)}
+    if bad:
+        raise ArtifactRejected("semantics", f"probe: settings {bad} are not finite numbers.")
+    if max_horizon_s is not None and not 0 < settings.max_horizon_s <= max_horizon_s:
+        raise ArtifactRejected(
+            "semantics", f"probe.max_horizon_s is {settings.max_horizon_s:g} s, outside the design's probe bound "
+            f"(0, {max_horizon_s:g}] s (probe_max_horizon_s); probe within it, or raise probe_max_horizon_s.")
+
+
+def check_pairing(result: PairingResult, plant, *, dt_control_s: float = 0.25, rk4_substeps: int = 4,
+                  max_horizon_s: float | None = None) -> PairingResult:
+    """The semantic rules on a schema-valid pairing; returns it with recomputed evidence.
+
+    ``max_horizon_s`` bounds the declared probe horizon before the probe is replayed (the design's
+    ``probe_max_horizon_s``); ``None`` leaves it unbounded (direct calls on trusted results).
+    """
     cvs, mvs = [c.name for c in plant.cvs], [c.name for c in plant.mvs]
     for p in result.pairs:
         if p.cv not in cvs:
@@ -105,8 +122,9 @@ def check_pairing(result: PairingResult, plant, *, dt_control_s: float = 0.25, r
         # Verify the evidence with the trusted probe at the declared settings.
         try:
             settings = ProbeSettings(**{k: float(v) for k, v in result.probe.items()})
-        except (TypeError, ValueError) as exc:
+        except (TypeError, ValueError, OverflowError) as exc:
             raise ArtifactRejected("semantics", f"probe: not valid probe settings ({exc}).") from None
+        _check_probe_bounds(settings, max_horizon_s)
         if settings.dt_control_s != dt_control_s:
             raise ArtifactRejected("semantics",
                                    f"probe.dt_control_s is {settings.dt_control_s}, the design uses {dt_control_s}.")
@@ -157,4 +175,5 @@ class PairingStrategy(Strategy):
     offline_template = "pairing.py.j2"
 
     def check(self, result, plant, upstream, options: DesignOptions):
-        return check_pairing(result, plant, dt_control_s=options.dt_control_s, rk4_substeps=options.rk4_substeps)
+        return check_pairing(result, plant, dt_control_s=options.dt_control_s, rk4_substeps=options.rk4_substeps,
+                             max_horizon_s=options.probe_max_horizon_s)

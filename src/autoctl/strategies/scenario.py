@@ -22,8 +22,31 @@ SCENARIO = TaskSpec(
 )
 
 
-def check_scenario(scenario: Scenario, plant, *, dt_control_s: float = 0.25) -> Scenario:
-    """Channels and ranges, grid alignment, a settling time for every CV, coverage."""
+#: Segments per stepped channel in the step test (+step, back, -step, back), and how many settling
+#: horizons one segment may span (a segment is at most t_block_factor x the slowest settling time,
+#: or the goals' segment factor x a settling goal).
+SEGMENTS_PER_CHANNEL = 4
+SEGMENT_HORIZONS = 2.5
+
+
+def max_scenario_duration_s(plant, options: DesignOptions) -> float:
+    """The longest scenario a design may simulate: every CV and disturbance stepped, each segment bounded.
+
+    ``SEGMENTS_PER_CHANNEL x channels x max(1, t_block_factor) x SEGMENT_HORIZONS x settling_max_horizon_s``:
+    about 20 times what the paper's step test uses, and a bound on the parent's simulation memory.
+    """
+    channels = len(plant.cvs) + len(plant.disturbances) + len(plant.mvs)
+    return (SEGMENTS_PER_CHANNEL * max(channels, 1) * max(1.0, options.t_block_factor) * SEGMENT_HORIZONS
+            * options.settling_max_horizon_s)
+
+
+def check_scenario(scenario: Scenario, plant, *, dt_control_s: float = 0.25, max_duration_s: float | None = None) -> Scenario:
+    """Duration bound, channels and ranges, grid alignment, a settling time for every CV, coverage."""
+    if max_duration_s is not None and scenario.duration_s > max_duration_s:
+        raise ArtifactRejected(
+            "semantics", f"duration_s is {scenario.duration_s:g} s, more than the {max_duration_s:g} s this design "
+            f"simulates at most ({SEGMENTS_PER_CHANNEL} segments per channel, each at most {SEGMENT_HORIZONS:g} x "
+            "settling_max_horizon_s); shorten the segments, or raise settling_max_horizon_s.")
     try:
         scenario.check_against(plant, dt_control_s)
     except AutoctlError as exc:
@@ -53,7 +76,8 @@ class ScenarioStrategy(Strategy):
     offline_template = "scenario.py.j2"
 
     def check(self, result, plant, upstream: dict[str, Any], options: DesignOptions):
-        return check_scenario(result, plant, dt_control_s=options.dt_control_s)
+        return check_scenario(result, plant, dt_control_s=options.dt_control_s,
+                              max_duration_s=max_scenario_duration_s(plant, options))
 
 
 def validate_scenario(raw: Any, plant, *, dt_control_s: float = 0.25) -> Scenario:
