@@ -137,4 +137,6 @@ def markdown_cell(text: object) -> str:
     """
     flat = " ".join(clean_text(text).split())
     escaped = html.escape(flat, quote=False).replace("|", "\\|")
-    return escaped.replace("[", "\\[").replace("]", "\\]")
+    # A link or image needs "](" (a reference definition cannot start inside a cell); raw HTML and
+    # autolinks need "<", escaped above.
+    return escaped.replace("](", "]\\(").replace("![", "!\\[")

@@ -22,6 +22,8 @@ import math
 from dataclasses import dataclass
 from typing import Any, ClassVar, Collection, Literal, Sequence
 
+from ..text_safety import markdown_cell
+
 #: Error metrics in the paper's order: key in the metrics dict -> row label.
 ERROR_METRICS: tuple[tuple[str, str], ...] = (
     ("mae", "MAE"),
@@ -256,8 +258,12 @@ def parameter_table(evidence) -> list[ParameterRow]:
 
 # --------------------------------------------------------------------------- rendering
 def markdown_escape(text: str) -> str:
-    """Make ``text`` safe inside a Markdown table cell (pipes escaped, newlines flattened)."""
-    return " ".join(str(text).split()).replace("|", "\\|")
+    """Make ``text`` safe inside a Markdown table cell (:func:`autoctl.text_safety.markdown_cell`).
+
+    Control and hidden characters removed, newlines flattened, pipes escaped, HTML escaped, links
+    and images neutralized; the report's own `code` and **bold** keep working.
+    """
+    return markdown_cell(text)
 
 
 def _numeric(columns: Sequence[str], numeric: Collection[int] | None) -> set[int]:

@@ -27,6 +27,7 @@ from pydantic import ValidationError
 from ..errors import UserInputError
 from ..evidence.atomic import atomic_write_text
 from ..evidence.record import EvidenceRecord, load_trajectories
+from ..text_safety import clean_text, markdown_inline
 from . import control_quality
 from . import robustness_section as robustness_tables
 from . import tables
@@ -88,15 +89,20 @@ class _Figure:
     caption: str
 
 
-_INLINE = re.compile(r"`([^`]+)`|\*\*([^*]+)\*\*")
+# Backslash escapes (what text_safety.markdown_inline writes for generated text), `code`, **bold**.
+_INLINE = re.compile(r"\\([!-/:-@\[-`{-~])|`([^`]+)`|\*\*([^*]+)\*\*")
 
 
 def _inline_html(text: str) -> str:
+    text = clean_text(text)
     out, pos = [], 0
     for m in _INLINE.finditer(text):
         out.append(html.escape(text[pos:m.start()]))
-        out.append(f"<code>{html.escape(m.group(1))}</code>" if m.group(1) is not None
-                   else f"<strong>{html.escape(m.group(2))}</strong>")
+        if m.group(1) is not None:
+            out.append(html.escape(m.group(1)))
+        else:
+            out.append(f"<code>{html.escape(m.group(2))}</code>" if m.group(2) is not None
+                       else f"<strong>{html.escape(m.group(3))}</strong>")
         pos = m.end()
     out.append(html.escape(text[pos:]))
     return "".join(out).replace("\n", "<br>")
@@ -268,7 +274,8 @@ def _summary(evidence: EvidenceRecord) -> list[Any]:
     ]
     for label, run in (("baseline", cmp.baseline), ("optimized", cmp.optimized)):
         if run.metrics.get("failed"):
-            items.append(f"**The {label} replay failed:** {run.metrics.get('failure_reason') or 'no reason given'}.")
+            items.append(f"**The {label} replay failed:** "
+                         f"{markdown_inline(run.metrics.get('failure_reason') or 'no reason given')}.")
     return [_Heading(2, "Summary"), _Bullets(tuple(items))]
 
 
@@ -351,7 +358,7 @@ def _pairing(evidence: EvidenceRecord) -> list[Any]:
     if facts:
         blocks.append(_Paragraph("; ".join(facts) + "."))
     if p.get("rationale"):
-        blocks.append(_Paragraph(f"**Rationale:** {p['rationale']}"))
+        blocks.append(_Paragraph(f"**Rationale:** {markdown_inline(p['rationale'])}"))
     return blocks
 
 
@@ -381,7 +388,8 @@ def _controller(evidence: EvidenceRecord) -> list[Any]:
     reasons = (generate.summary.get("controller_structure") if generate is not None else None) or []
     if reasons:
         blocks.append(_Paragraph("**Why each structure:**"))
-        blocks.append(_Bullets(tuple(f"{r.get('cv', '?')}: {str(r.get('structure', 'pi')).upper()}: {r.get('reason', '')}"
+        blocks.append(_Bullets(tuple(f"{r.get('cv', '?')}: {str(r.get('structure', 'pi')).upper()}: "
+                                     f"{markdown_inline(r.get('reason', ''))}"
                                      for r in reasons)))
     ff = spec.get("feedforward") or []
     if ff:
@@ -400,7 +408,7 @@ def _controller(evidence: EvidenceRecord) -> list[Any]:
         text += ", tracking time Ti = Kp/Ki per loop"
     blocks.append(_Paragraph(text + "."))
     if spec.get("rationale"):
-        blocks.append(_Paragraph(f"**Rationale:** {spec['rationale']}"))
+        blocks.append(_Paragraph(f"**Rationale:** {markdown_inline(spec['rationale'])}"))
     return blocks
 
 
@@ -444,7 +452,7 @@ def _scenario(evidence: EvidenceRecord) -> list[Any]:
     s = evidence.scenario or {}
     items = []
     if s.get("name"):
-        items.append(f"Name: `{s['name']}`.")
+        items.append(f"Name: {markdown_inline(s['name'])}.")
     if s.get("duration_s") is not None:
         items.append(f"Duration: {_model_time(evidence, s['duration_s'])}.")
     block = _model_time(evidence, s["t_block_s"]) if s.get("t_block_s") else "not block-built"
@@ -582,11 +590,11 @@ def _failure_blocks(evidence: EvidenceRecord, run_dir: Path) -> list[Any]:
     blocks: list[Any] = [_Heading(1, f"Control design report — {name} (FAILED)")]
     blocks.append(_Paragraph(f"autoctl {evidence.autoctl_version}, run created {evidence.created_utc}."))
     items = [f"**Failed in stage** `{f.stage}` with `{f.error_type}`." if f else "**Failed** (no failure record).",
-             f"**Message:** {f.message}" if f else ""]
+             f"**Message:** {markdown_inline(f.message)}" if f else ""]
     if f and f.field:
-        items.append(f"**Field:** `{f.field}`.")
+        items.append(f"**Field:** {markdown_inline(f.field)}.")
     if f and f.fix:
-        items.append(f"**Fix:** {f.fix}")
+        items.append(f"**Fix:** {markdown_inline(f.fix)}")
     done = [s.name for s in evidence.stages if s.status == "completed"]
     items.append(f"**Stages completed before the failure:** {', '.join(done) if done else 'none'}.")
     blocks += [_Heading(2, "Failure"), _Bullets(tuple(i for i in items if i))]
