@@ -1,16 +1,27 @@
 """Fault injection: kill a design (SIGKILL) at random points, rerun it, compare with an uninterrupted run.
 
     .venv/bin/python bench/bench_faults.py [--kills 20] [--seed 0] [--budget 20] [--work DIR]
+        [--modes time,log-write,temp-file,write] [--hog 2] [--no-report] [--tamper]
 
 One uninterrupted reference run first (the CLI, report included). Then, for each trial, the same
 command in a fresh folder is killed with SIGKILL at a point drawn at random, in one of three ways
-(taken in turn):
+(taken in turn, or those named by ``--modes``):
 
 * ``time``: after a random delay within the reference run's wall time (any stage);
 * ``log-write``: the moment ``evaluations.jsonl`` grows for the k-th time (k random), i.e. right
   after or during an append;
 * ``temp-file``: the moment a temporary of an atomic write exists anywhere in the folder (a
-  figure, the evidence record, a stage summary, the trajectories): during a write.
+  figure, the evidence record, a stage summary, the trajectories): during a write;
+* ``write``: at the k-th *write event* into the run folder (``bench/fault_points.py``: just before or
+  after every rename of an atomic write, the log's start included; before, half-way through (a torn
+  line) or after every append to the log), k drawn from every point an uninterrupted run passes.
+  Deterministic: no timer, so the same k kills at the same point however loaded the machine.
+
+``--hog N`` runs N CPU-bound neighbours (``python -c 'while 1: pass'``) for the whole benchmark, so
+the kills land under load (they are killed at the end). ``--tamper`` also edits copies of the
+reference's log in every way a hand (or a script) could, each time *recomputing the checksum chain*
+(the log is rewritten through ``EvaluationLog.start``), and checks that the rerun names the edit and
+still gives the reference's evidence (a changed θ must be refused with a named error).
 
 The killed folder is then given to the same command again, which must exit 0 and leave: the same
 evidence as the reference (bit for bit, ignoring times, paths and the bookkeeping of the resume
@@ -39,13 +50,39 @@ from compare_evidence import PATH_KEYS, TIME_KEYS, _clean, differences  # noqa: 
 MODEL = REPO / "examples" / "gas_preheater" / "gas_preheater_model.py"
 # What legitimately differs between a resumed run and an uninterrupted one: how it got there.
 RESUME_KEYS = {"cached", "resumed_from", "log_notices"}
-MODES = ("time", "log-write", "temp-file")
+MODES = ("time", "log-write", "temp-file", "write")
+FAULT_POINTS = REPO / "bench" / "fault_points.py"
 
 
-def command(out: Path, budget: int) -> list[str]:
+def cli_args(out: Path, budget: int, report: bool = True) -> list[str]:
     # Each trial's artifact cache is its own (out/cache), so a kill during generation is a real case.
-    return [sys.executable, "-m", "autoctl.cli", "design", str(MODEL), "--backend", "template", "--out", str(out),
-            "--budget", str(budget), "--n-mesh", "2", "--quiet"]
+    return ["design", str(MODEL), "--backend", "template", "--out", str(out), "--budget", str(budget),
+            "--n-mesh", "2", "--quiet"] + ([] if report else ["--no-report"])
+
+
+def command(out: Path, budget: int, report: bool = True) -> list[str]:
+    return [sys.executable, "-m", "autoctl.cli", *cli_args(out, budget, report)]
+
+
+def killed_at_write(out: Path, budget: int, report: bool, k: int) -> str:
+    """Run the design and SIGKILL it at its k-th write event; returns the point's name."""
+    count = out.with_name(out.name + ".points")
+    proc = subprocess.run([sys.executable, str(FAULT_POINTS), str(k), str(count), "--", *cli_args(out, budget, report)],
+                          stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    first = count.read_text().splitlines()[0].split(" ", 1) if count.exists() else ["0", ""]
+    if proc.returncode != -signal.SIGKILL:
+        return f"write point #{k} (too late: the run had finished, exit {proc.returncode})"
+    return f"write point #{k}: {first[1]}"
+
+
+def count_write_points(work: Path, budget: int, report: bool) -> list[str]:
+    """Every write event an uninterrupted run passes, in order (a fresh folder)."""
+    out = work / "count"
+    shutil.rmtree(out, ignore_errors=True)
+    count = work / "count.points"
+    subprocess.run([sys.executable, str(FAULT_POINTS), "0", str(count), "--", *cli_args(out, budget, report)],
+                   stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, check=True)
+    return [line.split(" ", 1)[1] for line in count.read_text().splitlines()[1:]]
 
 
 def evidence_of(run: Path) -> dict:
@@ -101,41 +138,150 @@ def kill_when(proc: subprocess.Popen, out: Path, mode: str, rng: random.Random, 
     return where + " (too late: the run had finished)"
 
 
+TAMPERING = ("J of a non-best record", "J of the best record", "J of the first record", "mae_n of a record",
+             "failed flag of a record", "incumbent of a record", "a record removed", "two records swapped",
+             "theta of a record", "constraints added to a record", "garbage line inserted", "torn last line",
+             "header of another configuration")
+
+
+def tamper(run: Path, case: str) -> None:
+    """Edit ``run``'s log as ``case`` says; every edit that keeps a record re-chains the checksums."""
+    from autoctl.runfolder import EvaluationLog
+
+    path = run / "evaluations.jsonl"
+    log = EvaluationLog(path)
+    readout = log.inspect()
+    records = list(readout.records)
+    best = min(range(len(records)), key=lambda i: records[i].objective)
+    other = next(i for i in range(len(records) - 1, -1, -1) if i != best)
+
+    def edit(i, **update):
+        records[i] = records[i].model_copy(update=update)
+
+    if case == "J of a non-best record":
+        edit(other, objective=records[other].objective * 1.001)
+    elif case == "J of the best record":
+        edit(best, objective=records[best].objective * 0.5)
+    elif case == "J of the first record":
+        edit(0, objective=records[0].objective * 2.0)
+    elif case == "mae_n of a record":
+        edit(other, mae_n=(records[other].mae_n or 0.0) * 1.5 + 1e-9)
+    elif case == "failed flag of a record":
+        edit(other, failed=not records[other].failed)
+    elif case == "incumbent of a record":
+        edit(other, incumbent=records[other].incumbent * 0.5)
+    elif case == "a record removed":
+        del records[other]
+        records = [r.model_copy(update={"index": i}) for i, r in enumerate(records)]
+    elif case == "two records swapped":
+        records[other], records[other - 1] = (records[other - 1].model_copy(update={"index": other}),
+                                              records[other].model_copy(update={"index": other - 1}))
+    elif case == "theta of a record":
+        edit(other, theta=tuple(v * 1.01 for v in records[other].theta))
+    elif case == "constraints added to a record":
+        edit(other, constraints=(0.0,))
+    if case in ("garbage line inserted", "torn last line", "header of another configuration"):
+        lines = path.read_text().splitlines(keepends=True)
+        if case == "garbage line inserted":
+            lines.insert(len(lines) // 2, "{not a record}\n")
+        elif case == "torn last line":
+            lines[-1] = lines[-1][: len(lines[-1]) // 2]
+        else:
+            lines[0] = lines[0].replace(readout.configuration_sha256, "0" * 64)
+        path.write_text("".join(lines))
+    else:
+        log.start(readout.configuration_sha256, records)
+
+
+def tampering_trials(work: Path, reference: Path, expected: dict, budget: int, report: bool) -> tuple[int, int]:
+    caught = 0
+    for case in TAMPERING:
+        out = work / ("tamper-" + case.replace(" ", "-"))
+        shutil.rmtree(out, ignore_errors=True)
+        shutil.copytree(reference, out, ignore=shutil.ignore_patterns("report", "evidence.json", "trajectories.npz"))
+        tamper(out, case)
+        rerun = subprocess.run(command(out, budget, report), capture_output=True, text=True)
+        problems = []
+        if case == "theta of a record":
+            # The tuner proposes its own θ; a log that recorded another one does not belong to this run.
+            if rerun.returncode != 2 or "history" not in rerun.stderr:
+                problems.append(f"exit {rerun.returncode}, not a named refusal: {rerun.stderr.strip()[-200:]}")
+        elif rerun.returncode != 0:
+            problems.append(f"rerun exit {rerun.returncode}: {rerun.stderr.strip().splitlines()[-1:]}")
+        else:
+            stage = json.loads((out / "stages" / "optimize.json").read_text())
+            notices = stage.get("summary", stage).get("log_notices") or []
+            if not notices:
+                problems.append("not caught: no notice")
+            diffs = differences(expected, evidence_of(out))
+            if diffs:
+                problems.append(f"{len(diffs)} difference(s), first {diffs[0]}")
+        caught += not problems
+        print(f"tampering [{case}]: " + ("caught" if not problems else "FAILED: " + "; ".join(problems)), flush=True)
+    return caught, len(TAMPERING)
+
+
+def start_hogs(n: int) -> list[subprocess.Popen]:
+    return [subprocess.Popen([sys.executable, "-c", "while 1: pass"]) for _ in range(n)]
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--kills", type=int, default=20)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--budget", type=int, default=20)
+    parser.add_argument("--modes", default=",".join(MODES), help=f"kill points taken in turn, of {', '.join(MODES)}")
+    parser.add_argument("--hog", type=int, default=0, help="CPU-bound neighbours running beside the whole benchmark")
+    parser.add_argument("--no-report", action="store_true", help="designs without the report (faster)")
+    parser.add_argument("--tamper", action="store_true", help="also run every tampering case of the log")
     parser.add_argument("--work", type=Path, default=None, help="working folder (default: a temporary one)")
     args = parser.parse_args(argv)
+    modes = [m for m in args.modes.split(",") if m]
+    if not set(modes) <= set(MODES):
+        parser.error(f"--modes: expected some of {', '.join(MODES)}, got {args.modes!r}")
+    report = not args.no_report
     rng = random.Random(args.seed)
     work = args.work or Path(tempfile.mkdtemp(prefix="autoctl-faults-"))
     work.mkdir(parents=True, exist_ok=True)
+    hogs = start_hogs(args.hog)
+    try:
+        return _run(args, modes, report, rng, work)
+    finally:
+        for hog in hogs:
+            hog.kill()
+            hog.wait()
 
+
+def _run(args, modes, report: bool, rng: random.Random, work: Path) -> int:
     reference = work / "reference"
     shutil.rmtree(reference, ignore_errors=True)
     t0 = time.perf_counter()
-    done = subprocess.run(command(reference, args.budget), capture_output=True, text=True)
+    done = subprocess.run(command(reference, args.budget, report), capture_output=True, text=True)
     reference_s = time.perf_counter() - t0
     if done.returncode != 0:
         print(done.stderr)
         return 2
     expected = evidence_of(reference)
-    print(f"reference run: {reference_s:.1f} s, {len(expected['evaluations'])} evaluations")
+    points = count_write_points(work, args.budget, report) if "write" in modes and args.kills else []
+    print(f"reference run: {reference_s:.1f} s, {len(expected['evaluations'])} evaluations"
+          + (f", {len(points)} write points" if points else ""), flush=True)
 
     survived = 0
     for trial in range(args.kills):
-        mode = MODES[trial % len(MODES)]
+        mode = modes[trial % len(modes)]
         out = work / f"trial{trial:02d}"
         for _ in range(5):  # a point drawn past the end of the run is drawn again: every trial is a kill
             shutil.rmtree(out, ignore_errors=True)
-            proc = subprocess.Popen(command(out, args.budget), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
-                                    text=True)
-            where = kill_when(proc, out, mode, rng, reference_s, args.budget)
+            if mode == "write":
+                where = killed_at_write(out, args.budget, report, rng.randint(1, len(points)))
+            else:
+                proc = subprocess.Popen(command(out, args.budget, report), stdout=subprocess.DEVNULL,
+                                        stderr=subprocess.PIPE, text=True)
+                where = kill_when(proc, out, mode, rng, reference_s, args.budget)
             if "too late" not in where:
                 break
         left = [p.name for p in temporaries(out)] if out.exists() else []
-        rerun = subprocess.run(command(out, args.budget), capture_output=True, text=True)
+        rerun = subprocess.run(command(out, args.budget, report), capture_output=True, text=True)
         problems = []
         if rerun.returncode != 0:
             problems.append(f"rerun exit {rerun.returncode}: {rerun.stderr.strip().splitlines()[-1:]}")
@@ -145,13 +291,18 @@ def main(argv=None) -> int:
                 problems.append(f"{len(diffs)} difference(s), first {diffs[0]}")
             if temporaries(out):
                 problems.append(f"temporaries left: {[p.name for p in temporaries(out)]}")
-            if not (out / "report" / "report.md").is_file():
+            if report and not (out / "report" / "report.md").is_file():
                 problems.append("no report")
         survived += not problems
         print(f"trial {trial + 1:2d} [{mode:9s}] killed at {where}; temporaries after the kill: {len(left)}; "
               + ("OK" if not problems else "FAILED: " + "; ".join(problems)), flush=True)
     print(f"survived {survived}/{args.kills} (target {args.kills}/{args.kills}); work folder {work}")
-    return 0 if survived == args.kills else 1
+    ok = survived == args.kills
+    if args.tamper:
+        caught, cases = tampering_trials(work, reference, expected, args.budget, report)
+        print(f"tampering caught {caught}/{cases} (target {cases}/{cases})")
+        ok = ok and caught == cases
+    return 0 if ok else 1
 
 
 if __name__ == "__main__":

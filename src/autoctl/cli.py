@@ -249,11 +249,22 @@ def _failure_hint(args, started: float) -> None:
     """Point at the evidence this failed design left (what it established, the failing stage)."""
     from pathlib import Path
 
-    evidence = Path(args.out) / "evidence.json" if args.command == "design" else None
-    # Only a record written by this command: an error before any work leaves an older one alone.
-    if evidence is not None and evidence.is_file() and evidence.stat().st_mtime >= started:
+    from .orchestration.failure import FAILED_RUNS
+
+    if args.command != "design":
+        return
+    out = Path(args.out)
+    # Only a record written by this command: an error before any work leaves an older one alone. A
+    # folder holding a finished run keeps its evidence; the failure is then recorded under failed/.
+    written = [p for p in [out / "evidence.json", *out.glob(f"{FAILED_RUNS}/*/evidence.json")]
+               if p.is_file() and p.stat().st_mtime >= started]
+    if written:
+        evidence = max(written, key=lambda p: p.stat().st_mtime)
         print(f"autoctl: what the design established is in {evidence}; render it with "
-              f"'autoctl report {args.out}'.", file=sys.stderr)
+              f"'autoctl report {evidence.parent}'.", file=sys.stderr)
+        if evidence.parent != out:
+            print(f"autoctl: the finished run's evidence in {out / 'evidence.json'} was left as it was.",
+                  file=sys.stderr)
 
 
 def _campaign(args) -> int:

@@ -154,6 +154,10 @@ def test_public_api_surface():
 
 
 # ---------------------------------------------------------------------- run-folder integrity
+def summary_of(result) -> dict:
+    return next(s.summary for s in result.evidence.stages if s.name == "optimize")
+
+
 def _log_lines(out) -> list[bytes]:
     return (out / "evaluations.jsonl").read_bytes().split(b"\n")[:-1]
 
@@ -177,12 +181,26 @@ def _corrupt(out, kind: str) -> None:
         records = list(readout.records)
         records[-1] = records[-1].model_copy(update={"objective": 1e-9, "incumbent": 1e-9})
         log.start(readout.configuration_sha256, records)
+    elif kind in ("non_best_rechained", "error_norm_rechained", "incumbent_rechained"):
+        log = EvaluationLog(path)  # an edit of a record that is not the best one, checksums recomputed
+        readout = log.inspect()
+        records = list(readout.records)
+        best = min(range(len(records)), key=lambda i: records[i].objective)
+        i = 4 if best != 4 else 5
+        update = {"non_best_rechained": {"objective": records[i].objective * 1.01},
+                  "error_norm_rechained": {"mae_n": (records[i].mae_n or 0.0) * 2 + 1e-6},
+                  "incumbent_rechained": {"incumbent": records[i].incumbent / 3}}[kind]
+        records[i] = records[i].model_copy(update=update)
+        log.start(readout.configuration_sha256, records)
+    elif kind == "emptied":  # a log cut to nothing (the header too) beside the run's run.json
+        path.write_bytes(b"")
     else:
         raise AssertionError(kind)
 
 
 @pytest.mark.parametrize("kind", ["torn", "garbage_mid_file", "duplicated_last_line", "edited_objective",
-                                  "edited_and_rechained"])
+                                  "edited_and_rechained", "non_best_rechained", "error_norm_rechained",
+                                  "incumbent_rechained", "emptied"])
 def test_a_damaged_log_resumes_to_the_uninterrupted_result(gas_run, tmp_path, cache_dir, kind):
     import shutil
 
@@ -198,12 +216,19 @@ def test_a_damaged_log_resumes_to_the_uninterrupted_result(gas_run, tmp_path, ca
     assert _sequence(again.evidence) == _sequence(gas_run.evidence)
     assert again.evidence.tuning.best_objective == gas_run.evidence.tuning.best_objective
     assert [r.index for r in EvaluationLog(out / "evaluations.jsonl").read()] == list(range(SHORT["budget"]))
-    assert notices, "a repaired log must be reported"
+    assert kind == "emptied" or notices, "a repaired log must be reported"
     expected = {"torn": "cut off by an interrupted write", "garbage_mid_file": "line 6: not a log record",
                 "duplicated_last_line": "a repeat of line", "edited_objective": "checksum mismatch for evaluation #13",
-                "edited_and_rechained": "evaluation #14 records J = 1e-09 but simulates to"}[kind]
+                "edited_and_rechained": "evaluation #14 records J = 1e-09 but simulates to",
+                "non_best_rechained": "records J = ", "error_norm_rechained": "records mae_n = ",
+                "incumbent_rechained": "records incumbent that the tuner does not derive",
+                "emptied": None}[kind]
+    if expected is None:
+        assert summary_of(again)["resumed_from"] == 0
+        return
     assert any(expected in n for n in notices), notices
-    if kind in ("garbage_mid_file", "edited_objective", "edited_and_rechained"):
+    if kind in ("garbage_mid_file", "edited_objective", "edited_and_rechained", "non_best_rechained",
+                "error_norm_rechained", "incumbent_rechained"):
         assert list(out.glob("evaluations.jsonl.damaged-*")), "the log as found must be kept"
     summary = again.evidence.stages[3].summary
     assert summary["log_notices"] == notices

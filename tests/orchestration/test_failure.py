@@ -85,3 +85,27 @@ def test_errors_before_any_work_leave_no_record(tmp_path, capsys):
     assert main(["design", str(GAS_PREHEATER), "--out", str(out), "--budget", "3", "--quiet"]) == EXIT_USER_ERROR
     assert not (out / "evidence.json").exists()
     assert "autoctl report" not in capsys.readouterr().err
+
+
+def test_a_failed_rerun_never_replaces_a_finished_runs_evidence(tmp_path, capsys, monkeypatch):
+    from autoctl.orchestration import stages
+
+    out = tmp_path / "finished"
+    args = ["design", str(GAS_PREHEATER), "--out", str(out), "--budget", "14", "--n-mesh", "2", "--quiet",
+            "--no-report"]
+    assert main(args) == EXIT_OK
+    finished = (out / "evidence.json").read_bytes()
+
+    def no_closed_loop(*args, **kwargs):
+        raise ScenarioError("the closed loop could not be compiled")
+
+    monkeypatch.setattr(stages, "scenario", no_closed_loop)
+    capsys.readouterr()
+    assert main(args) == EXIT_DESIGN_FAILED
+    assert (out / "evidence.json").read_bytes() == finished, "the finished run's evidence was replaced"
+    [record] = list((out / "failed").glob("*/evidence.json"))
+    ev = EvidenceRecord.read(record)
+    assert ev.status == "failed" and ev.failure.stage == "scenario"
+    err = capsys.readouterr().err
+    assert f"render it with 'autoctl report {record.parent}'" in err and "was left as it was" in err
+    assert main(["report", str(record.parent)]) == EXIT_OK

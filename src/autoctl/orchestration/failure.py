@@ -11,6 +11,7 @@ it. The error itself is then re-raised unchanged.
 from __future__ import annotations
 
 import datetime as _dt
+import json
 import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -21,7 +22,7 @@ from ..evidence.jsonable import jsonable
 from ..evidence.record import EvidenceRecord, FailureRecord, StageSummary
 from ..runfolder import EvaluationLog
 
-__all__ = ["DesignProgress"]
+__all__ = ["DesignProgress", "FAILED_RUNS", "finished_run"]
 
 
 def _as_json(value: Any) -> Any:
@@ -86,10 +87,29 @@ class DesignProgress:
         )
 
     def write_failure(self, exc: BaseException) -> Path | None:
-        """Write the failure evidence to ``out_dir/evidence.json``; never raises (the design's own
-        error is the one the caller must see)."""
+        """Write the failure evidence; never raises (the design's own error is the one the caller must see).
+
+        It goes to ``out_dir/evidence.json`` unless that holds a finished run (``status =
+        "completed"``): a failed rerun never replaces a finished run's evidence, so its record goes
+        to ``out_dir/failed/<UTC>/evidence.json`` instead (``autoctl report`` renders either folder).
+        """
         try:
-            return self.failure_evidence(exc).write(self.out_dir)
+            target = self.out_dir
+            if finished_run(self.out_dir):
+                stamp = _dt.datetime.now(_dt.timezone.utc).strftime("%Y%m%dT%H%M%S.%fZ")
+                target = self.out_dir / FAILED_RUNS / stamp
+            return self.failure_evidence(exc).write(target)
         except Exception as err:  # noqa: BLE001 - a broken record must not mask the design's error
             warnings.warn(f"autoctl could not write the failure evidence to {self.out_dir}: {err}", stacklevel=2)
             return None
+
+
+FAILED_RUNS = "failed"
+
+
+def finished_run(out_dir: Path) -> bool:
+    """``out_dir/evidence.json`` is the record of a finished (completed) design."""
+    try:
+        return json.loads((Path(out_dir) / "evidence.json").read_text(encoding="utf-8")).get("status") == "completed"
+    except (OSError, ValueError, AttributeError):
+        return False

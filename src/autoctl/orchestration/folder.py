@@ -102,13 +102,17 @@ def write_generation_record(out_dir: Path, status: str, attempts: list, error: s
         {"status": status, "error": error, "new_request_totals": usage, "attempts": attempts}, indent=1))
 
 
-def verified_history(out_dir: Path, configuration_sha256: str, engine, sink: ProgressSink):
+def verified_history(out_dir: Path, configuration_sha256: str, resimulate, sink: ProgressSink, *,
+                     penalty_threshold: float):
     """The records of an interrupted run that can be trusted, and the notices of what was found.
 
-    The log is read strictly (:class:`~autoctl.runfolder.EvaluationLog`); then the best record's
-    J is simulated again: checksums catch an edit, but not one whose author recomputed them. A
-    record that fails is not trusted, nor is anything after it; the log is rewritten with the
-    verified records, the file as found kept beside it.
+    The log is read strictly (:class:`~autoctl.runfolder.EvaluationLog`): checksums catch an edit,
+    but not one whose author recomputed them. So every recorded θ that the resume depends on is
+    simulated again, in one batch (``resimulate(thetas) -> (J, evaluations, slacks or None)``, the
+    tuning stage's own objective: milliseconds per evaluation), and each record must say what its
+    θ simulates to: J, the failure and its reason, the error norms, the goal slacks. The first record
+    that does not is not trusted, nor is anything after it; the log is rewritten with the verified
+    records, the file as found kept beside it.
     """
     log = EvaluationLog(out_dir / "evaluations.jsonl")
     if previous_run(out_dir) is None:
@@ -121,16 +125,74 @@ def verified_history(out_dir: Path, configuration_sha256: str, engine, sink: Pro
         notices.append("evaluations.jsonl belongs to another configuration; none of its records is used.")
         history, readout.damaged = [], True
     if history:
-        best = min(history, key=lambda r: r.objective)
-        replayed = float(engine.evaluate_batch(np.asarray([best.theta], float))[0].objective)
-        if not np.isclose(replayed, best.objective, rtol=1e-9, atol=0.0):
-            notices.append(f"evaluation #{best.index + 1} records J = {best.objective:.6g} but simulates to "
-                           f"{replayed:.6g}; it and the evaluations after it are run again.")
-            history, readout.damaged = history[:best.index], True
-    if readout.damaged or readout.needs_rewrite or len(history) != len(readout.records):
+        J, evaluations, slacks = resimulate(np.asarray([r.theta for r in history], float))
+        for i, record in enumerate(history):
+            problem = _disagreement(record, float(J[i]), evaluations[i], None if slacks is None else slacks[i],
+                                    penalty_threshold)
+            if problem is not None:
+                notices.append(f"evaluation #{record.index + 1} {problem}; it and the evaluations after it are "
+                               "run again.")
+                history, readout.damaged = history[:i], True
+                break
+    if readout.configuration_sha256 is None or readout.damaged or readout.needs_rewrite \
+            or len(history) != len(readout.records):
+        # A missing, empty or headless log is started afresh too: the tuning stage appends to it.
         kept = log.start(configuration_sha256, history, keep_damaged=readout.damaged)
         if kept is not None:
             notices.append(f"the log as found is kept in {kept.name}.")
     for text in notices:
         sink.notice(text)
     return history, notices
+
+
+def _close(recorded, simulated) -> bool:
+    if recorded is None or simulated is None:
+        return recorded is None and simulated is None
+    a, b = np.asarray(recorded, float), np.asarray(simulated, float)
+    return a.shape == b.shape and bool(np.all(np.isclose(a, b, rtol=1e-9, atol=0.0, equal_nan=True)))
+
+
+def _disagreement(record, J: float, evaluation, slacks, penalty_threshold: float) -> str | None:
+    """How ``record`` differs from what its θ simulates to (``None``: it agrees)."""
+    if not _close(record.objective, J):
+        return f"records J = {record.objective:.6g} but simulates to {J:.6g}"
+    expected = record.with_simulation(evaluation, penalty_threshold=penalty_threshold)
+    for name in ("failed", "failure_reason"):
+        if getattr(record, name) != getattr(expected, name):
+            return f"records {name} = {getattr(record, name)!r} but simulates to {getattr(expected, name)!r}"
+    for name in ("mae_n", "max_abs_n"):
+        if not _close(getattr(record, name), getattr(expected, name)):
+            return f"records {name} = {getattr(record, name)!r} but simulates to {getattr(expected, name)!r}"
+    if not _close(record.constraints, None if slacks is None else tuple(map(float, slacks))):
+        return f"records goal slacks {record.constraints!r} but simulates to {None if slacks is None else list(slacks)!r}"
+    return None
+
+
+def reconcile_replayed(out_dir: Path, configuration_sha256: str, history: list, replayed: list,
+                       sink: ProgressSink) -> tuple[list, list[str]]:
+    """The resumed records with the tuner's own bookkeeping (phase, unit-cube point, incumbent).
+
+    The tuner re-derives these from the verified θ and J as it replays the history; a log whose
+    record says otherwise was edited (checksums recomputed), so the log is rewritten with the
+    tuner's values, the file as found kept beside it.
+    """
+    notices, fixed = [], list(history)
+    for i, (record, derived) in enumerate(zip(history, replayed)):
+        update = {name: getattr(derived, name) for name in ("phase", "z", "incumbent")
+                  if not _close_field(getattr(record, name), getattr(derived, name))}
+        if update:
+            notices.append(f"evaluation #{record.index + 1} records {', '.join(update)} that the tuner does not "
+                           "derive from the verified history; the tuner's values are kept.")
+            fixed[i] = record.model_copy(update=update)
+    if notices:
+        log = EvaluationLog(out_dir / "evaluations.jsonl")
+        kept = log.start(configuration_sha256, fixed + log.read()[len(history):], keep_damaged=True)
+        if kept is not None:
+            notices.append(f"the log as found is kept in {kept.name}.")
+        for text in notices:
+            sink.notice(text)
+    return fixed, notices
+
+
+def _close_field(recorded, derived) -> bool:
+    return recorded == derived if isinstance(recorded, str) else _close(recorded, derived)

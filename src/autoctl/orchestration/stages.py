@@ -338,13 +338,12 @@ def tune(loaded: Loaded, configured: Configured, engine: ClosedLoopEngine, confi
     t0 = time.perf_counter()
     sink = as_sink(config.progress)
     sink.stage_started("tuning", f"{configured.tuning.total_evaluations(configured.box.dim)} evaluations")
-    history, notices = folder.verified_history(loaded.out_dir, configured.configuration_sha256, engine, sink)
-    folder.write_run_file(loaded.out_dir, folder.run_options(config, loaded.plant.source_sha256, loaded.backend.name),
-                          configured.configuration, configured.configuration_sha256)
-    log = EvaluationLog(loaded.out_dir / "evaluations.jsonl")
     details: dict[bytes, Any] = {}  # the engine's evaluation of each θ, to complete the tuner's record
-
     screen = configured.margin_screen
+    goal_run = None
+    if loaded.goals is not None:
+        goal_run = goal_stage.GoalRun.start(loaded.goals, engine, config.frequency_analyzer, _stage_note(stages))
+        details = goal_run.evaluations  # the goal evaluator simulates each θ; its summaries complete the records
 
     def objective(thetas: np.ndarray) -> np.ndarray:
         # A candidate below the minimum margins is penalized like a failed run, unsimulated.
@@ -358,6 +357,21 @@ def tune(loaded: Loaded, configured: Configured, engine: ClosedLoopEngine, confi
             details[np.asarray(th, float).tobytes()] = evaluations[i]
         return np.array([evaluations[i].objective for i in range(len(thetas))])
 
+    def resimulate(thetas: np.ndarray):
+        """What the tuner's objective says of ``thetas`` (the resume's check of the log)."""
+        slacks = None
+        if goal_run is None:
+            J = objective(thetas)
+        else:
+            J, slacks = goal_run.evaluator.constrained_objective(thetas)
+        return J, [details[np.asarray(th, float).tobytes()] for th in thetas], slacks
+
+    history, notices = folder.verified_history(loaded.out_dir, configured.configuration_sha256, resimulate, sink,
+                                               penalty_threshold=configured.tuning.penalty_threshold)
+    folder.write_run_file(loaded.out_dir, folder.run_options(config, loaded.plant.source_sha256, loaded.backend.name),
+                          configured.configuration, configured.configuration_sha256)
+    log = EvaluationLog(loaded.out_dir / "evaluations.jsonl")
+
     total = configured.tuning.total_evaluations(configured.box.dim)
     records: list[EvaluationRecord] = list(history)
 
@@ -370,15 +384,16 @@ def tune(loaded: Loaded, configured: Configured, engine: ClosedLoopEngine, confi
 
     spec = engine.controller
     bounds = (spec.theta_lower, spec.theta_upper)
-    goal_run = None
-    if loaded.goals is None:
+    if goal_run is None:
         result = run_tuner(objective, configured.box, configured.tuning, history=history, on_evaluation=on_evaluation,
                            trust_region=configured.trust_region, global_bounds=bounds)
     else:
-        goal_run = goal_stage.GoalRun.start(loaded.goals, engine, config.frequency_analyzer, _stage_note(stages))
-        details = goal_run.evaluations  # the goal evaluator simulates each θ; its summaries complete the records
         result = goal_run.tune(configured.box, configured.tuning, history=history, on_evaluation=on_evaluation,
                                trust_region=configured.trust_region, global_bounds=bounds)
+    if history:
+        records[:len(history)], more = folder.reconcile_replayed(
+            loaded.out_dir, configured.configuration_sha256, history, result.records[:len(history)], sink)
+        notices = notices + more
     record_stage(stages, loaded.out_dir, "optimize", t0, {
         "evaluations": len(result.records), "resumed_from": len(history), "best_objective": result.best_J,
         "best_index": result.best_index, "failures": sum(r.failed for r in records),

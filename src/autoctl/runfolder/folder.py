@@ -27,8 +27,10 @@ from ..errors import RunFolderError
 FIELD = "out_dir (--out)"
 
 RUN_FILES = ("run.json", "evaluations.jsonl", "evidence.json", "trajectories.npz", "generation.json", "stages",
-             "generated", "report")
-"""What belongs to one run (the artifact cache ``cache/`` does not: it is keyed and shared)."""
+             "generated", "report",
+             "failed")
+"""What belongs to one run (the artifact cache ``cache/`` does not: it is keyed and shared); ``failed/``
+holds the failure records of reruns that failed on a folder whose run had finished."""
 
 _TEMPORARY_SUFFIXES = (".tmp", ".tmp.png", ".tmp.npz", ".tmp.svg", ".tmp.html")
 
