@@ -3,7 +3,9 @@
 The source model is the user's file: a derivative function, an output function and a
 ``MODEL_METADATA`` dict (docs/source-model.md). Loading a model **executes** it, like an import:
 it is the user's own code and runs with the user's privileges (errors, ``sys.exit``, interrupts and
-hangs at import become a :class:`PlantContractError`). The module's objects are never modified (the
+hangs at import become a :class:`PlantContractError`). A model *file* is executed first in a child
+process (:mod:`.load_probe`), so that one ending the process at import (``os._exit(0)``, a crash)
+is a named error too, never the caller's exit status. The module's objects are never modified (the
 metadata is deep-copied before it is parsed), and its file is hashed so the evidence record can
 tell which model a design belongs to.
 """
@@ -25,6 +27,7 @@ import numpy as np
 from ..errors import PlantContractError
 from .channels import Channel, NormalizationMap, SourceMap, StateInfo
 from .contract import PlantContract
+from .load_probe import probe_model_file
 from .metadata import ModelMetadata, NormalizationSpec, parse_metadata
 
 _module_counter = itertools.count()
@@ -103,6 +106,8 @@ def _import_source(source) -> tuple[ModuleType, Path | None]:
     if spec is None or spec.loader is None:
         raise PlantContractError("source", f"{path} cannot be imported as a Python module.")
     module = importlib.util.module_from_spec(spec)
+    # First in a child process: a top level that ends the process (os._exit, a crash) ends only that.
+    probe_model_file(path, MODEL_LOAD_TIMEOUT_S)
     try:
         _execute_model(lambda: spec.loader.exec_module(module), path.name)
     finally:
