@@ -277,7 +277,7 @@ def _campaign(args) -> int:
     stop = threading.Event()
     bar = None
     if not args.quiet:
-        bar = threading.Thread(target=watch, args=(campaign,), kwargs={"stop": stop, "interval_s": 1.0},
+        bar = threading.Thread(target=watch, args=(campaign,), kwargs={"stop": stop, "interval_s": 1.0, "tasks": tasks},
                                daemon=True, name="autoctl-campaign-bar")
         bar.start()
     try:

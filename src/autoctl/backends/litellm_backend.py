@@ -71,6 +71,11 @@ _RESERVED_PARAMS = frozenset(
 _SECRET_ENV_MARKERS = ("API_KEY", "_TOKEN", "SECRET", "PASSWORD")
 _MIN_SCRUB_LENGTH = 6  # shorter "keys" are test placeholders; scrubbing them would garble text
 
+
+def is_secret_variable(name: str) -> bool:
+    """Whether the environment variable ``name`` looks like it holds a credential."""
+    return any(marker in name.upper() for marker in _SECRET_ENV_MARKERS)
+
 _litellm_lock = threading.Lock()
 _litellm_module: ModuleType | None = None
 
@@ -326,7 +331,7 @@ class LiteLLMBackend(Backend):
     def _secrets(self) -> list[str]:
         secrets = [] if self._api_key is None else [self._api_key.reveal()]
         for variable, value in os.environ.items():
-            if any(marker in variable.upper() for marker in _SECRET_ENV_MARKERS):
+            if is_secret_variable(variable):
                 secrets.append(value)
         # Longest first, so a key that contains another one is scrubbed whole.
         return sorted({s for s in secrets if len(s) >= _MIN_SCRUB_LENGTH}, key=len, reverse=True)

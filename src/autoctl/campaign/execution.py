@@ -34,6 +34,8 @@ from ..evidence.atomic import atomic_write_text
 from .results import MARKER_NAME, collect_rows, is_finished, is_success, outcome_from_evidence, read_marker, run_dir_of, write_table
 from .spec import Campaign, DesignTask, LLMLimits, campaign_json
 
+log = logging.getLogger(__name__)
+
 LOCK_NAME = ".campaign.lock"
 #: Retries of a task that raised (a worker that died is Dask's allowed-failures, not this).
 TASK_RETRIES = 2
@@ -144,7 +146,10 @@ def _run_on_dask(todo, out_dir, key, limits, run, on_design, address, n_workers)
 
     from .llm_limits import next_start_variable_name
 
-    with dask_client(address, n_workers) as client:
+    from .llm_limits import needs_limits
+
+    # Workers keep provider keys only when a design talks to a provider from there.
+    with dask_client(address, n_workers, keep_secrets=any(needs_limits(t.backend) for t in todo)) as client:
         Variable(next_start_variable_name(key), client=client).set(0.0)
         futures = {}
         for task in todo:
@@ -170,14 +175,42 @@ def _run_on_dask(todo, out_dir, key, limits, run, on_design, address, n_workers)
             raise
 
 
+def _scheduler_security(address: str):
+    """The security an explicit scheduler needs: ``tls://`` with Dask's TLS settings, or a warning.
+
+    An unauthenticated ``tcp://`` scheduler lets anyone who can reach it (any local user, for a
+    loopback address) run code in its workers, which hold the campaign's provider keys.
+    """
+    import dask
+
+    if address.startswith("tls://"):
+        missing = [key for key in ("distributed.comm.tls.ca-file", "distributed.comm.tls.client.cert")
+                   if not dask.config.get(key, None)]
+        if missing:
+            raise UserInputError("--scheduler", f"{address} needs TLS credentials, and {', '.join(missing)} "
+                                 "is not set.", "set DASK_DISTRIBUTED__COMM__TLS__CA_FILE and "
+                                 "DASK_DISTRIBUTED__COMM__TLS__CLIENT__CERT (and __KEY), see docs/campaigns.md.")
+        return None  # Client reads them from the Dask configuration
+    log.warning("campaign: the scheduler %s is not authenticated (no tls://): anyone who can connect to it can "
+                "run code in its workers and read their environment; see docs/campaigns.md", address)
+    return None
+
+
 @contextmanager
-def dask_client(address: str | None, n_workers: int | None = None):
-    """A Dask client: to ``address``, or to a new LocalCluster (processes, one thread each)."""
+def dask_client(address: str | None, n_workers: int | None = None, *, keep_secrets: bool = True):
+    """A Dask client: to ``address``, or to a new, authenticated LocalCluster (processes, one thread each).
+
+    The LocalCluster listens on loopback with TLS and a temporary per-campaign certificate
+    (``distributed.security.Security.temporary()``, held in memory by this process and its workers
+    only): a client without it, such as another local user, cannot connect. Unless
+    ``keep_secrets``, the workers drop credential-like environment variables (:mod:`.worker_secrets`).
+    """
     from distributed import Client, LocalCluster
 
     if address:
+        security = _scheduler_security(address)
         try:
-            client = Client(address, timeout="10s")
+            client = Client(address, timeout="10s", security=security)
         except (OSError, TimeoutError) as exc:
             raise UserInputError("--scheduler", f"cannot reach a Dask scheduler at {address} ({exc}).",
                                  "start one with `dask scheduler` and workers with `dask worker ADDRESS` "
@@ -188,9 +221,26 @@ def dask_client(address: str | None, n_workers: int | None = None):
     n = n_workers or machine_cores()
     # Loopback only, dashboard on a free port: a local cluster serves nobody else, and a fixed
     # 8787 collides with anyone else's cluster on a shared machine.
-    with LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
-                      dashboard_address="127.0.0.1:0", silence_logs=logging.ERROR) as cluster, Client(cluster) as client:
+    with LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1", protocol="tls://",
+                      security=_temporary_security(), dashboard_address="127.0.0.1:0",
+                      silence_logs=logging.ERROR) as cluster, Client(cluster) as client:
+        if not keep_secrets:
+            from .worker_secrets import ScrubSecrets
+
+            client.register_plugin(ScrubSecrets())
         yield client
+
+
+def _temporary_security():
+    """A fresh self-signed certificate for this campaign's cluster (needs ``cryptography``)."""
+    try:
+        from distributed.security import Security
+
+        return Security.temporary()
+    except ImportError:
+        raise UserInputError("cluster", "the local Dask cluster authenticates with a temporary TLS certificate, "
+                             "which needs the 'cryptography' package.",
+                             "pip install cryptography, or run with --scheduler serial.") from None
 
 
 def execute_design(task_json: str, run_dir: str, key: str, limits_json: str) -> dict[str, Any]:

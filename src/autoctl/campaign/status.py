@@ -4,6 +4,10 @@ A design is *finished* (its ``campaign-design.json`` matches the task), *started
 has evaluations but no marker: running now, or interrupted when no runner holds the campaign lock)
 or *pending*. The bar counts designs, with each started design credited by the fraction of its
 evaluation budget already in its ``evaluations.jsonl``.
+
+``autoctl campaign --status`` never executes plant code: it reads the designs the runner recorded
+in ``campaign.json`` (:func:`recorded_tasks`); before any run it counts the spec's factor levels.
+Expanding the spec would load (execute) every model file.
 """
 
 from __future__ import annotations
@@ -62,9 +66,33 @@ def _budget(run_dir: Path, task: DesignTask) -> int | None:
         return None
 
 
+def recorded_tasks(campaign: Campaign) -> list[DesignTask] | None:
+    """The designs the last runner recorded in ``<out>/campaign.json``; ``None`` before any run."""
+    try:
+        designs = json.loads((campaign.out_dir / "campaign.json").read_text(encoding="utf-8"))["designs"]
+        return [DesignTask.model_validate({k: v for k, v in d.items() if k != "design_id"}) for d in designs]
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
+
+
+def _spec_design_count(campaign: Campaign) -> int:
+    """How many designs the spec names, from its factor levels alone (no model file is loaded)."""
+    if campaign.designs is not None:
+        return len(campaign.designs)
+    files = [p for i, pattern in enumerate(campaign.plants) for p in campaign._plant_files(i, pattern)]
+    per_plant = sum(1 for path in files for op in campaign.operating_points if not op.plants or path.stem in op.plants)
+    return per_plant * len(campaign.presets) * len(campaign.backends) * len(campaign.seeds) * len(campaign.budgets) \
+        * len(campaign.goals)
+
+
 def campaign_progress(campaign: Campaign, tasks: list[DesignTask] | None = None) -> CampaignProgress:
-    tasks = tasks if tasks is not None else campaign.expand()
+    """Progress from the folder; ``tasks`` default to :func:`recorded_tasks` (no plant code runs)."""
+    tasks = tasks if tasks is not None else recorded_tasks(campaign)
     out = campaign.out_dir
+    if tasks is None:  # never run: every design the spec names is pending
+        total = _spec_design_count(campaign)
+        return CampaignProgress(total=total, completed=0, failed=0, started=0, pending=total, fraction=0.0,
+                                evaluations=0, running=runner_active(out))
     completed = failed = started = evaluations = 0
     credit = 0.0
     for task in tasks:
@@ -104,9 +132,11 @@ def render(progress: CampaignProgress, width: int = 30) -> str:
 
 
 def watch(campaign: Campaign, *, stream=sys.stderr, interval_s: float = 1.0, stop: threading.Event | None = None,
-          live: bool = True) -> CampaignProgress:
-    """Print the bar; while a runner is active (or until ``stop``), redraw it every ``interval_s``."""
-    tasks = campaign.expand()
+          live: bool = True, tasks: list[DesignTask] | None = None) -> CampaignProgress:
+    """Print the bar; while a runner is active (or until ``stop``), redraw it every ``interval_s``.
+
+    ``tasks``: the runner passes its expanded designs; ``None`` reads them from the folder each time.
+    """
     tty = getattr(stream, "isatty", lambda: False)()
     last = None
     while True:
