@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import json
+from pathlib import Path
+
 import pytest
 from pydantic import ValidationError
 
@@ -36,12 +39,42 @@ def test_gas_preheater_spec_is_valid_and_lays_out_theta():
     assert spec.controller_state_names == ["I_P", "I_T"]
 
 
-def test_defaults_are_version_one_decentralized_pi_with_clamping():
+def test_defaults_are_version_two_decentralized_with_clamping():
     raw = gas_preheater_spec_dict()
     del raw["anti_windup"], raw["feedforward"]
     spec = ControllerSpec.model_validate(raw)
-    assert (spec.schema_version, spec.kind, spec.anti_windup.kind) == (1, "decentralized_pi", "clamping")
-    assert spec.feedforward == []
+    assert (spec.schema_version, spec.kind, spec.anti_windup.kind) == (2, "decentralized", "clamping")
+    assert spec.structures == ["pi", "pi"] and spec.feedforward == []
+
+
+def test_a_stored_schema_1_spec_reads_with_each_loops_structure():
+    """Evidence written before loops named their structure (kind 'decentralized_pi' for a PID design)."""
+    raw = json.loads((Path(__file__).parent / "data" / "controller_spec_schema1_pid_pi.json").read_text())
+    assert raw["schema_version"] == 1 and raw["kind"] == "decentralized_pi" and "structure" not in raw["loops"][0]
+    spec = ControllerSpec.model_validate(raw)
+    assert (spec.schema_version, spec.kind, spec.structures, spec.pid_loops) == (2, "decentralized", ["pid", "pi"], [0])
+    assert spec.loops[0].derivative_filter_s == raw["loops"][0]["derivative_filter_s"]
+    assert spec.controller_state_names == ["I_y0", "I_y1", "F_y0"]
+    assert [type(law).__name__ for law in spec.laws] == ["PIDLaw", "PILaw"]
+    # Written again, it is schema 2 and reads back to the same spec.
+    dumped = spec.model_dump(mode="json")
+    assert dumped["loops"][1] == {"cv": "y1", "mv": "u1", "sign": 1, "structure": "pi"}
+    assert ControllerSpec.model_validate(dumped) == spec
+
+
+def test_structure_and_gains_must_agree():
+    raw = gas_preheater_spec_dict()
+    raw["loops"][0]["structure"] = "pid"
+    assert "derivative_filter_s" in invalid(raw)
+    raw["loops"][0]["derivative_filter_s"] = 0.5
+    assert "missing ['kd of loop 0']" in invalid(raw)
+    raw = gas_preheater_spec_dict()
+    raw["loops"][0]["structure"] = "pi"
+    raw["parameters"].append({"name": "kd_P", "loop": 0, "kind": "kd", "initial": 1.0, "lower": 0.1, "upper": 10.0})
+    assert "kind 'kd' is not a gain of loop 0" in invalid(raw)
+    raw = gas_preheater_spec_dict()
+    raw["loops"][0]["structure"] = "mpc"
+    assert "'pi', 'pid'" in invalid(raw)
 
 
 def test_cv_in_two_loops_is_rejected():
@@ -111,7 +144,7 @@ def test_two_feedforward_rules_for_one_mv_are_rejected():
 def test_loop_sign_must_be_plus_or_minus_one():
     raw = gas_preheater_spec_dict()
     raw["loops"][0]["sign"] = 0
-    assert "loops.0.sign" in invalid(raw)
+    assert "loops.0.pi.sign" in invalid(raw)  # the loop's structure names its model
 
 
 def test_unknown_field_is_rejected():

@@ -100,6 +100,9 @@ class PILoop:
     name: str = ""
     kd: float = 0.0
     derivative_filter_s: float | None = None
+    #: the spec's own law and gains where the loop is neither PI nor PID (:func:`pi_loops_from_spec`)
+    control_law: ControlLaw | None = None
+    law_gains: dict | None = None
 
     def __post_init__(self) -> None:
         if self.sign not in (1, -1):
@@ -122,12 +125,16 @@ class PILoop:
     def law(self) -> ControlLaw:
         """The loop's law (:mod:`autoctl.controller.laws`): PID with its filter where ``kd > 0``, else PI.
         The set-point weights do not enter here (margins and eigenvalues act on the error)."""
+        if self.control_law is not None:
+            return self.control_law
         if self.has_derivative:
             return PIDLaw(self.sign, float(self.derivative_filter_s))
         return PILaw(self.sign)
 
     @property
     def gains(self) -> dict[str, float]:
+        if self.law_gains is not None:
+            return dict(self.law_gains)
         gains = {"kp": self.kp, "ki": self.ki}
         return {**gains, "kd": self.kd} if self.has_derivative else gains
 
@@ -275,9 +282,11 @@ def pi_loops_from_spec(spec, plant, theta: Sequence[float] | None = None) -> tup
     pid = set(getattr(spec, "pid_loops", ()))
 
     def derivative(i: int, lp) -> dict:
-        if i not in pid:
-            return {}
-        return {"kd": float(theta_arr[spec.parameter_index(i, "kd")]), "derivative_filter_s": lp.derivative_filter_s}
+        if i in pid:
+            return {"kd": float(theta_arr[spec.parameter_index(i, "kd")]), "derivative_filter_s": lp.derivative_filter_s}
+        if lp.structure != "pi":  # another law: analysed through its own error feedback
+            return {"control_law": lp.law(), "law_gains": spec.loop_gains(theta_arr, i)}
+        return {}
 
     return tuple(
         PILoop(cv_index=cv_index[lp.cv], mv_index=mv_index[lp.mv], sign=int(lp.sign),

@@ -75,7 +75,7 @@ def build_controller_step(spec: ControllerSpec, nplant: NormalizedPlant, dt_cont
     disturbance_nominals = {dist.name: dist.nominal_n for dist in p.disturbances}
     steps = []
     for i, (lp, law) in enumerate(zip(spec.loops, laws)):
-        gains = {kind: theta[spec.parameter_index(i, kind)] for kind in law.parameter_kinds}
+        gains = {kind: theta[spec.parameter_index(i, kind)] for kind in law.parameter_kinds()}
         k = cv_index[lp.cv]
         signals = LoopSignals(y_n[k], r_n[k], p.cvs[k].nominal_n, disturbances, disturbance_nominals)
         step = law.casadi_step(gains, [c[position[(i, slot)]] for slot in range(law.n_states)], signals, dt_control_s)

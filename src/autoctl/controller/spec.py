@@ -1,75 +1,80 @@
-"""The controller specification: the machine-readable form of a decentralized PI controller.
+"""The controller specification: the machine-readable form of a decentralized controller.
 
 A :class:`ControllerSpec` is what the controller-spec strategy produces and what the engine compiles.
 It fixes:
 
-* the loop ordering (CV–MV pairs) and each loop's sign convention,
-* the parameter vector ``theta`` layout, with initial values and global admissible ranges,
-* the controller-state layout (one error integrator per loop),
+* the loops (CV–MV pairs), each with its structure (``"pi"``, ``"pid"``, ...: the discriminator that
+  picks its law in :mod:`autoctl.controller.laws`), its sign convention and the law's settings,
+* the parameter vector ``theta`` layout, with initial values and global admissible ranges (each
+  loop has exactly the gains its law takes),
+* the controller-state layout (each law's states, by slot: see
+  :func:`autoctl.controller.laws.state_layout`),
 * the feedforward rules (safe expressions, see :mod:`autoctl.controller.expressions`),
 * the anti-windup scheme.
 
-The control law of loop ``i`` (CV ``c``, MV ``m``), in normalized coordinates, is::
+The laws themselves (what ``u`` a loop computes) are documented in their modules:
+:mod:`autoctl.controller.laws.pi` (``u = u_ff + sign * (Kp * e + Ki * I)``, ``Kp`` dimensionless,
+``Ki`` in 1 / model time unit) and :mod:`autoctl.controller.laws.pid` (ISA form with a ZOH-filtered
+derivative and set-point weights ``b``, ``c``). ``sign`` is the sign of the steady-state gain from
+the loop's MV to its CV, so that positive gains act in the right direction; the engine adds the
+feedforward, clips to the actuator bounds and applies the anti-windup to each law's integrator.
 
-    e     = r_n[c] - y_n[c]
-    u_cmd = u_ff_n[m] + sign * (Kp * e + Ki * I)
-    u_n[m] = clip(u_cmd, lower_n[m], upper_n[m])      # actuator bounds
-    I    += dt * e        (modified by anti-windup)
-
-with ``I`` in normalized error × seconds, ``Kp`` dimensionless and ``Ki`` in 1/s. ``sign`` is the
-sign of the steady-state gain from ``m`` to ``c`` so that positive gains act in the right direction.
-
-A loop with a ``kd`` parameter is a PID loop in the ISA form with set-point weights ``b``
-(``loop.setpoint_weight_b``, proportional) and ``c`` (``loop.setpoint_weight_c``, derivative): by
-default ``b = 1``, ``c = 0``, the derivative on the measurement (no kick on a set-point step). The
-derivative goes through a first-order filter of time constant ``Tf = loop.derivative_filter_s``,
-discretized step-invariantly (zero-order hold) on the engine's control interval ``dt``::
-
-    v      = y_n[c] - c * r_n[c]                 # what the derivative acts on (minus)
-    a      = exp(-dt / Tf)
-    D      = Kd * (v - F) / Tf                   # filtered dv/dt, normalized CV per s, times Kd
-    r_b    = r_nom + b * (r_n[c] - r_nom)            # r_nom: the CV's nominal (normalized)
-    u_cmd  = u_ff_n[m] + sign * (Kp * (r_b - y_n[c]) + Ki * I - D)
-    F     += (1 - a) * (v - F)                   # filter state, starts at the first v
-
-which is exactly the ZOH equivalent of ``Kd s / (Tf s + 1)`` acting on ``c r - y``; ``b`` weighs
-set-point moves away from the nominal operating point, so a loop at its nominal has no proportional
-offset whatever ``b`` is (bumpless). The integrator
-always integrates the full error ``e`` (the weights change the set-point response, never the loop
-gain, the margins or the steady state). ``Kd`` is in normalized MV × s per normalized CV. Loops
-without ``kd`` are PI, compiled exactly as before.
+Versions: schema 2 names each loop's ``structure`` and the spec's ``kind`` is ``"decentralized"``.
+Schema-1 specs (no ``structure``; ``kind: "decentralized_pi"`` even for PID loops; PI loops written
+with ``derivative_filter_s: null`` and default weights) are read as before: a loop is PID where it
+has a ``kd`` parameter or a derivative filter, PI otherwise.
 """
 
 from __future__ import annotations
 
-from typing import Literal
+from typing import Annotated, Any, Literal, Union
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import BaseModel, ConfigDict, Field, TypeAdapter, field_validator, model_validator
 
 from ..errors import SpecError
 from .expressions import parse_expression
-from .laws import ControlLaw, PIDLaw, PILaw, state_layout
+from .laws import LAWS, ControlLaw, LoopSpec, state_layout
+
+SCHEMA_VERSION = 2
+
+#: A spec's loop: one of the registered laws' loop models, by ``structure``.
+AnyLoop = Annotated[Union[tuple(law.loop_spec for law in LAWS.values())], Field(discriminator="structure")]
+
+#: Every gain kind a registered law takes (``kp``, ``ki``, ``kd``, ...).
+PARAMETER_KINDS = tuple(dict.fromkeys(k for law in LAWS.values() for k in law.parameter_kinds()))
 
 
 class _Model(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
 
 
-class Loop(_Model):
-    """One CV–MV pair."""
+def _legacy_structure(index: int, loop: dict, has_kd: bool) -> dict:
+    """A schema-1 loop dict with its ``structure`` (see the module docstring), or a clear error."""
+    loop = dict(loop)
+    pid = has_kd or loop.get("derivative_filter_s") is not None
+    if pid and loop.get("derivative_filter_s") is None:
+        raise ValueError(f"loops[{index}].derivative_filter_s: a loop with a kd parameter needs its derivative "
+                         "filter time constant (e.g. Td / 10 with Td = Kd / Kp)")
+    if not pid:
+        if loop.get("setpoint_weight_b", 1.0) != 1.0 or loop.get("setpoint_weight_c", 0.0) != 0.0:
+            raise ValueError(f"loops[{index}].setpoint_weight_b/c: set-point weights are for PID loops (a kd "
+                             "parameter); a PI loop keeps b = 1, c = 0")
+        for name in ("derivative_filter_s", "setpoint_weight_b", "setpoint_weight_c"):
+            loop.pop(name, None)
+    loop["structure"] = "pid" if pid else "pi"
+    return loop
 
-    cv: str
-    mv: str
-    sign: Literal[1, -1] = Field(description="sign of the steady-state gain d(cv)/d(mv)")
-    derivative_filter_s: float | None = Field(
-        default=None, gt=0, description="PID loops only: the derivative filter's time constant Tf (model time unit)"
-    )
-    setpoint_weight_b: float = Field(default=1.0, ge=0, le=1,
-                                     description="PID loops only: proportional set-point weight b (ISA form)")
-    setpoint_weight_c: float = Field(default=0.0, ge=0, le=1,
-                                     description="PID loops only: derivative set-point weight c (0: derivative "
-                                                 "on the measurement)")
+
+_LOOP = TypeAdapter(AnyLoop)
+
+
+def Loop(**fields: Any) -> LoopSpec:  # noqa: N802 (the schema-1 class name, kept for callers)
+    """A loop from schema-1 fields: PID where ``derivative_filter_s`` is given, else PI (or the
+    structure named by ``structure``)."""
+    if "structure" not in fields:
+        fields = _legacy_structure(0, fields, has_kd=False)
+    return _LOOP.validate_python(fields)
 
 
 class ParameterSpec(_Model):
@@ -77,10 +82,17 @@ class ParameterSpec(_Model):
 
     name: str
     loop: int = Field(ge=0, description="index into ControllerSpec.loops")
-    kind: Literal["kp", "ki", "kd"]
+    kind: str = Field(description="the gain kind, one the loop's law takes (PI: kp, ki; PID: kp, ki, kd)")
     initial: float
     lower: float = Field(description="global admissible lower bound")
     upper: float = Field(description="global admissible upper bound")
+
+    @field_validator("kind")
+    @classmethod
+    def _known_kind(cls, kind: str) -> str:
+        if kind not in PARAMETER_KINDS:
+            raise ValueError(f"kind {kind!r} is no law's gain; use one of {list(PARAMETER_KINDS)}")
+        return kind
 
     @model_validator(mode="after")
     def _ordered(self):
@@ -115,15 +127,35 @@ class AntiWindup(_Model):
 
 
 class ControllerSpec(_Model):
-    """A decentralized PI controller with feedforward, in normalized coordinates."""
+    """A decentralized controller (one law per loop) with feedforward, in normalized coordinates."""
 
-    schema_version: Literal[1] = 1
-    kind: Literal["decentralized_pi"] = "decentralized_pi"
-    loops: list[Loop] = Field(min_length=1)
+    schema_version: Literal[2] = SCHEMA_VERSION
+    kind: Literal["decentralized"] = "decentralized"
+    loops: list[AnyLoop] = Field(min_length=1)
     parameters: list[ParameterSpec]
     feedforward: list[FeedforwardRule] = []
     anti_windup: AntiWindup = AntiWindup()
     rationale: str = ""
+
+    @model_validator(mode="before")
+    @classmethod
+    def _read_schema_1(cls, data: Any) -> Any:
+        """Schema-1 specs: ``kind`` and version upgraded, each loop's structure named (module doc)."""
+        if not isinstance(data, dict):
+            return data
+        data = dict(data)
+        if data.get("schema_version") == 1:
+            data["schema_version"] = SCHEMA_VERSION
+        if data.get("kind") == "decentralized_pi":
+            data["kind"] = "decentralized"
+        loops, params = data.get("loops"), data.get("parameters")
+        if isinstance(loops, list):
+            kd_loops = {(p.get("loop") if isinstance(p, dict) else getattr(p, "loop", None))
+                        for p in (params if isinstance(params, list) else [])
+                        if (p.get("kind") if isinstance(p, dict) else getattr(p, "kind", None)) == "kd"}
+            data["loops"] = [_legacy_structure(i, lp, i in kd_loops) if isinstance(lp, dict) and "structure" not in lp
+                             else lp for i, lp in enumerate(loops)]
+        return data
 
     @model_validator(mode="after")
     def _layout(self):
@@ -140,20 +172,21 @@ class ControllerSpec(_Model):
             if (p.loop, p.kind) in seen:
                 raise ValueError(f"parameter {p.name}: loop {p.loop} already has a {p.kind}")
             seen.add((p.loop, p.kind))
-        missing = [(i, k) for i in range(len(self.loops)) for k in ("kp", "ki") if (i, k) not in seen]
-        if missing:
-            raise ValueError(f"parameters: missing {['%s of loop %d' % (k, i) for i, k in missing]}")
+        missing, hints = [], []
         for i, lp in enumerate(self.loops):
-            has_kd = (i, "kd") in seen
-            if has_kd and lp.derivative_filter_s is None:
-                raise ValueError(f"loops[{i}].derivative_filter_s: a loop with a kd parameter needs its derivative "
-                                 "filter time constant (e.g. Td / 10 with Td = Kd / Kp)")
-            if not has_kd and lp.derivative_filter_s is not None:
-                raise ValueError(f"loops[{i}].derivative_filter_s: set on a loop without a kd parameter; "
-                                 "add a kd parameter or remove the filter")
-            if not has_kd and (lp.setpoint_weight_b != 1.0 or lp.setpoint_weight_c != 0.0):
-                raise ValueError(f"loops[{i}].setpoint_weight_b/c: set-point weights are for PID loops (a kd "
-                                 "parameter); a PI loop keeps b = 1, c = 0")
+            kinds = LAWS[lp.structure].parameter_kinds()
+            lacking = [k for k in kinds if (i, k) not in seen]
+            missing += [f"{k} of loop {i}" for k in lacking]
+            if lacking:
+                hints.append(f"loop {i} is {lp.structure!r}, whose law takes {', '.join(kinds)}"
+                             + (" (a loop with derivative_filter_s is PID)" if lp.structure == "pid" else ""))
+            for p in self.parameters:
+                if p.loop == i and p.kind not in kinds:
+                    raise ValueError(f"parameter {p.name}: kind {p.kind!r} is not a gain of loop {i} "
+                                     f"({lp.structure!r} takes {', '.join(kinds)}); change loops[{i}].structure "
+                                     "or remove the parameter")
+        if missing:
+            raise ValueError(f"parameters: missing {missing}; " + "; ".join(hints))
         names = [p.name for p in self.parameters]
         if len(set(names)) != len(names):
             raise ValueError("parameters: names must be unique")
@@ -185,16 +218,18 @@ class ControllerSpec(_Model):
 
     @property
     def pid_loops(self) -> list[int]:
-        """Indices of the loops with derivative action (a ``kd`` parameter), in loop order."""
-        kinds = {(p.loop, p.kind) for p in self.parameters}
-        return [i for i in range(len(self.loops)) if (i, "kd") in kinds]
+        """Indices of the PID loops (``structure == "pid"``), in loop order."""
+        return [i for i, lp in enumerate(self.loops) if lp.structure == "pid"]
+
+    @property
+    def structures(self) -> list[str]:
+        """Each loop's structure (``"pi"``, ``"pid"``, ...), in loop order."""
+        return [lp.structure for lp in self.loops]
 
     @property
     def laws(self) -> list[ControlLaw]:
         """Each loop's control law (:mod:`autoctl.controller.laws`), in loop order."""
-        pid = set(self.pid_loops)
-        return [PIDLaw(lp.sign, lp.derivative_filter_s, lp.setpoint_weight_b, lp.setpoint_weight_c, cv=lp.cv, mv=lp.mv)
-                if i in pid else PILaw(lp.sign, cv=lp.cv, mv=lp.mv) for i, lp in enumerate(self.loops)]
+        return [lp.law() for lp in self.loops]
 
     def loop_gains(self, theta, loop: int) -> dict[str, float]:
         """Loop ``loop``'s gains by kind (``{"kp": ..., "ki": ...}``) at the parameter vector ``theta``."""
@@ -235,6 +270,8 @@ class ControllerSpec(_Model):
                 raise SpecError(f"loops[{i}].cv", f"{lp.cv!r} is not a CV of {plant.name}.", f"use one of {cv_names}.")
             if lp.mv not in mv_names:
                 raise SpecError(f"loops[{i}].mv", f"{lp.mv!r} is not an MV of {plant.name}.", f"use one of {mv_names}.")
+        for i, lp in enumerate(self.loops):
+            lp.check_against(plant, i)
         missing = sorted(set(cv_names) - {lp.cv for lp in self.loops})
         if missing:
             raise SpecError("loops", f"CVs {missing} have no loop.", "pair every CV with one MV.")

@@ -139,8 +139,11 @@ def tuning_box(spec, *, kp_factors=PAPER_KP_FACTORS, ki_factors=PAPER_KI_FACTORS
     from ..tuning import local_box
 
     kinds = [p.kind for p in spec.parameters]
-    # A PID loop's Kd gets the Kp factors (both scale the loop's gain): only then, so PI boxes stay as they were.
-    other = {"kd": kp_factors} if "kd" in kinds else None
+    # Each law says which factors bound a gain of its own kind (a PID's Kd: the Kp factors, both scale
+    # the loop's gain); only kinds the spec uses, so PI boxes stay as they were.
+    factors = {"kp": kp_factors, "ki": ki_factors}
+    other = {g.kind: factors[g.box_factors] for law in spec.laws for g in law.parameters
+             if g.kind in kinds and g.kind not in factors} or None
     return local_box(spec.theta_initial, kinds, spec.theta_lower, spec.theta_upper,
                      spec.parameter_names, kp_factors=kp_factors, ki_factors=ki_factors, other_factors=other)
 

@@ -355,35 +355,44 @@ def _pairing(evidence: EvidenceRecord) -> list[Any]:
     return blocks
 
 
+def _read_spec(raw: dict):
+    """The evidence's controller spec as a :class:`~autoctl.controller.spec.ControllerSpec` (schema 1
+    included), or None where it does not validate (a damaged record still gets a report)."""
+    from ..controller.spec import ControllerSpec
+
+    try:
+        return ControllerSpec.model_validate(raw) if raw else None
+    except ValidationError:
+        return None
+
+
 def _controller(evidence: EvidenceRecord) -> list[Any]:
-    spec = evidence.controller_spec or {}
+    raw = evidence.controller_spec or {}
+    spec = _read_spec(raw)
     blocks: list[Any] = [_Heading(2, "Controller structure")]
-    blocks.append(_Paragraph(f"Kind `{spec.get('kind', 'decentralized_pi')}`, in normalized coordinates: "
+    kind = spec.kind if spec is not None else raw.get("kind", "decentralized")
+    blocks.append(_Paragraph(f"Kind `{kind}` (one control law per loop), in normalized coordinates: PI loops "
                              "`u = u_ff + sign · (Kp · e + Ki · ∫e dt)`, clipped to the actuator bounds."))
-    loops = spec.get("loops") or []
-    pid = [lp for lp in loops if lp.get("derivative_filter_s") is not None]
-    if pid:
+    if spec is not None and "pid" in spec.structures:
         blocks.append(_Paragraph("PID loops (ISA form): `u = u_ff + sign · (Kp · (r_b − y) + Ki · ∫e dt − Kd · D)`, "
                                  "`r_b = r_nom + b · (r − r_nom)`, `D` the derivative of `y − c · r` through the "
                                  "filter `1 / (Tf · s + 1)`."))
-
-    def structure(lp) -> str:
-        if lp.get("derivative_filter_s") is None:
-            return "PI"
-        return (f"PID (Tf {_model_time(evidence, lp['derivative_filter_s'])}, b {_n(lp.get('setpoint_weight_b', 1.0))}, "
-                f"c {_n(lp.get('setpoint_weight_c', 0.0))})")
-
+    unit = evidence.time_unit or (evidence.plant or {}).get("time_unit") or "s"
+    # Each loop's structure as its spec names it, described by its law (controller/laws).
+    described = [lp.law().describe(unit) for lp in spec.loops] if spec is not None else [
+        str(lp.get("structure", "?")).upper() for lp in raw.get("loops") or []]
+    loops = raw.get("loops") or []
     if loops:
         blocks.append(_Table(("Loop", "CV", "MV", "Sign", "Structure"), tuple(
-            (str(i), lp.get("cv", "?"), lp.get("mv", "?"), f"{int(lp.get('sign', 1)):+d}", structure(lp))
-            for i, lp in enumerate(loops, start=1)), numeric=(0, 3)))
+            (str(i), lp.get("cv", "?"), lp.get("mv", "?"), f"{int(lp.get('sign', 1)):+d}", text)
+            for i, (lp, text) in enumerate(zip(loops, described), start=1)), numeric=(0, 3)))
     generate = next((st for st in evidence.stages or [] if st.name == "generate"), None)
     reasons = (generate.summary.get("controller_structure") if generate is not None else None) or []
     if reasons:
         blocks.append(_Paragraph("**Why each structure:**"))
         blocks.append(_Bullets(tuple(f"{r.get('cv', '?')}: {str(r.get('structure', 'pi')).upper()}: {r.get('reason', '')}"
                                      for r in reasons)))
-    ff = spec.get("feedforward") or []
+    ff = raw.get("feedforward") or []
     if ff:
         blocks.append(_Paragraph("**Feedforward rules:**"))
         rows = tuple((r.get("mv", "?"), f"`{r.get('expression', '')}`", r.get("coordinates", "physical"),
@@ -391,7 +400,7 @@ def _controller(evidence: EvidenceRecord) -> list[Any]:
         blocks.append(_Table(("MV", "Expression", "Coordinates", "Description"), rows, numeric=()))
     else:
         blocks.append(_Paragraph("**Feedforward:** none."))
-    aw = spec.get("anti_windup") or {}
+    aw = raw.get("anti_windup") or {}
     kind = aw.get("kind", "none") if isinstance(aw, dict) else str(aw)
     text = f"**Anti-windup:** `{kind}`"
     if isinstance(aw, dict) and aw.get("tracking_time_s") is not None:
@@ -399,8 +408,8 @@ def _controller(evidence: EvidenceRecord) -> list[Any]:
     elif kind == "back_calculation":
         text += ", tracking time Ti = Kp/Ki per loop"
     blocks.append(_Paragraph(text + "."))
-    if spec.get("rationale"):
-        blocks.append(_Paragraph(f"**Rationale:** {spec['rationale']}"))
+    if raw.get("rationale"):
+        blocks.append(_Paragraph(f"**Rationale:** {raw['rationale']}"))
     return blocks
 
 

@@ -1,11 +1,13 @@
-"""The controller-spec strategy: loops, signs, PI parameters, feedforward and anti-windup.
+"""The controller-spec strategy: loops (each with its structure), signs, gains, feedforward and anti-windup.
 
 Everything about the controller-spec piece lives here: the task (``controller_strategy.py``
 exporting ``build_controller_spec(ctx, pairing)``), the result model
 (:class:`~autoctl.controller.spec.ControllerSpec`), the semantic rules (fit to the plant, agreement
 with the validated pairing, loop signs consistent with the probed gains), and the templates
-``templates/controller_spec.md.j2`` and ``templates/controller_spec.py.j2`` (decentralized PI with
-static feedforward by steady-state inversion; the paper's or a SIMC initial preset).
+``templates/controller_spec.md.j2`` and ``templates/controller_spec.py.j2`` (decentralized PI, or PID
+where a channel needs it, with static feedforward by steady-state inversion; the paper's, a SIMC or
+the auto initial preset). Both name each loop's ``structure`` (schema 2 of the spec); a module that
+leaves it out still validates (the schema-1 reading of :mod:`autoctl.controller.spec`).
 """
 
 from __future__ import annotations

@@ -27,14 +27,15 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from .base import CasadiLawStep, ControlLaw, LawParameter, LoopSignals, Matrices
-from .pi import PILaw
-from .pid import PIDLaw
+from .base import CasadiLawStep, ControlLaw, LawParameter, LoopSignals, LoopSpec, Matrices
+from .pi import PILaw, PILoopSpec
+from .pid import PIDLaw, PIDLoopSpec
 
 #: Every loop law by its structure name (the spec's loop discriminator).
-LAWS: dict[str, type[ControlLaw]] = {PILaw.structure: PILaw, PIDLaw.structure: PIDLaw}
+LAWS: dict[str, type[ControlLaw]] = {law.structure: law for law in (PILaw, PIDLaw)}
 
-__all__ = ["CasadiLawStep", "ControlLaw", "LAWS", "LawParameter", "LoopSignals", "Matrices", "PIDLaw", "PILaw",
+__all__ = ["CasadiLawStep", "ControlLaw", "LAWS", "LawParameter", "LoopSignals", "LoopSpec", "Matrices", "PIDLaw",
+           "PIDLoopSpec", "PILaw", "PILoopSpec",
            "decentralized_feedback", "law_class", "state_layout"]
 
 

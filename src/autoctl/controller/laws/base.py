@@ -31,9 +31,10 @@ import math
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Any, ClassVar
+from typing import Any, ClassVar, Literal
 
 import numpy as np
+from pydantic import BaseModel, ConfigDict, Field
 
 
 @dataclass(frozen=True)
@@ -107,6 +108,28 @@ class Matrices:
         return tuple(range(self.A.shape[0])) if self.slots is None else self.slots
 
 
+class LoopSpec(BaseModel):
+    """One CV–MV pair of a :class:`~autoctl.controller.spec.ControllerSpec` and its fixed law settings.
+
+    Each law module subclasses it with ``structure: Literal["<name>"]`` (the discriminator of the
+    spec's loops) and the law's settings, and returns its law from :meth:`law`.
+    """
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    cv: str
+    mv: str
+    sign: Literal[1, -1] = Field(description="sign of the steady-state gain d(cv)/d(mv)")
+
+    def law(self) -> "ControlLaw":
+        raise NotImplementedError
+
+    def check_against(self, plant, index: int) -> None:
+        """Law-specific checks against the plant (a ``PlantContract``; ``index`` is the loop's place in
+        the spec, for the error's field name); raise :class:`~autoctl.errors.SpecError`. The pair
+        itself is checked by the spec."""
+
+
 class ControlLaw(ABC):
     """One loop's control law (see the module docstring). Subclasses set the class attributes."""
 
@@ -118,6 +141,8 @@ class ControlLaw(ABC):
     state_prefixes: ClassVar[tuple[str, ...]]
     #: whether :meth:`initial_state` reads the first measurement (else the states start at zero)
     starts_from_measurement: ClassVar[bool] = False
+    #: the spec's loop model for this law (a :class:`LoopSpec` subclass)
+    loop_spec: ClassVar[type[LoopSpec]]
 
     def __init__(self, sign: int, cv: str = "y", mv: str = "u") -> None:
         if sign not in (1, -1):
@@ -125,9 +150,9 @@ class ControlLaw(ABC):
         self.sign, self.cv, self.mv = int(sign), cv, mv
 
     # ----------------------------------------------------------------- layout
-    @property
-    def parameter_kinds(self) -> tuple[str, ...]:
-        return tuple(p.kind for p in self.parameters)
+    @classmethod
+    def parameter_kinds(cls) -> tuple[str, ...]:
+        return tuple(p.kind for p in cls.parameters)
 
     @property
     def state_names(self) -> list[str]:

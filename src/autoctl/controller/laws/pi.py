@@ -11,12 +11,23 @@ Sampled: ``C(z) = Kp + Ki dt / (z - 1)``; continuous: ``C(s) = Kp + Ki / s``.
 
 from __future__ import annotations
 
+from typing import Literal
+
 import numpy as np
 
-from .base import CasadiLawStep, ControlLaw, LawParameter, Matrices
+from .base import CasadiLawStep, ControlLaw, LawParameter, LoopSpec, Matrices
 
 KP = LawParameter("kp", "Kp", "normalized MV per normalized CV", box_factors="kp", log_scale=False)
 KI = LawParameter("ki", "Ki", "1 / model time unit", box_factors="ki", log_scale=True)
+
+
+class PILoopSpec(LoopSpec):
+    """A PI loop of a controller spec (no settings beyond the pair and its sign)."""
+
+    structure: Literal["pi"] = "pi"
+
+    def law(self) -> "PILaw":
+        return PILaw(self.sign, cv=self.cv, mv=self.mv)
 
 
 class PILaw(ControlLaw):
@@ -25,6 +36,7 @@ class PILaw(ControlLaw):
     structure = "pi"
     parameters = (KP, KI)
     state_prefixes = ("I",)
+    loop_spec = PILoopSpec
 
     def casadi_step(self, gains, states, signals, dt):
         y, r = signals.y, signals.r

@@ -16,14 +16,31 @@ state. ``Kd`` is in normalized MV x model time unit per normalized CV; ``Tf`` in
 from __future__ import annotations
 
 import math
+from typing import Literal
 
 import numpy as np
+from pydantic import Field
 
-from .base import CasadiLawStep, ControlLaw, LawParameter, Matrices
+from .base import CasadiLawStep, ControlLaw, LawParameter, LoopSpec, Matrices
 from .pi import KI, KP
 
 KD = LawParameter("kd", "Kd", "normalized MV x model time unit per normalized CV", box_factors="kp",
                   log_scale=True)
+
+
+class PIDLoopSpec(LoopSpec):
+    """A PID loop of a controller spec: the derivative filter and the ISA set-point weights."""
+
+    structure: Literal["pid"] = "pid"
+    derivative_filter_s: float = Field(gt=0, description="the derivative filter's time constant Tf (model time "
+                                                         "unit), e.g. Td / 10 with Td = Kd / Kp")
+    setpoint_weight_b: float = Field(default=1.0, ge=0, le=1, description="proportional set-point weight b")
+    setpoint_weight_c: float = Field(default=0.0, ge=0, le=1,
+                                     description="derivative set-point weight c (0: derivative on the measurement)")
+
+    def law(self) -> "PIDLaw":
+        return PIDLaw(self.sign, self.derivative_filter_s, self.setpoint_weight_b, self.setpoint_weight_c,
+                      cv=self.cv, mv=self.mv)
 
 
 class PIDLaw(ControlLaw):
@@ -33,6 +50,7 @@ class PIDLaw(ControlLaw):
     parameters = (KP, KI, KD)
     state_prefixes = ("I", "F")
     starts_from_measurement = True
+    loop_spec = PIDLoopSpec
 
     def __init__(self, sign: int, derivative_filter_s: float, setpoint_weight_b: float = 1.0,
                  setpoint_weight_c: float = 0.0, cv: str = "y", mv: str = "u") -> None:
