@@ -63,12 +63,15 @@ def package_graph() -> nx.DiGraph:
     return graph
 
 
+def _cycles(graph: nx.DiGraph) -> list[str]:
+    """Each cycle of ``graph`` as ``a -> b -> a  (where each edge is imported)``."""
+    return [" -> ".join(c + [c[0]]) + "  (" + ", ".join(graph.edges[a, b]["where"] for a, b in zip(c, c[1:] + c[:1]))
+            + ")" for c in nx.simple_cycles(graph)]
+
+
 def test_no_cycle_between_packages():
-    graph = package_graph()
-    cycles = list(nx.simple_cycles(graph))
-    described = [" -> ".join(c + [c[0]]) + "  (" + ", ".join(
-        graph.edges[a, b]["where"] for a, b in zip(c, c[1:] + c[:1])) + ")" for c in cycles]
-    assert not cycles, "package import cycles:\n" + "\n".join(described)
+    cycles = _cycles(package_graph())
+    assert not cycles, "package import cycles:\n" + "\n".join(cycles)
 
 
 def test_the_layers_point_down():
@@ -97,3 +100,44 @@ def test_no_function_in_orchestration_is_over_80_lines(path):
     long = [(node.name, node.end_lineno - node.lineno + 1) for node in ast.walk(tree)
             if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)) and node.end_lineno - node.lineno + 1 > 80]
     assert not long, long
+
+
+def module_graph() -> nx.DiGraph:
+    """Module -> module edges (``from .x import name`` resolves to the module ``x``), lazy imports included."""
+    modules = {_module_name(path) for path in SRC.rglob("*.py")}
+    graph = nx.DiGraph()
+    for path in sorted(SRC.rglob("*.py")):
+        source = _module_name(path)
+        graph.add_node(source)
+        for target, line, _ in _imports(path):
+            if not target.startswith("autoctl."):
+                continue
+            while target not in modules and "." in target:
+                target = target.rsplit(".", 1)[0]
+            # A module's own package (its __init__) is where it is imported from, not a dependency.
+            if target != source and not source.startswith(target + "."):
+                graph.add_edge(source, target, where=f"{path.relative_to(SRC)}:{line}")
+    return graph
+
+
+def test_no_cycle_between_modules():
+    """Within a package too (campaign/adapter.py <-> campaign/spec.py was one, through a lazy import)."""
+    cycles = _cycles(module_graph())
+    assert not cycles, "module import cycles:\n" + "\n".join(cycles)
+
+
+def test_control_laws_are_the_bottom_of_the_controller():
+    """controller/laws imports nothing of autoctl but errors: the engine, the spec, the analyses and the
+    export build on it, so a law never reaches a plant, a simulation or an analysis."""
+    graph = module_graph()
+    laws = [m for m in graph if m == "autoctl.controller.laws" or m.startswith("autoctl.controller.laws.")]
+    assert laws, "controller/laws is missing"
+    for module in laws:
+        for target in graph.successors(module):
+            assert target.startswith("autoctl.controller.laws") or target == "autoctl.errors", (
+                f"{module} imports {target} ({graph.edges[module, target]['where']})")
+    users = {"autoctl.controller.pi", "autoctl.controller.spec", "autoctl.analysis.robustness",
+             "autoctl.analysis.loop_targets", "autoctl.analysis.loop_design", "autoctl.analysis.loop_stability"}
+    for module in users:
+        assert any(t.startswith("autoctl.controller.laws") for t in graph.successors(module)), (
+            f"{module} no longer takes its control law from controller/laws")

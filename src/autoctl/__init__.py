@@ -39,6 +39,22 @@ _EXPORTS = {
     "Campaign": "autoctl.campaign.spec",
     "load_campaign": "autoctl.campaign.spec",
     "run_campaign": "autoctl.campaign.execution",
+    # what users write or read: goals, their own backend, the result and margin types, the laws
+    "DesignGoals": "autoctl.goals.spec",
+    "GoalVerdict": "autoctl.goals.verdicts",
+    "Backend": "autoctl.backends.base",
+    "GenerationRequest": "autoctl.backends.base",
+    "GenerationResponse": "autoctl.backends.base",
+    "TokenUsage": "autoctl.backends.base",
+    "RobustnessResult": "autoctl.analysis.robustness",
+    "LoopMargins": "autoctl.analysis.robustness",
+    "MarginRequirements": "autoctl.analysis.robustness",
+    "ControlLaw": "autoctl.controller.laws",
+    "check_strategy": "autoctl.conformance",
+    "check_backend": "autoctl.conformance",
+    "ConformanceError": "autoctl.errors",
+    "AutoctlError": "autoctl.errors",
+    "UserInputError": "autoctl.errors",
 }
 
 __all__ = sorted(_EXPORTS) + ["__version__"]

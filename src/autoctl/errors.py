@@ -95,6 +95,22 @@ class GenerationError(AutoctlError):
     """A generation task exhausted its repair budget without a valid artifact."""
 
 
+class ConformanceError(AutoctlError):
+    """A plug-in (strategy, backend) breaks a contract :mod:`autoctl.conformance` checks.
+
+    Args:
+        check: the check's name (``"check_task"``), so the failing contract is found by name.
+        problem: what the plug-in does and what the contract asks.
+    """
+
+    def __init__(self, check: str, problem: str) -> None:
+        self.check, self.problem = check, problem
+        super().__init__(f"{check}: {problem}")
+
+    def __reduce__(self):
+        return (type(self), (self.check, self.problem))
+
+
 class BackendError(AutoctlError):
     """A backend failed to answer (transport error, provider error, exhausted retries)."""
 

@@ -286,7 +286,7 @@ def _resolve(base_dir: str | Path, path: str | Path) -> Path:
 def _check_levels(campaign: Campaign, entry: DesignEntry | None = None, where: str = "") -> None:
     """Presets and backends are checked by the library's own code, so a new one is known at once."""
     from ..backends.registry import resolve_backend
-    from .adapter import check_design_config
+    from .design_config import check_design_config
 
     presets = [(f"{where}.preset", entry.preset)] if entry else [(f"presets[{i}]", p) for i, p in enumerate(campaign.presets)]
     backends = [(f"{where}.backend", entry.backend)] if entry else [(f"backends[{i}]", b) for i, b in enumerate(campaign.backends)]
@@ -309,7 +309,7 @@ def _check_levels(campaign: Campaign, entry: DesignEntry | None = None, where: s
 
 def _check_design_options(campaign: Campaign, entry: DesignEntry, n_loops: int, where: str | None) -> None:
     """design()'s own validation of the options every design gets, the budget against the loop count."""
-    from .adapter import check_design_config
+    from .design_config import check_design_config
 
     options = {**campaign.design_options, "preset": entry.preset, "seed": entry.seed}
     if entry.budget is not None:
