@@ -90,7 +90,7 @@ def test_decentralized_feedback_places_each_law_by_slot_and_channel():
 
 def test_the_registry_names_its_laws():
     assert LAWS["pi"] is PILaw and law_class("pid") is PIDLaw
-    with pytest.raises(KeyError, match="known: \\['pi', 'pid'"):
+    with pytest.raises(KeyError, match="no control law 'mpc'; known: \\[.*'pid'"):
         law_class("mpc")
     with pytest.raises(ValueError, match="derivative_filter_s"):
         PIDLaw(1, 0.0)
