@@ -211,6 +211,26 @@ def test_a_damaged_log_resumes_to_the_uninterrupted_result(gas_run, tmp_path, ca
         assert summary["resumed_from"] == SHORT["budget"]  # the records after the garbage were kept
 
 
+def test_a_resume_takes_the_recorded_rounds_and_refuses_a_forged_one(gas_run, tmp_path, cache_dir):
+    """tuner_steps.jsonl holds every BO round; the last covered round is always recomputed on resume."""
+    import shutil
+
+    from autoctl.orchestration.resume import step_log
+    from autoctl.tuning.steps import TunerStep
+
+    steps = step_log(gas_run.out_dir).read()
+    assert [s.index for s in steps] == [0, 1, 2] and all(s.intact() for s in steps)
+    out = Path(shutil.copytree(gas_run.out_dir, tmp_path / "run"))
+    log = step_log(out)
+    readout = log.inspect()
+    forged = steps[-1].model_copy(update={"proposal": [[0.5] * 4]})
+    forged = forged.model_copy(update={"sha256": TunerStep.digest(forged.hyperparameters, forged.shapes,
+                                                                   forged.proposal)})
+    log.start(readout.configuration_sha256, [*steps[:-1], forged])  # re-chained: only recomputing can tell
+    with pytest.raises(UserInputError, match="BO round 2"):
+        autoctl.design(GAS_PREHEATER, out_dir=out, cache_dir=cache_dir, seed=3, **SHORT)
+
+
 def test_a_changed_configuration_is_refused_and_fresh_moves_the_old_run_aside(gas_run, tmp_path, cache_dir):
     import shutil
 

@@ -231,13 +231,16 @@ def _goal_driven_structure(linear, i: int, j: int, dt: float, targets, time_unit
 
 
 def tune_to_goals(evaluator: GoalEvaluator, box, config, *, history=(), on_evaluation=None, trust_region=None,
-                  global_bounds=None):
-    """Constrained BO of J subject to every measured goal (see :mod:`autoctl.tuning.constrained`)."""
+                  global_bounds=None, **resume):
+    """Constrained BO of J subject to every measured goal (see :mod:`autoctl.tuning.constrained`).
+
+    ``resume``: the recorded BO rounds (``steps``, ``on_step``, ``verify``) as for :func:`autoctl.tuning.tune`.
+    """
     from ..tuning.constrained import tune_constrained
 
     return tune_constrained(evaluator.constrained_objective, box, config, labels=evaluator.constraint_labels,
                             history=history, on_evaluation=on_evaluation, trust_region=trust_region,
-                            global_bounds=global_bounds)
+                            global_bounds=global_bounds, **resume)
 
 
 class _Summaries(Mapping):
@@ -278,9 +281,9 @@ class GoalRun:
     def evaluations(self) -> Mapping:
         return _Summaries(self.evaluator)
 
-    def tune(self, box, config, *, history=(), on_evaluation=None, trust_region=None, global_bounds=None):
+    def tune(self, box, config, *, history=(), on_evaluation=None, trust_region=None, global_bounds=None, **resume):
         self.constrained = tune_to_goals(self.evaluator, box, config, history=history, on_evaluation=on_evaluation,
-                                         trust_region=trust_region, global_bounds=global_bounds)
+                                         trust_region=trust_region, global_bounds=global_bounds, **resume)
         return self.constrained.tuning
 
     def stage_summary(self) -> dict:

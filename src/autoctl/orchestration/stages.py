@@ -56,7 +56,7 @@ from ..strategies.base import DesignOptions, merge_strategies
 from ..progress import ProgressSink, as_sink
 from ..runfolder import EvaluationLog, check_out_dir
 from ..tuning.box import PAPER_KI_FACTORS, PAPER_KP_FACTORS
-from . import assessment, folder
+from . import assessment, folder, resume
 from .config import DesignConfig
 from .time_plan import TimePlan, plan_time_scales, plant_analysis
 
@@ -342,6 +342,7 @@ def tune(loaded: Loaded, configured: Configured, engine: ClosedLoopEngine, confi
     folder.write_run_file(loaded.out_dir, folder.run_options(config, loaded.plant.source_sha256, loaded.backend.name),
                           configured.configuration, configured.configuration_sha256)
     log = EvaluationLog(loaded.out_dir / "evaluations.jsonl")
+    steps, step_log = resume.recorded_steps(loaded.out_dir, configured.configuration_sha256, history, sink)
     details: dict[bytes, Any] = {}  # the engine's evaluation of each θ, to complete the tuner's record
 
     screen = configured.margin_screen
@@ -373,12 +374,14 @@ def tune(loaded: Loaded, configured: Configured, engine: ClosedLoopEngine, confi
     goal_run = None
     if loaded.goals is None:
         result = run_tuner(objective, configured.box, configured.tuning, history=history, on_evaluation=on_evaluation,
-                           trust_region=configured.trust_region, global_bounds=bounds)
+                           trust_region=configured.trust_region, global_bounds=bounds, steps=steps,
+                           on_step=step_log.append)
     else:
         goal_run = goal_stage.GoalRun.start(loaded.goals, engine, config.frequency_analyzer, _stage_note(stages))
         details = goal_run.evaluations  # the goal evaluator simulates each θ; its summaries complete the records
         result = goal_run.tune(configured.box, configured.tuning, history=history, on_evaluation=on_evaluation,
-                               trust_region=configured.trust_region, global_bounds=bounds)
+                               trust_region=configured.trust_region, global_bounds=bounds, steps=steps,
+                               on_step=step_log.append)
     record_stage(stages, loaded.out_dir, "optimize", t0, {
         "evaluations": len(result.records), "resumed_from": len(history), "best_objective": result.best_J,
         "best_index": result.best_index, "failures": sum(r.failed for r in records),

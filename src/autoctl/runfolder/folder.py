@@ -26,7 +26,7 @@ from ..errors import RunFolderError
 
 FIELD = "out_dir (--out)"
 
-RUN_FILES = ("run.json", "evaluations.jsonl", "evidence.json", "trajectories.npz", "generation.json", "stages",
+RUN_FILES = ("run.json", "evaluations.jsonl", "tuner_steps.jsonl", "evidence.json", "trajectories.npz", "generation.json", "stages",
              "generated", "report")
 """What belongs to one run (the artifact cache ``cache/`` does not: it is keyed and shared)."""
 

@@ -68,6 +68,7 @@ from ..errors import UserInputError
 from ..evidence.record import EvaluationRecord
 from .box import ParameterBox
 from .schedule import PHASES, TuningConfig, design_points
+from .steps import TunerStep, rounds_to_verify
 from .trust_region import BoxMove, TrustRegionConfig, face_positions, trust_region_step
 
 __all__ = ["EvaluationRecord", "TuningResult", "evaluate_objective", "tune"]
@@ -159,6 +160,9 @@ def tune(
     on_evaluation: Callable[[EvaluationRecord], None] | None = None,
     trust_region: TrustRegionConfig | None = None,
     global_bounds: tuple[Sequence[float], Sequence[float]] | None = None,
+    steps: Sequence[TunerStep] = (),
+    on_step: Callable[[TunerStep], None] | None = None,
+    verify: str | Iterable[int] = "log",
 ) -> TuningResult:
     """Minimize ``objective`` over ``box`` with the schedule and settings in ``config``.
 
@@ -176,6 +180,13 @@ def tune(
             keeps ``box`` fixed. The number of evaluations is the same either way.
         global_bounds: ``(lower, upper)`` the moved box must stay inside (the controller's
             admissible range), physical units; default unbounded.
+        steps: the :class:`~autoctl.tuning.steps.TunerStep` records of the interrupted run's BO
+            rounds, in order. A recorded round that the history covers is taken from its record
+            instead of recomputed, except the rounds ``verify`` names (see
+            :func:`~autoctl.tuning.steps.rounds_to_verify`), which must reproduce it exactly.
+        on_step: called with the :class:`TunerStep` of each BO round not already in ``steps``.
+        verify: which recorded rounds a resume recomputes: ``"log"`` (the last and a random
+            ``log2`` sample), ``"all"``, or round numbers.
 
     Returns:
         a :class:`TuningResult` with ``config.total_evaluations(box.dim)`` records.
@@ -214,6 +225,7 @@ def tune(
         raise UserInputError("global_bounds", f"must be two length-{box.dim} sequences that contain the box.")
 
     run = _Run(objective, box, config, past, on_evaluation, trust_region, (lower_g, upper_g))
+    run.attach_steps(steps, on_step, verify)
     with _torch_threads(config.n_threads):
         run.execute()
     return run.result()
@@ -287,7 +299,19 @@ class _Run:
         self.objective_time_s = 0.0
         self.hyperparameters: dict | None = None  # warm start for the next fit
         self.force_fit = False
+        self.steps: list[TunerStep] = []
+        self.on_step: Callable[[TunerStep], None] | None = None
+        self.verified_rounds: frozenset[int] = frozenset()
         self.started = time.perf_counter()
+
+    def attach_steps(self, steps: Sequence[TunerStep], on_step, verify) -> None:
+        """The recorded BO rounds of an interrupted run, and which of those the history covers to recompute."""
+        self.steps = list(steps)
+        if on_step is not None and not callable(on_step):
+            raise UserInputError("on_step", "must be callable or None.")
+        self.on_step = on_step
+        covered = max(0, math.ceil((len(self.past) - self.config.n_design(self.box.dim)) / self.config.q))
+        self.verified_rounds = rounds_to_verify(min(covered, len(self.steps)), verify)
 
     # -- evaluation -----------------------------------------------------------------------------
 
@@ -417,16 +441,47 @@ class _Run:
         import torch
 
         cfg = self.config
+        recorded = self.steps[step] if step < len(self.steps) else None
+        fit = step % cfg.refit_every == 0 or self.force_fit
+        if recorded is not None and len(self.records) < len(self.past) and step not in self.verified_rounds:
+            # A round the history covers, taken from its record: its proposal is checked against the
+            # logged theta in evaluate(), its hyperparameters are the next round's warm start.
+            self._check_step(recorded, recorded, step, fit, check_content=False)
+            self.hyperparameters, self.force_fit = recorded.state(), False
+            return np.asarray(recorded.proposal, dtype=float).reshape(q, self.box.dim)
         with torch.random.fork_rng():
             torch.manual_seed(_step_seed(cfg.seed, step))
             t0 = time.perf_counter()
-            model, best_f = self._fit(fit=step % cfg.refit_every == 0 or self.force_fit)
+            model, best_f = self._fit(fit=fit)
             self.force_fit = False
             t1 = time.perf_counter()
             candidates = self._maximize_acquisition(model, best_f, q, step)
             self.fit_time_s += t1 - t0
             self.acquisition_time_s += time.perf_counter() - t1
+        if recorded is not None or self.on_step is not None:
+            made = TunerStep.build(step, len(self.records), fit, self.hyperparameters, candidates)
+            if recorded is not None:
+                self._check_step(made, recorded, step, fit, check_content=True)
+            elif self.on_step is not None:
+                self.on_step(made)
         return candidates
+
+    def _check_step(self, made: TunerStep, recorded: TunerStep, step: int, fit: bool, *, check_content: bool) -> None:
+        """A recorded round must be the one this run makes at this point (and, recomputed, reproduce it)."""
+        problem = None
+        if recorded.index != step or recorded.evaluations_before != len(self.records) or recorded.refit != fit:
+            problem = "was recorded at another point of the schedule"
+        elif not recorded.intact():
+            problem = "does not match its own hash (the record was edited)"
+        elif check_content and made.sha256 != recorded.sha256:
+            problem = "is not what this run recomputes from the evaluations before it"
+        if problem is not None:
+            raise UserInputError(
+                f"steps[{step}]", f"the recorded BO round {step} {problem}: the history does not belong to this "
+                "configuration.",
+                "resume with the same box, TuningConfig (seed included) and objective as the interrupted run, "
+                "or start over (design(..., resume=False) / autoctl design --fresh).",
+            )
 
     def _surrogate_targets(self) -> tuple[np.ndarray, float]:
         """``n x m`` training targets (column 0 the objective, to maximize) and the incumbent ``best_f``.

@@ -29,6 +29,7 @@ from ..errors import UserInputError
 from .bo import EvaluationRecord, TuningResult, _parse_history, _Run, _sanitized, _step_seed, _torch_threads
 from .box import ParameterBox
 from .schedule import TuningConfig
+from .steps import TunerStep
 from .trust_region import BoxMove, TrustRegionConfig, face_positions, trust_region_step
 
 __all__ = ["ConstrainedTuningResult", "tune_constrained"]
@@ -101,6 +102,9 @@ def tune_constrained(
     on_evaluation: Callable[[EvaluationRecord], None] | None = None,
     trust_region: TrustRegionConfig | None = None,
     global_bounds: tuple[Sequence[float], Sequence[float]] | None = None,
+    steps: Sequence[TunerStep] = (),
+    on_step: Callable[[TunerStep], None] | None = None,
+    verify: str | Iterable[int] = "log",
 ) -> ConstrainedTuningResult:
     """Minimize ``J`` over ``box`` subject to ``slack_i(theta) <= 0`` for every label.
 
@@ -111,6 +115,7 @@ def tune_constrained(
         on_evaluation: called with each new record, its ``constraints`` (the slacks) filled in.
         trust_region, global_bounds: as for :func:`~autoctl.tuning.bo.tune`; the box is re-centred on
             the constrained incumbent (lowest feasible J, else least violation), not on the lowest J.
+        steps, on_step, verify: the recorded BO rounds of a resume, as for :func:`~autoctl.tuning.bo.tune`.
     """
     if not isinstance(box, ParameterBox):
         raise UserInputError("box", f"must be a ParameterBox, got {type(box).__name__}.")
@@ -133,6 +138,7 @@ def tune_constrained(
         global_bounds = ((-np.inf,) * box.dim, (np.inf,) * box.dim)
     bounds = tuple(np.asarray(b, float).reshape(-1) for b in global_bounds)
     run = _ConstrainedRun(objective, box, config, past, past_slacks, labels, on_evaluation, trust_region, bounds)
+    run.attach_steps(steps, on_step, verify)
     with _torch_threads(config.n_threads):
         run.execute()
     return run.constrained_result()

@@ -38,7 +38,7 @@ import numpy as np
 from ..errors import UserInputError
 from .box import ParameterBox
 
-__all__ = ["PHASES", "Design", "TuningConfig", "design_points"]
+__all__ = ["PHASES", "Design", "TuningConfig", "batch_settings", "design_points"]
 
 #: The phases of a run, in the order they happen.
 PHASES = ("initial", "seed", "mesh", "bo")
@@ -186,3 +186,24 @@ def design_points(box: ParameterBox, config: TuningConfig) -> Design:
     theta_arr = np.array(thetas, dtype=float).reshape(len(thetas), d)
     z = np.clip(box.to_unit(theta_arr), 0.0, 1.0)
     return Design(z, theta_arr, tuple(phases))
+
+
+#: The auto preset's batch: BO candidates per round, and rounds between two hyperparameter fits.
+#: Chosen by ``bench/bench_tuner_batch.py`` on every example plant (see docs/benchmarks.md).
+AUTO_BATCH_SIZE = 4
+AUTO_REFIT_EVERY = 1
+
+
+def batch_settings(dim: int) -> dict:
+    """:class:`TuningConfig` overrides of the ``auto`` preset for ``dim`` parameters: a batch per round.
+
+    An evaluation of these closed loops costs milliseconds, a BO round (a surrogate fit and an
+    acquisition optimization) a few hundred; so each round proposes ``AUTO_BATCH_SIZE`` candidates
+    together (qLogEI), which cuts the rounds -- and the fits -- by that factor for the same number of
+    evaluations. The acquisition optimizer is sized to the joint ``q x dim`` search space: a restart
+    per two parameters (at least 2, at most 8), from 32 raw samples per parameter.
+    """
+    q = AUTO_BATCH_SIZE
+    return {"q": q, "refit_every": AUTO_REFIT_EVERY, "num_restarts": int(min(8, max(2, dim // 2))),
+            "raw_samples": int(min(1024, 32 * dim * q)), "mc_samples": 128}
+
