@@ -18,7 +18,7 @@ from ..simulation.engine import EngineSettings
 from ..strategies.base import DesignOptions
 from ..strategies.controller_spec import PAPER_KI, PAPER_KP
 from ..tuning.box import PAPER_KI_FACTORS, PAPER_KP_FACTORS
-from ..tuning.schedule import TuningConfig
+from ..tuning.schedule import TuningConfig, batch_settings
 
 #: The CLI flag of each option that has one, so an error names what the user typed in either form.
 CLI_FLAGS = {"out_dir": "--out", "preset": "--preset", "seed": "--seed", "budget": "--budget", "n_mesh": "--n-mesh",
@@ -171,8 +171,13 @@ class DesignConfig(BaseModel):
         if self.budget is not None and "n_bo_evaluations" in extra:
             raise UserInputError("tuning_options.n_bo_evaluations", "is set together with budget.",
                                  "set the budget (total evaluations) or n_bo_evaluations, not both.")
+        # The auto preset proposes a batch per BO round (schedule.batch_settings); the paper preset keeps
+        # the paper's one-at-a-time schedule. A q or tuning option the user set wins either way.
+        batch = batch_settings(dim) if self.preset == "auto" else {}
+        q = self.q if "q" in self.model_fields_set else batch.pop("q", self.q)
+        batch.pop("q", None)
         try:
-            base = TuningConfig(n_mesh=self.n_mesh, q=self.q, seed=self.seed, **extra)
+            base = TuningConfig(n_mesh=self.n_mesh, q=q, seed=self.seed, **{**batch, **extra})
         except TypeError as exc:
             raise UserInputError("tuning_options", str(exc), "set n_mesh, q and seed as design options.") from None
         if self.budget is None:

@@ -198,12 +198,10 @@ def batch_settings(dim: int) -> dict:
     """:class:`TuningConfig` overrides of the ``auto`` preset for ``dim`` parameters: a batch per round.
 
     An evaluation of these closed loops costs milliseconds, a BO round (a surrogate fit and an
-    acquisition optimization) a few hundred; so each round proposes ``AUTO_BATCH_SIZE`` candidates
+    acquisition optimization) hundreds; so each round proposes ``AUTO_BATCH_SIZE`` candidates
     together (qLogEI), which cuts the rounds -- and the fits -- by that factor for the same number of
-    evaluations. The acquisition optimizer is sized to the joint ``q x dim`` search space: a restart
-    per two parameters (at least 2, at most 8), from 32 raw samples per parameter.
+    evaluations. The acquisition optimizer grows with the dimension: a restart per parameter (4 to 8)
+    from 64 raw samples per parameter (256 to 1024); for ``d = 4`` that is the default 4 / 256.
     """
-    q = AUTO_BATCH_SIZE
-    return {"q": q, "refit_every": AUTO_REFIT_EVERY, "num_restarts": int(min(8, max(2, dim // 2))),
-            "raw_samples": int(min(1024, 32 * dim * q)), "mc_samples": 128}
-
+    return {"q": AUTO_BATCH_SIZE, "refit_every": AUTO_REFIT_EVERY, "num_restarts": int(min(8, max(4, dim))),
+            "raw_samples": int(min(1024, max(256, 64 * dim)))}
