@@ -317,7 +317,10 @@ def configure(loaded: Loaded, generation: GenerationOutcome, config: DesignConfi
 def scenario(loaded: Loaded, generation: GenerationOutcome, configured: Configured,
              stages: list[StageSummary], sink: ProgressSink | None = None) -> ClosedLoopEngine:
     """The closed loop of the plant, the spec and the scenario, compiled once."""
+    from ..tuning import preload
+
     t0 = time.perf_counter()
+    preload.start()  # torch and BoTorch import on a thread while the loop compiles (after the sandboxed stage)
     sink = sink or ProgressSink()
     sink.stage_started("scenario", f"{generation.scenario.duration_s:g} s, {len(generation.scenario.segments)} segments")
     engine = ClosedLoopEngine(loaded.plant, generation.controller_spec, generation.scenario,

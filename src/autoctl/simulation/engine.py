@@ -11,7 +11,8 @@ The whole scenario is compiled once: a single CasADi step function
 signals of the step) is unrolled over the horizon with ``mapaccum``, with the parameter vector
 ``theta`` as an input. A new ``theta`` therefore costs no rebuild, and many ``theta`` are evaluated
 in one call by mapping that function over columns (``simulate_batch``). With ``jit=True`` the
-function is compiled to machine code by CasADi's shell compiler (gcc).
+function is compiled to machine code by gcc from CasADi's generated C, and kept in the compile cache
+(:mod:`.compile_cache`) under the function's serialization, so the same loop is compiled only once.
 
 The measurement at instant ``k`` uses the MVs applied over the previous interval, which keeps
 output maps that depend on ``u`` free of algebraic loops.
@@ -20,8 +21,6 @@ output maps that depend on ``u`` free of algebraic loops.
 from __future__ import annotations
 
 import math
-import os
-import tempfile
 from dataclasses import dataclass
 from functools import cached_property
 
@@ -33,6 +32,7 @@ from ..controller.spec import ControllerSpec
 from ..errors import SpecError, UserInputError
 from ..plant.contract import PlantContract
 from ..plant.normalized import NormalizedPlant
+from .compile_cache import compiled
 from .metrics import FAILURE_PENALTY
 from .result import SimulationResult
 from .scenario import Scenario, exogenous_signals
@@ -177,12 +177,12 @@ class ClosedLoopEngine:
         )
 
     def _compile(self, name: str, inputs, outputs, in_names, out_names) -> ca.Function:
-        opts = {}
-        if self.settings.jit:
-            # Object files go to the temp folder, not the caller's working directory.
-            opts = {"jit": True, "compiler": "shell", "jit_cleanup": True,
-                    "jit_options": {"flags": ["-O2"], "verbose": False, "directory": tempfile.gettempdir() + os.sep}}
-        return ca.Function(name, inputs, outputs, in_names, out_names, opts)
+        function = ca.Function(name, inputs, outputs, in_names, out_names)
+        if not self.settings.jit:
+            return function
+        # Machine code as CasADi's shell JIT builds it (same C, same -O2), kept on disk under the
+        # function's serialization, so a rerun or a campaign of the same loop does not recompile.
+        return compiled(function)
 
     @cached_property
     def horizon_function(self) -> ca.Function:
