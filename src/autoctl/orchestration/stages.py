@@ -56,7 +56,7 @@ from ..strategies.base import DesignOptions, merge_strategies
 from ..progress import ProgressSink, as_sink
 from ..runfolder import EvaluationLog, check_out_dir
 from ..tuning.box import PAPER_KI_FACTORS, PAPER_KP_FACTORS
-from . import assessment, folder
+from . import assessment, folder, resume
 from .config import DesignConfig
 from .time_plan import TimePlan, plan_time_scales, plant_analysis
 
@@ -320,7 +320,10 @@ def configure(loaded: Loaded, generation: GenerationOutcome, config: DesignConfi
 def scenario(loaded: Loaded, generation: GenerationOutcome, configured: Configured,
              stages: list[StageSummary], sink: ProgressSink | None = None) -> ClosedLoopEngine:
     """The closed loop of the plant, the spec and the scenario, compiled once."""
+    from ..tuning import preload
+
     t0 = time.perf_counter()
+    preload.start()  # torch and BoTorch import on a thread while the loop compiles (after the sandboxed stage)
     sink = sink or ProgressSink()
     sink.stage_started("scenario", f"{generation.scenario.duration_s:g} s, {len(generation.scenario.segments)} segments")
     engine = ClosedLoopEngine(loaded.plant, generation.controller_spec, generation.scenario,
@@ -374,6 +377,7 @@ def tune(loaded: Loaded, configured: Configured, engine: ClosedLoopEngine, confi
     folder.write_run_file(loaded.out_dir, folder.run_options(config, loaded.plant.source_sha256, loaded.backend.name),
                           configured.configuration, configured.configuration_sha256)
     log = EvaluationLog(loaded.out_dir / "evaluations.jsonl")
+    steps, step_log = resume.recorded_steps(loaded.out_dir, configured.configuration_sha256, history, sink)
 
     total = configured.tuning.total_evaluations(configured.box.dim)
     records: list[EvaluationRecord] = list(history)
@@ -389,10 +393,12 @@ def tune(loaded: Loaded, configured: Configured, engine: ClosedLoopEngine, confi
     bounds = (spec.theta_lower, spec.theta_upper)
     if goal_run is None:
         result = run_tuner(objective, configured.box, configured.tuning, history=history, on_evaluation=on_evaluation,
-                           trust_region=configured.trust_region, global_bounds=bounds)
+                           trust_region=configured.trust_region, global_bounds=bounds, steps=steps,
+                           on_step=step_log.append)
     else:
         result = goal_run.tune(configured.box, configured.tuning, history=history, on_evaluation=on_evaluation,
-                               trust_region=configured.trust_region, global_bounds=bounds)
+                               trust_region=configured.trust_region, global_bounds=bounds, steps=steps,
+                               on_step=step_log.append)
     if history:
         records[:len(history)], more = folder.reconcile_replayed(
             loaded.out_dir, configured.configuration_sha256, history, result.records[:len(history)], sink)
