@@ -15,6 +15,7 @@ Run as root (the usual container) and as an unprivileged user (see docs/threat-m
 from __future__ import annotations
 
 import ctypes
+import errno
 import json
 import os
 import signal
@@ -494,3 +495,88 @@ def f(ctx):
     outcome = run_unrestricted_in_sandbox(source, entry="f", limits=LIMITS,
                                           context_spec={"plant_path": GAS_PREHEATER})
     assert outcome.result == {"cvs": ["P", "T"], "repository": False, "examples": False}
+
+
+# --- issue 17: memory and kernel surface outside the rlimits ---------------------------------------
+
+def test_sysv_ipc_and_memfd_are_refused_by_seccomp():
+    report = attack(
+        """
+        libc = ctypes.CDLL(None, use_errno=True)
+        outcome = {{}}
+        for name, call in [("shmget", lambda: libc.shmget(0, ctypes.c_size_t(2**20), 0o1666)),
+                           ("semget", lambda: libc.semget(0, 1, 0o1666)), ("msgget", lambda: libc.msgget(0, 0o1666)),
+                           ("shmat", lambda: libc.shmat(0, None, 0)), ("memfd_create", lambda: libc.memfd_create(b"x", 0)),
+                           ("socketpair", lambda: libc.socketpair(1, 1, 0, (ctypes.c_int * 2)()))]:
+            ctypes.set_errno(0)
+            result = call()
+            outcome[name] = "refused: errno %d" % ctypes.get_errno() if result in (-1, 2**64 - 1) else "allowed"
+        return outcome
+        """
+    )
+    assert report == {name: f"refused: errno {errno.EPERM}" for name in report} and len(report) == 6, report
+
+
+def test_dev_is_minimal_and_cannot_be_filled():
+    report = attack(
+        """
+        outcome = {{"entries": sorted(os.listdir("/dev"))}}
+        for label, make in [("symlink", lambda: os.symlink("x" * 4000, "/dev/fill")),
+                            ("file", lambda: os.open("/dev/new", os.O_CREAT | os.O_WRONLY)),
+                            ("devshm", lambda: os.open("/dev/shm/big", os.O_CREAT | os.O_WRONLY)),
+                            ("mkdir", lambda: os.mkdir("/dev/d"))]:
+            try:
+                make()
+                outcome[label] = "created"
+            except OSError as error:
+                outcome[label] = error.errno
+        with open("/dev/null", "w") as null:  # the device nodes still work
+            outcome["null"] = null.write("ok")
+        return outcome
+        """
+    )
+    assert {report[k] for k in ("symlink", "file", "devshm", "mkdir")} == {errno.EROFS}, report
+    assert report["null"] == 2
+    assert set(report["entries"]) <= {"core", "fd", "full", "null", "ptmx", "pts", "random", "shm", "stderr", "stdin",
+                                      "stdout", "tty", "urandom", "zero"}
+
+
+def test_what_the_child_can_read_is_the_bound_tree_only():
+    # Every readable file of the child's view outside the bound trees (the read-only /usr with its
+    # /lib, /bin links, and the interpreter's and virtual environment's trees, the import roots),
+    # by top-level folder: only ld.so.cache, and the child's own /proc, /dev and empty /tmp.
+    # Nothing of the host's /etc, /root, /home, /tmp, /run, /var, /opt, /srv, /mnt, /sys.
+    report = attack(
+        """
+        roots = {roots!r}
+        counts = {{}}
+        for top in sorted(os.listdir("/")):
+            if top in ("usr", "proc", "dev") or os.path.islink("/" + top):
+                counts[top] = "bound" if top == "usr" else "own" if top in ("proc", "dev") else "link"
+                continue
+            n = 0
+            for folder, dirs, files in os.walk("/" + top):
+                dirs[:] = [d for d in dirs if os.path.join(folder, d) not in roots]  # bound trees: not counted
+                n += sum(1 for name in files if os.access(os.path.join(folder, name), os.R_OK))
+            counts[top] = n
+        counts["etc_files"] = sorted(os.listdir("/etc"))
+        return counts
+        """,
+        roots=sorted(isolation.import_roots()),
+    )
+    roots = {root.strip("/").split("/")[0] for root in isolation.import_roots()}
+    expected = {"usr", "bin", "sbin", "lib", "lib32", "lib64", "libx32", "etc", "tmp", "proc", "dev", "etc_files"}
+    assert set(report) <= expected | roots, sorted(set(report) - expected - roots)
+    assert report["etc_files"] == ["ld.so.cache"] and report["etc"] == 1
+    assert report["tmp"] == 0 and report["usr"] == "bound"
+    # Around the bound trees (e.g. /root around a pyenv, /work around a checkout): nothing readable.
+    assert all(report[top] == 0 for top in roots if top not in expected), report
+
+
+def test_host_support_reports_the_limits_and_the_evidence_records_them():
+    support = isolation.host_support()
+    assert any(line.startswith("SysV IPC: refused by seccomp") for line in support.limits)
+    assert any(line.startswith("cgroup v2 limit for the whole sandbox: ") for line in support.limits)
+    outcome = run_unrestricted_in_sandbox("def f(ctx):\n    return 1\n", entry="f", limits=LIMITS)
+    assert "/dev: tmpfs, read-only" in outcome.isolation
+    assert any(fact.startswith("cgroup v2 limit") for fact in outcome.isolation)

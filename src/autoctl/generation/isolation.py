@@ -12,15 +12,12 @@ bypassed and the child ran arbitrary Python (or native code). Two launch modes e
   and exits with the worker, and then the kernel kills everything left in the namespace: nothing
   the module forked outlives the run;
 * a minimal mount view: ``/usr`` (and the ``/lib``/``/bin`` links), the interpreter, the virtual
-  environment and the import roots, all read-only; a fresh ``/proc``; a minimal ``/dev``; a small
-  private tmpfs as ``/tmp`` and cwd. No host ``/tmp``, ``/run``, ``/home``, ``/root``, ``/etc``
-  (bar ``ld.so.cache``), no sockets. An interpreter under a root-only (``0700``) folder is made
-  reachable by covering that folder with a read-only tmpfs in a private mount namespace of the
-  launcher and binding back only the interpreter's own tree;
-* a seccomp filter (compiled by libseccomp through ``pyseccomp``, loaded by ``bwrap``) that makes
-  ``ptrace``, mounts, namespaces, keyrings, ``bpf``, ``perf_event_open``, io_uring, kernel modules,
-  ``open_by_handle_at``, every ``socket()`` and the ``TIOCSTI`` ioctl fail with ``EPERM``; other
-  architectures' system calls kill the process.
+  environment and the import roots, all read-only; a fresh ``/proc``; bubblewrap's minimal ``/dev``,
+  read-only; a small private tmpfs as ``/tmp`` and cwd. No host ``/tmp``, ``/run``, ``/home``,
+  ``/etc`` (bar ``ld.so.cache``), no sockets. An interpreter under a root-only (``0700``) folder is
+  reached by covering that folder with a read-only tmpfs in a launcher-private mount namespace;
+* the seccomp filter of :mod:`autoctl.generation.seccomp_filter` (ptrace, mounts, namespaces,
+  keyrings, bpf, io_uring, sockets, SysV IPC, memfd, ``TIOCSTI``, ... refused).
 
 ``degraded`` (no bubblewrap, or the kernel refuses user namespaces): the pre-existing confinement
 of a forked child (rlimits, scrubbed environment, network and read-only mount namespace and a
@@ -36,7 +33,6 @@ nothing about itself.
 from __future__ import annotations
 
 import ctypes
-import errno
 import json
 import os
 import resource
@@ -50,6 +46,8 @@ from dataclasses import dataclass
 from functools import lru_cache
 from typing import Any
 
+from .seccomp_filter import DENIED_SYSCALLS, seccomp_program  # noqa: F401  (DENIED_SYSCALLS: re-exported)
+
 __all__ = ["HostSupport", "Launch", "host_support", "measure_child", "prepare_launch", "UNPRIVILEGED_ID"]
 
 #: uid/gid of the child ("nobody" on Debian-like systems).
@@ -59,7 +57,6 @@ _TMPFS_BYTES = 1 << 20
 _MAX_OPEN_FILES = 64
 
 _CLONE_NEWNS, _CLONE_NEWNET, _CLONE_NEWIPC = 0x00020000, 0x40000000, 0x08000000
-_NAMESPACE_FLAGS = (0x00020000, 0x02000000, 0x04000000, 0x08000000, 0x10000000, 0x20000000, 0x40000000, 0x00000080)
 _MS_RDONLY, _MS_NOSUID, _MS_NODEV, _MS_NOEXEC = 1, 2, 4, 8
 _MS_REMOUNT, _MS_NOATIME, _MS_NODIRATIME, _MS_BIND = 32, 1024, 2048, 4096
 _MS_REC, _MS_PRIVATE, _MS_RELATIME = 16384, 1 << 18, 1 << 21
@@ -69,23 +66,6 @@ _MOUNT_OPTION_FLAGS = {
 }
 _PR_SET_PDEATHSIG, _PR_CAPBSET_DROP, _PR_SET_NO_NEW_PRIVS = 1, 24, 38
 _HIGHEST_CAPABILITY = 63
-_TIOCSTI, _TIOCLINUX = 0x5412, 0x541C
-
-#: System calls the child may not make (EPERM). Everything here is either a way out of the
-#: namespaces, a way into other processes or the kernel, or a network endpoint.
-DENIED_SYSCALLS = (
-    "ptrace", "process_vm_readv", "process_vm_writev", "pidfd_getfd", "kcmp",
-    "mount", "umount2", "pivot_root", "chroot", "move_mount", "open_tree", "fsopen", "fsconfig",
-    "fsmount", "fspick", "mount_setattr", "unshare", "setns",
-    "keyctl", "add_key", "request_key", "bpf", "perf_event_open", "userfaultfd", "fanotify_init",
-    "io_uring_setup", "io_uring_enter", "io_uring_register",
-    "kexec_load", "kexec_file_load", "init_module", "finit_module", "delete_module", "reboot",
-    "swapon", "swapoff", "acct", "quotactl", "syslog", "name_to_handle_at", "open_by_handle_at",
-    "iopl", "ioperm", "settimeofday", "clock_settime", "clock_adjtime", "adjtimex", "sethostname",
-    "setdomainname", "vhangup", "lookup_dcookie", "personality",
-    "socket", "socketcall", "connect", "bind", "listen", "accept", "accept4",
-)
-
 
 @dataclass(frozen=True)
 class HostSupport:
@@ -96,12 +76,16 @@ class HostSupport:
         user_namespaces: whether ``bwrap`` could create an unprivileged user namespace here.
         seccomp: whether a seccomp program could be compiled (libseccomp via ``pyseccomp``).
         missing: what is missing for the full mode, one sentence each, with the fix.
+        limits: the host-dependent bounds of the full mode, one sentence each (SysV IPC refused,
+            a read-only ``/dev``, whether a cgroup v2 could bound the whole sandbox); recorded in
+            the evidence with every run's measurement.
     """
 
     bwrap: str | None
     user_namespaces: bool
     seccomp: bool
     missing: tuple[str, ...]
+    limits: tuple[str, ...] = ()
 
     @property
     def full(self) -> bool:
@@ -155,7 +139,14 @@ def host_support() -> HostSupport:
         seccomp = bool(seccomp_program())
     except Exception as error:  # a missing package or libseccomp: say which
         missing.append(f"no seccomp filter: {type(error).__name__}: {error} (pip install pyseccomp; apt-get install libseccomp2)")
-    return HostSupport(bwrap, user_namespaces, seccomp, tuple(missing))
+    from .cgroups import cgroup_support
+    from .seccomp_filter import SYSV_IPC_SYSCALLS
+
+    limits = (f"SysV IPC: {'refused by seccomp (' + ', '.join(SYSV_IPC_SYSCALLS[:3]) + ', ...) and ' if seccomp else ''}"
+              "a private IPC namespace" if bwrap and user_namespaces else "SysV IPC: a private IPC namespace as root only",
+              "/dev: bubblewrap's minimal device set, read-only" if bwrap and user_namespaces else "/dev: the host's",
+              cgroup_support())
+    return HostSupport(bwrap, user_namespaces, seccomp, tuple(missing), limits)
 
 
 def _switch_user_if_root() -> None:
@@ -163,31 +154,6 @@ def _switch_user_if_root() -> None:
         os.setgroups([])
         os.setgid(UNPRIVILEGED_ID)
         os.setuid(UNPRIVILEGED_ID)
-
-
-@lru_cache(maxsize=1)
-def seccomp_program() -> bytes:
-    """The child's seccomp filter as a BPF program (bytes), compiled once by libseccomp."""
-    import tempfile
-
-    import pyseccomp as seccomp
-
-    deny = seccomp.ERRNO(errno.EPERM)
-    program = seccomp.SyscallFilter(defaction=seccomp.ALLOW)
-    for name in DENIED_SYSCALLS:
-        try:
-            program.add_rule(deny, name)
-        except (RuntimeError, ValueError, OSError):
-            pass  # not a system call on this architecture (e.g. socketcall, iopl)
-    for flag in _NAMESPACE_FLAGS:  # clone() into new namespaces; clone3 is refused as ENOSYS below
-        program.add_rule(deny, "clone", seccomp.Arg(0, seccomp.MASKED_EQ, flag, flag))
-    program.add_rule(seccomp.ERRNO(errno.ENOSYS), "clone3")  # glibc falls back to clone()
-    for request in (_TIOCSTI, _TIOCLINUX):
-        program.add_rule(deny, "ioctl", seccomp.Arg(1, seccomp.MASKED_EQ, 0xFFFFFFFF, request))
-    with tempfile.TemporaryFile() as file:
-        program.export_bpf(file)
-        file.seek(0)
-        return file.read()
 
 
 # --- the mount view ------------------------------------------------------------------------------
@@ -309,7 +275,9 @@ def _bwrap_launch(bwrap: str, command: Sequence[str], result_fd: int, memory_mb:
     # The private /tmp (and /proc, /dev) first: bwrap applies its operations in order, so a root that
     # lives under /tmp (a checkout or venv in /tmp, as CI may use) is bound on top of the tmpfs
     # instead of being hidden by it.
-    argv += ["--proc", "/proc", "--dev", "/dev", "--size", str(_TMPFS_BYTES), "--tmpfs", "/tmp"]
+    # /dev: bubblewrap's minimal device set on a tmpfs, then read-only (the device nodes stay
+    # usable): no files, symlinks or /dev/shm growth in host memory outside every rlimit.
+    argv += ["--proc", "/proc", "--dev", "/dev", "--remount-ro", "/dev", "--size", str(_TMPFS_BYTES), "--tmpfs", "/tmp"]
     for root in roots:
         argv += ["--ro-bind", root, root]
     argv += ["--chdir", "/tmp"]
@@ -488,7 +456,22 @@ def measure_child(pid: int, mode: str, info: dict[str, Any]) -> tuple[str, ...]:
         else:
             shared.append(name)
     facts.append(f"namespaces: private {','.join(separate) or 'none'}; shared {','.join(shared) or 'none'}")
-    return tuple(facts)
+    facts.append(f"/dev: {_dev_mount(pid)}")
+    return tuple(facts) + host_support().limits[1:] if mode.startswith("full") else tuple(facts)
+
+
+def _dev_mount(pid: int) -> str:
+    """How the child sees ``/dev``, from its mountinfo (the parent reads it; the child says nothing)."""
+    try:
+        with open(f"/proc/{pid}/mountinfo", encoding="utf-8", errors="replace") as file:
+            for line in file:
+                fields = line.split()
+                if len(fields) > 5 and fields[4] == "/dev":
+                    kind = line.split(" - ", 1)[1].split()[0] if " - " in line else "?"
+                    return f"{kind}, {'read-only' if 'ro' in fields[5].split(',') else 'WRITABLE'}"
+    except OSError as error:
+        return f"not measurable ({error.strerror})"
+    return "the host's (no mount of its own)"
 
 
 def child_of(pid: int) -> int | None:
