@@ -182,3 +182,65 @@ def test_an_unreachable_scheduler_is_a_user_error(tmp_path, capsys):
     spec.write_text(f'out = "o"\nplants = ["{QUADRUPLE_TANK}"]\n')
     assert main(["campaign", str(spec), "--scheduler", "tcp://127.0.0.1:9", "--quiet"]) == EXIT_USER_ERROR
     assert "cannot reach a Dask scheduler" in capsys.readouterr().err
+
+
+# ---------------------------------------------------------------------- one top-level handler
+def _fail_at_load(monkeypatch, exc):
+    from autoctl.orchestration import stages
+
+    def load(*args, **kwargs):  # where an error surfaces does not matter to the handler: fail at once
+        raise exc
+
+    monkeypatch.setattr(stages, "load", load)
+
+
+@pytest.mark.parametrize("exc, code, words", [
+    (OSError(28, "No space left on device", "/full/disk/trajectories.npz"), 5,
+     ["No space left on device", "/full/disk/trajectories.npz", "errno 28 ENOSPC", "free space"]),
+    (PermissionError(13, "Permission denied", "/ro/evidence.json"), 5, ["Permission denied", "errno 13 EACCES"]),
+    (ZeroDivisionError("division by zero"), 1, ["unexpected error: ZeroDivisionError", "--debug"]),
+])
+def test_host_and_unexpected_errors_are_one_named_message_without_a_traceback(tmp_path, capsys, monkeypatch,
+                                                                              exc, code, words):
+    from autoctl.cli import EXIT_CODES
+
+    _fail_at_load(monkeypatch, exc)
+    args = ["design", str(GAS_PREHEATER), "--out", str(tmp_path / "run"), "--budget", "14", "--n-mesh", "2",
+            "--quiet", "--no-report"]
+    assert main(args) == code and code in EXIT_CODES
+    err = capsys.readouterr().err
+    assert "Traceback" not in err and all(w in err for w in words), err
+    assert main(["--debug", *args]) == code
+    assert "Traceback (most recent call last)" in capsys.readouterr().err
+
+
+def test_a_closed_stdout_is_named_once_without_a_traceback(tmp_path):
+    spec = tmp_path / "c.toml"
+    spec.write_text(f'out = "o"\nplants = ["{QUADRUPLE_TANK}"]\n')
+    script = ("import os, sys\nr, w = os.pipe()\nos.close(r)\nos.dup2(w, 1)\n"
+              "from autoctl.cli import main\nsys.exit(main(sys.argv[1:]))\n")
+    done = subprocess.run([sys.executable, "-c", script, "campaign", str(spec), "--status"], capture_output=True,
+                          text=True, timeout=300)
+    assert done.returncode == 141, done.stderr
+    assert "stdout was closed" in done.stderr and "Traceback" not in done.stderr
+    assert "Exception ignored" not in done.stderr
+
+
+def test_exit_codes_are_documented_in_help_and_quickstart():
+    from autoctl.cli import EXIT_CODES, _parser
+    from support.plants import REPO
+
+    text = _parser().format_help()
+    quickstart = (REPO / "docs" / "quickstart.md").read_text()
+    for code in EXIT_CODES:
+        assert f"{code} " in text.split("Exit codes:")[1]
+        assert f"| {code} |" in quickstart, code
+
+
+def test_a_campaign_out_that_is_a_file_is_a_named_error(tmp_path, capsys):
+    (tmp_path / "o").write_text("not a folder")
+    spec = tmp_path / "c.toml"
+    spec.write_text(f'out = "o"\nplants = ["{QUADRUPLE_TANK}"]\n')
+    assert main(["campaign", str(spec), "--quiet", "--scheduler", "serial"]) == EXIT_USER_ERROR
+    err = capsys.readouterr().err
+    assert "out: " in err and "is a file" in err and "Traceback" not in err

@@ -5,10 +5,13 @@
     autoctl report DIR
     autoctl campaign SPEC.toml [--scheduler tcp://host:8786] [--workers N] [--status]
 
-Exit codes: 0 success; 2 user error (bad arguments, malformed model, bad option values, a malformed
-goals file); 3 the design failed (no valid generated artifact within the repair budget, a CV that
-never settles); 4 the design finished but at least one design goal is not met (the goals table says
-which, and by how much); 1 anything unexpected.
+Exit codes (one table, :data:`EXIT_CODES`, shown by ``autoctl --help`` and in docs/quickstart.md):
+0 success; 2 user error (bad arguments, malformed model, bad option values, a malformed goals
+file); 3 the design failed (no valid generated artifact within the repair budget, a CV that never
+settles); 4 the design finished but at least one design goal is not met; 5 the host refused (an
+``OSError``: disk full, permission denied, ...); 130 interrupted; 141 stdout was closed (``| head``);
+1 anything unexpected (a bug). Every one of them ends with one named message on stderr; a traceback
+only with ``--debug``.
 """
 
 from __future__ import annotations
@@ -18,6 +21,17 @@ import sys
 import time
 
 EXIT_OK, EXIT_UNEXPECTED, EXIT_USER_ERROR, EXIT_DESIGN_FAILED, EXIT_GOALS_UNMET = 0, 1, 2, 3, 4
+EXIT_HOST_ERROR, EXIT_INTERRUPTED, EXIT_BROKEN_PIPE = 5, 130, 141
+EXIT_CODES = {
+    EXIT_OK: "ok (design finished, report written)",
+    EXIT_USER_ERROR: "user error (arguments, model, options, goals), named",
+    EXIT_DESIGN_FAILED: "the design failed (evidence.json says where)",
+    EXIT_GOALS_UNMET: "finished with a design goal unmet",
+    EXIT_HOST_ERROR: "the host refused (disk full, permission denied, ...)",
+    EXIT_INTERRUPTED: "interrupted (rerun to resume)",
+    EXIT_BROKEN_PIPE: "stdout closed early (| head)",
+    EXIT_UNEXPECTED: "unexpected error (a bug: rerun with --debug and report it)",
+}
 
 
 class _ArgumentParser(argparse.ArgumentParser):
@@ -43,11 +57,14 @@ def _parser() -> argparse.ArgumentParser:
     p = _ArgumentParser(
         prog="autoctl",
         description="Turn a dynamic process model into a tuned, validated multi-loop PI controller.",
-        epilog="Exit codes: 0 ok, 2 user error, 3 design failed, 4 finished with a goal unmet, 1 unexpected error. "
-        "Docs: docs/quickstart.md.",
+        epilog="Exit codes: " + "; ".join(f"{code} {meaning}" for code, meaning in EXIT_CODES.items())
+        + ". Docs: docs/quickstart.md.",
     )
+    p.add_argument("--debug", action="store_true", help="show the traceback of an error (default: one named message)")
     sub = p.add_subparsers(dest="command", metavar="COMMAND")
-    d = sub.add_parser("design", help="design and tune a controller for a source model, write the report",
+    debug = argparse.ArgumentParser(add_help=False)  # --debug after the command too
+    debug.add_argument("--debug", action="store_true", default=argparse.SUPPRESS, help=argparse.SUPPRESS)
+    d = sub.add_parser("design", parents=[debug], help="design and tune a controller for a source model, write the report",
                        description="Generate pairing, controller spec and scenario, tune the PI gains with "
                        "Bayesian optimization, replay baseline and best, write evidence and report.")
     d.add_argument("model", help="the source-model file (.py with MODEL_METADATA)")
@@ -90,9 +107,9 @@ def _parser() -> argparse.ArgumentParser:
     d.add_argument("--min-gain-margin", type=float, default=None, metavar="FACTOR",
                    help="minimum gain-margin factor per loop (default 2)")
     d.add_argument("--max-ms", type=float, default=None, metavar="MS", help="maximum peak sensitivity per loop (default 2)")
-    r = sub.add_parser("report", help="regenerate the report of a finished run from its evidence record")
+    r = sub.add_parser("report", parents=[debug], help="regenerate the report of a finished run from its evidence record")
     r.add_argument("run_dir", help="a run folder written by 'autoctl design'")
-    c = sub.add_parser("campaign", help="run many designs (plants x presets x seeds x ...) on Dask",
+    c = sub.add_parser("campaign", parents=[debug], help="run many designs (plants x presets x seeds x ...) on Dask",
                        description="Run every unfinished design of a campaign spec as a Dask task, then write "
                        "campaign.csv and report.md into its folder. A rerun skips finished designs and resumes "
                        "interrupted ones. Docs: docs/campaigns.md.")
@@ -249,11 +266,17 @@ def _failure_hint(args, started: float) -> None:
     """Point at the evidence this failed design left (what it established, the failing stage)."""
     from pathlib import Path
 
-    from .orchestration.failure import FAILED_RUNS
-
     if args.command != "design":
         return
-    out = Path(args.out)
+    try:
+        _point_at_evidence(Path(args.out), started)
+    except OSError:  # the folder itself may be what the host refused
+        pass
+
+
+def _point_at_evidence(out, started: float) -> None:
+    from .orchestration.failure import FAILED_RUNS
+
     # Only a record written by this command: an error before any work leaves an older one alone. A
     # folder holding a finished run keeps its evidence; the failure is then recorded under failed/.
     written = [p for p in [out / "evidence.json", *out.glob(f"{FAILED_RUNS}/*/evidence.json")]
@@ -307,30 +330,90 @@ def _campaign(args) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from .errors import AutoctlError, GenerationError, ScenarioError, UserInputError
-
+    """Run one command; every way it can end is an exit code of :data:`EXIT_CODES` and one message."""
     args = _parser().parse_args(argv)
     if args.command is None:
         _parser().print_help()
         return EXIT_USER_ERROR
     started = time.time() - 1.0  # file times may be rounded down to the second
     try:
+        return _run(args, started)
+    except BrokenPipeError:
+        return _stdout_closed()
+
+
+def _run(args, started: float) -> int:
+    from .errors import AutoctlError, GenerationError, ScenarioError, UserInputError
+
+    debug = getattr(args, "debug", False)
+    try:
         return {"design": _design, "report": _report, "campaign": _campaign}[args.command](args)
     except UserInputError as exc:
-        print(f"autoctl: error: {exc}", file=sys.stderr)
+        _say(f"autoctl: error: {exc}", debug)
         _failure_hint(args, started)
         return EXIT_USER_ERROR
-    except (GenerationError, ScenarioError) as exc:
-        print(f"autoctl: design failed: {exc}", file=sys.stderr)
-        _failure_hint(args, started)
-        return EXIT_DESIGN_FAILED
-    except AutoctlError as exc:
-        print(f"autoctl: design failed: {exc}", file=sys.stderr)
+    except (GenerationError, ScenarioError, AutoctlError) as exc:
+        _say(f"autoctl: design failed: {exc}", debug)
         _failure_hint(args, started)
         return EXIT_DESIGN_FAILED
     except KeyboardInterrupt:
         print("\nautoctl: interrupted; run the same command again to resume.", file=sys.stderr)
-        return 130
+        return EXIT_INTERRUPTED
+    except BrokenPipeError:
+        raise
+    except OSError as exc:
+        _say(f"autoctl: error: {_host_error(exc)}", debug)
+        _failure_hint(args, started)
+        return EXIT_HOST_ERROR
+    except Exception as exc:  # noqa: BLE001 - the one place every other exception becomes a named message
+        _say(f"autoctl: unexpected error: {type(exc).__name__}: {exc}\n"
+             "autoctl: this is a bug; rerun with --debug for the traceback and report it.", debug)
+        _failure_hint(args, started)
+        return EXIT_UNEXPECTED
+
+
+def _say(message: str, debug: bool) -> None:
+    if debug:
+        import traceback
+
+        traceback.print_exc(file=sys.stderr)
+    print(message, file=sys.stderr)
+
+
+_HOST_FIXES = {28: "free space on that disk (or choose another --out), then rerun the same command: it resumes",
+               13: "fix the permissions, or choose a folder you can write to", 30: "choose a writable location",
+               122: "raise the disk quota or free space, then rerun the same command: it resumes",
+               24: "raise the open-file limit (ulimit -n)", 12: "free memory, or lower --budget / the scenario"}
+
+
+def _host_error(exc: OSError) -> str:
+    """``exc`` named: what the host refused, where, the errno, and what to do."""
+    import errno as _errno
+
+    code = exc.errno
+    where = exc.filename if exc.filename is not None else ""
+    name = _errno.errorcode.get(code, "") if code is not None else ""
+    text = exc.strerror or str(exc) or type(exc).__name__
+    fix = _HOST_FIXES.get(code, "check the file system and rerun the same command: it resumes")
+    return (f"the host refused an operation{f' on {where}' if where else ''}: {text}"
+            f"{f' (errno {code} {name})' if code is not None else ''}. Fix: {fix}.")
+
+
+def _stdout_closed() -> int:
+    """stdout went away mid-output (``autoctl ... | head``): say so once, exit quietly."""
+    import os
+
+    try:  # what is still buffered for the closed pipe must not raise again at interpreter exit
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+    except (OSError, ValueError):
+        pass
+    try:
+        print("autoctl: stdout was closed before the output was written (a pipe such as '| head'); "
+              "the run folder holds the complete result.", file=sys.stderr)
+    except OSError:
+        pass
+    return EXIT_BROKEN_PIPE
 
 
 if __name__ == "__main__":

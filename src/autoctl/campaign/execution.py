@@ -94,7 +94,14 @@ def run_campaign(
     t_start = time.perf_counter()
     tasks = campaign.expand()
     out_dir = campaign.out_dir
-    out_dir.mkdir(parents=True, exist_ok=True)
+    try:
+        out_dir.mkdir(parents=True, exist_ok=True)
+    except (FileExistsError, NotADirectoryError):
+        raise UserInputError("out", f"{out_dir} is a file, or lies under one, not a folder.",
+                             "set the campaign's 'out' to a folder name, or move the file away.") from None
+    except OSError as exc:
+        raise UserInputError("out", f"{out_dir} cannot be created: {exc.strerror or exc}.",
+                             "set the campaign's 'out' to a folder you can write to.") from None
     lock = FileLock(str(out_dir / LOCK_NAME))
     try:
         lock.acquire(timeout=0)
