@@ -76,6 +76,10 @@ def test_no_goals_anywhere_is_none(plant):
     ({"cvs": {"y": {"disturbances": {"w": {"recovery_time_max": 1}}}}}, "design(goals=...).cvs.y.disturbances.w",
      "recovery_band"),
     (42, "design(goals=...)", "mapping"),
+    ({"cvs": {"y": {"settling_time_max": float("inf")}}}, "design(goals=...).cvs.y.settling_time_max", "finite"),
+    ({"all_cvs": {"overshoot_max_percent": float("nan")}}, "design(goals=...).all_cvs.overshoot_max_percent",
+     "finite"),
+    ({"closed_loop_pole_real_max": float("nan")}, "design(goals=...).closed_loop_pole_real_max", "finite"),
 ])
 def test_bad_goals_raise_a_goals_error_naming_the_field(plant, raw, field, words):
     with pytest.raises(GoalsError) as info:

@@ -54,7 +54,7 @@ def test_the_budget_counts_the_design_points_the_schedule_really_has():
     ({"preset": "fast"}, "preset"),
     ({"dt_control_s": 0.0}, "dt_control_s"),
     ({"kp_factors": (0.5,)}, "kp_factors"),
-    ({"budget": 3}, "budget"),
+    ({"budget": 0}, "budget"),
     ({"tuning_options": {"n_mesh": 2}}, "tuning_options"),
     ({"tuning_options": {"n_bo_evaluations": 5}, "budget": 30}, "tuning_options.n_bo_evaluations"),
     ({"tuning_options": {"not_a_field": 1}}, "tuning_options"),
@@ -79,3 +79,33 @@ def test_options_passed_next_to_a_config_override_it(tmp_path):
 def test_strings_are_not_numbers(options):
     with pytest.raises(UserInputError, match="valid number|valid integer"):
         DesignConfig.from_options(options)
+
+
+# ---------------------------------------------------------------------- work bounded before any work
+@pytest.mark.parametrize(("options", "field", "words"), [
+    # a ms/s slip: 120000 s segments of 2.5 x the goal
+    ({"goals": {"cvs": {"y": {"settling_time_max": 120000.0}}}}, "goals.cvs.y.settling_time_max",
+     ["= 120000 s", "segments of at least 300000 s", "simulated steps per evaluation", "meant as 120?"]),
+    # a goal far below the plant's time scales: a control interval of goal / 50
+    ({"goals": {"all_cvs": {"settling_time_max": 0.01}}}, "goals.all_cvs.settling_time_max",
+     ["= 0.01 s asks for a control interval of 0.0002 s", "simulated steps per evaluation", "--dt"]),
+    ({"dt_control_s": 1e-6}, "dt_control_s (--dt)", ["control interval of 1e-06 s", "coarser --dt"]),
+])
+def test_numbers_that_size_the_simulation_are_bounded_before_any_work(tmp_path, options, field, words):
+    import autoctl
+    from support.plants import write_first_order
+
+    model = write_first_order(tmp_path)
+    with pytest.raises(UserInputError) as info:
+        autoctl.design(model, out_dir=tmp_path / "run", budget=8, n_mesh=2, **options)
+    assert info.value.field == field, info.value
+    assert all(w in str(info.value) for w in words), str(info.value)
+    assert "500,000" in str(info.value)
+    assert not (tmp_path / "run" / "generated").exists()  # nothing generated, nothing simulated
+
+
+def test_ceilings_of_options_that_size_work():
+    for options in ({"budget": 10**6}, {"n_mesh": 10**5}, {"q": 1000}, {"rk4_substeps": 10**5},
+                    {"max_horizon": float("inf")}, {"sandbox_timeout_s": 1e9}):
+        with pytest.raises(UserInputError):
+            DesignConfig.from_options(options)

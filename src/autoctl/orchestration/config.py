@@ -47,10 +47,10 @@ class DesignConfig(BaseModel):
         "plant time scales and SIMC from probe fits")
     seed: StrictInt = Field(0, ge=0, description="tuning seed (the same inputs and seed repeat the run exactly)")
     budget: StrictInt | None = Field(
-        None, ge=1, description=f"total tuning evaluations (default: the fixed design points + "
+        None, ge=1, le=5000, description=f"total tuning evaluations (default: the fixed design points + "
         f"{DEFAULT_BO_EVALUATIONS} BO, 55 for two loops)")
-    n_mesh: StrictInt = Field(TuningConfig.n_mesh, ge=0, description="startup-mesh size")
-    q: StrictInt = Field(TuningConfig.q, ge=1, description="BO batch size")
+    n_mesh: StrictInt = Field(TuningConfig.n_mesh, ge=0, le=1000, description="startup-mesh size")
+    q: StrictInt = Field(TuningConfig.q, ge=1, le=64, description="BO batch size")
     anti_windup: Literal["clamping", "back_calculation", "none"] = Field(
         DesignOptions.anti_windup, description="anti-windup scheme ('none' is the paper's controller)")
     jit: StrictBool = Field(True, description="compile the closed loop with CasADi's JIT (needs gcc)")
@@ -64,7 +64,7 @@ class DesignConfig(BaseModel):
         None, gt=0, allow_inf_nan=False, description="control interval in the model's time unit "
         "(default: from the plant; 0.25 with preset 'paper'; also MODEL_METADATA.control.dt)")
     rk4_substeps: StrictInt | None = Field(
-        None, ge=1, description="RK4 substeps per control interval (default: from the plant's fastest mode; 4 with "
+        None, ge=1, le=1000, description="RK4 substeps per control interval (default: from the plant's fastest mode; 4 with "
         "'paper')")
     max_horizon: float | None = Field(
         None, gt=0, allow_inf_nan=False, description="longest closed-loop settling window in the model's time unit "
@@ -72,7 +72,7 @@ class DesignConfig(BaseModel):
     probe_horizon: float | None = Field(
         None, gt=0, allow_inf_nan=False, description="longest open-loop probe window in the model's time unit")
     settling_band: float | None = Field(
-        None, gt=0, lt=1, description="settling band as a fraction of the set-point step (default 0.02)")
+        None, gt=0, lt=1, allow_inf_nan=False, description="settling band as a fraction of the set-point step (default 0.02)")
     kp_factors: tuple[StrictFloat, StrictFloat] | None = Field(
         None, description=f"local box of every Kp, as (low, high) factors of its initial value (default "
         f"{PAPER_KP_FACTORS})")
@@ -83,7 +83,7 @@ class DesignConfig(BaseModel):
     resume: StrictBool = Field(True, description="continue an interrupted run in out_dir")
     progress: Callable | None = Field(None, description="f(record, total), called after every evaluation")
     sandbox_timeout_s: StrictFloat = Field(
-        120.0, gt=0, allow_inf_nan=False, description="time limit of each sandboxed strategy run [s]")
+        120.0, gt=0, le=3600, allow_inf_nan=False, description="time limit of each sandboxed strategy run [s]")
     solve_steady_state: StrictBool = Field(
         False, description="solve for the nominal steady state when loading a path")
     allow_weak_sandbox: StrictBool = Field(
@@ -158,10 +158,12 @@ class DesignConfig(BaseModel):
             about = cls.model_fields[name].description if name in cls.model_fields else None
             raise UserInputError(where, f"{err['msg'].removeprefix('Value error, ')} (got {err.get('input')!r}).",
                                  f"{name} is the {about}." if about else None) from None
-        config.tuning_config(dim=0)  # tuning_options checked now; the budget again once the dimension is known
+        # tuning_options checked now; the budget once the plant's number of gains is known (stages.load,
+        # before any work), so its message counts the seed points that plant really has.
+        config.tuning_config(dim=0, budget_floor=False)
         return config
 
-    def tuning_config(self, dim: int) -> TuningConfig:
+    def tuning_config(self, dim: int, *, budget_floor: bool = True) -> TuningConfig:
         """The tuner's settings for ``dim`` parameters, the budget split into design points and BO.
 
         The fixed design points are counted by :meth:`TuningConfig.n_design`, so ``include_initial``
@@ -178,11 +180,13 @@ class DesignConfig(BaseModel):
         if self.budget is None:
             return base
         fixed = base.n_design(dim)
+        if self.budget < fixed + 1 and not budget_floor:
+            return base
         if self.budget < fixed + 1:
             seeds = fixed - int(base.include_initial) - base.n_mesh
             raise UserInputError(
                 option_name("budget"), f"must be an integer of at least {fixed + 1} ({int(base.include_initial)} initial + "
-                f"{seeds} seed points + {base.n_mesh} mesh for {dim} parameters, + 1 BO), got {self.budget!r}.",
+                f"{seeds} seed points + {base.n_mesh} mesh + 1 BO), got {self.budget!r}.",
                 f"raise --budget to {fixed + 1} or more, or lower --n-mesh.")
         return replace(base, n_bo_evaluations=self.budget - fixed)
 
@@ -191,3 +195,77 @@ class DesignConfig(BaseModel):
         if self.cache_dir is False:
             return None
         return Path(self.cache_dir) if self.cache_dir else out_dir / "cache"
+
+
+#: The most control steps one evaluation may simulate (all segments of the scenario, at least as
+#: long as the plan's first settling window or 2.5 x the largest settling goal): about 30 x the paper's
+#: gas-preheater scenario (17 568 steps). The engine's memory grows with it (~2 kB a step, times the
+#: batch), so a figure past it is a unit slip (ms for s) or a window far off the plant's time scales.
+MAX_STEPS_PER_EVALUATION = 500_000
+#: The most control steps of one settling probe's longest window (one trajectory, not a batch):
+#: 12 x the longest of the example plants (wood_berry: 4200 min at 0.025 min, 168 000 steps).
+MAX_STEPS_PER_PROBE_WINDOW = 2_000_000
+
+
+def check_work_size(plant, plan, goals, dt_control_s: float) -> None:
+    """Refuse, before any work, a design whose numbers imply more simulated steps than the engine can hold.
+
+    Reads the plan (the control interval ``dt_control_s`` as the stages will use it, the settling
+    windows) and the goals (segments of ``SEGMENT_PER_SETTLING_TIME`` x the largest settling goal,
+    a probe window of ``SETTLING_PROBE_PER_SETTLING_TIME`` x it, a control interval fine enough for
+    the tightest one) and counts the control steps they imply: the longest settling-probe window,
+    and one evaluation of the step-test scenario (four segments per set-point and disturbance
+    channel, each at least the plan's first settling window).
+
+    Raises:
+        UserInputError: naming the number that sizes the work (a settling goal, ``--dt``,
+            ``--max-horizon``), the steps it implies, the bound, and what to set.
+    """
+    from ..goals import design_stage as goal_stage
+    from ..simulation.scenario import step_test_scenario
+
+    unit, ts = plant.time_unit, plan.time_scales
+    cvs = [c.name for c in plant.cvs]
+    largest = None if goals is None else goals.largest_settling_time_max(cvs)
+    tightest = None if goals is None else goals.smallest_settling_time_max(cvs)
+    window = float(ts.settling_max_horizon)
+    if largest is not None:
+        window = max(window, goal_stage.SETTLING_PROBE_PER_SETTLING_TIME * largest)
+    segment = max(float(ts.settling_initial_horizon),
+                  goal_stage.SEGMENT_PER_SETTLING_TIME * largest if largest is not None else 0.0)
+    n_segments = len(step_test_scenario(plant, segment, dt_control_s=dt_control_s).segments)
+    scenario_steps, window_steps = n_segments * segment / dt_control_s, window / dt_control_s
+    if scenario_steps <= MAX_STEPS_PER_EVALUATION and window_steps <= MAX_STEPS_PER_PROBE_WINDOW:
+        return
+    if scenario_steps > MAX_STEPS_PER_EVALUATION:
+        figure = (f"{n_segments} scenario segments of at least {segment:g} {unit} at a control interval of "
+                  f"{dt_control_s:g} {unit} imply {scenario_steps:,.0f} simulated steps per evaluation, above the "
+                  f"{MAX_STEPS_PER_EVALUATION:,} autoctl allows")
+    else:
+        figure = (f"a settling-probe window of {window:g} {unit} at a control interval of {dt_control_s:g} {unit} "
+                  f"implies {window_steps:,.0f} simulated steps, above the {MAX_STEPS_PER_PROBE_WINDOW:,} autoctl "
+                  "allows")
+    slow = float(getattr(ts, "slow_time", None) or 0.0)
+    scale = f" (the plant's slowest relevant time constant is {slow:g} {unit})" if slow > 0 else ""
+
+    def goal_field(value: float) -> str:  # the goal as the user wrote it: its CV's entry, or all_cvs
+        for c in cvs:
+            g = goals.for_cv(c)
+            if g is not None and g.settling_time_max == value:
+                own = goals.cvs.get(c)
+                return f"goals.cvs.{c}.settling_time_max" if own is not None and own.settling_time_max == value \
+                    else "goals.all_cvs.settling_time_max"
+        return "goals"
+
+    if tightest is not None and dt_control_s < float(ts.dt_control):
+        raise UserInputError(goal_field(tightest), f"= {tightest:g} {unit} asks for a control interval of "
+                             f"{dt_control_s:g} {unit} to resolve it: {figure}{scale}.",
+                             f"settling times are in the model's time unit ({unit}): check the figure, or set "
+                             f"--dt to a coarser control interval (the plant's is {float(ts.dt_control):g} {unit}).")
+    if largest is not None and max(segment, window) > max(float(ts.settling_initial_horizon),
+                                                           float(ts.settling_max_horizon)):
+        raise UserInputError(goal_field(largest), f"= {largest:g} {unit}: {figure}{scale}.",
+                             f"settling times are in the model's time unit ({unit}): is {largest:g} meant as "
+                             f"{largest / 1000:g}? Or set --dt to a coarser control interval.")
+    raise UserInputError("dt_control_s (--dt)", f"{figure}{scale}.",
+                         "set a coarser --dt (or MODEL_METADATA.control.dt), or a shorter --max-horizon.")

@@ -57,7 +57,7 @@ from ..progress import ProgressSink, as_sink
 from ..runfolder import EvaluationLog, check_out_dir
 from ..tuning.box import PAPER_KI_FACTORS, PAPER_KP_FACTORS
 from . import assessment, folder
-from .config import DesignConfig
+from .config import DesignConfig, check_work_size
 from .time_plan import TimePlan, plan_time_scales, plant_analysis
 
 if TYPE_CHECKING:
@@ -169,7 +169,9 @@ def load(plant: str | Path | PlantContract, backend: str | Backend, config: Desi
     backend_obj.preflight()
     sink.stage_finished("load", time.perf_counter() - t0, contract.name)
     plan = plan_time_scales(contract, config.preset, config.model_dump())
-    return Loaded(contract, backend_obj, out_dir, plan=plan, goals=goals)
+    loaded = Loaded(contract, backend_obj, out_dir, plan=plan, goals=goals)
+    check_work_size(contract, plan, goals, control_interval(config, loaded))  # a ms/s slip refused, not run
+    return loaded
 
 
 def control_interval(config: DesignConfig, loaded: Loaded | None = None) -> float:

@@ -86,8 +86,10 @@ class FunctionNames(_Strict):
 class ControlSpec(_Strict):
     """Optional overrides of the plant-derived design settings, all times in the model's ``time_unit``."""
 
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)  # they size the simulations
+
     dt: float | None = Field(default=None, gt=0, description="control interval")
-    rk4_substeps: int | None = Field(default=None, ge=1, description="RK4 substeps per control interval")
+    rk4_substeps: int | None = Field(default=None, ge=1, le=1000, description="RK4 substeps per control interval")
     probe_horizon: float | None = Field(default=None, gt=0, description="longest open-loop probe window")
     max_horizon: float | None = Field(default=None, gt=0, description="longest closed-loop settling window")
     settling_band: float | None = Field(default=None, gt=0, lt=1, description="settling band, fraction of the step")
