@@ -36,3 +36,25 @@ def test_channel_realization_keeps_only_what_the_loop_moves_and_sees():
     full = C[0] @ np.linalg.solve(s * np.eye(3) - A, B[:, 0])
     small = (pair.C @ np.linalg.solve(s * np.eye(2) - pair.A, pair.B))[0, 0]
     assert small == pytest.approx(full)
+
+
+@pytest.mark.parametrize("tau, theta", [(1.0, 0.2), (10.0, 0.05), (0.01, 0.001)])
+def test_channel_realization_does_not_depend_on_the_basis(tau, theta):
+    """A lag times a 5th-order Padé delay in controllable canonical form (max |A| up to 1e21) keeps
+    all six states, as the same plant in a diagonally rescaled basis does."""
+    from scipy.signal import tf2ss
+
+    from autoctl.analysis.linear import LinearModel, channel_realization
+
+    num, den = control.pade(theta, 5)
+    g = control.tf([2.0], [tau, 1.0]) * control.tf(num, den)
+    A, B, C, D = tf2ss(np.asarray(g.num[0][0]), np.asarray(g.den[0][0]))
+    T = np.diag(np.logspace(0, 8, 6))  # a badly scaled basis of the same plant
+    for A_, B_, C_ in ((A, B, C), (np.linalg.solve(T, A @ T), np.linalg.solve(T, B), C @ T)):
+        lin = LinearModel(A=A_, B=B_, Bd=np.zeros((6, 0)), C=C_, D=D, Dd=np.zeros((1, 0)))
+        ch = channel_realization(lin, 0, 0)
+        assert ch.A.shape == (6, 6)
+        s = 0.3j / tau
+        full = (C_ @ np.linalg.solve(s * np.eye(6) - A_, B_))[0, 0]
+        small = (ch.C @ np.linalg.solve(s * np.eye(6) - ch.A, ch.B))[0, 0]
+        assert small == pytest.approx(full, rel=1e-8)

@@ -3,6 +3,7 @@ poles) with a PI loop, stable with every loop closed."""
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 
 from autoctl.analysis.linear import linearize
@@ -49,3 +50,31 @@ def test_a_pairing_without_an_unstable_pair_keeps_the_pi_refusal(tmp_path):
     with pytest.raises(DesignError, match="PI refused"):
         mixed_pid_gains(linearize(plant), [{"cv": "y0", "mv": "u0"}], dt=0.1, cv_names=["y0"], mv_names=["u0"],
                         refusal=DesignError("PI refused"))
+
+
+def _tf_model(num, den):
+    from scipy.signal import tf2ss
+
+    from autoctl.analysis.linear import LinearModel
+
+    A, B, C, D = tf2ss(np.asarray(num, float), np.asarray(den, float))
+    n = A.shape[0]
+    return LinearModel(A=A, B=B, Bd=np.zeros((n, 0)), C=C, D=D, Dd=np.zeros((1, 0)))
+
+
+@pytest.mark.parametrize("den, reason", [
+    (np.polymul([1, -1], [2, 1]), "has an unstable pole and no decentralized PI"),             # 1 / ((s - 1)(2 s + 1))
+    (np.polymul(np.polymul([1, -1], [0.5, -1]), [0.1, 1]), "2 unstable poles"),                # two unstable + a lag
+])
+def test_unstable_channels_with_lags_get_pid_tried_before_a_refusal(den, reason):
+    from autoctl.analysis.pi_rules import auto_pi_gains
+    from autoctl.analysis.pid_rules import mixed_pid_gains
+    from autoctl.errors import DesignError
+
+    lin = _tf_model([1.0], den)
+    kw = dict(dt=0.01, cv_names=["y"], mv_names=["u"])
+    with pytest.raises(DesignError) as refused:
+        auto_pi_gains(lin, [{"cv": "y", "mv": "u"}], **kw)
+    out = mixed_pid_gains(lin, [{"cv": "y", "mv": "u"}], refusal=refused.value, **kw)
+    assert out["loops"][0]["structure"] == "pid" and reason in out["loops"][0]["reason"]
+    assert out["closed_loop"]["stable"]

@@ -66,22 +66,32 @@ def mixed_pid_gains(lin: LinearModel, pairs, *, dt: float, cv_names, mv_names, r
             placement's error; or, when no detuning of the PI loops gives a stable sampled loop with
             every loop closed, a message that names the loops.
     """
-    from ..controller.structure import loop_structure, pid_loop_gains
+    from ..controller.structure import LoopStructure, loop_structure, pid_loop_gains
     from .robustness import PILoop, analyze_robustness, pid_loop_score
 
     windows = settling_windows or {}
+    choices = [loop_structure(p["cv"], p["mv"], lin, cv_names.index(p["cv"]), mv_names.index(p["mv"])) for p in pairs]
+    if all(c.structure == "pi" for c in choices):
+        # The PI rules were refused and no channel needs PID by its pole count: before refusing, PID is
+        # tried on the channels with an unstable pole (an unstable pole with lags can need the
+        # derivative's phase lead too); the placement's score checks each on the sampled loop.
+        choices = [LoopStructure(c.cv, c.mv, "pid", f"channel {c.mv}->{c.cv} has an unstable pole and no "
+                                 "decentralized PI stabilizes the loop: PID tried", c.unstable_poles, c.origin_poles)
+                   if c.unstable_poles else c for c in choices]
     designed: list[dict] = []
-    for p in pairs:
+    for p, choice in zip(pairs, choices):
         i, j = cv_names.index(p["cv"]), mv_names.index(p["mv"])
-        choice = loop_structure(p["cv"], p["mv"], lin, i, j)
         if choice.structure == "pi":
             model = fit_channel(lin, i, j, dt=dt)
             designed.append({"cv": p["cv"], "mv": p["mv"], "i": i, "j": j, "model": model,
                              "tau_c": goal_tau_c(model, dt, windows.get(p["cv"])), "structure": "pi"})
             continue
         reason = choice.reason.replace("derivative action is needed", "PID by pole placement")
-        window = windows.get(p["cv"]) or (None, None)
-        g = pid_loop_gains(choice, lin, cv_names, mv_names, dt, window[1], score=pid_loop_score(lin, i, j, dt))
+        try:
+            g = pid_loop_gains(choice, lin, cv_names, mv_names, dt, (windows.get(p["cv"]) or (None, None))[1],
+                               score=pid_loop_score(lin, i, j, dt))
+        except DesignError as exc:
+            raise DesignError(f"{refusal} PID was tried too: {exc}") from None
         designed.append({"cv": p["cv"], "mv": p["mv"], "i": i, "j": j, "structure": "pid", "reason": reason,
                          "sign": g["sign"], "kp": g["kp"], "ki": g["ki"], "kd": g["kd"],
                          "derivative_filter_s": g["derivative_filter_s"], "tau_c": 1.0 / g["w"],

@@ -144,6 +144,8 @@ def second_order_channel(linear, cv_index: int, mv_index: int):
     when it is not (at most) second order over second order with a strictly proper part."""
     from scipy.signal import ss2tf
 
+    if np.asarray(linear.A).size == 0:
+        return None
     num, den = ss2tf(np.asarray(linear.A, float), np.asarray(linear.B, float)[:, [mv_index]],
                      np.asarray(linear.C, float)[[cv_index], :], np.asarray(linear.D, float)[[cv_index]][:, [mv_index]])
     num = np.trim_zeros(np.where(np.abs(num[0]) > 1e-12 * np.max(np.abs(num[0]), initial=1.0), num[0], 0.0), "f")
@@ -162,6 +164,42 @@ def second_order_channel(linear, cv_index: int, mv_index: int):
     den_c = np.real(np.poly(poles))
     b1, b0 = (0.0, float(num_c[0])) if num_c.size == 1 else (float(num_c[0]), float(num_c[1]))
     return b1, b0, float(den_c[1]), float(den_c[2])
+
+
+def dominant_second_order_channel(linear, cv_index: int, mv_index: int):
+    """``(b1, b0, a1, a0)`` of the channel's dominant second-order part, or None.
+
+    For a channel of higher order (an unstable pair with a stable lag, an unstable pole with several
+    lags): its minimal realization's (``linear.channel(i, j)``) two most critical poles are kept
+    (unstable and integrating ones first, then the slowest stable ones; a complex pair together),
+    ``b1 = 0`` and ``b0`` matches the channel's response far below every pole. What is left out acts
+    like extra lag; the caller's score on the full sampled loop judges the result.
+    """
+    channel = linear.channel(cv_index, mv_index) if hasattr(linear, "channel") else None
+    if channel is None or channel.A.shape[0] < 2:
+        return None
+    poles = np.linalg.eigvals(channel.A)
+    scale = max(1.0, float(np.max(np.abs(poles))))
+    tol = ORIGIN_TOLERANCE * scale
+    order = sorted(range(poles.size), key=lambda k: (poles[k].real < -tol, abs(poles[k]) if poles[k].real < -tol
+                                                                            else -poles[k].real))
+    kept = [poles[order[0]]]
+    if abs(kept[0].imag) > tol:
+        kept.append(np.conj(kept[0]))
+    else:
+        second = next((poles[k] for k in order[1:] if abs(poles[k].imag) <= tol), None)
+        if second is None:
+            return None
+        kept.append(second)
+    den = np.real(np.poly(kept))
+    nonzero = np.abs(poles[np.abs(poles) > tol])
+    s0 = 1e-3 * float(nonzero.min()) if nonzero.size else 1e-3
+    n = channel.A.shape[0]
+    g = complex((channel.C @ np.linalg.solve(s0 * np.eye(n) - channel.A, channel.B))[0, 0] + channel.D[0, 0])
+    b0 = float(np.real(g * np.polyval(den, s0)))
+    if b0 == 0 or not math.isfinite(b0):
+        return None
+    return 0.0, b0, float(den[1]), float(den[2])
 
 
 def placement_gains(b1: float, b0: float, a1: float, a0: float, w: float) -> tuple[float, float, float]:
@@ -196,6 +234,8 @@ def pid_loop_gains(choice: LoopStructure, linear, cv_names, mv_names, dt_control
     """
     i, j = list(cv_names).index(choice.cv), list(mv_names).index(choice.mv)
     model = second_order_channel(linear, i, j)
+    if model is None:  # higher order: place on the dominant part, the score checks the whole channel
+        model = dominant_second_order_channel(linear, i, j)
     if model is None:
         raise DesignError(f"loop {choice.cv}<-{choice.mv}: {choice.reason}, but its channel is not second "
                           "order, so the PID placement rule has no model; give the controller spec's PID gains "
