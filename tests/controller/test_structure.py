@@ -88,11 +88,13 @@ def test_unstable_second_order_plant_gets_pid_and_meets_its_goals(tmp_path):
     assert run.constrained.feasible and all(v.met for v in verdicts), [v.describe() for v in verdicts]
 
 
-def test_pid_needed_but_not_second_order_is_refused_with_the_reason(tmp_path):
+def test_pid_needed_but_no_placement_stabilizes_is_refused_with_the_reason(tmp_path):
+    # Third order (unstable pair at 1, 2 and a lag at 5): the placement on its dominant second-order
+    # part is tried, no speed of it stabilizes the whole sampled loop, and the refusal says what to set.
     A = [[1.0, 0.0, 0.0], [1.0, 2.0, 0.0], [0.0, 1.0, -5.0]]
     plant = load_plant(write_state_space(tmp_path, A, [[1.0], [0.0], [0.0]], [[0.0, 0.0, 1.0]], name="third"))
     goals = resolve_goals({"cvs": {"y0": {"settling_time_max": 5.0}}}, plant)
-    with pytest.raises(DesignError, match="not second order"):
+    with pytest.raises(DesignError, match="no placement speed gives a stable sampled loop.*give the PID gains"):
         design_stage.controller_structure(goals, pi_spec("y0", "u0"), plant, DT)
 
 
