@@ -57,10 +57,11 @@ def load_plant(
         ['P', 'T']
     """
     if not isinstance(source, ModuleType) and str(source).lower().endswith(".fmu"):
-        from .fmu import load_fmu_plant  # an FMI model-exchange FMU and its side file (docs/fmu-plants.md)
+        from .fmu import fmu_contract, fmu_source_module  # an FMI model-exchange FMU and its side file (docs/fmu-plants.md)
 
-        return load_fmu_plant(source, solve_steady_state=solve_steady_state,
-                              steady_state_tolerance=steady_state_tolerance)
+        module, functions, fmu_path = fmu_source_module(source)
+        return fmu_contract(load_plant(module, solve_steady_state=solve_steady_state,
+                                       steady_state_tolerance=steady_state_tolerance), functions, fmu_path)
     module, path = _import_source(source)
     if not hasattr(module, "MODEL_METADATA"):
         raise PlantContractError(

@@ -128,11 +128,14 @@ class FmuPlantContract(PlantContract):
         object.__setattr__(self, "_callbacks", (f,))  # not traceable as SX: the engine builds MX, no JIT
 
 
-def load_fmu_plant(path: str | Path, side_file: str | Path | None = None, *, solve_steady_state: bool = False,
-                   steady_state_tolerance: float | None = None):
-    """The plant of an FMI 2.0 model-exchange FMU (see the module docstring); a PlantContract."""
-    from .adapter import load_plant
+def fmu_source_module(path: str | Path, side_file: str | Path | None = None):
+    """An FMI 2.0 model-exchange FMU as a source-model module (see the module docstring).
 
+    Returns ``(module, functions, path)``: ``module`` carries ``MODEL_METADATA``, ``rhs`` and
+    ``outputs`` like a hand-written model file; :func:`fmu_contract` turns the contract that
+    ``load_plant`` builds from it into an :class:`FmuPlantContract`. (``load_plant`` does both, so
+    this module never imports the adapter.)
+    """
     path = Path(path).expanduser().resolve()
     if not path.is_file():
         _refuse("source", f"no such file: {path}.", "pass the path of an .fmu file.")
@@ -166,7 +169,11 @@ def load_fmu_plant(path: str | Path, side_file: str | Path | None = None, *, sol
     module = types.ModuleType(f"autoctl_fmu_{md.modelName}")
     module.MODEL_METADATA = metadata
     module.rhs, module.outputs = functions.numeric(functions.rhs), functions.numeric(functions.outputs)
-    contract = load_plant(module, solve_steady_state=solve_steady_state, steady_state_tolerance=steady_state_tolerance)
+    return module, functions, path
+
+
+def fmu_contract(contract: PlantContract, functions, path: Path) -> "FmuPlantContract":
+    """The contract built from :func:`fmu_source_module`'s module, running the FMU's own functions."""
     init = {f.name: getattr(contract, f.name) for f in dataclasses.fields(PlantContract) if f.init}
     init.update(source_path=str(path), source_sha256=hashlib.sha256(path.read_bytes()).hexdigest())
     return FmuPlantContract(**init, fmu_functions=functions)
