@@ -56,8 +56,8 @@ from ..strategies.base import DesignOptions, merge_strategies
 from ..progress import ProgressSink, as_sink
 from ..runfolder import EvaluationLog, check_out_dir
 from ..tuning.box import PAPER_KI_FACTORS, PAPER_KP_FACTORS
-from . import assessment, folder
-from .config import DesignConfig
+from . import assessment, folder, resume
+from .config import DesignConfig, check_work_size
 from .time_plan import TimePlan, plan_time_scales, plant_analysis
 
 if TYPE_CHECKING:
@@ -139,8 +139,11 @@ def tuning_box(spec, *, kp_factors=PAPER_KP_FACTORS, ki_factors=PAPER_KI_FACTORS
     from ..tuning import local_box
 
     kinds = [p.kind for p in spec.parameters]
-    # A PID loop's Kd gets the Kp factors (both scale the loop's gain): only then, so PI boxes stay as they were.
-    other = {"kd": kp_factors} if "kd" in kinds else None
+    # Each law says which factors bound a gain of its own kind (a PID's Kd: the Kp factors, both scale
+    # the loop's gain); only kinds the spec uses, so PI boxes stay as they were.
+    factors = {"kp": kp_factors, "ki": ki_factors}
+    other = {g.kind: factors[g.box_factors] for law in spec.laws for g in law.parameters
+             if g.kind in kinds and g.kind not in factors} or None
     return local_box(spec.theta_initial, kinds, spec.theta_lower, spec.theta_upper,
                      spec.parameter_names, kp_factors=kp_factors, ki_factors=ki_factors, other_factors=other)
 
@@ -172,7 +175,9 @@ def load(plant: str | Path | PlantContract, backend: str | Backend, config: Desi
     backend_obj.preflight()
     sink.stage_finished("load", time.perf_counter() - t0, contract.name)
     plan = plan_time_scales(contract, config.preset, config.model_dump())
-    return Loaded(contract, backend_obj, out_dir, plan=plan, goals=goals)
+    loaded = Loaded(contract, backend_obj, out_dir, plan=plan, goals=goals)
+    check_work_size(contract, plan, goals, control_interval(config, loaded))  # a ms/s slip refused, not run
+    return loaded
 
 
 def control_interval(config: DesignConfig, loaded: Loaded | None = None) -> float:
@@ -320,7 +325,10 @@ def configure(loaded: Loaded, generation: GenerationOutcome, config: DesignConfi
 def scenario(loaded: Loaded, generation: GenerationOutcome, configured: Configured,
              stages: list[StageSummary], sink: ProgressSink | None = None) -> ClosedLoopEngine:
     """The closed loop of the plant, the spec and the scenario, compiled once."""
+    from ..tuning import preload
+
     t0 = time.perf_counter()
+    preload.start()  # torch and BoTorch import on a thread while the loop compiles (after the sandboxed stage)
     sink = sink or ProgressSink()
     sink.stage_started("scenario", f"{generation.scenario.duration_s:g} s, {len(generation.scenario.segments)} segments")
     engine = ClosedLoopEngine(loaded.plant, generation.controller_spec, generation.scenario,
@@ -341,13 +349,12 @@ def tune(loaded: Loaded, configured: Configured, engine: ClosedLoopEngine, confi
     t0 = time.perf_counter()
     sink = as_sink(config.progress)
     sink.stage_started("tuning", f"{configured.tuning.total_evaluations(configured.box.dim)} evaluations")
-    history, notices = folder.verified_history(loaded.out_dir, configured.configuration_sha256, engine, sink)
-    folder.write_run_file(loaded.out_dir, folder.run_options(config, loaded.plant.source_sha256, loaded.backend.name),
-                          configured.configuration, configured.configuration_sha256)
-    log = EvaluationLog(loaded.out_dir / "evaluations.jsonl")
     details: dict[bytes, Any] = {}  # the engine's evaluation of each θ, to complete the tuner's record
-
     screen = configured.margin_screen
+    goal_run = None
+    if loaded.goals is not None:
+        goal_run = goal_stage.GoalRun.start(loaded.goals, engine, config.frequency_analyzer, _stage_note(stages))
+        details = goal_run.evaluations  # the goal evaluator simulates each θ; its summaries complete the records
 
     def objective(thetas: np.ndarray) -> np.ndarray:
         # A candidate below the minimum margins is penalized like a failed run, unsimulated.
@@ -361,6 +368,22 @@ def tune(loaded: Loaded, configured: Configured, engine: ClosedLoopEngine, confi
             details[np.asarray(th, float).tobytes()] = evaluations[i]
         return np.array([evaluations[i].objective for i in range(len(thetas))])
 
+    def resimulate(thetas: np.ndarray):
+        """What the tuner's objective says of ``thetas`` (the resume's check of the log)."""
+        slacks = None
+        if goal_run is None:
+            J = objective(thetas)
+        else:
+            J, slacks = goal_run.evaluator.constrained_objective(thetas)
+        return J, [details[np.asarray(th, float).tobytes()] for th in thetas], slacks
+
+    history, notices = folder.verified_history(loaded.out_dir, configured.configuration_sha256, resimulate, sink,
+                                               penalty_threshold=configured.tuning.penalty_threshold)
+    folder.write_run_file(loaded.out_dir, folder.run_options(config, loaded.plant.source_sha256, loaded.backend.name),
+                          configured.configuration, configured.configuration_sha256)
+    log = EvaluationLog(loaded.out_dir / "evaluations.jsonl")
+    steps, step_log = resume.recorded_steps(loaded.out_dir, configured.configuration_sha256, history, sink)
+
     total = configured.tuning.total_evaluations(configured.box.dim)
     records: list[EvaluationRecord] = list(history)
 
@@ -373,15 +396,18 @@ def tune(loaded: Loaded, configured: Configured, engine: ClosedLoopEngine, confi
 
     spec = engine.controller
     bounds = (spec.theta_lower, spec.theta_upper)
-    goal_run = None
-    if loaded.goals is None:
+    if goal_run is None:
         result = run_tuner(objective, configured.box, configured.tuning, history=history, on_evaluation=on_evaluation,
-                           trust_region=configured.trust_region, global_bounds=bounds)
+                           trust_region=configured.trust_region, global_bounds=bounds, steps=steps,
+                           on_step=step_log.append)
     else:
-        goal_run = goal_stage.GoalRun.start(loaded.goals, engine, config.frequency_analyzer, _stage_note(stages))
-        details = goal_run.evaluations  # the goal evaluator simulates each θ; its summaries complete the records
         result = goal_run.tune(configured.box, configured.tuning, history=history, on_evaluation=on_evaluation,
-                               trust_region=configured.trust_region, global_bounds=bounds)
+                               trust_region=configured.trust_region, global_bounds=bounds, steps=steps,
+                               on_step=step_log.append)
+    if history:
+        records[:len(history)], more = folder.reconcile_replayed(
+            loaded.out_dir, configured.configuration_sha256, history, result.records[:len(history)], sink)
+        notices = notices + more
     record_stage(stages, loaded.out_dir, "optimize", t0, {
         "evaluations": len(result.records), "resumed_from": len(history), "best_objective": result.best_J,
         "best_index": result.best_index, "failures": sum(r.failed for r in records),

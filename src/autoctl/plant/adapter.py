@@ -3,7 +3,9 @@
 The source model is the user's file: a derivative function, an output function and a
 ``MODEL_METADATA`` dict (docs/source-model.md). Loading a model **executes** it, like an import:
 it is the user's own code and runs with the user's privileges (errors, ``sys.exit``, interrupts and
-hangs at import become a :class:`PlantContractError`). The module's objects are never modified (the
+hangs at import become a :class:`PlantContractError`). A model *file* is executed first in a child
+process (:mod:`.load_probe`), so that one ending the process at import (``os._exit(0)``, a crash)
+is a named error too, never the caller's exit status. The module's objects are never modified (the
 metadata is deep-copied before it is parsed), and its file is hashed so the evidence record can
 tell which model a design belongs to.
 """
@@ -25,6 +27,7 @@ import numpy as np
 from ..errors import PlantContractError
 from .channels import Channel, NormalizationMap, SourceMap, StateInfo
 from .contract import PlantContract
+from .load_probe import probe_model_file
 from .metadata import ModelMetadata, NormalizationSpec, parse_metadata
 
 _module_counter = itertools.count()
@@ -54,10 +57,11 @@ def load_plant(
         ['P', 'T']
     """
     if not isinstance(source, ModuleType) and str(source).lower().endswith(".fmu"):
-        from .fmu import load_fmu_plant  # an FMI model-exchange FMU and its side file (docs/fmu-plants.md)
+        from .fmu import fmu_contract, fmu_source_module  # an FMI model-exchange FMU and its side file (docs/fmu-plants.md)
 
-        return load_fmu_plant(source, solve_steady_state=solve_steady_state,
-                              steady_state_tolerance=steady_state_tolerance)
+        module, functions, fmu_path = fmu_source_module(source)
+        return fmu_contract(load_plant(module, solve_steady_state=solve_steady_state,
+                                       steady_state_tolerance=steady_state_tolerance), functions, fmu_path)
     module, path = _import_source(source)
     if not hasattr(module, "MODEL_METADATA"):
         raise PlantContractError(
@@ -108,6 +112,8 @@ def _import_source(source) -> tuple[ModuleType, Path | None]:
     if spec is None or spec.loader is None:
         raise PlantContractError("source", f"{path} cannot be imported as a Python module.")
     module = importlib.util.module_from_spec(spec)
+    # First in a child process: a top level that ends the process (os._exit, a crash) ends only that.
+    probe_model_file(path, MODEL_LOAD_TIMEOUT_S)
     try:
         _execute_model(lambda: spec.loader.exec_module(module), path.name)
     finally:
