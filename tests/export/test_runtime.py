@@ -107,3 +107,15 @@ def test_a_changed_model_is_refused(tmp_path, gas_run):
         autoctl.load_controller(run)
     # Passed explicitly, the same channels are accepted (the hash is the caller's responsibility).
     assert autoctl.load_controller(run, plant=changed).law.theta.tolist() == list(evidence["tuning"]["best_theta"])
+
+
+def test_pid_start_state_is_the_engines(tmp_path):
+    from cases import pid_case
+
+    case = pid_case(tmp_path)
+    y, r = [1.3], [0.9]  # physical; c = 0.3 weighs the set-point into the filter's start
+    y_n, r_n = [c.normalization.normalize(v) for c, v in zip(case.plant.cvs, y)], \
+        [c.normalization.normalize(v) for c, v in zip(case.plant.cvs, r)]
+    expected = initial_controller_state(case.law.spec, y_n, [c.name for c in case.plant.cvs], r_n)
+    np.testing.assert_allclose(np.asarray(case.law.start(y, r)).ravel(), expected, rtol=1e-15, atol=1e-15)
+    assert expected[-1] != 0.0

@@ -26,6 +26,7 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
+from ..controller.laws import state_layout
 from ..controller.pi import build_controller_step
 from ..controller.spec import ControllerSpec
 from ..errors import ExportError
@@ -145,13 +146,14 @@ class ControllerLaw:
 
 
 def _start_state(spec: ControllerSpec, plant: PlantContract, y_n, r_n):
-    """``c0`` of :func:`autoctl.controller.pi.initial_controller_state` as a CasADi expression.
+    """``c0`` as a CasADi expression: each loop law's :meth:`~autoctl.controller.laws.ControlLaw.initial_state`
+    at the first measurement and set-point, in the spec's state layout.
 
-    The engine computes it in NumPy before the loop; an exported controller computes it at its first
-    call, from the first measurement, so it is written here once more in CasADi form (the tests check
-    the two agree).
+    The engine evaluates the same laws in NumPy before its loop
+    (:func:`autoctl.controller.pi.initial_controller_state`); an exported controller evaluates them at
+    its first call, from the first measurement (the tests check the two agree).
     """
+    laws = spec.laws
     index = [c.name for c in plant.cvs].index
-    filters = [y_n[index(spec.loops[i].cv)] - spec.loops[i].setpoint_weight_c * r_n[index(spec.loops[i].cv)]
-               for i in spec.pid_loops]
-    return ca.vertcat(ca.DM.zeros(len(spec.loops)), *filters)
+    starts = [law.initial_state(y_n[index(lp.cv)], r_n[index(lp.cv)]) for lp, law in zip(spec.loops, laws)]
+    return ca.vertcat(*[ca.SX(starts[i][slot]) for i, slot in state_layout(laws)])
