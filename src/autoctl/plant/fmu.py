@@ -1,7 +1,7 @@
 """FMI 2.0 model-exchange FMUs as plants: states from the FMU, channels from a small side file.
 
 ``load_plant("plant.fmu")`` (and ``autoctl design plant.fmu``) reads ``plant.fmu.toml`` next to it
-(or the ``side_file`` given to :func:`load_fmu_plant`): which FMU inputs are MVs and measured
+(or the ``side_file`` given to :func:`fmu_source_module`): which FMU inputs are MVs and measured
 disturbances, which outputs are CVs, with their ranges and normalization, in the same form as a
 source model's ``MODEL_METADATA`` (docs/fmu-plants.md)::
 
@@ -42,7 +42,7 @@ import numpy as np
 from ..errors import PlantContractError
 from .contract import PlantContract
 
-__all__ = ["FMU_SIDE_SUFFIX", "FmuPlantContract", "load_fmu_plant", "refuse_fmu_design"]
+__all__ = ["FMU_SIDE_SUFFIX", "FmuPlantContract", "fmu_contract", "fmu_source_module", "refuse_fmu_design"]
 
 #: The side file of ``plant.fmu`` is ``plant.fmu.toml`` (or ``.json``) unless one is given.
 FMU_SIDE_SUFFIX = ".toml"
