@@ -29,10 +29,11 @@ import numpy as np
 
 from .base import CasadiLawStep, ControlLaw, LawParameter, LoopSignals, LoopSpec, Matrices
 from .pi import PILaw, PILoopSpec
+from .pi_leadlag import PILeadLagLaw
 from .pid import PIDLaw, PIDLoopSpec
 
 #: Every loop law by its structure name (the spec's loop discriminator).
-LAWS: dict[str, type[ControlLaw]] = {law.structure: law for law in (PILaw, PIDLaw)}
+LAWS: dict[str, type[ControlLaw]] = {law.structure: law for law in (PILaw, PIDLaw, PILeadLagLaw)}
 
 __all__ = ["CasadiLawStep", "ControlLaw", "LAWS", "LawParameter", "LoopSignals", "LoopSpec", "Matrices", "PIDLaw",
            "PIDLoopSpec", "PILaw", "PILoopSpec",
