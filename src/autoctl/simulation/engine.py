@@ -245,8 +245,8 @@ class ClosedLoopEngine:
 
     @cached_property
     def _z0(self) -> np.ndarray:
-        if self.controller is not None and self.controller.pid_loops:
-            # PID filters start at the first y[0] - c r[0], y[0] = h(x0, u_nominal, d[0]).
+        if self.controller is not None and any(law.starts_from_measurement for law in self.controller.laws):
+            # Laws that start from the measurement (a PID filter at y[0] - c r[0]), y[0] = h(x0, u_nominal, d[0]).
             sig = self.signals
             y0 = np.asarray(self.nplant.output_function(sig["t"][0], self.plant.x_nominal, self.nplant.u_nominal_n,
                                                         sig["d_n"][0]), float).ravel()
