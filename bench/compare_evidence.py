@@ -1,6 +1,7 @@
 """Compare two run folders' evidence bit for bit, ignoring what may legitimately differ.
 
     .venv/bin/python bench/compare_evidence.py BEFORE_RUN_DIR AFTER_RUN_DIR [--ignore-generated-text]
+        [--upgrade-controller-spec]
 
 Ignored always: timestamps, wall-clock durations, file paths. With ``--ignore-generated-text`` also
 the generated modules' text and everything hashed from it or from the prompts (module and prompt
@@ -63,10 +64,20 @@ def main(argv=None) -> int:
     parser.add_argument("--ignore-generated-text", action="store_true")
     parser.add_argument("--allow-added", action="store_true",
                         help="accept fields only the after run has (a schema addition), listing them")
+    parser.add_argument("--upgrade-controller-spec", action="store_true",
+                        help="read both controller specs through ControllerSpec (an older schema is upgraded: "
+                             "compare across a spec schema change by content)")
     parser.add_argument("--show", type=int, default=20, help="differences to print")
     args = parser.parse_args(argv)
     ignored = TIME_KEYS | PATH_KEYS | (GENERATED_TEXT_KEYS if args.ignore_generated_text else set())
     before, after = load(args.before, ignored), load(args.after, ignored)
+    if args.upgrade_controller_spec:
+        from autoctl.controller.spec import ControllerSpec
+
+        for side in (before, after):
+            raw = side["evidence"].get("controller_spec")
+            if raw is not None:
+                side["evidence"]["controller_spec"] = ControllerSpec.model_validate(raw).model_dump(mode="json")
     diffs = differences(before, after)
     if args.allow_added:
         added = [d for d in diffs if d.endswith(": only in after")]

@@ -11,7 +11,8 @@ from the exact frequency response, see :func:`_loop_margins` for why):
   peak ``max sigma_max((I + P K)^-1)`` and the MIMO (balanced) disk margin at the plant input;
 * a plain verdict against :class:`MarginRequirements` (defaults PM >= 30 deg, GM >= 2, Ms <= 2).
 
-The controller is the one the engine runs (:mod:`autoctl.controller.pi`), in normalized units::
+The controller is the one the engine runs: each loop's law from :mod:`autoctl.controller.laws`
+(its ``error_feedback``, assembled by ``decentralized_feedback``), in normalized units::
 
     e = r_n[cv] - y_n[cv],   u_n[mv] = u_ff + sign * (Kp * e + Ki * I),   dI/dt = e
 
