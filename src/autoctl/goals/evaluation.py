@@ -54,10 +54,10 @@ class GoalEvaluator:
         """``(J, slacks)`` for the rows of ``thetas``; unmeasured goals are not constraints."""
         thetas = np.atleast_2d(np.asarray(thetas, float))
         labels = self.constraint_labels
-        sims = self.engine.simulate_batch(thetas)
         J = np.empty(len(thetas))
         S = np.empty((len(thetas), len(labels)))
-        for b, (theta, sim) in enumerate(zip(thetas, sims)):
+        # In chunks: a batch of a long goal scenario's full trajectories would hold GiBs at once.
+        for b, (theta, sim) in enumerate(zip(thetas, self.engine.iter_simulations(thetas))):
             verdicts = self.verdicts(theta, sim)
             J[b] = objective_value(sim)
             by_label = {v.label: v.slack for v in verdicts}

@@ -58,6 +58,9 @@ class EngineSettings:
             raise UserInputError("batch_threads", f"must be an integer >= 1, got {self.batch_threads!r}.")
 
 
+#: Trajectories :meth:`ClosedLoopEngine.iter_simulations` holds at once [bytes].
+BATCH_TRAJECTORY_BYTES = 256 * 2**20
+
 #: A state bound is violated only beyond this fraction of the state's scale (see :func:`bound_slack`).
 BOUND_SLACK_FRACTION = 1e-4
 
@@ -196,7 +199,7 @@ class ClosedLoopEngine:
 
     @cached_property
     def summary_function(self) -> ca.Function:
-        """``theta -> [MAE_n, max|e_n|, violations]`` for this scenario, reduced inside CasADi.
+        """``(W, theta) -> [MAE_n, max|e_n|, violations]`` for this scenario's signals ``W``, reduced inside CasADi.
 
         Tuning needs only the objective, so the reduction runs in compiled code and only three
         numbers cross into Python. ``violations`` counts non-finite values and out-of-domain states;
@@ -206,7 +209,10 @@ class ClosedLoopEngine:
         ny = p.n_cvs
         unrolled = self.step_function.mapaccum("closed_loop", self.n_steps)
         theta = ca.MX.sym("theta", self.n_theta)
-        W = ca.DM(self._W)
+        # The exogenous signals are an input, not a constant: a constant of n_steps columns would be
+        # written into the generated C as one huge literal (minutes of gcc and GiBs of its memory for
+        # a long goal scenario), and would make the compiled function specific to the signal values.
+        W = ca.MX.sym("W", *self._W.shape)
         Z, OUT = unrolled(ca.DM(self._z0), W, theta)
         err = W[1 : 1 + ny, :] - OUT[:ny, :]
         abs_err = ca.fabs(err)
@@ -225,7 +231,7 @@ class ClosedLoopEngine:
             if s.upper is not None:
                 domain = domain + ca.sum2(xi > s.upper + slack)
         stats = ca.vertcat(mae, max_abs, nonfinite + domain)
-        return self._compile("closed_loop_summary", [theta], [stats], ["theta"], ["stats"])
+        return self._compile("closed_loop_summary", [W, theta], [stats], ["W", "theta"], ["stats"])
 
     def _batch_function(self, base: ca.Function, batch: int) -> ca.Function:
         key = (base.name(), batch)
@@ -303,6 +309,16 @@ class ClosedLoopEngine:
         n = self.n_steps
         return [self._result(Z[:, b * n : (b + 1) * n], OUT[:, b * n : (b + 1) * n], th[b]) for b in range(batch)]
 
+    def iter_simulations(self, thetas, max_bytes: int = BATCH_TRAJECTORY_BYTES):
+        """:meth:`simulate_batch` of the rows of ``thetas``, yielded in chunks that hold at most ``max_bytes``
+        of trajectories at once (at least one run per chunk): a long scenario's runs are 100 MB each."""
+        th = self._theta_matrix(thetas)
+        nz, n_out = len(self._z0), self.plant.n_cvs + 2 * self.plant.n_mvs
+        per_run = 8 * self.n_steps * (3 * nz + 3 * n_out + 2 * self._W.shape[0])  # raw, views and physical copies
+        chunk = max(1, int(max_bytes // per_run))
+        for start in range(0, th.shape[0], chunk):
+            yield from self.simulate_batch(th[start:start + chunk])
+
     def evaluate(self, theta) -> "Evaluation":
         """The objective of one parameter vector (fast path: no trajectories leave CasADi)."""
         return self.evaluate_batch(self._single_theta(theta)[None, :])[0]
@@ -314,7 +330,7 @@ class ClosedLoopEngine:
             return []
         fn = self.summary_function if th.shape[0] == 1 else self._batch_function(self.summary_function, th.shape[0])
         with np.errstate(all="ignore"):
-            stats = np.asarray(fn(th.T), float).reshape(3, -1)
+            stats = np.asarray(fn(self._W, th.T), float).reshape(3, -1)  # W broadcast to every column
         out = []
         for b in range(th.shape[0]):
             mae, max_abs, violations = stats[:, b]
