@@ -187,7 +187,7 @@ def run_job(job: dict, src: Path, label: str, workdir: Path, timeout_s: float) -
 
 def baseline_tree(ref: str, workdir: Path) -> Path:
     """A detached ``git worktree`` of ``ref`` (removed again at the end of the run)."""
-    path = workdir / "baseline"
+    path = workdir / "baseline-src"  # not "baseline": that is where the baseline tree's run folders go
     subprocess.run(["git", "-C", str(REPO), "worktree", "add", "--detach", str(path), ref], check=True,
                    capture_output=True)
     return path
