@@ -36,6 +36,18 @@ def test_the_cli_reads_its_defaults_from_the_config():
         assert getattr(args, name) == DesignConfig.model_fields[name].default, name
 
 
+def test_auto_batches_the_bo_rounds_and_paper_keeps_its_schedule_unless_the_user_sets_q():
+    from autoctl.tuning import TuningConfig
+    from autoctl.tuning.schedule import AUTO_BATCH_SIZE
+
+    auto, paper = DesignConfig().tuning_config(dim=4), DesignConfig(preset="paper").tuning_config(dim=4)
+    assert auto.q == AUTO_BATCH_SIZE > 1 and auto.total_evaluations(4) == paper.total_evaluations(4) == 55
+    assert paper == TuningConfig()  # the paper's one-at-a-time schedule, every setting as it was
+    assert DesignConfig(q=1).tuning_config(dim=4).q == 1
+    assert DesignConfig(tuning_options={"num_restarts": 3}).tuning_config(dim=12).num_restarts == 3
+    assert DesignConfig().tuning_config(dim=12).num_restarts > auto.num_restarts  # sized to the dimension
+
+
 def test_the_budget_counts_the_design_points_the_schedule_really_has():
     # Without seed points, a budget of 8 for four gains is 1 initial + 6 mesh + 1 BO: valid.
     config = DesignConfig(budget=8, tuning_options={"seed_points": False})
