@@ -46,7 +46,7 @@ def test_a_resume_recomputes_only_the_verified_rounds_and_ends_as_the_uninterrup
     assert resumed.best_J == full.best_J
     # The history covers rounds 0-4: round 4 recomputed (verified), 0-3 taken from the record; round 5 is new.
     assert len(calls) == 2
-    assert rounds_to_verify(5, "log") >= {4} and len(rounds_to_verify(16, "log")) == 5
+    assert rounds_to_verify(5, "log") == {4} and len(rounds_to_verify(40, "log")) == 4
 
 
 def test_an_edited_round_is_refused_when_recomputed_or_when_its_hash_breaks():

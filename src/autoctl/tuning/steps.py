@@ -6,7 +6,7 @@ records its outcome: the hyperparameters after the fit (exact doubles: JSON's fl
 and the proposed unit-cube candidates, with a SHA-256 over both. On resume, a round that is on file is
 *taken* from the file (its hyperparameters become the next round's warm start, its proposal is checked
 against the evaluation log's theta), except the rounds the resume *verifies*: the last round of the
-history and ``ceil(log2(rounds))`` others drawn at random (:func:`rounds_to_verify`). A verified round
+history and ``ceil(log2(rounds + 1)) - 3`` others drawn at random (:func:`rounds_to_verify`). A verified round
 is recomputed from its recorded inputs and must reproduce the record bit for bit, or the history is
 refused as it was when every round was recomputed. So a resume costs O(log n) rounds instead of n,
 and an edited record that still fits the log's checksum chain is caught with a probability that grows
@@ -79,7 +79,8 @@ class TunerStep(BaseModel):
 def rounds_to_verify(n_rounds: int, verify: str | Iterable[int] = "log") -> frozenset[int]:
     """Which of the ``n_rounds`` recorded rounds a resume recomputes.
 
-    ``"log"``: the last one and ``ceil(log2(n_rounds))`` others drawn with the system's randomness
+    ``"log"``: the last one and ``ceil(log2(n_rounds + 1)) - 3`` others (10 rounds: 1 other, 40: 3) drawn
+    with the system's randomness
     (not the run's seed: a forger must not know which rounds will be checked; the choice affects
     only how much is checked, never the result); ``"all"``: every round; or explicit round numbers.
     """
@@ -88,6 +89,6 @@ def rounds_to_verify(n_rounds: int, verify: str | Iterable[int] = "log") -> froz
     if verify == "all":
         return frozenset(range(n_rounds))
     if verify == "log":
-        others = min(n_rounds - 1, math.ceil(math.log2(n_rounds)) if n_rounds > 1 else 0)
+        others = min(n_rounds - 1, max(0, math.ceil(math.log2(n_rounds + 1)) - 3))
         return frozenset({n_rounds - 1, *random.SystemRandom().sample(range(n_rounds - 1), others)})
     return frozenset(int(r) for r in verify)
