@@ -65,7 +65,10 @@ def per_run(runs: int) -> dict[str, dict[str, float]]:
 
 def per_design(reference: Path, reference_python: Path, designs: int) -> dict[str, dict[str, float]]:
     """Median wall time of the whole CLI run and of its generate stage (from evidence.json)."""
-    runs = (("this checkout", REPO, REPO / ".venv/bin/python"), ("reference", reference, reference_python))
+    python = REPO / ".venv/bin/python"
+    if not python.exists():  # a git worktree without its own venv: the shared one, this src first
+        python = Path(sys.executable)
+    runs = (("this checkout", REPO, python), ("reference", reference, reference_python))
     times: dict[str, dict[str, list[float]]] = {label: {"total": [], "generate": []} for label, _, _ in runs}
     for _ in range(designs):
         for label, root, python in runs:
@@ -73,7 +76,7 @@ def per_design(reference: Path, reference_python: Path, designs: int) -> dict[st
                 start = time.perf_counter()
                 subprocess.run([str(python), "-m", "autoctl.cli", "design", MODEL, "--backend", "template", "--out", out,
                                 "--quiet", "--no-cache"], cwd=root, check=True, capture_output=True,
-                               env={**os.environ, "PYTHONDONTWRITEBYTECODE": "1"})
+                               env={**os.environ, "PYTHONDONTWRITEBYTECODE": "1", "PYTHONPATH": str(root / "src")})
                 times[label]["total"].append(time.perf_counter() - start)
                 stages = json.loads((Path(out) / "evidence.json").read_text())["stages"]
                 times[label]["generate"].append(next(s["wall_time_s"] for s in stages if s["name"] == "generate"))
