@@ -74,9 +74,11 @@ def per_design(reference: Path, reference_python: Path, designs: int) -> dict[st
         for label, root, python in runs:
             with tempfile.TemporaryDirectory() as out:
                 start = time.perf_counter()
-                subprocess.run([str(python), "-m", "autoctl.cli", "design", MODEL, "--backend", "template", "--out", out,
-                                "--quiet", "--no-cache"], cwd=root, check=True, capture_output=True,
-                               env={**os.environ, "PYTHONDONTWRITEBYTECODE": "1", "PYTHONPATH": str(root / "src")})
+                proc = subprocess.run([str(python), "-m", "autoctl.cli", "design", MODEL, "--backend", "template", "--out",
+                                       out, "--quiet", "--no-cache"], cwd=root, capture_output=True, text=True,
+                                      env={**os.environ, "PYTHONDONTWRITEBYTECODE": "1", "PYTHONPATH": str(root / "src")})
+                if proc.returncode != 0:
+                    raise SystemExit(f"{label}: the design failed ({proc.returncode}): {proc.stderr[-1500:]}")
                 times[label]["total"].append(time.perf_counter() - start)
                 stages = json.loads((Path(out) / "evidence.json").read_text())["stages"]
                 times[label]["generate"].append(next(s["wall_time_s"] for s in stages if s["name"] == "generate"))
