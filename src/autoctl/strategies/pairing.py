@@ -76,7 +76,8 @@ def _check_probe_bounds(settings: ProbeSettings, max_horizon_s: float | None) ->
     if max_horizon_s is not None and not 0 < settings.max_horizon_s <= max_horizon_s:
         raise ArtifactRejected(
             "semantics", f"probe.max_horizon_s is {settings.max_horizon_s:g} s, outside the design's probe bound "
-            f"(0, {max_horizon_s:g}] s (probe_max_horizon_s); probe within it, or raise probe_max_horizon_s.")
+            f"(0, {max_horizon_s:g}] s (probe_max_horizon_s, or the default probe horizon if larger); probe within "
+            "it, or raise probe_max_horizon_s.")
 
 
 def check_pairing(result: PairingResult, plant, *, dt_control_s: float = 0.25, rk4_substeps: int = 4,
@@ -175,5 +176,6 @@ class PairingStrategy(Strategy):
     offline_template = "pairing.py.j2"
 
     def check(self, result, plant, upstream, options: DesignOptions):
+        # The replay's bound: what the design asks for, or what ctx.probe_gains() does by default.
         return check_pairing(result, plant, dt_control_s=options.dt_control_s, rk4_substeps=options.rk4_substeps,
-                             max_horizon_s=options.probe_max_horizon_s)
+                             max_horizon_s=max(options.probe_max_horizon_s, ProbeSettings.max_horizon_s))
