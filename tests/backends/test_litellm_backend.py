@@ -6,6 +6,8 @@ gets when pointing autoctl at an OpenAI-compatible endpoint (vLLM, Ollama, a pro
 
 from __future__ import annotations
 
+import os
+
 import logging
 import pickle
 
@@ -234,6 +236,17 @@ def test_missing_key_is_refused_before_any_request(openai_server, monkeypatch):
     assert openai_server.requests == []
     monkeypatch.setenv("OPENAI_API_KEY", KEY)  # the provider's own variable is enough
     assert backend.generate(make_request()).text == "never reached"
+
+
+@pytest.mark.allow_network
+def test_an_empty_key_is_refused_before_any_request_naming_the_variable(openai_server, monkeypatch):
+    monkeypatch.setenv("OPENAI_API_KEY", "")
+    openai_server.enqueue("never reached")
+    backend = LiteLLMBackend("openai/test-model", api_base=openai_server.url + "/v1", max_retries=3)
+    with pytest.raises(UserInputError, match="OPENAI_API_KEY is set but empty; no request was sent") as info:
+        backend.preflight()
+    assert info.value.field == "OPENAI_API_KEY"
+    assert openai_server.requests == [] and os.environ["OPENAI_API_KEY"] == ""  # the environment as it was
 
 
 @pytest.mark.allow_network

@@ -287,3 +287,20 @@ def test_a_failed_design_keeps_every_attempt_with_its_errors_tokens_and_cost(tmp
     record = json.loads((tmp_path / "down" / "generation.json").read_text())
     assert record["status"] == "failed" and record["attempts"][0]["error_stage"] == "backend"
     assert "provider down" in record["attempts"][0]["error_reason"]
+
+
+@pytest.mark.allow_network
+def test_retries_of_a_backend_that_gave_up_are_counted_in_generation_json(openai_server, tmp_path):
+    from autoctl.backends import BackendError
+    from support.openai_server import Reply
+
+    openai_server.enqueue(*[Reply.error(500)] * 5)  # the first try and 4 retries, all refused
+    options = {"api_base": openai_server.url + "/v1", "api_key": "sk-test-retries", "max_retries": 4,
+               "backoff_s": 0.01}
+    with pytest.raises(BackendError, match=r"after 5 attempt\(s\)"):
+        autoctl.design(GAS_PREHEATER, "litellm:openai/test-model", out_dir=tmp_path / "o", backend_options=options,
+                       cache_dir=False, allow_weak_sandbox=True, **SHORT)
+    record = json.loads((tmp_path / "o" / "generation.json").read_text())
+    (attempt,) = record["attempts"]
+    assert attempt["error_stage"] == "backend" and attempt["retries"] == 4
+    assert len(openai_server.chat_requests) == 5

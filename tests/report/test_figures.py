@@ -114,3 +114,13 @@ def test_goal_markers_per_setpoint_step():
     assert len(windows) == 2
     assert len(ax.collections) == 2  # the settling bands (fill_between), one per step
     plt.close(fig)
+
+
+def test_captions_name_the_physical_axes_the_panels_draw(report):
+    from autoctl.report.figures import FIGURE_CAPTIONS
+
+    text = (report.out_dir / "report.md").read_text()
+    for key in ("cv_tracking", "tracking_error", "mv", "disturbance"):
+        caption = FIGURE_CAPTIONS[key]
+        assert not caption.startswith("Normalized") and "in physical units (left axis" in caption, caption
+        assert caption in text  # the report says what the panels show

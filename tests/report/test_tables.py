@@ -187,3 +187,10 @@ def test_failed_replay_renders_not_available():
 def test_markdown_cells_are_escaped():
     text = tables.markdown_table(("a", "b"), [("x|y", "line\nbreak")])
     assert "x\\|y" in text and "line break" in text
+
+
+def test_a_channel_that_does_not_move_shows_no_change_of_its_rounding_noise():
+    still = MetricRow("actuation", "Q", "tv", "TV", 3.1e-17, 0.0)
+    assert still.change_percent is None and still.cells("plain")[-1] == "—"
+    moving = MetricRow("actuation", "Q", "tv", "TV", 2.0e-3, 1.0e-3)
+    assert moving.cells("plain")[-1] == "-50.00"

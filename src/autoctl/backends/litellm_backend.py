@@ -372,17 +372,26 @@ class LiteLLMBackend(Backend):
             return
         litellm = _load_litellm()
         if self._api_key is None:
+            # A variable set to "" (OPENAI_API_KEY="") counts as set for LiteLLM; for the provider it
+            # is no key. So the check runs as if empty variables were unset, and names them so.
+            empty = {k: v for k, v in os.environ.items() if not v.strip()}
             try:
+                for k in empty:
+                    del os.environ[k]
                 found = litellm.validate_environment(model=self.model, api_base=self.api_base)
             except Exception:  # noqa: BLE001 - a provider LiteLLM cannot check is left to the request
                 found = {"keys_in_environment": True}
+            finally:
+                os.environ.update(empty)
             missing = [str(k) for k in found.get("missing_keys", []) if k]
             if not found.get("keys_in_environment", True) and missing:
                 variable = missing[0]
+                state = ("set but empty" if all(k in empty for k in missing) else
+                         "not set" if not any(k in empty for k in missing) else "not set or empty")
                 raise UserInputError(
                     variable,
                     f"the {self.name} backend needs a credential, and {', '.join(missing)} "
-                    f"{'is' if len(missing) == 1 else 'are'} not set; no request was sent.",
+                    f"{'is' if len(missing) == 1 else 'are'} {state}; no request was sent.",
                     f"export {variable}=<your key> (any non-empty value for a local server that takes no key), "
                     "or pass api_key_env='<VARIABLE>' in the backend options.",
                 )
@@ -486,10 +495,12 @@ class LiteLLMBackend(Backend):
             response = retrying(one_try)
         except RetryError:
             elapsed = time.perf_counter() - started
-            raise BackendError(
+            gave_up = BackendError(
                 f"{self.name}: gave up on task {request.task_name!r} after {len(failures)} attempt(s) in "
                 f"{elapsed:.1f} s (timeout {self.timeout_s:g} s per attempt); last error: {failures[-1]}"
-            ) from None
+            )
+            gave_up.retries = len(failures) - 1  # the tries after the first (generation.json counts them)
+            raise gave_up from None
         return self._to_response(litellm, response, retries=len(failures), started=started,
                                  transient_errors=tuple(failures))
 

@@ -320,7 +320,8 @@ class _GenerationRun:
                 # Recorded before it propagates, so a failed design still says what the backend did.
                 self.record(AttemptRecord(task.name, attempt, self.backend.name, None,
                                           prompts.sha256_text(self.system + user_prompt), None, None, False,
-                                          "backend", str(exc), generation_time_s=time.perf_counter() - t_request))
+                                          "backend", str(exc), generation_time_s=time.perf_counter() - t_request,
+                                          retries=int(getattr(exc, "retries", 0) or 0)))
                 raise
             source = strip_code_fence(response.text)
             if last_error is not None and prompts.sha256_text(source) == last_failed_hash:

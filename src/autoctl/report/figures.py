@@ -2,16 +2,17 @@
 
 1. :func:`objective_trace_figure`: best-so-far objective over the evaluations (log scale), every
    evaluation marked by its phase (initial, seed, mesh, bo), failed evaluations marked at the top;
-2. :func:`cv_tracking_figure`: normalized CVs of the baseline and optimized controllers with the
+2. :func:`cv_tracking_figure`: the CVs of the baseline and optimized controllers with the
    set-point, one panel per CV;
-3. :func:`tracking_error_figure`: normalized tracking errors ``e_n = r_n − y_n`` per CV;
-4. :func:`mv_figure`: normalized MVs per MV, with the actuator bounds when they are known;
+3. :func:`tracking_error_figure`: tracking errors ``e = r − y`` per CV;
+4. :func:`mv_figure`: the MVs per MV, with the actuator bounds when they are known;
 5. :func:`disturbance_figure`: the measured-disturbance replay (``None`` when the plant has none).
 
 Trajectories are the dicts :func:`~autoctl.evidence.record.load_trajectories` returns
 (``{"baseline": {field: array, "names": {...}}, "optimized": {...}}``). Panels are titled with the
-channel name, its description and its physical unit from ``plant["channels"]``; the y axes are
-normalized (dimensionless) and time is in seconds. Scenario segment boundaries are drawn as faint
+channel name, its description and its physical unit from ``plant["channels"]``; the left y axis is
+in that physical unit, the right one normalized (a channel that never moves, or evidence without
+signal information, keeps a normalized axis), and time is in the model's time unit. Scenario segment boundaries are drawn as faint
 vertical lines. matplotlib is imported inside the functions (Agg backend), so importing this module
 costs nothing.
 
@@ -46,11 +47,16 @@ FIGURE_FILES: dict[str, str] = {
 #: Captions (the paper's, generalized to any plant).
 FIGURE_CAPTIONS: dict[str, str] = {
     "objective": "Best-so-far objective value during tuning (every evaluation marked by its phase).",
-    "cv_tracking": "Normalized controlled-variable tracking for the baseline and optimized controllers.",
-    "tracking_error": "Normalized tracking errors for the baseline and optimized controllers.",
-    "mv": "Normalized manipulated-variable trajectories for the baseline and optimized controllers.",
-    "disturbance": "Normalized measured-disturbance replay applied to both controllers.",
+    "cv_tracking": "Controlled-variable tracking for the baseline and optimized controllers, in physical units "
+                   "(left axis; normalized on the right).",
+    "tracking_error": "Tracking errors for the baseline and optimized controllers, in physical units (left axis; "
+                      "normalized on the right).",
+    "mv": "Manipulated-variable trajectories for the baseline and optimized controllers, in physical units (left "
+          "axis; normalized on the right).",
+    "disturbance": "Measured-disturbance replay applied to both controllers, in physical units (left axis; "
+                   "normalized on the right).",
 }
+#: The panels' axes (physical left, normalized right) are the captions' words: a report test reads both.
 
 _PHASE_STYLE = {  # phase -> (marker, colour, label)
     "initial": ("D", "tab:green", "initial"),

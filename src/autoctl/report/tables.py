@@ -86,6 +86,10 @@ def _styled(text: str, style: Style) -> str:
     return f"{mantissa}×10{exponent.translate(_SUPERSCRIPT)}"
 
 
+#: Below this a normalized metric is rounding noise (a channel that does not move): its % change is shown as —.
+NORMALIZED_NOISE_FLOOR = 1e-12
+
+
 def percent_change(baseline: float | None, optimized: float | None) -> float | None:
     """``(optimized − baseline) / |baseline| · 100``; ``None`` if the baseline is zero or a value missing."""
     if baseline is None or optimized is None:
@@ -121,6 +125,10 @@ class MetricRow:
 
     @property
     def change_percent(self) -> float | None:
+        # Table I's metrics are normalized (dimensionless, O(1e-3 .. 1) when a channel moves): a baseline
+        # below the rounding noise of double-precision sums is no movement, and a change from it no change.
+        if self.baseline is not None and abs(float(self.baseline)) < NORMALIZED_NOISE_FLOOR:
+            return None
         return percent_change(self.baseline, self.optimized)
 
     @property
