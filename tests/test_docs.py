@@ -17,7 +17,9 @@ import pytest
 from support.doc_blocks import PYTHON_PRELUDE, REPO, Block, bash_commands, blocks, python_source
 
 BLOCKS = blocks()
+_FULL = {b.code for b in BLOCKS if b.action == "full"}  # run once, in full, where the page shows its output
 _done: dict[tuple[str, str], str] = {}
+_outputs: dict[Path, str] = {}  # page -> stdout of its last full block
 _workdirs: dict[Path, Path] = {}
 
 
@@ -49,6 +51,11 @@ def test_code_block_runs(block: Block, tmp_path_factory):
     if block.action == "skip":
         pytest.skip(block.argument)
     work = _workdir(block, tmp_path_factory)
+    if block.action == "output":
+        _check_output(block)
+        return
+    if block.action == "run" and block.code in _FULL:
+        return  # the same command runs in full on the page that shows its output
     if block.action == "write":
         (work / block.argument).write_text(block.code, encoding="utf-8")
         return
@@ -64,4 +71,23 @@ def test_code_block_runs(block: Block, tmp_path_factory):
             proc = subprocess.run(["bash", "-c", command], cwd=work, env=_env(), capture_output=True, text=True,
                                   timeout=600)
             assert proc.returncode == 0, f"{block.id}: `{command}` failed:\n{proc.stderr[-3000:]}"
+            if block.action == "full":
+                _outputs[block.page] = proc.stdout
     _done[key] = block.id
+
+
+def _check_output(block: Block) -> None:
+    """The page's sample output is what its full command printed (or is rewritten to it)."""
+    if block.page not in _outputs:
+        pytest.fail(f"{block.id}: no `<!-- doctest: full -->` block ran before this output block")
+    shown = [line.rstrip() for line in block.code.splitlines()]
+    printed = [line.rstrip() for line in _outputs[block.page].splitlines()]
+    if shown == printed:
+        return
+    if os.environ.get("AUTOCTL_REGENERATE_DOCS") == "1":
+        text = block.page.read_text(encoding="utf-8")
+        block.page.write_text(text.replace(block.code, "\n".join(printed) + "\n", 1), encoding="utf-8")
+        return
+    pytest.fail(f"{block.id}: the sample output differs from what the command prints now "
+                "(rerun with AUTOCTL_REGENERATE_DOCS=1 to rewrite it, then reread the text around it):\n"
+                + "\n".join(printed))

@@ -7,7 +7,12 @@ above it (blank lines allowed) says otherwise:
   reason is required and shows in the test id;
 * ``<!-- doctest: write FILE -->`` (or ``<!-- docs-example: FILE -->``): not run, written to
   ``FILE`` in the working folder, for a later block of the same page to use (a source model that
-  a snippet then loads).
+  a snippet then loads);
+* ``<!-- doctest: full -->``: a bash block run exactly as written (no short budget): the page shows
+  its output;
+* ``<!-- doctest: output -->`` above a ```` ```text ```` block: the stdout of the page's last
+  ``full`` block, compared line by line (``AUTOCTL_REGENERATE_DOCS=1`` rewrites the block instead),
+  so a sample output cannot drift from what the command prints.
 
 Python blocks run in a fresh interpreter, in a working folder where ``examples/`` links to the
 repository's; lines that start with ``>>>`` or ``...`` are taken as code. Bash blocks run line by
@@ -29,7 +34,7 @@ PAGES = [REPO / "README.md", *sorted((REPO / "docs").glob("*.md"))]
 SHORT = {"budget": 14, "n_mesh": 2}
 
 _FENCE = re.compile(r"^```(\w*)\s*$")
-_MARKER = re.compile(r"<!--\s*(?:doctest:\s*(?P<action>skip|write)|docs-(?P<example>example))\s*:?\s*(?P<argument>.*?)\s*-->")
+_MARKER = re.compile(r"<!--\s*(?:doctest:\s*(?P<action>skip|write|full|output)|docs-(?P<example>example))\s*:?\s*(?P<argument>.*?)\s*-->")
 
 
 @dataclass(frozen=True)
@@ -61,12 +66,12 @@ def blocks(pages=PAGES) -> list[Block]:
             j = i + 1
             while j < len(lines) and not lines[j].startswith("```"):
                 j += 1
-            if language in ("python", "bash"):
+            k = start - 1
+            while k >= 0 and not lines[k].strip():
+                k -= 1
+            marker = _MARKER.search(lines[k]) if k >= 0 else None
+            if language in ("python", "bash") or (language == "text" and marker and marker.group("action") == "output"):
                 action, argument = "run", ""
-                k = start - 1
-                while k >= 0 and not lines[k].strip():
-                    k -= 1
-                marker = _MARKER.search(lines[k]) if k >= 0 else None
                 if marker:  # <!-- docs-example: FILE --> (older marker) means write too
                     action = "write" if marker.group("example") else marker.group("action")
                     argument = marker.group("argument")
@@ -111,7 +116,7 @@ autoctl.design = autoctl.orchestration.design = _design_module.design = _short_d
 
 
 def bash_commands(block: Block, venv_bin: Path) -> list[str]:
-    """The block's command lines, ready for ``bash -c``: joined continuations, short budgets."""
+    """The block's command lines, ready for ``bash -c``: joined continuations, short budgets (unless ``full``)."""
     joined, current = [], ""
     for raw in block.code.splitlines():
         line = raw.rstrip()
@@ -127,7 +132,7 @@ def bash_commands(block: Block, venv_bin: Path) -> list[str]:
         line = line.removeprefix("bash scripts/bootstrap.sh && ").replace(".venv/bin/", f"{venv_bin}/")
         if line == "bash scripts/bootstrap.sh":
             continue
-        if re.search(r"\bautoctl design\b", line):
+        if re.search(r"\bautoctl design\b", line) and block.action != "full":
             line += f" --budget {SHORT['budget']} --n-mesh {SHORT['n_mesh']} --no-jit --quiet"
         if line.split()[0] == "autoctl":
             line = f"{venv_bin}/{line}"
