@@ -244,3 +244,11 @@ def test_a_campaign_out_that_is_a_file_is_a_named_error(tmp_path, capsys):
     assert main(["campaign", str(spec), "--quiet", "--scheduler", "serial"]) == EXIT_USER_ERROR
     err = capsys.readouterr().err
     assert "out: " in err and "is a file" in err and "Traceback" not in err
+
+
+def test_a_budget_too_small_reads_as_the_quickstart_says(tmp_path, capsys):
+    from support.plants import REPO
+
+    assert main(["design", str(GAS_PREHEATER), "--out", str(tmp_path / "o"), "--budget", "5", "--quiet"]) == 2
+    (line,) = [ln for ln in capsys.readouterr().err.splitlines() if "budget" in ln]
+    assert f"`{line}`" in (REPO / "docs" / "quickstart.md").read_text(), line  # "for 0 parameters" no more
