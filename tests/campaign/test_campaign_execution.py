@@ -175,3 +175,22 @@ def test_a_campaign_on_a_separately_started_scheduler_and_workers(tmp_path, seri
                     proc.wait(timeout=30)
                 except subprocess.TimeoutExpired:
                     proc.kill()
+
+
+@pytest.mark.slow
+def test_the_shipped_example_campaign_succeeds_with_tiny_budgets(tmp_path):
+    """The example its docs describe (24 designs) is built to succeed: every plant x preset x operating
+    point of it designs (one seed each, the shortest budget; seeds only change the tuning)."""
+    from autoctl.campaign.spec import load_campaign
+    from support.plants import REPO
+
+    spec = REPO / "examples" / "campaigns" / "presets_seeds_operating_points.toml"
+    example = load_campaign(spec)
+    tasks = example.expand()
+    assert len(tasks) == 24  # docs/campaigns.md: "runs the 24 designs of the example"
+    assert "24 designs" in (REPO / "docs" / "campaigns.md").read_text()
+    tiny = example.model_copy(update={"out": str(tmp_path / "example"), "seeds": [0], "budgets": [10],
+                                      "design_options": {**example.design_options, "n_mesh": 0, "jit": False}})
+    run = run_campaign(tiny, scheduler="serial", write_report=False)
+    statuses = {r["design_id"]: r["status"] for r in run.rows}
+    assert len(statuses) == 8 and set(statuses.values()) == {"completed"}, statuses
