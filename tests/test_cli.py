@@ -12,7 +12,11 @@ from support.plants import GAS_PREHEATER, QUADRUPLE_TANK
 from autoctl.cli import EXIT_DESIGN_FAILED, EXIT_OK, EXIT_USER_ERROR, main
 
 
-def _cli(*args, timeout=300):
+#: How long a CLI subprocess may hang before the test fails: not a share of a loaded machine.
+HANG_GUARD_S = 3600
+
+
+def _cli(*args, timeout=HANG_GUARD_S):
     return subprocess.run([sys.executable, "-m", "autoctl.cli", *map(str, args)], capture_output=True, text=True,
                           timeout=timeout)
 
@@ -131,12 +135,13 @@ def test_two_concurrent_designs_into_one_folder_the_second_is_refused(tmp_path):
     args = [sys.executable, "-m", "autoctl.cli", "design", str(GAS_PREHEATER), "--out", str(out), "--budget", "30",
             "--n-mesh", "2", "--quiet", "--no-report"]
     first = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    deadline = time.monotonic() + 120
-    while not (out / ".autoctl.lock.holder.json").exists():  # the first run holds the folder
-        assert first.poll() is None and time.monotonic() < deadline, first.stderr.read() if first.poll() else "slow"
+    guard = time.monotonic() + HANG_GUARD_S
+    while not (out / ".autoctl.lock.holder.json").exists():  # the event: the first run holds the folder
+        assert first.poll() is None, first.stderr.read()
+        assert time.monotonic() < guard, "hung: the first run never took the folder"
         time.sleep(0.05)
-    second = subprocess.run(args, capture_output=True, text=True, timeout=300)
-    assert first.wait(timeout=300) == EXIT_OK, first.stderr.read()
+    second = subprocess.run(args, capture_output=True, text=True, timeout=HANG_GUARD_S)
+    assert first.wait(timeout=HANG_GUARD_S) == EXIT_OK, first.stderr.read()
     assert second.returncode == EXIT_USER_ERROR, second.stderr
     assert f"is in use by another autoctl run: pid {first.pid}" in second.stderr and "--out" in second.stderr
     assert "Fix: pass the history" not in second.stderr
@@ -150,7 +155,7 @@ def test_a_budget_too_small_costs_no_request_through_the_cli(openai_server, tmp_
     env = {**os.environ, "OPENAI_API_KEY": "sk-test-cli"}
     proc = subprocess.run([sys.executable, "-m", "autoctl.cli", "design", str(GAS_PREHEATER), "--backend",
                            "litellm:openai/test-model", "--api-base", openai_server.url + "/v1", "--out",
-                           str(tmp_path / "o"), "--budget", "5"], capture_output=True, text=True, timeout=120, env=env)
+                           str(tmp_path / "o"), "--budget", "5"], capture_output=True, text=True, timeout=HANG_GUARD_S, env=env)
     assert proc.returncode == EXIT_USER_ERROR
     assert "budget (--budget): must be an integer of at least" in proc.stderr and "TuningConfig" not in proc.stderr
     assert openai_server.requests == []
@@ -220,7 +225,7 @@ def test_a_closed_stdout_is_named_once_without_a_traceback(tmp_path):
     script = ("import os, sys\nr, w = os.pipe()\nos.close(r)\nos.dup2(w, 1)\n"
               "from autoctl.cli import main\nsys.exit(main(sys.argv[1:]))\n")
     done = subprocess.run([sys.executable, "-c", script, "campaign", str(spec), "--status"], capture_output=True,
-                          text=True, timeout=300)
+                          text=True, timeout=HANG_GUARD_S)
     assert done.returncode == 141, done.stderr
     assert "stdout was closed" in done.stderr and "Traceback" not in done.stderr
     assert "Exception ignored" not in done.stderr

@@ -23,6 +23,9 @@ from autoctl.campaign.results import MARKER_NAME, read_marker, read_table, run_d
 from support.campaigns import SHORT_BUDGET, small_campaign
 
 DASK = Path(sys.executable).with_name("dask")
+#: Not a share of the machine that a step may take (these tests wait for events: a marker written, a
+#: process ended), only how long a test may hang before it fails instead of blocking CI for ever.
+HANG_GUARD_S = 3600.0
 
 
 def _assert_same_evidence(campaign, reference) -> None:
@@ -111,17 +114,22 @@ def test_ctrl_c_then_rerun_runs_only_the_unfinished_designs(tmp_path, serial_ref
     # cancel; with one, at least the last design is still unstarted.
     proc = subprocess.Popen([sys.executable, "-m", "autoctl.cli", "campaign", str(spec), "--workers", "1", "--quiet"],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    deadline = time.monotonic() + 240
+    # Wait for the event (one design finished, the next one tuning), however loaded the machine is.
+    guard = time.monotonic() + HANG_GUARD_S
     finished: list[str] = []
-    while time.monotonic() < deadline and proc.poll() is None:
+    while proc.poll() is None:
         finished = [t.design_id for t in tasks if (run_dir_of(campaign.out_dir, t) / MARKER_NAME).exists()]
         started = [t for t in tasks if t.design_id not in finished and _log_lines(run_dir_of(campaign.out_dir, t)) >= 2]
         if finished and started:
             break
+        assert time.monotonic() < guard, f"hung: no design finished and the next one started in {HANG_GUARD_S:g} s"
         time.sleep(0.05)
-    assert proc.poll() is None, "the campaign ended before it could be interrupted"
+    if proc.poll() is not None:
+        _, stderr = proc.communicate()
+        pytest.fail(f"the campaign ended (exit {proc.returncode}) before one design had finished while the next "
+                    f"one was tuning; finished: {finished}; stderr: {stderr[-2000:]}")
     proc.send_signal(signal.SIGINT)
-    _, stderr = proc.communicate(timeout=120)
+    _, stderr = proc.communicate(timeout=HANG_GUARD_S)  # the running design drains first
     assert proc.returncode == 130, stderr
     assert "run the same command again to resume" in stderr
     done_before = {t.design_id: (run_dir_of(campaign.out_dir, t) / MARKER_NAME).read_text() for t in tasks
@@ -144,8 +152,10 @@ def test_a_campaign_on_a_separately_started_scheduler_and_workers(tmp_path, seri
                                  stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     workers = None
     try:
-        deadline = time.monotonic() + 60
-        while not scheduler_file.is_file() and time.monotonic() < deadline:
+        guard = time.monotonic() + HANG_GUARD_S
+        while not scheduler_file.is_file():  # the event: the scheduler wrote its address
+            assert scheduler.poll() is None, f"the dask scheduler exited with {scheduler.returncode}"
+            assert time.monotonic() < guard, "hung: the dask scheduler never wrote its address"
             time.sleep(0.1)
         address = json.loads(scheduler_file.read_text())["address"]
         workers = subprocess.Popen([str(DASK), "worker", "--scheduler-file", str(scheduler_file), "--nworkers", "1",
@@ -153,7 +163,7 @@ def test_a_campaign_on_a_separately_started_scheduler_and_workers(tmp_path, seri
         campaign = small_campaign(tmp_path / "remote", seeds=[0])
         spec = _spec_file(campaign, tmp_path / "campaign.toml")
         proc = subprocess.run([sys.executable, "-m", "autoctl.cli", "campaign", str(spec), "--scheduler", address],
-                              capture_output=True, text=True, timeout=300)
+                              capture_output=True, text=True, timeout=HANG_GUARD_S)
         assert proc.returncode == 0, proc.stderr
         assert "ran 2, skipped 0" in proc.stdout
         import psutil
@@ -165,7 +175,7 @@ def test_a_campaign_on_a_separately_started_scheduler_and_workers(tmp_path, seri
             assert marker["worker"].split(":")[-1] in worker_pids  # ran in a `dask worker` process
         _assert_same_evidence(campaign, serial_reference)
         status = subprocess.run([sys.executable, "-m", "autoctl.cli", "campaign", "--status", str(spec)],
-                                capture_output=True, text=True, timeout=60)
+                                capture_output=True, text=True, timeout=HANG_GUARD_S)
         assert "2/2 designs (2 completed" in status.stdout and "done" in status.stdout
     finally:
         for proc in (workers, scheduler):

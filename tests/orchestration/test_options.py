@@ -1,6 +1,5 @@
 """Every design() option is checked before any work starts."""
 
-import time
 
 import pytest
 
@@ -33,12 +32,14 @@ def test_bad_options_are_refused_by_name(options, field):
     assert info.value.field.split(" ")[0].split(".")[0] == field
 
 
-def test_progress_false_is_refused_before_any_work(tmp_path):
-    t0 = time.perf_counter()
+def test_progress_false_is_refused_before_any_work(tmp_path, monkeypatch):
+    from autoctl.orchestration import stages
+
+    loaded = []  # the event "work started" (the plant was loaded), not a share of the machine's time
+    monkeypatch.setattr(stages, "load_plant", lambda *a, **k: loaded.append(a) or 1 / 0)
     with pytest.raises(UserInputError, match=r"progress"):
         autoctl.design(QUADRUPLE_TANK, out_dir=tmp_path / "run", progress=False)
-    assert time.perf_counter() - t0 < 2.0
-    assert not (tmp_path / "run").exists()
+    assert not loaded and not (tmp_path / "run").exists()
 
 
 def test_too_small_a_budget_is_refused_before_generation(tmp_path):

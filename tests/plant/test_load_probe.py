@@ -49,6 +49,6 @@ def test_cli_exits_non_zero_naming_a_model_that_calls_os_exit_0(tmp_path):
     path = tmp_path / "exits.py"
     path.write_text("import os\nos._exit(0)\n")
     done = subprocess.run([sys.executable, "-m", "autoctl.cli", "design", str(path), "--out", str(tmp_path / "out"),
-                           "--quiet"], capture_output=True, text=True, timeout=600)
+                           "--quiet"], capture_output=True, text=True, timeout=3600)  # a hang guard only
     assert done.returncode == 2, done.stderr
     assert "ended the Python process with status 0" in done.stderr and "Traceback" not in done.stderr
