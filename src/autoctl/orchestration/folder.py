@@ -6,7 +6,9 @@ The rules live in :mod:`autoctl.runfolder`; this module applies them at the righ
   with ``resume=False``, moved aside), so nothing is spent on a run that would overwrite it;
 * after configuration (:func:`refuse_changed_modules`): the same for a changed set of generated
   modules, which the options cannot show;
-* before tuning (:func:`verified_history`): the log is read strictly and its best J replayed;
+* before tuning (:func:`verified_history`): the log is read strictly and every recorded θ simulated
+  again (a re-checksummed edit of any record is caught); after it (:func:`reconcile_replayed`), the
+  tuner's own phase, unit-cube point and incumbent of the resumed records are kept;
 * during generation (:func:`write_generation_record`): every attempt goes to ``generation.json``.
 """
 
