@@ -57,6 +57,10 @@ class ExpressionError(SpecError):
     """A feedforward expression uses something outside the safe expression language."""
 
 
+class ExportError(UserInputError):
+    """A design cannot be exported or run as asked: a failed run, a changed model, a wrong signal."""
+
+
 class ScenarioError(AutoctlError):
     """A scenario cannot be built, e.g. a controlled variable never settles within the horizon."""
 
@@ -93,6 +97,22 @@ class SandboxUnavailable(AutoctlError):
 
 class GenerationError(AutoctlError):
     """A generation task exhausted its repair budget without a valid artifact."""
+
+
+class ConformanceError(AutoctlError):
+    """A plug-in (strategy, backend) breaks a contract :mod:`autoctl.conformance` checks.
+
+    Args:
+        check: the check's name (``"check_task"``), so the failing contract is found by name.
+        problem: what the plug-in does and what the contract asks.
+    """
+
+    def __init__(self, check: str, problem: str) -> None:
+        self.check, self.problem = check, problem
+        super().__init__(f"{check}: {problem}")
+
+    def __reduce__(self):
+        return (type(self), (self.check, self.problem))
 
 
 class BackendError(AutoctlError):

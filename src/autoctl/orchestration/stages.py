@@ -56,7 +56,7 @@ from ..strategies.base import DesignOptions, merge_strategies
 from ..progress import ProgressSink, as_sink
 from ..runfolder import EvaluationLog, check_out_dir
 from ..tuning.box import PAPER_KI_FACTORS, PAPER_KP_FACTORS
-from . import assessment, folder
+from . import assessment, folder, resume
 from .config import DesignConfig, check_work_size
 from .time_plan import TimePlan, plan_time_scales, plant_analysis
 
@@ -139,8 +139,11 @@ def tuning_box(spec, *, kp_factors=PAPER_KP_FACTORS, ki_factors=PAPER_KI_FACTORS
     from ..tuning import local_box
 
     kinds = [p.kind for p in spec.parameters]
-    # A PID loop's Kd gets the Kp factors (both scale the loop's gain): only then, so PI boxes stay as they were.
-    other = {"kd": kp_factors} if "kd" in kinds else None
+    # Each law says which factors bound a gain of its own kind (a PID's Kd: the Kp factors, both scale
+    # the loop's gain); only kinds the spec uses, so PI boxes stay as they were.
+    factors = {"kp": kp_factors, "ki": ki_factors}
+    other = {g.kind: factors[g.box_factors] for law in spec.laws for g in law.parameters
+             if g.kind in kinds and g.kind not in factors} or None
     return local_box(spec.theta_initial, kinds, spec.theta_lower, spec.theta_upper,
                      spec.parameter_names, kp_factors=kp_factors, ki_factors=ki_factors, other_factors=other)
 
@@ -161,6 +164,9 @@ def load(plant: str | Path | PlantContract, backend: str | Backend, config: Desi
         contract = load_plant(plant, solve_steady_state=config.solve_steady_state)
     else:
         raise UserInputError("plant", f"expected a path or a PlantContract, got {type(plant).__name__}.")
+    from ..plant.fmu import refuse_fmu_design
+
+    refuse_fmu_design(contract)
     # A PI loop per CV has two gains: a budget too small for them is refused before generation.
     config.tuning_config(dim=2 * len(contract.cvs))
     goals = resolve_goals(config.goals, contract)  # bad goals are refused before any work
@@ -319,7 +325,10 @@ def configure(loaded: Loaded, generation: GenerationOutcome, config: DesignConfi
 def scenario(loaded: Loaded, generation: GenerationOutcome, configured: Configured,
              stages: list[StageSummary], sink: ProgressSink | None = None) -> ClosedLoopEngine:
     """The closed loop of the plant, the spec and the scenario, compiled once."""
+    from ..tuning import preload
+
     t0 = time.perf_counter()
+    preload.start()  # torch and BoTorch import on a thread while the loop compiles (after the sandboxed stage)
     sink = sink or ProgressSink()
     sink.stage_started("scenario", f"{generation.scenario.duration_s:g} s, {len(generation.scenario.segments)} segments")
     engine = ClosedLoopEngine(loaded.plant, generation.controller_spec, generation.scenario,
@@ -373,6 +382,7 @@ def tune(loaded: Loaded, configured: Configured, engine: ClosedLoopEngine, confi
     folder.write_run_file(loaded.out_dir, folder.run_options(config, loaded.plant.source_sha256, loaded.backend.name),
                           configured.configuration, configured.configuration_sha256)
     log = EvaluationLog(loaded.out_dir / "evaluations.jsonl")
+    steps, step_log = resume.recorded_steps(loaded.out_dir, configured.configuration_sha256, history, sink)
 
     total = configured.tuning.total_evaluations(configured.box.dim)
     records: list[EvaluationRecord] = list(history)
@@ -388,10 +398,12 @@ def tune(loaded: Loaded, configured: Configured, engine: ClosedLoopEngine, confi
     bounds = (spec.theta_lower, spec.theta_upper)
     if goal_run is None:
         result = run_tuner(objective, configured.box, configured.tuning, history=history, on_evaluation=on_evaluation,
-                           trust_region=configured.trust_region, global_bounds=bounds)
+                           trust_region=configured.trust_region, global_bounds=bounds, steps=steps,
+                           on_step=step_log.append)
     else:
         result = goal_run.tune(configured.box, configured.tuning, history=history, on_evaluation=on_evaluation,
-                               trust_region=configured.trust_region, global_bounds=bounds)
+                               trust_region=configured.trust_region, global_bounds=bounds, steps=steps,
+                               on_step=step_log.append)
     if history:
         records[:len(history)], more = folder.reconcile_replayed(
             loaded.out_dir, configured.configuration_sha256, history, result.records[:len(history)], sink)

@@ -27,6 +27,7 @@ from pydantic import ValidationError
 from ..errors import UserInputError
 from ..evidence.atomic import atomic_write_text
 from ..evidence.record import EvidenceRecord, load_trajectories
+from ..text_safety import clean_text, markdown_inline
 from . import control_quality
 from . import robustness_section as robustness_tables
 from . import tables
@@ -88,15 +89,20 @@ class _Figure:
     caption: str
 
 
-_INLINE = re.compile(r"`([^`]+)`|\*\*([^*]+)\*\*")
+# Backslash escapes (what text_safety.markdown_inline writes for generated text), `code`, **bold**.
+_INLINE = re.compile(r"\\([!-/:-@\[-`{-~])|`([^`]+)`|\*\*([^*]+)\*\*")
 
 
 def _inline_html(text: str) -> str:
+    text = clean_text(text)
     out, pos = [], 0
     for m in _INLINE.finditer(text):
         out.append(html.escape(text[pos:m.start()]))
-        out.append(f"<code>{html.escape(m.group(1))}</code>" if m.group(1) is not None
-                   else f"<strong>{html.escape(m.group(2))}</strong>")
+        if m.group(1) is not None:
+            out.append(html.escape(m.group(1)))
+        else:
+            out.append(f"<code>{html.escape(m.group(2))}</code>" if m.group(2) is not None
+                       else f"<strong>{html.escape(m.group(3))}</strong>")
         pos = m.end()
     out.append(html.escape(text[pos:]))
     return "".join(out).replace("\n", "<br>")
@@ -268,7 +274,8 @@ def _summary(evidence: EvidenceRecord) -> list[Any]:
     ]
     for label, run in (("baseline", cmp.baseline), ("optimized", cmp.optimized)):
         if run.metrics.get("failed"):
-            items.append(f"**The {label} replay failed:** {run.metrics.get('failure_reason') or 'no reason given'}.")
+            items.append(f"**The {label} replay failed:** "
+                         f"{markdown_inline(run.metrics.get('failure_reason') or 'no reason given')}.")
     return [_Heading(2, "Summary"), _Bullets(tuple(items))]
 
 
@@ -351,39 +358,49 @@ def _pairing(evidence: EvidenceRecord) -> list[Any]:
     if facts:
         blocks.append(_Paragraph("; ".join(facts) + "."))
     if p.get("rationale"):
-        blocks.append(_Paragraph(f"**Rationale:** {p['rationale']}"))
+        blocks.append(_Paragraph(f"**Rationale:** {markdown_inline(p['rationale'])}"))
     return blocks
 
 
+def _read_spec(raw: dict):
+    """The evidence's controller spec as a :class:`~autoctl.controller.spec.ControllerSpec` (schema 1
+    included), or None where it does not validate (a damaged record still gets a report)."""
+    from ..controller.spec import ControllerSpec
+
+    try:
+        return ControllerSpec.model_validate(raw) if raw else None
+    except ValidationError:
+        return None
+
+
 def _controller(evidence: EvidenceRecord) -> list[Any]:
-    spec = evidence.controller_spec or {}
+    raw = evidence.controller_spec or {}
+    spec = _read_spec(raw)
     blocks: list[Any] = [_Heading(2, "Controller structure")]
-    blocks.append(_Paragraph(f"Kind `{spec.get('kind', 'decentralized_pi')}`, in normalized coordinates: "
+    kind = spec.kind if spec is not None else raw.get("kind", "decentralized")
+    blocks.append(_Paragraph(f"Kind `{kind}` (one control law per loop), in normalized coordinates: PI loops "
                              "`u = u_ff + sign · (Kp · e + Ki · ∫e dt)`, clipped to the actuator bounds."))
-    loops = spec.get("loops") or []
-    pid = [lp for lp in loops if lp.get("derivative_filter_s") is not None]
-    if pid:
+    if spec is not None and "pid" in spec.structures:
         blocks.append(_Paragraph("PID loops (ISA form): `u = u_ff + sign · (Kp · (r_b − y) + Ki · ∫e dt − Kd · D)`, "
                                  "`r_b = r_nom + b · (r − r_nom)`, `D` the derivative of `y − c · r` through the "
                                  "filter `1 / (Tf · s + 1)`."))
-
-    def structure(lp) -> str:
-        if lp.get("derivative_filter_s") is None:
-            return "PI"
-        return (f"PID (Tf {_model_time(evidence, lp['derivative_filter_s'])}, b {_n(lp.get('setpoint_weight_b', 1.0))}, "
-                f"c {_n(lp.get('setpoint_weight_c', 0.0))})")
-
+    unit = evidence.time_unit or (evidence.plant or {}).get("time_unit") or "s"
+    # Each loop's structure as its spec names it, described by its law (controller/laws).
+    described = [lp.law().describe(unit) for lp in spec.loops] if spec is not None else [
+        str(lp.get("structure", "?")).upper() for lp in raw.get("loops") or []]
+    loops = raw.get("loops") or []
     if loops:
         blocks.append(_Table(("Loop", "CV", "MV", "Sign", "Structure"), tuple(
-            (str(i), lp.get("cv", "?"), lp.get("mv", "?"), f"{int(lp.get('sign', 1)):+d}", structure(lp))
-            for i, lp in enumerate(loops, start=1)), numeric=(0, 3)))
+            (str(i), lp.get("cv", "?"), lp.get("mv", "?"), f"{int(lp.get('sign', 1)):+d}", text)
+            for i, (lp, text) in enumerate(zip(loops, described), start=1)), numeric=(0, 3)))
     generate = next((st for st in evidence.stages or [] if st.name == "generate"), None)
     reasons = (generate.summary.get("controller_structure") if generate is not None else None) or []
     if reasons:
         blocks.append(_Paragraph("**Why each structure:**"))
-        blocks.append(_Bullets(tuple(f"{r.get('cv', '?')}: {str(r.get('structure', 'pi')).upper()}: {r.get('reason', '')}"
+        blocks.append(_Bullets(tuple(f"{r.get('cv', '?')}: {str(r.get('structure', 'pi')).upper()}: "
+                                     f"{markdown_inline(r.get('reason', ''))}"
                                      for r in reasons)))
-    ff = spec.get("feedforward") or []
+    ff = raw.get("feedforward") or []
     if ff:
         blocks.append(_Paragraph("**Feedforward rules:**"))
         rows = tuple((r.get("mv", "?"), f"`{r.get('expression', '')}`", r.get("coordinates", "physical"),
@@ -391,7 +408,7 @@ def _controller(evidence: EvidenceRecord) -> list[Any]:
         blocks.append(_Table(("MV", "Expression", "Coordinates", "Description"), rows, numeric=()))
     else:
         blocks.append(_Paragraph("**Feedforward:** none."))
-    aw = spec.get("anti_windup") or {}
+    aw = raw.get("anti_windup") or {}
     kind = aw.get("kind", "none") if isinstance(aw, dict) else str(aw)
     text = f"**Anti-windup:** `{kind}`"
     if isinstance(aw, dict) and aw.get("tracking_time_s") is not None:
@@ -399,8 +416,8 @@ def _controller(evidence: EvidenceRecord) -> list[Any]:
     elif kind == "back_calculation":
         text += ", tracking time Ti = Kp/Ki per loop"
     blocks.append(_Paragraph(text + "."))
-    if spec.get("rationale"):
-        blocks.append(_Paragraph(f"**Rationale:** {spec['rationale']}"))
+    if raw.get("rationale"):
+        blocks.append(_Paragraph(f"**Rationale:** {markdown_inline(raw['rationale'])}"))
     return blocks
 
 
@@ -437,6 +454,9 @@ def _dynamics(evidence: EvidenceRecord) -> list[Any]:
                      + f" (spectral radius {cl.get('spectral_radius', float('nan')):.4g})"
                      + ("" if off is None else f"; largest end-of-segment set-point offset {100 * off:.2f} % of the step")
                      + ".")
+    fixed = next((cl.get("fixed_modes") for cl in (a.get("closed_loop") or {}).values() if cl.get("fixed_modes")), None)
+    for mode in fixed or ():  # modes the loops cannot act on (analysis/fixed_modes.py), judged apart
+        items.append(f"Mode the loops cannot act on: {mode.get('description', '')}.")
     return [_Heading(2, "Plant dynamics and time scales"), _Bullets(tuple(items))] if items else []
 
 
@@ -444,7 +464,7 @@ def _scenario(evidence: EvidenceRecord) -> list[Any]:
     s = evidence.scenario or {}
     items = []
     if s.get("name"):
-        items.append(f"Name: `{s['name']}`.")
+        items.append(f"Name: {markdown_inline(s['name'])}.")
     if s.get("duration_s") is not None:
         items.append(f"Duration: {_model_time(evidence, s['duration_s'])}.")
     block = _model_time(evidence, s["t_block_s"]) if s.get("t_block_s") else "not block-built"
@@ -582,11 +602,11 @@ def _failure_blocks(evidence: EvidenceRecord, run_dir: Path) -> list[Any]:
     blocks: list[Any] = [_Heading(1, f"Control design report — {name} (FAILED)")]
     blocks.append(_Paragraph(f"autoctl {evidence.autoctl_version}, run created {evidence.created_utc}."))
     items = [f"**Failed in stage** `{f.stage}` with `{f.error_type}`." if f else "**Failed** (no failure record).",
-             f"**Message:** {f.message}" if f else ""]
+             f"**Message:** {markdown_inline(f.message)}" if f else ""]
     if f and f.field:
-        items.append(f"**Field:** `{f.field}`.")
+        items.append(f"**Field:** {markdown_inline(f.field)}.")
     if f and f.fix:
-        items.append(f"**Fix:** {f.fix}")
+        items.append(f"**Fix:** {markdown_inline(f.fix)}")
     done = [s.name for s in evidence.stages if s.status == "completed"]
     items.append(f"**Stages completed before the failure:** {', '.join(done) if done else 'none'}.")
     blocks += [_Heading(2, "Failure"), _Bullets(tuple(i for i in items if i))]
