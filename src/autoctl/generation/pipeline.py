@@ -346,7 +346,7 @@ class _GenerationRun:
                                           prompts.sha256_text(self.system + user_prompt), None, None, False,
                                           "backend", clean_text(exc, MAX_REASON_CHARS),
                                           generation_time_s=time.perf_counter() - t_request,
-                                          retries=int(getattr(exc, "retries", 0) or 0)))
+                                          retries=_retries_of(exc)))
                 raise
             try:
                 source = strip_code_fence(check_answer(response.text))
@@ -396,3 +396,9 @@ class _GenerationRun:
             f"task {task.name!r}: no valid module after {task.max_attempts} attempts; last error "
             f"[{last_error.stage}] {clean_text(last_error.reason, MAX_REASON_CHARS)}"
         )
+
+
+def _retries_of(exc: BaseException) -> int:
+    """The tries after the first that a backend's error says it made (0 unless a sane count)."""
+    retries = getattr(exc, "retries", 0)  # set by the backend: any backend's value, checked, never trusted
+    return retries if isinstance(retries, int) and not isinstance(retries, bool) and 0 <= retries <= 10_000 else 0
