@@ -178,12 +178,21 @@ def test_steady_state_tolerance_from_metadata_is_used(tmp_path):
 
 
 # ---------------------------------------------------------------------- dimensions and names
-def test_non_square_system_is_rejected(tmp_path):
+def test_non_square_system_loads_and_its_monitored_cvs_are_checked(tmp_path):
     meta = first_order_metadata()
     meta["cvs"].append({"name": "y2", "nominal": FIRST_ORDER_X_NOM, "normalization": {"kind": "identity"}})
+    plant = load_plant(write_first_order(tmp_path, meta, outputs="return [x[0], x[0]]"))
+    assert plant.n_cvs == 2 and plant.controlled_cvs == ("y", "y2")  # which to control: chosen at design
+    meta["control"] = {"monitored_cvs": ["y2"]}
+    part = load_plant(write_first_order(tmp_path, meta, outputs="return [x[0], x[0]]")).controlled_part()
+    assert [c.name for c in part.cvs] == ["y"] and part.control["monitored"] == ["y2"]
+    assert part.evaluate_outputs(part.x_nominal, part.u_nominal, part.d_nominal_source).shape == (1,)
+    meta["control"] = {"monitored_cvs": ["nope"]}
     err = load_error(write_first_order(tmp_path, meta, outputs="return [x[0], x[0]]"))
-    assert err.field == "cvs"
-    assert "2 controlled variables but 1 manipulated variables" in str(err)
+    assert err.field == "control.monitored_cvs" and "'nope' is not a CV" in str(err)
+    meta["control"] = {"pairing": {"y": "w"}}
+    err = load_error(write_first_order(tmp_path, meta, outputs="return [x[0], x[0]]"))
+    assert err.field == "control.pairing.y"
 
 
 def test_name_shared_across_groups_is_rejected(tmp_path):

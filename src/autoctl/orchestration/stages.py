@@ -161,6 +161,7 @@ def load(plant: str | Path | PlantContract, backend: str | Backend, config: Desi
         contract = load_plant(plant, solve_steady_state=config.solve_steady_state)
     else:
         raise UserInputError("plant", f"expected a path or a PlantContract, got {type(plant).__name__}.")
+    contract = _controlled(contract).controlled_part()  # monitored CVs get no loop
     # A PI loop per CV has two gains: a budget too small for them is refused before generation.
     config.tuning_config(dim=2 * len(contract.cvs))
     goals = resolve_goals(config.goals, contract)  # bad goals are refused before any work
@@ -170,6 +171,30 @@ def load(plant: str | Path | PlantContract, backend: str | Backend, config: Desi
     sink.stage_finished("load", time.perf_counter() - t0, contract.name)
     plan = plan_time_scales(contract, config.preset, config.model_dump())
     return Loaded(contract, backend_obj, out_dir, plan=plan, goals=goals)
+
+
+def _controlled(contract: PlantContract) -> PlantContract:
+    """With more controlled CVs than MVs and none marked monitored: choose the CVs to control from the
+    linearization (:func:`autoctl.analysis.input_selection.select_outputs`), the choice recorded."""
+
+    if len(contract.controlled_cvs) <= contract.n_mvs:
+        return contract
+    from ..analysis.input_selection import select_outputs
+    from ..analysis.timescales import analyze_dynamics, linear_gain_matrices
+    from ..errors import DesignError
+
+    cvs, mvs = list(contract.controlled_cvs), [m.name for m in contract.mvs]
+    rows = [k for k, c in enumerate(contract.cvs) if c.name in cvs]
+    try:
+        gains = linear_gain_matrices(analyze_dynamics(contract))["G_u"][rows, :]
+        choice = select_outputs(gains, cvs, mvs)
+    except (ValueError, DesignError) as exc:
+        raise UserInputError("cvs", f"{len(cvs)} controlled CVs but {len(mvs)} MVs, and no set of {len(mvs)} CVs "
+                             f"can be controlled independently ({exc}).",
+                             "list the CVs to leave uncontrolled in MODEL_METADATA.control.monitored_cvs.") from None
+    monitored = list(contract.control.get("monitored_cvs") or ()) + choice["monitored"]
+    control = dict(contract.control) | {"monitored_cvs": monitored, "output_selection": choice["reason"]}
+    return dataclasses.replace(contract, control=control)
 
 
 def control_interval(config: DesignConfig, loaded: Loaded | None = None) -> float:
@@ -456,7 +481,7 @@ def report(loaded: Loaded, generation: GenerationOutcome, configured: Configured
         generation_attempts=[jsonable(a.as_dict()) for a in generation.attempts],
         modules=generation.modules,
         module_hashes=generation.module_hashes,
-        pairing=generation.pairing.model_dump(mode="json"),
+        pairing=generation.pairing.model_dump(mode="json", exclude_none=True),  # input_selection only where used
         controller_spec=generation.controller_spec.model_dump(mode="json"),
         scenario=generation.scenario.model_dump(mode="json"),
         tuning=TuningRecord(

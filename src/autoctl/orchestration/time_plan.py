@@ -90,6 +90,10 @@ def plant_analysis(contract, plan: TimePlan, spec, scenario, replays: dict, *, s
         "closed_loop": {},
         "setpoint_offsets": {},
     }
+    if (getattr(contract, "control", None) or {}).get("monitored"):  # CVs measured, not controlled
+        out["monitored_cvs"] = list(contract.control["monitored"])
+        if contract.control.get("output_selection"):
+            out["output_selection"] = contract.control["output_selection"]
     for label, result in replays.items():
         if plan.dynamics is not None:
             stab = spec_stability(contract, spec, result.theta, plan.time_scales.dt_control, lin=plan.dynamics.linear)

@@ -192,14 +192,61 @@ class PlantContract:
                 raise PlantContractError(where, f"name {name!r} is already used by {seen[name]}.", "give it a unique name.")
             seen[name] = where
 
+    @property
+    def controlled_cvs(self) -> tuple[str, ...]:
+        """The CVs that get a loop: every CV not listed in ``MODEL_METADATA.control.monitored_cvs``."""
+        monitored = set(self.control.get("monitored_cvs") or ())
+        return tuple(c.name for c in self.cvs if c.name not in monitored)
+
+    def controlled_part(self) -> "PlantContract":
+        """This plant with only its controlled CVs: the monitored ones (``control.monitored_cvs``) are
+        removed from the outputs, and listed under ``control["monitored"]``; ``self`` when none is.
+
+        A design runs on this part: a monitored CV gets no loop, no set-point step and no share of
+        the objective (it would otherwise pull the tuning towards holding it at its nominal value).
+        """
+        import dataclasses
+
+        monitored = list(self.control.get("monitored_cvs") or ())
+        if not monitored:
+            return self
+        keep = [k for k, c in enumerate(self.cvs) if c.name not in monitored]
+        full_outputs = self.outputs
+
+        def controlled_outputs(t, x, u, d):
+            y = full_outputs(t, x, u, d)
+            return [y[k] for k in keep]
+
+        control = {k: v for k, v in self.control.items() if k != "monitored_cvs"} | {"monitored": monitored}
+        return dataclasses.replace(self, cvs=tuple(self.cvs[k] for k in keep), outputs=controlled_outputs,
+                                   control=control)
+
     def _check_dimensions(self) -> None:
-        if self.n_mvs != self.n_cvs:
-            raise PlantContractError(
-                "cvs",
-                f"{self.n_cvs} controlled variables but {self.n_mvs} manipulated variables; decentralized "
-                "pairing needs a square system.",
-                "declare as many CVs as MVs (move extra measurements out of the output function).",
-            )
+        # Non-square plants are accepted: spare MVs stay at their nominal (the pairing strategy chooses
+        # which MV controls which CV), extra CVs are monitored. What cannot work is refused here.
+        cvs, mvs = [c.name for c in self.cvs], [c.name for c in self.mvs]
+        for name in self.control.get("monitored_cvs") or ():
+            if name not in cvs:
+                raise PlantContractError("control.monitored_cvs", f"{name!r} is not a CV; CVs are {cvs}.",
+                                         "list CV names only.")
+        for cv, mv in (self.control.get("pairing") or {}).items():
+            if cv not in cvs or mv not in mvs:
+                raise PlantContractError(f"control.pairing.{cv}", f"{cv!r} -> {mv!r} is not a CV -> MV pair of "
+                                         f"this plant (CVs {cvs}, MVs {mvs}).", "pair a CV name with an MV name.")
+        pinned = list((self.control.get("pairing") or {}).values())
+        if len(set(pinned)) != len(pinned):
+            raise PlantContractError("control.pairing", "an MV is pinned to more than one CV.",
+                                     "pair each MV with at most one CV.")
+        for cv, step in (self.control.get("setpoint_steps") or {}).items():
+            if cv not in cvs or not (math.isfinite(step) and step != 0):
+                raise PlantContractError(f"control.setpoint_steps.{cv}", f"{cv!r}: {step!r} is not a CV with a "
+                                         "finite non-zero step.", "give a CV name and a normalized step such as 0.1.")
+        controlled = self.controlled_cvs
+        if not controlled:
+            raise PlantContractError("control.monitored_cvs", "every CV is monitored, so there is nothing to control.",
+                                     "leave at least one CV controlled.")
+        # More controlled CVs than MVs: a design chooses which to control (orchestration, from the
+        # linearization), unless MODEL_METADATA.control.monitored_cvs says so.
 
     def _check_states(self) -> None:
         for i, s in enumerate(self.states):

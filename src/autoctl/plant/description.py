@@ -41,6 +41,8 @@ def describe_plant(plant: PlantContract) -> dict[str, Any] | None:
         "outputs_name": plant.outputs_name,
         "rhs": plant.rhs_function.serialize(),
         "outputs": plant.output_function.serialize(),
+        # The design overrides a strategy may read (a pinned pairing, monitored CVs, set-point steps).
+        "control": dict(plant.control),
     }
 
 
@@ -57,7 +59,7 @@ def plant_from_description(data: dict[str, Any]) -> PlantContract:
         rhs=rhs, outputs=outputs, constants=data["constants"], time_unit=data["time_unit"], symbolic="auto",
         steady_state_tolerance=data["steady_state_tolerance"], source_path=None,
         source_sha256=data["source_sha256"], rhs_name=data["rhs_name"], outputs_name=data["outputs_name"],
-        **channels,
+        control=dict(data.get("control") or {}), **channels,
     )
 
 

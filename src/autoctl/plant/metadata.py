@@ -91,6 +91,12 @@ class ControlSpec(_Strict):
     probe_horizon: float | None = Field(default=None, gt=0, description="longest open-loop probe window")
     max_horizon: float | None = Field(default=None, gt=0, description="longest closed-loop settling window")
     settling_band: float | None = Field(default=None, gt=0, lt=1, description="settling band, fraction of the step")
+    pairing: dict[str, str] | None = Field(
+        default=None, description="pinned pairing {cv: mv}: the pairing strategy keeps these pairs (any subset of CVs)")
+    monitored_cvs: list[str] | None = Field(
+        default=None, description="CVs that are measured and reported but not controlled (no loop, no set-point step)")
+    setpoint_steps: dict[str, float] | None = Field(
+        default=None, description="set-point step per CV in the scenario, normalized units (default 0.1)")
     kp_box: tuple[float, float] | None = Field(default=None, description="tuning box of each Kp, factors of its initial value")
     ki_box: tuple[float, float] | None = Field(default=None, description="tuning box of each Ki, factors of its initial value")
 

@@ -328,9 +328,11 @@ def _pairing(evidence: EvidenceRecord) -> list[Any]:
     gain_title = ("Gain matrix G (normalized, from the linearization: "
                   + ("steady state" if (p.get("probe") or {}).get("kind") == "steady_state" else "finite horizon") + ")"
                   if from_linearization else "Finite-horizon gain matrix G (normalized, held-step probe)")
+    selection = p.get("input_selection")
+    paired_mvs = [x.get("mv", "?") for x in pairs]  # with spare MVs the RGA is the paired subsystem's
     for key, title in (("gain_matrix", gain_title),
-                       ("rga", "Relative gain array (RGA)")):
-        table = _matrix_table(p.get(key), cvs, mvs)
+                       ("rga", "Relative gain array (RGA)" + (" of the chosen square subsystem" if selection else ""))):
+        table = _matrix_table(p.get(key), cvs, paired_mvs if key == "rga" and selection else mvs)
         if table is not None:
             blocks += [_Paragraph(f"**{title}:**"), table]
     facts = []
@@ -350,6 +352,9 @@ def _pairing(evidence: EvidenceRecord) -> list[Any]:
         facts.append(f"probe horizon {_model_time(evidence, p['probe_horizon_s'])}")
     if facts:
         blocks.append(_Paragraph("; ".join(facts) + "."))
+    if selection:
+        spare = ", ".join(selection.get("spare_mvs") or []) or "none"
+        blocks.append(_Paragraph(f"**Input selection:** {selection.get('reason', '')} MVs at their nominal: {spare}."))
     if p.get("rationale"):
         blocks.append(_Paragraph(f"**Rationale:** {p['rationale']}"))
     return blocks

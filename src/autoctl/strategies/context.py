@@ -209,6 +209,36 @@ class StrategyContext:
     def niederlinski_index(self, G, pairing) -> float:
         return float(_ni(np.asarray(G, float), list(pairing)))
 
+    @property
+    def pinned_pairing(self) -> dict[str, str]:
+        """``{cv: mv}`` pairs the user pinned (``MODEL_METADATA.control.pairing``); ``{}`` when none."""
+        return dict((getattr(self._plant, "control", None) or {}).get("pairing") or {})
+
+    def mv_room(self) -> list[float]:
+        """Per MV, the normalized room around its nominal: ``min(u_nom - lower, upper - u_nom)``."""
+        out = []
+        for m in self._plant.mvs:
+            lo, hi = m.bounds_n if m.bounds_n is not None else (0.0, 1.0)
+            out.append(float(max(0.0, min(m.nominal_n - lo, hi - m.nominal_n))))
+        return out
+
+    def select_inputs(self, G) -> dict:
+        """Input selection for a plant with more MVs than CVs, or with pinned pairs
+        (:func:`autoctl.analysis.input_selection.select_inputs`): ``{"pairing": [mv index per cv],
+        "spare_mvs", "candidates", "reason", "rga", "niederlinski_index"}``, the RGA and index those of
+        the chosen square subsystem (columns in CV order, so the paired gains are its diagonal)."""
+        from ..analysis.input_selection import select_inputs
+
+        G = np.asarray(G, float)
+        try:
+            out = select_inputs(G, self.cv_names, self.mv_names, mv_room=self.mv_room(), pinned=self.pinned_pairing)
+        except ValueError as exc:
+            raise DesignError(f"{exc}. Pin a pairing (MODEL_METADATA.control.pairing) or add MVs.") from None
+        sub = G[:, out["pairing"]]
+        out["rga"] = plain(_rga(sub)) if sub.shape[0] > 1 else [[1.0]]
+        out["niederlinski_index"] = float(_ni(sub, list(range(sub.shape[0])))) if sub.shape[0] > 1 else 1.0
+        return plain(out)
+
     def rga_pairing(self, G) -> dict:
         """``{"pairing": [mv index per cv], "rga", "score", "niederlinski_index"}``."""
         pairing, evidence = _rga_pairing(np.asarray(G, float))
@@ -223,9 +253,16 @@ class StrategyContext:
         """
         if not self._plant.disturbances:
             return []
-        F = -np.linalg.solve(np.asarray(G_u, float), np.asarray(G_d, float))
-        rules = []
+        G_u = np.asarray(G_u, float)
         mv_order = [p["mv"] for p in pairs]
+        if G_u.shape[0] == G_u.shape[1]:
+            F = -np.linalg.solve(G_u, np.asarray(G_d, float))
+        else:  # spare MVs stay at nominal: invert the paired square subsystem only
+            cols = [self.mv_names.index(p["mv"]) for p in pairs]
+            rows = [self.cv_names.index(p["cv"]) for p in pairs]
+            F = np.zeros((len(self.mv_names), np.asarray(G_d).shape[1]))
+            F[cols, :] = -np.linalg.solve(G_u[np.ix_(rows, cols)], np.asarray(G_d, float)[rows, :])
+        rules = []
         for mv in mv_order:
             j = self.mv_names.index(mv)
             terms = [f"{mv}_nom"]
@@ -322,6 +359,6 @@ def make_context(plant: Mapping[str, Any] | None) -> Any:
         from ..plant.adapter import load_plant_text
 
         contract = load_plant_text(plant["source"], plant["filename"],
-                                   solve_steady_state=bool(plant.get("solve_steady_state", False)))
+                                   solve_steady_state=bool(plant.get("solve_steady_state", False))).controlled_part()
     return StrategyContext(contract, dt_control_s=float(plant.get("dt_control_s", 0.25)),
                            rk4_substeps=int(plant.get("rk4_substeps", 4)), design_goals=plant.get("design_goals"))

@@ -47,6 +47,9 @@ class PairingResult(BaseModel):
     probe_horizon_s: float
     rationale: str = ""
     open_loop_unstable: bool = Field(default=False, description="set by the validator from the linearization")
+    input_selection: dict[str, Any] | None = Field(
+        default=None, description="with more MVs than CVs: the chosen MVs, the candidates and why "
+                                  "(ctx.select_inputs); MVs without a CV stay at their nominal")
 
     def mv_for(self, cv: str) -> str:
         return next(p.mv for p in self.pairs if p.cv == cv)
@@ -121,15 +124,22 @@ def check_pairing(result: PairingResult, plant, *, dt_control_s: float = 0.25, r
                 f"declared probe settings ({settings.as_dict()}); report the matrices plant.probe_gains returns.",
             )
         G_ref, Gd_ref, horizon, settings_dict = probe.G_u, probe.G_d, probe.horizon_s, settings.as_dict()
+    for cv, mv in (getattr(plant, "control", None) or {}).get("pairing", {}).items():
+        if result.mv_for(cv) != mv:
+            raise ArtifactRejected("semantics", f"pairs: {cv} is pinned to {mv} (MODEL_METADATA.control.pairing), "
+                                   f"not {result.mv_for(cv)}; keep the pinned pairs.")
+    pairing = [mvs.index(result.mv_for(cv)) for cv in cvs]
+    square = len(cvs) == len(mvs)
+    # With spare MVs the RGA is that of the paired square subsystem (columns in CV order).
+    G_rga, rga_pairing = (G_ref, pairing) if square else (np.asarray(G_ref)[:, pairing], list(range(len(cvs))))
     try:
-        rga = relative_gain_array(G_ref)
+        rga = relative_gain_array(G_rga)
     except ValueError as exc:
         raise ArtifactRejected("semantics", f"gain_matrix: {exc}.") from None
-    pairing = [mvs.index(result.mv_for(cv)) for cv in cvs]
-    for i, j in enumerate(pairing):
+    for i, j in enumerate(rga_pairing):
         if rga[i, j] <= 0:
             raise ArtifactRejected(
-                "semantics", f"pairs: {cvs[i]}<->{mvs[j]} sits on a negative relative gain ({rga[i, j]:.4g})."
+                "semantics", f"pairs: {cvs[i]}<->{mvs[pairing[i]]} sits on a negative relative gain ({rga[i, j]:.4g})."
             )
     ordered = [Pair(cv=cv, mv=result.mv_for(cv)) for cv in cvs]
     return result.model_copy(update={
@@ -137,7 +147,7 @@ def check_pairing(result: PairingResult, plant, *, dt_control_s: float = 0.25, r
         "gain_matrix": np.asarray(G_ref).tolist(),
         "disturbance_gain_matrix": np.asarray(Gd_ref).tolist(),
         "rga": rga.tolist(),
-        "niederlinski_index": niederlinski_index(G_ref, pairing),
+        "niederlinski_index": niederlinski_index(G_rga, rga_pairing),
         "probe_horizon_s": horizon,
         "probe": settings_dict,
         "open_loop_unstable": dynamics.open_loop_unstable,
@@ -155,6 +165,11 @@ class PairingStrategy(Strategy):
     what = "pairing"
     prompt_template = "pairing.md.j2"
     offline_template = "pairing.py.j2"
+
+    def task_values(self, plant, options: DesignOptions) -> dict:
+        values = super().task_values(plant, options)
+        return {**values, "n_mvs": plant.n_mvs, "n_cvs": plant.n_cvs,
+                "pinned": dict((getattr(plant, "control", None) or {}).get("pairing") or {})}
 
     def check(self, result, plant, upstream, options: DesignOptions):
         return check_pairing(result, plant, dt_control_s=options.dt_control_s, rk4_substeps=options.rk4_substeps)
