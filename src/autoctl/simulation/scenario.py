@@ -129,6 +129,7 @@ def step_test_scenario(
     dt_control_s: float = 0.25,
     settling_times_s: dict[str, float] | None = None,
     name: str = "step_test",
+    offsets_n: dict[str, tuple[float, float]] | None = None,
 ) -> Scenario:
     """The paper's evaluation scenario.
 
@@ -136,6 +137,8 @@ def step_test_scenario(
     stepped by ``+step_n``, returned to nominal, stepped by ``-step_n`` and returned again, one
     channel at a time, each segment ``t_block_s`` long (rounded up to the control grid).
     4 segments per channel: 16 for the gas preheater (2 CVs + 2 disturbances), 8 for the quadruple tank.
+    ``offsets_n`` replaces a channel's two excursions ``(+step_n, -step_n)`` by its own (a set-point
+    step that cannot be held at steady state moved smaller or the other way: analysis.reachability).
     """
     block = math.ceil(t_block_s / dt_control_s - 1e-9) * dt_control_s
     channels = []
@@ -145,7 +148,8 @@ def step_test_scenario(
         channels += [("disturbance", c) for c in plant.disturbances]
     events, segments, t = [], [], 0.0
     for signal, c in channels:
-        for offset in (step_n, 0.0, -step_n, 0.0):
+        first, second = (offsets_n or {}).get(c.name, (step_n, -step_n))
+        for offset in (first, 0.0, second, 0.0):
             value = c.nominal_n + offset
             events.append(ScenarioEvent(time_s=t, signal=signal, channel=c.name, value_n=value))
             label = f"{c.name} {'+' if offset > 0 else '-' if offset < 0 else ''}{abs(offset) if offset else 'nominal'}"

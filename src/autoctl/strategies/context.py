@@ -331,11 +331,34 @@ class StrategyContext:
         return {"departed_s": ev.departed_s, "settled_s": ev.settled_s, "band": ev.band,
                 "horizon_s": ev.horizon_s, "final_level_n": ev.final_level, "rule": rule}
 
-    def step_test_scenario(self, t_block_s: float, step_n: float = 0.1, settling_times_s: dict | None = None) -> dict:
-        """The paper's scenario (each set-point and disturbance +step, back, -step, back) as a dict."""
+    def step_test_scenario(self, t_block_s: float, step_n: float = 0.1, settling_times_s: dict | None = None,
+                           offsets_n: dict | None = None) -> dict:
+        """The paper's scenario (each set-point and disturbance +step, back, -step, back) as a dict;
+        ``offsets_n`` (``{cv: [first, second]}``, from :meth:`reachable_steps`) replaces a CV's two steps."""
         sc = step_test_scenario(self._plant, t_block_s, step_n=step_n, dt_control_s=self._dt,
-                                settling_times_s=settling_times_s)
+                                settling_times_s=settling_times_s,
+                                offsets_n={k: (float(v[0]), float(v[1])) for k, v in (offsets_n or {}).items()})
         return sc.model_dump(mode="json")
+
+    def reachable_steps(self, pairs, step_n: float = 0.1) -> dict:
+        """Per paired CV, set-point steps that can be held at steady state within the MV bounds
+        (:func:`autoctl.analysis.reachability.reachable_offsets`): ``{cv: {"offsets": [first, second],
+        "requested", "notice"}}``; ``MODEL_METADATA.control.setpoint_steps`` sets a CV's step size.
+
+        Raises DesignError when no step of a CV, either way, can be held (naming a near-zero gain).
+        """
+        from ..analysis.reachability import reachable_offsets
+
+        pairs = [dict(p) for p in pairs]
+        G = np.asarray(linear_gain_matrices(self._linear_dynamics())["G_u"], float)
+        gains = {p["cv"]: float(G[self.cv_names.index(p["cv"]), self.mv_names.index(p["mv"])]) for p in pairs}
+        steps = (getattr(self._plant, "control", None) or {}).get("setpoint_steps") or {}
+        out = reachable_offsets(self._plant, pairs, step_n, steps=steps, gains=gains)
+        for cv, entry in out.items():
+            if entry["offsets"] is None:
+                raise DesignError(f"{entry['notice']}. Set a step the plant can hold (MODEL_METADATA.control."
+                                  f"setpoint_steps.{cv}), or move the nominal operating point away from the extremum.")
+        return plain(out)
 
 
 def make_context(plant: Mapping[str, Any] | None) -> Any:
