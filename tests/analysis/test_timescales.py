@@ -97,3 +97,21 @@ def test_a_stiff_plant_is_refused_with_its_figures(tmp_path):
     # An explicit substep count that is too small is refused too, and names the count needed.
     with pytest.raises(UserInputError, match="substeps leave it outside"):
         choose_time_scales(analyze_dynamics(plant), overrides={"rk4_substeps": 10})
+
+
+def test_a_large_slow_plant_gets_its_windows_bounded_and_says_so():
+    from autoctl.analysis.timescales import MAX_STATE_STEPS_PER_WINDOW, LinearDynamics, choose_time_scales
+
+    # 40 states, time constants from 0.1 to 200: 200 x 200 / (0.1 / 10) = 4 million intervals unbounded.
+    lam = -1.0 / np.logspace(-1, np.log10(200.0), 40)
+    from autoctl.analysis.linear import LinearModel
+
+    lin = LinearModel(A=np.diag(lam), B=np.ones((40, 1)), Bd=np.zeros((40, 0)), C=np.ones((1, 40)),
+                      D=np.zeros((1, 1)), Dd=np.zeros((1, 0)))
+    dyn = LinearDynamics(linear=lin, eigenvalues=lam.astype(complex), relevant=np.ones(40, bool),
+                         integrating=np.zeros(40, bool), G0_u=None, G0_d=None, integrator_gain_u=np.zeros((1, 1)),
+                         time_unit="min")
+    ts = choose_time_scales(dyn, time_unit="min")
+    assert ts.settling_max_horizon / ts.dt_control * 40 <= MAX_STATE_STEPS_PER_WINDOW * 1.001
+    assert ts.sources["settling_max_horizon"] == "plant, bounded"
+    assert "state-steps per window" in ts.as_dict()["work_bound"] and "max_horizon" in ts.work_bound

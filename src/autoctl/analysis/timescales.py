@@ -44,6 +44,13 @@ RK4_STABLE_HLAMBDA = 2.0
 RK4_ACCURATE_HLAMBDA = 0.5
 #: Control intervals per fastest relevant time scale.
 INTERVALS_PER_FAST_TIME = 10.0
+#: Bounded work: a plant-derived probe or settling window holds at most this many state-steps
+#: (control intervals x states). Beyond it a fast control interval and a slow open-loop mode would
+#: ask for millions of steps of a large model (a 41-state column at 0.02 min over 200 x 194 min:
+#: 1.9 million intervals, 80 million state-steps, more memory than a sandboxed simulation has);
+#: the window is cut to this bound and the evidence says so. 10 million keeps every window of a
+#: 15-state plant up to 670,000 intervals.
+MAX_STATE_STEPS_PER_WINDOW = 10_000_000
 
 
 @dataclass(frozen=True)
@@ -230,9 +237,13 @@ class TimeScales:
     fast_time: float | None = None
     slow_time: float | None = None
     fastest_time: float | None = None
+    work_bound: str | None = None  # set when a plant-derived window was cut to MAX_STATE_STEPS_PER_WINDOW
 
     def as_dict(self) -> dict:
-        return {k: (dict(v) if isinstance(v, dict) else v) for k, v in self.__dict__.items()}
+        out = {k: (dict(v) if isinstance(v, dict) else v) for k, v in self.__dict__.items()}
+        if out["work_bound"] is None:  # only where it applies: other plants' evidence stays as it was
+            out.pop("work_bound")
+        return out
 
 
 #: The paper's fixed settings (``--preset paper``), in the model's unit.
@@ -322,11 +333,29 @@ def choose_time_scales(
     pick("probe_horizon", max(20.0 * slow, 40 * dt), "plant")
     pick("settling_initial_horizon", max(2.0 * slow, 40 * dt), "plant")
     pick("settling_max_horizon", max(200.0 * slow, 400 * dt), "plant")
+    bound = _bound_work(values, sources, dt, dynamics.eigenvalues.size, time_unit)
     # Keep windows on the control grid.
     for name in ("probe_horizon", "settling_initial_horizon", "settling_max_horizon"):
         values[name] = round(math.ceil(values[name] / dt - 1e-9) * dt, 12)
     return TimeScales(**values, time_unit=time_unit, sources=sources, fast_time=_finite(t_fast),
-                      slow_time=_finite(t_slow), fastest_time=_finite(t_all))
+                      slow_time=_finite(t_slow), fastest_time=_finite(t_all), work_bound=bound)
+
+
+def _bound_work(values: dict, sources: dict, dt: float, n_states: int, time_unit: str) -> str | None:
+    """Cut plant-derived windows to :data:`MAX_STATE_STEPS_PER_WINDOW` state-steps; what was cut, or None."""
+    limit = max(400, MAX_STATE_STEPS_PER_WINDOW // max(n_states, 1)) * dt
+    cut = []
+    for name in ("probe_horizon", "settling_max_horizon", "settling_initial_horizon"):
+        if sources.get(name) == "plant" and values[name] > limit:
+            cut.append(f"{name} {values[name]:.4g} -> {limit:.4g} {time_unit}")
+            values[name] = limit
+            sources[name] = "plant, bounded"
+    if not cut:
+        return None
+    return (f"at most {MAX_STATE_STEPS_PER_WINDOW:,} state-steps per window ({n_states} states, control interval "
+            f"{dt:.4g} {time_unit}: {int(round(limit / dt)):,} intervals): {'; '.join(cut)}. A longer window needs a "
+            f"longer control interval ({override_hint('dt_control')}) or an explicit "
+            f"{override_hint('settling_max_horizon')}.")
 
 
 def linear_gain_matrices(dynamics: LinearDynamics) -> dict:
