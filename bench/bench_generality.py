@@ -12,6 +12,7 @@ that finish stable with offset <= 1 %.
 Run from the repository root::
 
     .venv/bin/python bench/bench_generality.py examples            # the example plants
+    .venv/bin/python bench/bench_generality.py plantwide --budget 12  # the plantwide classes
     .venv/bin/python bench/bench_generality.py siso --n 20          # the SISO suite, 20 per class
     .venv/bin/python bench/bench_generality.py siso --n 20 --budget 12
 
@@ -39,6 +40,15 @@ EXAMPLES = [
     "examples/cstr_unstable/cstr_model.py",
     "examples/wood_berry/wood_berry_model.py",
 ]
+#: Textbook plants of the plantwide classes (examples/plantwide, each documented with its source):
+#: a conserved total, a double integrator, spare MVs, a monitored CV, a reactor near a yield maximum.
+PLANTWIDE = [
+    "examples/plantwide/conserved_tanks_model.py",
+    "examples/plantwide/surge_tank_rate_model.py",
+    "examples/plantwide/reactor_four_inputs_model.py",
+    "examples/plantwide/reactor_monitored_model.py",
+    "examples/plantwide/van_de_vusse_model.py",
+]
 
 
 def margins_of(result) -> dict:
@@ -58,6 +68,19 @@ def margins_of(result) -> dict:
     stable = bool(result.evidence.plant_analysis["closed_loop"]["optimized"]["stable"])
     return {"stable": stable, "pm_deg": min(x["pm_deg"] for x in m), "gm": min(x["gm"] for x in m),
             "ms": max(x["ms"] for x in m)}
+
+
+def robust_margins_of(result) -> dict:
+    """PID loops or modes no loop reaches: the sampled loop's margins from analysis.robustness
+    (python-control interconnections; fixed modes judged apart, PID filters included)."""
+    from autoctl.analysis.linear import linearize
+    from autoctl.analysis.robustness import analyze_robustness, pi_loops_from_spec
+
+    plant, spec, theta = result.plant, result.controller_spec, result.best_theta
+    r = analyze_robustness(linearize(plant), pi_loops_from_spec(spec, plant, theta),
+                           sample_time_s=result.engine.settings.dt_control_s, mimo=False)
+    return {"stable": bool(r.stable), "pm_deg": r.min_phase_margin_deg, "gm": r.min_gain_margin,
+            "ms": r.max_sensitivity_peak}
 
 
 def gains_on_faces(result) -> int:
@@ -99,7 +122,8 @@ def run_one(path: str, out_root: Path, **options) -> dict:
         initial_gains=(res.controller_spec.rationale or "")[-160:],
     )
     try:
-        row.update(margins_of(res))
+        row.update(margins_of(res) if not res.controller_spec.pid_loops and not (
+            pa["closed_loop"]["optimized"].get("fixed_modes")) else robust_margins_of(res))
     except Exception as exc:
         row.update(stable=bool(pa["closed_loop"]["optimized"]["stable"]), margin_error=str(exc)[:200])
     return row
@@ -128,7 +152,7 @@ def examples_table(rows) -> str:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("what", choices=("examples", "siso"))
+    ap.add_argument("what", choices=("examples", "plantwide", "siso"))
     ap.add_argument("--n", type=int, default=20, help="SISO plants per class")
     ap.add_argument("--budget", type=int, default=None, help="tuning evaluations (default: design()'s default)")
     ap.add_argument("--seed", type=int, default=0, help="SISO suite seed")
@@ -140,12 +164,12 @@ def main(argv=None) -> int:
     with tempfile.TemporaryDirectory(prefix="autoctl-generality-") as tmp:
         tmp = Path(tmp)
         rows = []
-        if args.what == "examples":
-            for path in EXAMPLES:
+        if args.what in ("examples", "plantwide"):
+            for path in EXAMPLES if args.what == "examples" else PLANTWIDE:
                 row = run_one(str(ROOT / path), tmp / "runs", **options)
                 rows.append(row)
                 print(json.dumps(row, default=float), file=sys.stderr, flush=True)
-            (results_dir / "generality_examples.json").write_text(json.dumps(rows, indent=1, default=float))
+            (results_dir / f"generality_{args.what}.json").write_text(json.dumps(rows, indent=1, default=float))
             print(examples_table(rows))
             return 0
         sys.path.insert(0, str(ROOT / "bench"))
