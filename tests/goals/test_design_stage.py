@@ -33,3 +33,23 @@ def test_a_slow_settling_window_lengthens_the_initial_settling_probe(tmp_path):
     fast = resolve_goals({"cvs": {"y0": {"settling_time_max": 4.0}}}, plant)
     assert design_stage.settling_probe_horizon(fast, plant, 50.0) == 50.0
     assert design_stage.settling_probe_horizon(None, plant, 50.0) == 50.0
+
+
+def test_a_delay_plant_in_controllable_canonical_form_gets_its_structure_without_a_crash():
+    """A lag times a 5th-order Padé delay in controllable canonical form (max |A| about 1e11): the
+    channel used to lose every state to a basis-dependent tolerance and crash in the structure choice."""
+    import control
+    import numpy as np
+    from scipy.signal import tf2ss
+
+    from autoctl.analysis.linear import LinearModel
+    from autoctl.goals import design_stage as stage
+    from autoctl.goals.spec import DesignGoals
+
+    num, den = control.pade(0.05, 5)
+    g = control.tf([2.0], [10.0, 1.0]) * control.tf(num, den)
+    A, B, C, D = tf2ss(np.asarray(g.num[0][0]), np.asarray(g.den[0][0]))
+    lin = LinearModel(A=A, B=B, Bd=np.zeros((6, 0)), C=C, D=D, Dd=np.zeros((1, 0)))
+    goals = DesignGoals.model_validate({"cvs": {"y0": {"settling_time_max": 20.0, "phase_margin_min_deg": 45.0}}})
+    pid, reason = stage._goal_driven_structure(lin, 0, 0, 0.05, stage.loop_targets(goals, "y0"), "s")
+    assert pid is None and "a PI from the rules meets the loop's goals" in reason
