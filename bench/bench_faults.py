@@ -21,7 +21,8 @@ command in a fresh folder is killed with SIGKILL at a point drawn at random, in 
 the kills land under load (they are killed at the end). ``--tamper`` also edits copies of the
 reference's log in every way a hand (or a script) could, each time *recomputing the checksum chain*
 (the log is rewritten through ``EvaluationLog.start``), and checks that the rerun names the edit and
-still gives the reference's evidence (a changed θ must be refused with a named error).
+still gives the reference's evidence (a record removed from the middle, or two swapped, must be
+refused with a named error: each still simulates to its own J).
 
 The killed folder is then given to the same command again, which must exit 0 and leave: the same
 evidence as the reference (bit for bit, ignoring times, paths and the bookkeeping of the resume
@@ -170,8 +171,8 @@ def tamper(run: Path, case: str) -> None:
         edit(other, failed=not records[other].failed)
     elif case == "incumbent of a record":
         edit(other, incumbent=records[other].incumbent * 0.5)
-    elif case == "a record removed":
-        del records[other]
+    elif case == "a record removed":  # from the middle (removing the last one is an interruption)
+        del records[len(records) // 2]
         records = [r.model_copy(update={"index": i}) for i, r in enumerate(records)]
     elif case == "two records swapped":
         records[other], records[other - 1] = (records[other - 1].model_copy(update={"index": other}),
@@ -202,8 +203,9 @@ def tampering_trials(work: Path, reference: Path, expected: dict, budget: int, r
         tamper(out, case)
         rerun = subprocess.run(command(out, budget, report), capture_output=True, text=True)
         problems = []
-        if case == "theta of a record":
-            # The tuner proposes its own θ; a log that recorded another one does not belong to this run.
+        if case in ("a record removed", "two records swapped"):
+            # Every record is self-consistent (its θ simulates to its J), but the tuner proposes another
+            # θ at that index: the log does not belong to this run, a named refusal (exit 2, --fresh).
             if rerun.returncode != 2 or "history" not in rerun.stderr:
                 problems.append(f"exit {rerun.returncode}, not a named refusal: {rerun.stderr.strip()[-200:]}")
         elif rerun.returncode != 0:
