@@ -50,11 +50,12 @@ def cache_dir() -> Path | None:
     return path
 
 
-def _key(fn: ca.Function) -> str:
+def _key(fn: ca.Function, material: bytes | None) -> str:
     h = hashlib.sha256()
     h.update(ca.__version__.encode())
     h.update(" ".join(FLAGS).encode())
-    h.update(fn.serialize().encode())
+    h.update(fn.name().encode())
+    h.update(fn.serialize().encode() if material is None else material)
     return h.hexdigest()
 
 
@@ -84,15 +85,19 @@ def _build(fn: ca.Function, target: Path) -> None:
         os.replace(sums_partial, sums)
 
 
-def compiled(fn: ca.Function) -> ca.Function:
-    """``fn`` compiled to machine code: loaded from the cache when built before, else built (and kept)."""
+def compiled(fn: ca.Function, key_material: bytes | None = None) -> ca.Function:
+    """``fn`` compiled to machine code: loaded from the cache when built before, else built (and kept).
+
+    ``key_material``: bytes that determine ``fn`` completely, when they are far cheaper than its
+    serialization (a long horizon's function serializes to hundreds of MB); default the serialization.
+    """
     folder = cache_dir()
     if folder is None:
         with tempfile.TemporaryDirectory(prefix="autoctl-cc-") as work:
             target = Path(work) / f"{fn.name()}.so"
             _build(fn, target)
             return ca.external(fn.name(), str(target))  # dlopen keeps the object mapped after the unlink
-    target = folder / f"{_key(fn)}.so"
+    target = folder / f"{_key(fn, key_material)}.so"
     sums = target.with_suffix(".sha256")
     try:
         intact = target.is_file() and sums.read_text().strip() == _file_sha256(target)

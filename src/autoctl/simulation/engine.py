@@ -21,6 +21,7 @@ output maps that depend on ``u`` free of algebraic loops.
 from __future__ import annotations
 
 import math
+from pathlib import Path
 from dataclasses import dataclass
 from functools import cached_property
 
@@ -183,18 +184,52 @@ class ClosedLoopEngine:
         function = ca.Function(name, inputs, outputs, in_names, out_names)
         if not self.settings.jit:
             return function
-        # Machine code as CasADi's shell JIT builds it (same C, same -O2), kept on disk under the
-        # function's serialization, so a rerun or a campaign of the same loop does not recompile.
-        return compiled(function)
+        # Machine code as CasADi's shell JIT builds it (same C, same -O2), kept on disk so a rerun or
+        # a campaign of the same loop does not recompile. The key is what determines the function --
+        # this file's code, the step function's serialization, the horizon, the initial state and the
+        # state bounds -- because serializing the whole horizon costs seconds for a long scenario.
+        material = [Path(__file__).read_bytes(), self.step_function.serialize().encode(), str(self.n_steps).encode(),
+                    np.asarray(self._z0, float).tobytes(),
+                    repr([(s.scale, s.lower, s.upper, bound_slack(s)) for s in self.plant.states]).encode()]
+        return compiled(function, key_material=b"\0".join(material))
+
+    def _unrolled(self, z0, W, theta):
+        """``(Z, OUT)`` of the step function applied over all ``n_steps`` columns of ``W``.
+
+        CasADi's ``mapaccum(N)`` builds N call nodes, so one over a long scenario costs O(N) memory
+        and build time (1 GiB and a minute for 200 000 steps). Here the steps are grouped in blocks of
+        about sqrt(N): a block function (``mapaccum`` of the step) is itself accumulated over the
+        blocks, then the remainder, so the graph holds O(sqrt N) nodes. The same step is evaluated in
+        the same order on the same inputs, so every number is the one a single ``mapaccum`` gives.
+        """
+        step, n = self.step_function, self.n_steps
+        block = max(1, math.isqrt(n))
+        blocks, rest = divmod(n, block)
+        Z_parts, OUT_parts = [], []
+        if blocks:
+            inner = step.mapaccum("closed_loop_block", block)
+            zb, Wb, thb = ca.MX.sym("z", inner.size1_in(0)), ca.MX.sym("W", *inner.size_in(1)), \
+                ca.MX.sym("theta", self.n_theta)
+            Zb, OUTb = inner(zb, Wb, thb)
+            chained = ca.Function("closed_loop_chained", [zb, Wb, thb], [Zb[:, -1], Zb, OUTb])
+            outer = chained.mapaccum("closed_loop", blocks)
+            _, Z1, OUT1 = outer(z0, W[:, : blocks * block], theta)
+            Z_parts.append(Z1)
+            OUT_parts.append(OUT1)
+            z0 = Z1[:, -1]
+        if rest:
+            Z2, OUT2 = step.mapaccum("closed_loop_rest", rest)(z0, W[:, blocks * block:], theta)
+            Z_parts.append(Z2)
+            OUT_parts.append(OUT2)
+        return ca.horzcat(*Z_parts), ca.horzcat(*OUT_parts)
 
     @cached_property
     def horizon_function(self) -> ca.Function:
         """``(z0, W, theta) -> (Z, OUT)`` over the whole scenario (``W``, ``Z``, ``OUT`` have a column per step)."""
-        unrolled = self.step_function.mapaccum("closed_loop", self.n_steps)
-        z0 = ca.MX.sym("z0", unrolled.size1_in(0))
-        W = ca.MX.sym("W", unrolled.size1_in(1), self.n_steps)
+        z0 = ca.MX.sym("z0", self.step_function.size1_in(0))
+        W = ca.MX.sym("W", self.step_function.size1_in(1), self.n_steps)
         theta = ca.MX.sym("theta", self.n_theta)
-        Z, OUT = unrolled(z0, W, theta)
+        Z, OUT = self._unrolled(z0, W, theta)
         return self._compile("closed_loop_horizon", [z0, W, theta], [Z, OUT], ["z0", "W", "theta"], ["Z", "OUT"])
 
     @cached_property
@@ -207,13 +242,12 @@ class ClosedLoopEngine:
         """
         p = self.plant
         ny = p.n_cvs
-        unrolled = self.step_function.mapaccum("closed_loop", self.n_steps)
         theta = ca.MX.sym("theta", self.n_theta)
         # The exogenous signals are an input, not a constant: a constant of n_steps columns would be
         # written into the generated C as one huge literal (minutes of gcc and GiBs of its memory for
         # a long goal scenario), and would make the compiled function specific to the signal values.
         W = ca.MX.sym("W", *self._W.shape)
-        Z, OUT = unrolled(ca.DM(self._z0), W, theta)
+        Z, OUT = self._unrolled(ca.DM(self._z0), W, theta)
         err = W[1 : 1 + ny, :] - OUT[:ny, :]
         abs_err = ca.fabs(err)
         mae = ca.sum2(ca.sum1(abs_err)) / (ny * self.n_steps)
