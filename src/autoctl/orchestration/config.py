@@ -161,7 +161,7 @@ class DesignConfig(BaseModel):
         config.tuning_config(dim=0)  # tuning_options checked now; the budget again once the dimension is known
         return config
 
-    def tuning_config(self, dim: int) -> TuningConfig:
+    def tuning_config(self, dim: int, *, constrained: bool = False) -> TuningConfig:
         """The tuner's settings for ``dim`` parameters, the budget split into design points and BO.
 
         The fixed design points are counted by :meth:`TuningConfig.n_design`, so ``include_initial``
@@ -172,8 +172,10 @@ class DesignConfig(BaseModel):
             raise UserInputError("tuning_options.n_bo_evaluations", "is set together with budget.",
                                  "set the budget (total evaluations) or n_bo_evaluations, not both.")
         # The auto preset proposes a batch per BO round (schedule.batch_settings); the paper preset keeps
-        # the paper's one-at-a-time schedule. A q or tuning option the user set wins either way.
-        batch = batch_settings(dim) if self.preset == "auto" else {}
+        # the paper's one-at-a-time schedule, and so does tuning to goals (``constrained``): there the
+        # one measured batch run found a 2.5x worse J (docs/benchmarks.md). A q or tuning option the
+        # user set wins either way.
+        batch = batch_settings(dim) if self.preset == "auto" and not constrained else {}
         q = self.q if "q" in self.model_fields_set else batch.pop("q", self.q)
         batch.pop("q", None)
         try:

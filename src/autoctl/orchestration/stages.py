@@ -271,7 +271,7 @@ def configure(loaded: Loaded, generation: GenerationOutcome, config: DesignConfi
     engine_settings = EngineSettings(dt_control_s=control_interval(config, loaded),
                                      rk4_substeps=int(plan.time_scales.rk4_substeps),
                                      jit=config.jit and loaded.plant.is_traceable)
-    tuning = config.tuning_config(spec.n_parameters)
+    tuning = config.tuning_config(spec.n_parameters, constrained=loaded.goals is not None)
     kp_factors, ki_factors = plan.kp_factors, plan.ki_factors
     if loaded.goals is not None:  # goals may need gains far from the initial ones (unless the user set a box)
         if "kp_factors" not in config.model_fields_set:

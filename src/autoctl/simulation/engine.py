@@ -60,7 +60,7 @@ class EngineSettings:
 
 
 #: Trajectories :meth:`ClosedLoopEngine.iter_simulations` holds at once [bytes].
-BATCH_TRAJECTORY_BYTES = 256 * 2**20
+BATCH_TRAJECTORY_BYTES = 64 * 2**20
 
 #: A state bound is violated only beyond this fraction of the state's scale (see :func:`bound_slack`).
 BOUND_SLACK_FRACTION = 1e-4
