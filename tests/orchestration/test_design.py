@@ -219,15 +219,17 @@ def test_a_resume_takes_the_recorded_rounds_and_refuses_a_forged_one(gas_run, tm
     from autoctl.tuning.steps import TunerStep
 
     steps = step_log(gas_run.out_dir).read()
-    assert [s.index for s in steps] == [0, 1, 2] and all(s.intact() for s in steps)
+    # 3 BO evaluations: one round of the auto preset's batch (q >= 3), or three of one.
+    assert steps and [s.index for s in steps] == list(range(len(steps))) and all(s.intact() for s in steps)
+    assert sum(len(s.proposal) for s in steps) == 3
     out = Path(shutil.copytree(gas_run.out_dir, tmp_path / "run"))
     log = step_log(out)
     readout = log.inspect()
-    forged = steps[-1].model_copy(update={"proposal": [[0.5] * 4]})
+    forged = steps[-1].model_copy(update={"proposal": [[0.5] * 4] * len(steps[-1].proposal)})
     forged = forged.model_copy(update={"sha256": TunerStep.digest(forged.hyperparameters, forged.shapes,
                                                                    forged.proposal)})
     log.start(readout.configuration_sha256, [*steps[:-1], forged])  # re-chained: only recomputing can tell
-    with pytest.raises(UserInputError, match="BO round 2"):
+    with pytest.raises(UserInputError, match=f"BO round {len(steps) - 1}"):
         autoctl.design(GAS_PREHEATER, out_dir=out, cache_dir=cache_dir, seed=3, **SHORT)
 
 
