@@ -3,14 +3,16 @@
 :func:`tune_constrained` runs the same schedule as :func:`autoctl.tuning.bo.tune` (initial point,
 seed points, Sobol' mesh, then surrogate-guided steps; same seeds, same replay-based resume), but the
 objective returns, for each row, ``J`` and ``m`` constraint *slacks* (``<= 0`` is met; see
-:mod:`autoctl.goals.verdicts`). The unconstrained path in ``bo.py`` is untouched.
+:mod:`autoctl.goals.verdicts`). It is ``bo.py``'s loop itself: this module supplies only the
+surrogate's targets and the acquisition (``_surrogate_targets``, ``_acquisition``).
 
 The surrogate is one multi-output :class:`botorch.models.SingleTaskGP` (independent outputs fitted
 together, which is far cheaper than a list of models) on ``[-log J, s_1 .. s_m]``, the slacks
 squashed by ``sign(s) log(1 + |s|)`` so a capped violation does not dominate the length scales. The
 acquisition is BoTorch's ``LogConstrainedExpectedImprovement``: expected improvement of ``-log J``
 over the best *feasible* value so far, weighted by the modelled probability that every slack is
-``<= 0``. While nothing feasible has been seen, the incumbent is the worst observed value, so the
+``<= 0`` (for ``q > 1``, qLogEI with the slacks as smoothed constraints). While nothing feasible has
+been seen, the incumbent is the worst observed value, so the
 acquisition is driven by the probability of feasibility.
 
 The result is the lowest-``J`` feasible evaluation; when none is feasible, the one with the smallest
