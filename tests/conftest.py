@@ -2,10 +2,18 @@
 
 from __future__ import annotations
 
+import os
+import tempfile
+
 import pytest
 
 from autoctl.backends import network
 from support.openai_server import OpenAIServer
+
+# The compiled closed loops the suite builds go to a folder of this run (shared by its tests and the
+# processes they start), never to the user's ~/.cache: a test run leaves nothing behind and never
+# loads an object an earlier run or another checkout built.
+os.environ.setdefault("AUTOCTL_COMPILE_CACHE", tempfile.mkdtemp(prefix="autoctl-test-compiled-"))
 
 
 @pytest.fixture(autouse=True)

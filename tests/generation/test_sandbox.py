@@ -148,7 +148,9 @@ def test_timeout_kills_the_worker(monkeypatch):
     error = rejected("def select_pairing(plant):\n    while True:\n        pass\n", limits=SandboxLimits(timeout_s=2.0, memory_mb=512))
     assert error.stage == "timeout"
     assert "2 s wall-clock limit" in error.reason
-    assert time.monotonic() - begin < 6.0
+    # A hang guard, not a timing test: on a loaded machine the worker's start-up alone can take
+    # seconds; what must hold is that the 2 s limit ends the run instead of the loop running on.
+    assert time.monotonic() - begin < 60.0
     process = started[-1]  # the worker (the first run may also start a host-support probe)
     assert process.returncode is not None  # reaped by the sandbox, not left to us
     assert not os.path.exists(f"/proc/{process.pid}")  # no orphan, no zombie

@@ -63,7 +63,8 @@ def test_paper_preset_keeps_its_box_and_records_margins_and_cv_changes(gas_paper
         assert change.worse == (change.mae_best > change.mae_baseline)
     text = gas_paper.write_report().markdown.read_text()
     section = text.split("## Robustness and per-CV change")[1].split("## Figures")[0]
-    assert "| baseline | P<-m_out |" in section and "| optimized | T<-Q |" in section
+    # loop names are table cells: "<" is escaped as an entity (it renders as "P<-m_out")
+    assert "| baseline | P&lt;-m_out |" in section and "| optimized | T&lt;-Q |" in section
     assert "fixed box (trust region off)" in section
 
 
