@@ -42,8 +42,6 @@ def problem(model: Path, workdir: Path):
     from autoctl.orchestration import assessment
     from autoctl.orchestration import stages as st
     from autoctl.orchestration.config import DesignConfig
-    from autoctl.simulation.engine import Evaluation
-    from autoctl.simulation.metrics import FAILURE_PENALTY
 
     config = DesignConfig.from_options({"out_dir": workdir / model.stem})
     stages: list = []
@@ -54,14 +52,8 @@ def problem(model: Path, workdir: Path):
     engine = st.scenario(loaded, generation, configured, stages)
     screen = configured.margin_screen
 
-    def objective(thetas: np.ndarray) -> np.ndarray:  # as stages.tune builds it
-        reasons = [None if screen is None else screen.failure_reason(th) for th in thetas]
-        keep = [i for i, why in enumerate(reasons) if why is None]
-        evaluations = dict(zip(keep, engine.evaluate_batch(thetas[keep]) if keep else []))
-        for i, why in enumerate(reasons):
-            if why is not None:
-                evaluations[i] = Evaluation(FAILURE_PENALTY, float("nan"), float("nan"), True, why)
-        return np.array([evaluations[i].objective for i in range(len(thetas))])
+    def objective(thetas: np.ndarray) -> np.ndarray:  # the tuning stage's own evaluations
+        return np.array([e.objective for e in st.screened_evaluations(engine, screen, thetas)])
 
     spec = generation.controller_spec
     return objective, configured.box, configured.tuning, configured.trust_region, (spec.theta_lower, spec.theta_upper)

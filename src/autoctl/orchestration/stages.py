@@ -366,6 +366,18 @@ def scenario(loaded: Loaded, generation: GenerationOutcome, configured: Configur
     return engine
 
 
+def screened_evaluations(engine: ClosedLoopEngine, screen, thetas: np.ndarray) -> list[Evaluation]:
+    """The engine's evaluation of each row of ``thetas``, one batch; a candidate the margin ``screen``
+    refuses is penalized like a failed run, unsimulated (the tuning objective's evaluations)."""
+    reasons = [None if screen is None else screen.failure_reason(th) for th in thetas]
+    keep = [i for i, why in enumerate(reasons) if why is None]
+    evaluations = dict(zip(keep, engine.evaluate_batch(thetas[keep]) if keep else []))
+    for i, why in enumerate(reasons):
+        if why is not None:
+            evaluations[i] = Evaluation(FAILURE_PENALTY, float("nan"), float("nan"), True, why)
+    return [evaluations[i] for i in range(len(thetas))]
+
+
 def tune(loaded: Loaded, configured: Configured, engine: ClosedLoopEngine, config: DesignConfig,
          stages: list[StageSummary]) -> Tuned:
     """BO tuning of the gains; every evaluation is appended to ``evaluations.jsonl`` as it happens."""
@@ -382,16 +394,10 @@ def tune(loaded: Loaded, configured: Configured, engine: ClosedLoopEngine, confi
         details = goal_run.evaluations  # the goal evaluator simulates each θ; its summaries complete the records
 
     def objective(thetas: np.ndarray) -> np.ndarray:
-        # A candidate below the minimum margins is penalized like a failed run, unsimulated.
-        reasons = [None if screen is None else screen.failure_reason(th) for th in thetas]
-        keep = [i for i, why in enumerate(reasons) if why is None]
-        evaluations = dict(zip(keep, engine.evaluate_batch(thetas[keep]) if keep else []))
-        for i, why in enumerate(reasons):
-            if why is not None:
-                evaluations[i] = Evaluation(FAILURE_PENALTY, float("nan"), float("nan"), True, why)
-        for i, th in enumerate(thetas):
-            details[np.asarray(th, float).tobytes()] = evaluations[i]
-        return np.array([evaluations[i].objective for i in range(len(thetas))])
+        evaluations = screened_evaluations(engine, screen, thetas)
+        for th, evaluation in zip(thetas, evaluations):
+            details[np.asarray(th, float).tobytes()] = evaluation
+        return np.array([e.objective for e in evaluations])
 
     def resimulate(thetas: np.ndarray):
         """What the tuner's objective says of ``thetas`` (the resume's check of the log)."""
