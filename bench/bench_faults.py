@@ -22,7 +22,9 @@ the kills land under load (they are killed at the end). ``--tamper`` also edits 
 reference's log in every way a hand (or a script) could, each time *recomputing the checksum chain*
 (the log is rewritten through ``EvaluationLog.start``), and checks that the rerun names the edit and
 still gives the reference's evidence (a record removed from the middle, or two swapped, must be
-refused with a named error: each still simulates to its own J).
+refused with a named error: each still simulates to its own J). It edits the BO rounds' records
+(``tuner_steps.jsonl``: hyperparameters, a proposal, the refit flag, a round removed) the same way,
+re-hashed and re-chained; each must end in a named refusal or in the reference's evidence.
 
 The killed folder is then given to the same command again, which must exit 0 and leave: the same
 evidence as the reference (bit for bit, ignoring times, paths and the bookkeeping of the resume
@@ -143,6 +145,13 @@ TAMPERING = ("J of a non-best record", "J of the best record", "J of the first r
              "failed flag of a record", "incumbent of a record", "a record removed", "two records swapped",
              "theta of a record", "constraints added to a record", "garbage line inserted", "torn last line",
              "header of another configuration")
+# The BO rounds' records (``tuner_steps.jsonl``), each edit re-hashed and re-chained. A resume takes a
+# round from its record only to warm-start the next round and to check the log's theta; the last
+# round and a random sample are recomputed. So an edit either is caught (a named refusal, or a notice
+# and a recomputation) or cannot reach the result: the evidence must equal the reference either way.
+STEP_TAMPERING = ("hyperparameters of an early BO round", "hyperparameters of the next-to-last BO round",
+                  "hyperparameters of the last BO round", "proposal of a BO round", "refit flag of a BO round",
+                  "a BO round removed")
 
 
 def tamper(run: Path, case: str) -> None:
@@ -194,15 +203,66 @@ def tamper(run: Path, case: str) -> None:
         log.start(readout.configuration_sha256, records)
 
 
+def tamper_steps(run: Path, case: str) -> None:
+    """Edit ``run``'s BO round records as ``case`` says, re-hashing each edited record and re-chaining the file."""
+    from autoctl.orchestration.resume import step_log
+    from autoctl.tuning.steps import TunerStep
+
+    log = step_log(run)
+    readout = log.inspect()
+    steps = list(readout.records)
+    if len(steps) < 3:
+        raise SystemExit(f"--tamper needs at least 3 BO rounds in the reference run, it has {len(steps)}: "
+                         "raise --budget")
+
+    def rehashed(step: TunerStep, **update) -> TunerStep:
+        fields = {**step.model_dump(), **update}
+        fields["sha256"] = TunerStep.digest(fields["hyperparameters"], fields["shapes"], fields["proposal"])
+        return TunerStep(**fields)
+
+    def scaled(step: TunerStep) -> dict:
+        name = sorted(step.hyperparameters)[0]
+        return {**step.hyperparameters, name: [v * 1.5 + 0.1 for v in step.hyperparameters[name]]}
+
+    target = {"hyperparameters of an early BO round": 0, "hyperparameters of the next-to-last BO round": len(steps) - 2,
+              "hyperparameters of the last BO round": len(steps) - 1}.get(case, len(steps) // 2)
+    if case.startswith("hyperparameters"):
+        steps[target] = rehashed(steps[target], hyperparameters=scaled(steps[target]))
+    elif case == "proposal of a BO round":
+        proposal = [[min(1.0, v + 0.01) for v in row] for row in steps[target].proposal]
+        steps[target] = rehashed(steps[target], proposal=proposal)
+    elif case == "refit flag of a BO round":
+        steps[target] = rehashed(steps[target], refit=not steps[target].refit)
+    elif case == "a BO round removed":
+        del steps[target]
+        steps = [rehashed(s, index=i) for i, s in enumerate(steps)]
+    log.start(readout.configuration_sha256, steps)
+
+
 def tampering_trials(work: Path, reference: Path, expected: dict, budget: int, report: bool) -> tuple[int, int]:
     caught = 0
-    for case in TAMPERING:
+    for case in TAMPERING + STEP_TAMPERING:
         out = work / ("tamper-" + case.replace(" ", "-"))
         shutil.rmtree(out, ignore_errors=True)
         shutil.copytree(reference, out, ignore=shutil.ignore_patterns("report", "evidence.json", "trajectories.npz"))
-        tamper(out, case)
+        (tamper_steps if case in STEP_TAMPERING else tamper)(out, case)
         rerun = subprocess.run(command(out, budget, report), capture_output=True, text=True)
         problems = []
+        if case in STEP_TAMPERING:
+            # Caught (a named refusal naming the round) or without effect: never a different result.
+            if rerun.returncode == 2 and "BO round" in rerun.stderr:
+                outcome = "refused by name"
+            elif rerun.returncode != 0:
+                outcome = ""
+                problems.append(f"rerun exit {rerun.returncode}: {rerun.stderr.strip()[-200:]}")
+            else:
+                diffs = differences(expected, evidence_of(out))
+                outcome = "the result is the reference's"
+                if diffs:
+                    problems.append(f"{len(diffs)} difference(s), first {diffs[0]}")
+            caught += not problems
+            print(f"tampering [{case}]: " + (outcome if not problems else "FAILED: " + "; ".join(problems)), flush=True)
+            continue
         if case in ("a record removed", "two records swapped"):
             # Every record is self-consistent (its θ simulates to its J), but the tuner proposes another
             # θ at that index: the log does not belong to this run, a named refusal (exit 2, --fresh).

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 import tempfile
+from pathlib import Path
 
 import pytest
 
@@ -14,6 +15,25 @@ from support.openai_server import OpenAIServer
 # processes they start), never to the user's ~/.cache: a test run leaves nothing behind and never
 # loads an object an earlier run or another checkout built.
 os.environ.setdefault("AUTOCTL_COMPILE_CACHE", tempfile.mkdtemp(prefix="autoctl-test-compiled-"))
+
+
+TESTS = Path(__file__).resolve().parent
+# Packages whose conftest holds session fixtures that several of their files share (a campaign run
+# serially, a tuned design, compiled engines): their tests run in one worker so each is built once.
+SHARED_SESSION_FIXTURES = frozenset({"campaign", "export", "report", "simulation"})
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    """Group the tests for pytest-xdist's ``--dist loadgroup`` (the README's test command).
+
+    A group runs in one worker, in file order: one group per file (module fixtures, and the docs
+    pages whose blocks build on each other), one per package of :data:`SHARED_SESSION_FIXTURES`.
+    Without ``-n`` the marks do nothing.
+    """
+    for item in items:
+        parts = Path(str(item.fspath)).resolve().relative_to(TESTS).parts
+        group = parts[0] if len(parts) > 1 and parts[0] in SHARED_SESSION_FIXTURES else "/".join(parts)
+        item.add_marker(pytest.mark.xdist_group(group))
 
 
 @pytest.fixture(autouse=True)

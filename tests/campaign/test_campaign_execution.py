@@ -112,8 +112,11 @@ def test_ctrl_c_then_rerun_runs_only_the_unfinished_designs(tmp_path, serial_ref
     # One worker: Ctrl-C lets the design that is running finish (the worker drains its task while the
     # cluster shuts down), so with two workers a quiet machine could finish all four before the
     # cancel; with one, at least the last design is still unstarted.
+    # The child gets Ctrl-C's default action even where this test runs with SIGINT ignored (a
+    # background job of a shell without job control): Python then turns it into KeyboardInterrupt.
     proc = subprocess.Popen([sys.executable, "-m", "autoctl.cli", "campaign", str(spec), "--workers", "1", "--quiet"],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     # Wait for the event (one design finished, the next one tuning), however loaded the machine is.
     guard = time.monotonic() + HANG_GUARD_S
     finished: list[str] = []

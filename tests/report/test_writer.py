@@ -11,7 +11,7 @@ import pytest
 from autoctl.errors import UserInputError
 from autoctl.evidence.record import EvidenceRecord
 from autoctl.report import FIGURE_FILES, write_report
-from autoctl.report.writer import REASON_CHARS
+from autoctl.report.sections import REASON_CHARS
 
 
 class _Html(HTMLParser):
