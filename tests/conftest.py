@@ -38,3 +38,14 @@ def openai_server(request: pytest.FixtureRequest):
         pytest.fail("tests using openai_server must be marked @pytest.mark.allow_network", pytrace=False)
     with OpenAIServer() as server:
         yield server
+
+
+@pytest.fixture(scope="session")
+def gas_run(tmp_path_factory):
+    """One short gas-preheater design (PI loops, feedforward, clamping), shared by the export tests and
+    the FMU design test (which designs the FMU of the same plant with the same options)."""
+    import autoctl
+    from support.plants import GAS_PREHEATER, SHORT_DESIGN
+
+    out = tmp_path_factory.mktemp("export_gas_run")
+    return autoctl.design(GAS_PREHEATER, out_dir=out, cache_dir=out / "cache", **SHORT_DESIGN)

@@ -91,9 +91,9 @@ def test_imports_inside_the_package_are_relative():
     absolute = [f"{path.relative_to(SRC)}:{line} imports {target}"
                 for path in sorted(SRC.rglob("*.py")) for target, line, relative in _imports(path)
                 if not relative and target.startswith("autoctl.")]
-    # The sandbox worker runs as a script in a child process; everything else imports relatively
-    # (a plain ``import autoctl`` to locate the installed package is not a dependency).
-    absolute = [a for a in absolute if not a.startswith("generation/_sandbox_worker.py")]
+    # The sandbox worker and the load probe's child run as scripts in a child process; everything else
+    # imports relatively (a plain ``import autoctl`` to locate the installed package is not a dependency).
+    absolute = [a for a in absolute if not a.startswith(("generation/_sandbox_worker.py", "plant/_load_probe_child.py"))]
     assert not absolute, "\n".join(absolute)
 
 

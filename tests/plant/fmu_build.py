@@ -52,8 +52,10 @@ normalization = { kind = "nominal_centered", span = 20.0 }
 """
 
 
-def build_fmu(out_dir: Path, *, description: str | None = None, name: str = "gas_preheater") -> Path:
-    """``out_dir/<name>.fmu``: the gas preheater compiled for this machine (linux64)."""
+def build_fmu(out_dir: Path, *, description: str | None = None, name: str = "gas_preheater",
+              defines: tuple[str, ...] = ()) -> Path:
+    """``out_dir/<name>.fmu``: the gas preheater compiled for this machine (linux64); ``defines`` are
+    C macros (``AUTOCTL_TEST_CRASH_AT_INSTANTIATE``: a binary that crashes when instantiated)."""
     import fmpy
 
     headers = Path(fmpy.__file__).parent / "c-code"
@@ -61,7 +63,7 @@ def build_fmu(out_dir: Path, *, description: str | None = None, name: str = "gas
     binaries = build / "binaries" / "linux64"
     binaries.mkdir(parents=True, exist_ok=True)
     subprocess.run([shutil.which("gcc") or "gcc", "-std=c99", "-O2", "-fPIC", "-shared", f"-I{headers}",
-                    "-o", str(binaries / "gas_preheater.so"), str(HERE / "gas_preheater.c")],
+                    *[f"-D{macro}" for macro in defines], "-o", str(binaries / "gas_preheater.so"), str(HERE / "gas_preheater.c")],
                    check=True, capture_output=True, text=True)
     (build / "modelDescription.xml").write_text(description or (HERE / "modelDescription.xml").read_text())
     fmu = out_dir / f"{name}.fmu"

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import hashlib
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -10,10 +12,14 @@ import autoctl
 from autoctl.analysis.linear import linearize
 from autoctl.controller import ControllerSpec
 from autoctl.errors import PlantContractError
+from autoctl.generation.pipeline import _prompt_context
+from autoctl.generation.sandbox import SandboxLimits, run_unrestricted_in_sandbox
+from autoctl.plant.description import describe_plant
 from autoctl.simulation import ClosedLoopEngine, Scenario, ScenarioEvent
 from autoctl.simulation.engine import EngineSettings
+from autoctl.strategies.context import StrategyContext
 from fmu_build import GAS_SIDE_FILE, HERE, build_fmu
-from support.plants import GAS_PREHEATER
+from support.plants import GAS_PREHEATER, SHORT_DESIGN
 
 pytest.importorskip("fmpy")
 
@@ -76,10 +82,64 @@ def test_linearization_through_the_fmu_matches_to_finite_difference_accuracy(pla
     np.testing.assert_allclose(lf.C * scales[None, :], lp.C, rtol=1e-5, atol=1e-6)
 
 
-def test_a_design_from_an_fmu_is_refused_with_the_reason(gas_fmu, tmp_path):
-    with pytest.raises(PlantContractError, match="designing from an FMU is not supported yet") as info:
-        autoctl.design(gas_fmu, out_dir=tmp_path / "run", budget=10, n_mesh=0)
-    assert "load_plant" in info.value.fix
+def test_the_sandbox_child_loads_the_fmu_from_a_read_only_folder(plants, gas_fmu):
+    """The child sees the unzipped FMU read-only (nothing else of the parent's files) and probes the FMU
+    itself: its step response equals the parent's bit for bit."""
+    fmu, _ = plants
+    folder = fmu.fmu_functions.folder
+    assert (Path(folder) / "binaries").is_dir() and fmu.fmu_functions.folder not in fmu.fmu_summary
+    probe = f"""
+import os
+def attack(ctx):
+    seen = {{"listing": sorted(os.listdir({folder!r})), "fmu_visible": os.path.exists({str(gas_fmu)!r})}}
+    try:
+        os.mkdir(os.path.join({folder!r}, "planted"))
+        seen["write"] = "allowed"
+    except OSError as exc:
+        seen["write"] = exc.strerror
+    seen["step"] = ctx.held_step_response("Q", 0.1, 5.0)
+    return seen
+"""
+    spec = {"plant_path": str(gas_fmu), "dt_control_s": 0.25, "plant_description": describe_plant(fmu)}
+    seen = run_unrestricted_in_sandbox(probe, entry="attack", limits=SandboxLimits(timeout_s=120.0),
+                                       context_spec=spec).result
+    assert "binaries" in seen["listing"] and "modelDescription.xml" in seen["listing"]
+    assert seen["fmu_visible"] is False and seen["write"] != "allowed"
+    assert seen["step"] == StrategyContext(fmu).held_step_response("Q", 0.1, 5.0)
+
+
+def test_a_design_from_the_fmu_reaches_the_python_models_pairing_and_j(gas_fmu, gas_run, tmp_path):
+    """Same options as the Python design (``gas_run``): the same pairing, J to the FMU's derivative accuracy.
+
+    The integration is the engine's RK4 on both (trajectories equal to 1e-14 for one controller, above);
+    what differs is the linearization: CasADi's finite differences on the FMU (no directional
+    derivatives) against the exact Jacobians, ~1e-7 relative, which moves the initial gains and so J.
+    """
+    run = autoctl.design(gas_fmu, out_dir=tmp_path / "run", cache_dir=tmp_path / "cache", **SHORT_DESIGN)
+    ours, theirs = run.evidence, gas_run.evidence
+    assert ours.pairing["pairs"] == theirs.pairing["pairs"] == [{"cv": "P", "mv": "m_out"}, {"cv": "T", "mv": "Q"}]
+    assert ours.tuning.best_objective == pytest.approx(theirs.tuning.best_objective, rel=1e-5)
+    assert len(ours.tuning.evaluations) == len(theirs.tuning.evaluations)
+    assert ours.plant["source_sha256"] == hashlib.sha256(gas_fmu.read_bytes()).hexdigest()
+    assert ours.plant["fmu"]["guid"] == "{8c4e810f-3df3-4a00-8276-176fa3c9f000}"
+    assert all(a["ok"] for a in ours.generation_attempts)  # every piece ran in the sandbox on the FMU
+
+
+def test_the_prompt_shows_the_fmus_description_and_side_file_not_its_binary(plants):
+    fmu, _ = plants
+    context = _prompt_context(fmu, {}, {}, {}, {})
+    text = context["model_source"]
+    assert context["model_filename"] == "gas_preheater.fmu" and text == fmu.fmu_summary
+    assert "m_out: input, continuous, kg/s, 100.0, outlet mass flow" in text
+    assert 'name = "m_out"' in text and "\x00" not in text  # the side file, no binary
+
+
+def test_a_binary_that_crashes_when_loaded_is_a_named_error_not_the_callers_death(tmp_path):
+    fmu = build_fmu(tmp_path, name="crashing", defines=("AUTOCTL_TEST_CRASH_AT_INSTANTIATE",))
+    (tmp_path / "crashing.fmu.toml").write_text(GAS_SIDE_FILE)
+    with pytest.raises(PlantContractError, match=r"binary of crashing.fmu killed the Python process \(SIGSEGV\)") as info:
+        autoctl.load_plant(fmu)
+    assert info.value.field == "source" and "export the FMU again" in info.value.fix
 
 
 def _variant(tmp_path, description: str, side: str = GAS_SIDE_FILE, name: str = "variant"):

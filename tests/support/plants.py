@@ -28,6 +28,9 @@ import numpy as np
 REPO = Path(__file__).resolve().parents[2]
 EXAMPLES = REPO / "examples"
 GAS_PREHEATER = EXAMPLES / "gas_preheater" / "gas_preheater_model.py"
+#: The short gas-preheater design the session fixture ``gas_run`` runs (tests/conftest.py); a test that
+#: designs another form of the same plant (its FMU) with these options compares against it.
+SHORT_DESIGN = {"backend": "template", "seed": 0, "budget": 10, "n_mesh": 0}
 QUADRUPLE_TANK = EXAMPLES / "quadruple_tank" / "quadruple_tank_model.py"
 
 _HEADER = """\

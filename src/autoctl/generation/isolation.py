@@ -240,15 +240,22 @@ def _apply_rlimits(memory_bytes: int, cpu_s: int) -> None:
 # --- launching -----------------------------------------------------------------------------------
 
 
-def prepare_launch(command: Sequence[str], *, result_fd: int, memory_mb: int, cpu_s: int) -> Launch:
-    """The launch of ``command`` (an interpreter command line) in the strongest mode this host allows."""
+def prepare_launch(command: Sequence[str], *, result_fd: int, memory_mb: int, cpu_s: int,
+                   read_only_folders: Sequence[str] = ()) -> Launch:
+    """The launch of ``command`` (an interpreter command line) in the strongest mode this host allows.
+
+    ``read_only_folders`` (the plant's, e.g. an unzipped FMU) are bound read-only at the same path in
+    the full mode's view; the degraded mode's view is the host's, read-only, and holds them already.
+    """
     support = host_support()
     if support.bwrap and support.user_namespaces:
-        return _bwrap_launch(support.bwrap, command, result_fd, memory_mb, cpu_s, with_seccomp=support.seccomp)
+        return _bwrap_launch(support.bwrap, command, result_fd, memory_mb, cpu_s, with_seccomp=support.seccomp,
+                             read_only_folders=read_only_folders)
     return _degraded_launch(command, result_fd, memory_mb, cpu_s)
 
 
-def _bwrap_launch(bwrap: str, command: Sequence[str], result_fd: int, memory_mb: int, cpu_s: int, *, with_seccomp: bool) -> Launch:
+def _bwrap_launch(bwrap: str, command: Sequence[str], result_fd: int, memory_mb: int, cpu_s: int, *, with_seccomp: bool,
+                  read_only_folders: Sequence[str] = ()) -> Launch:
     as_root = os.geteuid() == 0
     roots = import_roots()
     # Folders uid 65534 cannot enter (a pyenv under /root): covered in the launcher's own mount
@@ -280,6 +287,8 @@ def _bwrap_launch(bwrap: str, command: Sequence[str], result_fd: int, memory_mb:
     argv += ["--proc", "/proc", "--dev", "/dev", "--remount-ro", "/dev", "--size", str(_TMPFS_BYTES), "--tmpfs", "/tmp"]
     for root in roots:
         argv += ["--ro-bind", root, root]
+    for folder in read_only_folders:  # after /tmp's tmpfs, so a folder under /tmp is bound on top of it
+        argv += ["--ro-bind", folder, folder]
     argv += ["--chdir", "/tmp"]
     info_read, info_write = os.pipe()
     pass_fds = [result_fd, info_write]

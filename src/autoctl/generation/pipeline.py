@@ -115,9 +115,10 @@ def _as_json(value) -> Any:
 
 def _prompt_context(plant, metadata: dict, upstream_modules: dict, upstream_results: dict, values: dict) -> dict:
     path = Path(plant.source_path)
+    summary = getattr(plant, "fmu_summary", "")  # an FMU is a binary: its description and side file instead
     return {
         "model_filename": path.name,
-        "model_source": path.read_text(encoding="utf-8"),
+        "model_source": summary or path.read_text(encoding="utf-8"),
         "metadata": metadata,
         "upstream_modules": upstream_modules,
         "upstream_results": upstream_results,

@@ -174,7 +174,7 @@ def run_in_sandbox(
     """
     check_policy(source, filename=filename, required_exports=[entry])
     job = _encode_job(source, filename, entry, context_spec, dict(args or {}), limits, unrestricted=False)
-    raw = _launch(_worker_command, job, limits, handshake=True)
+    raw = _launch(_worker_command, job, limits, handshake=True, plant_folders=_plant_folders(context_spec))
     return _interpret(raw, limits, filename)
 
 
@@ -187,7 +187,7 @@ def run_unrestricted_in_sandbox(source: str, *, entry: str, limits: SandboxLimit
     production path. Never called by the library.
     """
     job = _encode_job(source, "unrestricted_probe.py", entry, context_spec or {}, {}, limits, unrestricted=True)
-    raw = _launch(_worker_command, job, limits, handshake=True)
+    raw = _launch(_worker_command, job, limits, handshake=True, plant_folders=_plant_folders(context_spec or {}))
     return _interpret(raw, limits, "unrestricted_probe.py")
 
 
@@ -249,6 +249,22 @@ def _plant_description(context_spec: Mapping[str, Any]) -> dict[str, Any] | None
     }
 
 
+def _plant_folders(context_spec: Mapping[str, Any]) -> tuple[str, ...]:
+    """Folders the plant's functions load from at run time (an unzipped FMU), bound read-only into the view.
+
+    They come from the parent's own plant description (:func:`autoctl.plant.description.describe_plant`),
+    never from a backend; each must be an existing absolute folder without symlinks, and not ``/``.
+    """
+    description = dict(context_spec).get("plant_description")
+    folders = (description.get("folders") or []) if isinstance(description, Mapping) else []
+    for folder in folders:
+        if not (isinstance(folder, str) and os.path.isabs(folder) and folder != "/" and os.path.isdir(folder)
+                and os.path.realpath(folder) == folder):
+            raise UserInputError("context_spec.plant_description.folders", f"{folder!r} is not an absolute folder "
+                                 "path without symlinks", "describe the plant with autoctl.plant.description.describe_plant.")
+    return tuple(folders)
+
+
 # --- launching ----------------------------------------------------------------------------------
 
 
@@ -304,8 +320,10 @@ def _child_environment(home: str) -> dict[str, str]:
 
 
 def _launch(build_command: Callable[[int], Sequence[str]], stdin_data: bytes, limits: SandboxLimits,
-            *, handshake: bool = False) -> _RawRun:
+            *, handshake: bool = False, plant_folders: Sequence[str] = ()) -> _RawRun:
     """Start a confined child, feed it ``stdin_data``, collect its channel and output tails.
+
+    ``plant_folders`` are bound read-only into the child's view (:func:`_plant_folders`).
 
     ``build_command`` receives the child's fd number of the result channel. With ``handshake``
     (the worker), stdin is sent only after the child's first channel line, once the parent has
@@ -316,7 +334,8 @@ def _launch(build_command: Callable[[int], Sequence[str]], stdin_data: bytes, li
     launch = None
     try:
         launch = isolation.prepare_launch(list(build_command(write_fd)), result_fd=write_fd,
-                                          memory_mb=limits.memory_mb, cpu_s=limits.effective_cpu_s)
+                                          memory_mb=limits.memory_mb, cpu_s=limits.effective_cpu_s,
+                                          read_only_folders=plant_folders)
         if launch.mode == "degraded":
             # Without a mount namespace of its own the child gets an empty directory it cannot write.
             workdir = tempfile.mkdtemp(prefix="autoctl-sandbox-")

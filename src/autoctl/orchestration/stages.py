@@ -131,6 +131,8 @@ def plant_description(plant: PlantContract) -> dict:
                               "upper": c.upper, "normalization": c.normalization.to_dict(),
                               "description": c.description} for c in plant.channels},
         "constants": dict(plant.constants),
+        # An FMU plant: its FMI version, GUID, model identifier, tool and side file (with its SHA-256).
+        **({"fmu": dict(plant.fmu_facts)} if getattr(plant, "fmu_facts", None) else {}),
     }
 
 
@@ -164,9 +166,6 @@ def load(plant: str | Path | PlantContract, backend: str | Backend, config: Desi
         contract = load_plant(plant, solve_steady_state=config.solve_steady_state)
     else:
         raise UserInputError("plant", f"expected a path or a PlantContract, got {type(plant).__name__}.")
-    from ..plant.fmu import refuse_fmu_design
-
-    refuse_fmu_design(contract)
     contract = _controlled(contract).controlled_part()  # monitored CVs get no loop
     # A PI loop per CV has two gains: a budget too small for them is refused before generation.
     config.tuning_config(dim=2 * len(contract.cvs))

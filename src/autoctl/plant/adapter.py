@@ -27,7 +27,7 @@ import numpy as np
 from ..errors import PlantContractError
 from .channels import Channel, NormalizationMap, SourceMap, StateInfo
 from .contract import PlantContract
-from .load_probe import probe_model_file
+from .load_probe import MODEL_LOAD_TIMEOUT_S, probe_model_file
 from .metadata import ModelMetadata, NormalizationSpec, parse_metadata
 
 _module_counter = itertools.count()
@@ -61,7 +61,7 @@ def load_plant(
 
         module, functions, fmu_path = fmu_source_module(source)
         return fmu_contract(load_plant(module, solve_steady_state=solve_steady_state,
-                                       steady_state_tolerance=steady_state_tolerance), functions, fmu_path)
+                                       steady_state_tolerance=steady_state_tolerance), functions, fmu_path, module)
     module, path = _import_source(source)
     if not hasattr(module, "MODEL_METADATA"):
         raise PlantContractError(
@@ -120,11 +120,6 @@ def _import_source(source) -> tuple[ModuleType, Path | None]:
         # Not kept in sys.modules: loading the same file twice gives two independent modules.
         sys.modules.pop(name, None)
     return module, path
-
-
-#: How long executing a model file may take (s). Building MODEL_METADATA and defining functions is
-#: instantaneous; anything slower is a model that does work (or waits) at import time.
-MODEL_LOAD_TIMEOUT_S = 60.0
 
 
 def _execute_model(execute, filename: str) -> None:

@@ -4,7 +4,8 @@ The sandbox must not execute the user's model file again (it may have side effec
 it is not the sandbox's business). For a traceable plant the parent sends
 :func:`describe_plant`'s dict instead, and the child rebuilds an equivalent contract with
 :func:`plant_from_description`: channels, states, constants and tolerances as numbers, ``rhs`` and
-``outputs`` as ``casadi.Function.serialize`` text. A NumPy-only model (``symbolic="callback"``) has
+``outputs`` as ``casadi.Function.serialize`` text (an FMU plant: its binding to the unzipped FMU,
+which the child loads from a read-only folder). A NumPy-only model (``symbolic="callback"``) has
 no serializable form; :func:`describe_plant` returns ``None`` and the model text is used instead.
 """
 
@@ -24,10 +25,18 @@ _VERSION = 1
 
 
 def describe_plant(plant: PlantContract) -> dict[str, Any] | None:
-    """The contract as JSON data, or ``None`` for a callback (NumPy-only) plant."""
-    if plant.symbolic != "auto":
+    """The contract as JSON data, or ``None`` for a callback (NumPy-only) plant.
+
+    An FMU plant (:class:`~autoctl.plant.fmu.FmuPlantContract`) is described by its binding to the
+    unzipped FMU instead of serialized functions, with ``"folders"``: what the sandbox child must see
+    read-only to load the FMU itself (:func:`autoctl.plant.fmu.fmu_description`).
+    """
+    from .fmu import FmuPlantContract, fmu_description
+
+    is_fmu = isinstance(plant, FmuPlantContract)
+    if plant.symbolic != "auto" and not is_fmu:
         return None
-    return {
+    data = {
         "version": _VERSION,
         "name": plant.name,
         "description": plant.description,
@@ -39,28 +48,34 @@ def describe_plant(plant: PlantContract) -> dict[str, Any] | None:
         "source_sha256": plant.source_sha256,
         "rhs_name": plant.rhs_name,
         "outputs_name": plant.outputs_name,
-        "rhs": plant.rhs_function.serialize(),
-        "outputs": plant.output_function.serialize(),
         # The design overrides a strategy may read (a pinned pairing, monitored CVs, set-point steps).
         "control": dict(plant.control),
     }
+    if is_fmu:
+        return data | fmu_description(plant)
+    return data | {"rhs": plant.rhs_function.serialize(), "outputs": plant.output_function.serialize()}
 
 
 def plant_from_description(data: dict[str, Any]) -> PlantContract:
     """Rebuild the contract :func:`describe_plant` described (checked again at construction)."""
     if data.get("version") != _VERSION:
         raise ValueError(f"unsupported plant description version {data.get('version')!r}")
-    rhs = _callable(ca.Function.deserialize(data["rhs"]), data["rhs_name"])
-    outputs = _callable(ca.Function.deserialize(data["outputs"]), data["outputs_name"])
     channels = {group: tuple(_from_channel(c) for c in data["channels"][group]) for group in ("mvs", "cvs", "disturbances")}
-    return PlantContract(
+    fields = dict(
         name=data["name"], description=data["description"],
         states=tuple(StateInfo(**state) for state in data["states"]),
-        rhs=rhs, outputs=outputs, constants=data["constants"], time_unit=data["time_unit"], symbolic="auto",
+        constants=data["constants"], time_unit=data["time_unit"],
         steady_state_tolerance=data["steady_state_tolerance"], source_path=None,
         source_sha256=data["source_sha256"], rhs_name=data["rhs_name"], outputs_name=data["outputs_name"],
         control=dict(data.get("control") or {}), **channels,
     )
+    if "fmu" in data:
+        from .fmu import fmu_plant_from_description
+
+        return fmu_plant_from_description(data["fmu"], fields)
+    rhs = _callable(ca.Function.deserialize(data["rhs"]), data["rhs_name"])
+    outputs = _callable(ca.Function.deserialize(data["outputs"]), data["outputs_name"])
+    return PlantContract(rhs=rhs, outputs=outputs, symbolic="auto", **fields)
 
 
 def _channel(channel: Channel) -> dict[str, Any]:

@@ -25,6 +25,13 @@ model-exchange interface from compiled code, as MX functions on the engine's one
 plant runs unchanged through pairing, tuning and replay (no JIT; derivatives for the
 linearization by CasADi's finite differences unless the FMU provides directional derivatives).
 Co-simulation-only FMUs are refused: autoctl integrates the plant itself (RK4 on its control grid).
+
+The FMU's binary is plant code, like a model file: its first load and evaluation run in a child
+process (:mod:`.load_probe`), so a binary that crashes or exits is a named error, never the
+caller's fate. The unzipped FMU lives in a folder of its own (readable by the sandbox's
+unprivileged user, removed with the plant); a design's sandbox child gets that folder bound
+read-only into its view and loads the FMU there through :meth:`FmuFunctions.from_data`
+(:mod:`.description`), so the generated code's probes run on the FMU itself, inside the sandbox.
 """
 
 from __future__ import annotations
@@ -32,8 +39,13 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
+import os
+import shutil
+import tempfile
 import tomllib
 import types
+import weakref
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
@@ -42,10 +54,13 @@ import numpy as np
 from ..errors import PlantContractError
 from .contract import PlantContract
 
-__all__ = ["FMU_SIDE_SUFFIX", "FmuPlantContract", "fmu_contract", "fmu_source_module", "refuse_fmu_design"]
+__all__ = ["FMU_SIDE_SUFFIX", "FmuFunctions", "FmuPlantContract", "fmu_contract", "fmu_description",
+           "fmu_plant_from_description", "fmu_source_module", "probe_fmu_binary"]
 
 #: The side file of ``plant.fmu`` is ``plant.fmu.toml`` (or ``.json``) unless one is given.
 FMU_SIDE_SUFFIX = ".toml"
+#: Variables listed in an FMU's prompt summary (a large FMU has thousands; the rest are counted).
+_PROMPT_VARIABLES = 80
 
 
 def _refuse(field: str, problem: str, fix: str):
@@ -65,7 +80,22 @@ def _read_description(path: Path):
                 "its tool if it was damaged.")
 
 
-def _side_file(path: Path, side_file) -> dict:
+def _check_kind(path: Path, md) -> None:
+    """FMI 2.0, model exchange, with continuous states: what autoctl can integrate and control."""
+    if not str(md.fmiVersion).startswith("2."):
+        _refuse("source", f"{path.name} is an FMI {md.fmiVersion} FMU; this version reads FMI 2.0 model exchange.",
+                "export the model as an FMI 2.0 model-exchange FMU.")
+    if md.modelExchange is None:
+        _refuse("source", f"{path.name} is a co-simulation-only FMU: it integrates itself, while autoctl needs the "
+                "model-exchange interface (derivatives) to run the plant on its own control grid with RK4.",
+                "export the model as an FMI 2.0 model-exchange FMU (most tools offer both).")
+    if not md.derivatives:
+        _refuse("source", f"{path.name} has no continuous states (ModelStructure/Derivatives is empty): there is "
+                "no dynamics to control.", "export the dynamic model (with its states), not a static one.")
+
+
+def _side_file(path: Path, side_file) -> tuple[dict, Path, str]:
+    """The side file's table, its path and its text."""
     candidates = [Path(side_file)] if side_file is not None else [path.with_name(path.name + ".toml"),
                                                                  path.with_name(path.name + ".json")]
     for candidate in candidates:
@@ -77,39 +107,103 @@ def _side_file(path: Path, side_file) -> dict:
                 _refuse("side_file", f"{candidate} cannot be read ({exc}).", "write it as TOML (or JSON).")
             if not isinstance(data, dict):
                 _refuse("side_file", f"{candidate} holds no table.", "see docs/fmu-plants.md.")
-            return data
+            return data, candidate.resolve(), text
     _refuse("side_file", f"no side file for {path.name} (looked for {', '.join(str(c) for c in candidates)}).",
             "write one naming the MVs, CVs and measured disturbances with their ranges (docs/fmu-plants.md).")
 
 
-class _FmuFunctions:
+def _extract(path: Path) -> str:
+    """The FMU unzipped into a folder of its own that the sandbox's unprivileged user may read (not write).
+
+    ``zipfile`` (through FMPy) refuses absolute and ``..`` member names. The folder is removed when
+    the :class:`FmuFunctions` that loaded it is collected (CasADi keeps the library mapped).
+    """
+    from fmpy import extract
+
+    folder = tempfile.mkdtemp(prefix="autoctl-fmu-")
+    try:
+        extract(str(path), unzipdir=folder)
+        for root, dirs, files in os.walk(folder):
+            for name in dirs:
+                os.chmod(os.path.join(root, name), 0o755)
+            for name in files:
+                os.chmod(os.path.join(root, name), 0o644)
+        os.chmod(folder, 0o755)
+    except Exception as exc:
+        shutil.rmtree(folder, ignore_errors=True)
+        _refuse("source", f"{path.name} cannot be unzipped ({type(exc).__name__}: {str(exc)[:200]}).",
+                "export the FMU again from its tool.")
+    return os.path.realpath(folder)
+
+
+class FmuFunctions:
     """The FMU's dynamics through CasADi's FMU import: ``(t, x, u, d) -> dx/dt`` and ``-> y`` as MX functions.
 
-    CasADi loads the FMU's binary and calls its model-exchange interface from compiled code, so the
-    engine's closed loop (``mapaccum`` over the horizon) calls the FMU without Python in between.
-    FMU inputs that are neither MVs nor disturbances stay at their start values.
+    CasADi loads the FMU's binary from the unzipped ``folder`` and calls its model-exchange interface
+    from compiled code, so the engine's closed loop (``mapaccum`` over the horizon) calls the FMU
+    without Python in between. FMU inputs that are neither MVs nor disturbances stay at
+    ``fixed_inputs`` (their start values). :meth:`as_data` / :meth:`from_data` carry the binding (not
+    the binary) to a sandbox child that sees ``folder`` read-only.
     """
 
-    def __init__(self, unzipped: str, md, mv_inputs: list[str], d_inputs: list[str], cv_outputs: list[str]) -> None:
+    def __init__(self, folder: str, model_identifier: str, mv_inputs: list[str], d_inputs: list[str],
+                 cv_outputs: list[str], cv_names: list[str], fixed_inputs: Mapping[str, float],
+                 state_names: list[str] | None = None) -> None:
         import casadi as ca
 
-        dae = ca.DaeBuilder(f"autoctl_{md.modelExchange.modelIdentifier}", unzipped)
+        dae = ca.DaeBuilder(f"autoctl_{model_identifier}", folder)
         fmu = dae.create("fmu", ["t", "x", "u"], ["ode", "y"])
         fmu_inputs, fmu_outputs = list(dae.u()), list(dae.y())
-        starts = {v.name: float(v.start) if v.start is not None else 0.0 for v in md.modelVariables}
+        if state_names is not None and list(dae.x()) != list(state_names):
+            raise ValueError(f"the FMU in {folder} has states {list(dae.x())}, expected {list(state_names)}")
         t, x = ca.MX.sym("t"), ca.MX.sym("x", len(dae.x()))
         u, d = ca.MX.sym("u", len(mv_inputs)), ca.MX.sym("d", len(d_inputs))
         given = {name: u[i] for i, name in enumerate(mv_inputs)} | {name: d[i] for i, name in enumerate(d_inputs)}
-        u_all = ca.vertcat(*[given.get(name, starts.get(name, 0.0)) for name in fmu_inputs])
+        u_all = ca.vertcat(*[given.get(name, float(fixed_inputs.get(name, 0.0))) for name in fmu_inputs])
         xdot, y_all = fmu(t, x, u_all)
         y = ca.vertcat(*[y_all[fmu_outputs.index(name)] for name in cv_outputs])
         names = ["t", "x", "u", "d"]
         self.rhs = ca.Function("fmu_rhs", [t, x, u, d], [xdot], names, ["xdot"])
         self.outputs = ca.Function("fmu_outputs", [t, x, u, d], [y], names, ["y"])
         self.state_names = list(dae.x())
-        self._keep = (dae, fmu, unzipped)
+        self.folder, self.model_identifier = folder, model_identifier
+        self.mv_inputs, self.d_inputs, self.cv_outputs = list(mv_inputs), list(d_inputs), list(cv_outputs)
+        self.cv_names = list(cv_names)
+        self.fixed_inputs = {name: float(fixed_inputs.get(name, 0.0)) for name in fmu_inputs if name not in given}
+        self._keep = (dae, fmu)
 
-    def numeric(self, fn):
+    def own_folder(self) -> None:
+        """Remove the unzipped folder when this object is collected (the parent's extraction only)."""
+        weakref.finalize(self, shutil.rmtree, self.folder, True)
+
+    def outputs_for(self, cv_names: list[str]):
+        """The output function restricted to ``cv_names`` (a design's controlled part drops monitored CVs)."""
+        if list(cv_names) == self.cv_names:
+            return self.outputs
+        import casadi as ca
+
+        rows = [self.cv_names.index(name) for name in cv_names]
+        args = [ca.MX.sym(n, self.outputs.sparsity_in(i)) for i, n in enumerate(["t", "x", "u", "d"])]
+        y = self.outputs(*args)
+        return ca.Function("fmu_outputs", args, [ca.vertcat(*[y[k] for k in rows])], ["t", "x", "u", "d"], ["y"])
+
+    def as_data(self, cv_names: list[str]) -> dict[str, Any]:
+        """The binding as JSON data, for the CVs ``cv_names``."""
+        by_name = dict(zip(self.cv_names, self.cv_outputs))
+        return {"folder": self.folder, "model_identifier": self.model_identifier, "mv_inputs": self.mv_inputs,
+                "d_inputs": self.d_inputs, "cv_outputs": [by_name[n] for n in cv_names], "cv_names": list(cv_names),
+                "fixed_inputs": dict(self.fixed_inputs), "state_names": self.state_names}
+
+    @classmethod
+    def from_data(cls, data: Mapping[str, Any]) -> "FmuFunctions":
+        """Load the FMU from the folder :meth:`as_data` named (inside the sandbox: bound read-only)."""
+        return cls(str(data["folder"]), str(data["model_identifier"]), [str(n) for n in data["mv_inputs"]],
+                   [str(n) for n in data["d_inputs"]], [str(n) for n in data["cv_outputs"]],
+                   [str(n) for n in data["cv_names"]], {str(k): float(v) for k, v in data["fixed_inputs"].items()},
+                   [str(n) for n in data["state_names"]])
+
+    @staticmethod
+    def numeric(fn):
         def evaluate(t, x, u, d):
             return np.asarray(fn(float(t), np.ravel(x), np.ravel(u), np.ravel(d)), float).ravel()
         return evaluate
@@ -117,14 +211,20 @@ class _FmuFunctions:
 
 @dataclasses.dataclass(frozen=True)
 class FmuPlantContract(PlantContract):
-    """A :class:`PlantContract` whose CasADi functions call the FMU (CasADi's FMU import), not Python."""
+    """A :class:`PlantContract` whose CasADi functions call the FMU (CasADi's FMU import), not Python.
+
+    ``fmu_facts`` (FMI version, GUID, model identifier, generation tool, side file and its SHA-256)
+    go into the evidence; ``fmu_summary`` is what a backend's prompt shows instead of a model text.
+    """
 
     fmu_functions: Any = dataclasses.field(default=None, repr=False, compare=False)
+    fmu_facts: Mapping[str, Any] = dataclasses.field(default_factory=dict, compare=False)
+    fmu_summary: str = dataclasses.field(default="", repr=False, compare=False)
 
     def _build_casadi_functions(self) -> None:
         f = self.fmu_functions
         object.__setattr__(self, "rhs_function", f.rhs)
-        object.__setattr__(self, "output_function", f.outputs)
+        object.__setattr__(self, "output_function", f.outputs_for([c.name for c in self.cvs]))
         object.__setattr__(self, "_callbacks", (f,))  # not traceable as SX: the engine builds MX, no JIT
 
 
@@ -132,34 +232,32 @@ def fmu_source_module(path: str | Path, side_file: str | Path | None = None):
     """An FMI 2.0 model-exchange FMU as a source-model module (see the module docstring).
 
     Returns ``(module, functions, path)``: ``module`` carries ``MODEL_METADATA``, ``rhs`` and
-    ``outputs`` like a hand-written model file; :func:`fmu_contract` turns the contract that
-    ``load_plant`` builds from it into an :class:`FmuPlantContract`. (``load_plant`` does both, so
-    this module never imports the adapter.)
+    ``outputs`` like a hand-written model file, plus ``FMU_FACTS`` and ``FMU_SUMMARY``;
+    :func:`fmu_contract` turns the contract that ``load_plant`` builds from it into an
+    :class:`FmuPlantContract`. (``load_plant`` does both, so this module never imports the adapter.)
     """
     path = Path(path).expanduser().resolve()
     if not path.is_file():
         _refuse("source", f"no such file: {path}.", "pass the path of an .fmu file.")
     md = _read_description(path)
-    if not str(md.fmiVersion).startswith("2."):
-        _refuse("source", f"{path.name} is an FMI {md.fmiVersion} FMU; this version reads FMI 2.0 model exchange.",
-                "export the model as an FMI 2.0 model-exchange FMU.")
-    if md.modelExchange is None:
-        _refuse("source", f"{path.name} is a co-simulation-only FMU: it integrates itself, while autoctl needs the "
-                "model-exchange interface (derivatives) to run the plant on its own control grid with RK4.",
-                "export the model as an FMI 2.0 model-exchange FMU (most tools offer both).")
-    if not md.derivatives:
-        _refuse("source", f"{path.name} has no continuous states (ModelStructure/Derivatives is empty): there is "
-                "no dynamics to control.", "export the dynamic model (with its states), not a static one.")
-    side = _side_file(path, side_file)
+    _check_kind(path, md)
+    side, side_path, side_text = _side_file(path, side_file)
     by_name = {v.name: v for v in md.modelVariables}
-    metadata, names = _metadata(md, side, by_name)
-    from fmpy import extract
+    metadata, (mv_inputs, d_inputs, cv_outputs) = _metadata(md, side, by_name)
+    # The binary's first load and evaluation in a child process: a crash there is a named error.
+    from .load_probe import MODEL_LOAD_TIMEOUT_S, probe_model_file
 
+    probe_model_file(path, MODEL_LOAD_TIMEOUT_S)
+    folder = _extract(path)
+    starts = {v.name: float(v.start) for v in md.modelVariables if v.causality == "input" and v.start is not None}
     try:
-        functions = _FmuFunctions(str(extract(str(path))), md, *names)
+        functions = FmuFunctions(folder, md.modelExchange.modelIdentifier, mv_inputs, d_inputs, cv_outputs,
+                                 [c["name"] for c in metadata["cvs"]], starts)
     except Exception as exc:  # CasADi's FMU import: a missing binary for this platform, a bad library
+        shutil.rmtree(folder, ignore_errors=True)
         _refuse("source", f"{path.name} cannot be loaded for simulation ({type(exc).__name__}: {str(exc)[:300]}).",
                 "export the FMU with a binary for this platform (binaries/linux64 here).")
+    functions.own_folder()
     # CV nominals the side file leaves out: the outputs at the start point.
     start_x = [s["nominal"] for s in metadata["states"]]
     y0 = functions.numeric(functions.outputs)(0.0, start_x, [c["nominal"] for c in metadata["mvs"]],
@@ -169,28 +267,75 @@ def fmu_source_module(path: str | Path, side_file: str | Path | None = None):
     module = types.ModuleType(f"autoctl_fmu_{md.modelName}")
     module.MODEL_METADATA = metadata
     module.rhs, module.outputs = functions.numeric(functions.rhs), functions.numeric(functions.outputs)
+    module.FMU_FACTS = {
+        "fmi_version": str(md.fmiVersion), "guid": str(md.guid), "model_name": str(md.modelName),
+        "model_identifier": str(md.modelExchange.modelIdentifier), "generation_tool": md.generationTool,
+        "side_file": side_path.name, "side_file_sha256": hashlib.sha256(side_text.encode("utf-8")).hexdigest(),
+    }
+    module.FMU_SUMMARY = _summary(path, md, side_path.name, side_text)
     return module, functions, path
 
 
-def fmu_contract(contract: PlantContract, functions, path: Path) -> "FmuPlantContract":
+def fmu_contract(contract: PlantContract, functions, path: Path, module=None) -> "FmuPlantContract":
     """The contract built from :func:`fmu_source_module`'s module, running the FMU's own functions."""
     init = {f.name: getattr(contract, f.name) for f in dataclasses.fields(PlantContract) if f.init}
     init.update(source_path=str(path), source_sha256=hashlib.sha256(path.read_bytes()).hexdigest())
-    return FmuPlantContract(**init, fmu_functions=functions)
+    return FmuPlantContract(**init, fmu_functions=functions, fmu_facts=dict(getattr(module, "FMU_FACTS", {})),
+                            fmu_summary=getattr(module, "FMU_SUMMARY", ""))
 
 
-def refuse_fmu_design(plant) -> None:
-    """``PlantContractError`` for an FMU plant given to ``design()``: not supported yet (see docs/fmu-plants.md).
+def fmu_description(plant: FmuPlantContract) -> dict[str, Any]:
+    """What :func:`autoctl.plant.description.describe_plant` adds for an FMU plant: the binding, and the
+    folder the sandbox child must see (read-only) to load the FMU itself."""
+    functions = plant.fmu_functions
+    return {"fmu": functions.as_data([c.name for c in plant.cvs]), "folders": [functions.folder]}
 
-    The generated pairing, controller and scenario code runs in a sandbox process that rebuilds the
-    plant from the model's text or its serialized CasADi functions; an FMU is a binary library that
-    the sandbox's read-only view does not hold, and its CasADi import cannot be serialized across.
+
+def fmu_plant_from_description(data: Mapping[str, Any], fields: Mapping[str, Any]) -> FmuPlantContract:
+    """The FMU plant rebuilt from :func:`fmu_description`'s data and the contract's ``fields`` (the
+    sandbox child's side of :func:`autoctl.plant.description.plant_from_description`)."""
+    functions = FmuFunctions.from_data(data)
+    return FmuPlantContract(**fields, rhs=functions.numeric(functions.rhs), outputs=functions.numeric(functions.outputs),
+                            symbolic="callback", fmu_functions=functions)
+
+
+def probe_fmu_binary(path: str) -> dict[str, Any]:
+    """Load the FMU's binary and evaluate it once at its start values (run by the load probe's child).
+
+    Everything that can be checked without the binary was checked before; what is left is whether
+    the library loads, instantiates and computes on this platform.
     """
-    if isinstance(plant, FmuPlantContract):
-        _refuse("plant", f"{Path(plant.source_path or 'the FMU').name}: designing from an FMU is not supported yet "
-                "(the sandbox that runs the generated design pieces cannot load an FMU's binary).",
-                "simulate, analyse and export with load_plant('plant.fmu') and ClosedLoopEngine, or design from a "
-                "Python source model of the plant (docs/fmu-plants.md).")
+    md = _read_description(Path(path))
+    folder = _extract(Path(path))
+    try:
+        starts = {v.name: float(v.start) for v in md.modelVariables if v.causality == "input" and v.start is not None}
+        outputs = [v.name for v in md.modelVariables if v.causality == "output"]
+        functions = FmuFunctions(folder, md.modelExchange.modelIdentifier, [], [], outputs, outputs, starts)
+        x0 = [float(u.variable.derivative.start or 0.0) for u in md.derivatives]
+        values = [FmuFunctions.numeric(f)(0.0, x0, [], []) for f in (functions.rhs, functions.outputs)]
+        finite = bool(all(np.all(np.isfinite(v)) for v in values))
+    finally:
+        shutil.rmtree(folder, ignore_errors=True)
+    return {"metadata": {"name": str(md.modelName), "states": functions.state_names, "mvs": [], "cvs": outputs,
+                         "disturbances": []}, "finite_at_start": finite}
+
+
+def _summary(path: Path, md, side_name: str, side_text: str) -> str:
+    """The FMU as a backend's prompt shows it: its description, variables and the side file (no binary)."""
+    lines = [f"An FMI {md.fmiVersion} model-exchange FMU `{path.name}` (a compiled binary: its equations are not "
+             "visible; learn the dynamics through the ctx tools).",
+             f"- model: {md.modelName}; description: {md.description or '-'}; generated by {md.generationTool or '-'}",
+             f"- continuous states: {len(md.derivatives)}; event indicators: {md.numberOfEventIndicators or 0}",
+             "", "Variables (name, causality, variability, unit, start, description):"]
+    variables = [v for v in md.modelVariables if v.causality in ("input", "output", "parameter")
+                 or any(u.variable.derivative is v for u in md.derivatives)]
+    for v in variables[:_PROMPT_VARIABLES]:
+        lines.append(f"- {v.name}: {v.causality}, {v.variability}, {v.unit or '-'}, "
+                     f"{v.start if v.start is not None else '-'}, {v.description or '-'}")
+    if len(variables) > _PROMPT_VARIABLES:
+        lines.append(f"- ... and {len(variables) - _PROMPT_VARIABLES} more")
+    lines += ["", f"Side file `{side_name}` (the user's channel choices):", "```toml", side_text.rstrip(), "```"]
+    return "\n".join(lines) + "\n"
 
 
 def _metadata(md, side: dict, by_name: dict) -> tuple[dict[str, Any], tuple[list[str], list[str], list[str]]]:

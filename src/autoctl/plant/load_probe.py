@@ -6,7 +6,9 @@ success), a crash of the interpreter (a segfault in an extension) or a signal. S
 is first executed in a child process (:mod:`._load_probe_child`, standard library only), which
 reports what it defines (``MODEL_METADATA``'s name and channels) or how its top level failed; only
 a file whose top level finished is then loaded in this process. The verdict is kept per file
-content, so a file is probed once per process however often it is loaded.
+content, so a file is probed once per process however often it is loaded. An FMU's binary is
+probed the same way: loaded and evaluated once at its start values in the child
+(:func:`autoctl.plant.fmu.probe_fmu_binary`) before this process loads it.
 
 Cost: one Python start plus the model's own imports (NumPy for most models), about 0.1-0.5 s
 once per model file (docs/benchmarks.md, "Model load in a child process").
@@ -23,6 +25,10 @@ import sys
 from pathlib import Path
 
 from ..errors import PlantContractError
+
+#: How long executing a model file (or an FMU's first load) may take (s). Building MODEL_METADATA and
+#: defining functions is instantaneous; anything slower is a model that does work (or waits) at import time.
+MODEL_LOAD_TIMEOUT_S = 60.0
 
 _CHILD = Path(__file__).with_name("_load_probe_child.py")
 _verified: dict[tuple[str, str], dict] = {}  # (path, sha256 of the text) -> the child's report
@@ -66,33 +72,43 @@ def probe_model_file(path: Path, timeout_s: float) -> dict:
         report = json.loads(text) if text else None
     except ValueError:
         report = None
+    fmu = path.suffix.lower() == ".fmu"
     if not isinstance(report, dict):
-        raise PlantContractError("source", _death(path.name, child.returncode) + seen,
+        raise PlantContractError("source", _death(path.name, child.returncode, fmu) + seen,
+                                 _FMU_FIX if fmu else
                                  "a model file must only define MODEL_METADATA and its functions at import: remove "
                                  "the call that ends the process (os._exit, a crashing extension, a signal).")
     if not report.get("ok"):
-        raise PlantContractError("source", _failure(path.name, report) + seen, _FIXES.get(report.get("kind")))
+        raise PlantContractError("source", _failure(path.name, report, fmu) + seen,
+                                 _FMU_FIX if fmu else _FIXES.get(report.get("kind")))
     _verified[key] = report
     return report
 
 
-def _death(filename: str, returncode: int) -> str:
+_FMU_FIX = ("export the FMU again (an FMI 2.0 model-exchange FMU with a binary for this platform), and check it "
+            "with FMPy: python -m fmpy.gui, or fmpy.simulate_fmu(path, fmi_type='ModelExchange').")
+
+
+def _death(filename: str, returncode: int, fmu: bool = False) -> str:
+    doing, until = ("loading and evaluating the binary of", "it answered") if fmu else ("importing", "its top level finished")
     if returncode < 0:
         try:
             name = signal.Signals(-returncode).name
         except ValueError:
             name = f"signal {-returncode}"
-        return f"importing {filename} killed the Python process ({name}) before its top level finished."
-    return (f"importing {filename} ended the Python process with status {returncode} before its top level "
-            "finished (os._exit, or a crash of the interpreter); autoctl never reads that as success.")
+        return f"{doing} {filename} killed the Python process ({name}) before {until}."
+    return (f"{doing} {filename} ended the Python process with status {returncode} before {until} "
+            "(os._exit, or a crash of the interpreter); autoctl never reads that as success.")
 
 
 _FIXES = {"exit": "a model file must not exit at import: remove the call.",
           "interrupt": None, "error": "fix the model file's top level (run it with python to see the traceback)."}
 
 
-def _failure(filename: str, report: dict) -> str:
+def _failure(filename: str, report: dict, fmu: bool = False) -> str:
     kind = report.get("kind")
+    if fmu:
+        return f"loading the binary of {filename} failed: {report.get('type')}: {report.get('message')}"
     if kind == "exit":
         return f"importing {filename} called sys.exit({report.get('code')})."
     if kind == "interrupt":

@@ -5,6 +5,7 @@
  *   dT/dt = (m_in (c_p T_in - c_v T) - m_out R_s T + Q) / (m c_v),   P = m R_s T / V
  * The arithmetic is the Python model's, in the same order, on physical (unscaled) states.
  */
+#include <signal.h>
 #include <stdlib.h>
 #include <string.h>
 #include "fmi2Functions.h"
@@ -39,6 +40,10 @@ fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2String guid, f
   Model* s;
   (void)name; (void)location; (void)cb; (void)visible; (void)logging;
   if (type != fmi2ModelExchange || strcmp(guid, "{8c4e810f-3df3-4a00-8276-176fa3c9f000}") != 0) return NULL;
+#ifdef AUTOCTL_TEST_CRASH_AT_INSTANTIATE
+  /* A broken binary, for the load-probe test: it kills whichever process loads it. */
+  raise(SIGSEGV);
+#endif
   s = (Model*)calloc(1, sizeof(Model));
   if (!s) return NULL;
   s->v[VR_M] = 503.62671570769004; s->v[VR_T_GAS] = 573.15;
