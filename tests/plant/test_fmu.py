@@ -49,6 +49,15 @@ def test_channels_come_from_the_fmu_and_the_side_file(plants, gas_fmu):
     assert fmu.channel("Q").description == "heat input"  # from the FMU, the side file left it out
 
 
+def test_the_plants_hash_covers_the_fmu_and_its_side_file(plants, gas_fmu, tmp_path):
+    copy = tmp_path / "gas_preheater.fmu"
+    copy.write_bytes(gas_fmu.read_bytes())
+    (tmp_path / "gas_preheater.fmu.toml").write_text(GAS_SIDE_FILE.replace("span = 50.0", "span = 40.0"))
+    fmu, other = plants[0], autoctl.load_plant(copy)
+    assert other.fmu_facts["fmu_sha256"] == fmu.fmu_facts["fmu_sha256"]
+    assert other.source_sha256 != fmu.source_sha256  # another plant: no resume or cache takes it for the first
+
+
 def test_closed_loop_through_the_fmu_equals_the_python_model(plants):
     """Same law, same RK4 on the engine's path; the states differ only by the Python model's scaling."""
     fmu, python = plants
@@ -120,8 +129,11 @@ def test_a_design_from_the_fmu_reaches_the_python_models_pairing_and_j(gas_fmu, 
     assert ours.pairing["pairs"] == theirs.pairing["pairs"] == [{"cv": "P", "mv": "m_out"}, {"cv": "T", "mv": "Q"}]
     assert ours.tuning.best_objective == pytest.approx(theirs.tuning.best_objective, rel=1e-5)
     assert len(ours.tuning.evaluations) == len(theirs.tuning.evaluations)
-    assert ours.plant["source_sha256"] == hashlib.sha256(gas_fmu.read_bytes()).hexdigest()
-    assert ours.plant["fmu"]["guid"] == "{8c4e810f-3df3-4a00-8276-176fa3c9f000}"
+    facts = ours.plant["fmu"]
+    assert facts["fmu_sha256"] == hashlib.sha256(gas_fmu.read_bytes()).hexdigest()
+    assert facts["side_file_sha256"] == hashlib.sha256(GAS_SIDE_FILE.encode()).hexdigest()
+    assert facts["guid"] == "{8c4e810f-3df3-4a00-8276-176fa3c9f000}" and facts["fmi_version"] == "2.0"
+    assert ours.plant["source_sha256"] not in (facts["fmu_sha256"], theirs.plant["source_sha256"])
     assert all(a["ok"] for a in ours.generation_attempts)  # every piece ran in the sandbox on the FMU
 
 

@@ -270,18 +270,25 @@ def fmu_source_module(path: str | Path, side_file: str | Path | None = None):
     module.FMU_FACTS = {
         "fmi_version": str(md.fmiVersion), "guid": str(md.guid), "model_name": str(md.modelName),
         "model_identifier": str(md.modelExchange.modelIdentifier), "generation_tool": md.generationTool,
+        "fmu_sha256": hashlib.sha256(path.read_bytes()).hexdigest(),
         "side_file": side_path.name, "side_file_sha256": hashlib.sha256(side_text.encode("utf-8")).hexdigest(),
     }
     module.FMU_SUMMARY = _summary(path, md, side_path.name, side_text)
     return module, functions, path
 
 
-def fmu_contract(contract: PlantContract, functions, path: Path, module=None) -> "FmuPlantContract":
-    """The contract built from :func:`fmu_source_module`'s module, running the FMU's own functions."""
+def fmu_contract(contract: PlantContract, functions, path: Path, module) -> "FmuPlantContract":
+    """The contract built from :func:`fmu_source_module`'s module, running the FMU's own functions.
+
+    Its ``source_sha256`` covers the ``.fmu`` *and* its side file (a changed side file is another
+    plant: a resumed run or a cached artifact must not take it for the same); ``fmu_facts`` holds
+    each one's own SHA-256.
+    """
+    facts = dict(module.FMU_FACTS)
     init = {f.name: getattr(contract, f.name) for f in dataclasses.fields(PlantContract) if f.init}
-    init.update(source_path=str(path), source_sha256=hashlib.sha256(path.read_bytes()).hexdigest())
-    return FmuPlantContract(**init, fmu_functions=functions, fmu_facts=dict(getattr(module, "FMU_FACTS", {})),
-                            fmu_summary=getattr(module, "FMU_SUMMARY", ""))
+    both = f"fmu {facts['fmu_sha256']}\nside_file {facts['side_file_sha256']}\n"
+    init.update(source_path=str(path), source_sha256=hashlib.sha256(both.encode()).hexdigest())
+    return FmuPlantContract(**init, fmu_functions=functions, fmu_facts=facts, fmu_summary=module.FMU_SUMMARY)
 
 
 def fmu_description(plant: FmuPlantContract) -> dict[str, Any]:

@@ -1,0 +1,91 @@
+"""Design the gas preheater from an FMU of itself and from its Python model: pairing, J, time.
+
+The FMU is built as the tests build it (``tests/plant/fmu_build.py``: the C source in
+``tests/plant/fmu_gas_preheater/``, gcc, FMPy's FMI 2.0 headers) with the test side file next to
+it. Each design is the README's command, ``autoctl design PLANT --backend template --out DIR
+--quiet`` (default preset and budget unless ``--budget``), in a process of its own, Python model
+and FMU alternating ``--repeats`` times. Recorded per design: wall time, CPU time of the design's
+process tree (steadier than wall time on a shared machine), the pairing, the evaluation count, the
+baseline and best J; then the FMU/Python ratios of the medians and the largest relative J difference.
+
+    PYTHONPATH=src .venv/bin/python bench/bench_fmu_design.py [--budget N] [--repeats 1] [--out bench/results/fmu_design]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import resource
+import shutil
+import statistics
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO / "tests" / "plant"))
+PYTHON_MODEL = REPO / "examples" / "gas_preheater" / "gas_preheater_model.py"
+
+
+def _children_cpu_s() -> float:
+    usage = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return usage.ru_utime + usage.ru_stime
+
+
+def design(plant: Path, out: Path, budget: int | None) -> dict:
+    """One ``autoctl design`` in its own process; its figures from the evidence it wrote."""
+    shutil.rmtree(out, ignore_errors=True)
+    command = [sys.executable, "-c", "from autoctl.cli import main; raise SystemExit(main())", "design", str(plant), "--backend", "template", "--out", str(out), "--quiet"]
+    if budget is not None:
+        command += ["--budget", str(budget)]
+    cpu0, t0 = _children_cpu_s(), time.perf_counter()
+    done = subprocess.run(command, capture_output=True, text=True)
+    wall, cpu = time.perf_counter() - t0, _children_cpu_s() - cpu0
+    if done.returncode != 0:
+        raise SystemExit(f"{' '.join(command)} failed ({done.returncode}):\n{done.stderr[-3000:]}")
+    evidence = json.loads((out / "evidence.json").read_text())
+    return {"plant": plant.name, "wall_s": round(wall, 1), "cpu_s": round(cpu, 1),
+            "pairing": [f"{p['cv']}<-{p['mv']}" for p in evidence["pairing"]["pairs"]],
+            "evaluations": len(evidence["tuning"]["evaluations"]),
+            "J_baseline": evidence["comparison"]["baseline"]["metrics"]["objective"],
+            "J_best": evidence["tuning"]["best_objective"],
+            "stages_s": {s["name"]: round(s["wall_time_s"], 1) for s in evidence["stages"]},
+            "fmu": evidence["plant"].get("fmu")}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--budget", type=int, default=None, help="BO evaluations (default: the README's, none given)")
+    parser.add_argument("--repeats", type=int, default=1)
+    parser.add_argument("--out", type=Path, default=REPO / "bench" / "results" / "fmu_design")
+    args = parser.parse_args()
+    from fmu_build import GAS_SIDE_FILE, build_fmu
+
+    args.out.mkdir(parents=True, exist_ok=True)
+    fmu = build_fmu(args.out)
+    (args.out / "gas_preheater.fmu.toml").write_text(GAS_SIDE_FILE)
+    rows = []
+    for repeat in range(args.repeats):
+        for label, plant in (("python", PYTHON_MODEL), ("fmu", fmu)):
+            row = {"label": label, "repeat": repeat, **design(plant, args.out / f"run_{label}_{repeat}", args.budget)}
+            rows.append(row)
+            print(json.dumps(row), flush=True)
+    by = {label: [r for r in rows if r["label"] == label] for label in ("python", "fmu")}
+    median = {label: {k: statistics.median(r[k] for r in by[label]) for k in ("wall_s", "cpu_s")} for label in by}
+    j_py = by["python"][0]["J_best"]
+    summary = {
+        "budget": args.budget, "repeats": args.repeats,
+        "same_pairing": all(r["pairing"] == by["python"][0]["pairing"] for r in rows),
+        "J_python": j_py, "J_fmu": by["fmu"][0]["J_best"],
+        "max_rel_J_diff": max(abs(r["J_best"] - j_py) / abs(j_py) for r in rows),
+        "wall_ratio_fmu_over_python": round(median["fmu"]["wall_s"] / median["python"]["wall_s"], 2),
+        "cpu_ratio_fmu_over_python": round(median["fmu"]["cpu_s"] / median["python"]["cpu_s"], 2),
+        "median": median,
+    }
+    (args.out / "summary.json").write_text(json.dumps({"rows": rows, "summary": summary}, indent=1))
+    print(json.dumps(summary, indent=1))
+
+
+if __name__ == "__main__":
+    main()
