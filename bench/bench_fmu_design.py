@@ -2,9 +2,11 @@
 
 The FMU is built as the tests build it (``tests/plant/fmu_build.py``: the C source in
 ``tests/plant/fmu_gas_preheater/``, gcc, FMPy's FMI 2.0 headers) with the test side file next to
-it. Each design is the README's command, ``autoctl design PLANT --backend template --out DIR
---quiet`` (default preset and budget unless ``--budget``), in a process of its own, Python model
-and FMU alternating ``--repeats`` times. Recorded per design: wall time, CPU time of the design's
+it, twice: ``fmu_fd`` without directional derivatives (CasADi linearizes it by finite differences)
+and ``fmu_exact`` declaring ``providesDirectionalDerivative`` (CasADi uses the FMU's exact forward
+mode). Each design is the README's command, ``autoctl design PLANT --backend template --out DIR
+--quiet`` (default preset and budget unless ``--budget``), in a process of its own, the Python
+model and the two FMUs in turn, ``--repeats`` times. Recorded per design: wall time, CPU time of the design's
 process tree (steadier than wall time on a shared machine), the pairing, the evaluation count, the
 baseline and best J; then the FMU/Python ratios of the medians and the largest relative J difference.
 
@@ -63,26 +65,31 @@ def main() -> None:
     from fmu_build import GAS_SIDE_FILE, build_fmu
 
     args.out.mkdir(parents=True, exist_ok=True)
-    fmu = build_fmu(args.out)
-    (args.out / "gas_preheater.fmu.toml").write_text(GAS_SIDE_FILE)
+    plants = {"python": PYTHON_MODEL}
+    for label, exact in (("fmu_fd", False), ("fmu_exact", True)):
+        plants[label] = build_fmu(args.out, name=f"gas_preheater_{label}", directional_derivatives=exact)
+        (args.out / f"gas_preheater_{label}.fmu.toml").write_text(GAS_SIDE_FILE)
     rows = []
     for repeat in range(args.repeats):
-        for label, plant in (("python", PYTHON_MODEL), ("fmu", fmu)):
+        for label, plant in plants.items():
             row = {"label": label, "repeat": repeat, **design(plant, args.out / f"run_{label}_{repeat}", args.budget)}
             rows.append(row)
             print(json.dumps(row), flush=True)
-    by = {label: [r for r in rows if r["label"] == label] for label in ("python", "fmu")}
+    by = {label: [r for r in rows if r["label"] == label] for label in plants}
     median = {label: {k: statistics.median(r[k] for r in by[label]) for k in ("wall_s", "cpu_s")} for label in by}
-    j_py = by["python"][0]["J_best"]
-    summary = {
-        "budget": args.budget, "repeats": args.repeats,
-        "same_pairing": all(r["pairing"] == by["python"][0]["pairing"] for r in rows),
-        "J_python": j_py, "J_fmu": by["fmu"][0]["J_best"],
-        "max_rel_J_diff": max(abs(r["J_best"] - j_py) / abs(j_py) for r in rows),
-        "wall_ratio_fmu_over_python": round(median["fmu"]["wall_s"] / median["python"]["wall_s"], 2),
-        "cpu_ratio_fmu_over_python": round(median["fmu"]["cpu_s"] / median["python"]["cpu_s"], 2),
-        "median": median,
-    }
+    python = by["python"][0]
+    summary = {"budget": args.budget, "repeats": args.repeats, "median": median}
+    for label in ("fmu_fd", "fmu_exact"):
+        summary[label] = {
+            "same_pairing": all(r["pairing"] == python["pairing"] for r in by[label]),
+            "J_best": by[label][0]["J_best"],
+            "rel_J_best_diff": max(abs(r["J_best"] - python["J_best"]) / abs(python["J_best"]) for r in by[label]),
+            "rel_J_baseline_diff": max(abs(r["J_baseline"] - python["J_baseline"]) / abs(python["J_baseline"])
+                                       for r in by[label]),
+            "wall_ratio_over_python": round(median[label]["wall_s"] / median["python"]["wall_s"], 2),
+            "cpu_ratio_over_python": round(median[label]["cpu_s"] / median["python"]["cpu_s"], 2),
+        }
+    summary["J_python"] = python["J_best"]
     (args.out / "summary.json").write_text(json.dumps({"rows": rows, "summary": summary}, indent=1))
     print(json.dumps(summary, indent=1))
 

@@ -52,10 +52,19 @@ normalization = { kind = "nominal_centered", span = 20.0 }
 """
 
 
+#: The model-exchange element of the test FMU's modelDescription.xml, as the file has it.
+MODEL_EXCHANGE = '<ModelExchange modelIdentifier="gas_preheater" canNotUseMemoryManagementFunctions="true"/>'
+
+
 def build_fmu(out_dir: Path, *, description: str | None = None, name: str = "gas_preheater",
-              defines: tuple[str, ...] = ()) -> Path:
-    """``out_dir/<name>.fmu``: the gas preheater compiled for this machine (linux64); ``defines`` are
-    C macros (``AUTOCTL_TEST_CRASH_AT_INSTANTIATE``: a binary that crashes when instantiated)."""
+              defines: tuple[str, ...] = (), directional_derivatives: bool = False) -> Path:
+    """``out_dir/<name>.fmu``: the gas preheater compiled for this machine (linux64).
+
+    ``directional_derivatives`` declares ``providesDirectionalDerivative`` (the binary always has
+    the exact forward mode; CasADi uses it only when declared, finite differences otherwise);
+    ``defines`` are C macros (``AUTOCTL_TEST_CRASH_AT_INSTANTIATE``: a binary that crashes when
+    instantiated).
+    """
     import fmpy
 
     headers = Path(fmpy.__file__).parent / "c-code"
@@ -65,7 +74,10 @@ def build_fmu(out_dir: Path, *, description: str | None = None, name: str = "gas
     subprocess.run([shutil.which("gcc") or "gcc", "-std=c99", "-O2", "-fPIC", "-shared", f"-I{headers}",
                     *[f"-D{macro}" for macro in defines], "-o", str(binaries / "gas_preheater.so"), str(HERE / "gas_preheater.c")],
                    check=True, capture_output=True, text=True)
-    (build / "modelDescription.xml").write_text(description or (HERE / "modelDescription.xml").read_text())
+    description = description or (HERE / "modelDescription.xml").read_text()
+    if directional_derivatives:
+        description = description.replace(MODEL_EXCHANGE, MODEL_EXCHANGE.replace("/>", ' providesDirectionalDerivative="true"/>'))
+    (build / "modelDescription.xml").write_text(description)
     fmu = out_dir / f"{name}.fmu"
     with zipfile.ZipFile(fmu, "w") as archive:
         for file in sorted(build.rglob("*")):

@@ -33,6 +33,15 @@ def gas_fmu(tmp_path_factory):
 
 
 @pytest.fixture(scope="module")
+def gas_fmu_exact(tmp_path_factory):
+    """The same FMU declaring providesDirectionalDerivative: CasADi uses its exact forward mode."""
+    folder = tmp_path_factory.mktemp("fmu_exact")
+    fmu = build_fmu(folder, directional_derivatives=True)
+    (folder / "gas_preheater.fmu.toml").write_text(GAS_SIDE_FILE)
+    return fmu
+
+
+@pytest.fixture(scope="module")
 def plants(gas_fmu):
     return autoctl.load_plant(gas_fmu), autoctl.load_plant(GAS_PREHEATER)
 
@@ -81,14 +90,17 @@ def test_closed_loop_through_the_fmu_equals_the_python_model(plants):
     np.testing.assert_allclose(a.x_physical, b.x_physical, rtol=1e-12)
 
 
-def test_linearization_through_the_fmu_matches_to_finite_difference_accuracy(plants):
+def test_linearization_through_the_fmu_matches_to_its_derivatives_accuracy(plants, gas_fmu_exact):
+    """Finite differences (no directional derivatives) to ~1e-7; the FMU's own forward mode to rounding."""
     fmu, python = plants
     scales = np.array([s.scale for s in python.states])
-    lf, lp = linearize(fmu), linearize(python)
-    # Python states are scaled (x_s = x / scale): A is similar under the scaling, B and C rescale.
-    np.testing.assert_allclose(lf.A, lp.A, rtol=1e-5, atol=1e-8)
-    np.testing.assert_allclose(lf.B, lp.B * scales[:, None], rtol=1e-5, atol=1e-6)
-    np.testing.assert_allclose(lf.C * scales[None, :], lp.C, rtol=1e-5, atol=1e-6)
+    lp = linearize(python)
+    for plant, rtol in ((fmu, 1e-5), (autoctl.load_plant(gas_fmu_exact), 1e-13)):
+        lf = linearize(plant)
+        # Python states are scaled (x_s = x / scale): A is similar under the scaling, B and C rescale.
+        np.testing.assert_allclose(lf.A, lp.A, rtol=rtol, atol=1e-8 * rtol)
+        np.testing.assert_allclose(lf.B, lp.B * scales[:, None], rtol=rtol, atol=1e-6 * rtol)
+        np.testing.assert_allclose(lf.C * scales[None, :], lp.C, rtol=rtol, atol=1e-6 * rtol)
 
 
 def test_the_sandbox_child_loads_the_fmu_from_a_read_only_folder(plants, gas_fmu):
@@ -117,17 +129,21 @@ def attack(ctx):
     assert seen["step"] == StrategyContext(fmu).held_step_response("Q", 0.1, 5.0)
 
 
-def test_a_design_from_the_fmu_reaches_the_python_models_pairing_and_j(gas_fmu, gas_run, tmp_path):
-    """Same options as the Python design (``gas_run``): the same pairing, J to the FMU's derivative accuracy.
+def test_a_design_from_the_fmu_reaches_the_python_models_pairing_and_j(gas_fmu_exact, gas_run, tmp_path):
+    """Same options as the Python design (``gas_run``): the same pairing, the same J to rounding.
 
-    The integration is the engine's RK4 on both (trajectories equal to 1e-14 for one controller, above);
-    what differs is the linearization: CasADi's finite differences on the FMU (no directional
-    derivatives) against the exact Jacobians, ~1e-7 relative, which moves the initial gains and so J.
+    The integration is the engine's RK4 on both (trajectories equal to 1e-14 for one controller,
+    above), and this FMU's directional derivatives make its linearization exact, so the initial
+    gains, the box and every evaluation agree to rounding. (Without them CasADi's finite differences
+    move the linearization, and so J, by ~1e-7 relative: docs/fmu-plants.md.)
     """
+    gas_fmu = gas_fmu_exact
     run = autoctl.design(gas_fmu, out_dir=tmp_path / "run", cache_dir=tmp_path / "cache", **SHORT_DESIGN)
     ours, theirs = run.evidence, gas_run.evidence
     assert ours.pairing["pairs"] == theirs.pairing["pairs"] == [{"cv": "P", "mv": "m_out"}, {"cv": "T", "mv": "Q"}]
-    assert ours.tuning.best_objective == pytest.approx(theirs.tuning.best_objective, rel=1e-5)
+    assert ours.tuning.best_objective == pytest.approx(theirs.tuning.best_objective, rel=1e-9)
+    np.testing.assert_allclose([e.objective for e in ours.tuning.evaluations],
+                               [e.objective for e in theirs.tuning.evaluations], rtol=1e-9)
     assert len(ours.tuning.evaluations) == len(theirs.tuning.evaluations)
     facts = ours.plant["fmu"]
     assert facts["fmu_sha256"] == hashlib.sha256(gas_fmu.read_bytes()).hexdigest()

@@ -102,9 +102,37 @@ fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate st, fmi2Byte b[],
 fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte b[], size_t n, fmi2FMUstate* st) {
   (void)c; (void)b; (void)n; (void)st; return fmi2Error;
 }
-fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReference u[], size_t nu,
-                                        const fmi2ValueReference z[], size_t nz, const fmi2Real dv[], fmi2Real dz[]) {
-  (void)c; (void)u; (void)nu; (void)z; (void)nz; (void)dv; (void)dz; return fmi2Error;
+/* Forward mode of evaluate(): the tangents dz of the unknowns z (derivatives, outputs) for the seeds
+ * dv of the knowns u (states, inputs); FMI 2.0 passes the unknowns first. The modelDescription
+ * declares providesDirectionalDerivative when the test builds the variant with exact derivatives. */
+fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReference z[], size_t nz,
+                                        const fmi2ValueReference u[], size_t nu, const fmi2Real dv[], fmi2Real dz[]) {
+  Model* s = (Model*)c;
+  double d[N_VARS] = {0.0};
+  size_t i;
+  for (i = 0; i < nu; i++) {
+    if (u[i] >= N_VARS) return fmi2Error;
+    d[u[i]] = dv[i];
+  }
+  evaluate(s);
+  {
+    const double c_v = C_P - R_S;
+    const double m = s->v[VR_M], T = s->v[VR_T_GAS];
+    const double m_out = s->v[VR_M_OUT], Q = s->v[VR_Q], m_in = s->v[VR_M_IN], T_in = s->v[VR_T_IN];
+    const double den = m * c_v;
+    const double dnum = d[VR_M_IN] * (C_P * T_in - c_v * T) + m_in * (C_P * d[VR_T_IN] - c_v * d[VR_T_GAS])
+                        - d[VR_M_OUT] * R_S * T - m_out * R_S * d[VR_T_GAS] + d[VR_Q];
+    d[VR_DER_M] = d[VR_M_IN] - d[VR_M_OUT];
+    d[VR_DER_T] = dnum / den - s->v[VR_DER_T] * (d[VR_M] * c_v) / den;
+    d[VR_P] = (d[VR_M] * T + m * d[VR_T_GAS]) * R_S / V;
+    d[VR_T] = d[VR_T_GAS];
+    (void)Q;
+  }
+  for (i = 0; i < nz; i++) {
+    if (z[i] >= N_VARS) return fmi2Error;
+    dz[i] = d[z[i]];
+  }
+  return fmi2OK;
 }
 
 fmi2Status fmi2EnterEventMode(fmi2Component c) { (void)c; return fmi2OK; }
