@@ -4,7 +4,10 @@ The FMU is built as the tests build it (``tests/plant/fmu_build.py``: the C sour
 ``tests/plant/fmu_gas_preheater/``, gcc, FMPy's FMI 2.0 headers) with the test side file next to
 it, twice: ``fmu_fd`` without directional derivatives (CasADi linearizes it by finite differences)
 and ``fmu_exact`` declaring ``providesDirectionalDerivative`` (CasADi uses the FMU's exact forward
-mode). Each design is the README's command, ``autoctl design PLANT --backend template --out DIR
+mode). A control, ``python_physical``: the Python model with its state scales set to 1 (the FMU's
+physical states; the scaled and unscaled RK4 differ by rounding, as the FMU and the Python model
+do), to tell what the tuner does with a 1e-14 difference from what the FMU does. Each design is
+the README's command, ``autoctl design PLANT --backend template --out DIR
 --quiet`` (default preset and budget unless ``--budget``), in a process of its own, the Python
 model and the two FMUs in turn, ``--repeats`` times. Recorded per design: wall time, CPU time of the design's
 process tree (steadier than wall time on a shared machine), the pairing, the evaluation count, the
@@ -61,26 +64,42 @@ def main() -> None:
     parser.add_argument("--budget", type=int, default=None, help="BO evaluations (default: the README's, none given)")
     parser.add_argument("--repeats", type=int, default=1)
     parser.add_argument("--out", type=Path, default=REPO / "bench" / "results" / "fmu_design")
+    parser.add_argument("--plants", default="python,python_physical,fmu_fd,fmu_exact",
+                        help="which designs to run (the summary compares each with 'python', run or on file)")
     args = parser.parse_args()
     from fmu_build import GAS_SIDE_FILE, build_fmu
 
     args.out.mkdir(parents=True, exist_ok=True)
-    plants = {"python": PYTHON_MODEL}
+    physical = args.out / "gas_preheater_physical_model.py"
+    text = PYTHON_MODEL.read_text()
+    for name in ("S_MASS", "S_TEMP"):
+        text = text.replace(f"\n{name} = ", f"\n{name} = 1.0  # was ", 1)
+    physical.write_text(text)
+    plants = {"python": PYTHON_MODEL, "python_physical": physical}
     for label, exact in (("fmu_fd", False), ("fmu_exact", True)):
         plants[label] = build_fmu(args.out, name=f"gas_preheater_{label}", directional_derivatives=exact)
         (args.out / f"gas_preheater_{label}.fmu.toml").write_text(GAS_SIDE_FILE)
-    rows = []
+    chosen = args.plants.split(",")
+    results = args.out / "rows.jsonl"
+    rows = [json.loads(line) for line in results.read_text().splitlines()] if results.is_file() else []
+    rows = [r for r in rows if r["label"] not in chosen]  # rows of other plants kept from earlier runs
     for repeat in range(args.repeats):
-        for label, plant in plants.items():
-            row = {"label": label, "repeat": repeat, **design(plant, args.out / f"run_{label}_{repeat}", args.budget)}
+        for label in chosen:
+            row = {"label": label, "repeat": repeat, **design(plants[label], args.out / f"run_{label}_{repeat}", args.budget)}
             rows.append(row)
             print(json.dumps(row), flush=True)
+    results.write_text("".join(json.dumps(r) + "\n" for r in rows))
+    plants = {label: plants[label] for label in plants if any(r["label"] == label for r in rows)}
     by = {label: [r for r in rows if r["label"] == label] for label in plants}
     median = {label: {k: statistics.median(r[k] for r in by[label]) for k in ("wall_s", "cpu_s")} for label in by}
     python = by["python"][0]
     summary = {"budget": args.budget, "repeats": args.repeats, "median": median}
-    for label in ("fmu_fd", "fmu_exact"):
+    python_z = json.loads((args.out / "run_python_0" / "evidence.json").read_text())["tuning"]["evaluations"]
+    for label in [name for name in plants if name != "python"]:
+        z = json.loads((args.out / f"run_{label}_0" / "evidence.json").read_text())["tuning"]["evaluations"]
+        apart = [k for k, (a, b) in enumerate(zip(python_z, z)) if max(abs(p - q) for p, q in zip(a["z"], b["z"])) > 1e-6]
         summary[label] = {
+            "first_evaluation_apart_1e-6": apart[0] if apart else None,
             "same_pairing": all(r["pairing"] == python["pairing"] for r in by[label]),
             "J_best": by[label][0]["J_best"],
             "rel_J_best_diff": max(abs(r["J_best"] - python["J_best"]) / abs(python["J_best"]) for r in by[label]),
