@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import hashlib
+import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -170,6 +171,19 @@ def test_a_binary_that_crashes_when_loaded_is_a_named_error_not_the_callers_deat
     assert info.value.field == "source" and "export the FMU again" in info.value.fix
 
 
+FMI3_DESCRIPTION = """<?xml version="1.0" encoding="UTF-8"?>
+<fmiModelDescription fmiVersion="3.0" modelName="tank3" instantiationToken="{8c4e810f-3df3-4a00-8276-176fa3c9f001}">
+  <ModelExchange modelIdentifier="tank3"/>
+  <ModelVariables>
+    <Float64 name="time" valueReference="0" causality="independent" variability="continuous"/>
+    <Float64 name="h" valueReference="1" causality="local" variability="continuous" initial="exact" start="1"/>
+    <Float64 name="der(h)" valueReference="2" causality="local" variability="continuous" derivative="1"/>
+  </ModelVariables>
+  <ModelStructure><ContinuousStateDerivative valueReference="2"/><InitialUnknown valueReference="2"/></ModelStructure>
+</fmiModelDescription>
+"""
+
+
 def _variant(tmp_path, description: str, side: str = GAS_SIDE_FILE, name: str = "variant"):
     fmu = build_fmu(tmp_path, description=description, name=name)
     (tmp_path / f"{name}.fmu.toml").write_text(side)
@@ -182,6 +196,14 @@ def test_refusals_name_the_field_and_the_fix(tmp_path, gas_fmu):
     with pytest.raises(PlantContractError, match="not a readable FMU") as info:
         autoctl.load_plant(corrupt)
     assert info.value.field == "source"
+
+    fmi3 = tmp_path / "tank3.fmu"  # a valid FMI 3.0 description (FMPy validates it): refused by name
+    with zipfile.ZipFile(fmi3, "w") as archive:
+        archive.writestr("modelDescription.xml", FMI3_DESCRIPTION)
+    (tmp_path / "tank3.fmu.toml").write_text('[[mvs]]\nname = "u"\n[[cvs]]\nname = "h"\n')
+    with pytest.raises(PlantContractError, match="is an FMI 3.0 FMU; this version reads FMI 2.0") as info:
+        autoctl.load_plant(fmi3)
+    assert info.value.field == "source" and "FMI 2.0 model-exchange" in info.value.fix
 
     description = (HERE / "modelDescription.xml").read_text()
     cosim = description.replace('<ModelExchange modelIdentifier="gas_preheater" canNotUseMemoryManagementFunctions="true"/>',
