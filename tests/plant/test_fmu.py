@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import hashlib
+import zipfile
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -10,10 +13,14 @@ import autoctl
 from autoctl.analysis.linear import linearize
 from autoctl.controller import ControllerSpec
 from autoctl.errors import PlantContractError
+from autoctl.generation.pipeline import _prompt_context
+from autoctl.generation.sandbox import SandboxLimits, run_unrestricted_in_sandbox
+from autoctl.plant.description import describe_plant
 from autoctl.simulation import ClosedLoopEngine, Scenario, ScenarioEvent
 from autoctl.simulation.engine import EngineSettings
+from autoctl.strategies.context import StrategyContext
 from fmu_build import GAS_SIDE_FILE, HERE, build_fmu
-from support.plants import GAS_PREHEATER
+from support.plants import GAS_PREHEATER, SHORT_DESIGN
 
 pytest.importorskip("fmpy")
 
@@ -22,6 +29,15 @@ pytest.importorskip("fmpy")
 def gas_fmu(tmp_path_factory):
     folder = tmp_path_factory.mktemp("fmu")
     fmu = build_fmu(folder)
+    (folder / "gas_preheater.fmu.toml").write_text(GAS_SIDE_FILE)
+    return fmu
+
+
+@pytest.fixture(scope="module")
+def gas_fmu_exact(tmp_path_factory):
+    """The same FMU declaring providesDirectionalDerivative: CasADi uses its exact forward mode."""
+    folder = tmp_path_factory.mktemp("fmu_exact")
+    fmu = build_fmu(folder, directional_derivatives=True)
     (folder / "gas_preheater.fmu.toml").write_text(GAS_SIDE_FILE)
     return fmu
 
@@ -41,6 +57,15 @@ def test_channels_come_from_the_fmu_and_the_side_file(plants, gas_fmu):
         assert ours.nominal == pytest.approx(theirs.nominal, rel=1e-15)
         assert ours.normalization.kind == theirs.normalization.kind
     assert fmu.channel("Q").description == "heat input"  # from the FMU, the side file left it out
+
+
+def test_the_plants_hash_covers_the_fmu_and_its_side_file(plants, gas_fmu, tmp_path):
+    copy = tmp_path / "gas_preheater.fmu"
+    copy.write_bytes(gas_fmu.read_bytes())
+    (tmp_path / "gas_preheater.fmu.toml").write_text(GAS_SIDE_FILE.replace("span = 50.0", "span = 40.0"))
+    fmu, other = plants[0], autoctl.load_plant(copy)
+    assert other.fmu_facts["fmu_sha256"] == fmu.fmu_facts["fmu_sha256"]
+    assert other.source_sha256 != fmu.source_sha256  # another plant: no resume or cache takes it for the first
 
 
 def test_closed_loop_through_the_fmu_equals_the_python_model(plants):
@@ -66,20 +91,97 @@ def test_closed_loop_through_the_fmu_equals_the_python_model(plants):
     np.testing.assert_allclose(a.x_physical, b.x_physical, rtol=1e-12)
 
 
-def test_linearization_through_the_fmu_matches_to_finite_difference_accuracy(plants):
+def test_linearization_through_the_fmu_matches_to_its_derivatives_accuracy(plants, gas_fmu_exact):
+    """Finite differences (no directional derivatives) to ~1e-7; the FMU's own forward mode to rounding."""
     fmu, python = plants
     scales = np.array([s.scale for s in python.states])
-    lf, lp = linearize(fmu), linearize(python)
-    # Python states are scaled (x_s = x / scale): A is similar under the scaling, B and C rescale.
-    np.testing.assert_allclose(lf.A, lp.A, rtol=1e-5, atol=1e-8)
-    np.testing.assert_allclose(lf.B, lp.B * scales[:, None], rtol=1e-5, atol=1e-6)
-    np.testing.assert_allclose(lf.C * scales[None, :], lp.C, rtol=1e-5, atol=1e-6)
+    lp = linearize(python)
+    for plant, rtol in ((fmu, 1e-5), (autoctl.load_plant(gas_fmu_exact), 1e-13)):
+        lf = linearize(plant)
+        # Python states are scaled (x_s = x / scale): A is similar under the scaling, B and C rescale.
+        np.testing.assert_allclose(lf.A, lp.A, rtol=rtol, atol=1e-8 * rtol)
+        np.testing.assert_allclose(lf.B, lp.B * scales[:, None], rtol=rtol, atol=1e-6 * rtol)
+        np.testing.assert_allclose(lf.C * scales[None, :], lp.C, rtol=rtol, atol=1e-6 * rtol)
 
 
-def test_a_design_from_an_fmu_is_refused_with_the_reason(gas_fmu, tmp_path):
-    with pytest.raises(PlantContractError, match="designing from an FMU is not supported yet") as info:
-        autoctl.design(gas_fmu, out_dir=tmp_path / "run", budget=10, n_mesh=0)
-    assert "load_plant" in info.value.fix
+def test_the_sandbox_child_loads_the_fmu_from_a_read_only_folder(plants, gas_fmu):
+    """The child sees the unzipped FMU read-only (nothing else of the parent's files) and probes the FMU
+    itself: its step response equals the parent's bit for bit."""
+    fmu, _ = plants
+    folder = fmu.fmu_functions.folder
+    assert (Path(folder) / "binaries").is_dir() and fmu.fmu_functions.folder not in fmu.fmu_summary
+    probe = f"""
+import os
+def attack(ctx):
+    seen = {{"listing": sorted(os.listdir({folder!r})), "fmu_visible": os.path.exists({str(gas_fmu)!r})}}
+    try:
+        os.mkdir(os.path.join({folder!r}, "planted"))
+        seen["write"] = "allowed"
+    except OSError as exc:
+        seen["write"] = exc.strerror
+    seen["step"] = ctx.held_step_response("Q", 0.1, 5.0)
+    return seen
+"""
+    spec = {"plant_path": str(gas_fmu), "dt_control_s": 0.25, "plant_description": describe_plant(fmu)}
+    seen = run_unrestricted_in_sandbox(probe, entry="attack", limits=SandboxLimits(timeout_s=120.0),
+                                       context_spec=spec).result
+    assert "binaries" in seen["listing"] and "modelDescription.xml" in seen["listing"]
+    assert seen["fmu_visible"] is False and seen["write"] != "allowed"
+    assert seen["step"] == StrategyContext(fmu).held_step_response("Q", 0.1, 5.0)
+
+
+def test_a_design_from_the_fmu_reaches_the_python_models_pairing_and_j(gas_fmu_exact, gas_run, tmp_path):
+    """Same options as the Python design (``gas_run``): the same pairing, the same J to rounding.
+
+    The integration is the engine's RK4 on both (trajectories equal to 1e-14 for one controller,
+    above), and this FMU's directional derivatives make its linearization exact, so the initial
+    gains, the box and every evaluation agree to rounding. (Without them CasADi's finite differences
+    move the linearization, and so J, by ~1e-7 relative: docs/fmu-plants.md.)
+    """
+    gas_fmu = gas_fmu_exact
+    run = autoctl.design(gas_fmu, out_dir=tmp_path / "run", cache_dir=tmp_path / "cache", **SHORT_DESIGN)
+    ours, theirs = run.evidence, gas_run.evidence
+    assert ours.pairing["pairs"] == theirs.pairing["pairs"] == [{"cv": "P", "mv": "m_out"}, {"cv": "T", "mv": "Q"}]
+    assert ours.tuning.best_objective == pytest.approx(theirs.tuning.best_objective, rel=1e-9)
+    np.testing.assert_allclose([e.objective for e in ours.tuning.evaluations],
+                               [e.objective for e in theirs.tuning.evaluations], rtol=1e-9)
+    assert len(ours.tuning.evaluations) == len(theirs.tuning.evaluations)
+    facts = ours.plant["fmu"]
+    assert facts["fmu_sha256"] == hashlib.sha256(gas_fmu.read_bytes()).hexdigest()
+    assert facts["side_file_sha256"] == hashlib.sha256(GAS_SIDE_FILE.encode()).hexdigest()
+    assert facts["guid"] == "{8c4e810f-3df3-4a00-8276-176fa3c9f000}" and facts["fmi_version"] == "2.0"
+    assert ours.plant["source_sha256"] not in (facts["fmu_sha256"], theirs.plant["source_sha256"])
+    assert all(a["ok"] for a in ours.generation_attempts)  # every piece ran in the sandbox on the FMU
+
+
+def test_the_prompt_shows_the_fmus_description_and_side_file_not_its_binary(plants):
+    fmu, _ = plants
+    context = _prompt_context(fmu, {}, {}, {}, {})
+    text = context["model_source"]
+    assert context["model_filename"] == "gas_preheater.fmu" and text == fmu.fmu_summary
+    assert "m_out: input, continuous, kg/s, 100.0, outlet mass flow" in text
+    assert 'name = "m_out"' in text and "\x00" not in text  # the side file, no binary
+
+
+def test_a_binary_that_crashes_when_loaded_is_a_named_error_not_the_callers_death(tmp_path):
+    fmu = build_fmu(tmp_path, name="crashing", defines=("AUTOCTL_TEST_CRASH_AT_INSTANTIATE",))
+    (tmp_path / "crashing.fmu.toml").write_text(GAS_SIDE_FILE)
+    with pytest.raises(PlantContractError, match=r"binary of crashing.fmu killed the Python process \(SIGSEGV\)") as info:
+        autoctl.load_plant(fmu)
+    assert info.value.field == "source" and "export the FMU again" in info.value.fix
+
+
+FMI3_DESCRIPTION = """<?xml version="1.0" encoding="UTF-8"?>
+<fmiModelDescription fmiVersion="3.0" modelName="tank3" instantiationToken="{8c4e810f-3df3-4a00-8276-176fa3c9f001}">
+  <ModelExchange modelIdentifier="tank3"/>
+  <ModelVariables>
+    <Float64 name="time" valueReference="0" causality="independent" variability="continuous"/>
+    <Float64 name="h" valueReference="1" causality="local" variability="continuous" initial="exact" start="1"/>
+    <Float64 name="der(h)" valueReference="2" causality="local" variability="continuous" derivative="1"/>
+  </ModelVariables>
+  <ModelStructure><ContinuousStateDerivative valueReference="2"/><InitialUnknown valueReference="2"/></ModelStructure>
+</fmiModelDescription>
+"""
 
 
 def _variant(tmp_path, description: str, side: str = GAS_SIDE_FILE, name: str = "variant"):
@@ -94,6 +196,14 @@ def test_refusals_name_the_field_and_the_fix(tmp_path, gas_fmu):
     with pytest.raises(PlantContractError, match="not a readable FMU") as info:
         autoctl.load_plant(corrupt)
     assert info.value.field == "source"
+
+    fmi3 = tmp_path / "tank3.fmu"  # a valid FMI 3.0 description (FMPy validates it): refused by name
+    with zipfile.ZipFile(fmi3, "w") as archive:
+        archive.writestr("modelDescription.xml", FMI3_DESCRIPTION)
+    (tmp_path / "tank3.fmu.toml").write_text('[[mvs]]\nname = "u"\n[[cvs]]\nname = "h"\n')
+    with pytest.raises(PlantContractError, match="is an FMI 3.0 FMU; this version reads FMI 2.0") as info:
+        autoctl.load_plant(fmi3)
+    assert info.value.field == "source" and "FMI 2.0 model-exchange" in info.value.fix
 
     description = (HERE / "modelDescription.xml").read_text()
     cosim = description.replace('<ModelExchange modelIdentifier="gas_preheater" canNotUseMemoryManagementFunctions="true"/>',
