@@ -21,6 +21,8 @@ TESTS = Path(__file__).resolve().parent
 # Packages whose conftest holds session fixtures that several of their files share (a campaign run
 # serially, a tuned design, compiled engines): their tests run in one worker so each is built once.
 SHARED_SESSION_FIXTURES = frozenset({"campaign", "export", "report", "simulation"})
+# Session fixtures of this file that tests of several packages use: their tests share one worker.
+SUITE_SESSION_FIXTURES = ("gas_run",)
 
 
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
@@ -32,7 +34,13 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
     """
     for item in items:
         parts = Path(str(item.fspath)).resolve().relative_to(TESTS).parts
-        group = parts[0] if len(parts) > 1 and parts[0] in SHARED_SESSION_FIXTURES else "/".join(parts)
+        shared = [name for name in SUITE_SESSION_FIXTURES if name in getattr(item, "fixturenames", ())]
+        if shared:
+            group = shared[0]
+        elif len(parts) > 1 and parts[0] in SHARED_SESSION_FIXTURES:
+            group = parts[0]
+        else:
+            group = "/".join(parts)
         item.add_marker(pytest.mark.xdist_group(group))
 
 
