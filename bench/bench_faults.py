@@ -250,7 +250,8 @@ def tampering_trials(work: Path, reference: Path, expected: dict, budget: int, r
         problems = []
         if case in STEP_TAMPERING:
             # Caught (a named refusal naming the round) or without effect: never a different result.
-            if rerun.returncode == 2 and "BO round" in rerun.stderr:
+            # The refusal names the BO round, or the logged theta its recorded proposal contradicts.
+            if rerun.returncode == 2 and ("BO round" in rerun.stderr or "history" in rerun.stderr):
                 outcome = "refused by name"
             elif rerun.returncode != 0:
                 outcome = ""
@@ -280,7 +281,7 @@ def tampering_trials(work: Path, reference: Path, expected: dict, budget: int, r
                 problems.append(f"{len(diffs)} difference(s), first {diffs[0]}")
         caught += not problems
         print(f"tampering [{case}]: " + ("caught" if not problems else "FAILED: " + "; ".join(problems)), flush=True)
-    return caught, len(TAMPERING)
+    return caught, len(TAMPERING) + len(STEP_TAMPERING)
 
 
 def start_hogs(n: int) -> list[subprocess.Popen]:
