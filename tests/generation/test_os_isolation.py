@@ -535,7 +535,10 @@ def test_dev_is_minimal_and_cannot_be_filled():
         return outcome
         """
     )
-    assert {report[k] for k in ("symlink", "file", "devshm", "mkdir")} == {errno.EROFS}, report
+    # Creating files fails on the read-only mount; symlink and mkdir are not even on the seccomp
+    # allow list (EPERM) and would meet the same read-only mount.
+    assert {report[k] for k in ("file", "devshm")} == {errno.EROFS}, report
+    assert {report[k] for k in ("symlink", "mkdir")} <= {errno.EROFS, errno.EPERM}, report
     assert report["null"] == 2
     assert set(report["entries"]) <= {"core", "fd", "full", "null", "ptmx", "pts", "random", "shm", "stderr", "stdin",
                                       "stdout", "tty", "urandom", "zero"}
