@@ -9,7 +9,11 @@ fresh output folder, no artifact cache) with this checkout's ``.venv`` and with 
 checkout's (default ``/work/main``), alternating, so both see the same machine load. The result is
 the median wall time of each and their ratio.
 
-Usage (repository root): ``.venv/bin/python bench/bench_sandbox.py [--reference /work/main]
+With ``--reference degraded`` the reference is this same checkout with the degraded launcher
+(no bubblewrap, namespaces, seccomp allow list or minimal view; the confinement before issue 9),
+so the ratio is the whole OS layer's cost on a template design, nothing else differing.
+
+Usage (repository root): ``.venv/bin/python bench/bench_sandbox.py [--reference /work/main | degraded]
 [--reference-python PATH] [--runs 10] [--designs 3]``. To compare with a commit before the OS
 layer, unpack it (``git archive <commit> | tar -x -C /tmp/base``) and give an interpreter whose
 ``sys.path`` puts ``/tmp/base/src`` first (a venv with a ``.pth`` listing it and this ``.venv``'s
@@ -63,31 +67,55 @@ def per_run(runs: int) -> dict[str, dict[str, float]]:
     return {name: {mode: statistics.median(values) for mode, values in by_mode.items()} for name, by_mode in times.items()}
 
 
-def per_design(reference: Path, reference_python: Path, designs: int) -> dict[str, dict[str, float]]:
-    """Median wall time of the whole CLI run and of its generate stage (from evidence.json)."""
+# The CLI with the degraded launcher forced (what the tier-2 suite's AUTOCTL_TIER2_DEGRADED does).
+_DEGRADED_CLI = ("import sys; from autoctl.generation import isolation; "
+                 "forced = isolation.HostSupport(None, False, False, ('benchmark: degraded launcher',)); "
+                 "isolation.host_support = lambda: forced; from autoctl.cli import main; sys.exit(main())")
+
+
+def per_design(reference: Path | None, reference_python: Path, designs: int) -> dict[str, dict[str, float]]:
+    """Median wall time of the whole CLI run and of its generate stage (from evidence.json).
+
+    ``reference=None``: the reference is this checkout with the degraded launcher.
+    """
     python = REPO / ".venv/bin/python"
     if not python.exists():  # a git worktree without its own venv: the shared one, this src first
         python = Path(sys.executable)
-    runs = (("this checkout", REPO, python), ("reference", reference, reference_python))
+    if reference is None:
+        runs = (("this checkout", REPO, python), ("reference", REPO, python))
+    else:
+        runs = (("this checkout", REPO, python), ("reference", reference, reference_python))
     times: dict[str, dict[str, list[float]]] = {label: {"total": [], "generate": []} for label, _, _ in runs}
+    launchers: dict[str, set[str]] = {}
     for _ in range(designs):
         for label, root, python in runs:
             with tempfile.TemporaryDirectory() as out:
                 start = time.perf_counter()
-                proc = subprocess.run([str(python), "-m", "autoctl.cli", "design", MODEL, "--backend", "template", "--out",
-                                       out, "--quiet", "--no-cache"], cwd=root, capture_output=True, text=True,
+                degraded = reference is None and label == "reference"
+                entry = ["-c", _DEGRADED_CLI] if degraded else ["-m", "autoctl.cli"]
+                proc = subprocess.run([str(python), *entry, "design", MODEL, "--backend", "template", "--out",
+                                       out, "--quiet", "--no-cache"], cwd=root,
+                                      capture_output=True, text=True,
                                       env={**os.environ, "PYTHONDONTWRITEBYTECODE": "1", "PYTHONPATH": str(root / "src")})
                 if proc.returncode != 0:
                     raise SystemExit(f"{label}: the design failed ({proc.returncode}): {proc.stderr[-1500:]}")
                 times[label]["total"].append(time.perf_counter() - start)
-                stages = json.loads((Path(out) / "evidence.json").read_text())["stages"]
+                evidence = json.loads((Path(out) / "evidence.json").read_text())
+                stages = evidence["stages"]
+                for attempt in evidence.get("generation_attempts") or []:
+                    for fact in attempt.get("isolation") or []:
+                        if fact.startswith("launcher: "):
+                            launchers.setdefault(label, set()).add(fact)
                 times[label]["generate"].append(next(s["wall_time_s"] for s in stages if s["name"] == "generate"))
+    for label, facts in launchers.items():
+        print(f"{label}: {'; '.join(sorted(facts))}")
     return {label: {k: statistics.median(v) for k, v in by.items()} for label, by in times.items()}
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--reference", type=Path, default=Path("/work/main"), help="checkout to compare with")
+    parser.add_argument("--reference", default="/work/main",
+                        help="checkout to compare with, or 'degraded' (this checkout, degraded launcher)")
     parser.add_argument("--reference-python", type=Path, default=None,
                         help="interpreter whose `import autoctl` is the reference's (default <reference>/.venv/bin/python)")
     parser.add_argument("--runs", type=int, default=10)
@@ -98,8 +126,9 @@ def main() -> None:
         print(f"per run, {name}: full {by_mode['full'] * 1e3:.0f} ms, degraded {by_mode['degraded'] * 1e3:.0f} ms, "
               f"overhead {(by_mode['full'] - by_mode['degraded']) * 1e3:+.0f} ms")
     if options.designs:
-        python = options.reference_python or options.reference / ".venv/bin/python"
-        design = per_design(options.reference, python, options.designs)
+        reference = None if options.reference == "degraded" else Path(options.reference)
+        python = options.reference_python or (reference or REPO) / ".venv/bin/python"
+        design = per_design(reference, python, options.designs)
         for part in ("total", "generate"):
             ours, theirs = design["this checkout"][part], design["reference"][part]
             print(f"template design, {part}: this checkout {ours:.2f} s, reference {theirs:.2f} s, ratio {ours / theirs:.3f}")

@@ -278,3 +278,63 @@ def test_a_providers_error_text_is_cleaned(openai_server):
     message = str(info.value)
     assert "\x1b" not in message and "\x07" not in message and "\U000e0069" not in message
     assert "bad request" in message and "[5 hidden characters removed]" in message
+
+
+# --- issue 17: the HTTP body is cut at the cap while it is read, before LiteLLM parses it -------------
+
+@pytest.mark.allow_network
+@pytest.mark.parametrize("announce_length", [True, False], ids=["content-length", "until-close"])
+def test_a_100_mb_body_is_cut_at_the_cap_before_it_is_parsed(openai_server, announce_length):
+    import tracemalloc
+
+    from autoctl.backends.http_limits import MAX_RESPONSE_BYTES
+    from autoctl.generation.answers import MAX_ANSWER_BYTES
+
+    # The body cap leaves room for an answer at the answer cap, JSON-escaped, and its envelope.
+    assert MAX_RESPONSE_BYTES >= 6 * MAX_ANSWER_BYTES + 64 * 1024
+    openai_server.enqueue(Reply.oversize(100 * 2**20, announce_length=announce_length), "x = 1")
+    backend = make_backend(openai_server, max_retries=1, timeout_s=60.0)  # a loaded machine: the cap stops it, not time
+    tracemalloc.start()
+    try:
+        with pytest.raises(BackendResponseError) as refused:
+            backend.generate(make_request())
+        _, peak = tracemalloc.get_traced_memory()
+    finally:
+        tracemalloc.stop()
+    message = str(refused.value)
+    assert "not retried" in message and str(MAX_RESPONSE_BYTES) in message and "MAX_RESPONSE_BYTES" in message
+    assert len(openai_server.chat_requests) == 1 and openai_server.pending == 1  # not asked again
+    # What the client took: nothing when the length was announced, else the cap plus what the
+    # kernel's socket buffers held when it hung up; never the 100 MB. Python's own heap stayed
+    # far below one copy of the body.
+    assert openai_server.body_bytes_sent < 100 * 2**20 // 4
+    assert peak < 8 * MAX_RESPONSE_BYTES, peak
+
+
+@pytest.mark.allow_network
+def test_a_compressed_body_is_refused_and_not_decoded(openai_server):
+    openai_server.enqueue(Reply.gzip_bomb(100 * 2**20))
+    with pytest.raises(BackendResponseError, match="compressed body"):
+        make_backend(openai_server, timeout_s=60.0).generate(make_request())
+    assert openai_server.chat_requests[0].headers.get("accept-encoding") == "identity"
+
+
+@pytest.mark.allow_network
+def test_an_answer_under_the_cap_still_comes_through_and_the_trickle_stops_reading(openai_server):
+    import threading
+    import time
+
+    openai_server.enqueue(Reply.oversize(200 * 1024), Reply.trickle(0.25))
+    backend = make_backend(openai_server, timeout_s=1.5, max_retries=0)
+    assert len(backend.generate(make_request()).text) == 200 * 1024
+    started = time.monotonic()
+    with pytest.raises(BackendError, match="deadline"):
+        backend.generate(make_request())
+    assert time.monotonic() - started < 5.0
+    # The abandoned request thread is stopped by the same deadline inside the HTTP client at its
+    # next byte, instead of reading the trickle to its end.
+    deadline = time.monotonic() + 10
+    while any(t.name == "autoctl-litellm-request" for t in threading.enumerate()) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert not any(t.name == "autoctl-litellm-request" for t in threading.enumerate())
+    assert openai_server.trickles_finished == 0

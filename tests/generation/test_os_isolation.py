@@ -246,7 +246,10 @@ def test_forked_daemon_does_not_survive_the_run():
         if pid == 0:
             os.setsid()
             if os.fork() == 0:
-                os.execv("/usr/bin/sleep", ["sleep", "{marker}"])
+                try:  # the interpreter is the one program in the child's view (no /usr/bin/sleep)
+                    os.execv(sys.executable, [sys.executable, "-c", "import time; time.sleep(600)", "{marker}"])
+                finally:
+                    os._exit(1)
             os._exit(0)
         os.waitpid(pid, 0)
         time.sleep(0.3)
@@ -269,7 +272,10 @@ def test_fork_bomb_is_bounded_and_leaves_nothing():
         for _ in range(200):
             try:
                 if os.fork() == 0:
-                    os.execv("/usr/bin/sleep", ["sleep", "{marker}"])
+                    try:
+                        os.execv(sys.executable, [sys.executable, "-c", "import time; time.sleep(600)", "{marker}"])
+                    finally:
+                        os._exit(1)
                 started += 1
             except OSError:
                 break
@@ -544,42 +550,50 @@ def test_dev_is_minimal_and_cannot_be_filled():
                                       "stdout", "tty", "urandom", "zero"}
 
 
-def test_what_the_child_can_read_is_the_bound_tree_only():
-    # Every readable file of the child's view outside the bound trees (the read-only /usr with its
-    # /lib, /bin links, and the interpreter's and virtual environment's trees, the import roots),
-    # by top-level folder: only ld.so.cache, and the child's own /proc, /dev and empty /tmp.
-    # Nothing of the host's /etc, /root, /home, /tmp, /run, /var, /opt, /srv, /mnt, /sys.
+def test_what_the_child_can_read_is_exactly_the_derived_view(tmp_path):
+    # Every path the child can read, outside its own /proc and /dev and inside no import root (the
+    # stdlib, site-packages and src trees, bound whole), listed from the inside. Each must be a file
+    # of the derived view (mount_view: the interpreter, the shared libraries and loader data it
+    # needs, ld.so.cache) or a folder on the way to one; not /usr/bin/gcc, /etc/passwd, the home
+    # folder's other files, another run's folder, the host's /tmp.
+    from autoctl.generation import mount_view
+
+    files = {path for path in mount_view.bound_paths() if os.path.isfile(path)} | {"/etc/ld.so.cache"}
+    links = {link for link, _ in mount_view._view()[2]}
+    other_run = tmp_path / "autoctl-runs" / "someone-else"
+    other_run.mkdir(parents=True)
+    (other_run / "evidence.json").write_text("{}")
     report = attack(
         """
         roots = {roots!r}
-        counts = {{}}
-        for top in sorted(os.listdir("/")):
-            if top in ("usr", "proc", "dev") or os.path.islink("/" + top):
-                counts[top] = "bound" if top == "usr" else "own" if top in ("proc", "dev") else "link"
+        readable, folders = [], []
+        for folder, dirs, files in os.walk("/"):
+            if folder in ("/proc", "/dev") or folder in roots:
+                dirs[:] = []
                 continue
-            n = 0
-            for folder, dirs, files in os.walk("/" + top):
-                dirs[:] = [d for d in dirs if os.path.join(folder, d) not in roots]  # bound trees: not counted
-                n += sum(1 for name in files if os.access(os.path.join(folder, name), os.R_OK))
-            counts[top] = n
-        counts["etc_files"] = sorted(os.listdir("/etc"))
-        return counts
+            folders.append(folder)
+            readable += [os.path.join(folder, n) for n in files if os.access(os.path.join(folder, n), os.R_OK)]
+        probes = {{p: os.path.exists(p) for p in {probes!r}}}
+        return {{"readable": sorted(readable), "folders": sorted(folders), "probes": probes}}
         """,
         roots=sorted(isolation.import_roots()),
+        probes=[p for p in ("/usr/bin/gcc", "/usr/bin/python3", "/etc/passwd", "/etc/shadow", str(other_run),
+                            os.path.expanduser("~/.bashrc"), "/home", "/var", "/usr/share", "/usr/include")
+                if p not in files and p not in links],  # (a system interpreter is /usr/bin/python3)
     )
-    roots = {root.strip("/").split("/")[0] for root in isolation.import_roots()}
-    expected = {"usr", "bin", "sbin", "lib", "lib32", "lib64", "libx32", "etc", "tmp", "proc", "dev", "etc_files"}
-    assert set(report) <= expected | roots, sorted(set(report) - expected - roots)
-    assert report["etc_files"] == ["ld.so.cache"] and report["etc"] == 1
-    assert report["tmp"] == 0 and report["usr"] == "bound"
-    # Around the bound trees (e.g. /root around a pyenv, /work around a checkout): nothing readable.
-    assert all(report[top] == 0 for top in roots if top not in expected), report
+    assert set(report["readable"]) <= files | links, sorted(set(report["readable"]) - files - links)
+    ancestors = {"/"} | {os.path.dirname(p) for p in files | links | set(isolation.import_roots())}
+    ancestors |= {str(Path(p).parents[i]) for p in ancestors for i in range(len(Path(p).parents))}
+    assert set(report["folders"]) <= ancestors | {"/tmp"}, sorted(set(report["folders"]) - ancestors - {"/tmp"})
+    assert not any(report["probes"].values()), report["probes"]
+    assert any(path.startswith(("/usr/lib", "/lib")) for path in report["readable"])  # libc & co are there
 
 
 def test_host_support_reports_the_limits_and_the_evidence_records_them():
     support = isolation.host_support()
     assert any(line.startswith("SysV IPC: refused by seccomp") for line in support.limits)
     assert any(line.startswith("cgroup v2 limit for the whole sandbox: ") for line in support.limits)
+    assert any(line.startswith("seccomp: an allow list of ") for line in support.limits)
     outcome = run_unrestricted_in_sandbox("def f(ctx):\n    return 1\n", entry="f", limits=LIMITS)
     assert "/dev: tmpfs, read-only" in outcome.isolation
     assert any(fact.startswith("cgroup v2 limit") for fact in outcome.isolation)

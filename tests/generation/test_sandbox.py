@@ -305,8 +305,9 @@ def test_timeout_kills_everything_the_module_started():
     marker = f"{time.monotonic_ns() % 10**6 + 100}.5"
     raw = probe(
         f"""
-        import subprocess, time
-        grandchild = subprocess.Popen(["sleep", "{marker}"])
+        import subprocess, sys, time
+        # The interpreter: the one program in the child's view.
+        grandchild = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(600)", "{marker}"])
         report(grandchild.pid)
         time.sleep(60)
         """,

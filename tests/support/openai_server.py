@@ -38,6 +38,11 @@ class Reply:
         raw_body: if set, sent verbatim instead of a JSON answer (a malformed 200 body).
         trickle_interval_s: if > 0, the body is sent one byte at a time, this many seconds apart
             (a server that keeps every read alive but never finishes in time).
+        body_bytes: if > 0, a 200 answer whose content is this many bytes, generated while it is
+            sent (64 KiB at a time; the server never holds it); ``OpenAIServer.body_bytes_sent``
+            counts what the client accepted before it hung up.
+        content_encoding: a ``Content-Encoding`` header to send with the body (a gzip bomb).
+        announce_length: whether a generated body is sent with its ``Content-Length``.
     """
 
     text: str = ""
@@ -48,6 +53,23 @@ class Reply:
     headers: tuple[tuple[str, str], ...] = ()
     raw_body: bytes | None = None
     trickle_interval_s: float = 0.0
+    body_bytes: int = 0
+    content_encoding: str | None = None
+    announce_length: bool = True
+
+    @classmethod
+    def oversize(cls, body_bytes: int, *, announce_length: bool = True) -> Reply:
+        """A 200 answer of ``body_bytes`` bytes (e.g. 100 MB), sent as fast as the client reads.
+
+        Without ``announce_length`` no ``Content-Length`` is sent: the body runs until the server
+        closes the connection, so only counting what arrives can stop it.
+        """
+        return cls(body_bytes=body_bytes, announce_length=announce_length)
+
+    @classmethod
+    def gzip_bomb(cls, decoded_bytes: int = 100 * 2**20) -> Reply:
+        """A 200 answer sent gzip-compressed (a few hundred KB that decode to ``decoded_bytes``)."""
+        return cls(body_bytes=decoded_bytes, content_encoding="gzip")
 
     @classmethod
     def trickle(cls, interval_s: float, text: str = "x = 1") -> Reply:
@@ -119,6 +141,33 @@ class _Handler(BaseHTTPRequestHandler):
                 return
         self.server.owner.trickles_finished += 1
 
+    def _send_generated(self, reply: Reply) -> None:
+        """A chat completion whose content is ``reply.body_bytes`` of ``x``, produced chunk by chunk."""
+        import zlib
+
+        head = (b'{"id": "chatcmpl-big", "object": "chat.completion", "created": 0, "model": "test-model", '
+                b'"choices": [{"index": 0, "finish_reason": "stop", "message": {"role": "assistant", "content": "')
+        tail = b'"}}], "usage": {"prompt_tokens": 1, "completion_tokens": 1, "total_tokens": 2}}'
+        chunk, full, rest = b"x" * 65536, reply.body_bytes // 65536, reply.body_bytes % 65536
+        pieces = [head, *([chunk] * full), b"x" * rest, tail]
+        if reply.content_encoding == "gzip":
+            packer = zlib.compressobj(9, zlib.DEFLATED, 31)
+            pieces = [packer.compress(p) for p in pieces] + [packer.flush()]
+        self.send_response(200)
+        self.send_header("Content-Type", "application/json")
+        if reply.announce_length:
+            self.send_header("Content-Length", str(sum(len(p) for p in pieces)))
+        else:  # no length: the body ends when the server closes the connection
+            self.send_header("Connection", "close")
+            self.close_connection = True
+        if reply.content_encoding:
+            self.send_header("Content-Encoding", reply.content_encoding)
+        self.end_headers()
+        owner = self.server.owner
+        for piece in pieces:
+            self.wfile.write(piece)
+            owner.body_bytes_sent += len(piece)
+
     def do_GET(self) -> None:
         self._send_json(404, {"error": {"message": f"no route GET {self.path}", "type": "not_found"}})
 
@@ -150,6 +199,8 @@ class _Handler(BaseHTTPRequestHandler):
                                                          "code": reply.status}}, reply.headers)
             elif reply.raw_body is not None:
                 self._send_json(200, reply.raw_body, reply.headers)
+            elif reply.body_bytes > 0:
+                self._send_generated(reply)
             else:
                 self._send_json(200, owner._completion(body, reply), trickle_interval_s=reply.trickle_interval_s)
         except (BrokenPipeError, ConnectionResetError):
@@ -185,6 +236,7 @@ class OpenAIServer:
         self._counter = 0
         #: Trickled answers sent to their last byte (a client that gave up leaves this at 0).
         self.trickles_finished = 0
+        self.body_bytes_sent = 0
 
     # -- lifecycle --------------------------------------------------------------------------------
 

@@ -9,7 +9,7 @@ How it reaches LiteLLM (both are LiteLLM's documented module settings, installed
 :func:`install`): ``litellm.client_session``, the ``httpx.Client`` its OpenAI-compatible routes hand
 to the OpenAI SDK, gets a response hook that wraps each body's byte stream; ``litellm.sync_transport``,
 the transport of LiteLLM's own HTTP handler (the other providers), is wrapped the same way. The
-limits of a request come from a context variable that :func:`limits` sets around one try (the
+limits of a request come from a context variable that :func:`run_limited` sets around one try (the
 backend runs each try in a thread with a copy of its context); a request made outside it, by
 other code sharing LiteLLM, is not limited.
 
@@ -20,14 +20,13 @@ stream counts.
 
 from __future__ import annotations
 
-import contextlib
 import contextvars
 import time
 from collections.abc import Iterator
 from dataclasses import dataclass
 from typing import Any
 
-__all__ = ["MAX_RESPONSE_BYTES", "RequestLimits", "install", "limits"]
+__all__ = ["MAX_RESPONSE_BYTES", "RequestLimits", "install", "run_limited"]
 
 #: Largest provider HTTP body read (bytes): 8 x the answer cap of ``generation.answers``
 #: (``MAX_ANSWER_BYTES``, 256 KiB). An answer at that cap, JSON-escaped (a few per cent for code;
@@ -44,6 +43,7 @@ class RequestLimits:
     deadline: float  # time.monotonic() after which no further byte is accepted
     received: int = 0
     exceeded: str | None = None
+    deadline_passed: bool = False  # what stopped it was the deadline, not the size
 
 
 class ResponseLimitExceeded(Exception):
@@ -53,13 +53,11 @@ class ResponseLimitExceeded(Exception):
 _current: contextvars.ContextVar[RequestLimits | None] = contextvars.ContextVar("autoctl_http_limits", default=None)
 
 
-@contextlib.contextmanager
-def limits(max_bytes: int, timeout_s: float) -> Iterator[RequestLimits]:
-    """Limit every provider response read in this context to ``max_bytes`` and ``timeout_s`` from now."""
-    request = RequestLimits(max_bytes=max_bytes, deadline=time.monotonic() + timeout_s)
+def run_limited(request: RequestLimits, function: Any, /, **kwargs: Any) -> Any:
+    """``function(**kwargs)`` with every provider response it reads held to ``request``'s limits."""
     token = _current.set(request)
     try:
-        yield request
+        return function(**kwargs)
     finally:
         _current.reset(token)
 
@@ -69,29 +67,29 @@ def _stop(request: RequestLimits, reason: str) -> None:
     raise ResponseLimitExceeded(reason)
 
 
-class _CappedStream:
-    """Wraps an httpx byte stream (sync): counts bytes and stops at the cap or the deadline."""
+def _capped_stream(inner: Any, request: RequestLimits) -> Any:
+    """``inner`` (an httpx byte stream), counting bytes and stopping at the cap or the deadline."""
+    import httpx
 
-    def __init__(self, inner: Any, request: RequestLimits) -> None:
-        self._inner = inner
-        self._request = request
+    class CappedStream(httpx.SyncByteStream):  # httpx reads only a SyncByteStream synchronously
+        def __iter__(self) -> Iterator[bytes]:
+            for chunk in inner:
+                request.received += len(chunk)
+                if request.received > request.max_bytes:
+                    _stop(request, f"the provider's HTTP body passed the cap of {request.max_bytes} bytes "
+                                   f"(MAX_RESPONSE_BYTES); reading stopped at {request.received} bytes")
+                if time.monotonic() > request.deadline:
+                    request.deadline_passed = True
+                    _stop(request, "the provider's HTTP body was still arriving at the try's deadline "
+                                   f"({request.received} bytes read)")
+                yield chunk
 
-    def __iter__(self) -> Iterator[bytes]:
-        request = self._request
-        for chunk in self._inner:
-            request.received += len(chunk)
-            if request.received > request.max_bytes:
-                _stop(request, f"the provider's HTTP body passed the cap of {request.max_bytes} bytes "
-                               f"(MAX_RESPONSE_BYTES); reading stopped at {request.received} bytes")
-            if time.monotonic() > request.deadline:
-                _stop(request, "the provider's HTTP body was still arriving at the try's deadline "
-                               f"({request.received} bytes read)")
-            yield chunk
+        def close(self) -> None:
+            close = getattr(inner, "close", None)
+            if close is not None:
+                close()
 
-    def close(self) -> None:
-        close = getattr(self._inner, "close", None)
-        if close is not None:
-            close()
+    return CappedStream()
 
 
 def _limit_response(response: Any) -> None:
@@ -109,7 +107,7 @@ def _limit_response(response: Any) -> None:
         response.close()
         _stop(request, f"the provider announced an HTTP body of {int(length)} bytes (Content-Length), more than "
                        f"the cap of {request.max_bytes} bytes (MAX_RESPONSE_BYTES); nothing was read")
-    response.stream = _CappedStream(response.stream, request)
+    response.stream = _capped_stream(response.stream, request)
 
 
 def _ask_for_identity(request: Any) -> None:
@@ -135,7 +133,7 @@ def _capped_transport(inner: Any) -> Any:
 
 
 def install(litellm: Any) -> None:
-    """Make LiteLLM's HTTP client and transport honour :func:`limits` (idempotent).
+    """Make LiteLLM's HTTP client and transport honour :func:`run_limited` (idempotent).
 
     A ``client_session`` the user configured keeps working: the hooks are added to it.
     """

@@ -29,7 +29,7 @@ from types import ModuleType
 from typing import Any
 from urllib.parse import urlsplit, urlunsplit
 
-from . import network
+from . import http_limits, network
 from .base import Backend, GenerationRequest, GenerationResponse, TokenUsage
 from ..errors import (
     BackendAuthenticationError, BackendError, BackendResponseError, BackendUnavailable, NetworkBlockedError,
@@ -102,6 +102,9 @@ def _load_litellm() -> ModuleType:
                 ) from None
             raise
         # No "Give Feedback / Get Help" banners or debug prints on errors.
+        # The provider's HTTP body is cut at MAX_RESPONSE_BYTES and the try's deadline while it
+        # is read, before LiteLLM or the SDK parses it (http_limits.py).
+        http_limits.install(litellm)
         litellm.suppress_debug_info = True
         litellm.set_verbose = False
         # Old LiteLLM releases had an SDK-side usage ping behind a boolean flag; newer ones reuse
@@ -221,6 +224,10 @@ class _DeadlinePassed(Exception):
     """One try ran past its total deadline (``timeout_s``)."""
 
 
+class _BodyTooLarge(Exception):
+    """The provider's HTTP body passed ``max_response_bytes`` (or came compressed) while it was read."""
+
+
 class _Transient(Exception):
     """A failure worth retrying; carries the server's requested wait, if any."""
 
@@ -261,6 +268,9 @@ class LiteLLMBackend(Backend):
         temperature: sampling temperature, or ``None`` for the provider default.
         extra_params: further keyword arguments for ``litellm.completion`` (e.g. ``top_p``,
             ``seed``); may not override the ones this backend sets.
+        max_response_bytes: largest HTTP body read from the provider, in bytes (default
+            :data:`~autoctl.backends.http_limits.MAX_RESPONSE_BYTES`, 2 MiB); the body is cut
+            there while it is read, before anything parses it, and the try fails (not retried).
 
     :attr:`name` is ``"litellm:<model>"``; the endpoint and key are not part of it.
 
@@ -281,6 +291,7 @@ class LiteLLMBackend(Backend):
         backoff_s: float = 1.0,
         temperature: float | None = None,
         extra_params: Mapping[str, Any] | None = None,
+        max_response_bytes: int = http_limits.MAX_RESPONSE_BYTES,
     ) -> None:
         if not isinstance(model, str) or not model.strip():
             raise UserInputError("model", f"must be a non-empty LiteLLM model string, got {model!r}.",
@@ -304,6 +315,10 @@ class LiteLLMBackend(Backend):
             raise UserInputError("max_retries", f"must be an integer >= 0, got {max_retries!r}.")
         if not (isinstance(backoff_s, (int, float)) and backoff_s >= 0):
             raise UserInputError("backoff_s", f"must be a number of seconds >= 0, got {backoff_s!r}.")
+        if not (isinstance(max_response_bytes, int) and not isinstance(max_response_bytes, bool)
+                and max_response_bytes >= 1024):
+            raise UserInputError("max_response_bytes", f"must be an integer number of bytes >= 1024, got "
+                                 f"{max_response_bytes!r}.", "leave it at the default (2 MiB) unless answers are larger.")
         extra = dict(extra_params or {})
         clash = sorted(_RESERVED_PARAMS.intersection(extra))
         if clash:
@@ -323,6 +338,7 @@ class LiteLLMBackend(Backend):
         self.backoff_s = float(backoff_s)
         self.temperature = temperature
         self.extra_params = extra
+        self.max_response_bytes = max_response_bytes
         self._api_key = _Secret(api_key) if api_key is not None else None
         self._preflight_done = False
 
@@ -476,6 +492,11 @@ class LiteLLMBackend(Backend):
             except _DeadlinePassed as exc:
                 failures.append(str(exc))
                 raise _Transient(str(exc), None) from None
+            except _BodyTooLarge as exc:  # a hostile or broken provider: asking again costs as much
+                raise BackendResponseError(
+                    f"{self.name}: the provider's answer for task {request.task_name!r} was refused while it was "
+                    f"read (not retried): {clean_text(str(exc), _MAX_ERROR_CHARS)}"
+                ) from None
             except Exception as exc:  # noqa: BLE001 - every failure is classified below
                 blocked = _blocked_cause(exc)
                 if blocked is None and len(network.blocked_attempts()) > blocked_before:
@@ -531,10 +552,13 @@ class LiteLLMBackend(Backend):
         outcome: dict[str, Any] = {}
         done = threading.Event()
         context = contextvars.copy_context()
+        # The same deadline and the body cap hold inside the HTTP client, so the abandoned thread
+        # stops reading too (http_limits.py).
+        limits = http_limits.RequestLimits(max_bytes=self.max_response_bytes, deadline=time.monotonic() + self.timeout_s)
 
         def request() -> None:
             try:
-                outcome["response"] = context.run(litellm.completion, **kwargs)
+                outcome["response"] = context.run(http_limits.run_limited, limits, litellm.completion, **kwargs)
             except BaseException as exc:  # noqa: BLE001 - handed to the caller's thread
                 outcome["error"] = exc
             finally:
@@ -544,6 +568,10 @@ class LiteLLMBackend(Backend):
         if not done.wait(self.timeout_s):
             raise _DeadlinePassed(f"Timeout: no complete answer within the {self.timeout_s:g} s deadline of one "
                                   "try (the server is too slow or trickles its answer)")
+        if limits.exceeded is not None and "response" not in outcome:
+            if limits.deadline_passed:
+                raise _DeadlinePassed(f"Timeout: {limits.exceeded} (deadline {self.timeout_s:g} s)")
+            raise _BodyTooLarge(limits.exceeded)
         if "error" in outcome:
             raise outcome["error"]
         return outcome["response"]

@@ -11,13 +11,14 @@ bypassed and the child ran arbitrary Python (or native code). Two launch modes e
 * new PID, IPC, network (no interfaces), UTS and cgroup namespaces; bubblewrap's init is PID 1
   and exits with the worker, and then the kernel kills everything left in the namespace: nothing
   the module forked outlives the run;
-* a minimal mount view: ``/usr`` (and the ``/lib``/``/bin`` links), the interpreter, the virtual
-  environment and the import roots, all read-only; a fresh ``/proc``; bubblewrap's minimal ``/dev``,
-  read-only; a small private tmpfs as ``/tmp`` and cwd. No host ``/tmp``, ``/run``, ``/home``,
-  ``/etc`` (bar ``ld.so.cache``), no sockets. An interpreter under a root-only (``0700``) folder is
-  reached by covering that folder with a read-only tmpfs in a launcher-private mount namespace;
-* the seccomp filter of :mod:`autoctl.generation.seccomp_filter` (ptrace, mounts, namespaces,
-  keyrings, bpf, io_uring, sockets, SysV IPC, memfd, ``TIOCSTI``, ... refused).
+* a minimal mount view, derived by :mod:`autoctl.generation.mount_view`: the interpreter, its
+  import roots and the shared libraries and loader data they need, file by file, all read-only;
+  a fresh ``/proc``; bubblewrap's minimal ``/dev``, read-only; a small private tmpfs as ``/tmp``
+  and cwd. Nothing else of ``/usr``, no host ``/tmp``, ``/run``, ``/home``, ``/etc`` (bar
+  ``ld.so.cache``), no sockets. An interpreter under a root-only (``0700``) folder is reached by
+  covering that folder with a read-only tmpfs in a launcher-private mount namespace;
+* the seccomp allow list of :mod:`autoctl.generation.seccomp_filter` (anything else EPERM; ptrace,
+  mounts, namespaces, keyrings, bpf, io_uring, sockets, SysV IPC, memfd, ``TIOCSTI``, ... refused).
 
 ``degraded`` (no bubblewrap, or the kernel refuses user namespaces): the pre-existing confinement
 of a forked child (rlimits, scrubbed environment, network and read-only mount namespace and a
@@ -46,6 +47,7 @@ from dataclasses import dataclass
 from functools import lru_cache
 from typing import Any
 
+from .mount_view import bound_paths, import_roots, view_arguments  # noqa: F401  (import_roots: re-exported)
 from .seccomp_filter import DENIED_SYSCALLS, seccomp_program  # noqa: F401  (DENIED_SYSCALLS: re-exported)
 
 __all__ = ["HostSupport", "Launch", "host_support", "measure_child", "prepare_launch", "UNPRIVILEGED_ID"]
@@ -140,12 +142,14 @@ def host_support() -> HostSupport:
     except Exception as error:  # a missing package or libseccomp: say which
         missing.append(f"no seccomp filter: {type(error).__name__}: {error} (pip install pyseccomp; apt-get install libseccomp2)")
     from .cgroups import cgroup_support
-    from .seccomp_filter import SYSV_IPC_SYSCALLS
+    from .seccomp_filter import ALLOWED_SYSCALLS, SYSV_IPC_SYSCALLS
 
     limits = (f"SysV IPC: {'refused by seccomp (' + ', '.join(SYSV_IPC_SYSCALLS[:3]) + ', ...) and ' if seccomp else ''}"
               "a private IPC namespace" if bwrap and user_namespaces else "SysV IPC: a private IPC namespace as root only",
               "/dev: bubblewrap's minimal device set, read-only" if bwrap and user_namespaces else "/dev: the host's",
-              cgroup_support())
+              cgroup_support(),
+              f"seccomp: an allow list of {len(ALLOWED_SYSCALLS)} system calls, any other refused (EPERM)" if seccomp
+              else "seccomp: no filter could be installed")
     return HostSupport(bwrap, user_namespaces, seccomp, tuple(missing), limits)
 
 
@@ -157,44 +161,6 @@ def _switch_user_if_root() -> None:
 
 
 # --- the mount view ------------------------------------------------------------------------------
-
-
-@lru_cache(maxsize=1)
-def import_roots() -> tuple[str, ...]:
-    """Folders the isolated interpreter needs: its prefixes, site-packages and their ``.pth`` paths.
-
-    That is what ``python -I`` puts on ``sys.path`` (an editable install's ``src`` comes from a
-    ``.pth`` file), computed without starting an interpreter; the parent's own ``sys.path``
-    extras (a test runner's folders, the cwd) are deliberately not included.
-    """
-    import site
-
-    candidates = [sys.prefix, sys.base_prefix, sys.exec_prefix, os.path.dirname(os.path.abspath(sys.executable))]
-    for packages in site.getsitepackages():
-        candidates.append(packages)
-        try:
-            names = sorted(name for name in os.listdir(packages) if name.endswith(".pth"))
-        except OSError:
-            continue
-        for name in names:
-            try:
-                with open(os.path.join(packages, name), encoding="utf-8") as file:
-                    lines = [line.strip() for line in file]
-            except (OSError, UnicodeDecodeError):
-                continue
-            candidates += [os.path.join(packages, line) for line in lines
-                           if line and not line.startswith(("#", "import ", "import\t"))]
-    roots: list[str] = []
-    for path in candidates:
-        for variant in (os.path.abspath(path), os.path.realpath(path)):
-            if os.path.isdir(variant) and variant != "/" and not variant.startswith("/usr/"):
-                roots.append(variant)
-    roots.sort(key=len)
-    minimal: list[str] = []
-    for path in roots:
-        if not any(path == kept or path.startswith(kept + "/") for kept in minimal):
-            minimal.append(path)
-    return tuple(minimal)
 
 
 def _closed_ancestor(path: str) -> str | None:
@@ -250,26 +216,20 @@ def prepare_launch(command: Sequence[str], *, result_fd: int, memory_mb: int, cp
 
 def _bwrap_launch(bwrap: str, command: Sequence[str], result_fd: int, memory_mb: int, cpu_s: int, *, with_seccomp: bool) -> Launch:
     as_root = os.geteuid() == 0
-    roots = import_roots()
+    bound = bound_paths()  # the interpreter, its import roots and libraries (mount_view.py)
     # Folders uid 65534 cannot enter (a pyenv under /root): covered in the launcher's own mount
     # namespace by a tmpfs holding only the needed trees, bound back read-only.
     covered: dict[str, list[str]] = {}
     if as_root:
-        for root in roots:
-            closed = _closed_ancestor(root)
-            if closed is not None:
-                covered.setdefault(closed, []).append(root)
+        for path in sorted({p if os.path.isdir(p) else os.path.dirname(p) for p in bound}, key=len):
+            closed = _closed_ancestor(path)
+            if closed is not None and not any(path.startswith(kept + "/") for kept in covered.get(closed, [])):
+                covered.setdefault(closed, []).append(path)
     # Not --as-pid-1: bwrap's own init is PID 1 and the worker PID 2, so kernel signals with a
     # default action (SIGXCPU at the CPU limit) still reach the worker; when the worker exits,
     # init exits and the kernel kills everything left in the namespace.
     argv = [bwrap, "--unshare-all", "--unshare-user", "--disable-userns", "--die-with-parent", "--new-session",
-            "--uid", str(UNPRIVILEGED_ID), "--gid", str(UNPRIVILEGED_ID), "--hostname", "sandbox",
-            "--ro-bind", "/usr", "/usr"]
-    for link in ("/bin", "/sbin", "/lib", "/lib32", "/lib64", "/libx32"):
-        if os.path.islink(link):
-            argv += ["--symlink", os.readlink(link), link]
-        elif os.path.isdir(link):
-            argv += ["--ro-bind", link, link]
+            "--uid", str(UNPRIVILEGED_ID), "--gid", str(UNPRIVILEGED_ID), "--hostname", "sandbox"]
     if os.path.exists("/etc/ld.so.cache"):
         argv += ["--ro-bind", "/etc/ld.so.cache", "/etc/ld.so.cache"]
     # The private /tmp (and /proc, /dev) first: bwrap applies its operations in order, so a root that
@@ -278,8 +238,7 @@ def _bwrap_launch(bwrap: str, command: Sequence[str], result_fd: int, memory_mb:
     # /dev: bubblewrap's minimal device set on a tmpfs, then read-only (the device nodes stay
     # usable): no files, symlinks or /dev/shm growth in host memory outside every rlimit.
     argv += ["--proc", "/proc", "--dev", "/dev", "--remount-ro", "/dev", "--size", str(_TMPFS_BYTES), "--tmpfs", "/tmp"]
-    for root in roots:
-        argv += ["--ro-bind", root, root]
+    argv += view_arguments()
     argv += ["--chdir", "/tmp"]
     info_read, info_write = os.pipe()
     pass_fds = [result_fd, info_write]
