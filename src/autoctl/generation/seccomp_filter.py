@@ -78,6 +78,7 @@ ALLOWED_SYSCALLS = (
     # (python-control imports it in ``ctx.auto_pi``) create and remove entries there. Not symlink,
     # link or mknod. RLIMIT_FSIZE = 0 keeps files empty; their count is the tmpfs's inode limit.
     "mkdir", "mkdirat", "rmdir", "unlink", "unlinkat", "rename", "renameat", "renameat2", "umask",
+    "chmod", "fchmod", "fchmodat",  # a forking worker clears /tmp between jobs, unlocking folders first
     # threads, locks, signals (the CPU limit's SIGXCPU, an error's traceback, bwrap's init)
     "futex", "gettid", "getpid", "getppid", "rt_sigaction", "rt_sigprocmask", "rt_sigreturn", "sigaltstack",
     "getuid", "geteuid", "getgid", "getegid", "getresuid", "getresgid", "getrusage", "times",
@@ -91,11 +92,20 @@ ALLOWED_SYSCALLS = (
     # Signals reach only the sandbox's own PID namespace.
     "clone", "fork", "vfork", "wait4", "waitid", "pipe", "pipe2", "kill", "tgkill", "setpgid", "getpgid",
     "setsid", "getsid",
+    "prctl",  # only the options of _PRCTL_OPTIONS: a forking worker reaps its jobs' orphans
 )
 
 _NAMESPACE_FLAGS = (0x00020000, 0x02000000, 0x04000000, 0x08000000, 0x10000000, 0x20000000, 0x40000000, 0x00000080)
 #: ``ioctl`` requests the worker makes (traced: ``isatty`` on every opened file, the terminal size)
 #: and the close-on-exec pair CPython uses for ``os.set_inheritable``; every other request is refused.
+#: ``prctl`` options allowed (argument 0); every other option is refused. A forking worker makes
+#: itself its jobs' subreaper, makes itself non-dumpable (``PR_SET_DUMPABLE`` only to 0: no way
+#: back) and asks to die with its parent; glibc and CPython name threads and mappings; the rest
+#: only read.
+_PRCTL_OPTIONS = {"PR_SET_PDEATHSIG": 1, "PR_GET_PDEATHSIG": 2, "PR_GET_DUMPABLE": 3, "PR_SET_NAME": 15,
+                  "PR_GET_NAME": 16, "PR_SET_CHILD_SUBREAPER": 36, "PR_GET_CHILD_SUBREAPER": 37,
+                  "PR_SET_NO_NEW_PRIVS": 38, "PR_GET_NO_NEW_PRIVS": 39, "PR_SET_VMA": 0x53564D41}
+_PR_SET_DUMPABLE = 4
 _IOCTL_REQUESTS = {"TCGETS": 0x5401, "TIOCGWINSZ": 0x5413, "FIONREAD": 0x541B, "FIONCLEX": 0x5450, "FIOCLEX": 0x5451}
 
 
@@ -123,6 +133,10 @@ def seccomp_program() -> bytes:
             for flag in _NAMESPACE_FLAGS:
                 mask |= flag
             _add(program, seccomp.ALLOW, name, seccomp.Arg(0, seccomp.MASKED_EQ, mask, 0))
+        elif name == "prctl":
+            for option in _PRCTL_OPTIONS.values():
+                _add(program, seccomp.ALLOW, name, seccomp.Arg(0, seccomp.EQ, option))
+            _add(program, seccomp.ALLOW, name, seccomp.Arg(0, seccomp.EQ, _PR_SET_DUMPABLE), seccomp.Arg(1, seccomp.EQ, 0))
         elif name == "ioctl":  # only the requests traced: never TIOCSTI/TIOCLINUX (typing into a terminal)
             for request in _IOCTL_REQUESTS.values():
                 _add(program, seccomp.ALLOW, name, seccomp.Arg(1, seccomp.MASKED_EQ, 0xFFFFFFFF, request))
