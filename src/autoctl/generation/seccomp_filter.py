@@ -96,8 +96,6 @@ ALLOWED_SYSCALLS = (
 )
 
 _NAMESPACE_FLAGS = (0x00020000, 0x02000000, 0x04000000, 0x08000000, 0x10000000, 0x20000000, 0x40000000, 0x00000080)
-#: ``ioctl`` requests the worker makes (traced: ``isatty`` on every opened file, the terminal size)
-#: and the close-on-exec pair CPython uses for ``os.set_inheritable``; every other request is refused.
 #: ``prctl`` options allowed (argument 0); every other option is refused. A forking worker makes
 #: itself its jobs' subreaper, makes itself non-dumpable (``PR_SET_DUMPABLE`` only to 0: no way
 #: back) and asks to die with its parent; glibc and CPython name threads and mappings; the rest
@@ -106,7 +104,12 @@ _PRCTL_OPTIONS = {"PR_SET_PDEATHSIG": 1, "PR_GET_PDEATHSIG": 2, "PR_GET_DUMPABLE
                   "PR_GET_NAME": 16, "PR_SET_CHILD_SUBREAPER": 36, "PR_GET_CHILD_SUBREAPER": 37,
                   "PR_SET_NO_NEW_PRIVS": 38, "PR_GET_NO_NEW_PRIVS": 39, "PR_SET_VMA": 0x53564D41}
 _PR_SET_DUMPABLE = 4
-_IOCTL_REQUESTS = {"TCGETS": 0x5401, "TIOCGWINSZ": 0x5413, "FIONREAD": 0x541B, "FIONCLEX": 0x5450, "FIOCLEX": 0x5451}
+#: ``ioctl`` requests the worker makes (traced: ``isatty`` on every opened file, the terminal size),
+#: the close-on-exec pair CPython uses for ``os.set_inheritable`` and ``FIONBIO``, its
+#: ``os.set_blocking`` (a forking worker drains a job's pipe without blocking); every other request
+#: is refused.
+_IOCTL_REQUESTS = {"TCGETS": 0x5401, "TIOCGWINSZ": 0x5413, "FIONREAD": 0x541B, "FIONBIO": 0x5421, "FIONCLEX": 0x5450,
+                   "FIOCLEX": 0x5451}
 
 
 def _add(program, action, name: str, *arguments) -> bool:
