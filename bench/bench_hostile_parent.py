@@ -6,7 +6,8 @@ the deadline, nothing hidden or raw in any output) and the figure that shows it:
 
 1. unclosed code fences (6 KB and 1 MB): time in ``strip_code_fence`` (the old regex: 900
    newlines, its cost grows as N^3);
-2. a 50 MB answer, through the real LiteLLM backend and the local OpenAI-compatible server: the
+2. a 50 MB answer (cut at ``MAX_RESPONSE_BYTES`` while read) and a 1.5 MB one (an ``answer``
+   rejection), through the real LiteLLM backend and the local OpenAI-compatible server: the
    parent's peak RSS increase, what the run folder holds, the size of the repair prompt;
 3. a pairing that asks the parent to replay probes over 30 000 s, a scenario of 4e6 s, ``"inf"``,
    ``"nan"``, ``1e308``: rejected before any simulation, with the time it took;
@@ -67,30 +68,44 @@ def _litellm(server: OpenAIServer, **options):
 
 
 def big_answer() -> None:
+    """A 50 MB body is cut at MAX_RESPONSE_BYTES while it is read; a 1.5 MB answer (under that, over
+    MAX_ANSWER_BYTES) is a rejected attempt whose repair prompt quotes at most the answer cap."""
     from autoctl.backends import network
+    from autoctl.backends.http_limits import MAX_RESPONSE_BYTES
     from autoctl.campaign.execution import MemorySampler
-    from autoctl.errors import GenerationError
+    from autoctl.errors import BackendResponseError, GenerationError
     from autoctl.generation.answers import MAX_ANSWER_BYTES
     from autoctl.generation.pipeline import run_design_generation
     from autoctl.plant.adapter import load_plant
     from autoctl.strategies import PairingStrategy
 
     plant = load_plant(MODEL)
-    answer = "x = 1\n" * (50 * 2**20 // 6)
-    with OpenAIServer() as server, network.block_network(allow_loopback=True), tempfile.TemporaryDirectory() as work:
-        server.enqueue(answer, answer)
-        with MemorySampler(interval_s=0.02) as memory:
-            try:
-                run_design_generation(plant, _litellm(server), workdir=work, metadata={},
-                                      strategies=[PairingStrategy().with_budget(max_attempts=2)])
-                contained = False
-            except GenerationError as error:
-                contained = "[answer]" in str(error)
-        stored = sum(p.stat().st_size for p in Path(work).rglob("*") if p.is_file())
-        repair = len(json.dumps(server.chat_requests[1].body).encode())
-    increase = memory.summary()["design_rss_increase_mb"]
-    row("50 MB answer, twice (LiteLLM over HTTP)", 2, contained and stored < MAX_ANSWER_BYTES and repair < 2 * MAX_ANSWER_BYTES,
-        f"parent RSS +{increase:.0f} MiB peak; {stored} bytes in the work folder; repair request {repair / 1024:.0f} KiB")
+    from autoctl.backends.litellm_backend import _load_litellm
+
+    _load_litellm()  # its import (~200 MiB) is not what an answer costs: outside the measured window
+    for size, label in ((50 * 2**20, "50 MB body"), (3 * MAX_RESPONSE_BYTES // 4, "1.5 MB answer, twice")):
+        # The 50 MB body is generated while it is sent, without a Content-Length (so only counting
+        # stops it), so that the server (in this process) holds none of it: the RSS is the client's.
+        answer = Reply.oversize(size, announce_length=False) if size > MAX_RESPONSE_BYTES else "x = 1\n" * (size // 6)
+        with OpenAIServer() as server, network.block_network(allow_loopback=True), tempfile.TemporaryDirectory() as work:
+            server.enqueue(answer, answer)
+            with MemorySampler(interval_s=0.02) as memory:
+                try:
+                    run_design_generation(plant, _litellm(server), workdir=work, metadata={},
+                                          strategies=[PairingStrategy().with_budget(max_attempts=2)])
+                    contained = False
+                except BackendResponseError as error:  # the body: cut while read, the design stops
+                    contained = size > MAX_RESPONSE_BYTES and "MAX_RESPONSE_BYTES" in str(error)
+                except GenerationError as error:  # the answer: rejected, repaired, rejected again
+                    contained = size <= MAX_RESPONSE_BYTES and "[answer]" in str(error)
+            stored = sum(p.stat().st_size for p in Path(work).rglob("*") if p.is_file())
+            requests = server.chat_requests
+            repair = len(json.dumps(requests[1].body).encode()) if len(requests) > 1 else 0
+        increase = memory.summary()["design_rss_increase_mb"]
+        row(f"{label} (LiteLLM over HTTP)", 2 if len(requests) > 1 else 1,
+            contained and stored < MAX_ANSWER_BYTES and repair < 2 * MAX_ANSWER_BYTES,
+            f"parent RSS +{increase:.0f} MiB peak; {stored} bytes in the work folder; "
+            + (f"repair request {repair / 1024:.0f} KiB" if repair else f"{len(requests)} request, not retried"))
 
 
 def hostile_results() -> None:
