@@ -115,7 +115,8 @@ def test_child_is_never_uid_zero_and_has_no_capabilities():
     )
     assert report["uid"] != 0 and report["euid"] != 0
     assert report["cap"] == "0000000000000000"
-    assert report["pid"] == 2  # PID 2 under bubblewrap's init: a namespace of its own
+    # PID 3: the job's child, forked by the worker (PID 2 under bubblewrap's init): a namespace of its own
+    assert report["pid"] == 3
 
 
 # --- the attacks of issue 9 ---------------------------------------------------------------------

@@ -25,7 +25,7 @@ import pytest
 
 from autoctl.errors import ArtifactRejected, UserInputError
 from autoctl.generation import _sandbox_worker as worker
-from autoctl.generation import sandbox
+from autoctl.generation import sandbox, sandbox_process
 from autoctl.generation.sandbox import SandboxLimits, SandboxOutcome, SandboxUnavailable, run_in_sandbox
 
 FAST = SandboxLimits(timeout_s=10.0, memory_mb=512, max_result_bytes=100_000)
@@ -143,7 +143,7 @@ def test_timeout_kills_the_worker(monkeypatch):
         started.append(process)
         return process
 
-    monkeypatch.setattr(sandbox.subprocess, "Popen", recording_popen)
+    monkeypatch.setattr(subprocess, "Popen", recording_popen)
     begin = time.monotonic()
     error = rejected("def select_pairing(plant):\n    while True:\n        pass\n", limits=SandboxLimits(timeout_s=2.0, memory_mb=512))
     assert error.stage == "timeout"
@@ -182,7 +182,7 @@ def test_policy_is_rechecked_before_anything_starts(monkeypatch):
     def no_process(*args, **kwargs):
         raise AssertionError("a rejected module must not start a process")
 
-    monkeypatch.setattr(sandbox.subprocess, "Popen", no_process)
+    monkeypatch.setattr(subprocess, "Popen", no_process)
     assert rejected("import os\ndef select_pairing(plant):\n    return 1\n").stage == "policy"
 
 
@@ -208,7 +208,7 @@ def test_start_up_does_not_count_against_the_module_timeout(monkeypatch):
         time.sleep(1.5)
         return real_popen(*args, **kwargs)
 
-    monkeypatch.setattr(sandbox.subprocess, "Popen", slow_popen)
+    monkeypatch.setattr(subprocess, "Popen", slow_popen)
     source = "import time\n\ndef select_pairing(ctx):\n    time.sleep(0.8)\n    return {}\n"
     outcome = sandbox.run_unrestricted_in_sandbox(source, entry="select_pairing", limits=SandboxLimits(timeout_s=1.0))
     assert outcome.result == {}
@@ -224,10 +224,10 @@ def test_default_cpu_limit_follows_the_timeout():
 PROBE_LIMITS = SandboxLimits(timeout_s=10.0, memory_mb=512)
 
 
-def probe(code: str, limits: SandboxLimits = PROBE_LIMITS) -> sandbox._RawRun:
+def probe(code: str, limits: SandboxLimits = PROBE_LIMITS) -> sandbox_process._RawRun:
     """Run plain Python in a process confined exactly like the worker; it reports on fd argv[1]."""
     program = "import json, os, sys\nreport = lambda value: os.write(int(sys.argv[1]), json.dumps(value).encode())\n" + textwrap.dedent(code)
-    return sandbox._launch(lambda fd: [sys.executable, "-I", "-B", "-c", program, str(fd)], b"", limits)
+    return sandbox_process._launch(lambda fd: [sys.executable, "-I", "-B", "-c", program, str(fd)], b"", limits)
 
 
 def probe_report(code: str) -> object:

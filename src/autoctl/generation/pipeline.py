@@ -36,7 +36,7 @@ from . import prompts
 from .answers import check_answer, quoted_answer, strip_code_fence
 from .cache import ArtifactCache, cache_key
 from .policy import check_policy
-from .sandbox import MAX_REASON_CHARS, SandboxLimits, run_in_sandbox
+from .sandbox import MAX_REASON_CHARS, SandboxLimits, SandboxWorker
 
 __all__ = ["AttemptRecord", "GenerationOutcome", "run_design_generation", "strip_code_fence"]
 
@@ -71,6 +71,12 @@ class AttemptRecord:
     transient_errors: list[str] = field(default_factory=list)
     #: The sandbox confinement the parent measured for this attempt's run (None: not run).
     isolation: list[str] | None = None
+    #: Seconds this attempt waited for the design's sandbox worker to start and load the plant
+    #: (0 when a running worker served it), seconds of the sandboxed job itself, and which of the
+    #: design's workers ran it (1 for the first; a later one after a timeout or crash). None: not run.
+    sandbox_startup_s: float | None = None
+    sandbox_job_s: float | None = None
+    sandbox_worker: int | None = None
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -168,21 +174,27 @@ def run_design_generation(
         # The template backend's modules are the library's own text: they may run under whatever
         # confinement the host offers (the evidence records which).
         limits = replace(limits, require_full_isolation=False)
-    run = _GenerationRun(plant, backend, Path(workdir), dict(metadata), options,
-                         ArtifactCache(cache_dir) if cache_dir is not None else None, limits, on_attempt,
-                         {"plant_path": plant.source_path, "dt_control_s": options.dt_control_s,
-                          "rk4_substeps": options.rk4_substeps,
-                          "solve_steady_state": solve_steady_state, "plant_description": describe_plant(plant),
-                          # the goals reach the strategy code as ctx.design_goals (the prompt has them too)
-                          "design_goals": metadata.get("design_goals")},
-                         on_request=on_request)
-    if results is not None:
-        run.results = results
-    for strategy in merge_strategies(default_strategies(), strategies):
-        if strategy.hand_written:
-            run.hand_written(strategy)
-        elif not run.from_cache(strategy):
-            run.generate(strategy)
+    context_spec = {"plant_path": plant.source_path, "dt_control_s": options.dt_control_s,
+                    "rk4_substeps": options.rk4_substeps,
+                    "solve_steady_state": solve_steady_state, "plant_description": describe_plant(plant),
+                    # the goals reach the strategy code as ctx.design_goals (the prompt has them too)
+                    "design_goals": metadata.get("design_goals")}
+    chosen = merge_strategies(default_strategies(), strategies)
+    # One sandbox worker for every generated strategy, repair and re-validation of the design,
+    # started now so that its interpreter imports while prompts are rendered and the backend answers.
+    with SandboxWorker(context_spec, limits) as worker:
+        if any(not strategy.hand_written for strategy in chosen):
+            worker.start()
+        run = _GenerationRun(plant, backend, Path(workdir), dict(metadata), options,
+                             ArtifactCache(cache_dir) if cache_dir is not None else None, limits, on_attempt,
+                             context_spec, worker, on_request=on_request)
+        if results is not None:
+            run.results = results
+        for strategy in chosen:
+            if strategy.hand_written:
+                run.hand_written(strategy)
+            elif not run.from_cache(strategy):
+                run.generate(strategy)
     return GenerationOutcome(results=run.results, attempts=run.attempts, modules=run.modules,
                              module_hashes=dict(run.hashes), prompt_hashes=run.prompt_hashes)
 
@@ -191,11 +203,12 @@ class _GenerationRun:
     """The state of one :func:`run_design_generation` call: results so far, records, cache."""
 
     def __init__(self, plant, backend, workdir, metadata, options, cache, limits, on_attempt, context_spec,
-                 on_request=None):
+                 worker: SandboxWorker, on_request=None):
         self.plant, self.backend, self.workdir, self.metadata = plant, backend, workdir, metadata
         self.options, self.cache, self.limits, self.on_attempt = options, cache, limits, on_attempt
         self.on_request = on_request
         self.context_spec = context_spec
+        self.worker = worker
         self.results: dict[str, Any] = {}
         self.sources: dict[str, str] = {}  # validated generated module text by strategy name
         self.hashes: dict[str, str] = {}  # module (or hand-written source) hash by strategy name
@@ -203,6 +216,13 @@ class _GenerationRun:
         self.modules: dict[str, str] = {}
         self.prompt_hashes: dict[str, str] = {}
         self.system = prompts.system_prompt()
+
+    def stamp(self, rec: AttemptRecord) -> AttemptRecord:
+        """``rec`` with the timing of the sandboxed job just run for it (left as is when none ran)."""
+        timing, self.worker.last_timing = self.worker.last_timing, None  # one job, one record
+        if timing is not None:
+            rec.sandbox_startup_s, rec.sandbox_job_s, rec.sandbox_worker = timing.startup_s, timing.job_s, timing.worker
+        return rec
 
     def record(self, rec: AttemptRecord) -> None:
         self.attempts.append(rec)
@@ -221,10 +241,10 @@ class _GenerationRun:
     def validate(self, strategy: Strategy, source: str):
         """Static policy, the sandbox, then the strategy's own validation; ArtifactRejected on failure."""
         task, upstream = strategy.task, self.upstream(strategy)
+        self.worker.last_timing = None
         check_policy(source, filename=task.target_module, required_exports=task.exports)
-        outcome = run_in_sandbox(source, entry=task.entry, context_spec=self.context_spec,
-                                 args={k: _as_json(v) for k, v in upstream.items()}, limits=self.limits,
-                                 filename=task.target_module)
+        outcome = self.worker.run(source, entry=task.entry, args={k: _as_json(v) for k, v in upstream.items()},
+                                  filename=task.target_module)
         try:
             value = strategy.validate(outcome.result, self.plant, upstream, self.options)
         except _CHECK_FAILURES as exc:
@@ -283,8 +303,9 @@ class _GenerationRun:
         try:
             value, isolation = self.validate(strategy, cached["source"])
         except ArtifactRejected as exc:
-            self.record(AttemptRecord(strategy.name, 0, self.backend.name, None, prompt_hash, None, None, False,
-                                      exc.stage, f"cached artifact failed re-validation: {exc.reason}", cached=True))
+            self.record(self.stamp(AttemptRecord(strategy.name, 0, self.backend.name, None, prompt_hash, None, None,
+                                                 False, exc.stage, f"cached artifact failed re-validation: {exc.reason}",
+                                                 cached=True)))
             return False
         atomic_write_text(target, cached["source"])
         original = [AttemptRecord.from_dict(a) for a in cached.get("attempts") or []]
@@ -293,14 +314,16 @@ class _GenerationRun:
             # cached: the accounting of a design does not vanish on a rerun.
             for rec in original:
                 rec.cached = True
+            # The last one holds this run's re-validation: where, how confined, how long.
             original[-1].module_path, original[-1].isolation = str(target), isolation
+            self.stamp(original[-1])
             for rec in original:
                 self.record(rec)
         else:  # an entry written before attempts were cached
-            self.record(AttemptRecord(strategy.name, 0, self.backend.name, cached.get("model"), prompt_hash,
-                                      prompts.sha256_text(cached["source"]), None, True,
-                                      validation_time_s=time.perf_counter() - t0, cached=True,
-                                      module_path=str(target), isolation=isolation))
+            self.record(self.stamp(AttemptRecord(strategy.name, 0, self.backend.name, cached.get("model"), prompt_hash,
+                                                 prompts.sha256_text(cached["source"]), None, True,
+                                                 validation_time_s=time.perf_counter() - t0, cached=True,
+                                                 module_path=str(target), isolation=isolation)))
         self.accept(strategy, value, cached["source"], target)
         return True
 
@@ -320,7 +343,7 @@ class _GenerationRun:
         # before it reaches the evidence, the report or the repair prompt.
         rec.error_stage, rec.error_reason = exc.stage, clean_text(exc.reason, MAX_REASON_CHARS)
         rec.validation_time_s = validation_time_s
-        self.record(rec)
+        self.record(self.stamp(rec))
 
     def generate(self, strategy: Strategy) -> None:
         """Ask the backend, validate, repair; up to the task's attempt budget."""
@@ -384,7 +407,7 @@ class _GenerationRun:
             rec.ok, rec.validation_time_s = True, time.perf_counter() - t0
             atomic_write_text(target, source)
             rec.module_path = str(target)
-            self.record(rec)
+            self.record(self.stamp(rec))
             self.accept(strategy, value, source, target)
             if self.cache is not None:
                 task_attempts = [a.as_dict() for a in self.attempts if a.task == task.name and not a.cached]

@@ -1,17 +1,23 @@
-"""Parent side of the sandbox: run one generated module in a separate, confined process.
+"""Parent side of the sandbox: run generated modules in a separate, confined process.
 
-:func:`run_in_sandbox` is the only way autoctl executes generated code. It
+:class:`SandboxWorker` (and :func:`run_in_sandbox`, one job on a fresh worker) is the only way
+autoctl executes generated code. For each job it
 
 1. re-runs :func:`~autoctl.generation.policy.check_policy` (defense in depth: callers may forget);
-2. starts ``python -I -B -m autoctl.generation._sandbox_worker`` confined by the operating-system
-   layer of :mod:`autoctl.generation.isolation` (bubblewrap: unprivileged uid, PID/IPC/network/
-   mount namespaces, a minimal read-only file view, seccomp; rlimits; a scrubbed environment);
-3. waits for the worker's ``ready`` line, *measures* the child's confinement from ``/proc`` (the
-   child reports nothing about itself), and only then sends the job on stdin;
-4. reads exactly one answer on a dedicated pipe (never stdout, which the module may print to),
-   with a strict, bounded parser, and keeps only the tails of stdout/stderr;
-5. kills the child on timeout, and classifies every failure as an
-   :class:`~autoctl.errors.ArtifactRejected` with a stage the repair loop understands.
+2. uses, or starts, ``python -I -B -m autoctl.generation._sandbox_worker`` confined by the
+   operating-system layer of :mod:`autoctl.generation.isolation` (bubblewrap: unprivileged uid,
+   PID/IPC/network/mount namespaces, a minimal read-only file view, seccomp; rlimits; a scrubbed
+   environment). A new worker's ``ready`` line comes before any generated code exists in it; the
+   parent then *measures* its confinement from ``/proc`` (the child reports nothing about itself)
+   and sends the plant (:mod:`autoctl.generation.sandbox_process`);
+3. sends the job; the worker runs it in a fresh forked child of itself (pre-imported, plant
+   loaded), so no state of one job's code reaches the next, and then removes whatever the job left
+   in the sandbox (processes, files) before it reports the job's end (``_sandbox_worker._JobServer``);
+4. reads the job's answer on a dedicated pipe (never stdout, which the module may print to), with a
+   strict, bounded parser, and keeps only the tails of stdout/stderr;
+5. kills the worker on timeout, crash, protocol violation or an oversize answer (the next job
+   starts a new one), and classifies every failure as an :class:`~autoctl.errors.ArtifactRejected`
+   with a stage the repair loop understands.
 
 Failures that are *not* the module's fault (the worker cannot start, the plant cannot be loaded,
 the host cannot confine the child as required) raise :class:`SandboxUnavailable` instead, so that
@@ -24,16 +30,10 @@ from __future__ import annotations
 
 import json
 import math
-import os
 import re
-import selectors
-import shutil
 import signal
-import subprocess
-import sys
-import tempfile
 import time
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -42,24 +42,23 @@ from ..errors import ArtifactRejected, SandboxUnavailable, UserInputError
 from ..text_safety import clean_text
 from . import isolation
 from .policy import check_policy
+from .sandbox_process import CHANNEL_SLACK_BYTES, WorkerProcess, _RawRun, describe_status
 
-__all__ = ["SandboxLimits", "SandboxOutcome", "SandboxUnavailable", "outward_text", "run_in_sandbox"]
+__all__ = ["SandboxLimits", "SandboxOutcome", "SandboxUnavailable", "SandboxWorker", "outward_text", "run_in_sandbox"]
 
-WORKER_MODULE = "autoctl.generation._sandbox_worker"
 UNPRIVILEGED_ID = isolation.UNPRIVILEGED_ID
 
-# Bytes kept per output stream. Large enough for a traceback, small enough to store as evidence.
-_STDERR_TAIL_BYTES = 4000
-# Allowance on top of max_result_bytes on the result channel (the envelope and JSON escaping).
-_CHANNEL_SLACK_BYTES = 64 * 1024
 #: Nesting depth a result may have (a controller spec is ~6 deep).
 MAX_RESULT_DEPTH = 64
 #: Characters of one string in a result, and of a rejection reason, that leave the sandbox.
 MAX_RESULT_STRING_CHARS = 4000
 MAX_REASON_CHARS = 3000
-_READY = b'{"event":"ready"}'
 _LOADED = b'{"event":"loaded"}'
 _STAGES = {"syntax", "policy", "exports", "sandbox", "timeout", "memory", "result"}
+# Rejections after which the worker that ran the job may serve the next one: the job's own child
+# caught the fault and answered by the protocol. Anything else (a timeout, a memory bomb, a broken
+# or oversize answer, a crash) retires the worker.
+_WORKER_SURVIVES = {"syntax", "policy", "exports", "sandbox"}
 
 
 @dataclass(frozen=True)
@@ -142,7 +141,7 @@ def run_in_sandbox(
     limits: SandboxLimits = SandboxLimits(),
     filename: str = "generated_module.py",
 ) -> SandboxOutcome:
-    """Run ``entry(context, **args)`` from a generated module in a confined child process.
+    """Run ``entry(context, **args)`` from a generated module on a fresh :class:`SandboxWorker`.
 
     Args:
         source: the generated module's text.
@@ -172,10 +171,9 @@ def run_in_sandbox(
         >>> outcome.result
         {'k': 42}
     """
-    check_policy(source, filename=filename, required_exports=[entry])
-    job = _encode_job(source, filename, entry, context_spec, dict(args or {}), limits, unrestricted=False)
-    raw = _launch(_worker_command, job, limits, handshake=True)
-    return _interpret(raw, limits, filename)
+    check_policy(source, filename=filename, required_exports=[entry])  # before any process starts
+    with SandboxWorker(context_spec, limits) as worker:
+        return worker.run(source, entry=entry, args=args, filename=filename)
 
 
 def run_unrestricted_in_sandbox(source: str, *, entry: str, limits: SandboxLimits = SandboxLimits(),
@@ -186,22 +184,109 @@ def run_unrestricted_in_sandbox(source: str, *, entry: str, limits: SandboxLimit
     ``open``, ``os``, ``ctypes``. Everything else (launch, confinement, channel, parsing) is the
     production path. Never called by the library.
     """
-    job = _encode_job(source, "unrestricted_probe.py", entry, context_spec or {}, {}, limits, unrestricted=True)
-    raw = _launch(_worker_command, job, limits, handshake=True)
-    return _interpret(raw, limits, "unrestricted_probe.py")
+    with SandboxWorker(context_spec or {}, limits) as worker:
+        return worker._run_job(source, "unrestricted_probe.py", entry, {}, unrestricted=True)
 
 
-def _worker_command(result_fd: int) -> list[str]:
-    return [sys.executable, "-I", "-B", "-m", WORKER_MODULE, "--result-fd", str(result_fd)]
+@dataclass(frozen=True)
+class JobTiming:
+    """Where one job's time went, for the evidence: ``startup_s`` is what this job waited for a
+    worker to start and load the plant (0 when a running one served it), ``job_s`` the job itself
+    (sending it, the forked child's run, the answer); ``worker`` numbers the design's workers (1, 2, ...)."""
+
+    startup_s: float
+    job_s: float
+    worker: int
+
+
+class SandboxWorker:
+    """One sandboxed worker serving every job of a design (strategies, repairs, re-validations).
+
+    ``start()`` launches it early (the interpreter imports while the caller does other work); the
+    first job waits for its ``ready``, measures it and sends the plant. Each job then runs in a
+    fresh forked child of the pre-imported worker (isolation per job, no import cost). A job that
+    times out, crashes, breaks the protocol, answers too much or leaves something the worker could
+    not remove retires the worker; the next job starts a new one. Where the host gives no private
+    PID namespace (the degraded launcher) nothing can guarantee that a job's processes are gone, so
+    every job gets a worker of its own, as before.
+
+    Use as a context manager, or call :meth:`close`.
+    """
+
+    def __init__(self, context_spec: Mapping[str, Any], limits: SandboxLimits = SandboxLimits()) -> None:
+        self.limits = limits
+        self._plant = _plant_description(context_spec)
+        self._process: WorkerProcess | None = None
+        self._prepared = False
+        self.workers_started = 0
+        self.last_timing: JobTiming | None = None
+
+    def __enter__(self) -> SandboxWorker:
+        return self
+
+    def __exit__(self, *_exc: Any) -> None:
+        self.close()
+
+    def start(self) -> None:
+        """Launch a worker if none is running (returns at once; its imports proceed on their own)."""
+        if self._process is None:
+            self._process = WorkerProcess(self.limits)
+            self._prepared = False
+            self.workers_started += 1
+
+    def close(self) -> None:
+        if self._process is not None:
+            self._process.close()
+            self._process = None
+
+    def run(self, source: str, *, entry: str, args: Mapping[str, Any] | None = None,
+            filename: str = "generated_module.py") -> SandboxOutcome:
+        """Run ``entry(context, **args)`` of ``source`` in a forked child of the worker (see :func:`run_in_sandbox`)."""
+        check_policy(source, filename=filename, required_exports=[entry])
+        return self._run_job(source, filename, entry, dict(args or {}), unrestricted=False)
+
+    def _ready(self) -> tuple[WorkerProcess, float]:
+        """The worker, ready and measured with the plant loaded; and how long this call waited for it."""
+        began = time.monotonic()
+        self.start()
+        process = self._process
+        assert process is not None
+        if not self._prepared:
+            try:
+                process.wait_ready()
+                process.load_plant(self._plant)
+            except BaseException:
+                self.close()
+                raise
+            self._prepared = True
+        return process, time.monotonic() - began
+
+    def _run_job(self, source: str, filename: str, entry: str, args: dict[str, Any], *,
+                 unrestricted: bool) -> SandboxOutcome:
+        job = _encode_job(source, filename, entry, args, self.limits, unrestricted=unrestricted)
+        process, waited = self._ready()
+        raw = process.run_job(job, channel_cap=_channel_cap(self.limits))
+        self.last_timing = JobTiming(startup_s=waited, job_s=raw.wall_time_s, worker=self.workers_started)
+        if process.lost:
+            self._process = None  # run_job has killed it; the next job starts another
+        try:
+            outcome = _interpret(raw, self.limits, filename)
+        except ArtifactRejected as rejection:
+            if rejection.stage not in _WORKER_SURVIVES:
+                self.close()
+            raise
+        return outcome
+
+
+def _channel_cap(limits: SandboxLimits) -> int:
+    return 2 * limits.max_result_bytes + CHANNEL_SLACK_BYTES
 
 
 # --- job ----------------------------------------------------------------------------------------
 
 
-def _encode_job(
-    source: str, filename: str, entry: str, context_spec: Mapping[str, Any], args: dict[str, Any],
-    limits: SandboxLimits, *, unrestricted: bool,
-) -> bytes:
+def _encode_job(source: str, filename: str, entry: str, args: dict[str, Any], limits: SandboxLimits, *,
+                unrestricted: bool) -> bytes:
     for key in args:
         if not (isinstance(key, str) and key.isidentifier()):
             raise UserInputError("args", f"keyword {key!r} is not a valid Python identifier")
@@ -209,9 +294,10 @@ def _encode_job(
         "source": source,
         "filename": filename,
         "entry": entry,
-        "plant": _plant_description(context_spec),
         "args": args,
         "max_result_bytes": limits.max_result_bytes,
+        "cpu_s": limits.effective_cpu_s,
+        "channel_cap": _channel_cap(limits),
         "unrestricted": unrestricted,
     }
     try:
@@ -230,6 +316,10 @@ def _plant_description(context_spec: Mapping[str, Any]) -> dict[str, Any] | None
     if unknown or "plant_path" not in spec:
         raise UserInputError("context_spec", f"unknown or missing keys: {unknown or ['plant_path']}",
                              "pass {'plant_path', 'plant_description', 'dt_control_s', 'solve_steady_state', 'design_goals'}.")
+    try:
+        json.dumps(spec.get("design_goals"), allow_nan=False)
+    except (TypeError, ValueError) as error:
+        raise UserInputError("context_spec/design_goals", f"must be finite JSON data to cross into the sandbox: {error}") from None
     if spec.get("plant_description") is not None:
         # The contract as data (autoctl.plant.description): the model file is not executed again.
         return {"description": spec["plant_description"], "dt_control_s": float(spec.get("dt_control_s", 0.25)),
@@ -247,271 +337,6 @@ def _plant_description(context_spec: Mapping[str, Any]) -> dict[str, Any] | None
         "solve_steady_state": bool(spec.get("solve_steady_state", False)),
         "design_goals": spec.get("design_goals"),
     }
-
-
-# --- launching ----------------------------------------------------------------------------------
-
-
-@dataclass
-class _RawRun:
-    """What came back from one child process, before interpretation."""
-
-    returncode: int | None
-    timed_out: bool
-    channel: bytes
-    channel_overflow: bool
-    stdout_tail: str
-    stderr_tail: str
-    wall_time_s: float
-    isolation: tuple[str, ...] = ()
-
-
-class _Tail:
-    """The last ``limit`` bytes of a stream, and how many bytes were dropped before them."""
-
-    def __init__(self, limit: int) -> None:
-        self.limit = limit
-        self.buffer = bytearray()
-        self.dropped = 0
-
-    def add(self, data: bytes) -> None:
-        self.buffer += data
-        excess = len(self.buffer) - self.limit
-        if excess > 0:
-            del self.buffer[:excess]
-            self.dropped += excess
-
-    def text(self) -> str:
-        text = outward_text(self.buffer.decode("utf-8", errors="replace"), self.limit)
-        return f"[... {self.dropped} bytes truncated ...]\n{text}" if self.dropped else text
-
-
-def _child_environment(home: str) -> dict[str, str]:
-    """Only what an interpreter needs; nothing of the parent's (API keys, tokens) is inherited."""
-    return {
-        "PATH": "/usr/local/bin:/usr/bin:/bin",
-        "HOME": home,
-        "TMPDIR": home,
-        "LANG": "C.UTF-8",
-        "LC_ALL": "C.UTF-8",
-        # litellm would otherwise fetch its cost map from the network if anything imported it.
-        "LITELLM_LOCAL_MODEL_COST_MAP": "True",
-        # One thread per BLAS: predictable CPU use, and threads count against RLIMIT_NPROC.
-        "OMP_NUM_THREADS": "1",
-        "OPENBLAS_NUM_THREADS": "1",
-        "MKL_NUM_THREADS": "1",
-    }
-
-
-def _launch(build_command: Callable[[int], Sequence[str]], stdin_data: bytes, limits: SandboxLimits,
-            *, handshake: bool = False) -> _RawRun:
-    """Start a confined child, feed it ``stdin_data``, collect its channel and output tails.
-
-    ``build_command`` receives the child's fd number of the result channel. With ``handshake``
-    (the worker), stdin is sent only after the child's first channel line, once the parent has
-    measured the child; probes in tests report without one.
-    """
-    read_fd, write_fd = os.pipe()
-    workdir = None
-    launch = None
-    try:
-        launch = isolation.prepare_launch(list(build_command(write_fd)), result_fd=write_fd,
-                                          memory_mb=limits.memory_mb, cpu_s=limits.effective_cpu_s)
-        if launch.mode == "degraded":
-            # Without a mount namespace of its own the child gets an empty directory it cannot write.
-            workdir = tempfile.mkdtemp(prefix="autoctl-sandbox-")
-            os.chmod(workdir, 0o500)
-        home = workdir or "/tmp"
-        started = time.monotonic()
-        try:
-            process = subprocess.Popen(
-                launch.argv,
-                stdin=subprocess.PIPE,
-                stdout=subprocess.PIPE,
-                stderr=subprocess.PIPE,
-                cwd=workdir or "/",
-                env=_child_environment(home),
-                start_new_session=True,
-                pass_fds=launch.pass_fds,
-                preexec_fn=launch.preexec,
-            )
-        except (OSError, subprocess.SubprocessError) as error:
-            raise SandboxUnavailable(f"could not start the sandbox worker: {type(error).__name__}: {error}") from None
-        os.close(write_fd)
-        write_fd = -1
-        for fd in launch.close_after_start:
-            os.close(fd)
-        launch.close_after_start = []
-        child = _Child(process, launch)
-        try:
-            return _communicate(child, read_fd, stdin_data, limits, started, handshake)
-        finally:
-            child.kill()
-    finally:
-        os.close(read_fd)
-        if write_fd >= 0:
-            os.close(write_fd)
-        if launch is not None:
-            for fd in launch.close_after_start:
-                os.close(fd)
-            if launch.info_fd is not None:
-                os.close(launch.info_fd)
-        if workdir is not None:
-            os.chmod(workdir, 0o700)
-            shutil.rmtree(workdir, ignore_errors=True)
-
-
-class _Child:
-    """The launcher process and, once known, PID 1 of the child's namespace (bwrap's init)."""
-
-    def __init__(self, process: subprocess.Popen, launch: isolation.Launch) -> None:
-        self.process = process
-        self.launch = launch
-        self.info: dict[str, Any] | None = None
-
-    def measure(self) -> tuple[str, ...]:
-        if self.info is None:
-            self.info = isolation.read_info(self.launch.info_fd, timeout_s=2.0)
-        pid = self.info.get("child-pid") if self.launch.info_fd is not None else self.process.pid
-        if isinstance(pid, int) and self.launch.info_fd is not None:
-            pid = isolation.child_of(pid) or pid  # the worker itself, not bwrap's init
-        if not isinstance(pid, int):
-            return (f"launcher: {self.launch.mode}", "status: not measurable (no child pid from bubblewrap)")
-        return isolation.measure_child(pid, self.launch.mode, self.info)
-
-    def kill(self) -> None:
-        """SIGKILL the confined PID 1 (its namespace dies with it) and the launcher's session."""
-        if self.info is None and self.launch.info_fd is not None:
-            self.info = isolation.read_info(self.launch.info_fd, timeout_s=0.0)
-        inner = (self.info or {}).get("child-pid")
-        for kill, target in ((os.kill, inner), (os.killpg, self.process.pid)):
-            if isinstance(target, int) and target > 1:
-                try:
-                    kill(target, signal.SIGKILL)
-                except (ProcessLookupError, PermissionError):
-                    pass
-        self.process.wait()
-        for stream in (self.process.stdout, self.process.stderr, self.process.stdin):
-            if stream is not None:
-                stream.close()
-
-
-def _communicate(child: _Child, channel_fd: int, stdin_data: bytes, limits: SandboxLimits, started: float,
-                 handshake: bool) -> _RawRun:
-    """Pump stdin, stdout, stderr and the channel until the child is done or the deadline passes."""
-    process = child.process
-    # Until the worker is ready only the start-up allowance runs; the module's own clock starts then.
-    deadline = started + (limits.startup_timeout_s if handshake else limits.startup_timeout_s + limits.timeout_s)
-    stdout = _Tail(max(limits.stdout_tail_chars * 4, 1))  # UTF-8: up to 4 bytes per character
-    stderr = _Tail(_STDERR_TAIL_BYTES)
-    channel = bytearray()
-    channel_cap = 2 * limits.max_result_bytes + _CHANNEL_SLACK_BYTES
-    overflow = timed_out = False
-    pending = memoryview(stdin_data)
-    facts: tuple[str, ...] = ()
-    assert process.stdin and process.stdout and process.stderr
-    sinks = {process.stdout.fileno(): stdout.add, process.stderr.fileno(): stderr.add, channel_fd: channel.extend}
-
-    with selectors.DefaultSelector() as selector:
-        for fd in sinks:
-            os.set_blocking(fd, False)
-            selector.register(fd, selectors.EVENT_READ)
-        stdin_fd = process.stdin.fileno()
-        os.set_blocking(stdin_fd, False)
-        if not handshake:
-            facts = child.measure()
-            selector.register(stdin_fd, selectors.EVENT_WRITE)
-        while sinks or pending is not None:
-            remaining = deadline - time.monotonic()
-            if remaining <= 0:
-                timed_out = True
-                break
-            for key, _ in selector.select(timeout=remaining):
-                fd = key.fd
-                if fd == stdin_fd:
-                    try:
-                        written = os.write(fd, pending[:65536])
-                        pending = pending[written:]
-                    except BrokenPipeError:
-                        pending = memoryview(b"")  # the child died before reading; its exit says why
-                    if not pending:
-                        selector.unregister(fd)
-                        process.stdin.close()
-                        pending = None
-                    continue
-                data = os.read(fd, 65536)
-                if not data:
-                    selector.unregister(fd)
-                    del sinks[fd]
-                    if fd == channel_fd and handshake and not facts:
-                        pending = None  # the worker died before it was ready: no job to send
-                        process.stdin.close()
-                    continue
-                sinks[fd](data)
-                if fd == channel_fd and handshake and not facts and b"\n" in channel:
-                    # The worker is ready and blocks on stdin: no generated code has run yet.
-                    facts = child.measure()
-                    deadline = time.monotonic() + limits.timeout_s
-                    if limits.require_full_isolation and not isolation.isolation_is_full(facts):
-                        raise SandboxUnavailable(_weak_isolation_message(facts))
-                    selector.register(stdin_fd, selectors.EVENT_WRITE)
-                if fd == channel_fd and len(channel) > channel_cap:
-                    overflow = True
-                    break
-            if overflow:
-                break
-    if pending is not None and not process.stdin.closed:
-        process.stdin.close()
-
-    returncode = None if timed_out or overflow else _wait_until(process, deadline)
-    if returncode is None and not overflow:
-        timed_out = True
-    if returncode is not None and returncode > 128 and child.launch.info_fd is not None:
-        returncode = -(returncode - 128)  # bwrap reports a child killed by signal N as 128 + N
-    return _RawRun(
-        returncode=returncode,
-        timed_out=timed_out,
-        channel=bytes(channel),
-        channel_overflow=overflow,
-        stdout_tail=_tail_chars(stdout.text(), limits.stdout_tail_chars),
-        stderr_tail=stderr.text(),
-        wall_time_s=time.monotonic() - started,
-        isolation=facts,
-    )
-
-
-def _weak_isolation_message(facts: Sequence[str]) -> str:
-    support = isolation.host_support()
-    missing = "; ".join(support.missing) or "the measured confinement is incomplete"
-    return (
-        "refusing to run generated code without full OS isolation: " + missing
-        + ". Measured: " + "; ".join(facts)
-        + ". Fix the host (see docs/threat-model.md), or accept the risk explicitly with "
-        "--allow-weak-sandbox (design option allow_weak_sandbox=True)."
-    )
-
-
-def _wait_until(process: subprocess.Popen, deadline: float) -> int | None:
-    """Wait for the child to exit *without reaping it* (so its process group id stays ours to kill).
-
-    Returns its exit status in ``Popen.returncode`` convention, or ``None`` at the deadline.
-    """
-    while True:
-        try:
-            info = os.waitid(os.P_PID, process.pid, os.WEXITED | os.WNOHANG | os.WNOWAIT)
-        except ChildProcessError:
-            return process.poll()
-        if info is not None:
-            return -info.si_status if info.si_code in (os.CLD_KILLED, os.CLD_DUMPED) else info.si_status
-        if time.monotonic() >= deadline:
-            return None
-        time.sleep(0.005)
-
-
-def _tail_chars(text: str, limit: int) -> str:
-    if len(text) <= limit:
-        return text
-    return "[... truncated ...]\n" + text[len(text) - limit :] if limit else ""
 
 
 # --- outward text -------------------------------------------------------------------------------
@@ -532,19 +357,21 @@ _MEMORY_HINTS = ("MemoryError", "bad_alloc", "Cannot allocate memory", "out of m
 
 
 def _interpret(raw: _RawRun, limits: SandboxLimits, filename: str) -> SandboxOutcome:
-    """Turn a raw run into an outcome, or the most specific rejection the evidence supports."""
+    """Turn a job's raw run into an outcome, or the most specific rejection the evidence supports.
+
+    The worker was ready and had loaded the plant before the job was sent, so from here on every
+    failure is the job's, except an ``internal`` answer given before the job's ``loaded``.
+    """
     if raw.channel_overflow:
         raise ArtifactRejected(
             "result", f"{filename} produced more than {limits.max_result_bytes} bytes of result data; return less"
         )
-    ready, loaded, done = _parse_channel(raw.channel)
+    if raw.protocol_error is not None:
+        raise ArtifactRejected("result", f"the result channel broke the protocol: {outward_text(raw.protocol_error, 200)}")
+    loaded, done = _parse_payload(raw.channel)
     if done is not None:
         return _from_done_event(done, loaded, raw, filename)
     if raw.timed_out:
-        if not ready:
-            raise SandboxUnavailable(
-                f"the sandbox worker did not start within {limits.startup_timeout_s:g} s; stderr: {raw.stderr_tail[-1500:]}"
-            )
         raise ArtifactRejected(
             "timeout",
             f"{filename} did not finish within the {limits.timeout_s:g} s wall-clock limit and was killed; "
@@ -555,20 +382,15 @@ def _interpret(raw: _RawRun, limits: SandboxLimits, filename: str) -> SandboxOut
         raise ArtifactRejected(
             "timeout", f"{filename} exceeded the CPU-time limit of {limits.effective_cpu_s} s and was killed"
         )
-    if not ready:
-        raise SandboxUnavailable(
-            f"the sandbox worker exited ({_describe_status(returncode)}) before it was ready; "
-            f"stderr: {raw.stderr_tail[-1500:]}"
-        )
     if any(hint in raw.stderr_tail for hint in _MEMORY_HINTS) or returncode == -signal.SIGKILL:
         raise ArtifactRejected(
             "memory",
-            f"{filename} exceeded the {limits.memory_mb} MiB memory limit ({_describe_status(returncode)}); "
+            f"{filename} exceeded the {limits.memory_mb} MiB memory limit ({describe_status(returncode)}); "
             "use smaller arrays or fewer simultaneous copies",
         )
     raise ArtifactRejected(
         "sandbox",
-        f"the process running {filename} died ({_describe_status(returncode)}) without an answer; "
+        f"the process running {filename} died ({describe_status(returncode)}) without an answer; "
         f"stderr: {raw.stderr_tail[-1500:]}",
     )
 
@@ -587,9 +409,9 @@ def _from_done_event(done: dict[str, Any], loaded: bool, raw: _RawRun, filename:
             stderr_tail=raw.stderr_tail,
             isolation=raw.isolation,
         )
-    reason = outward_text(done.get("reason", ""), MAX_REASON_CHARS)
+    reason = outward_text(str(done.get("reason", "")), MAX_REASON_CHARS)
     if status == "internal" and not loaded:
-        # Before the plant was loaded no generated code had run: this is ours, not the module's.
+        # Before the job's "loaded" no generated code had run: this is ours, not the module's.
         raise SandboxUnavailable(f"the sandbox worker failed: {reason}")
     stage = done.get("stage")
     stage = stage if isinstance(stage, str) and stage in _STAGES else "sandbox"
@@ -598,26 +420,19 @@ def _from_done_event(done: dict[str, Any], loaded: bool, raw: _RawRun, filename:
     raise ArtifactRejected(stage, reason)
 
 
-def _parse_channel(channel: bytes) -> tuple[bool, bool, dict[str, Any] | None]:
-    """``(ready, loaded, done)`` from the channel; anything but that exact sequence is rejected.
+def _parse_payload(channel: bytes) -> tuple[bool, dict[str, Any] | None]:
+    """``(loaded, done)`` from a job's payload; anything but that exact sequence is rejected.
 
-    The channel carries ``ready``, then ``loaded`` (the plant is built, generated code is about to
-    run), then exactly one ``done``. A line cut short by a kill is ignored; a second ``done``, an
-    unknown line or bytes after ``done`` are a protocol violation (``ArtifactRejected("result")``).
+    The payload carries ``loaded`` (generated code is about to run), then exactly one ``done``. A
+    line cut short by a kill is ignored; a second ``done``, an unknown line or bytes after ``done``
+    are a protocol violation (``ArtifactRejected("result")``).
     """
     lines = channel.split(b"\n")
     tail = lines.pop()  # after the last newline: empty, or a message cut short by a kill
-    ready = bool(lines) and lines[0] == _READY
-    if not ready:
-        if lines:
-            raise ArtifactRejected("result", "the result channel did not start with the worker's ready message")
-        return False, False, None
-    rest = lines[1:]
-    loaded = bool(rest) and rest[0] == _LOADED
-    if loaded:
-        rest = rest[1:]
+    loaded = bool(lines) and lines[0] == _LOADED
+    rest = lines[1:] if loaded else lines
     if not rest:
-        return True, loaded, None
+        return loaded, None
     if tail:
         raise ArtifactRejected("result", "the result channel carried bytes after the result message")
     if len(rest) > 1:
@@ -625,7 +440,7 @@ def _parse_channel(channel: bytes) -> tuple[bool, bool, dict[str, Any] | None]:
     done = strict_json(rest[0], what="the result message")
     if not isinstance(done, dict) or done.get("event") != "done":
         raise ArtifactRejected("result", "the result channel carried something other than a result message")
-    return True, loaded, done
+    return loaded, done
 
 
 def _refuse_constant(name: str) -> Any:
@@ -679,14 +494,3 @@ def _output_hint(raw: _RawRun) -> str:
     """The module's last printed lines: what an author would look at first when debugging."""
     printed = raw.stdout_tail.strip()
     return f"\nLast output of the module:\n{printed[-600:]}" if printed else ""
-
-
-def _describe_status(returncode: int | None) -> str:
-    if returncode is None:
-        return "unknown status"
-    if returncode < 0:
-        try:
-            return f"killed by {signal.Signals(-returncode).name}"
-        except ValueError:
-            return f"killed by signal {-returncode}"
-    return f"exit status {returncode}"
