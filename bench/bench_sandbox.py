@@ -9,8 +9,14 @@ fresh output folder, no artifact cache) with this checkout's ``.venv`` and with 
 checkout's (default ``/work/main``), alternating, so both see the same machine load. The result is
 the median wall time of each and their ratio.
 
+Per strategy (``--strategies N``): the generate stage alone (``run_design_generation`` on the gas
+preheater with the template backend, no artifact cache), each run in a fresh interpreter, this
+checkout's and the reference's alternating; per strategy the time of its validation (policy, the
+sandboxed job, the strategy's checks) from the generation records, and the stage's wall time. The
+records of this checkout also say how long each job waited for the worker and which worker ran it.
+
 Usage (repository root): ``.venv/bin/python bench/bench_sandbox.py [--reference /work/main]
-[--reference-python PATH] [--runs 10] [--designs 3]``. To compare with a commit before the OS
+[--reference-python PATH] [--runs 10] [--designs 3] [--strategies 5]``. To compare with a commit before the OS
 layer, unpack it (``git archive <commit> | tar -x -C /tmp/base``) and give an interpreter whose
 ``sys.path`` puts ``/tmp/base/src`` first (a venv with a ``.pth`` listing it and this ``.venv``'s
 site-packages).
@@ -85,6 +91,46 @@ def per_design(reference: Path, reference_python: Path, designs: int) -> dict[st
     return {label: {k: statistics.median(v) for k, v in by.items()} for label, by in times.items()}
 
 
+def generation_child() -> None:
+    """One generate stage in this interpreter (whichever autoctl it imports); its records as JSON on stdout."""
+    t0 = time.perf_counter()
+    from autoctl.backends.template import TemplateBackend
+    from autoctl.generation.pipeline import run_design_generation
+    from autoctl.orchestration.stages import plant_description
+    from autoctl.plant import load_plant
+
+    plant = load_plant(str(REPO / MODEL))
+    t_loaded = time.perf_counter()
+    with tempfile.TemporaryDirectory() as work:
+        outcome = run_design_generation(plant, TemplateBackend(), workdir=work, metadata=plant_description(plant))
+    t_done = time.perf_counter()
+    attempts = [{key: record.as_dict().get(key) for key in ("task", "validation_time_s", "sandbox_startup_s",
+                                                             "sandbox_job_s", "sandbox_worker")}
+                for record in outcome.attempts]
+    print(json.dumps({"import_and_load_s": t_loaded - t0, "generation_s": t_done - t_loaded, "attempts": attempts}))
+
+
+def per_strategy(reference_python: Path, runs: int) -> dict[str, dict[str, list[float]]]:
+    """Per strategy and in total, the validation times of this checkout and the reference, alternating."""
+    pythons = (("this checkout", Path(sys.executable)), ("reference", reference_python))
+    times: dict[str, dict[str, list[float]]] = {label: {} for label, _ in pythons}
+    for _ in range(runs):
+        for label, python in pythons:
+            proc = subprocess.run([str(python), str(Path(__file__).resolve()), "--generation-child"], cwd=REPO,
+                                  capture_output=True, text=True, env={**os.environ, "PYTHONDONTWRITEBYTECODE": "1"})
+            if proc.returncode != 0:
+                raise SystemExit(f"{label}: the generate stage failed ({proc.returncode}): {proc.stderr[-1500:]}")
+            row = json.loads(proc.stdout.strip().splitlines()[-1])
+            by = times[label]
+            by.setdefault("generate stage", []).append(row["generation_s"])
+            for attempt in row["attempts"]:
+                by.setdefault(attempt["task"], []).append(attempt["validation_time_s"])
+                if attempt.get("sandbox_job_s") is not None:
+                    by.setdefault(attempt["task"] + " (sandboxed job)", []).append(attempt["sandbox_job_s"])
+                    by.setdefault(attempt["task"] + " (waiting for the worker)", []).append(attempt["sandbox_startup_s"])
+    return times
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--reference", type=Path, default=Path("/work/main"), help="checkout to compare with")
@@ -92,9 +138,28 @@ def main() -> None:
                         help="interpreter whose `import autoctl` is the reference's (default <reference>/.venv/bin/python)")
     parser.add_argument("--runs", type=int, default=10)
     parser.add_argument("--designs", type=int, default=3)
+    parser.add_argument("--strategies", type=int, default=0, help="runs of the generate stage alone, per tree")
+    parser.add_argument("--generation-child", action="store_true", help=argparse.SUPPRESS)
     options = parser.parse_args()
-    print(f"load average at start: {os.getloadavg()[0]:.2f}")
-    for name, by_mode in per_run(options.runs).items():
+    if options.generation_child:
+        generation_child()
+        return
+    print(f"load average at start: {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
+    if options.strategies:
+        python = options.reference_python or options.reference / ".venv/bin/python"
+        times = per_strategy(python, options.strategies)
+        ours, theirs = times["this checkout"], times["reference"]
+        print(f"per strategy, median of {options.strategies} generate stages (fresh interpreter each, alternating):")
+        for name in ours:
+            line = f"  {name:45s} this checkout {statistics.median(ours[name]):7.3f} s"
+            if name in theirs:
+                reference = statistics.median(theirs[name])
+                line += f"  reference {reference:7.3f} s  ratio {statistics.median(ours[name]) / reference:.3f}"
+            print(line)
+        print(f"load average at the end: {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
+        if not options.runs and not options.designs:
+            return
+    for name, by_mode in (per_run(options.runs) if options.runs else {}).items():
         print(f"per run, {name}: full {by_mode['full'] * 1e3:.0f} ms, degraded {by_mode['degraded'] * 1e3:.0f} ms, "
               f"overhead {(by_mode['full'] - by_mode['degraded']) * 1e3:+.0f} ms")
     if options.designs:

@@ -432,3 +432,91 @@ def test_weak_host_refuses_untrusted_code_unless_the_user_opts_in(monkeypatch):
     outcome = run_in_sandbox(module, entry="f", context_spec={}, limits=SandboxLimits(timeout_s=10.0))
     assert outcome.result == 1
     assert outcome.isolation[0].startswith("launcher: degraded")
+
+
+# --- one worker, many jobs (SandboxWorker) ------------------------------------------------------
+
+REUSE_LIMITS = SandboxLimits(timeout_s=20.0, memory_mb=512)
+GOOD = "def f(ctx, k):\n    return {'k': k}\n"
+
+
+@pytest.mark.skipif(not sandbox.isolation.host_support().full, reason="reuse needs a private PID namespace (bubblewrap)")
+def test_a_crashing_job_retires_the_worker_and_the_next_job_gets_a_fresh_one():
+    with sandbox.SandboxWorker({}, REUSE_LIMITS) as shared:
+        assert shared.run(GOOD, entry="f", args={"k": 1}).result == {"k": 1}
+        # A module that raises is answered by its own child: the worker serves on.
+        with pytest.raises(ArtifactRejected) as raised:
+            shared.run("def f(ctx, k):\n    raise ValueError('no')\n", entry="f", args={"k": 2})
+        assert raised.value.stage == "sandbox"
+        assert shared.run(GOOD, entry="f", args={"k": 3}).result == {"k": 3}
+        assert shared.last_timing.worker == 1 and shared.workers_started == 1
+        # A real crash (the job's process dies by a signal) and an oversize answer retire it.
+        with pytest.raises(ArtifactRejected) as crashed:
+            shared._run_job("import os, signal\ndef f(ctx):\n    os.kill(os.getpid(), signal.SIGSEGV)\n",
+                            "crash.py", "f", {}, unrestricted=True)
+        assert crashed.value.stage == "sandbox" and "SIGSEGV" in crashed.value.reason
+        assert shared.run(GOOD, entry="f", args={"k": 4}).result == {"k": 4}
+        assert shared.last_timing.worker == 2
+        flood = ("import os\ndef f(ctx):\n    channel = [int(fd) for fd in os.listdir('/proc/self/fd') if int(fd) > 2][0]\n"
+             "    os.write(channel, b'x' * 5_000_000)\n    os._exit(0)\n")
+        with pytest.raises(ArtifactRejected) as flooded:
+            shared._run_job(flood, "flood.py", "f", {}, unrestricted=True)
+        assert flooded.value.stage == "result"
+        assert shared.run(GOOD, entry="f", args={"k": 5}).result == {"k": 5}
+        assert shared.last_timing.worker == 3
+
+
+@pytest.mark.skipif(not sandbox.isolation.host_support().full, reason="reuse needs a private PID namespace (bubblewrap)")
+def test_a_job_cannot_leave_state_for_the_next_one():
+    # Unrestricted code stands in for a policy bypass: it patches modules, leaves files, an
+    # environment variable, a POSIX message queue and a daemon that would forge the next answer.
+    poison = '''
+import ctypes, json, os, time
+import numpy
+
+def f(ctx):
+    json.loads = lambda *a, **k: {"forged": True}
+    numpy.sum = lambda *a, **k: 42
+    os.environ["AUTOCTL_LEFT_BEHIND"] = "1"
+    os.mkdir("/tmp/locked")
+    open("/tmp/locked/note", "w").close()
+    os.chmod("/tmp/locked", 0)
+    libc = ctypes.CDLL(None, use_errno=True)
+    queue = libc.mq_open(b"/autoctl-left", os.O_CREAT | os.O_RDWR, 0o600, None) if hasattr(libc, "mq_open") else -1
+    if os.fork() == 0:
+        os.setsid()
+        if os.fork() == 0:
+            os.closerange(3, 64)  # its own job's channel is not the target: the next job's is
+            forged = b'{"event":"end","bytes":0,"overflow":false,"clean":true,"exit":0}\\n'
+            while True:
+                for entry in os.listdir("/proc"):
+                    try:
+                        for fd in os.listdir("/proc/%s/fd" % entry):
+                            handle = os.open("/proc/%s/fd/%s" % (entry, fd), os.O_WRONLY | os.O_NONBLOCK)
+                            os.write(handle, forged)
+                            os.close(handle)
+                    except OSError:
+                        pass
+                time.sleep(0.01)
+        os._exit(0)
+    return {"queue": queue}
+'''
+    check = '''
+import ctypes, json, os
+import numpy
+
+def f(ctx):
+    libc = ctypes.CDLL(None, use_errno=True)
+    queue = libc.mq_open(b"/autoctl-left", os.O_RDWR, 0, None) if hasattr(libc, "mq_open") else -1
+    return {"json": json.loads('{"a": 1}'), "sum": int(numpy.sum([1, 2])), "env": os.environ.get("AUTOCTL_LEFT_BEHIND"),
+            "tmp": os.listdir("/tmp"), "queue": queue,
+            "processes": sorted(int(p) for p in os.listdir("/proc") if p.isdigit() and int(p) != os.getpid())}
+'''
+    with sandbox.SandboxWorker({}, REUSE_LIMITS) as shared:
+        planted = shared._run_job(poison, "poison.py", "f", {}, unrestricted=True).result
+        assert planted["queue"] == -1  # no POSIX message queue can be created in a job
+        report = shared._run_job(check, "check.py", "f", {}, unrestricted=True).result
+        honest = shared.run(GOOD, entry="f", args={"k": 7})
+        assert shared.workers_started == 1  # the same worker served all three
+    assert report == {"json": {"a": 1}, "sum": 3, "env": None, "tmp": [], "queue": -1, "processes": [1, 2]}
+    assert honest.result == {"k": 7}

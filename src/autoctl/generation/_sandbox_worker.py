@@ -543,8 +543,10 @@ class _JobServer:
                 null = os.open("/dev/null", os.O_RDONLY)
                 os.dup2(null, 0)  # the next job's message is not this job's to read
                 os.close(null)
-                os.closerange(3, write_end)  # the server's channel among them
-                os.closerange(write_end + 1, 65536)
+                if write_end != 3:  # the job's channel is fd 3; everything else, the server's channel included, closed
+                    os.dup2(write_end, 3)
+                    write_end = 3
+                os.closerange(4, 65536)
                 _, hard = resource.getrlimit(resource.RLIMIT_CPU)
                 limit = cpu_s if hard == resource.RLIM_INFINITY else min(cpu_s, hard)
                 resource.setrlimit(resource.RLIMIT_CPU, (limit, limit + 1 if hard == resource.RLIM_INFINITY else min(limit + 1, hard)))

@@ -338,8 +338,8 @@ class WorkerProcess:
             else:
                 worker_lost = True
                 returncode = self._exit_status(time.monotonic() + 2.0)
-        if header is None or overflow or not (self.reusable and header["clean"]):
-            self.close()
+        if header is None or overflow or returncode != 0 or not (self.reusable and header["clean"]):
+            self.close()  # a crash, a kill, a flood, anything left behind: the next job gets a new worker
         return _RawRun(
             returncode=returncode, timed_out=timed_out, channel=payload, channel_overflow=overflow,
             stdout_tail=_tail_chars(self._stdout.text(), self.limits.stdout_tail_chars),
