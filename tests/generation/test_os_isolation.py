@@ -437,7 +437,8 @@ def test_malformed_result_messages_are_rejected(payload):
     )
     with pytest.raises(ArtifactRejected) as caught:
         attack(body.replace("{", "{{").replace("}", "}}"))
-    assert caught.value.stage in ("result", "sandbox"), caught.value
+    # fd 3 is the job's channel (the only descriptor besides stdio), so each message arrives and is refused
+    assert caught.value.stage == "result", caught.value
 
 
 def test_syscalls_that_leave_the_namespaces_are_refused():

@@ -447,13 +447,21 @@ def _refuse_constant(name: str) -> Any:
     raise ValueError(f"{name} is not a finite number")
 
 
+def _finite_float(text: str) -> float:
+    value = float(text)
+    if not math.isfinite(value):  # "1e999" is valid JSON and parses to inf
+        raise ValueError(f"{text[:40]} is not a finite number")
+    return value
+
+
 def strict_json(data: bytes, *, what: str) -> Any:
-    """Strict JSON (no NaN/Infinity, depth <= :data:`MAX_RESULT_DEPTH`); only ``ArtifactRejected`` escapes."""
+    """Strict JSON (no NaN/Infinity, nor a number that overflows to it, depth <= :data:`MAX_RESULT_DEPTH`);
+    only ``ArtifactRejected`` escapes."""
     depth = _max_depth(data)
     if depth > MAX_RESULT_DEPTH:
         raise ArtifactRejected("result", f"{what} is nested deeper than {MAX_RESULT_DEPTH} levels; flatten it")
     try:
-        return json.loads(data, parse_constant=_refuse_constant)
+        return json.loads(data, parse_constant=_refuse_constant, parse_float=_finite_float)
     except (ValueError, RecursionError, MemoryError, TypeError) as error:
         raise ArtifactRejected("result", f"{what} is not strict JSON: {outward_text(str(error), 200)}") from None
 
