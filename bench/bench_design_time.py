@@ -19,8 +19,9 @@ Cases (``--cases``, comma-separated; default all):
 * ``siso``: a sample of design-to-goals tasks from ``bench/goal_suite.py`` (``--siso-classes``);
 * ``resume``: a finished README job whose log is cut to all but the last evaluation, resumed.
 
-``--baseline-ref REV`` checks REV out in a temporary ``git worktree`` and runs every design from it
-too, interleaved with the current tree's (same machine, same load), and prints the ratios
+``--baseline-ref REV`` unpacks REV (``git archive``) into the run's folder and runs every design from it
+too (``--baseline-python``: an interpreter whose isolated ``python -I`` imports REV's autoctl, for
+its sandbox worker), interleaved with the current tree's (same machine, same load), and prints the ratios
 current / baseline; on a shared, noisy machine those ratios are the figures that count.
 ``--seeds 0,1,2`` repeats every design per seed, for the seed-to-seed spread of J.
 
@@ -106,11 +107,11 @@ def _cut_log(path: Path, keep_from_end: int) -> None:
 
 
 # ------------------------------------------------------------------------------------ the parent
-def run_child(spec: dict, src: Path, timeout_s: float) -> dict:
+def run_child(spec: dict, src: Path, timeout_s: float, python: str = sys.executable) -> dict:
     """One design in a fresh interpreter with ``src`` first on the path; wall time as the user sees it."""
     env = {**os.environ, **THREAD_ENV, "PYTHONPATH": str(src)}
     t0 = time.perf_counter()
-    proc = subprocess.run([sys.executable, __file__, "--child", json.dumps(spec)], env=env, capture_output=True,
+    proc = subprocess.run([python, __file__, "--child", json.dumps(spec)], env=env, capture_output=True,
                           text=True, timeout=timeout_s)
     wall = time.perf_counter() - t0
     if proc.returncode != 0:
@@ -167,29 +168,30 @@ def build_jobs(cases: list[str], seeds: list[int], workdir: Path, siso_classes: 
     return jobs
 
 
-def run_job(job: dict, src: Path, label: str, workdir: Path, timeout_s: float) -> list[dict]:
+def run_job(job: dict, src: Path, label: str, workdir: Path, timeout_s: float, python: str = sys.executable) -> list[dict]:
     """The rows of one job under one source tree (cold run, then the warm repeat or the resume)."""
     out_dir = workdir / label / f"{job['case'].replace(':', '_')}_s{job['seed']}"
     shutil.rmtree(out_dir, ignore_errors=True)
     spec = {"model": job["model"], "out_dir": str(out_dir), "options": job["options"], "report": job.get("report")}
-    rows = [{"case": job["case"], "seed": job["seed"], "tree": label, "run": "cold", **run_child(spec, src, timeout_s)}]
+    rows = [{"case": job["case"], "seed": job["seed"], "tree": label, "run": "cold", **run_child(spec, src, timeout_s, python)}]
     if job.get("repeat_warm"):  # the same design again into a fresh folder, sharing the first one's cache
         warm_dir = out_dir.with_name(out_dir.name + "_warm")
         shutil.rmtree(warm_dir, ignore_errors=True)
         warm = {**spec, "out_dir": str(warm_dir), "options": {**job["options"], "cache_dir": str(out_dir / "cache")}}
         rows.append({"case": job["case"], "seed": job["seed"], "tree": label, "run": "warm",
-                     **run_child(warm, src, timeout_s)})
+                     **run_child(warm, src, timeout_s, python)})
     if job.get("resume"):
         rows.append({"case": job["case"], "seed": job["seed"], "tree": label, "run": "resume",
-                     **run_child({**spec, "cut_log": True}, src, timeout_s)})
+                     **run_child({**spec, "cut_log": True}, src, timeout_s, python)})
     return rows
 
 
 def baseline_tree(ref: str, workdir: Path) -> Path:
-    """A detached ``git worktree`` of ``ref`` (removed again at the end of the run)."""
+    """``ref``'s files unpacked (``git archive``) into a folder of this run (removed at its end)."""
     path = workdir / "baseline-src"  # not "baseline": that is where the baseline tree's run folders go
-    subprocess.run(["git", "-C", str(REPO), "worktree", "add", "--detach", str(path), ref], check=True,
-                   capture_output=True)
+    path.mkdir(parents=True, exist_ok=True)
+    archive = subprocess.run(["git", "-C", str(REPO), "archive", ref], check=True, capture_output=True).stdout
+    subprocess.run(["tar", "-x", "-C", str(path)], input=archive, check=True, capture_output=True)
     return path
 
 
@@ -229,6 +231,10 @@ def main() -> None:
     ap.add_argument("--seeds", default="0")
     ap.add_argument("--siso-classes", default=",".join(SISO_CLASSES))
     ap.add_argument("--baseline-ref", default=None, help="git revision to compare with (e.g. main, HEAD~3)")
+    ap.add_argument("--baseline-python", default=None,
+                    help="interpreter for the baseline's designs whose `python -I` imports the baseline's autoctl "
+                         "(the sandbox worker runs `python -I`, which ignores PYTHONPATH): a venv whose .pth lists "
+                         "the baseline's src and the shared site-packages; default: this interpreter")
     ap.add_argument("--timeout", type=float, default=900.0, help="per design [s]")
     ap.add_argument("--json", default=None, help="write every row to this file")
     ap.add_argument("--keep", default=None, help="keep the run folders under this folder")
@@ -240,25 +246,26 @@ def main() -> None:
     workdir.mkdir(parents=True, exist_ok=True)
     seeds = [int(s) for s in args.seeds.split(",")]
     jobs = build_jobs(args.cases.split(","), seeds, workdir, args.siso_classes.split(","))
-    trees = [("current", REPO / "src")]
+    trees = [("current", REPO / "src", sys.executable)]
     base_path = None
     if args.baseline_ref:
         base_path = baseline_tree(args.baseline_ref, workdir)
-        trees.append(("baseline", base_path / "src"))
+        trees.append(("baseline", base_path / "src", args.baseline_python or sys.executable))
+        if not args.baseline_python:
+            print("note: without --baseline-python the baseline's sandbox worker imports this tree's autoctl")
     load = os.getloadavg()
     print(f"{len(jobs)} design job(s); load average {load[0]:.2f} {load[1]:.2f} {load[2]:.2f}; "
           f"{os.cpu_count()} CPUs")
     rows = []
     try:
         for job in jobs:
-            for label, src in trees:  # interleaved: both trees see the same load
-                for row in run_job(job, src, label, workdir, args.timeout):
+            for label, src, python in trees:  # interleaved: both trees see the same load
+                for row in run_job(job, src, label, workdir, args.timeout, python):
                     rows.append(row)
                     print(f"{row['case']:34s} s{row['seed']} {label:8s} {row['run']:6s} {_fmt(row)}", flush=True)
     finally:
         if base_path is not None:
-            subprocess.run(["git", "-C", str(REPO), "worktree", "remove", "--force", str(base_path)],
-                           capture_output=True)
+            shutil.rmtree(base_path, ignore_errors=True)
     if args.baseline_ref:
         print_ratios(rows)
     for r in rows:

@@ -38,7 +38,7 @@ from .cache import ArtifactCache, cache_key
 from .policy import check_policy
 from .sandbox import MAX_REASON_CHARS, SandboxLimits, SandboxWorker
 
-__all__ = ["AttemptRecord", "GenerationOutcome", "run_design_generation", "strip_code_fence"]
+__all__ = ["AttemptRecord", "GenerationOutcome", "run_design_generation", "start_sandbox_worker", "strip_code_fence"]
 
 # What a hostile result can make the library's own checks raise (an overflow converting a huge
 # horizon to steps, a NaN reaching an integer, ...): a rejected attempt with repair feedback, never
@@ -145,6 +145,7 @@ def run_design_generation(
     on_request: Callable[[str, int], None] | None = None,
     solve_steady_state: bool = False,
     results: dict[str, Any] | None = None,
+    worker: SandboxWorker | None = None,
 ) -> GenerationOutcome:
     """Produce the validated result of every strategy for ``plant``.
 
@@ -162,6 +163,8 @@ def run_design_generation(
         on_request: called as ``f(task_name, attempt)`` just before the backend is asked (progress).
         results: a dict the validated result of each strategy is stored in as soon as it is
             accepted, so a caller keeps the pairing when a later strategy fails.
+        worker: a worker from :func:`start_sandbox_worker` (started early, its plant not yet
+            attached); used if its limits are this run's, and closed at the end either way.
 
     Raises:
         GenerationError: a strategy exhausted its attempts; the message holds the last error.
@@ -170,19 +173,23 @@ def run_design_generation(
     """
     if plant.source_path is None:
         raise UserInputError("plant", "generation needs a plant loaded from a source file.", "use load_plant(path).")
-    if backend.name == "template":
-        # The template backend's modules are the library's own text: they may run under whatever
-        # confinement the host offers (the evidence records which).
-        limits = replace(limits, require_full_isolation=False)
+    limits = _effective_limits(backend, limits)
     context_spec = {"plant_path": plant.source_path, "dt_control_s": options.dt_control_s,
                     "rk4_substeps": options.rk4_substeps,
                     "solve_steady_state": solve_steady_state, "plant_description": describe_plant(plant),
                     # the goals reach the strategy code as ctx.design_goals (the prompt has them too)
                     "design_goals": metadata.get("design_goals")}
     chosen = merge_strategies(default_strategies(), strategies)
+    if worker is not None and worker.limits != limits:
+        worker.close()  # started for other limits: not this run's
+        worker = None
+    if worker is None:
+        worker = SandboxWorker(None, limits)
+    worker.attach_plant(context_spec)
     # One sandbox worker for every generated strategy, repair and re-validation of the design,
-    # started now so that its interpreter imports while prompts are rendered and the backend answers.
-    with SandboxWorker(context_spec, limits) as worker:
+    # started (if the caller has not) now, so that it imports while prompts are rendered and the
+    # backend answers.
+    with worker:
         if any(not strategy.hand_written for strategy in chosen):
             worker.start()
         run = _GenerationRun(plant, backend, Path(workdir), dict(metadata), options,
@@ -197,6 +204,33 @@ def run_design_generation(
                 run.generate(strategy)
     return GenerationOutcome(results=run.results, attempts=run.attempts, modules=run.modules,
                              module_hashes=dict(run.hashes), prompt_hashes=run.prompt_hashes)
+
+
+def _effective_limits(backend: Backend, limits: SandboxLimits) -> SandboxLimits:
+    if backend.name == "template":
+        # The template backend's modules are the library's own text: they may run under whatever
+        # confinement the host offers (the evidence records which).
+        return replace(limits, require_full_isolation=False)
+    return limits
+
+
+def start_sandbox_worker(backend: Backend, limits: SandboxLimits = SandboxLimits(),
+                         strategies: Sequence[Strategy] | Mapping[str, Callable] | None = None) -> SandboxWorker | None:
+    """A design's sandbox worker, launched now so that it imports while the caller does other work.
+
+    Pass it to :func:`run_design_generation` (which attaches the plant and closes it); ``None`` when
+    every strategy is hand-written (nothing would run in a sandbox). The caller closes it if the
+    generation never runs.
+    """
+    try:
+        chosen = merge_strategies(default_strategies(), strategies)
+    except UserInputError:
+        return None  # the generation itself reports it, at its own stage
+    if all(strategy.hand_written for strategy in chosen):
+        return None
+    worker = SandboxWorker(None, _effective_limits(backend, limits))
+    worker.start()
+    return worker
 
 
 class _GenerationRun:

@@ -42,7 +42,7 @@ from ..errors import ArtifactRejected, SandboxUnavailable, UserInputError
 from ..text_safety import clean_text
 from . import isolation
 from .policy import check_policy
-from .sandbox_process import CHANNEL_SLACK_BYTES, WorkerProcess, _RawRun, describe_status
+from .sandbox_process import CHANNEL_SLACK_BYTES, SandboxLimits, WorkerProcess, _RawRun, describe_status
 
 __all__ = ["SandboxLimits", "SandboxOutcome", "SandboxUnavailable", "SandboxWorker", "outward_text", "run_in_sandbox"]
 
@@ -59,58 +59,6 @@ _STAGES = {"syntax", "policy", "exports", "sandbox", "timeout", "memory", "resul
 # caught the fault and answered by the protocol. Anything else (a timeout, a memory bomb, a broken
 # or oversize answer, a crash) retires the worker.
 _WORKER_SURVIVES = {"syntax", "policy", "exports", "sandbox"}
-
-
-@dataclass(frozen=True)
-class SandboxLimits:
-    """Resource limits and isolation requirements of one sandboxed run.
-
-    Attributes:
-        timeout_s: wall-clock limit of the module's own work, in seconds. It starts when the worker
-            reports ready (interpreter, imports and plant loaded), so a slow start on a loaded
-            machine does not eat into the module's time.
-        startup_timeout_s: wall-clock limit for the worker to report ready, in seconds (bubblewrap,
-            interpreter start-up and imports take ~0.3-1 s on an idle machine, several seconds
-            on a loaded one).
-        memory_mb: address-space limit (``RLIMIT_AS``) of the child in MiB. Importing numpy,
-            RestrictedPython and casadi and running a CVODES integrator and IPOPT peaks at about
-            330 MiB of address space; 2048 leaves room for real numerical work.
-        cpu_s: CPU-time limit (``RLIMIT_CPU``) in seconds; ``None`` derives ``ceil(timeout_s) + 2``.
-            The wall clock normally fires first; this is the backstop if the parent dies.
-        max_result_bytes: maximum size of the JSON-encoded result.
-        stdout_tail_chars: how much of the module's stdout is kept in the outcome.
-        require_full_isolation: refuse to run (``SandboxUnavailable``) unless the parent measured
-            the full confinement (see :func:`autoctl.generation.isolation.isolation_is_full`).
-            The pipeline sets this for every backend but the template backend, unless the user
-            opted into a weak sandbox (``allow_weak_sandbox``).
-    """
-
-    timeout_s: float = 60.0
-    startup_timeout_s: float = 30.0
-    memory_mb: int = 2048
-    cpu_s: int | None = None
-    max_result_bytes: int = 2_000_000
-    stdout_tail_chars: int = 4000
-    require_full_isolation: bool = False
-
-    def __post_init__(self) -> None:
-        if not (self.timeout_s > 0 and math.isfinite(self.timeout_s)):
-            raise UserInputError("SandboxLimits.timeout_s", f"must be a positive number of seconds, got {self.timeout_s!r}")
-        if not (self.startup_timeout_s > 0 and math.isfinite(self.startup_timeout_s)):
-            raise UserInputError(
-                "SandboxLimits.startup_timeout_s", f"must be a positive number of seconds, got {self.startup_timeout_s!r}"
-            )
-        if self.memory_mb < 128:
-            raise UserInputError("SandboxLimits.memory_mb", f"must be at least 128 MiB (numpy alone needs more), got {self.memory_mb!r}")
-        if self.cpu_s is not None and self.cpu_s < 1:
-            raise UserInputError("SandboxLimits.cpu_s", f"must be >= 1 s or None, got {self.cpu_s!r}")
-        if self.max_result_bytes < 1 or self.stdout_tail_chars < 0:
-            raise UserInputError("SandboxLimits", "max_result_bytes must be >= 1 and stdout_tail_chars >= 0")
-
-    @property
-    def effective_cpu_s(self) -> int:
-        # Start-up (imports) costs CPU too; about 1 s of it on this kind of machine.
-        return self.cpu_s if self.cpu_s is not None else math.ceil(self.timeout_s) + 2
 
 
 @dataclass(frozen=True)
@@ -213,9 +161,12 @@ class SandboxWorker:
     Use as a context manager, or call :meth:`close`.
     """
 
-    def __init__(self, context_spec: Mapping[str, Any], limits: SandboxLimits = SandboxLimits()) -> None:
+    def __init__(self, context_spec: Mapping[str, Any] | None, limits: SandboxLimits = SandboxLimits()) -> None:
         self.limits = limits
-        self._plant = _plant_description(context_spec)
+        self._plant: dict[str, Any] | None = None
+        self._plant_known = False
+        if context_spec is not None:
+            self.attach_plant(context_spec)
         self._process: WorkerProcess | None = None
         self._prepared = False
         self.workers_started = 0
@@ -226,6 +177,14 @@ class SandboxWorker:
 
     def __exit__(self, *_exc: Any) -> None:
         self.close()
+
+    def attach_plant(self, context_spec: Mapping[str, Any]) -> None:
+        """The plant every job of this worker sees (see :func:`run_in_sandbox`); a worker may be started
+        before the plant is known (it imports meanwhile) but serves no job before this is called."""
+        if self._plant_known:
+            raise RuntimeError("SandboxWorker: the plant is already attached")
+        self._plant = _plant_description(context_spec)
+        self._plant_known = True
 
     def start(self) -> None:
         """Launch a worker if none is running (returns at once; its imports proceed on their own)."""
@@ -247,6 +206,8 @@ class SandboxWorker:
 
     def _ready(self) -> tuple[WorkerProcess, float]:
         """The worker, ready and measured with the plant loaded; and how long this call waited for it."""
+        if not self._plant_known:
+            raise RuntimeError("SandboxWorker: attach_plant() before the first job")
         began = time.monotonic()
         self.start()
         process = self._process

@@ -1,5 +1,7 @@
 """The sandbox's confined process, parent side: start it, measure it, frame jobs, read bounded answers.
 
+:class:`SandboxLimits` (re-exported by :mod:`autoctl.generation.sandbox`) are the limits of a run.
+
 :class:`WorkerProcess` is one ``python -I -B -m autoctl.generation._sandbox_worker`` confined by
 :mod:`autoctl.generation.isolation` (bubblewrap, seccomp, rlimits, a scrubbed environment). It
 reports ``ready`` before any generated code exists in it; the parent then *measures* it from
@@ -30,14 +32,11 @@ import tempfile
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
-from ..errors import SandboxUnavailable
+from ..errors import SandboxUnavailable, UserInputError
 from ..text_safety import clean_text
 from . import isolation
-
-if TYPE_CHECKING:
-    from .sandbox import SandboxLimits
 
 WORKER_MODULE = "autoctl.generation._sandbox_worker"
 # Bytes kept per output stream. Large enough for a traceback, small enough to store as evidence.
@@ -47,6 +46,59 @@ CHANNEL_SLACK_BYTES = 64 * 1024
 # Longest server line outside a job's payload (ready, plant-loaded, plant-failed with its reason, end).
 _MAX_EVENT_LINE_BYTES = 8192
 _READY = b'{"event":"ready"}'
+
+
+@dataclass(frozen=True)
+class SandboxLimits:
+    """Resource limits and isolation requirements of one sandboxed run.
+
+    Attributes:
+        timeout_s: wall-clock limit of the module's own work, in seconds. It starts when the worker
+            reports ready (interpreter, imports and plant loaded), so a slow start on a loaded
+            machine does not eat into the module's time.
+        startup_timeout_s: wall-clock limit for the worker to report ready, in seconds (bubblewrap,
+            interpreter start-up and imports take ~0.3-1 s on an idle machine, several seconds
+            on a loaded one).
+        memory_mb: address-space limit (``RLIMIT_AS``) of the child in MiB. Importing numpy,
+            RestrictedPython and casadi and running a CVODES integrator and IPOPT peaks at about
+            330 MiB of address space; 2048 leaves room for real numerical work.
+        cpu_s: CPU-time limit (``RLIMIT_CPU``) in seconds; ``None`` derives ``ceil(timeout_s) + 2``.
+            The wall clock normally fires first; this is the backstop if the parent dies.
+        max_result_bytes: maximum size of the JSON-encoded result.
+        stdout_tail_chars: how much of the module's stdout is kept in the outcome.
+        require_full_isolation: refuse to run (``SandboxUnavailable``) unless the parent measured
+            the full confinement (see :func:`autoctl.generation.isolation.isolation_is_full`).
+            The pipeline sets this for every backend but the template backend, unless the user
+            opted into a weak sandbox (``allow_weak_sandbox``).
+    """
+
+    timeout_s: float = 60.0
+    startup_timeout_s: float = 30.0
+    memory_mb: int = 2048
+    cpu_s: int | None = None
+    max_result_bytes: int = 2_000_000
+    stdout_tail_chars: int = 4000
+    require_full_isolation: bool = False
+
+    def __post_init__(self) -> None:
+        if not (self.timeout_s > 0 and math.isfinite(self.timeout_s)):
+            raise UserInputError("SandboxLimits.timeout_s", f"must be a positive number of seconds, got {self.timeout_s!r}")
+        if not (self.startup_timeout_s > 0 and math.isfinite(self.startup_timeout_s)):
+            raise UserInputError(
+                "SandboxLimits.startup_timeout_s", f"must be a positive number of seconds, got {self.startup_timeout_s!r}"
+            )
+        if self.memory_mb < 128:
+            raise UserInputError("SandboxLimits.memory_mb", f"must be at least 128 MiB (numpy alone needs more), got {self.memory_mb!r}")
+        if self.cpu_s is not None and self.cpu_s < 1:
+            raise UserInputError("SandboxLimits.cpu_s", f"must be >= 1 s or None, got {self.cpu_s!r}")
+        if self.max_result_bytes < 1 or self.stdout_tail_chars < 0:
+            raise UserInputError("SandboxLimits", "max_result_bytes must be >= 1 and stdout_tail_chars >= 0")
+
+    @property
+    def effective_cpu_s(self) -> int:
+        # Start-up (imports) costs CPU too; about 1 s of it on this kind of machine.
+        return self.cpu_s if self.cpu_s is not None else math.ceil(self.timeout_s) + 2
+
 
 
 @dataclass

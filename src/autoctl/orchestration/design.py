@@ -85,10 +85,17 @@ def design(plant: str | Path | PlantContract, backend: str | Backend = "template
 def _stages(loaded: st.Loaded, config: DesignConfig, stages: list[StageSummary], progress: DesignProgress,
             sink: ProgressSink):
     """The stages after ``load``, telling ``progress`` what each one established."""
-    progress.enter("linearize")
-    linear, progress.linearization = assessment.linearize_plant(loaded.plant)
-    progress.enter("generate")
-    generation = st.generate(loaded, config, stages, on_attempt=progress.record_attempt, results=progress.artifacts)
+    # The sandbox worker imports while the plant is linearized; the generate stage uses and closes it.
+    worker = st.start_sandbox(loaded, config)
+    try:
+        progress.enter("linearize")
+        linear, progress.linearization = assessment.linearize_plant(loaded.plant)
+        progress.enter("generate")
+        generation = st.generate(loaded, config, stages, on_attempt=progress.record_attempt,
+                                 results=progress.artifacts, worker=worker)
+    finally:
+        if worker is not None:
+            worker.close()
     progress.enter("configure")
     configured = st.configure(loaded, generation, config, stages, linear=linear)
     progress.configuration = {**configured.configuration, "configuration_sha256": configured.configuration_sha256}

@@ -41,7 +41,7 @@ from ..evidence.record import (
     Comparison, ControllerRun, EvaluationRecord, EvidenceRecord, SignalInfo, StageSummary, TuningRecord,
     save_trajectories,
 )
-from ..generation.pipeline import GenerationOutcome, run_design_generation
+from ..generation.pipeline import GenerationOutcome, run_design_generation, start_sandbox_worker
 from ..generation.prompts import PROMPT_VERSION, templates_hash
 from ..generation.sandbox import SandboxLimits
 from ..goals import design_stage as goal_stage
@@ -234,12 +234,22 @@ def design_options(config: DesignConfig, loaded: Loaded | None = None) -> Design
     )
 
 
+def sandbox_limits(config: DesignConfig) -> SandboxLimits:
+    """The limits every sandboxed job of the design runs under."""
+    return SandboxLimits(timeout_s=config.sandbox_timeout_s, require_full_isolation=not config.allow_weak_sandbox)
+
+
+def start_sandbox(loaded: Loaded, config: DesignConfig):
+    """The design's sandbox worker, launched before the stages that precede ``generate`` (or None)."""
+    return start_sandbox_worker(loaded.backend, sandbox_limits(config), config.strategies)
+
+
 def generate(loaded: Loaded, config: DesignConfig, stages: list[StageSummary], *, on_attempt=None,
-             results: dict[str, Any] | None = None) -> GenerationOutcome:
+             results: dict[str, Any] | None = None, worker=None) -> GenerationOutcome:
     """Every strategy's validated result (generated in the sandbox, cached, or hand-written).
 
     ``on_attempt`` and ``results`` see each attempt and each accepted result as they happen (so a
-    failed design keeps them; see :mod:`.failure`).
+    failed design keeps them; see :mod:`.failure`). ``worker``: from :func:`start_sandbox` (closed here).
     """
     t0 = time.perf_counter()
     sink = as_sink(config.progress)
@@ -262,10 +272,9 @@ def generate(loaded: Loaded, config: DesignConfig, stages: list[StageSummary], *
         generation = run_design_generation(
             loaded.plant, loaded.backend, workdir=loaded.out_dir / "generated", metadata=metadata,
             options=options, cache_dir=config.cache_path(loaded.out_dir), strategies=config.strategies,
-            limits=SandboxLimits(timeout_s=config.sandbox_timeout_s,
-                                 require_full_isolation=not config.allow_weak_sandbox),
+            limits=sandbox_limits(config),
             solve_steady_state=config.solve_steady_state,
-            on_attempt=record_attempt, on_request=sink.generation_request, results=results,
+            on_attempt=record_attempt, on_request=sink.generation_request, results=results, worker=worker,
         )
     except AutoctlError as exc:
         folder.write_generation_record(loaded.out_dir, "failed", attempts, error=f"{type(exc).__name__}: {exc}")
