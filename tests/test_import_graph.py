@@ -93,7 +93,7 @@ def test_imports_inside_the_package_are_relative():
                 if not relative and target.startswith("autoctl.")]
     # The sandbox worker runs as a script in a child process; everything else imports relatively
     # (a plain ``import autoctl`` to locate the installed package is not a dependency).
-    absolute = [a for a in absolute if not a.startswith("generation/_sandbox_worker.py")]
+    absolute = [a for a in absolute if not a.startswith(("generation/_sandbox_worker.py", "generation/_sandbox_server.py"))]
     assert not absolute, "\n".join(absolute)
 
 

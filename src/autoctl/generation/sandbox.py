@@ -4,7 +4,7 @@
 autoctl executes generated code. For each job it
 
 1. re-runs :func:`~autoctl.generation.policy.check_policy` (defense in depth: callers may forget);
-2. uses, or starts, ``python -I -B -m autoctl.generation._sandbox_worker`` confined by the
+2. uses, or starts, ``python -I -B -m autoctl.generation._sandbox_server`` confined by the
    operating-system layer of :mod:`autoctl.generation.isolation` (bubblewrap: unprivileged uid,
    PID/IPC/network/mount namespaces, a minimal read-only file view, seccomp; rlimits; a scrubbed
    environment). A new worker's ``ready`` line comes before any generated code exists in it; the
@@ -12,7 +12,7 @@ autoctl executes generated code. For each job it
    and sends the plant (:mod:`autoctl.generation.sandbox_process`);
 3. sends the job; the worker runs it in a fresh forked child of itself (pre-imported, plant
    loaded), so no state of one job's code reaches the next, and then removes whatever the job left
-   in the sandbox (processes, files) before it reports the job's end (``_sandbox_worker._JobServer``);
+   in the sandbox (processes, files) before it reports the job's end (``_sandbox_server._JobServer``);
 4. reads the job's answer on a dedicated pipe (never stdout, which the module may print to), with a
    strict, bounded parser, and keeps only the tails of stdout/stderr;
 5. kills the worker on timeout, crash, protocol violation or an oversize answer (the next job

@@ -2,11 +2,11 @@
 
 :class:`SandboxLimits` (re-exported by :mod:`autoctl.generation.sandbox`) are the limits of a run.
 
-:class:`WorkerProcess` is one ``python -I -B -m autoctl.generation._sandbox_worker`` confined by
+:class:`WorkerProcess` is one ``python -I -B -m autoctl.generation._sandbox_server`` confined by
 :mod:`autoctl.generation.isolation` (bubblewrap, seccomp, rlimits, a scrubbed environment). It
 reports ``ready`` before any generated code exists in it; the parent then *measures* it from
 ``/proc`` (the child reports nothing about itself), sends the plant, and then one job after another
-(the worker runs each in a fresh forked child, see ``_sandbox_worker._JobServer``).
+(the worker runs each in a fresh forked child, see ``_sandbox_server._JobServer``).
 
 Every byte that comes back is hostile: the result channel is read into a buffer with a hard cap per
 job, each frame header is a short line checked field by field, a frame's payload is handed on
@@ -38,7 +38,7 @@ from ..errors import SandboxUnavailable, UserInputError
 from ..text_safety import clean_text
 from . import isolation
 
-WORKER_MODULE = "autoctl.generation._sandbox_worker"
+WORKER_MODULE = "autoctl.generation._sandbox_server"
 # Bytes kept per output stream. Large enough for a traceback, small enough to store as evidence.
 _STDERR_TAIL_BYTES = 4000
 # Allowance on top of max_result_bytes on the result channel (the envelope and JSON escaping).
