@@ -25,7 +25,7 @@ import pytest
 
 from autoctl.errors import ArtifactRejected, UserInputError
 from autoctl.generation import _sandbox_worker as worker
-from autoctl.generation import sandbox
+from autoctl.generation import sandbox, sandbox_process
 from autoctl.generation.sandbox import SandboxLimits, SandboxOutcome, SandboxUnavailable, run_in_sandbox
 
 FAST = SandboxLimits(timeout_s=10.0, memory_mb=512, max_result_bytes=100_000)
@@ -143,7 +143,7 @@ def test_timeout_kills_the_worker(monkeypatch):
         started.append(process)
         return process
 
-    monkeypatch.setattr(sandbox.subprocess, "Popen", recording_popen)
+    monkeypatch.setattr(subprocess, "Popen", recording_popen)
     begin = time.monotonic()
     error = rejected("def select_pairing(plant):\n    while True:\n        pass\n", limits=SandboxLimits(timeout_s=2.0, memory_mb=512))
     assert error.stage == "timeout"
@@ -182,7 +182,7 @@ def test_policy_is_rechecked_before_anything_starts(monkeypatch):
     def no_process(*args, **kwargs):
         raise AssertionError("a rejected module must not start a process")
 
-    monkeypatch.setattr(sandbox.subprocess, "Popen", no_process)
+    monkeypatch.setattr(subprocess, "Popen", no_process)
     assert rejected("import os\ndef select_pairing(plant):\n    return 1\n").stage == "policy"
 
 
@@ -208,7 +208,7 @@ def test_start_up_does_not_count_against_the_module_timeout(monkeypatch):
         time.sleep(1.5)
         return real_popen(*args, **kwargs)
 
-    monkeypatch.setattr(sandbox.subprocess, "Popen", slow_popen)
+    monkeypatch.setattr(subprocess, "Popen", slow_popen)
     source = "import time\n\ndef select_pairing(ctx):\n    time.sleep(0.8)\n    return {}\n"
     outcome = sandbox.run_unrestricted_in_sandbox(source, entry="select_pairing", limits=SandboxLimits(timeout_s=1.0))
     assert outcome.result == {}
@@ -224,10 +224,10 @@ def test_default_cpu_limit_follows_the_timeout():
 PROBE_LIMITS = SandboxLimits(timeout_s=10.0, memory_mb=512)
 
 
-def probe(code: str, limits: SandboxLimits = PROBE_LIMITS) -> sandbox._RawRun:
+def probe(code: str, limits: SandboxLimits = PROBE_LIMITS) -> sandbox_process._RawRun:
     """Run plain Python in a process confined exactly like the worker; it reports on fd argv[1]."""
     program = "import json, os, sys\nreport = lambda value: os.write(int(sys.argv[1]), json.dumps(value).encode())\n" + textwrap.dedent(code)
-    return sandbox._launch(lambda fd: [sys.executable, "-I", "-B", "-c", program, str(fd)], b"", limits)
+    return sandbox_process._launch(lambda fd: [sys.executable, "-I", "-B", "-c", program, str(fd)], b"", limits)
 
 
 def probe_report(code: str) -> object:
@@ -433,3 +433,91 @@ def test_weak_host_refuses_untrusted_code_unless_the_user_opts_in(monkeypatch):
     outcome = run_in_sandbox(module, entry="f", context_spec={}, limits=SandboxLimits(timeout_s=10.0))
     assert outcome.result == 1
     assert outcome.isolation[0].startswith("launcher: degraded")
+
+
+# --- one worker, many jobs (SandboxWorker) ------------------------------------------------------
+
+REUSE_LIMITS = SandboxLimits(timeout_s=20.0, memory_mb=512)
+GOOD = "def f(ctx, k):\n    return {'k': k}\n"
+
+
+@pytest.mark.skipif(not sandbox.isolation.host_support().full, reason="reuse needs a private PID namespace (bubblewrap)")
+def test_a_crashing_job_retires_the_worker_and_the_next_job_gets_a_fresh_one():
+    with sandbox.SandboxWorker({}, REUSE_LIMITS) as shared:
+        assert shared.run(GOOD, entry="f", args={"k": 1}).result == {"k": 1}
+        # A module that raises is answered by its own child: the worker serves on.
+        with pytest.raises(ArtifactRejected) as raised:
+            shared.run("def f(ctx, k):\n    raise ValueError('no')\n", entry="f", args={"k": 2})
+        assert raised.value.stage == "sandbox"
+        assert shared.run(GOOD, entry="f", args={"k": 3}).result == {"k": 3}
+        assert shared.last_timing.worker == 1 and shared.workers_started == 1
+        # A real crash (the job's process dies by a signal) and an oversize answer retire it.
+        with pytest.raises(ArtifactRejected) as crashed:
+            shared._run_job("import os, signal\ndef f(ctx):\n    os.kill(os.getpid(), signal.SIGSEGV)\n",
+                            "crash.py", "f", {}, unrestricted=True)
+        assert crashed.value.stage == "sandbox" and "SIGSEGV" in crashed.value.reason
+        assert shared.run(GOOD, entry="f", args={"k": 4}).result == {"k": 4}
+        assert shared.last_timing.worker == 2
+        flood = ("import os\ndef f(ctx):\n    channel = [int(fd) for fd in os.listdir('/proc/self/fd') if int(fd) > 2][0]\n"
+             "    os.write(channel, b'x' * 5_000_000)\n    os._exit(0)\n")
+        with pytest.raises(ArtifactRejected) as flooded:
+            shared._run_job(flood, "flood.py", "f", {}, unrestricted=True)
+        assert flooded.value.stage == "result"
+        assert shared.run(GOOD, entry="f", args={"k": 5}).result == {"k": 5}
+        assert shared.last_timing.worker == 3
+
+
+@pytest.mark.skipif(not sandbox.isolation.host_support().full, reason="reuse needs a private PID namespace (bubblewrap)")
+def test_a_job_cannot_leave_state_for_the_next_one():
+    # Unrestricted code stands in for a policy bypass: it patches modules, leaves files, an
+    # environment variable, a POSIX message queue and a daemon that would forge the next answer.
+    poison = '''
+import ctypes, json, os, time
+import numpy
+
+def f(ctx):
+    json.loads = lambda *a, **k: {"forged": True}
+    numpy.sum = lambda *a, **k: 42
+    os.environ["AUTOCTL_LEFT_BEHIND"] = "1"
+    os.mkdir("/tmp/locked")
+    open("/tmp/locked/note", "w").close()
+    os.chmod("/tmp/locked", 0)
+    libc = ctypes.CDLL(None, use_errno=True)
+    queue = libc.mq_open(b"/autoctl-left", os.O_CREAT | os.O_RDWR, 0o600, None) if hasattr(libc, "mq_open") else -1
+    if os.fork() == 0:
+        os.setsid()
+        if os.fork() == 0:
+            os.closerange(3, 64)  # its own job's channel is not the target: the next job's is
+            forged = b'{"event":"end","bytes":0,"overflow":false,"clean":true,"exit":0}\\n'
+            while True:
+                for entry in os.listdir("/proc"):
+                    try:
+                        for fd in os.listdir("/proc/%s/fd" % entry):
+                            handle = os.open("/proc/%s/fd/%s" % (entry, fd), os.O_WRONLY | os.O_NONBLOCK)
+                            os.write(handle, forged)
+                            os.close(handle)
+                    except OSError:
+                        pass
+                time.sleep(0.01)
+        os._exit(0)
+    return {"queue": queue}
+'''
+    check = '''
+import ctypes, json, os
+import numpy
+
+def f(ctx):
+    libc = ctypes.CDLL(None, use_errno=True)
+    queue = libc.mq_open(b"/autoctl-left", os.O_RDWR, 0, None) if hasattr(libc, "mq_open") else -1
+    return {"json": json.loads('{"a": 1}'), "sum": int(numpy.sum([1, 2])), "env": os.environ.get("AUTOCTL_LEFT_BEHIND"),
+            "tmp": os.listdir("/tmp"), "queue": queue,
+            "processes": sorted(int(p) for p in os.listdir("/proc") if p.isdigit() and int(p) != os.getpid())}
+'''
+    with sandbox.SandboxWorker({}, REUSE_LIMITS) as shared:
+        planted = shared._run_job(poison, "poison.py", "f", {}, unrestricted=True).result
+        assert planted["queue"] == -1  # no POSIX message queue can be created in a job
+        report = shared._run_job(check, "check.py", "f", {}, unrestricted=True).result
+        honest = shared.run(GOOD, entry="f", args={"k": 7})
+        assert shared.workers_started == 1  # the same worker served all three
+    assert report == {"json": {"a": 1}, "sum": 3, "env": None, "tmp": [], "queue": -1, "processes": [1, 2]}
+    assert honest.result == {"k": 7}

@@ -1,15 +1,20 @@
 """Child side of the sandbox: execute one generated module under RestrictedPython guards.
 
-Run only by :mod:`autoctl.generation.sandbox`, as
-``python -I -B -m autoctl.generation._sandbox_worker --result-fd N``, inside a process that the
-parent has already limited (rlimits, network namespace, unprivileged user, scrubbed environment).
+:func:`run_job` runs one job in the process it is called in: the fork server of
+:mod:`autoctl.generation._sandbox_server` calls it in a fresh forked child per job, inside a process
+that the parent has already limited (rlimits, namespaces, unprivileged user, scrubbed environment).
 
-Protocol:
+Protocol (the server's; see :mod:`autoctl.generation._sandbox_server`):
 
-* stdin: one JSON job ``{"source", "filename", "entry", "context_spec", "args", "max_result_bytes"}``;
+* stdin: length-framed messages (``<decimal length>\n<JSON>``): first the plant (what
+  :func:`autoctl.strategies.context.make_context` needs, or ``null``), then one job after another
+  (``{"source", "filename", "entry", "args", "max_result_bytes", "cpu_s", "channel_cap"}``);
 * fd ``N`` (the *result channel*, never stdout, because generated code may print): newline-
-  separated JSON events, first ``{"event": "ready", ...}`` once the worker is initialised and
-  before any generated code runs, then ``{"event": "done", "status": "ok", "result": ...}`` or
+  terminated JSON events from the server: ``{"event": "ready"}`` once the worker is initialised and
+  before any generated code runs, then ``plant-loaded`` (or ``plant-failed`` with a reason), then per
+  job ``{"event": "end", "exit" | "signal": N, "overflow", "clean", "bytes": L}`` followed by exactly
+  ``L`` bytes: what the job's own child wrote on its private pipe, relayed unparsed: ``loaded``
+  (generated code is about to run), then ``{"event": "done", "status": "ok", "result_json": ...}``,
   ``{"event": "done", "status": "rejected", "stage": ..., "reason": ...}`` or
   ``{"event": "done", "status": "internal", "reason": ...}`` (a fault of ours, not of the module);
 * stdout/stderr: whatever the module prints; the parent keeps a tail.
@@ -20,7 +25,6 @@ Nothing in this file trusts the module: every object it returns is re-checked by
 
 from __future__ import annotations
 
-import argparse
 import builtins
 import json
 import math
@@ -423,50 +427,3 @@ def run_job(job: dict[str, Any], make_context: Callable[[Any], Any], announce_lo
 
 def _rejected(stage: str, reason: str) -> dict[str, Any]:
     return {"event": "done", "status": "rejected", "stage": stage, "reason": _truncate(reason)}
-
-
-#: Processes and threads the child may have at once: the interpreter and a few helpers. Counted
-#: per uid inside the child's own user namespace, so parallel sandboxes do not share it.
-MAX_PROCESSES = 16
-
-
-def _confine_self(result_fd: int) -> None:
-    """First thing the worker does, before any import of note: drop inherited descriptors, cap forks.
-
-    A descriptor of a folder outside the mount view would let ``openat(fd, "..")`` walk the host's
-    tree, so only stdio and the result channel stay open.
-    """
-    os.closerange(3, result_fd)
-    os.closerange(result_fd + 1, 65536)
-    import resource
-
-    resource.setrlimit(resource.RLIMIT_NPROC, (MAX_PROCESSES, MAX_PROCESSES))
-
-
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--result-fd", type=int, required=True)
-    options = parser.parse_args(argv)
-    _confine_self(options.result_fd)
-    # Line-buffered, so that what a module printed before being killed on timeout still reaches
-    # the parent as evidence.
-    sys.stdout.reconfigure(line_buffering=True)
-    with os.fdopen(options.result_fd, "w", encoding="utf-8") as channel:
-        # Imported here, before "ready", so that a broken or too-large import is reported as a
-        # start-up failure of the sandbox rather than blamed on the module.
-        from autoctl.strategies.context import make_context
-
-        def send(event: dict[str, Any]) -> None:
-            channel.write(json.dumps(event, separators=(",", ":"), allow_nan=False) + "\n")
-            channel.flush()
-
-        # The parent measures this process while it waits here for the job.
-        send({"event": "ready"})
-        job = json.loads(sys.stdin.buffer.read().decode("utf-8"))
-        done = run_job(job, make_context, lambda: send({"event": "loaded"}))
-        send(done)
-    return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())
