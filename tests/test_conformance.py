@@ -70,7 +70,7 @@ def test_the_litellm_backend_conforms_against_a_local_server(openai_server):
     for _ in range(2):
         openai_server.enqueue("ANSWER = 42\n")
     backend = LiteLLMBackend("openai/test-model", api_base=openai_server.url + "/v1", api_key="sk-test-0123456789",
-                             timeout_s=5.0, max_retries=0, backoff_s=0.0)
+                             timeout_s=60.0, max_retries=0, backoff_s=0.0)
     assert autoctl.check_backend(backend)[-1] == "check_usage_is_consistent"
     assert len(openai_server.chat_requests) == 2
 

@@ -28,7 +28,9 @@ def make_request(user_prompt: str = "pair the loops now", attempt: int = 1) -> G
 
 
 def make_backend(server, model: str = "openai/test-model", **options) -> LiteLLMBackend:
-    options = {"timeout_s": 5.0, "max_retries": 2, "backoff_s": 0.0, **options}
+    # A try's deadline long enough for a loaded machine (the first call also imports LiteLLM's
+    # provider modules); the tests of deadlines set their own.
+    options = {"timeout_s": 60.0, "max_retries": 2, "backoff_s": 0.0, **options}
     return LiteLLMBackend(model, api_base=server.url + "/v1", api_key=KEY, **options)
 
 
