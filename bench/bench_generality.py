@@ -13,6 +13,7 @@ Run from the repository root::
 
     .venv/bin/python bench/bench_generality.py examples            # the example plants
     .venv/bin/python bench/bench_generality.py plantwide --budget 12  # the plantwide classes
+    .venv/bin/python bench/bench_generality.py columns              # the two distillation columns
     .venv/bin/python bench/bench_generality.py siso --n 20          # the SISO suite, 20 per class
     .venv/bin/python bench/bench_generality.py siso --n 20 --budget 12
 
@@ -48,6 +49,12 @@ PLANTWIDE = [
     "examples/plantwide/reactor_four_inputs_model.py",
     "examples/plantwide/reactor_monitored_model.py",
     "examples/plantwide/van_de_vusse_model.py",
+]
+#: The large ones, run apart (minutes each): Skogestad's column A in LV configuration (41 states,
+#: RGA 40) and with free condenser and reboiler holdups (43 states, 4x4, two level integrators).
+COLUMNS = [
+    "examples/plantwide/distillation_lv_model.py",
+    "examples/plantwide/distillation_levels_model.py",
 ]
 
 
@@ -152,7 +159,7 @@ def examples_table(rows) -> str:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("what", choices=("examples", "plantwide", "siso"))
+    ap.add_argument("what", choices=("examples", "plantwide", "columns", "siso"))
     ap.add_argument("--n", type=int, default=20, help="SISO plants per class")
     ap.add_argument("--budget", type=int, default=None, help="tuning evaluations (default: design()'s default)")
     ap.add_argument("--seed", type=int, default=0, help="SISO suite seed")
@@ -164,8 +171,8 @@ def main(argv=None) -> int:
     with tempfile.TemporaryDirectory(prefix="autoctl-generality-") as tmp:
         tmp = Path(tmp)
         rows = []
-        if args.what in ("examples", "plantwide"):
-            for path in EXAMPLES if args.what == "examples" else PLANTWIDE:
+        if args.what in ("examples", "plantwide", "columns"):
+            for path in {"examples": EXAMPLES, "plantwide": PLANTWIDE, "columns": COLUMNS}[args.what]:
                 row = run_one(str(ROOT / path), tmp / "runs", **options)
                 rows.append(row)
                 print(json.dumps(row, default=float), file=sys.stderr, flush=True)

@@ -65,8 +65,13 @@ import numpy as np
 CLASSES = ("first_order_fast", "first_order_moderate", "first_order_slow", "first_order_unstable", "fopdt_pade",
            "second_order_stable", "second_order_unstable", "higher_order",
            # PID classes: appended, so the classes above keep their random streams (seeded by index)
-           "second_order_unstable_pair", "lightly_damped")
-PID_CLASSES = ("second_order_unstable_pair", "lightly_damped")
+           "second_order_unstable_pair", "lightly_damped",
+           # issue 20's classes: appended for the same reason
+           "pade_canonical", "unstable_with_lags", "third_order_unstable_pair")
+PID_CLASSES = ("second_order_unstable_pair", "lightly_damped", "unstable_with_lags", "third_order_unstable_pair")
+#: Padé order of ``pade_canonical``: high enough that its controllable canonical realization is
+#: badly scaled (max |A| grows like (order / theta)^order; up to ~1e15 for the drawn dead times).
+CANONICAL_PADE_ORDER = 5
 WINDOWS = {"first_order_fast": (0.15, 0.35), "first_order_moderate": (0.5, 1.0), "first_order_slow": (1.5, 3.0)}
 CV_SPAN = 1.0          # nominal-centered span of the CV (physical = normalized, step 0.1)
 MV_RANGE_FACTOR = 50.0  # MV bounds +- this x (CV span / |K|): wide enough never to saturate a 0.1 step
@@ -107,6 +112,19 @@ def _plant(klass: str, rng: np.random.Generator):
     if klass == "lightly_damped":
         zeta, w = float(rng.uniform(0.05, 0.2)), 1.0 / tau
         return K * w ** 2 / (s ** 2 + 2 * zeta * w * s + w ** 2), K, tau
+    if klass == "pade_canonical":
+        theta = float(tau * rng.uniform(0.02, 0.3))
+        num, den = control.pade(theta, CANONICAL_PADE_ORDER)
+        return K / (tau * s + 1) * control.tf(num, den), K, tau
+    if klass == "unstable_with_lags":
+        tau2, tau3 = (float(tau * rng.uniform(0.03, 0.15)) for _ in range(2))
+        return K / ((tau * s - 1) * (tau2 * s + 1) * (tau3 * s + 1)), K, tau
+    if klass == "third_order_unstable_pair":
+        # The lag must be faster than both unstable poles together (1/tau3 > 1/tau + 1/tau2): with
+        # less, no PID stabilizes the plant (third_order_pid_condition); drawn inside it.
+        tau2 = float(tau / rng.uniform(1.5, 5.0))
+        tau3 = float(tau2 * rng.uniform(0.01, 0.06))
+        return K / ((tau * s - 1) * (tau2 * s - 1) * (tau3 * s + 1)), K, tau
     n = int(rng.integers(3, 5))
     return K / (tau * s + 1) ** n, K, tau * n
 
@@ -188,8 +206,8 @@ def _references(G, K: float, tau: float, rng: np.random.Generator, n: int = 120)
 
 
 def _pid_references(G, K: float, tau: float, rng: np.random.Generator, n: int = 200,
-                    kp_decades: tuple[float, float] = (-1.5, 1.5)) -> list[dict]:
-    """Random stable PIDs of ``G`` (``Tf = Td / N``, N in 5..40) with PM >= 45 deg and overshoot <= 25 %."""
+                    kp_decades: tuple[float, float] = (-1.5, 1.5), pm_min: float = 45.0) -> list[dict]:
+    """Random stable PIDs of ``G`` (``Tf = Td / N``, N in 5..40) with PM >= ``pm_min`` deg and overshoot <= 25 %."""
     out = []
     sign = math.copysign(1.0, K)
     for _ in range(n):
@@ -197,14 +215,19 @@ def _pid_references(G, K: float, tau: float, rng: np.random.Generator, n: int = 
         ti, td = tau * 10 ** rng.uniform(-1.3, 1.5), tau * 10 ** rng.uniform(-1.5, 0.5)
         tf = td / 10 ** rng.uniform(0.7, 1.6)
         fig = closed_loop_figures(G, kp, kp / ti, horizon=40 * tau, kd=kp * td, tf=tf)
-        if fig and fig["phase_margin_deg"] >= 45 and fig["overshoot_percent"] <= 25 and math.isfinite(
+        if fig and fig["phase_margin_deg"] >= pm_min and fig["overshoot_percent"] <= 25 and math.isfinite(
                 fig["settling_time"]):
             out.append({"kp": kp, "ki": kp / ti, "kd": kp * td, "tf": tf, **fig})
     return out
 
 
 #: PID reference gains' range (decades of ``Kp |K|``): two unstable poles need ``Kp |K| > 1``.
-PID_KP_DECADES = {"second_order_unstable_pair": (0.0, 2.0), "lightly_damped": (-1.5, 1.5)}
+#: Reference phase margin (deg) where the default 45 is out of reach: two unstable poles and a lag
+#: leave a PID at most ~45 deg even with the lag 30x faster than the faster unstable pole; the
+#: goals' minimum is drawn below the reference's, from REFERENCE_PM_MIN - 5 up.
+REFERENCE_PM_MIN = {"third_order_unstable_pair": 35.0}
+PID_KP_DECADES = {"second_order_unstable_pair": (0.0, 2.0), "lightly_damped": (-1.5, 1.5),
+                  "unstable_with_lags": (0.0, 2.0), "third_order_unstable_pair": (0.0, 2.5)}
 #: lightly_damped: a PI of the search "meets" the goals when it settles within this x the maximum
 #: (a margin for what the random search may have missed).
 PI_SEARCH_SETTLING_SLACK = 1.5
@@ -245,7 +268,8 @@ def _pi_best_settling(candidates: list[dict], goals: dict) -> float:
 
 def _loosened_goals(klass: str, ref: dict, rng: np.random.Generator) -> dict:
     goals = {"settling_time_max": round(ref["settling_time"] * rng.uniform(1.25, 1.6), 4),
-             "phase_margin_min_deg": round(float(rng.uniform(35, min(55, ref["phase_margin_deg"] - 5))), 1),
+             "phase_margin_min_deg": round(float(rng.uniform(min(35, REFERENCE_PM_MIN.get(klass, 45) - 5),
+                                                             min(55, ref["phase_margin_deg"] - 5))), 1),
              "steady_state_error_max_percent": round(float(rng.uniform(0.5, 2.0)), 2)}
     if klass == "first_order_slow":
         goals["settling_time_min"] = round(ref["settling_time"] * rng.uniform(0.5, 0.7), 4)
@@ -280,7 +304,8 @@ def _generate_pid(klass: str, seed: int, rng: np.random.Generator) -> Task:
     """A PID-class task: goals from a PID reference (lightly_damped: only goals no searched PI meets)."""
     for _ in range(20):
         G, K, tau = _plant(klass, rng)
-        refs = _pid_references(G, K, tau, rng, kp_decades=PID_KP_DECADES[klass])
+        refs = _pid_references(G, K, tau, rng, kp_decades=PID_KP_DECADES[klass],
+                               pm_min=REFERENCE_PM_MIN.get(klass, 45.0))
         pis = _pi_candidates(G, K, tau, rng) if klass == "lightly_damped" else []
         order = rng.permutation(len(refs))
         for i in order[:10]:  # a few references of this plant, then a new plant
@@ -294,8 +319,13 @@ def _generate_pid(klass: str, seed: int, rng: np.random.Generator) -> Task:
 # ------------------------------------------------------------------ the task as a source model
 def write_model(task: Task, directory: Path) -> Path:
     """A source-model file of the task's plant: ``dx = A x + B u``, ``y = C x`` (nominal 0)."""
-    ss = control.tf2ss(task.plant)
-    A, B, C, D = (np.asarray(m, float) for m in (ss.A, ss.B, ss.C, ss.D))
+    if task.klass == "pade_canonical":  # the controller canonical form itself, whatever python-control picks
+        from scipy.signal import tf2ss
+
+        A, B, C, D = tf2ss(np.asarray(task.plant.num[0][0], float), np.asarray(task.plant.den[0][0], float))
+    else:
+        ss = control.tf2ss(task.plant)
+        A, B, C, D = (np.asarray(m, float) for m in (ss.A, ss.B, ss.C, ss.D))
     if np.any(np.abs(D) > 0):
         raise ValueError("the suite's plants are strictly proper")
     n = A.shape[0]

@@ -94,8 +94,42 @@ def test_pid_needed_but_no_placement_stabilizes_is_refused_with_the_reason(tmp_p
     A = [[1.0, 0.0, 0.0], [1.0, 2.0, 0.0], [0.0, 1.0, -5.0]]
     plant = load_plant(write_state_space(tmp_path, A, [[1.0], [0.0], [0.0]], [[0.0, 0.0, 1.0]], name="third"))
     goals = resolve_goals({"cvs": {"y0": {"settling_time_max": 5.0}}}, plant)
-    with pytest.raises(DesignError, match="no placement speed gives a stable sampled loop.*give the PID gains"):
+    with pytest.raises(DesignError, match="no placement speed gives a stable sampled loop.*whole third-order channel"
+                                          ".*too slow.*give the PID gains"):
         design_stage.controller_structure(goals, pi_spec("y0", "u0"), plant, DT)
+
+
+def _third_order(unstable, stable):
+    from scipy.signal import tf2ss
+
+    A, B, C, _ = tf2ss([1.0], np.real(np.poly([*unstable, -stable])))  # controllable canonical form
+    return _siso(A, B, C)
+
+
+def test_an_unstable_pair_with_a_fast_lag_gets_a_pid_placed_on_the_whole_channel():
+    import control
+
+    from autoctl.analysis.robustness import pid_loop_score
+    from autoctl.controller.structure import loop_structure, pid_loop_gains
+
+    # 1 / ((s - 1.3)(s - 2.8)(s + 100)): the lag is faster than both unstable poles together (a2 > 0).
+    lin, dt = _third_order((1.3, 2.8), 100.0), 0.002
+    choice = loop_structure("y", "u", lin, 0, 0)
+    g = pid_loop_gains(choice, lin, ["y"], ["u"], dt, score=pid_loop_score(lin, 0, 0, dt))
+    s = control.tf("s")
+    C = g["sign"] * (g["kp"] + g["ki"] / s + g["kd"] * s / (g["derivative_filter_s"] * s + 1))
+    L = C * control.tf([1.0], np.real(np.poly([1.3, 2.8, -100.0])))
+    assert np.all(control.poles(control.feedback(L, 1)).real < 0)  # the continuous loop, python-control
+    assert control.stability_margins(L)[1] > 35 and g["phase_margin_deg"] > 35
+
+
+def test_an_unstable_pair_with_a_slow_lag_is_refused_in_control_terms():
+    from autoctl.controller.structure import loop_structure, pid_loop_gains
+
+    # 1 / ((s - 1)(s - 2)(s + 2)): the poles sum to +1; no PID stabilizes it, and the refusal says why.
+    lin = _third_order((1.0, 2.0), 2.0)
+    with pytest.raises(DesignError, match="poles sum to \\+1.*no PID, filtered or not.*make the stable lag faster"):
+        pid_loop_gains(loop_structure("y", "u", lin, 0, 0), lin, ["y"], ["u"], 0.01)
 
 
 def test_design_picks_pid_for_an_unstable_pair_and_records_why(tmp_path):

@@ -53,3 +53,18 @@ def test_a_delay_plant_in_controllable_canonical_form_gets_its_structure_without
     goals = DesignGoals.model_validate({"cvs": {"y0": {"settling_time_max": 20.0, "phase_margin_min_deg": 45.0}}})
     pid, reason = stage._goal_driven_structure(lin, 0, 0, 0.05, stage.loop_targets(goals, "y0"), "s")
     assert pid is None and "a PI from the rules meets the loop's goals" in reason
+
+
+def test_a_fine_plant_interval_is_coarsened_to_bound_a_goal_segment(tmp_path):
+    """A plant interval far finer than a slow settling goal needs (a fast mode the goal does not
+    care about) is coarsened so that a goal segment holds at most MAX_INTERVALS_PER_GOAL_SEGMENT
+    intervals, never beyond the settling goal's own resolution (settling / 50)."""
+    plant = load_plant(write_state_space(tmp_path, [[-0.01]], [[0.01]], [[1.0]], name="slow_lag"))
+    goals = resolve_goals({"cvs": {"y0": {"settling_time_max": 400.0}}}, plant)
+    # 2.5 x 400 s = 1000 s per segment: at 0.01 s that is 100,000 intervals; the bound asks >= 0.1 s.
+    assert design_stage.MAX_INTERVALS_PER_GOAL_SEGMENT == 10_000
+    assert design_stage.control_interval(goals, plant, 0.01) == pytest.approx(0.1)
+    assert design_stage.control_interval(goals, plant, 0.2) == 0.2  # 5,000 intervals: kept
+    # A settling goal whose resolution is finer than the bound's interval caps it there.
+    tight = resolve_goals({"cvs": {"y0": {"settling_time_max": 4.0}}}, plant)
+    assert design_stage.control_interval(tight, plant, 0.0001) == pytest.approx(0.001)

@@ -85,3 +85,7 @@ def test_default_analyzer_margins_agree_with_python_control_stability_margins(tm
             max(control.poles(control.feedback(L, 1)).real), rel=0.02)
         sm = control.stability_margins(L)[2]
         assert loop.sensitivity_peak == pytest.approx(1 / sm, rel=0.02)
+    # A PI's margins are read on the sampled loop only, and its verdicts say so.
+    assert figures.judged_on == f"linearization, sampled loop (zero-order hold, {dt:g} s)"
+    (verdict,) = measure_frequency_domain(DesignGoals(all_cvs={"phase_margin_min_deg": 30}), figures, plant, spec.loops)
+    assert verdict.judged_on == figures.judged_on

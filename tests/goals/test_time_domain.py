@@ -107,6 +107,9 @@ def test_every_goal_kind_yields_a_verdict_with_its_unit(plant):
                              "u.total_variation_max"}
     assert all(v.met for v in verdicts.values()), [v.describe() for v in verdicts.values() if not v.met]
     assert verdicts["y.settling_time_max"].unit == "s" and verdicts["u.rate_max"].unit == "m/s"
+    # Each verdict names the loop it was judged on: the simulation, i.e. the sampled loop at DT.
+    assert {v.judged_on for v in verdicts.values()} == {f"sampled loop: the model simulated, the controller every {DT:g} s"}
+    assert "[sampled loop" in verdicts["y.settling_time_max"].describe()
     du = np.abs(np.diff(sim.u[:, 0]))
     assert verdicts["u.rate_max"].measured == pytest.approx(du.max() / DT)
     assert verdicts["y.disturbances.w.peak_max"].measured > 0
@@ -130,4 +133,5 @@ def test_a_failed_run_misses_every_goal(plant):
     goals = DesignGoals(cvs={"y": {"settling_time_max": 8.0, "overshoot_max_percent": 5}}, mvs={"u": {"rate_max": 1}})
     verdicts = measure_time_domain(goals, sim, engine.scenario, plant)
     assert len(verdicts) == 3 and all(v.met is False and "run failed" in v.note for v in verdicts)
+    assert all(v.judged_on.startswith("sampled loop") for v in verdicts)
     assert all(math.isclose(v.slack, 1000.0) for v in verdicts)

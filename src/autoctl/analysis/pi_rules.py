@@ -83,6 +83,7 @@ def channel_poles_zeros(lin: LinearModel, i: int, j: int):
         scale = max(float(np.max(np.abs(r / np.where(np.abs(lam) > 0, lam, 1.0)))), abs(d), 1e-300)
         share = np.abs(r) / np.maximum(np.abs(lam), 1e-12 * max(np.max(np.abs(lam)), 1.0))
         keep = share > 1e-8 * scale
+        keep &= ~_negligible_integrators(lam, r, keep)
         lam_k, r_k = lam[keep], r[keep]
         # Numerator of sum_k r_k / (s - lam_k) + d over prod_k (s - lam_k).
         num = d * np.poly(lam_k) if lam_k.size else np.array([d], complex)
@@ -113,6 +114,26 @@ def channel_poles_zeros(lin: LinearModel, i: int, j: int):
     n = A.shape[0]
     return (np.asarray(poles, complex), np.asarray(zeros, complex),
             lambda s: complex(c @ np.linalg.solve(s * np.eye(n) - A, b) + d))
+
+
+#: An integrating mode of a channel that also has stable modes is dropped from the channel when its
+#: ramp over INTEGRATOR_HORIZON_FACTOR x the slowest stable time constant stays below this share of
+#: the stable part's static gain: a level that a composition sees only through the rounding of the
+#: nominal steady state (a coupling of 1e-9) is not an integrator of that loop.
+INTEGRATOR_RELEVANCE = 1e-3
+INTEGRATOR_HORIZON_FACTOR = 4.0
+
+
+def _negligible_integrators(lam: np.ndarray, r: np.ndarray, keep: np.ndarray) -> np.ndarray:
+    """Which kept modes are integrators (``lambda ~ 0``) too weak to matter against the stable ones."""
+    tol = 1e-9 * max(float(np.max(np.abs(lam), initial=0.0)), 1.0)
+    integ = keep & (np.abs(lam) <= tol)
+    stable = keep & ~integ & (lam.real < -tol)
+    if not integ.any() or not stable.any():
+        return np.zeros(lam.shape, bool)
+    static = abs(complex(np.sum(r[stable] / -lam[stable])))
+    horizon = INTEGRATOR_HORIZON_FACTOR / float(np.min(np.abs(lam[stable])))
+    return integ & (np.abs(r) * horizon < INTEGRATOR_RELEVANCE * static)
 
 
 def fit_channel(lin: LinearModel, i: int, j: int, *, dt: float) -> ChannelModel:

@@ -310,10 +310,8 @@ def choose_time_scales(
             f"check the model, or set the control interval: {override_hint('dt_control')}.")
     dt = pick("dt_control", _nice_floor(t_fast / INTERVALS_PER_FAST_TIME), "plant")
     lam_all = np.abs(dynamics.eigenvalues)
-    lam_rel = np.abs(dynamics.eigenvalues[dynamics.relevant & ~dynamics.integrating])
     need_stable = math.ceil(dt * float(lam_all.max(initial=0.0)) / RK4_STABLE_HLAMBDA)
-    need_accurate = math.ceil(dt * float(lam_rel.max(initial=0.0)) / RK4_ACCURATE_HLAMBDA)
-    substeps = pick("rk4_substeps", max(2, need_stable, need_accurate), "plant")
+    substeps = pick("rk4_substeps", rk4_substeps_for(dynamics, dt), "plant")
     if sources["rk4_substeps"] == "plant" and substeps > MAX_RK4_SUBSTEPS:
         raise UserInputError(
             "plant",
@@ -339,6 +337,16 @@ def choose_time_scales(
         values[name] = round(math.ceil(values[name] / dt - 1e-9) * dt, 12)
     return TimeScales(**values, time_unit=time_unit, sources=sources, fast_time=_finite(t_fast),
                       slow_time=_finite(t_slow), fastest_time=_finite(t_all), work_bound=bound)
+
+
+def rk4_substeps_for(dynamics: LinearDynamics, dt: float) -> int:
+    """RK4 substeps per control interval ``dt``: every mode inside RK4's stability region with margin
+    (``h |λ| <= RK4_STABLE_HLAMBDA``), every relevant mode resolved (``h |λ| <= RK4_ACCURATE_HLAMBDA``), at least 2."""
+    lam_all = np.abs(dynamics.eigenvalues)
+    lam_rel = np.abs(dynamics.eigenvalues[dynamics.relevant & ~dynamics.integrating])
+    need_stable = math.ceil(dt * float(lam_all.max(initial=0.0)) / RK4_STABLE_HLAMBDA)
+    need_accurate = math.ceil(dt * float(lam_rel.max(initial=0.0)) / RK4_ACCURATE_HLAMBDA)
+    return max(2, need_stable, need_accurate)
 
 
 def _bound_work(values: dict, sources: dict, dt: float, n_states: int, time_unit: str) -> str | None:

@@ -202,6 +202,57 @@ def dominant_second_order_channel(linear, cv_index: int, mv_index: int):
     return 0.0, b0, float(den[1]), float(den[2])
 
 
+def third_order_channel(linear, cv_index: int, mv_index: int):
+    """``(b0, a2, a1, a0)`` of a channel whose minimal realization is ``b0 / (s^3 + a2 s^2 + a1 s + a0)``
+    (third order, no finite zero), or None."""
+    channel = linear.channel(cv_index, mv_index) if hasattr(linear, "channel") else None
+    if channel is None or channel.A.shape[0] != 3 or abs(float(channel.D[0, 0])) > 0:
+        return None
+    A, b, c = channel.A, channel.B[:, 0], channel.C[0]
+    markov = [float(c @ b), float(c @ A @ b), float(c @ A @ A @ b)]
+    scale = max(1.0, float(np.max(np.abs(np.linalg.eigvals(A)))))
+    if abs(markov[2]) == 0 or any(abs(m) > 1e-9 * abs(markov[2]) * scale ** (k - 2) for k, m in enumerate(markov[:2])):
+        return None  # a zero: relative degree below three
+    den = np.real(np.poly(np.linalg.eigvals(A)))
+    return markov[2], float(den[1]), float(den[2]), float(den[3])
+
+
+#: Third-order channels: the triple pole's speed as fractions of ``a2 / 3``, the most a PID can
+#: give three poles there (the closed-loop poles' sum is fixed at ``-a2`` under ideal PID).
+THIRD_ORDER_SPEED_FRACTIONS = (0.3, 0.45, 0.6, 0.75, 0.9)
+
+
+def third_order_placement_gains(b0: float, a2: float, a1: float, a0: float, w: float) -> tuple[float, float, float]:
+    """Signed ``(Kp, Ki, Kd)`` of ideal PID placing ``b0 / (s^3 + a2 s^2 + a1 s + a0)``'s loop at
+    ``(s + w)^3 (s + p)``, ``p = a2 - 3 w``.
+
+    Under ideal PID the characteristic polynomial ``s^4 + a2 s^3 + (a1 + b0 Kd) s^2 + (a0 + b0 Kp) s
+    + b0 Ki`` keeps its ``s^3`` coefficient: the four closed-loop poles sum to ``-a2`` (the plant's
+    pole sum), so a stable loop needs ``a2 > 0``, and ``w < a2 / 3``.
+    """
+    p = a2 - 3.0 * w
+    return (w ** 3 + 3 * w * w * p - a0) / b0, w ** 3 * p / b0, (3 * w * w + 3 * w * p - a1) / b0
+
+
+def third_order_pid_condition(model) -> str | None:
+    """Why no PID stabilizes the third-order channel ``model = (b0, a2, a1, a0)``, or None when one may.
+
+    With ideal PID the closed-loop poles sum to ``-a2``; with the filter ``Tf`` the characteristic
+    polynomial's ``s^4`` and ``s^3`` coefficients are ``1 + a2 Tf`` and ``a2 + a1 Tf``, which no gain
+    changes: for ``a2 <= 0`` both are positive only if ``a2^2 < a1``, which real poles never satisfy
+    (``a2^2 - a1 = (sum p^2 + (sum p)^2) / 2``). So the stable poles must be faster than the unstable
+    ones together: for ``1 / ((s - a)(s - b)(s + c))``, ``c > a + b``.
+    """
+    b0, a2, a1, a0 = model
+    if a2 > 0 or a2 * a2 < a1:
+        return None
+    return (f"its third-order channel's poles sum to {-a2:+.4g} per time unit (a2 = {a2:.4g} <= 0 in s^3 + a2 s^2 + "
+            f"a1 s + a0, a1 = {a1:.4g}): no PID, filtered or not, stabilizes it (the closed-loop polynomial's two "
+            "leading coefficients 1 + a2 Tf and a2 + a1 Tf are not both positive for any Tf). A PID can only where "
+            "the stable poles are faster than the unstable ones together (a2 > 0): make the stable lag faster, "
+            "measure the CV upstream of the lag, or give a controller of higher order (lead-lag) yourself")
+
+
 def placement_gains(b1: float, b0: float, a1: float, a0: float, w: float) -> tuple[float, float, float]:
     """Signed ``(Kp, Ki, Kd)`` of ideal PID placing ``(b1 s + b0)/(s^2 + a1 s + a0)``'s loop at ``(s + w)^3``.
 
@@ -234,6 +285,9 @@ def pid_loop_gains(choice: LoopStructure, linear, cv_names, mv_names, dt_control
     """
     i, j = list(cv_names).index(choice.cv), list(mv_names).index(choice.mv)
     model = second_order_channel(linear, i, j)
+    third = None if model is not None else third_order_channel(linear, i, j)
+    if third is not None and third_order_pid_condition(third) is not None:
+        raise DesignError(f"loop {choice.cv}<-{choice.mv}: {choice.reason}, but {third_order_pid_condition(third)}.")
     if model is None:  # higher order: place on the dominant part, the score checks the whole channel
         model = dominant_second_order_channel(linear, i, j)
     if model is None:
@@ -250,16 +304,19 @@ def pid_loop_gains(choice: LoopStructure, linear, cv_names, mv_names, dt_control
     wanted = SETTLING_W_FACTOR / float(settling_time_max) if settling_time_max else 0.0
     if score is None:
         candidates = [(min(max(PLACEMENT_SPEED_FACTOR * fastest, wanted), MAX_W_DT / dt_control_s),
-                       DERIVATIVE_FILTER_N)]
+                       DERIVATIVE_FILTER_N, model)]
     else:
-        candidates = [(f * fastest, n) for f in SPEED_FACTORS for n in FILTER_NS]
+        candidates = [(f * fastest, n, model) for f in SPEED_FACTORS for n in FILTER_NS]
+        if third is not None:  # the whole third-order channel placed too (its lag included), the score picks
+            candidates += [(f * third[1] / 3.0, n, third) for f in THIRD_ORDER_SPEED_FRACTIONS for n in FILTER_NS]
     best, last_error = None, None
-    for w, n in candidates:
-        kp, ki, kd = placement_gains(*model, w)
+    for w, n, placed in candidates:
+        kp, ki, kd = placement_gains(*placed, w) if placed is model else third_order_placement_gains(*placed, w)
         signs = {int(np.sign(v)) for v in (kp, ki, kd) if v != 0}
         if len(signs) != 1 or kp == 0 or kd == 0 or ki == 0 or not all(map(math.isfinite, (kp, ki, kd))):
-            last_error = (f"the PID placement at w = {w:.4g} gives gains of mixed sign (Kp {kp:.4g}, Ki {ki:.4g}, "
-                          f"Kd {kd:.4g})")
+            if placed is model:
+                last_error = (f"the PID placement at w = {w:.4g} gives gains of mixed sign (Kp {kp:.4g}, Ki {ki:.4g}, "
+                              f"Kd {kd:.4g})")
             continue
         sign = signs.pop()
         kp, ki, kd = abs(kp), abs(ki), abs(kd)
@@ -273,7 +330,11 @@ def pid_loop_gains(choice: LoopStructure, linear, cv_names, mv_names, dt_control
             best = (key, {"sign": sign, "kp": kp, "ki": ki, "kd": kd, "derivative_filter_s": tf, "w": w,
                           "filter_n": n, "phase_margin_deg": pm})
     if best is None:
-        raise DesignError(f"loop {choice.cv}<-{choice.mv}: {last_error}; give the PID gains yourself, or a "
+        also = "" if third is None else (
+            "; placed on the whole third-order channel (a2 = {:.4g}, a0 = {:.4g}) at (s + w)^3 (s + a2 - 3 w) neither: "
+            "its stable lag is too slow against the unstable poles for a PID of one sign with margins".format(
+                third[1], third[3]))
+        raise DesignError(f"loop {choice.cv}<-{choice.mv}: {last_error}{also}; give the PID gains yourself, or a "
                           "shorter control interval (dt_control_s) for this unstable channel.")
     return best[1]
 

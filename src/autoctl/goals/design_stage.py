@@ -36,6 +36,12 @@ SEGMENT_PER_SETTLING_TIME = 2.5
 #: The initial controller's settling probe (the scenario strategy's) runs up to this multiple of
 #: the largest settling_time_max: a goal may ask for a slower loop than the plant's time scales.
 SETTLING_PROBE_PER_SETTLING_TIME = 5.0
+#: Bounded work: a goal segment (SEGMENT_PER_SETTLING_TIME x the largest settling goal) holds at
+#: most this many control intervals. A plant whose fastest relevant mode is far faster than the
+#: settling goal asks (a high-order Padé delay: poles at ~10 / theta) would otherwise get a control
+#: interval of a hundredth of the dead time and 100,000s of steps per evaluation; the interval is
+#: coarsened up to this bound, never beyond the settling goal's own resolution.
+MAX_INTERVALS_PER_GOAL_SEGMENT = 10_000
 #: The tuning box of a design with goals, as factors of the initial gains (log scale): a goal can
 #: ask for a loop two decades away from where J alone would look, so the box spans them.
 GOAL_KP_FACTORS = (0.1, 10.0)
@@ -43,7 +49,9 @@ GOAL_KI_FACTORS = (0.01, 100.0)
 
 
 def control_interval(goals: DesignGoals | None, plant, default: float) -> float:
-    """``default``, or finer where a settling goal, or a PID loop's unstable pair, needs it.
+    """``default``, or finer where a settling goal, or a PID loop's unstable pair, needs it; or
+    coarser where ``default`` would give a goal segment more than :data:`MAX_INTERVALS_PER_GOAL_SEGMENT`
+    intervals (up to the settling goal's resolution, never past a finer limit below).
 
     The finer interval is a 1-2-5 number (0.2, 0.1, 0.05, ...), so the round horizons the settling
     probes use (50, 100, ... time units) stay whole numbers of intervals. A plant with two or more
@@ -54,7 +62,8 @@ def control_interval(goals: DesignGoals | None, plant, default: float) -> float:
     """
     if goals is None:
         return default
-    tightest = goals.smallest_settling_time_max([c.name for c in plant.cvs])
+    names = [c.name for c in plant.cvs]
+    tightest, largest = goals.smallest_settling_time_max(names), goals.largest_settling_time_max(names)
     eig = _eigenvalues(plant)
     per_settling = INTERVALS_PER_SETTLING_TIME * (LIGHTLY_DAMPED_INTERVAL_FACTOR if _lightly_damped(eig) else 1)
     wanted = default if tightest is None else tightest / per_settling
@@ -62,9 +71,24 @@ def control_interval(goals: DesignGoals | None, plant, default: float) -> float:
     if fastest_unstable is not None:
         wanted = min(wanted, PID_INTERVAL_PER_UNSTABLE_TIME / fastest_unstable)
     if wanted >= default:
-        return default
-    exponent = math.floor(math.log10(wanted))
-    mantissa = max(m for m in (1.0, 2.0, 5.0) if m * 10.0 ** exponent <= wanted)
+        bounded = None if largest is None else SEGMENT_PER_SETTLING_TIME * largest / MAX_INTERVALS_PER_GOAL_SEGMENT
+        if bounded is None or bounded <= default:
+            return default
+        return min(_nice_ceil(bounded), _nice_floor_125(wanted))
+    return _nice_floor_125(wanted)
+
+
+def _nice_floor_125(value: float) -> float:
+    """The largest 1-2-5 number (..., 0.1, 0.2, 0.5, 1, ...) not above ``value``."""
+    exponent = math.floor(math.log10(value))
+    mantissa = max(m for m in (1.0, 2.0, 5.0) if m * 10.0 ** exponent <= value)
+    return float(f"{mantissa * 10.0 ** exponent:.3g}")
+
+
+def _nice_ceil(value: float) -> float:
+    """The smallest 1-2-5 number not below ``value``."""
+    exponent = math.floor(math.log10(value))
+    mantissa = min(m for m in (1.0, 2.0, 5.0, 10.0) if m * 10.0 ** exponent >= value * (1 - 1e-12))
     return float(f"{mantissa * 10.0 ** exponent:.3g}")
 
 

@@ -21,7 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .spec import DesignGoals
-from .verdicts import SLACK_CAP, GoalVerdict, make_verdict
+from .verdicts import SLACK_CAP, GoalVerdict, judged_on_linearization, make_verdict
 
 
 @dataclass(frozen=True)
@@ -39,6 +39,7 @@ class FrequencyFigures:
 
     loops: Mapping[str, LoopFigures]
     closed_loop_pole_real_max: float   # largest real part of the closed-loop poles, 1 / time unit
+    judged_on: str = ""                # the loop(s) read (verdicts.judged_on_linearization); "": not said
 
     @property
     def stable(self) -> bool:
@@ -62,6 +63,7 @@ def default_analyzer(plant, spec, dt_control_s: float) -> FrequencyAnalyzer:
 
     linear = linearize(plant)
     cache: dict[bytes, FrequencyFigures] = {}
+    loop_read = judged_on_linearization(dt_control_s, plant.time_unit, continuous_too=bool(spec.pid_loops))
 
     def figures(res) -> dict[str, LoopFigures]:
         return {lp.cv: LoopFigures(m.phase_margin_deg,
@@ -87,7 +89,7 @@ def default_analyzer(plant, spec, dt_control_s: float) -> FrequencyAnalyzer:
                                          max(f.sensitivity_peak, c.sensitivity_peak))
                          for (cv, f), c in zip(loops.items(), figures(cont).values())}
             # An unstable loop's margins mean nothing; the slowest rate says it (>= 0).
-            cache[key] = FrequencyFigures(loops, rate)
+            cache[key] = FrequencyFigures(loops, rate, loop_read)
         return cache[key]
 
     return analyze
@@ -95,6 +97,12 @@ def default_analyzer(plant, spec, dt_control_s: float) -> FrequencyAnalyzer:
 
 def measure_frequency_domain(goals: DesignGoals, figures: FrequencyFigures | None, plant, loops) -> list[GoalVerdict]:
     """Verdicts of the frequency-domain goals. ``loops`` are the spec's loops (CV names in order)."""
+    out = _frequency_verdicts(goals, figures, plant, loops)
+    loop = "" if figures is None else figures.judged_on
+    return [v.model_copy(update={"judged_on": loop}) for v in out] if loop else out
+
+
+def _frequency_verdicts(goals: DesignGoals, figures: FrequencyFigures | None, plant, loops) -> list[GoalVerdict]:
     tu = plant.time_unit
     unmeasured = "not measured: no frequency analyzer"
     unstable = None if figures is None or figures.stable else (

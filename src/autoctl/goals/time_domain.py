@@ -26,7 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .spec import CVGoals, DesignGoals
-from .verdicts import SLACK_CAP, GoalVerdict, make_verdict
+from .verdicts import SLACK_CAP, GoalVerdict, judged_on_simulation, make_verdict
 
 TAIL_FRACTION = 0.05
 
@@ -151,9 +151,14 @@ _CV_STEP_GOALS = (
 
 
 def measure_time_domain(goals: DesignGoals, sim, scenario, plant) -> list[GoalVerdict]:
-    """Verdicts of every time-domain goal on simulation ``sim`` of ``scenario``."""
-    if sim.failed:
-        return _failed(goals, plant, sim.failure_reason or "failed")
+    """Verdicts of every time-domain goal on simulation ``sim`` of ``scenario`` (each names its loop)."""
+    loop = judged_on_simulation(sim.dt_control_s, plant.time_unit)
+    verdicts = _failed(goals, plant, sim.failure_reason or "failed") if sim.failed else _measured(goals, sim, scenario,
+                                                                                                  plant)
+    return [v.model_copy(update={"judged_on": loop}) for v in verdicts]
+
+
+def _measured(goals: DesignGoals, sim, scenario, plant) -> list[GoalVerdict]:
     tu = plant.time_unit
     windows = step_windows(sim, scenario)
     verdicts: list[GoalVerdict] = []

@@ -6,6 +6,11 @@ maximum, ``(bound - measured) / scale`` for a minimum, with ``scale = |bound|`` 
 natural unit when the bound is 0). ``slack <= 0`` means met. The tuner uses the slacks as its
 constraint outcomes; the report prints ``margin = bound - measured`` (or the reverse for minimums)
 in the goal's unit.
+
+``judged_on`` says which loop the figure was measured on (:func:`judged_on_simulation`,
+:func:`judged_on_linearization`, the one home of that wording): a sampled loop and the continuous
+loop it stands for can disagree (a PID whose filter is a few control intervals long), so a verdict
+names its loop.
 """
 
 from __future__ import annotations
@@ -34,6 +39,8 @@ class GoalVerdict(BaseModel):
     slack: float = Field(description="signed normalized violation; <= 0 is met")
     where: str = Field(default="", description="the step or loop that gave the worst value")
     note: str = ""
+    judged_on: str = Field(default="", description="the loop the figure was measured on: sampled (the digital "
+                                                     "controller the engine runs) or continuous")
 
     @property
     def label(self) -> str:
@@ -46,12 +53,24 @@ class GoalVerdict(BaseModel):
         state = {True: "met", False: "MISSED", None: "not measured"}[self.met]
         by = "" if self.met is not False or self.margin is None else f" by {abs(self.margin):.4g} {self.unit}".rstrip()
         extra = f" ({self.note})" if self.note else ""
-        return f"{self.label}: {value} {op} {self.bound:g} {self.unit} -> {state}{by}{extra}".replace("  ", " ")
+        loop = f" [{self.judged_on}]" if self.judged_on else ""
+        return f"{self.label}: {value} {op} {self.bound:g} {self.unit} -> {state}{by}{extra}{loop}".replace("  ", " ")
+
+
+def judged_on_simulation(dt_control_s: float, time_unit: str) -> str:
+    """The loop of a time-domain goal: the engine's simulation, i.e. the sampled loop."""
+    return f"sampled loop: the model simulated, the controller every {dt_control_s:g} {time_unit}".rstrip()
+
+
+def judged_on_linearization(dt_control_s: float, time_unit: str, *, continuous_too: bool) -> str:
+    """The loop of a frequency-domain goal: the linearization, sampled (and continuous for a PID)."""
+    sampled = f"linearization, sampled loop (zero-order hold, {dt_control_s:g} {time_unit})".replace(" )", ")")
+    return sampled + (" and continuous loop, the worse of the two" if continuous_too else "")
 
 
 def make_verdict(goal: str, channel: str | None, bound: float, sense: str, measured: float | None, *,
                  unit: str = "", where: str = "", note: str = "", slack_value: float | None = None,
-                 zero_scale: float = 1.0) -> GoalVerdict:
+                 zero_scale: float = 1.0, judged_on: str = "") -> GoalVerdict:
     """One verdict. ``slack_value`` overrides the slack computed from ``measured`` (a graded stand-in
     for values that are infinite, e.g. a response that never settles)."""
     scale = abs(bound) if bound != 0 else zero_scale
@@ -72,7 +91,7 @@ def make_verdict(goal: str, channel: str | None, bound: float, sense: str, measu
         measured_out = measured
     slack = float(min(max(slack, -SLACK_CAP), SLACK_CAP))
     return GoalVerdict(goal=goal, channel=channel, bound=float(bound), sense=sense, unit=unit, measured=measured_out,
-                       met=met, margin=margin, slack=slack, where=where, note=note)
+                       met=met, margin=margin, slack=slack, where=where, note=note, judged_on=judged_on)
 
 
 def all_met(verdicts: Sequence[GoalVerdict]) -> bool:

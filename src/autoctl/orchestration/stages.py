@@ -24,6 +24,7 @@ import dataclasses
 import datetime as _dt
 import hashlib
 import json
+import math
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -216,6 +217,18 @@ def control_interval(config: DesignConfig, loaded: Loaded | None = None) -> floa
     return goal_stage.control_interval(loaded.goals, loaded.plant, base)
 
 
+def rk4_substeps(config: DesignConfig, loaded: Loaded) -> int:
+    """The time plan's RK4 substeps, or, where goals made the control interval longer and the plant set
+    the substeps, the plant's rule for the interval actually used (:func:`analysis.timescales.rk4_substeps_for`)."""
+    ts = loaded.plan.time_scales
+    dt = control_interval(config, loaded)
+    if dt <= float(ts.dt_control) or ts.sources.get("rk4_substeps") != "plant" or loaded.plan.dynamics is None:
+        return int(ts.rk4_substeps)
+    from ..analysis.timescales import rk4_substeps_for
+
+    return rk4_substeps_for(loaded.plan.dynamics, dt)
+
+
 def design_options(config: DesignConfig, loaded: Loaded | None = None) -> DesignOptions:
     """The choices the strategies see, from the design's configuration and the preset's time plan."""
     if loaded is None:
@@ -225,11 +238,16 @@ def design_options(config: DesignConfig, loaded: Loaded | None = None) -> Design
     max_horizon = float(ts.settling_max_horizon)
     if config.max_horizon is None and "max_horizon" not in (getattr(loaded.plant, "control", None) or {}):
         max_horizon = goal_stage.settling_probe_horizon(loaded.goals, loaded.plant, max_horizon)
+    dt = control_interval(config, loaded)
+
+    def on_grid(window: float) -> float:  # the plan's windows, on a coarser goal control interval's grid
+        return window if dt <= float(ts.dt_control) else round(math.ceil(window / dt - 1e-9) * dt, 12)
+
     return DesignOptions(
-        preset=config.preset, anti_windup=config.anti_windup, dt_control_s=control_interval(config, loaded),
-        rk4_substeps=int(ts.rk4_substeps), probe_max_horizon_s=float(ts.probe_horizon),
-        settling_band_fraction=plan.settling_band, settling_initial_horizon_s=float(ts.settling_initial_horizon),
-        settling_max_horizon_s=max_horizon, settling_rule=plan.settling_rule,
+        preset=config.preset, anti_windup=config.anti_windup, dt_control_s=dt,
+        rk4_substeps=rk4_substeps(config, loaded), probe_max_horizon_s=on_grid(float(ts.probe_horizon)),
+        settling_band_fraction=plan.settling_band, settling_initial_horizon_s=on_grid(float(ts.settling_initial_horizon)),
+        settling_max_horizon_s=on_grid(max_horizon), settling_rule=plan.settling_rule,
         t_block_factor=plan.t_block_factor,
     )
 
@@ -302,7 +320,7 @@ def configure(loaded: Loaded, generation: GenerationOutcome, config: DesignConfi
     spec = generation.controller_spec
     plan = loaded.plan
     engine_settings = EngineSettings(dt_control_s=control_interval(config, loaded),
-                                     rk4_substeps=int(plan.time_scales.rk4_substeps),
+                                     rk4_substeps=rk4_substeps(config, loaded),
                                      jit=config.jit and loaded.plant.is_traceable)
     tuning = config.tuning_config(spec.n_parameters, constrained=loaded.goals is not None)
     kp_factors, ki_factors = plan.kp_factors, plan.ki_factors

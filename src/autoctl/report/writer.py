@@ -293,7 +293,8 @@ def _goals(evidence: EvidenceRecord) -> list[Any]:
                      "—" if b.get("measured") is None else _n(b["measured"]),
                      "—" if o.get("measured") is None else _n(o["measured"]), mark[o.get("met")],
                      "—" if o.get("margin") is None else _n(o["margin"]),
-                     "; ".join(x for x in (o.get("where", ""), o.get("note", "")) if x) or "—"))
+                     "; ".join(x for x in (o.get("where", ""), o.get("note", "")) if x) or "—",
+                     o.get("judged_on") or "—"))
     verdict = ("Every goal is met by the optimized controller." if g.get("all_met") else
                f"Not every goal is met: {len(g.get('unmet', []))} missed, {len(g.get('unmeasured', []))} not measured.")
     text = (f"{verdict} Selection: {g.get('selection', '')}; {g.get('feasible_evaluations', 0)} of "
@@ -302,7 +303,7 @@ def _goals(evidence: EvidenceRecord) -> list[Any]:
     if g.get("note"):
         text += f" Scenario: {g['note']}."
     return [_Heading(2, "Design goals"), _Paragraph(text),
-            _Table(("goal", "bound", "baseline", "optimized", "verdict", "margin", "where"), tuple(rows),
+            _Table(("goal", "bound", "baseline", "optimized", "verdict", "margin", "where", "judged on"), tuple(rows),
                    numeric=(2, 3, 5))]
 
 
