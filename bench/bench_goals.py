@@ -1,8 +1,9 @@
 """Design to goals on a seeded SISO suite, through ``autoctl.design()``: the share of tasks met, per class.
 
 Every task (bench/goal_suite.py: first order fast/moderate/slow windows, first order unstable,
-FOPDT via Padé, second order stable and unstable, higher order, and the PID classes
-second_order_unstable_pair and lightly_damped) is a source-model file whose ``MODEL_METADATA``
+FOPDT via Padé, second order stable and unstable, higher order, the PID classes
+second_order_unstable_pair and lightly_damped, and issue 20's pade_canonical (a 5th-order Padé in
+controllable canonical form), unstable_with_lags and third_order_unstable_pair) is a source-model file whose ``MODEL_METADATA``
 holds its goals (PM minimum, settling window, steady-state-error maximum; overshoot for
 lightly_damped). Each is designed by the product itself::
 

@@ -31,7 +31,23 @@ second_order_unstable       K / ((tau1 s - 1)(tau2 s + 1)), tau2 << tau1      an
 higher_order                K / (tau s + 1)^n, n = 3..4                       any
 second_order_unstable_pair  K / ((tau1 s - 1)(tau2 s - 1)), tau1/tau2 1.5-5   any (PID reference)
 lightly_damped              K w^2 / (s^2 + 2 zeta w s + w^2), zeta 0.05-0.2   any (PID reference)
+pade_canonical              K e^{-theta s} / (tau s + 1), Padé (5, 5),        any
+                            theta/tau 0.02-0.3, controllable canonical form
+unstable_with_lags          K / ((tau s - 1)(tau2 s + 1)(tau3 s + 1)),        any (PID reference)
+                            tau2, tau3 = tau x U(0.03, 0.15)
+third_order_unstable_pair   K / ((tau s - 1)(tau2 s - 1)(tau3 s + 1)),        any (PID reference, PM >= 35)
+                            tau/tau2 1.5-5, tau3 = tau2 x U(0.01, 0.06)
 ==========================  ================================================  ===========================
+
+The last three (issue 20): ``pade_canonical`` is written as the controller canonical form of the
+transfer function itself (scipy ``tf2ss``; max |A| from ~1 to ~1e16), which tests that autoctl's
+numerics do not depend on the basis. ``third_order_unstable_pair`` is drawn where a PID can work:
+a PID stabilizes ``1 / ((s - a)(s - b)(s + c))`` only if ``c > a + b`` (the closed-loop poles keep
+the plant's pole sum; ``autoctl.controller.structure.third_order_pid_condition``), and gets
+usable margins only when the lag is much faster still; its reference search keeps PIDs with
+PM >= 35 deg (the drawn lag, 17-100 x the faster unstable pole, leaves at most ~50 deg) and its
+goals ask a PM of 30 deg and up. A plant for which no reference PID is found is redrawn, as in
+every class.
 
 ``second_order_unstable_pair`` has two right-half-plane poles: a PI cannot stabilize it with the
 margins asked, so it tests that autoctl picks PID where the dynamics need it. ``lightly_damped`` is
@@ -70,7 +86,7 @@ CLASSES = ("first_order_fast", "first_order_moderate", "first_order_slow", "firs
            "pade_canonical", "unstable_with_lags", "third_order_unstable_pair")
 PID_CLASSES = ("second_order_unstable_pair", "lightly_damped", "unstable_with_lags", "third_order_unstable_pair")
 #: Padé order of ``pade_canonical``: high enough that its controllable canonical realization is
-#: badly scaled (max |A| grows like (order / theta)^order; up to ~1e15 for the drawn dead times).
+#: badly scaled (max |A| grows like (order / theta)^order; up to ~1e16 for the drawn dead times).
 CANONICAL_PADE_ORDER = 5
 WINDOWS = {"first_order_fast": (0.15, 0.35), "first_order_moderate": (0.5, 1.0), "first_order_slow": (1.5, 3.0)}
 CV_SPAN = 1.0          # nominal-centered span of the CV (physical = normalized, step 0.1)

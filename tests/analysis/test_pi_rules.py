@@ -79,3 +79,19 @@ def test_no_decentralized_pi_for_an_unstable_mode_no_mv_reaches(tmp_path):
         dyn = analyze_dynamics(plant)
         auto_pi_gains(dyn.linear, [{"cv": "y0", "mv": "u0"}], dt=0.05, cv_names=["y0"], mv_names=["u0"],
                       describe=dyn.describe(), slow_time=dyn.slow_time)
+
+
+@pytest.mark.parametrize("coupling, kind", [(1e-9, "first_order"), (1e-2, "integrating")])
+def test_an_integrator_the_cv_sees_only_at_noise_level_is_not_part_of_the_channel(coupling, kind):
+    """A level (x1, integrating the MV) that the composition (x0, a 200-minute lag) sees only through
+    a ``coupling`` from the rounding of the nominal steady state: a noise-level coupling leaves the
+    channel first order (the 4x4 column's composition loops), a real one makes it integrating."""
+    import numpy as np
+
+    from autoctl.analysis.linear import LinearModel
+    from autoctl.analysis.pi_rules import fit_channel
+
+    A = np.array([[-1 / 200.0, coupling], [0.0, 0.0]])
+    lin = LinearModel(A=A, B=np.array([[0.3], [-1.0]]), Bd=np.zeros((2, 0)), C=np.array([[1.0, 0.0]]),
+                      D=np.zeros((1, 1)), Dd=np.zeros((1, 0)))
+    assert fit_channel(lin, 0, 0, dt=0.1).kind == kind
