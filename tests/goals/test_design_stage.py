@@ -68,3 +68,20 @@ def test_a_fine_plant_interval_is_coarsened_to_bound_a_goal_segment(tmp_path):
     # A settling goal whose resolution is finer than the bound's interval caps it there.
     tight = resolve_goals({"cvs": {"y0": {"settling_time_max": 4.0}}}, plant)
     assert design_stage.control_interval(tight, plant, 0.0001) == pytest.approx(0.001)
+
+
+def test_an_unstable_pole_with_two_lags_gets_a_pid_where_no_pi_meets_the_phase_margin():
+    """-0.945 / ((4.85 s - 1)(0.72 s + 1)(0.31 s + 1)) (the bench's unstable_with_lags seed 2): no PI
+    reaches PM 45.8 deg; the whole third-order channel placed as a PID does, on the sampled channel."""
+    import numpy as np
+    from scipy.signal import tf2ss
+
+    from autoctl.analysis.linear import LinearModel
+    from autoctl.goals import design_stage as stage
+    from autoctl.goals.spec import DesignGoals
+
+    A, B, C, D = tf2ss([-0.9449], [1.083, 4.78, 3.818, -1.0])
+    lin = LinearModel(A=A, B=B, Bd=np.zeros((3, 0)), C=C, D=D, Dd=np.zeros((1, 0)))
+    goals = DesignGoals.model_validate({"cvs": {"y0": {"settling_time_max": 155.2, "phase_margin_min_deg": 45.8}}})
+    pid, reason = stage._goal_driven_structure(lin, 0, 0, 0.05, stage.loop_targets(goals, "y0"), "s")
+    assert pid is not None and "no PI of" in reason and "third-order placement" in reason, reason

@@ -241,8 +241,35 @@ def pi_candidates(lin: LinearModel, i: int, j: int, dt: float, targets: LoopTarg
     return out
 
 
+def _third_order_placements(lin: LinearModel, i: int, j: int, filtered) -> list[Candidate]:
+    """Placement of an unstable third-order channel whole (an unstable pole and two lags, an unstable
+    pair and a lag): :func:`autoctl.controller.structure.third_order_placement_gains` at the speeds
+    :data:`~autoctl.controller.structure.THIRD_ORDER_SPEED_FRACTIONS` of ``a2 / 3``."""
+    from ..controller.structure import (THIRD_ORDER_SPEED_FRACTIONS, third_order_channel,
+                                        third_order_pid_condition, third_order_placement_gains)
+
+    model = third_order_channel(lin, i, j)
+    if model is None or third_order_pid_condition(model) is not None:
+        return []
+    out = []
+    for fraction in THIRD_ORDER_SPEED_FRACTIONS:
+        w = fraction * model[1] / 3.0
+        kp, ki, kd = third_order_placement_gains(*model, w)
+        signs = {int(np.sign(v)) for v in (kp, ki, kd)}
+        if len(signs) != 1 or 0 in signs or not all(map(math.isfinite, (kp, ki, kd))):
+            continue
+        sign = signs.pop()
+        for b in PLACEMENT_WEIGHTS_B:
+            for n in FILTER_NS:
+                out.append(Candidate("pid", sign, abs(kp), abs(ki), abs(kd), filtered(abs(kp), abs(kd), n),
+                                     setpoint_weight_b=b,
+                                     origin=f"third-order placement at (s + {w:.3g})^3 (s + a2 - 3w), N {n:g}, b {b:g}"))
+    return out
+
+
 def pid_candidates(lin: LinearModel, i: int, j: int, dt: float, targets: LoopTargets) -> list[Candidate]:
-    """PID candidates: placement on a second-order channel, else SIMC PID on a stable channel."""
+    """PID candidates: placement on a second-order channel, else SIMC PID on a stable channel, else
+    the whole third-order channel placed (an unstable channel with lags)."""
     from ..controller.structure import placement_gains, second_order_channel
 
     out = []
@@ -293,7 +320,7 @@ def pid_candidates(lin: LinearModel, i: int, j: int, dt: float, targets: LoopTar
         return out + imc if lightly_damped_pair(lin, i, j) is not None else imc + out
     fit = stable_sopdt_fit(lin, i, j, dt=dt)
     if fit is None:
-        return out
+        return out + _third_order_placements(lin, i, j, filtered)
     k, tau1, tau2, theta = fit
     base = max(theta, 4 * dt) if not target else max(theta, 4 * dt, (target - theta) / 3.9)
     for factor in TAU_C_FACTORS:
