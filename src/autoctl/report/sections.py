@@ -101,7 +101,8 @@ def goals(evidence: EvidenceRecord) -> list[Any]:
                      "—" if b.get("measured") is None else _n(b["measured"]),
                      "—" if o.get("measured") is None else _n(o["measured"]), mark[o.get("met")],
                      "—" if o.get("margin") is None else _n(o["margin"]),
-                     "; ".join(x for x in (o.get("where", ""), o.get("note", "")) if x) or "—"))
+                     "; ".join(x for x in (o.get("where", ""), o.get("note", "")) if x) or "—",
+                     o.get("judged_on") or "—"))
     verdict = ("Every goal is met by the optimized controller." if g.get("all_met") else
                f"Not every goal is met: {len(g.get('unmet', []))} missed, {len(g.get('unmeasured', []))} not measured.")
     text = (f"{verdict} Selection: {g.get('selection', '')}; {g.get('feasible_evaluations', 0)} of "
@@ -110,7 +111,7 @@ def goals(evidence: EvidenceRecord) -> list[Any]:
     if g.get("note"):
         text += f" Scenario: {g['note']}."
     return [Heading(2, "Design goals"), Paragraph(text),
-            Table(("goal", "bound", "baseline", "optimized", "verdict", "margin", "where"), tuple(rows),
+            Table(("goal", "bound", "baseline", "optimized", "verdict", "margin", "where", "judged on"), tuple(rows),
                    numeric=(2, 3, 5))]
 
 
