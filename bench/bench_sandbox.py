@@ -131,8 +131,8 @@ def generation_child() -> None:
     with tempfile.TemporaryDirectory() as work:
         outcome = run_design_generation(plant, TemplateBackend(), workdir=work, metadata=plant_description(plant))
     t_done = time.perf_counter()
-    attempts = [{key: record.as_dict().get(key) for key in ("task", "validation_time_s", "sandbox_startup_s",
-                                                             "sandbox_job_s", "sandbox_worker")}
+    attempts = [{key: record.as_dict().get(key) for key in ("task", "validation_time_s", "sandbox_startup_time_s",
+                                                             "sandbox_job_time_s", "sandbox_worker")}
                 for record in outcome.attempts]
     print(json.dumps({"import_and_load_s": t_loaded - t0, "generation_s": t_done - t_loaded, "attempts": attempts}))
 
@@ -152,9 +152,9 @@ def per_strategy(reference_python: Path, runs: int) -> dict[str, dict[str, list[
             by.setdefault("generate stage", []).append(row["generation_s"])
             for attempt in row["attempts"]:
                 by.setdefault(attempt["task"], []).append(attempt["validation_time_s"])
-                if attempt.get("sandbox_job_s") is not None:
-                    by.setdefault(attempt["task"] + " (sandboxed job)", []).append(attempt["sandbox_job_s"])
-                    by.setdefault(attempt["task"] + " (waiting for the worker)", []).append(attempt["sandbox_startup_s"])
+                if attempt.get("sandbox_job_time_s") is not None:
+                    by.setdefault(attempt["task"] + " (sandboxed job)", []).append(attempt["sandbox_job_time_s"])
+                    by.setdefault(attempt["task"] + " (waiting for the worker)", []).append(attempt["sandbox_startup_time_s"])
     return times
 
 

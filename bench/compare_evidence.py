@@ -19,7 +19,7 @@ import sys
 from pathlib import Path
 
 TIME_KEYS = {"created_utc", "wall_time_s", "generation_time_s", "validation_time_s", "surrogate_fit_time_s",
-             "tuning_wall_time_s", "surrogate_fit_time_s"}
+             "tuning_wall_time_s", "sandbox_startup_time_s", "sandbox_job_time_s"}
 PATH_KEYS = {"source_path", "module_path", "modules"}
 GENERATED_TEXT_KEYS = {"module_hashes", "configuration_sha256", "response_text", "response_sha256", "prompt_sha256",
                        "task_prompt_sha256", "templates_sha256", "version", "model",

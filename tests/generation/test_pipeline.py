@@ -56,7 +56,7 @@ def test_template_backend_produces_validated_artifacts(plant_name, preset):
     assert all(a.error_stage is None and a.error_reason is None for a in out.attempts)
     # One sandbox worker served every strategy of the design, each job timed in the record.
     assert [a.sandbox_worker for a in out.attempts] == [1] * len(TASK_NAMES)
-    assert all(a.sandbox_job_s is not None and a.sandbox_startup_s is not None for a in out.attempts)
+    assert all(a.sandbox_job_time_s is not None and a.sandbox_startup_time_s is not None for a in out.attempts)
     assert [r.task_name for r in design.requests] == list(TASK_NAMES)
     # The validated modules are written under their task's target name, and their hashes recorded.
     for task in DESIGN_TASKS:

@@ -74,8 +74,8 @@ class AttemptRecord:
     #: Seconds this attempt waited for the design's sandbox worker to start and load the plant
     #: (0 when a running worker served it), seconds of the sandboxed job itself, and which of the
     #: design's workers ran it (1 for the first; a later one after a timeout or crash). None: not run.
-    sandbox_startup_s: float | None = None
-    sandbox_job_s: float | None = None
+    sandbox_startup_time_s: float | None = None
+    sandbox_job_time_s: float | None = None
     sandbox_worker: int | None = None
 
     def as_dict(self) -> dict:
@@ -256,7 +256,7 @@ class _GenerationRun:
         """``rec`` with the timing of the sandboxed job just run for it (left as is when none ran)."""
         timing, self.worker.last_timing = self.worker.last_timing, None  # one job, one record
         if timing is not None:
-            rec.sandbox_startup_s, rec.sandbox_job_s, rec.sandbox_worker = timing.startup_s, timing.job_s, timing.worker
+            rec.sandbox_startup_time_s, rec.sandbox_job_time_s, rec.sandbox_worker = timing.startup_s, timing.job_s, timing.worker
         return rec
 
     def record(self, rec: AttemptRecord) -> None:
