@@ -13,7 +13,7 @@ model and the two FMUs in turn, ``--repeats`` times. Recorded per design: wall t
 process tree (steadier than wall time on a shared machine), the pairing, the evaluation count, the
 baseline and best J; then the FMU/Python ratios of the medians and the largest relative J difference.
 
-    PYTHONPATH=src .venv/bin/python bench/bench_fmu_design.py [--budget N] [--repeats 1] [--out bench/results/fmu_design]
+    PYTHONPATH=src .venv/bin/python bench/bench_fmu_design.py [--budget N] [--preset paper] [--repeats 1] [--out bench/results/fmu_design]
 """
 
 from __future__ import annotations
@@ -38,12 +38,14 @@ def _children_cpu_s() -> float:
     return usage.ru_utime + usage.ru_stime
 
 
-def design(plant: Path, out: Path, budget: int | None) -> dict:
+def design(plant: Path, out: Path, budget: int | None, preset: str | None = None) -> dict:
     """One ``autoctl design`` in its own process; its figures from the evidence it wrote."""
     shutil.rmtree(out, ignore_errors=True)
     command = [sys.executable, "-c", "from autoctl.cli import main; raise SystemExit(main())", "design", str(plant), "--backend", "template", "--out", str(out), "--quiet"]
     if budget is not None:
         command += ["--budget", str(budget)]
+    if preset is not None:
+        command += ["--preset", preset]
     cpu0, t0 = _children_cpu_s(), time.perf_counter()
     done = subprocess.run(command, capture_output=True, text=True)
     wall, cpu = time.perf_counter() - t0, _children_cpu_s() - cpu0
@@ -63,6 +65,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--budget", type=int, default=None, help="BO evaluations (default: the README's, none given)")
     parser.add_argument("--repeats", type=int, default=1)
+    parser.add_argument("--preset", default=None, help="the design preset (default: the README's, none given)")
     parser.add_argument("--out", type=Path, default=REPO / "bench" / "results" / "fmu_design")
     parser.add_argument("--plants", default="python,python_physical,fmu_fd,fmu_exact",
                         help="which designs to run (the summary compares each with 'python', run or on file)")
@@ -85,7 +88,7 @@ def main() -> None:
     rows = [r for r in rows if r["label"] not in chosen]  # rows of other plants kept from earlier runs
     for repeat in range(args.repeats):
         for label in chosen:
-            row = {"label": label, "repeat": repeat, **design(plants[label], args.out / f"run_{label}_{repeat}", args.budget)}
+            row = {"label": label, "repeat": repeat, **design(plants[label], args.out / f"run_{label}_{repeat}", args.budget, args.preset)}
             rows.append(row)
             print(json.dumps(row), flush=True)
     results.write_text("".join(json.dumps(r) + "\n" for r in rows))
@@ -93,7 +96,7 @@ def main() -> None:
     by = {label: [r for r in rows if r["label"] == label] for label in plants}
     median = {label: {k: statistics.median(r[k] for r in by[label]) for k in ("wall_s", "cpu_s")} for label in by}
     python = by["python"][0]
-    summary = {"budget": args.budget, "repeats": args.repeats, "median": median}
+    summary = {"budget": args.budget, "preset": args.preset, "repeats": args.repeats, "median": median}
     python_z = json.loads((args.out / "run_python_0" / "evidence.json").read_text())["tuning"]["evaluations"]
     for label in [name for name in plants if name != "python"]:
         z = json.loads((args.out / f"run_{label}_0" / "evidence.json").read_text())["tuning"]["evaluations"]
