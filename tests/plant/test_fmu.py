@@ -152,6 +152,9 @@ def test_a_design_from_the_fmu_reaches_the_python_models_pairing_and_j(gas_fmu_e
     assert facts["guid"] == "{8c4e810f-3df3-4a00-8276-176fa3c9f000}" and facts["fmi_version"] == "2.0"
     assert ours.plant["source_sha256"] not in (facts["fmu_sha256"], theirs.plant["source_sha256"])
     assert all(a["ok"] for a in ours.generation_attempts)  # every piece ran in the sandbox on the FMU
+    # The worker started before the plant reached it already had the FMU's folder bound: the first job
+    # ran on it, not on a replacement.
+    assert ours.generation_attempts[0]["sandbox_worker"] == 1
 
 
 def test_the_prompt_shows_the_fmus_description_and_side_file_not_its_binary(plants):

@@ -216,9 +216,11 @@ def _effective_limits(backend: Backend, limits: SandboxLimits) -> SandboxLimits:
 
 
 def start_sandbox_worker(backend: Backend, limits: SandboxLimits = SandboxLimits(),
-                         strategies: Sequence[Strategy] | Mapping[str, Callable] | None = None) -> SandboxWorker | None:
+                         strategies: Sequence[Strategy] | Mapping[str, Callable] | None = None, *,
+                         read_only_folders: tuple[str, ...] = ()) -> SandboxWorker | None:
     """A design's sandbox worker, launched now so that it imports while the caller does other work.
 
+    ``read_only_folders``: the plant's (:func:`autoctl.plant.fmu.plant_folders`), bound into its view.
     Pass it to :func:`run_design_generation` (which attaches the plant and closes it); ``None`` when
     every strategy is hand-written (nothing would run in a sandbox). The caller closes it if the
     generation never runs.
@@ -229,7 +231,7 @@ def start_sandbox_worker(backend: Backend, limits: SandboxLimits = SandboxLimits
         return None  # the generation itself reports it, at its own stage
     if all(strategy.hand_written for strategy in chosen):
         return None
-    worker = SandboxWorker(None, _effective_limits(backend, limits))
+    worker = SandboxWorker(None, _effective_limits(backend, limits), read_only_folders=read_only_folders)
     worker.start()
     return worker
 

@@ -162,10 +162,13 @@ class SandboxWorker:
     Use as a context manager, or call :meth:`close`.
     """
 
-    def __init__(self, context_spec: Mapping[str, Any] | None, limits: SandboxLimits = SandboxLimits()) -> None:
+    def __init__(self, context_spec: Mapping[str, Any] | None, limits: SandboxLimits = SandboxLimits(), *,
+                 read_only_folders: tuple[str, ...] = ()) -> None:
+        """``read_only_folders``: the plant's (an unzipped FMU), for a worker started before the plant is
+        attached; the attached plant's own folders decide (a worker started without them is replaced)."""
         self.limits = limits
         self._plant: dict[str, Any] | None = None
-        self._folders: tuple[str, ...] = ()  # the plant's, bound read-only into the worker's view
+        self._folders: tuple[str, ...] = tuple(read_only_folders)  # bound read-only into the worker's view
         self._started_with: tuple[str, ...] = ()
         self._plant_known = False
         if context_spec is not None:

@@ -258,7 +258,10 @@ def sandbox_limits(config: DesignConfig) -> SandboxLimits:
 
 def start_sandbox(loaded: Loaded, config: DesignConfig):
     """The design's sandbox worker, launched before the stages that precede ``generate`` (or None)."""
-    return start_sandbox_worker(loaded.backend, sandbox_limits(config), config.strategies)
+    from ..plant.fmu import plant_folders
+
+    return start_sandbox_worker(loaded.backend, sandbox_limits(config), config.strategies,
+                                read_only_folders=plant_folders(loaded.plant))
 
 
 def generate(loaded: Loaded, config: DesignConfig, stages: list[StageSummary], *, on_attempt=None,

@@ -55,7 +55,7 @@ from ..errors import PlantContractError
 from .contract import PlantContract
 
 __all__ = ["FMU_SIDE_SUFFIX", "FmuFunctions", "FmuPlantContract", "fmu_contract", "fmu_description",
-           "fmu_plant_from_description", "fmu_source_module", "probe_fmu_binary"]
+           "fmu_plant_from_description", "fmu_source_module", "plant_folders", "probe_fmu_binary"]
 
 #: The side file of ``plant.fmu`` is ``plant.fmu.toml`` (or ``.json``) unless one is given.
 FMU_SIDE_SUFFIX = ".toml"
@@ -289,6 +289,12 @@ def fmu_contract(contract: PlantContract, functions, path: Path, module) -> "Fmu
     both = f"fmu {facts['fmu_sha256']}\nside_file {facts['side_file_sha256']}\n"
     init.update(source_path=str(path), source_sha256=hashlib.sha256(both.encode()).hexdigest())
     return FmuPlantContract(**init, fmu_functions=functions, fmu_facts=facts, fmu_summary=module.FMU_SUMMARY)
+
+
+def plant_folders(plant: PlantContract) -> tuple[str, ...]:
+    """The folders a plant's functions load from at run time (an FMU's unzipped folder; none for a
+    model file): what a sandbox worker started for this plant binds read-only."""
+    return (plant.fmu_functions.folder,) if isinstance(plant, FmuPlantContract) else ()
 
 
 def fmu_description(plant: FmuPlantContract) -> dict[str, Any]:
