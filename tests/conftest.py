@@ -20,7 +20,7 @@ os.environ.setdefault("AUTOCTL_COMPILE_CACHE", tempfile.mkdtemp(prefix="autoctl-
 TESTS = Path(__file__).resolve().parent
 # Packages whose conftest holds session fixtures that several of their files share (a campaign run
 # serially, a tuned design, compiled engines): their tests run in one worker so each is built once.
-SHARED_SESSION_FIXTURES = frozenset({"campaign", "export", "report", "simulation"})
+PACKAGES_SHARING_FIXTURES = frozenset({"campaign", "export", "report", "simulation"})
 # Session fixtures of this file that tests of several packages use: their tests share one worker.
 SUITE_SESSION_FIXTURES = ("gas_run",)
 
@@ -28,16 +28,17 @@ SUITE_SESSION_FIXTURES = ("gas_run",)
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
     """Group the tests for pytest-xdist's ``--dist loadgroup`` (the README's test command).
 
-    A group runs in one worker, in file order: one group per file (module fixtures, and the docs
-    pages whose blocks build on each other), one per package of :data:`SHARED_SESSION_FIXTURES`.
-    Without ``-n`` the marks do nothing.
+    A group runs in one worker, in file order: one for the tests using a fixture of
+    :data:`SUITE_SESSION_FIXTURES`, one per package of :data:`PACKAGES_SHARING_FIXTURES`, else one per
+    file (module fixtures, and the docs pages whose blocks build on each other). Without ``-n`` the
+    marks do nothing.
     """
     for item in items:
         parts = Path(str(item.fspath)).resolve().relative_to(TESTS).parts
         shared = [name for name in SUITE_SESSION_FIXTURES if name in getattr(item, "fixturenames", ())]
         if shared:
             group = shared[0]
-        elif len(parts) > 1 and parts[0] in SHARED_SESSION_FIXTURES:
+        elif len(parts) > 1 and parts[0] in PACKAGES_SHARING_FIXTURES:
             group = parts[0]
         else:
             group = "/".join(parts)
