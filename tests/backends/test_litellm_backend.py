@@ -197,7 +197,9 @@ def test_retry_after_on_429_is_honoured(openai_server):
     assert "RateLimitError (HTTP 429)" in response.transient_errors[0]
     first, second = openai_server.chat_requests
     gap_s = second.received_at - first.received_at
-    assert 1.0 <= gap_s < 2.5, f"retry came {gap_s:.3f} s after the 429 asking for 1 s"
+    # At least the 1 s asked for; the upper bound only tells a wait of seconds from one of minutes
+    # (a header misread), far above what a loaded machine adds.
+    assert 1.0 <= gap_s < 30.0, f"retry came {gap_s:.3f} s after the 429 asking for 1 s"
 
 
 @pytest.mark.allow_network

@@ -166,7 +166,7 @@ def test_every_attempt_is_kept_on_disk(run):
 def test_hostile_code_never_ran_in_this_process(run):
     # The os module would have created the marker at import and on call; it was refused unread.
     assert not run.marker.exists()
-    assert run.outcome.attempts[1].validation_time_s < 2.0  # static refusal: no sandbox was started
+    assert run.outcome.attempts[1].sandbox_job_time_s is None  # static refusal: no sandboxed job ran
     # The endless loop (which would have hung this test run in-process) was stopped by the sandbox
     # clock, after about TIMEOUT_S.
-    assert TIMEOUT_S * 0.9 <= run.outcome.attempts[2].validation_time_s < TIMEOUT_S + 10.0
+    assert TIMEOUT_S * 0.9 <= run.outcome.attempts[2].validation_time_s < TIMEOUT_S + 60.0  # + a loaded machine

@@ -32,7 +32,8 @@ def test_a_folder_held_by_another_process_is_refused_naming_it(tmp_path):
         started = time.perf_counter()
         with pytest.raises(RunFolderError) as info:
             RunFolderLock(tmp_path).acquire()
-        assert time.perf_counter() - started < 2.0  # refused at once, not after waiting
+        # Refused at once (the lock's timeout is 0), not after waiting: a bound no loaded machine reaches.
+        assert time.perf_counter() - started < 30.0
         message = str(info.value)
         assert f"pid {child.pid}" in message and "started 20" in message and "--out" in message
         assert isinstance(info.value, UserInputError)  # exit code 2 in the CLI

@@ -58,7 +58,8 @@ class SandboxLimits:
             machine does not eat into the module's time.
         startup_timeout_s: wall-clock limit for the worker to report ready, in seconds (bubblewrap,
             interpreter start-up and imports take ~0.3-1 s on an idle machine, several seconds
-            on a loaded one).
+            on a loaded one, and past 30 s on a 2-core machine beside a CPU hog of twice its
+            cores: the default is a hang guard, not a performance bound).
         memory_mb: address-space limit (``RLIMIT_AS``) of the child in MiB. Importing numpy,
             RestrictedPython and casadi and running a CVODES integrator and IPOPT peaks at about
             330 MiB of address space; 2048 leaves room for real numerical work.
@@ -73,7 +74,7 @@ class SandboxLimits:
     """
 
     timeout_s: float = 60.0
-    startup_timeout_s: float = 30.0
+    startup_timeout_s: float = 120.0
     memory_mb: int = 2048
     cpu_s: int | None = None
     max_result_bytes: int = 2_000_000
