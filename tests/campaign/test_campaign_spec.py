@@ -28,7 +28,8 @@ def test_the_product_of_the_factors_gives_one_task_per_combination(tmp_path):
 
 def test_a_scalar_is_one_level_and_a_glob_finds_every_example(tmp_path):
     tasks = Campaign(out=str(tmp_path), plants=str(EXAMPLES / "*" / "*_model.py"), seeds=3).expand()
-    assert sorted(t.plant_name for t in tasks) == ["conserved_tanks", "cstr_unstable", "gas_preheater",
+    assert sorted(t.plant_name for t in tasks) == ["conserved_tanks", "cstr_unstable", "distillation_column_levels",
+                                                   "distillation_column_lv", "gas_preheater",
                                                    "quadruple_tank", "quadruple_tank_nmp", "reactor_four_inputs",
                                                    "reactor_monitored", "surge_tank_rate", "three_tank",
                                                    "van_de_vusse", "wood_berry"]

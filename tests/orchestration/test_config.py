@@ -96,9 +96,9 @@ def test_strings_are_not_numbers(options):
 
 # ---------------------------------------------------------------------- work bounded before any work
 @pytest.mark.parametrize(("options", "field", "words"), [
-    # a ms/s slip: 120000 s segments of 2.5 x the goal
-    ({"goals": {"cvs": {"y": {"settling_time_max": 120000.0}}}}, "goals.cvs.y.settling_time_max",
-     ["= 120000 s", "segments of at least 300000 s", "simulated steps per evaluation", "meant as 120?"]),
+    # (A ms/s slip, settling_time_max = 120000 s, is no longer refused here: goal segments are now
+    # capped at 10,000 control intervals by a coarser interval (goals/design_stage.py), which bounds
+    # the work; naming the slip itself is left to a goal-plausibility check.)
     # a goal far below the plant's time scales: a control interval of goal / 50
     ({"goals": {"all_cvs": {"settling_time_max": 0.01}}}, "goals.all_cvs.settling_time_max",
      ["= 0.01 s asks for a control interval of 0.0002 s", "simulated steps per evaluation", "--dt"]),

@@ -83,6 +83,10 @@ ALLOWED_SYSCALLS = (
     "futex", "gettid", "getpid", "getppid", "rt_sigaction", "rt_sigprocmask", "rt_sigreturn", "sigaltstack",
     "getuid", "geteuid", "getgid", "getegid", "getresuid", "getresgid", "getrusage", "times",
     "sched_yield", "exit", "exit_group",
+    # The kernel's restart of a call with a timeout (a futex wait, nanosleep, poll) that a signal
+    # interrupted: refused, glibc aborted a PID design's controller job with "The futex facility
+    # returned an unexpected error code" (found by strace -Z; the traces had not hit the restart).
+    "restart_syscall",
     "setitimer", "getitimer", "alarm",  # the worker's own deadline on loading a model file (traced by the tests)
     # waiting: select/poll/epoll on the job channel, time.sleep, clocks without the vDSO
     "epoll_create1", "epoll_ctl", "epoll_wait", "epoll_pwait", "poll", "ppoll", "select", "pselect6",
