@@ -311,7 +311,7 @@ def test_timeout_kills_everything_the_module_started():
         report(grandchild.pid)
         time.sleep(60)
         """,
-        limits=SandboxLimits(timeout_s=2.0, memory_mb=512),
+        limits=SandboxLimits(timeout_s=2.0, memory_mb=512, startup_timeout_s=30.0),  # the probe's clock runs from its start
     )
     assert raw.timed_out
     deadline = time.monotonic() + 5
