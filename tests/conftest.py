@@ -25,6 +25,7 @@ PACKAGES_SHARING_FIXTURES = frozenset({"campaign", "export", "report", "simulati
 SUITE_SESSION_FIXTURES = ("gas_run",)
 
 
+@pytest.hookimpl(tryfirst=True)  # before xdist reads the marks into its groups
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
     """Group the tests for pytest-xdist's ``--dist loadgroup`` (the README's test command).
 

@@ -46,6 +46,16 @@ def test_the_pages_have_code_blocks_and_few_skips():
     assert len(skipped) <= len(BLOCKS) // 2
 
 
+def test_under_xdist_the_pages_run_in_one_worker(request):
+    """A page's blocks build on each other in its working folder, so all of them must run in one worker:
+    with ``--dist loadgroup`` xdist suffixes each node id with its group (tests/conftest.py sets them).
+    A pytest/xdist pair that drops the suffix spreads the blocks over workers; this says so first."""
+    if not os.environ.get("PYTEST_XDIST_WORKER") or not request.config.getoption("loadgroup", False):
+        pytest.skip("only under pytest-xdist with --dist loadgroup")
+    assert request.node.nodeid.endswith("@test_docs.py"), (
+        f"{request.node.nodeid}: xdist did not apply the group; pin a pytest that pytest-xdist supports")
+
+
 @pytest.mark.parametrize("block", BLOCKS, ids=[b.id for b in BLOCKS])
 def test_code_block_runs(block: Block, tmp_path_factory):
     if block.action == "skip":
