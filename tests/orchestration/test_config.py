@@ -96,13 +96,16 @@ def test_strings_are_not_numbers(options):
 
 # ---------------------------------------------------------------------- work bounded before any work
 @pytest.mark.parametrize(("options", "field", "words"), [
-    # (A ms/s slip, settling_time_max = 120000 s, is no longer refused here: goal segments are now
-    # capped at 10,000 control intervals by a coarser interval (goals/design_stage.py), which bounds
-    # the work; naming the slip itself is left to a goal-plausibility check.)
+    # a ms/s slip: a settling goal far beyond the plant's time scales (its work is bounded by the goal
+    # segment cap, so it is the plausibility check that names it)
+    ({"goals": {"all_cvs": {"settling_time_max": 120000}}}, "goals.all_cvs.settling_time_max",
+     ["= 120000 s is longer than the longest settling window", "is 120000 meant as 120?", "--max-horizon"]),
+    ({"goals": {"cvs": {"y": {"settling_time_max": 120000}}}}, "goals.cvs.y.settling_time_max",
+     ["is 120000 meant as 120?"]),
     # a goal far below the plant's time scales: a control interval of goal / 50
     ({"goals": {"all_cvs": {"settling_time_max": 0.01}}}, "goals.all_cvs.settling_time_max",
-     ["= 0.01 s asks for a control interval of 0.0002 s", "simulated steps per evaluation", "--dt"]),
-    ({"dt_control_s": 1e-6}, "dt_control_s (--dt)", ["control interval of 1e-06 s", "coarser --dt"]),
+     ["= 0.01 s asks for a control interval of 0.0002 s", "simulated steps per evaluation", "500,000", "--dt"]),
+    ({"dt_control_s": 1e-6}, "dt_control_s (--dt)", ["control interval of 1e-06 s", "500,000", "coarser --dt"]),
 ])
 def test_numbers_that_size_the_simulation_are_bounded_before_any_work(tmp_path, options, field, words):
     import autoctl
@@ -113,7 +116,6 @@ def test_numbers_that_size_the_simulation_are_bounded_before_any_work(tmp_path, 
         autoctl.design(model, out_dir=tmp_path / "run", budget=8, n_mesh=2, **options)
     assert info.value.field == field, info.value
     assert all(w in str(info.value) for w in words), str(info.value)
-    assert "500,000" in str(info.value)
     assert not (tmp_path / "run" / "generated").exists()  # nothing generated, nothing simulated
 
 

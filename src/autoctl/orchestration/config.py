@@ -214,10 +214,17 @@ MAX_STEPS_PER_EVALUATION = 500_000
 MAX_STEPS_PER_PROBE_WINDOW = 2_000_000
 
 
+def _unit_slip(value: float, unit: str) -> str:
+    """The question a too-large time figure raises: a ms/s slip in seconds, another unit otherwise."""
+    return f"is {value:g} meant as {value / 1000:g}?" if unit == "s" else f"is {value:g} a figure in another unit?"
+
+
 def check_work_size(plant, plan, goals, dt_control_s: float) -> None:
     """Refuse, before any work, a design whose numbers imply more simulated steps than the engine can hold.
 
-    Reads the plan (the control interval ``dt_control_s`` as the stages will use it, the settling
+    First the plausibility of the largest settling goal: longer than the plan's longest settling
+    window (derived from the plant, or ``--max-horizon``) it does not constrain the loops and is most
+    often a unit slip. Then the size: it reads the plan (the control interval ``dt_control_s`` as the stages will use it, the settling
     windows) and the goals (segments of ``SEGMENT_PER_SETTLING_TIME`` x the largest settling goal,
     a probe window of ``SETTLING_PROBE_PER_SETTLING_TIME`` x it, a control interval fine enough for
     the tightest one) and counts the control steps they imply: the longest settling-probe window,
@@ -235,7 +242,29 @@ def check_work_size(plant, plan, goals, dt_control_s: float) -> None:
     cvs = [c.name for c in plant.cvs]
     largest = None if goals is None else goals.largest_settling_time_max(cvs)
     tightest = None if goals is None else goals.smallest_settling_time_max(cvs)
+    slow = float(getattr(ts, "slow_time", None) or 0.0)
+    scale = f" (the plant's slowest relevant time constant is {slow:g} {unit})" if slow > 0 else ""
+
+    def goal_field(value: float) -> str:  # the goal as the user wrote it: its CV's entry, or all_cvs
+        for c in cvs:
+            g = goals.for_cv(c)
+            if g is not None and g.settling_time_max == value:
+                own = goals.cvs.get(c)
+                return f"goals.cvs.{c}.settling_time_max" if own is not None and own.settling_time_max == value \
+                    else "goals.all_cvs.settling_time_max"
+        return "goals"
+
     window = float(ts.settling_max_horizon)
+    # Plausibility before size: a settling goal longer than the longest settling window the plan
+    # derived from the plant asks for less than the plant does by itself, which is most often a unit
+    # slip (ms for s, s for min); the goal-segment cap would otherwise make it a bounded but pointless run.
+    if largest is not None and largest > window:
+        raise UserInputError(goal_field(largest), f"= {largest:g} {unit} is longer than the longest settling "
+                             f"window this design plans for the plant ({window:g} {unit}){scale}: a goal that "
+                             "loose does not constrain the loops.",
+                             f"settling times are in the model's time unit ({unit}): {_unit_slip(largest, unit)} "
+                             f"To keep the goal, set --max-horizon (or "
+                             f"MODEL_METADATA.control.max_horizon) to at least {largest:g}.")
     if largest is not None:
         window = max(window, goal_stage.SETTLING_PROBE_PER_SETTLING_TIME * largest)
     segment = max(float(ts.settling_initial_horizon),
@@ -252,18 +281,6 @@ def check_work_size(plant, plan, goals, dt_control_s: float) -> None:
         figure = (f"a settling-probe window of {window:g} {unit} at a control interval of {dt_control_s:g} {unit} "
                   f"implies {window_steps:,.0f} simulated steps, above the {MAX_STEPS_PER_PROBE_WINDOW:,} autoctl "
                   "allows")
-    slow = float(getattr(ts, "slow_time", None) or 0.0)
-    scale = f" (the plant's slowest relevant time constant is {slow:g} {unit})" if slow > 0 else ""
-
-    def goal_field(value: float) -> str:  # the goal as the user wrote it: its CV's entry, or all_cvs
-        for c in cvs:
-            g = goals.for_cv(c)
-            if g is not None and g.settling_time_max == value:
-                own = goals.cvs.get(c)
-                return f"goals.cvs.{c}.settling_time_max" if own is not None and own.settling_time_max == value \
-                    else "goals.all_cvs.settling_time_max"
-        return "goals"
-
     if tightest is not None and dt_control_s < float(ts.dt_control):
         raise UserInputError(goal_field(tightest), f"= {tightest:g} {unit} asks for a control interval of "
                              f"{dt_control_s:g} {unit} to resolve it: {figure}{scale}.",
@@ -272,7 +289,7 @@ def check_work_size(plant, plan, goals, dt_control_s: float) -> None:
     if largest is not None and max(segment, window) > max(float(ts.settling_initial_horizon),
                                                            float(ts.settling_max_horizon)):
         raise UserInputError(goal_field(largest), f"= {largest:g} {unit}: {figure}{scale}.",
-                             f"settling times are in the model's time unit ({unit}): is {largest:g} meant as "
-                             f"{largest / 1000:g}? Or set --dt to a coarser control interval.")
+                             f"settling times are in the model's time unit ({unit}): {_unit_slip(largest, unit)} "
+                             "Or set --dt to a coarser control interval.")
     raise UserInputError("dt_control_s (--dt)", f"{figure}{scale}.",
                          "set a coarser --dt (or MODEL_METADATA.control.dt), or a shorter --max-horizon.")
