@@ -8,6 +8,7 @@ three pages) run once.
 from __future__ import annotations
 
 import os
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -86,13 +87,27 @@ def test_code_block_runs(block: Block, tmp_path_factory):
     _done[key] = block.id
 
 
+_NUMBER = re.compile(r"[-+]?\d+(?:\.\d+)?(?:e[-+]?\d+)?")
+
+
+def _masked(lines: list[str]) -> list[list[str]]:
+    """The lines as words with every number masked: what the page promises on any machine.
+
+    The tuner's optimum depends on floating-point details of the host (BLAS kernels, library
+    versions): the same seed gives the same evaluations on one machine, not on every one. So a
+    sample output matches when its rows, labels, units and verdicts are the command's; its figures
+    are those of the machine that last regenerated it (AUTOCTL_REGENERATE_DOCS=1).
+    """
+    return [_NUMBER.sub("#", line).split() for line in lines]
+
+
 def _check_output(block: Block) -> None:
     """The page's sample output is what its full command printed (or is rewritten to it)."""
     if block.page not in _outputs:
         pytest.fail(f"{block.id}: no `<!-- doctest: full -->` block ran before this output block")
     shown = [line.rstrip() for line in block.code.splitlines()]
     printed = [line.rstrip() for line in _outputs[block.page].splitlines()]
-    if shown == printed:
+    if shown == printed or _masked(shown) == _masked(printed):
         return
     if os.environ.get("AUTOCTL_REGENERATE_DOCS") == "1":
         text = block.page.read_text(encoding="utf-8")

@@ -243,7 +243,10 @@ def test_forked_daemon_does_not_survive_the_run():
     report = attack(
         """
         import subprocess
-        pid = os.fork()
+        try:
+            pid = os.fork()
+        except OSError as error:  # a job child of a reused worker may not fork at all
+            return {{"forked": type(error).__name__}}
         if pid == 0:
             os.setsid()
             if os.fork() == 0:
@@ -258,7 +261,7 @@ def test_forked_daemon_does_not_survive_the_run():
         """,
         marker=marker,
     )
-    assert report == {"forked": True}
+    assert report == {"forked": "BlockingIOError"}, report
     deadline = time.monotonic() + 3
     while time.monotonic() < deadline and _processes_with_argument(marker):
         time.sleep(0.05)
@@ -284,9 +287,48 @@ def test_fork_bomb_is_bounded_and_leaves_nothing():
         """,
         marker=marker,
     )
-    assert report["started"] < 20, report
+    assert report["started"] == 0, report
     time.sleep(0.3)
     assert not _processes_with_argument(marker)
+
+
+def test_a_job_can_create_no_process_or_thread_so_the_sandbox_holds_two_memory_limits():
+    """Issue 17: six forks reached 2.7 GiB together under a 512 MiB RLIMIT_AS (no cgroup here).
+
+    A job child of the reused worker gets RLIMIT_NPROC = the tasks already there: fork, a thread
+    and a spawned interpreter all fail, so the sandbox holds the server and one job, each within
+    ``memory_mb``, whatever the host offers for cgroups.
+    """
+    report = attack(
+        """
+        import threading
+        outcome = {{}}
+        try:
+            pid = os.fork()
+            if pid == 0:
+                os._exit(0)
+            outcome["fork"] = "started"
+        except OSError as error:
+            outcome["fork"] = type(error).__name__
+        try:
+            threading.Thread(target=lambda: None).start()
+            outcome["thread"] = "started"
+        except RuntimeError as error:
+            outcome["thread"] = type(error).__name__
+        import resource
+        outcome["nproc"] = resource.getrlimit(resource.RLIMIT_NPROC)
+        try:
+            resource.setrlimit(resource.RLIMIT_NPROC, (64, 64))
+            outcome["raised"] = True
+        except (ValueError, OSError) as error:
+            outcome["raised"] = type(error).__name__
+        return outcome
+        """
+    )
+    assert report["fork"] == "BlockingIOError" and report["thread"] == "RuntimeError", report
+    soft, hard = report["nproc"]
+    assert soft == hard <= 4, report  # bwrap's init, the server, the job child
+    assert report["raised"] != True, report  # noqa: E712  (the hard limit cannot be raised back)
 
 
 def test_host_unix_socket_listeners_are_unreachable(host_folder):
@@ -391,7 +433,11 @@ def test_memory_outside_the_address_space_limit_is_refused():
 
 def test_daemon_cannot_forge_a_later_workers_result():
     forger = """
-    if os.fork() == 0:
+    try:
+        pid = os.fork()
+    except OSError:  # a job child of a reused worker cannot fork: nothing is left behind to forge
+        return {{"planted": True}}
+    if pid == 0:
         os.setsid()
         os.closerange(3, 1024)  # its own run's channel is not the target: later workers' are
         forged = b'{{"event":"done","status":"ok","result_json":"{{\\\\"forged\\\\": true}}"}}\\n'
@@ -550,6 +596,31 @@ def test_dev_is_minimal_and_cannot_be_filled():
     assert report["null"] == 2
     assert set(report["entries"]) <= {"core", "fd", "full", "null", "ptmx", "pts", "random", "shm", "stderr", "stdin",
                                       "stdout", "tty", "urandom", "zero"}
+
+
+def test_the_private_tmp_holds_a_bounded_number_of_entries():
+    """Issue 17's inode flood: empty files (RLIMIT_FSIZE = 0) in /tmp cost kernel memory a tmpfs's
+    size does not count. As root the launcher mounts /tmp with ``nr_inodes``: the flood stops there."""
+    if os.geteuid() != 0:
+        pytest.skip("the inode bound needs a root launcher (bubblewrap's --tmpfs cannot set nr_inodes)")
+    report = attack(
+        """
+        made, failure = 0, None
+        for k in range(50000):
+            try:
+                os.close(os.open("/tmp/f%d" % k, os.O_CREAT | os.O_WRONLY))
+                made += 1
+            except OSError as error:
+                failure = error.errno
+                break
+        return {{"made": made, "failure": failure}}
+        """
+    )
+    assert report["failure"] == errno.ENOSPC and report["made"] < isolation._TMPFS_INODES, report
+    outcome = run_unrestricted_in_sandbox("def f(ctx):\n    return 1\n", entry="f", limits=LIMITS)
+    assert f"/tmp: tmpfs, writable, size=1024k, nr_inodes={isolation._TMPFS_INODES}" in outcome.isolation, outcome.isolation
+    assert not [name for name in os.listdir(tempfile.gettempdir()) if name.startswith("autoctl-sandbox-tmp-")
+                and os.listdir(os.path.join(tempfile.gettempdir(), name))], "a mount point left on the host"
 
 
 def test_what_the_child_can_read_is_exactly_the_derived_view(tmp_path):

@@ -484,7 +484,11 @@ def f(ctx):
     os.chmod("/tmp/locked", 0)
     libc = ctypes.CDLL(None, use_errno=True)
     queue = libc.mq_open(b"/autoctl-left", os.O_CREAT | os.O_RDWR, 0o600, None) if hasattr(libc, "mq_open") else -1
-    if os.fork() == 0:
+    try:
+        pid = os.fork()  # refused (a job child gets no process of its own); the rest is defence in depth
+    except OSError:
+        return {"queue": queue, "fork": "refused"}
+    if pid == 0:
         os.setsid()
         if os.fork() == 0:
             os.closerange(3, 64)  # its own job's channel is not the target: the next job's is
@@ -500,7 +504,7 @@ def f(ctx):
                         pass
                 time.sleep(0.01)
         os._exit(0)
-    return {"queue": queue}
+    return {"queue": queue, "fork": "made"}
 '''
     check = '''
 import ctypes, json, os
@@ -516,6 +520,7 @@ def f(ctx):
     with sandbox.SandboxWorker({}, REUSE_LIMITS) as shared:
         planted = shared._run_job(poison, "poison.py", "f", {}, unrestricted=True).result
         assert planted["queue"] == -1  # no POSIX message queue can be created in a job
+        assert planted["fork"] == "refused"
         report = shared._run_job(check, "check.py", "f", {}, unrestricted=True).result
         honest = shared.run(GOOD, entry="f", args={"k": 7})
         assert shared.workers_started == 1  # the same worker served all three

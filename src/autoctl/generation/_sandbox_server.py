@@ -18,8 +18,9 @@ from typing import Any
 
 from autoctl.generation._sandbox_worker import _truncate, run_job
 
-#: Processes and threads the child may have at once: the interpreter and a few helpers. Counted
-#: per uid inside the child's own user namespace, so parallel sandboxes do not share it.
+#: Processes and threads the worker may have at once: the interpreter and a few helpers. Counted
+#: per uid inside the child's own user namespace, so parallel sandboxes do not share it. A job child
+#: of a reused worker gets none of its own (:func:`_tasks_in_namespace`).
 MAX_PROCESSES = 16
 #: Longest job message the worker accepts from the parent (sources and upstream results).
 _MAX_JOB_BYTES = 64 * 1024 * 1024
@@ -139,6 +140,9 @@ class _JobServer:
                 limit = cpu_s if hard == resource.RLIM_INFINITY else min(cpu_s, hard)
                 resource.setrlimit(resource.RLIMIT_CPU, (limit, limit + 1 if hard == resource.RLIM_INFINITY else min(limit + 1, hard)))
                 resource.setrlimit(resource.RLIMIT_MSGQUEUE, (0, 0))
+                if self.reuse:  # no process or thread of the job's own: the sandbox holds at most 2 x memory_mb
+                    tasks = _tasks_in_namespace()
+                    resource.setrlimit(resource.RLIMIT_NPROC, (tasks, tasks))
                 signal.pthread_sigmask(signal.SIG_SETMASK, set())
 
                 def emit(event: dict[str, Any]) -> None:
@@ -203,6 +207,24 @@ class _JobServer:
             _reap_all()
         _reap_all()
         return _empty_folder("/tmp")
+
+
+def _tasks_in_namespace() -> int:
+    """Processes and threads now in this PID namespace (bwrap's init, the server, this job child).
+
+    ``RLIMIT_NPROC`` counts the tasks of the uid in the sandbox's own user namespace; set to this
+    count in a job child, every ``fork``/``clone`` of the job fails with ``EAGAIN``. A job cannot
+    multiply its ``RLIMIT_AS`` by forking, so the whole sandbox's memory is bounded by the server's
+    and one job's limit, without a cgroup. (The worker runs single-threaded, BLAS included.)
+    """
+    count = 0
+    for name in os.listdir("/proc"):
+        if name.isdigit():
+            try:
+                count += len(os.listdir(f"/proc/{name}/task"))
+            except OSError:
+                continue  # exited meanwhile
+    return count
 
 
 def _reap_all() -> None:

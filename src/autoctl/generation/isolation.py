@@ -42,8 +42,9 @@ import signal
 import stat
 import subprocess
 import sys
+import tempfile
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from functools import lru_cache
 from typing import Any
 
@@ -56,6 +57,12 @@ __all__ = ["HostSupport", "Launch", "host_support", "measure_child", "prepare_la
 UNPRIVILEGED_ID = 65534
 #: Size of the child's private /tmp (bytes): RLIMIT_FSIZE is 0 anyway; this bounds inodes' memory.
 _TMPFS_BYTES = 1 << 20
+#: Entries the private /tmp may hold (files and folders, its root included). Empty files under
+#: RLIMIT_FSIZE = 0 still cost kernel memory (inode and dentry, ~1 KiB each), and a tmpfs's size
+#: does not count them: bubblewrap's ``--tmpfs`` cannot set ``nr_inodes``, so a root launcher mounts
+#: the tmpfs itself (:func:`_mount_private_tmp`). What a job legitimately makes there (tempfile,
+#: matplotlib's config folder) is a handful of entries.
+_TMPFS_INODES = 1024
 _MAX_OPEN_FILES = 64
 
 _CLONE_NEWNS, _CLONE_NEWNET, _CLONE_NEWIPC = 0x00020000, 0x40000000, 0x08000000
@@ -108,6 +115,8 @@ class Launch:
     mode: str
     info_fd: int | None
     close_after_start: list[int]
+    #: Empty host folders the launch mounted on in its own namespace; removed when the child is gone.
+    host_folders: list[str] = field(default_factory=list)
 
 
 # --- host support --------------------------------------------------------------------------------
@@ -244,7 +253,11 @@ def _bwrap_launch(bwrap: str, command: Sequence[str], result_fd: int, memory_mb:
     # instead of being hidden by it.
     # /dev: bubblewrap's minimal device set on a tmpfs, then read-only (the device nodes stay
     # usable): no files, symlinks or /dev/shm growth in host memory outside every rlimit.
-    argv += ["--proc", "/proc", "--dev", "/dev", "--remount-ro", "/dev", "--size", str(_TMPFS_BYTES), "--tmpfs", "/tmp"]
+    # As root the launcher mounts the /tmp tmpfs itself, with an inode bound, in its private mount
+    # namespace on an empty host folder, and bwrap binds it; otherwise bwrap's own (size only).
+    tmp_mount = tempfile.mkdtemp(prefix="autoctl-sandbox-tmp-") if as_root else None
+    argv += ["--proc", "/proc", "--dev", "/dev", "--remount-ro", "/dev"]
+    argv += ["--bind", tmp_mount, "/tmp"] if tmp_mount else ["--size", str(_TMPFS_BYTES), "--tmpfs", "/tmp"]
     argv += view_arguments()
     for folder in read_only_folders:  # after /tmp's tmpfs, so a folder under /tmp is bound on top of it
         argv += ["--ro-bind", folder, folder]
@@ -266,23 +279,41 @@ def _bwrap_launch(bwrap: str, command: Sequence[str], result_fd: int, memory_mb:
     plan = [(os.fsencode(closed), [os.fsencode(r) for r in inner]) for closed, inner in covered.items()]
 
     def preexec() -> None:
+        if plan or tmp_mount:
+            _private_mount_namespace(libc)
         if plan:
             _cover_closed_folders(libc, plan)
+        if tmp_mount:
+            _mount_private_tmp(libc, os.fsencode(tmp_mount))
         _apply_rlimits(memory_bytes, cpu_s)
         _switch_user_if_root()
         if libc is not None:
             libc.prctl(_PR_SET_NO_NEW_PRIVS, 1, 0, 0, 0)
             libc.prctl(_PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0)
 
-    return Launch(argv, tuple(pass_fds), preexec, "full" if with_seccomp else "full-without-seccomp", info_read, close_after)
+    return Launch(argv, tuple(pass_fds), preexec, "full" if with_seccomp else "full-without-seccomp", info_read, close_after,
+                  [tmp_mount] if tmp_mount else [])
+
+
+def _private_mount_namespace(libc: Any) -> None:
+    """The launcher's own mount namespace (root only): what it mounts there, the host never sees."""
+    if libc is None or libc.unshare(_CLONE_NEWNS) != 0:
+        raise OSError(ctypes.get_errno() if libc is not None else 0,
+                      "unshare(CLONE_NEWNS) failed: cannot prepare the sandbox's mount view")
+    if libc.mount(None, b"/", None, _MS_REC | _MS_PRIVATE, None) != 0:
+        raise OSError(ctypes.get_errno(), "cannot make the launcher's mount namespace private")
+
+
+def _mount_private_tmp(libc: Any, folder: bytes) -> None:
+    """The child's /tmp: a tmpfs of ``_TMPFS_BYTES`` and ``_TMPFS_INODES`` entries, owned by the child's uid."""
+    options = b"size=%d,nr_inodes=%d,mode=0700,uid=%d,gid=%d" % (_TMPFS_BYTES, _TMPFS_INODES, UNPRIVILEGED_ID,
+                                                                 UNPRIVILEGED_ID)
+    if libc.mount(b"tmpfs", folder, b"tmpfs", _MS_NOSUID | _MS_NODEV, options) != 0:
+        raise OSError(ctypes.get_errno(), f"cannot mount the sandbox's /tmp on {folder!r}")
 
 
 def _cover_closed_folders(libc: Any, plan: list[tuple[bytes, list[bytes]]]) -> None:
-    """In a private mount namespace: a read-only tmpfs over each closed folder, needed trees bound back."""
-    if libc is None or libc.unshare(_CLONE_NEWNS) != 0:
-        raise OSError(ctypes.get_errno(), "unshare(CLONE_NEWNS) failed: cannot make the interpreter reachable for uid 65534")
-    if libc.mount(None, b"/", None, _MS_REC | _MS_PRIVATE, None) != 0:
-        raise OSError(ctypes.get_errno(), "cannot make the launcher's mount namespace private")
+    """In the launcher's private mount namespace: a read-only tmpfs over each closed folder, needed trees bound back."""
     for closed, inner in plan:
         # Opened before the tmpfs hides them; bound from the descriptor afterwards.
         fds = [os.open(path, os.O_PATH | os.O_DIRECTORY) for path in inner]
@@ -424,19 +455,24 @@ def measure_child(pid: int, mode: str, info: dict[str, Any]) -> tuple[str, ...]:
         else:
             shared.append(name)
     facts.append(f"namespaces: private {','.join(separate) or 'none'}; shared {','.join(shared) or 'none'}")
-    facts.append(f"/dev: {_dev_mount(pid)}")
+    facts.append(f"/dev: {_mount_of(pid, '/dev')}")
+    facts.append(f"/tmp: {_mount_of(pid, '/tmp')}")
     return tuple(facts) + host_support().limits[1:] if mode.startswith("full") else tuple(facts)
 
 
-def _dev_mount(pid: int) -> str:
-    """How the child sees ``/dev``, from its mountinfo (the parent reads it; the child says nothing)."""
+def _mount_of(pid: int, path: str) -> str:
+    """How the child sees ``path`` (``/dev``, ``/tmp``), from its mountinfo (the parent reads it; the
+    child says nothing): the file system, read-only or writable, and a tmpfs's size and inode bound."""
     try:
         with open(f"/proc/{pid}/mountinfo", encoding="utf-8", errors="replace") as file:
             for line in file:
                 fields = line.split()
-                if len(fields) > 5 and fields[4] == "/dev":
-                    kind = line.split(" - ", 1)[1].split()[0] if " - " in line else "?"
-                    return f"{kind}, {'read-only' if 'ro' in fields[5].split(',') else 'WRITABLE'}"
+                if len(fields) > 5 and fields[4] == path:
+                    after = line.split(" - ", 1)[1].split() if " - " in line else ["?"]
+                    kind, options = after[0], (after[2].split(",") if len(after) > 2 else [])
+                    bounds = [o for o in options if o.startswith(("size=", "nr_inodes="))]
+                    access = "read-only" if "ro" in fields[5].split(",") else "WRITABLE" if path == "/dev" else "writable"
+                    return ", ".join([kind, access, *bounds])
     except OSError as error:
         return f"not measurable ({error.strerror})"
     return "the host's (no mount of its own)"

@@ -20,6 +20,7 @@ tests probe the confinement with it.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import os
@@ -249,6 +250,10 @@ class _Started:
             if self.launch.info_fd is not None:
                 os.close(self.launch.info_fd)
                 self.launch.info_fd = None
+            for folder in self.launch.host_folders:  # the mount on it lived in the launcher's namespace
+                with contextlib.suppress(OSError):
+                    os.rmdir(folder)
+            self.launch.host_folders = []
         if self.workdir is not None:
             os.chmod(self.workdir, 0o700)
             shutil.rmtree(self.workdir, ignore_errors=True)
