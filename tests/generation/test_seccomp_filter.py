@@ -72,37 +72,39 @@ return outcome""")
 
 
 def test_a_forking_worker_has_what_it_needs_and_clone_cannot_make_namespaces():
-    # One worker per design that forks a fresh child per job (issue 16): fork, a pipe, the child's
-    # exit status, killing a child; clone into a new user or mount namespace stays refused.
+    # One worker per design that forks a fresh child per job (issue 16): every job here ran in such
+    # a child, so fork works under the filter. The job child itself may not fork (RLIMIT_NPROC, in
+    # _sandbox_server): the filter lets a plain fork through to that limit (EAGAIN, not EPERM), and
+    # lets the pipe, a wait and a signal through; clone into a new user, mount or network
+    # namespace stays refused by the filter itself (EPERM, before any limit).
     if _numbers(["clone"]).get("clone") != 56:
         pytest.skip("the raw clone() below uses x86_64's number")
     report = _run("""import signal
 libc = ctypes.CDLL(None, use_errno=True)
 read_end, write_end = os.pipe()
-child = os.fork()
-if child == 0:
-    os.write(write_end, b"job done")
-    os._exit(7)
-os.close(write_end)
-message = os.read(read_end, 100)
-_, status = os.waitpid(child, 0)
-sleeper = os.fork()
-if sleeper == 0:
-    time.sleep(60)
-    os._exit(0)
-os.kill(sleeper, signal.SIGKILL)
-_, killed = os.waitpid(sleeper, 0)
-outcome = {"message": message.decode(), "exit": os.waitstatus_to_exitcode(status),
-           "killed": os.WIFSIGNALED(killed) and os.WTERMSIG(killed) == signal.SIGKILL}
-for name, flag in (("newuser", 0x10000000), ("newns", 0x00020000), ("newnet", 0x40000000)):
+os.write(write_end, b"job done")
+outcome = {"message": os.read(read_end, 100).decode()}
+try:
+    os.fork()
+    outcome["fork"] = "ran"
+except OSError as error:
+    outcome["fork"] = error.errno
+try:
+    os.waitpid(-1, 0)
+except OSError as error:
+    outcome["wait"] = error.errno
+os.kill(os.getpid(), 0)
+outcome["kill"] = True
+for name, flag in (("plain", 0), ("newuser", 0x10000000), ("newns", 0x00020000), ("newnet", 0x40000000)):
     ctypes.set_errno(0)
     result = libc.syscall(56, flag | 17, 0, 0, 0, 0)  # clone(flags | SIGCHLD) on x86_64
     if result == 0:
         os._exit(0)
     outcome[name] = ctypes.get_errno() if result == -1 else "ran"
 return outcome""")
-    assert report == {"message": "job done", "exit": 7, "killed": True, "newuser": errno.EPERM,
-                      "newns": errno.EPERM, "newnet": errno.EPERM}, report
+    assert report == {"message": "job done", "fork": errno.EAGAIN, "wait": errno.ECHILD, "kill": True,
+                      "plain": errno.EAGAIN, "newuser": errno.EPERM, "newns": errno.EPERM,
+                      "newnet": errno.EPERM}, report
 
 
 def test_ioctl_answers_terminal_queries_but_never_types_into_a_terminal():
