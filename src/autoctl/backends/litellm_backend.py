@@ -17,8 +17,6 @@ and are scrubbed from every message this module produces.
 from __future__ import annotations
 
 import contextvars
-import datetime as _dt
-import email.utils
 import importlib.util
 import logging
 import os
@@ -27,9 +25,12 @@ import time
 from collections.abc import Mapping
 from types import ModuleType
 from typing import Any
-from urllib.parse import urlsplit, urlunsplit
 
 from . import http_limits, network
+from .credentials import MIN_SCRUB_LENGTH, Secret, is_secret_variable, key_hint, redact_url
+from .provider_errors import (
+    BodyTooLarge, DeadlinePassed, Transient, blocked_cause, retry_after_s, server_sent_status, status_code,
+)
 from .base import Backend, GenerationRequest, GenerationResponse, TokenUsage
 from ..errors import (
     BackendAuthenticationError, BackendError, BackendResponseError, BackendUnavailable, NetworkBlockedError,
@@ -65,16 +66,6 @@ _RESERVED_PARAMS = frozenset(
         "no-log",
     }
 )
-
-# Environment variables whose values look like credentials; they are scrubbed from messages too,
-# since LiteLLM may read a provider key (e.g. OPENAI_API_KEY) without us ever seeing it.
-_SECRET_ENV_MARKERS = ("API_KEY", "_TOKEN", "SECRET", "PASSWORD")
-_MIN_SCRUB_LENGTH = 6  # shorter "keys" are test placeholders; scrubbing them would garble text
-
-
-def is_secret_variable(name: str) -> bool:
-    """Whether the environment variable ``name`` looks like it holds a credential."""
-    return any(marker in name.upper() for marker in _SECRET_ENV_MARKERS)
 
 _litellm_lock = threading.Lock()
 _litellm_module: ModuleType | None = None
@@ -123,130 +114,8 @@ def _check_available() -> None:
         )
 
 
-class _Secret:
-    """Holds a credential; its repr and str never show it."""
-
-    __slots__ = ("_value",)
-
-    def __init__(self, value: str) -> None:
-        self._value = value
-
-    def reveal(self) -> str:
-        return self._value
-
-    def __repr__(self) -> str:
-        return "'***'"
-
-    __str__ = __repr__
-
-    def __reduce__(self):  # pickling would write the key wherever the pickle goes
-        raise TypeError("API keys are not picklable")
-
-
-def _redact_url(url: str | None) -> str | None:
-    """Drop ``user:password@`` from a URL so it can be shown."""
-    if url is None:
-        return None
-    try:
-        parts = urlsplit(url)
-    except ValueError:
-        return "<unparsable url>"
-    if parts.username is None and parts.password is None:
-        return url
-    host = parts.hostname or ""
-    if parts.port is not None:
-        host += f":{parts.port}"
-    return urlunsplit((parts.scheme, f"***@{host}", parts.path, parts.query, parts.fragment))
-
-
-def _status_code(exc: BaseException) -> int | None:
-    code = getattr(exc, "status_code", None)
-    return code if isinstance(code, int) else None
-
-
 def _types(litellm: ModuleType, *names: str) -> tuple[type, ...]:
     return tuple(cls for cls in (getattr(litellm, n, None) for n in names) if isinstance(cls, type))
-
-
-def _chain(exc: BaseException):
-    seen: set[int] = set()
-    current: BaseException | None = exc
-    while current is not None and id(current) not in seen:
-        yield current
-        seen.add(id(current))
-        current = current.__cause__ or current.__context__
-
-
-def _server_sent_status(exc: BaseException) -> bool:
-    """Whether the status code came from the server's HTTP status line, not from LiteLLM's mapping.
-
-    LiteLLM raises its "HTTP 500" InternalServerError also for failures on the client side
-    (an unparsable 200 body, missing credentials); only a real error status carries the
-    response headers or an ``httpx.HTTPStatusError`` underneath.
-    """
-    if getattr(exc, "litellm_response_headers", None) is not None:
-        return True
-    return any(type(e).__name__ == "HTTPStatusError" for e in _chain(exc))
-
-
-def _retry_after_s(exc: BaseException) -> float | None:
-    """The ``Retry-After`` header of the failed response, in seconds (delta or HTTP date)."""
-    headers = None
-    for candidate in (getattr(exc, "response", None), exc):
-        headers = getattr(candidate, "headers", None)
-        if headers:
-            break
-    if not headers:
-        headers = getattr(exc, "litellm_response_headers", None)
-    if not headers:
-        return None
-    value = next((str(v) for k, v in dict(headers).items() if str(k).lower() == "retry-after"), None)
-    if value is None:
-        return None
-    try:
-        return max(0.0, float(value))
-    except ValueError:
-        pass
-    try:
-        when = email.utils.parsedate_to_datetime(value)
-    except (TypeError, ValueError):
-        return None
-    if when.tzinfo is None:
-        when = when.replace(tzinfo=_dt.timezone.utc)
-    return max(0.0, (when - _dt.datetime.now(_dt.timezone.utc)).total_seconds())
-
-
-def _key_hint(api_key_env: str | None) -> str:
-    return f" in ${api_key_env}" if api_key_env else " (api_key, api_key_env or the provider's variable)"
-
-
-class _DeadlinePassed(Exception):
-    """One try ran past its total deadline (``timeout_s``)."""
-
-
-class _BodyTooLarge(Exception):
-    """The provider's HTTP body passed ``max_response_bytes`` (or came compressed) while it was read."""
-
-
-class _Transient(Exception):
-    """A failure worth retrying; carries the server's requested wait, if any."""
-
-    def __init__(self, description: str, retry_after_s: float | None) -> None:
-        super().__init__(description)
-        self.description = description
-        self.retry_after_s = retry_after_s
-
-
-def _blocked_cause(exc: BaseException) -> NetworkBlockedError | None:
-    """The guard's error, if it is anywhere in the cause/context chain (HTTP clients wrap it)."""
-    seen: set[int] = set()
-    current: BaseException | None = exc
-    while current is not None and id(current) not in seen:
-        if isinstance(current, NetworkBlockedError):
-            return current
-        seen.add(id(current))
-        current = current.__cause__ or current.__context__
-    return None
 
 
 class LiteLLMBackend(Backend):
@@ -339,7 +208,7 @@ class LiteLLMBackend(Backend):
         self.temperature = temperature
         self.extra_params = extra
         self.max_response_bytes = max_response_bytes
-        self._api_key = _Secret(api_key) if api_key is not None else None
+        self._api_key = Secret(api_key) if api_key is not None else None
         self._preflight_done = False
 
     # -- secrets ----------------------------------------------------------------------------------
@@ -350,7 +219,7 @@ class LiteLLMBackend(Backend):
             if is_secret_variable(variable):
                 secrets.append(value)
         # Longest first, so a key that contains another one is scrubbed whole.
-        return sorted({s for s in secrets if len(s) >= _MIN_SCRUB_LENGTH}, key=len, reverse=True)
+        return sorted({s for s in secrets if len(s) >= MIN_SCRUB_LENGTH}, key=len, reverse=True)
 
     def _scrub(self, text: str) -> str:
         for secret in self._secrets():
@@ -429,22 +298,22 @@ class LiteLLMBackend(Backend):
     # -- classification ---------------------------------------------------------------------------
 
     def _classify(self, litellm: ModuleType, exc: BaseException, task_name: str) -> BaseException:
-        """Turn a LiteLLM exception into ``_Transient`` (retry) or the final error (raise)."""
+        """Turn a LiteLLM exception into ``Transient`` (retry) or the final error (raise)."""
         description = self._describe(exc)
-        code = _status_code(exc)
+        code = status_code(exc)
         auth_types = _types(litellm, "AuthenticationError", "PermissionDeniedError")
         if isinstance(exc, auth_types) or code in (401, 403):
             return BackendAuthenticationError(
                 f"{self.name}: the provider refused the credentials for task {task_name!r} (not retried): "
-                f"{description}. Fix: check the API key{_key_hint(self.api_key_env)}."
+                f"{description}. Fix: check the API key{key_hint(self.api_key_env)}."
             )
         if isinstance(exc, _types(litellm, "Timeout", "APIConnectionError")) or code == 408:
-            return _Transient(description, None)
+            return Transient(description, None)
         if isinstance(exc, _types(litellm, "RateLimitError")) or code == 429:
-            return _Transient(description, _retry_after_s(exc))
+            return Transient(description, retry_after_s(exc))
         if code is not None and code >= 500:
-            if _server_sent_status(exc):
-                return _Transient(description, _retry_after_s(exc))
+            if server_sent_status(exc):
+                return Transient(description, retry_after_s(exc))
             # LiteLLM reports a 200 answer it could not parse (truncated JSON, no 'choices') as
             # HTTP 500 without any HTTP error underneath; the server did answer, unreadably.
             return BackendResponseError(
@@ -457,8 +326,8 @@ class LiteLLMBackend(Backend):
 
     def _describe(self, exc: BaseException) -> str:
         """A one-line, key-free description of a provider failure."""
-        code = _status_code(exc)
-        kind = type(exc).__name__ + (f" (HTTP {code})" if code is not None and _server_sent_status(exc) else "")
+        code = status_code(exc)
+        kind = type(exc).__name__ + (f" (HTTP {code})" if code is not None and server_sent_status(exc) else "")
         detail = str(getattr(exc, "message", None) or exc).strip() or "no message"
         # The provider's text is hostile too (escape sequences, rich markup, megabytes of body).
         return clean_text(self._scrub(f"{kind}: {detail}"), _MAX_ERROR_CHARS)
@@ -489,16 +358,16 @@ class LiteLLMBackend(Backend):
             blocked_before = len(network.blocked_attempts())
             try:
                 return self._complete_by_deadline(litellm, kwargs)
-            except _DeadlinePassed as exc:
+            except DeadlinePassed as exc:
                 failures.append(str(exc))
-                raise _Transient(str(exc), None) from None
-            except _BodyTooLarge as exc:  # a hostile or broken provider: asking again costs as much
+                raise Transient(str(exc), None) from None
+            except BodyTooLarge as exc:  # a hostile or broken provider: asking again costs as much
                 raise BackendResponseError(
                     f"{self.name}: the provider's answer for task {request.task_name!r} was refused while it was "
                     f"read (not retried): {clean_text(str(exc), _MAX_ERROR_CHARS)}"
                 ) from None
             except Exception as exc:  # noqa: BLE001 - every failure is classified below
-                blocked = _blocked_cause(exc)
+                blocked = blocked_cause(exc)
                 if blocked is None and len(network.blocked_attempts()) > blocked_before:
                     # LiteLLM re-raises the SDK's error without its cause; the guard's record
                     # still says what happened.
@@ -506,7 +375,7 @@ class LiteLLMBackend(Backend):
                 if blocked is not None:
                     raise NetworkBlockedError(f"{self.name}: {self._scrub(str(blocked))}") from None
                 classified = self._classify(litellm, exc, request.task_name)
-                if isinstance(classified, _Transient):
+                if isinstance(classified, Transient):
                     failures.append(classified.description)
                     if classified.retry_after_s is not None and classified.retry_after_s > MAX_BACKOFF_S:
                         raise BackendError(
@@ -518,7 +387,7 @@ class LiteLLMBackend(Backend):
 
         def wait_s(state) -> float:
             error = state.outcome.exception() if state.outcome is not None else None
-            if isinstance(error, _Transient) and error.retry_after_s is not None:
+            if isinstance(error, Transient) and error.retry_after_s is not None:
                 return max(0.0, error.retry_after_s)
             return min(self.backoff_s * 2 ** (state.attempt_number - 1), MAX_BACKOFF_S)
 
@@ -528,7 +397,7 @@ class LiteLLMBackend(Backend):
                         self.max_retries, state.next_action.sleep if state.next_action else 0.0)
 
         retrying = Retrying(stop=stop_after_attempt(self.max_retries + 1), wait=wait_s,
-                            retry=retry_if_exception_type(_Transient), before_sleep=before_sleep, reraise=False)
+                            retry=retry_if_exception_type(Transient), before_sleep=before_sleep, reraise=False)
         try:
             response = retrying(one_try)
         except RetryError:
@@ -566,12 +435,12 @@ class LiteLLMBackend(Backend):
 
         threading.Thread(target=request, name="autoctl-litellm-request", daemon=True).start()
         if not done.wait(self.timeout_s):
-            raise _DeadlinePassed(f"Timeout: no complete answer within the {self.timeout_s:g} s deadline of one "
+            raise DeadlinePassed(f"Timeout: no complete answer within the {self.timeout_s:g} s deadline of one "
                                   "try (the server is too slow or trickles its answer)")
         if limits.exceeded is not None and "response" not in outcome:
             if limits.deadline_passed:
-                raise _DeadlinePassed(f"Timeout: {limits.exceeded} (deadline {self.timeout_s:g} s)")
-            raise _BodyTooLarge(limits.exceeded)
+                raise DeadlinePassed(f"Timeout: {limits.exceeded} (deadline {self.timeout_s:g} s)")
+            raise BodyTooLarge(limits.exceeded)
         if "error" in outcome:
             raise outcome["error"]
         return outcome["response"]
@@ -614,7 +483,7 @@ class LiteLLMBackend(Backend):
     def __repr__(self) -> str:
         key = "None" if self._api_key is None else ("env:" + self.api_key_env if self.api_key_env else "'***'")
         return (
-            f"LiteLLMBackend(model={self.model!r}, api_base={_redact_url(self.api_base)!r}, api_key={key}, "
+            f"LiteLLMBackend(model={self.model!r}, api_base={redact_url(self.api_base)!r}, api_key={key}, "
             f"timeout_s={self.timeout_s:g}, max_retries={self.max_retries})"
         )
 

@@ -16,7 +16,7 @@ import os
 
 from distributed.diagnostics.plugin import WorkerPlugin
 
-from ..backends.litellm_backend import is_secret_variable
+from ..backends.credentials import is_secret_variable
 
 __all__ = ["ScrubSecrets", "secret_variables"]
 
