@@ -3,7 +3,8 @@
 :class:`SandboxLimits` (re-exported by :mod:`autoctl.generation.sandbox`) are the limits of a run.
 
 :class:`WorkerProcess` is one ``python -I -B -m autoctl.generation._sandbox_server`` confined by
-:mod:`autoctl.generation.isolation` (bubblewrap, seccomp, rlimits, a scrubbed environment). It
+:mod:`autoctl.generation.isolation` (bubblewrap, seccomp, rlimits, a scrubbed environment; started
+and killed by :mod:`autoctl.generation.confined_process`). It
 reports ``ready`` before any generated code exists in it; the parent then *measures* it from
 ``/proc`` (the child reports nothing about itself), sends the plant, and then one job after another
 (the worker runs each in a fresh forked child, see ``_sandbox_server._JobServer``).
@@ -20,16 +21,11 @@ tests probe the confinement with it.
 
 from __future__ import annotations
 
-import contextlib
 import json
 import math
 import os
 import selectors
-import shutil
-import signal
-import subprocess
 import sys
-import tempfile
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -38,10 +34,9 @@ from typing import Any
 from ..errors import SandboxUnavailable, UserInputError
 from ..text_safety import clean_text
 from . import isolation
+from .confined_process import STDERR_TAIL_BYTES, StartedProcess, Tail, describe_status, tail_chars, wait_until
 
 WORKER_MODULE = "autoctl.generation._sandbox_server"
-# Bytes kept per output stream. Large enough for a traceback, small enough to store as evidence.
-_STDERR_TAIL_BYTES = 4000
 # Allowance on top of max_result_bytes on the result channel (the envelope and JSON escaping).
 CHANNEL_SLACK_BYTES = 64 * 1024
 # Longest server line outside a job's payload (ready, plant-loaded, plant-failed with its reason, end).
@@ -127,139 +122,6 @@ class _RawRun:
     clean: bool = False
 
 
-class _Tail:
-    """The last ``limit`` bytes of a stream, and how many bytes were dropped before them."""
-
-    def __init__(self, limit: int) -> None:
-        self.limit = limit
-        self.buffer = bytearray()
-        self.dropped = 0
-
-    def add(self, data: bytes) -> None:
-        self.buffer += data
-        excess = len(self.buffer) - self.limit
-        if excess > 0:
-            del self.buffer[:excess]
-            self.dropped += excess
-
-    def text(self) -> str:
-        text = clean_text(self.buffer.decode("utf-8", errors="replace"), self.limit)
-        return f"[... {self.dropped} bytes truncated ...]\n{text}" if self.dropped else text
-
-
-def _child_environment(home: str) -> dict[str, str]:
-    """Only what an interpreter needs; nothing of the parent's (API keys, tokens) is inherited."""
-    return {
-        "PATH": "/usr/local/bin:/usr/bin:/bin",
-        "HOME": home,
-        "TMPDIR": home,
-        "LANG": "C.UTF-8",
-        "LC_ALL": "C.UTF-8",
-        # litellm would otherwise fetch its cost map from the network if anything imported it.
-        "LITELLM_LOCAL_MODEL_COST_MAP": "True",
-        # One thread per BLAS: predictable CPU use, threads count against RLIMIT_NPROC, and the
-        # worker stays single-threaded, as a fork server must.
-        "OMP_NUM_THREADS": "1",
-        "OPENBLAS_NUM_THREADS": "1",
-        "MKL_NUM_THREADS": "1",
-    }
-
-
-class _Child:
-    """The launcher process and, once known, PID 1 of the child's namespace (bwrap's init)."""
-
-    def __init__(self, process: subprocess.Popen, launch: isolation.Launch) -> None:
-        self.process = process
-        self.launch = launch
-        self.info: dict[str, Any] | None = None
-
-    def measure(self) -> tuple[str, ...]:
-        if self.info is None:
-            self.info = isolation.read_info(self.launch.info_fd, timeout_s=2.0)
-        pid = self.info.get("child-pid") if self.launch.info_fd is not None else self.process.pid
-        if isinstance(pid, int) and self.launch.info_fd is not None:
-            pid = isolation.child_of(pid) or pid  # the worker itself, not bwrap's init
-        if not isinstance(pid, int):
-            return (f"launcher: {self.launch.mode}", "status: not measurable (no child pid from bubblewrap)")
-        return isolation.measure_child(pid, self.launch.mode, self.info)
-
-    def kill(self) -> None:
-        """SIGKILL the confined PID 1 (its namespace dies with it) and the launcher's session."""
-        if self.info is None and self.launch.info_fd is not None:
-            self.info = isolation.read_info(self.launch.info_fd, timeout_s=0.0)
-        inner = (self.info or {}).get("child-pid")
-        for kill, target in ((os.kill, inner), (os.killpg, self.process.pid)):
-            if isinstance(target, int) and target > 1:
-                try:
-                    kill(target, signal.SIGKILL)
-                except (ProcessLookupError, PermissionError):
-                    pass
-        self.process.wait()
-        for stream in (self.process.stdout, self.process.stderr, self.process.stdin):
-            if stream is not None:
-                stream.close()
-
-
-class _Started:
-    """A confined process just started: the child, the parent's end of its channel, its scratch folder."""
-
-    def __init__(self, command: Callable[[int], Sequence[str]], memory_mb: int, cpu_s: int,
-                 read_only_folders: Sequence[str] = ()) -> None:
-        self.read_fd, write_fd = os.pipe()
-        self.workdir: str | None = None
-        self.launch: isolation.Launch | None = None
-        self.child: _Child | None = None
-        try:
-            self.launch = isolation.prepare_launch(list(command(write_fd)), result_fd=write_fd, memory_mb=memory_mb,
-                                                   cpu_s=cpu_s, read_only_folders=read_only_folders)
-            if self.launch.mode == "degraded":
-                # Without a mount namespace of its own the child gets an empty directory it cannot write.
-                self.workdir = tempfile.mkdtemp(prefix="autoctl-sandbox-")
-                os.chmod(self.workdir, 0o500)
-            self.started = time.monotonic()
-            try:
-                process = subprocess.Popen(
-                    self.launch.argv, stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                    cwd=self.workdir or "/", env=_child_environment(self.workdir or "/tmp"), start_new_session=True,
-                    pass_fds=self.launch.pass_fds, preexec_fn=self.launch.preexec,
-                )
-            except (OSError, subprocess.SubprocessError) as error:
-                raise SandboxUnavailable(f"could not start the sandbox worker: {type(error).__name__}: {error}") from None
-        except BaseException:
-            os.close(write_fd)
-            self.close()
-            raise
-        os.close(write_fd)
-        for fd in self.launch.close_after_start:
-            os.close(fd)
-        self.launch.close_after_start = []
-        self.child = _Child(process, self.launch)
-
-    def close(self) -> None:
-        """Kill the child (if any) and release every descriptor and folder; idempotent."""
-        if self.child is not None:
-            self.child.kill()
-            self.child = None
-        if self.read_fd >= 0:
-            os.close(self.read_fd)
-            self.read_fd = -1
-        if self.launch is not None:
-            for fd in self.launch.close_after_start:
-                os.close(fd)
-            self.launch.close_after_start = []
-            if self.launch.info_fd is not None:
-                os.close(self.launch.info_fd)
-                self.launch.info_fd = None
-            for folder in self.launch.host_folders:  # the mount on it lived in the launcher's namespace
-                with contextlib.suppress(OSError):
-                    os.rmdir(folder)
-            self.launch.host_folders = []
-        if self.workdir is not None:
-            os.chmod(self.workdir, 0o700)
-            shutil.rmtree(self.workdir, ignore_errors=True)
-            self.workdir = None
-
-
 def worker_cpu_s(limits: SandboxLimits) -> int:
     """CPU-time limit of the worker process itself: its start-up and plant, plus one job's allowance.
 
@@ -287,10 +149,10 @@ class WorkerProcess:
         self._channel_open = True
         self._cap = _MAX_EVENT_LINE_BYTES
         self._pending = memoryview(b"")
-        self._stdout = self._stderr = _Tail(1)
+        self._stdout = self._stderr = Tail(1)
         self._reset_tails()
         self._full_mode = isolation.host_support().full
-        self._started = _Started(self._command, limits.memory_mb, worker_cpu_s(limits), read_only_folders)
+        self._started = StartedProcess(self._command, limits.memory_mb, worker_cpu_s(limits), read_only_folders)
         self.started_at = self._started.started
         child = self._started.child
         assert child is not None and child.process.stdin and child.process.stdout and child.process.stderr
@@ -402,7 +264,7 @@ class WorkerProcess:
             self.close()  # a crash, a kill, a flood, anything left behind: the next job gets a new worker
         return _RawRun(
             returncode=returncode, timed_out=timed_out, channel=payload, channel_overflow=overflow,
-            stdout_tail=_tail_chars(self._stdout.text(), self.limits.stdout_tail_chars),
+            stdout_tail=tail_chars(self._stdout.text(), self.limits.stdout_tail_chars),
             stderr_tail=self._stderr.text(), wall_time_s=time.monotonic() - began, isolation=self.facts,
             worker_lost=worker_lost, protocol_error=protocol_error, clean=bool(header and header["clean"]),
         )
@@ -421,8 +283,8 @@ class WorkerProcess:
     # --- the pipes ------------------------------------------------------------------------------
 
     def _reset_tails(self) -> None:
-        self._stdout = _Tail(max(self.limits.stdout_tail_chars * 4, 1))  # UTF-8: up to 4 bytes per character
-        self._stderr = _Tail(_STDERR_TAIL_BYTES)
+        self._stdout = Tail(max(self.limits.stdout_tail_chars * 4, 1))  # UTF-8: up to 4 bytes per character
+        self._stderr = Tail(STDERR_TAIL_BYTES)
         self._overflow_seen = False
 
     def _on_channel(self, data: bytes) -> None:
@@ -492,7 +354,7 @@ class WorkerProcess:
                 tail.add(data)
 
     def _exit_status(self, deadline: float) -> int | None:
-        status = _wait_until(self._process, deadline)
+        status = wait_until(self._process, deadline)
         if status is not None and status > 128 and self._started is not None and self._started.launch.info_fd is not None:
             status = -(status - 128)  # bwrap reports a child killed by signal N as 128 + N
         return status
@@ -538,40 +400,6 @@ def _weak_isolation_message(facts: Sequence[str]) -> str:
     )
 
 
-def _wait_until(process: subprocess.Popen, deadline: float) -> int | None:
-    """Wait for the child to exit *without reaping it* (so its process group id stays ours to kill).
-
-    Returns its exit status in ``Popen.returncode`` convention, or ``None`` at the deadline.
-    """
-    while True:
-        try:
-            info = os.waitid(os.P_PID, process.pid, os.WEXITED | os.WNOHANG | os.WNOWAIT)
-        except ChildProcessError:
-            return process.poll()
-        if info is not None:
-            return -info.si_status if info.si_code in (os.CLD_KILLED, os.CLD_DUMPED) else info.si_status
-        if time.monotonic() >= deadline:
-            return None
-        time.sleep(0.005)
-
-
-def _tail_chars(text: str, limit: int) -> str:
-    if len(text) <= limit:
-        return text
-    return "[... truncated ...]\n" + text[len(text) - limit :] if limit else ""
-
-
-def describe_status(returncode: int | None) -> str:
-    if returncode is None:
-        return "unknown status"
-    if returncode < 0:
-        try:
-            return f"killed by {signal.Signals(-returncode).name}"
-        except ValueError:
-            return f"killed by signal {-returncode}"
-    return f"exit status {returncode}"
-
-
 # --- a one-shot confined process (the OS-layer probes) -------------------------------------------
 
 
@@ -581,14 +409,14 @@ def _launch(build_command: Callable[[int], Sequence[str]], stdin_data: bytes, li
     ``build_command`` receives the child's fd number of the result channel. Used to probe the
     confinement itself with plain Python (tests); generated code runs only through :class:`WorkerProcess`.
     """
-    started = _Started(build_command, limits.memory_mb, limits.effective_cpu_s)
+    started = StartedProcess(build_command, limits.memory_mb, limits.effective_cpu_s)
     try:
         child = started.child
         assert child is not None and child.process.stdin and child.process.stdout and child.process.stderr
         process = child.process
         facts = child.measure()
         deadline = started.started + limits.startup_timeout_s + limits.timeout_s
-        stdout, stderr = _Tail(max(limits.stdout_tail_chars * 4, 1)), _Tail(_STDERR_TAIL_BYTES)
+        stdout, stderr = Tail(max(limits.stdout_tail_chars * 4, 1)), Tail(STDERR_TAIL_BYTES)
         channel = bytearray()
         channel_cap = 2 * limits.max_result_bytes + CHANNEL_SLACK_BYTES
         overflow = timed_out = False
@@ -626,13 +454,13 @@ def _launch(build_command: Callable[[int], Sequence[str]], stdin_data: bytes, li
                     if key.fd == started.read_fd and len(channel) > channel_cap:
                         overflow = True
                         break
-        returncode = None if timed_out or overflow else _wait_until(process, deadline)
+        returncode = None if timed_out or overflow else wait_until(process, deadline)
         if returncode is None and not overflow:
             timed_out = True
         if returncode is not None and returncode > 128 and child.launch.info_fd is not None:
             returncode = -(returncode - 128)
         return _RawRun(returncode=returncode, timed_out=timed_out, channel=bytes(channel), channel_overflow=overflow,
-                       stdout_tail=_tail_chars(stdout.text(), limits.stdout_tail_chars), stderr_tail=stderr.text(),
+                       stdout_tail=tail_chars(stdout.text(), limits.stdout_tail_chars), stderr_tail=stderr.text(),
                        wall_time_s=time.monotonic() - started.started, isolation=facts)
     finally:
         started.close()
