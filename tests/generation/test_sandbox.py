@@ -18,7 +18,9 @@ import os
 import subprocess
 import sys
 import textwrap
+import tempfile
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -526,3 +528,34 @@ def f(ctx):
         assert shared.workers_started == 1  # the same worker served all three
     assert report == {"json": {"a": 1}, "sum": 3, "env": None, "tmp": [], "queue": -1, "processes": [1, 2]}
     assert honest.result == {"k": 7}
+
+
+def test_a_plant_folder_bound_under_tmp_does_not_retire_the_worker(tmp_path_factory):
+    # An FMU plant's unzipped folder is bound read-only under /tmp; the worker's clean-up after each
+    # job leaves mount points (and the folders bubblewrap made on the way) and removes the rest.
+    # Before, the bound folder could not be removed, so every job retired the worker.
+    folder = tempfile.mkdtemp(prefix="autoctl-plant-folder-", dir="/tmp")
+    os.chmod(folder, 0o755)
+    (Path(folder) / "binaries").mkdir()
+    (Path(folder) / "binaries" / "model.so").write_bytes(b"\0")
+    os.chmod(Path(folder) / "binaries", 0o755)
+    os.chmod(Path(folder) / "binaries" / "model.so", 0o644)
+    leave = f'''
+import os
+
+def f(ctx):
+    open("/tmp/left-behind", "w").close()
+    os.makedirs("/tmp/a/b", exist_ok=True)
+    return {{"sees": sorted(os.listdir({folder!r})), "tmp": sorted(os.listdir("/tmp"))}}
+'''
+    try:
+        with sandbox.SandboxWorker({}, REUSE_LIMITS) as shared:
+            shared._folders = (folder,)  # what an FMU plant's description binds (no plant is needed here)
+            first = shared._run_job(leave, "leave.py", "f", {}, unrestricted=True).result
+            second = shared._run_job(leave, "leave.py", "f", {}, unrestricted=True).result
+            assert shared.workers_started == 1  # the same worker served both jobs
+    finally:
+        subprocess.run(["rm", "-rf", folder], check=False)
+    assert first["sees"] == second["sees"] == ["binaries"]
+    top = folder.split("/")[2]
+    assert first["tmp"] == second["tmp"] == sorted(["a", "left-behind", top])  # nothing of the first job's

@@ -238,29 +238,42 @@ def _reap_all() -> None:
 
 
 def _empty_folder(folder: str) -> bool:
-    """Remove everything under ``folder`` (a job may have made entries unwritable); True when empty."""
-    import shutil
-    import stat
+    """Remove everything a job left under ``folder``; True when nothing of a job's is left.
 
-    def unlock_and_retry(function: Callable[[str], Any], path: str, _info: Any) -> None:
-        parent = os.path.dirname(path)
-        os.chmod(parent, stat.S_IRWXU)
-        if os.path.isdir(path) and not os.path.islink(path):
-            os.chmod(path, stat.S_IRWXU)
-        function(path)
+    Mount points are the parent's, not a job's: a plant folder bound read-only under ``/tmp`` (an
+    unzipped FMU) and the folders bubblewrap made on the way to it stay, everything else goes (a job
+    cannot mount). A job may have made entries unwritable: folders are unlocked before they are
+    emptied.
+    """
+    import stat
 
     try:
         os.chmod(folder, stat.S_IRWXU | stat.S_IRGRP | stat.S_IXGRP | stat.S_IROTH | stat.S_IXOTH)
-        for name in os.listdir(folder):
-            path = os.path.join(folder, name)
-            if os.path.isdir(path) and not os.path.islink(path):
-                os.chmod(path, stat.S_IRWXU)
-                shutil.rmtree(path, onerror=unlock_and_retry)
-            else:
-                os.unlink(path)
-        return not os.listdir(folder)
-    except OSError:
+        return _clear_tree(folder, os.lstat(folder).st_dev)
+    except (OSError, RecursionError):  # a tree too deep to walk: the worker is retired instead
         return False
+
+
+def _clear_tree(folder: str, device: int) -> bool:
+    """Empty ``folder`` but for mount points (another device) and the folders that lead to them.
+
+    A folder left non-empty here holds only mount points; any entry that cannot go raises.
+    """
+    import stat
+
+    for name in os.listdir(folder):
+        path = os.path.join(folder, name)
+        info = os.lstat(path)
+        if info.st_dev != device:
+            continue  # a bound folder of the sandbox's view
+        if stat.S_ISDIR(info.st_mode):
+            os.chmod(path, stat.S_IRWXU)
+            _clear_tree(path, device)
+            if not os.listdir(path):
+                os.rmdir(path)
+        else:
+            os.unlink(path)
+    return True
 
 
 def main(argv: list[str] | None = None) -> int:
