@@ -74,38 +74,28 @@ def build_controller_step(spec: ControllerSpec, nplant: NormalizedPlant, dt_cont
     disturbances = {dist.name: d_n[k] for k, dist in enumerate(p.disturbances)}
     disturbance_nominals = {dist.name: dist.nominal_n for dist in p.disturbances}
     steps = []
+    decoupler = None if spec.decoupler is None else spec.decoupler.array
     for i, (lp, law) in enumerate(zip(spec.loops, laws)):
         gains = {kind: theta[spec.parameter_index(i, kind)] for kind in law.parameter_kinds()}
         k = cv_index[lp.cv]
         signals = LoopSignals(y_n[k], r_n[k], p.cvs[k].nominal_n, disturbances, disturbance_nominals)
         step = law.casadi_step(gains, [c[position[(i, slot)]] for slot in range(law.n_states)], signals, dt_control_s)
         j = mv_index[lp.mv]
-        u_cmd[j] = u_ff[j] + step.u
+        if decoupler is None:
+            u_cmd[j] = u_ff[j] + step.u
         steps.append((i, j, step, gains))
+    if decoupler is not None:
+        # u[mv of loop r] = u_ff + sum_c D[r, c] v_c (controller/decoupler.py); zero entries add nothing.
+        for r, (_, j, _, _) in enumerate(steps):
+            mixed = [float(decoupler[r, c]) * step.u for c, (_, _, step, _) in enumerate(steps) if decoupler[r, c] != 0]
+            u_cmd[j] = u_ff[j] + ca.sum1(ca.vertcat(*mixed)) if mixed else u_ff[j]
 
     u_cmd_vec = ca.vertcat(*u_cmd)
     u_sat = ca.fmin(ca.fmax(u_cmd_vec, ca.DM(lower_n)), ca.DM(upper_n))
-    aw = spec.anti_windup
+    integrand = _anti_windup(spec, steps, decoupler, u_cmd_vec, u_sat, lower_n, upper_n)
     c_next = [None] * len(layout)
-    for i, j, step, gains in steps:
-        sign, e = spec.loops[i].sign, step.integrand
-        if aw.kind == "none":
-            de = e
-        elif aw.kind == "clamping":
-            # Conditional integration: freeze the integrator while the MV is saturated and the error
-            # would push it further into saturation.
-            pushing_up = ca.logic_and(u_cmd_vec[j] > upper_n[j], sign * e > 0)
-            pushing_down = ca.logic_and(u_cmd_vec[j] < lower_n[j], sign * e < 0)
-            de = ca.if_else(ca.logic_or(pushing_up, pushing_down), 0.0, e)
-        else:
-            # Back-calculation: bleed the integrator by the saturation excess, tracking time Tt.
-            # With Tt = Ti = Kp/Ki the correction gain 1/(Ki*Tt) is 1/Kp (guarded for Kp -> 0).
-            if aw.tracking_time_s is not None:
-                gain = 1.0 / ca.fmax(gains["ki"] * aw.tracking_time_s, 1e-12)
-            else:
-                gain = 1.0 / ca.fmax(gains["kp"], 1e-12)
-            de = e + sign * gain * (u_sat[j] - u_cmd_vec[j])
-        for slot, value in enumerate(step.next_state(de)):
+    for c_loop, (i, _, step, _) in enumerate(steps):
+        for slot, value in enumerate(step.next_state(integrand(c_loop))):
             c_next[position[(i, slot)]] = value
 
     return ca.Function(
@@ -115,6 +105,52 @@ def build_controller_step(spec: ControllerSpec, nplant: NormalizedPlant, dt_cont
         ["theta", "c", "y_n", "r_n", "d_n", "t"],
         ["u_n", "c_next", "u_cmd_n"],
     )
+
+
+def _anti_windup(spec: ControllerSpec, steps, decoupler, u_cmd_vec, u_sat, lower_n, upper_n):
+    """``integrand(c)``: loop ``c``'s integrand after the spec's anti-windup scheme (``steps``: ``(loop,
+    mv index, law step, gains)`` in loop order); with a ``decoupler`` ``D`` the rules of :mod:`.decoupler`.
+    (Built loop by loop, interleaved with each law's next state, so a decentralized spec's CasADi
+    function is the same graph, node for node, as before decouplers existed.)"""
+    aw = spec.anti_windup
+    excess_v = None
+    if decoupler is not None and aw.kind == "back_calculation":
+        # The saturation excess of the paired MVs, carried back to the loops' outputs through D^-1.
+        excess = ca.vertcat(*[u_sat[j] - u_cmd_vec[j] for _, j, _, _ in steps])
+        excess_v = ca.mtimes(ca.DM(np.linalg.inv(decoupler)), excess)
+
+    def integrand(c: int):
+        i, j, step, gains = steps[c]
+        sign, e = spec.loops[i].sign, step.integrand
+        if aw.kind == "none":
+            return e
+        if aw.kind == "clamping":
+            # Conditional integration: freeze the integrator while an MV it drives is saturated and the
+            # error would push it further into saturation (with a decoupler: every MV its column reaches).
+            reached = [(j, None)] if decoupler is None else [
+                (steps[r][1], float(decoupler[r, c])) for r in range(len(steps)) if decoupler[r, c] != 0]
+            frozen = None
+            for jr, weight in reached:
+                # sign * e, or its share D[r, c] * sign * e in MV r; one product per comparison, as before.
+                pushing_up = ca.logic_and(u_cmd_vec[jr] > upper_n[jr], _push(sign, e, weight) > 0)
+                pushing_down = ca.logic_and(u_cmd_vec[jr] < lower_n[jr], _push(sign, e, weight) < 0)
+                either = ca.logic_or(pushing_up, pushing_down)
+                frozen = either if frozen is None else ca.logic_or(frozen, either)
+            return ca.if_else(frozen, 0.0, e)
+        # Back-calculation: bleed the integrator by the saturation excess, tracking time Tt.
+        # With Tt = Ti = Kp/Ki the correction gain 1/(Ki*Tt) is 1/Kp (guarded for Kp -> 0).
+        if aw.tracking_time_s is not None:
+            gain = 1.0 / ca.fmax(gains["ki"] * aw.tracking_time_s, 1e-12)
+        else:
+            gain = 1.0 / ca.fmax(gains["kp"], 1e-12)
+        return e + sign * gain * (u_sat[j] - u_cmd_vec[j] if excess_v is None else excess_v[c])
+
+    return integrand
+
+
+def _push(sign: int, e, weight: float | None):
+    """The direction in which loop's integrator moves an MV: ``sign * e``, times ``D[r, c]`` with a decoupler."""
+    return sign * e if weight is None else weight * sign * e
 
 
 def build_open_loop_step(nplant: NormalizedPlant) -> ca.Function:

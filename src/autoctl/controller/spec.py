@@ -10,7 +10,9 @@ It fixes:
 * the controller-state layout (each law's states, by slot: see
   :func:`autoctl.controller.laws.state_layout`),
 * the feedforward rules (safe expressions, see :mod:`autoctl.controller.expressions`),
-* the anti-windup scheme.
+* the anti-windup scheme,
+* optionally a static decoupler between the loops' outputs and the MVs (``decoupler``,
+  :mod:`autoctl.controller.decoupler`; ``None``, the default, is the decentralized controller).
 
 The laws themselves (what ``u`` a loop computes) are documented in their modules:
 :mod:`autoctl.controller.laws.pi` (``u = u_ff + sign * (Kp * e + Ki * I)``, ``Kp`` dimensionless,
@@ -30,9 +32,10 @@ from __future__ import annotations
 from typing import Annotated, Any, Literal, Union
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, TypeAdapter, field_validator, model_validator
+from pydantic import BaseModel, ConfigDict, Field, TypeAdapter, field_validator, model_serializer, model_validator
 
 from ..errors import SpecError
+from .decoupler import StaticDecoupler, input_mixing
 from .expressions import parse_expression
 from .laws import LAWS, ControlLaw, LoopSpec, state_layout
 
@@ -127,7 +130,8 @@ class AntiWindup(_Model):
 
 
 class ControllerSpec(_Model):
-    """A decentralized controller (one law per loop) with feedforward, in normalized coordinates."""
+    """A multi-loop controller (one law per loop, optionally a static decoupler mixing their outputs)
+    with feedforward, in normalized coordinates."""
 
     schema_version: Literal[2] = SCHEMA_VERSION
     kind: Literal["decentralized"] = "decentralized"
@@ -135,7 +139,18 @@ class ControllerSpec(_Model):
     parameters: list[ParameterSpec]
     feedforward: list[FeedforwardRule] = []
     anti_windup: AntiWindup = AntiWindup()
+    #: None: decentralized (each loop moves its own MV only); else D mixes the loops' outputs.
+    decoupler: StaticDecoupler | None = None
     rationale: str = ""
+
+    @model_serializer(mode="wrap")
+    def _without_absent_decoupler(self, handler):
+        """A decentralized spec is written as before the decoupler existed (no ``decoupler`` key), so
+        its evidence, hashes and caches stay what they were."""
+        data = handler(self)
+        if isinstance(data, dict) and data.get("decoupler", 0) is None:
+            data.pop("decoupler")
+        return data
 
     @model_validator(mode="before")
     @classmethod
@@ -190,6 +205,9 @@ class ControllerSpec(_Model):
         names = [p.name for p in self.parameters]
         if len(set(names)) != len(names):
             raise ValueError("parameters: names must be unique")
+        if self.decoupler is not None and len(self.decoupler.matrix) != len(self.loops):
+            raise ValueError(f"decoupler.matrix is {len(self.decoupler.matrix)} x {len(self.decoupler.matrix)} but "
+                             f"the spec has {len(self.loops)} loops; D is loops x loops, rows and columns in loop order")
         ff_mvs = [r.mv for r in self.feedforward]
         if len(set(ff_mvs)) != len(ff_mvs):
             raise ValueError("feedforward: at most one rule per MV")
@@ -247,6 +265,11 @@ class ControllerSpec(_Model):
         """One error integrator per loop (normalized error × s), then each PID loop's filter state."""
         laws = self.laws
         return [laws[i].state_names[slot] for i, slot in state_layout(laws)]
+
+    def input_mixing(self, mv_names) -> np.ndarray | None:
+        """The decoupler as a plant-input map (MVs x MVs, ``mv_names`` order), None when decentralized
+        (:func:`autoctl.controller.decoupler.input_mixing`)."""
+        return input_mixing(self.decoupler, [lp.mv for lp in self.loops], mv_names)
 
     def parameter_index(self, loop: int, kind: str) -> int:
         for j, p in enumerate(self.parameters):
