@@ -40,6 +40,14 @@ class LinearModel:
         E = expm(M * horizon_s)
         return self.C @ E[:nx, nx:] + D
 
+    def with_input_mixing(self, M: np.ndarray | None) -> "LinearModel":
+        """The plant seen through ``u = M v`` (``M``: MVs x MVs, e.g. a static decoupler,
+        :func:`autoctl.controller.decoupler.input_mixing`): ``B M``, ``D M``; itself for ``M=None``."""
+        if M is None:
+            return self
+        M = np.asarray(M, float)
+        return LinearModel(self.A, self.B @ M, self.Bd, self.C, self.D @ M, self.Dd)
+
     def channel(self, cv_index: int, mv_index: int) -> "LinearModel":
         """The minimal realization of one MV-to-CV channel (:func:`channel_realization`)."""
         return channel_realization(self, cv_index, mv_index)

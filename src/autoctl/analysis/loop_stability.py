@@ -126,6 +126,8 @@ def spec_stability(plant, spec, theta, dt: float, lin: LinearModel | None = None
     lin = lin if lin is not None else linearize(plant)
     theta = np.asarray(theta, float)
     cv_names, mv_names = [c.name for c in plant.cvs], [c.name for c in plant.mvs]
+    # A decoupled spec's loops are decentralized on the decoupled plant P D: same closed loop as D K on P.
+    lin = lin.with_input_mixing(spec.input_mixing(mv_names) if hasattr(spec, "input_mixing") else None)
     census = loop_census(lin, [(lp.cv, lp.mv) for lp in spec.loops], cv_names=cv_names, mv_names=mv_names,
                          state_names=[s.name for s in plant.states],
                          disturbance_names=[d.name for d in plant.disturbances])

@@ -21,6 +21,13 @@ A PID loop (``kd > 0``) adds the filtered derivative on the measurement,
 With ``r = 0`` that is ``+ sign * Kd s / (Tf s + 1) e``, so for eigenvalues and margins (which do
 not depend on where the set-point enters) the derivative acts on ``e`` here.
 
+With a static decoupler ``D`` (:mod:`autoctl.controller.decoupler`; ``decoupler=``, the plant-input
+map ``M`` of :meth:`~autoctl.controller.spec.ControllerSpec.input_mixing`) the MIMO controller is
+``M K``: the eigenvalues are those of ``P M K``; loop ``i``'s margins are read with the loop broken
+at its own output ``v_i`` (the decoupler's input), the other loops closed, i.e. on the decoupled
+plant ``P M``; the output-sensitivity peak is that of ``P M K`` and the disk margin is read at the
+plant input, of ``M K P``.
+
 Feedforward acts on set-points and measured disturbances only, so it does not move a closed-loop
 eigenvalue and is left out; so are actuator limits and anti-windup (small-signal analysis).
 
@@ -67,7 +74,7 @@ from .linear import LinearModel
 
 __all__ = [
     "LoopMargins", "MarginCheck", "MarginRequirements", "PILoop", "RobustnessResult", "analyze_robustness", "loop_systems",
-    "pi_loops_from_spec", "pid_loop_score",
+    "pi_loops_from_spec", "pid_loop_score", "spec_input_mixing",
 ]
 
 #: Points of the frequency grid used for sensitivity peaks and disk margins.
@@ -298,6 +305,13 @@ def pi_loops_from_spec(spec, plant, theta: Sequence[float] | None = None) -> tup
     )
 
 
+def spec_input_mixing(spec, plant) -> np.ndarray | None:
+    """A spec's decoupler as the plant-input map ``M`` the analyses take (``decoupler=``), None for a
+    decentralized spec (:meth:`~autoctl.controller.spec.ControllerSpec.input_mixing`)."""
+    mixing = getattr(spec, "input_mixing", None)
+    return None if mixing is None else mixing([m.name for m in plant.mvs])
+
+
 def pid_loop_score(linear: LinearModel, cv_index: int, mv_index: int, sample_time_s: float | None):
     """``score(sign, kp, ki, kd, tf) -> (stable, phase margin deg)`` of one PID loop alone on the plant.
 
@@ -329,8 +343,10 @@ def _check_loops(linear: LinearModel, loops: Sequence[PILoop]) -> None:
             raise UserInputError("loops", f"two loops share a {attr.split('_')[0].upper()}; pairing must be one-to-one.")
 
 
-def loop_systems(linear: LinearModel, loops: Sequence[PILoop], *, sample_time_s: float | None = None):
-    """The plant ``P`` (CVs x MVs) and the decentralized controller ``K`` (MVs x CVs, error in).
+def loop_systems(linear: LinearModel, loops: Sequence[PILoop], *, sample_time_s: float | None = None,
+                 decoupler: np.ndarray | None = None):
+    """The plant ``P`` (CVs x MVs) and the controller ``K`` (MVs x CVs, error in): decentralized, or
+    ``M K`` with a decoupler's plant-input map ``M`` (``decoupler``, MVs x MVs).
 
     Both are python-control ``StateSpace`` objects, continuous or (with ``sample_time_s``)
     discrete. ``K`` maps the error ``e = r - y`` to MV moves, loop signs included, so the loop
@@ -350,7 +366,8 @@ def loop_systems(linear: LinearModel, loops: Sequence[PILoop], *, sample_time_s:
             raise UserInputError("sample_time_s", f"must be a positive number, got {sample_time_s!r}.")
     k = decentralized_feedback([(lp.law, lp.gains, lp.cv_index, lp.mv_index) for lp in loops], n_cv, n_mv,
                                sample_time_s, minimal=True)
-    K = control.ss(k.A, k.B, k.C, k.D) if sample_time_s is None else control.ss(k.A, k.B, k.C, k.D, float(sample_time_s))
+    C, D = (k.C, k.D) if decoupler is None else (np.asarray(decoupler, float) @ k.C, np.asarray(decoupler, float) @ k.D)
+    K = control.ss(k.A, k.B, C, D) if sample_time_s is None else control.ss(k.A, k.B, C, D, float(sample_time_s))
     return _plant_system(linear, sample_time_s), K
 
 
@@ -532,6 +549,7 @@ def analyze_robustness(
     requirements: MarginRequirements = MarginRequirements(),
     mimo: bool = True,
     census=None,
+    decoupler: np.ndarray | None = None,
 ) -> RobustnessResult:
     """Closed-loop eigenvalues, loop-at-a-time margins, Ms, disk margin and a verdict.
 
@@ -545,7 +563,9 @@ def analyze_robustness(
             verdict does not use them, so a screening check can skip them.
         census: the loops' :class:`~.fixed_modes.ModeCensus` (computed when None); modes the loops
             cannot act on are left out of the eigenvalues and the stability verdict, an unstable one
-            makes the loop unstable.
+            makes the loop unstable. With a decoupler, the census of the decoupled plant.
+        decoupler: a static decoupler's plant-input map ``M`` (MVs x MVs; module docstring), or None
+            for a decentralized controller.
 
     Returns:
         a :class:`RobustnessResult`.
@@ -556,6 +576,9 @@ def analyze_robustness(
         raise UserInputError("requirements", f"must be a MarginRequirements, got {type(requirements).__name__}.")
     # Modes the loops cannot act on are eigenvalues of every closed loop: judged apart (analysis.fixed_modes).
     _check_loops(linear, loops)  # bad loops are refused before anything indexes with them
+    # With a decoupler the loops are decentralized on the decoupled plant P M: everything below but the
+    # input disk margin is read there.
+    linear = linear.with_input_mixing(decoupler)
     census = census if census is not None else mode_census(linear, [(lp.cv_index, lp.mv_index) for lp in loops])
     linear = census.minimal if census.judged_apart else linear
     P, K = loop_systems(linear, loops, sample_time_s=sample_time_s)
@@ -593,6 +616,9 @@ def analyze_robustness(
         S_peak = max(1.0, float(np.linalg.svd(S_out, compute_uv=False)[:, 0].max()))
         # Balanced disk margin (skew 0, Seiler et al. 2020): alpha = 1 / max_w sigma_max(S_in - I / 2).
         S_in = np.linalg.inv(np.eye(n_mv) + L_in)
+        if decoupler is not None:  # at the plant input: (I + M K P M^-1)^-1 = M S_v M^-1
+            M = np.asarray(decoupler, float)
+            S_in = M @ S_in @ np.linalg.inv(M)
         peak = float(np.linalg.svd(S_in - 0.5 * np.eye(n_mv), compute_uv=False)[:, 0].max())
         dm = 1.0 / peak if peak > 0 else math.inf
     disk_gain, disk_phase = _disk_to_gain_phase(dm)
@@ -646,9 +672,11 @@ class MarginCheck:
 
     def __init__(self, linear: LinearModel, spec, plant, *, sample_time_s: float | None = None,
                  requirements: MarginRequirements = MarginRequirements()) -> None:
+        # A decoupled spec's loops are screened on the decoupled plant (the module docstring).
         if not isinstance(requirements, MarginRequirements):
             raise UserInputError("requirements", f"must be a MarginRequirements, got {type(requirements).__name__}.")
         self.linear, self.spec, self.plant = linear, spec, plant
+        self.decoupler = spec_input_mixing(spec, plant)
         self.sample_time_s, self.requirements = sample_time_s, requirements
         self._cache: dict[bytes, RobustnessResult] = {}
         self._census = None  # the loops' fixed modes do not depend on theta: computed once
@@ -659,10 +687,11 @@ class MarginCheck:
         if key not in self._cache:
             loops = pi_loops_from_spec(self.spec, self.plant, theta_arr)
             if self._census is None:
-                self._census = mode_census(self.linear, [(lp.cv_index, lp.mv_index) for lp in loops])
+                self._census = mode_census(self.linear.with_input_mixing(self.decoupler),
+                                           [(lp.cv_index, lp.mv_index) for lp in loops])
             self._cache[key] = analyze_robustness(
                 self.linear, loops, sample_time_s=self.sample_time_s, requirements=self.requirements, mimo=False,
-                census=self._census)
+                census=self._census, decoupler=self.decoupler)
         return self._cache[key]
 
     def failure_reason(self, theta: Sequence[float]) -> str | None:

@@ -400,4 +400,4 @@ def rebuilt(spec: ControllerSpec, loops: list, params: list, choices: list[LoopS
     rationale = (spec.rationale + "; " if spec.rationale else "") + "PID on " + ", ".join(
         c.cv for c in choices if c.structure == "pid") + " (controller/structure.py)"
     return ControllerSpec(loops=loops, parameters=params, feedforward=list(spec.feedforward),
-                          anti_windup=spec.anti_windup, rationale=rationale)
+                          anti_windup=spec.anti_windup, decoupler=spec.decoupler, rationale=rationale)

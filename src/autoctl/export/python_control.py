@@ -4,7 +4,8 @@ A thin adapter over :func:`autoctl.analysis.robustness.loop_systems`, the loop b
 evidence's margins come from: the same linearization of the normalized plant at its nominal point
 (:func:`autoctl.analysis.linear.linearize`), the same decentralized PI(D) controller, the same
 sampling (zero-order hold, ``I[k+1] = I[k] + dt e[k]``, the ZOH derivative filter, the one-interval
-measurement delay of a plant with feedthrough). Only names are added here, so margins computed
+measurement delay of a plant with feedthrough; a spec's static decoupler ``D`` in the controller,
+``K = D K_loops``, exactly as the engine mixes the loops' outputs). Only names are added here, so margins computed
 from these systems are the evidence's (:meth:`ControlSystems.robustness` recomputes them).
 
 Coordinates are the normalized ones the controller works in (``u_n``, ``y_n``; the affine maps to
@@ -20,7 +21,8 @@ from typing import Any
 import numpy as np
 
 from ..analysis.linear import LinearModel, linearize
-from ..analysis.robustness import MarginRequirements, PILoop, analyze_robustness, loop_systems, pi_loops_from_spec
+from ..analysis.robustness import (MarginRequirements, PILoop, analyze_robustness, loop_systems, pi_loops_from_spec,
+                                   spec_input_mixing)
 
 __all__ = ["ControlSystems", "control_systems", "control_systems_of_run"]
 
@@ -31,8 +33,11 @@ class ControlSystems:
 
     Attributes:
         plant, plant_sampled: the linearized plant, MVs -> CVs (sampled: ZOH at ``sample_time_s``).
-        controller, controller_sampled: the decentralized controller, errors ``e_<cv>`` -> MVs.
-        controllers, controllers_sampled: per loop (``"<cv><-<mv>"``), that loop's controller alone.
+        controller, controller_sampled: the controller, errors ``e_<cv>`` -> MVs (with a decoupler
+            ``D K_loops``: the MVs the plant receives).
+        controllers, controllers_sampled: per loop (``"<cv><-<mv>"``), that loop's controller alone
+            (error in, the loop's output ``v`` out: before any decoupler).
+        decoupler: the spec's decoupler as a plant-input map (MVs x MVs, ``u = M v``), or None.
         closed_loop, closed_loop_sampled: every loop closed; inputs the set-points ``<cv>_sp``,
             outputs the CVs then the MVs.
         sample_time_s: the control interval the engine runs (model time unit).
@@ -51,11 +56,12 @@ class ControlSystems:
     scaling: dict[str, dict[str, float]]
     linear: LinearModel = field(repr=False)
     loops: tuple[PILoop, ...] = field(repr=False)
+    decoupler: Any = None
 
     def robustness(self, *, sampled: bool = True, requirements: MarginRequirements | None = None):
         """:func:`~autoctl.analysis.robustness.analyze_robustness` of these loops (the evidence's figures)."""
         return analyze_robustness(self.linear, self.loops, sample_time_s=self.sample_time_s if sampled else None,
-                                  requirements=requirements or MarginRequirements())
+                                  requirements=requirements or MarginRequirements(), decoupler=self.decoupler)
 
 
 def control_systems(plant, spec, theta, sample_time_s: float) -> ControlSystems:
@@ -64,14 +70,17 @@ def control_systems(plant, spec, theta, sample_time_s: float) -> ControlSystems:
 
     linear = linearize(plant)
     loops = pi_loops_from_spec(spec, plant, theta)
+    decoupler = spec_input_mixing(spec, plant)
     cvs, mvs = [c.name for c in plant.cvs], [m.name for m in plant.mvs]
     errors = [f"e_{cv}" for cv in cvs]
     built = {}
     for label, dt in (("continuous", None), ("sampled", float(sample_time_s))):
-        P, K = loop_systems(linear, loops, sample_time_s=dt)
+        P, K_loops = loop_systems(linear, loops, sample_time_s=dt)
         P = _named(P, mvs, cvs, "plant")
-        K = _named(K, errors, mvs, "controller")
-        per_loop = {lp.name: _one_loop(K, lp, errors[lp.cv_index], mvs[lp.mv_index]) for lp in loops}
+        K_loops = _named(K_loops, errors, mvs, "controller")
+        per_loop = {lp.name: _one_loop(K_loops, lp, errors[lp.cv_index], mvs[lp.mv_index]) for lp in loops}
+        K = K_loops if decoupler is None else _named(loop_systems(linear, loops, sample_time_s=dt, decoupler=decoupler)[1],
+                                                     errors, mvs, "controller")
         junctions = [control.summing_junction(inputs=[f"{cv}_sp", f"-{cv}"], output=f"e_{cv}", name=f"sum_{cv}",
                                               **({} if dt is None else {"dt": dt})) for cv in cvs]
         closed = control.interconnect([P, K, *junctions], inplist=[f"{cv}_sp" for cv in cvs], outlist=cvs + mvs,
@@ -83,7 +92,8 @@ def control_systems(plant, spec, theta, sample_time_s: float) -> ControlSystems:
     (Pc, Kc, loops_c, closed_c), (Pd, Kd, loops_d, closed_d) = built["continuous"], built["sampled"]
     return ControlSystems(plant=Pc, plant_sampled=Pd, controller=Kc, controller_sampled=Kd, controllers=loops_c,
                           controllers_sampled=loops_d, closed_loop=closed_c, closed_loop_sampled=closed_d,
-                          sample_time_s=float(sample_time_s), scaling=scaling, linear=linear, loops=loops)
+                          sample_time_s=float(sample_time_s), scaling=scaling, linear=linear, loops=loops,
+                          decoupler=decoupler)
 
 
 def control_systems_of_run(run_dir, *, plant=None) -> ControlSystems:

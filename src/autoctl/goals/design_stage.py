@@ -184,6 +184,8 @@ def controller_structure(goals: DesignGoals, spec, plant, dt_control_s: float, l
 
     linear = linear if linear is not None else linearize(plant)
     cv_names, mv_names = [c.name for c in plant.cvs], [m.name for m in plant.mvs]
+    # With a static decoupler each loop acts on its channel of the decoupled plant P D.
+    linear = linear.with_input_mixing(spec.input_mixing(mv_names))
     settling = {cv: goals.smallest_settling_time_max([cv]) for cv in cv_names}
 
     def score(choice, *gains):

@@ -59,9 +59,10 @@ def default_analyzer(plant, spec, dt_control_s: float) -> FrequencyAnalyzer:
     (the closed loop must be stable in both).
     """
     from ..analysis.linear import linearize
-    from ..analysis.robustness import analyze_robustness, pi_loops_from_spec
+    from ..analysis.robustness import analyze_robustness, pi_loops_from_spec, spec_input_mixing
 
     linear = linearize(plant)
+    decoupler = spec_input_mixing(spec, plant)  # None: decentralized
     cache: dict[bytes, FrequencyFigures] = {}
     loop_read = judged_on_linearization(dt_control_s, plant.time_unit, continuous_too=bool(spec.pid_loops))
 
@@ -75,13 +76,13 @@ def default_analyzer(plant, spec, dt_control_s: float) -> FrequencyAnalyzer:
         key = np.asarray(theta, float).tobytes()
         if key not in cache:
             loops_ = pi_loops_from_spec(spec, plant, theta)
-            res = analyze_robustness(linear, loops_, sample_time_s=dt_control_s, mimo=False)
+            res = analyze_robustness(linear, loops_, sample_time_s=dt_control_s, mimo=False, decoupler=decoupler)
             loops = figures(res)
             rate = res.slowest_rate if res.stable else max(res.slowest_rate, 0.0)
             if spec.pid_loops:
                 # A derivative filter a few control intervals long reads differently sampled and as the
                 # continuous design it stands for; a PID's margins must hold in both readings.
-                cont = analyze_robustness(linear, loops_, sample_time_s=None, mimo=False)
+                cont = analyze_robustness(linear, loops_, sample_time_s=None, mimo=False, decoupler=decoupler)
                 if not cont.stable:
                     rate = max(rate, cont.slowest_rate, 0.0)
                 loops = {cv: LoopFigures(min(f.phase_margin_deg, c.phase_margin_deg),

@@ -18,7 +18,8 @@ from typing import Any
 
 import numpy as np
 
-from ..analysis.robustness import MarginCheck, MarginRequirements, RobustnessResult, analyze_robustness, pi_loops_from_spec
+from ..analysis.robustness import (MarginCheck, MarginRequirements, RobustnessResult, analyze_robustness, pi_loops_from_spec,
+                                   spec_input_mixing)
 from ..errors import UserInputError
 from ..evidence.jsonable import jsonable
 from ..simulation.metrics import CVChange, per_cv_changes
@@ -99,12 +100,15 @@ def robustness_record(linear, spec, plant, thetas: Mapping[str, Any], *, sample_
 
     Returns the JSON-ready evidence entry and the typed results by label.
     """
+    decoupler = spec_input_mixing(spec, plant)
     results = {label: analyze_robustness(linear, pi_loops_from_spec(spec, plant, theta), sample_time_s=sample_time_s,
-                                         requirements=requirements)
+                                         requirements=requirements, decoupler=decoupler)
                for label, theta in thetas.items()}
     entry = {
         "analysis": "linearized normalized plant at nominal + decentralized PI, sampled at the control interval "
-                    "(zero-order hold); feedforward does not move closed-loop eigenvalues",
+                    "(zero-order hold); feedforward does not move closed-loop eigenvalues"
+                    + ("" if decoupler is None else "; with the spec's static decoupler D (controller M K, each loop "
+                       "broken at its own output on the decoupled plant P D)"),
         "sample_time_s": sample_time_s,
         "requirements": dataclasses.asdict(requirements),
         "candidates_penalized": penalized,

@@ -60,12 +60,13 @@ class DesignResult:
         :class:`~autoctl.analysis.robustness.RobustnessResult`.
         """
         from ..analysis.linear import linearize
-        from ..analysis.robustness import MarginRequirements, analyze_robustness, pi_loops_from_spec
+        from ..analysis.robustness import MarginRequirements, analyze_robustness, pi_loops_from_spec, spec_input_mixing
 
         theta = self.best_theta if theta is None else theta
         loops = pi_loops_from_spec(self.controller_spec, self.plant, theta)
         return analyze_robustness(linearize(self.plant), loops, sample_time_s=self.engine.settings.dt_control_s,
-                                  requirements=requirements or MarginRequirements())
+                                  requirements=requirements or MarginRequirements(),
+                                  decoupler=spec_input_mixing(self.controller_spec, self.plant))
 
     @property
     def controller(self):

@@ -11,9 +11,11 @@ data (floats, lists, dicts) so that strategy code stays small and needs no NumPy
 * ``static_feedforward(G_u, G_d, pairs)``: steady-state inversion rules ``u_ff = u_nom - G_u^-1 G_d (d - d_nom)``;
 * ``simc_pi(cv, mv, ...)``: SIMC PI gains fitted from the probe response of one pair;
 * ``linear_gains()``: steady-state (or, for integrating plants, finite-horizon) gains of the linearization;
-* ``auto_pi(pairs)``: initial gains from the plant (SIMC / unstable rule, multi-loop detuning, PID
-  for a channel with two unstable poles), with each loop's closed-loop time constant taken from its
-  settling goal where the design has one;
+* ``auto_pi(pairs, decoupler=None)``: initial gains from the plant (SIMC / unstable rule, multi-loop
+  detuning, PID for a channel with two unstable poles), with each loop's closed-loop time constant
+  taken from its settling goal where the design has one; with a decoupler, on the decoupled plant;
+* ``static_decoupler(pairs)``: whether the pairing needs a static decoupler and which
+  (:mod:`autoctl.analysis.decoupling`);
 * ``design_goals`` and ``settling_window(cv)``: the design's goals (:mod:`autoctl.goals`), as data;
 * ``closed_loop_step_probe(spec, cv, step_n, horizon_s)`` and ``settling_time(spec, cv, ...)``;
 * ``step_test_scenario(t_block_s, ...)``: the paper's scenario as a dict.
@@ -170,16 +172,41 @@ class StrategyContext:
         """
         return plain(linear_gain_matrices(self._linear_dynamics()))
 
-    def auto_pi(self, pairs) -> dict:
+    def static_decoupler(self, pairs) -> dict:
+        """Whether the pairing ``pairs`` (``[{"cv", "mv"}]``, loop order) needs a static decoupler, from
+        the linearization's steady-state gains (:func:`autoctl.analysis.decoupling.choose_decoupler`):
+        ``{"chosen", "reason", "relative_gains", "condition_number", "matrix", "gain_matrix", "spec"}``,
+        ``spec`` the controller spec's ``decoupler`` entry (None when decentralized)."""
+        from ..analysis.decoupling import choose_decoupler
+
+        gains = linear_gain_matrices(self._linear_dynamics())
+        choice = choose_decoupler(gains["G_u"], self.cv_names, self.mv_names, [dict(p) for p in pairs],
+                                  steady_state=gains["method"] == "steady_state")
+        return plain({**choice.as_dict(), "spec": choice.spec_entry()})
+
+    def _decoupled_linear(self, pairs, decoupler):
+        """The linearization seen by the loops through ``decoupler`` (a spec ``decoupler`` entry or None)."""
+        from ..controller.decoupler import StaticDecoupler, input_mixing
+
+        linear = self._linear_dynamics().linear
+        if not decoupler:
+            return linear
+        dec = decoupler if isinstance(decoupler, StaticDecoupler) else StaticDecoupler.model_validate(dict(decoupler))
+        return linear.with_input_mixing(input_mixing(dec, [p["mv"] for p in pairs], self.mv_names))
+
+    def auto_pi(self, pairs, decoupler=None) -> dict:
         """Initial PI gains from the plant for the pairing ``pairs`` (``[{"cv", "mv"}]``), detuned until the
-        linearized loop with all loops closed is stable (see :mod:`autoctl.analysis.pi_rules`).
+        linearized loop with all loops closed is stable (see :mod:`autoctl.analysis.pi_rules`). With a
+        ``decoupler`` (the spec's entry, e.g. ``static_decoupler(pairs)["spec"]``) the rules see the
+        decoupled plant ``G D``, whose channels the loops then close.
 
         Returns ``{"loops": [{"cv", "mv", "sign", "kp", "ki", "tau_c", "model"}], "detune_factor", "closed_loop"}``.
         Raises DesignError when no decentralized PI from the rules stabilizes the plant.
         """
         dyn = self._linear_dynamics()
+        linear = self._decoupled_linear(pairs, decoupler)
         try:
-            out = auto_pi_gains(dyn.linear, [dict(p) for p in pairs], dt=self._dt, cv_names=self.cv_names,
+            out = auto_pi_gains(linear, [dict(p) for p in pairs], dt=self._dt, cv_names=self.cv_names,
                                 mv_names=self.mv_names, describe=dyn.describe(), slow_time=dyn.slow_time,
                                 settling_windows=self._settling_windows(),
                                 state_names=[x.name for x in self._plant.states],
@@ -188,7 +215,7 @@ class StrategyContext:
             if "cannot reach" in str(refusal):  # an unstable mode no loop reaches: no structure helps
                 raise
             # PI cannot; where some loops' channels need derivative action, PID on those can.
-            out = self._auto_pid(dyn.linear, pairs, refusal)
+            out = self._auto_pid(linear, pairs, refusal)
         return jsonable(out)
 
     def _auto_pid(self, linear, pairs, refusal: DesignError) -> dict:

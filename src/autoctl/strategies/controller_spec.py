@@ -6,7 +6,8 @@ exporting ``build_controller_spec(ctx, pairing)``), the result model
 with the validated pairing, loop signs consistent with the probed gains), and the templates
 ``templates/controller_spec.md.j2`` and ``templates/controller_spec.py.j2`` (decentralized PI, or PID
 where a channel needs it, with static feedforward by steady-state inversion; the paper's, a SIMC or
-the auto initial preset). Both name each loop's ``structure`` (schema 2 of the spec); a module that
+the auto initial preset; a static decoupler where the paired RGA and a well-conditioned G(0) call for
+one, :mod:`autoctl.analysis.decoupling`, unless ``decoupling="off"``). Both name each loop's ``structure`` (schema 2 of the spec); a module that
 leaves it out still validates (the schema-1 reading of :mod:`autoctl.controller.spec`).
 """
 
@@ -64,7 +65,17 @@ class ControllerSpecStrategy(Strategy):
     prompt_template = "controller_spec.md.j2"
     offline_template = "controller_spec.py.j2"
 
-    def __init__(self, *, reads: tuple[str, ...] | None = None) -> None:
+    #: "auto": the template adds a static decoupler where the plant needs one
+    #: (:mod:`autoctl.analysis.decoupling`); "off": decentralized always.
+    decoupling: str = "auto"
+
+    def __init__(self, *, reads: tuple[str, ...] | None = None, decoupling: str = "auto") -> None:
+        if decoupling not in ("auto", "off"):
+            from ..errors import UserInputError
+
+            raise UserInputError("ControllerSpecStrategy(decoupling=...)", f"unknown choice {decoupling!r}.",
+                                 "use 'auto' (a static decoupler where the RGA and G(0) call for one) or 'off'.")
+        self.decoupling = decoupling
         if reads is not None:
             if "pairing" not in reads:
                 from ..errors import UserInputError
@@ -83,7 +94,7 @@ class ControllerSpecStrategy(Strategy):
                     "linearized loop with all loops closed is stable (ctx.auto_pi)",
         }[options.preset]
         return {**super().task_values(plant, options), "paper_kp": PAPER_KP, "paper_ki": PAPER_KI,
-                "preset_text": preset_text}
+                "preset_text": preset_text, "decoupling": self.decoupling}
 
     def check(self, result, plant, upstream: dict[str, Any], options: DesignOptions):
         return check_controller_spec(result, plant, upstream["pairing"])
