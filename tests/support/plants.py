@@ -252,3 +252,27 @@ def load_error(source, **kwargs):
     with pytest.raises(PlantContractError) as info:
         load_plant(source, **kwargs)
     return info.value
+
+
+#: A strongly interacting 2x2 whose rows share one lag: ``G(s) = B / (s + 1)`` (RGA 2.29, condition
+#: number 7), so the static decoupler ``B^-1 diag(B)`` decouples it at every frequency.
+INTERACTING_B = [[2.0, 1.5], [1.5, 2.0]]
+
+
+def write_interacting_2x2(directory: Path, *, u_half_range: float = 1.0, span: float = 1.0) -> Path:
+    """:data:`INTERACTING_B` as a state-space model file (``x' = -x + B u``, ``y = 1 + x``)."""
+    return write_state_space(directory, [[-1.0, 0.0], [0.0, -1.0]], INTERACTING_B, [[1.0, 0.0], [0.0, 1.0]],
+                             name="interacting_2x2", u_half_range=u_half_range, span=span)
+
+
+def two_loop_pi_spec(kp=(0.5, 0.5), ki=(0.4, 0.4), *, decoupler=None, anti_windup: str = "clamping") -> dict:
+    """PI on y0 <- u0 and y1 <- u1 (sign +1) of :func:`write_interacting_2x2`, optionally with a decoupler matrix."""
+    params = []
+    for i in range(2):
+        params += [{"name": f"Kp_y{i}", "loop": i, "kind": "kp", "initial": kp[i], "lower": 0.0, "upper": 100.0},
+                   {"name": f"Ki_y{i}", "loop": i, "kind": "ki", "initial": ki[i], "lower": 0.0, "upper": 100.0}]
+    spec = {"loops": [{"cv": f"y{i}", "mv": f"u{i}", "sign": 1, "structure": "pi"} for i in range(2)],
+            "parameters": params, "anti_windup": {"kind": anti_windup}}
+    if decoupler is not None:
+        spec["decoupler"] = {"kind": "static", "matrix": [list(map(float, row)) for row in decoupler]}
+    return spec
