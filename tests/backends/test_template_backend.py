@@ -63,6 +63,10 @@ def test_task_values_are_rendered_into_the_module(recorded):
     spec = backend.generate(replay(recorded["controller_spec"], context={**recorded["controller_spec"].context,
                                                                      "task_values": spec_values})).text
     assert 'PRESET = "simc"\n' in spec and 'ANTI_WINDUP = "none"\n' in spec
+    assert 'DECOUPLING = "auto"\n' in spec  # the default: a static decoupler where the plant calls for one
+    off = backend.generate(replay(recorded["controller_spec"], context={**recorded["controller_spec"].context,
+                                                                    "task_values": {**spec_values, "decoupling": "off"}}))
+    assert 'DECOUPLING = "off"\n' in off.text
 
     scenario = backend.generate(recorded["scenario"]).text
     assert "STEP_N = 0.1\n" in scenario and '"gas_preheater_step_test"' in scenario

@@ -69,3 +69,24 @@ def saturating_case(gas_run, anti_windup: dict) -> Case:
     saturated = np.abs(case.reference.u_cmd_n - case.reference.u_n) > 1e-9
     assert saturated.sum() > 400, "the scenario must hold an MV at its limit for a while"
     return case
+
+
+def decoupled_case(tmp_path, anti_windup: str = "clamping") -> Case:
+    """PI on the interacting 2x2 through its static decoupler, set-point steps that saturate an MV.
+
+    ``G(s) = B / (s + 1)`` (:func:`support.plants.write_interacting_2x2`), ``D = B^-1 diag(B)``; the
+    y0 step asks for more than u0 can give for a while, so the anti-windup through ``D`` acts.
+    """
+    from autoctl.controller.decoupler import inverse_decoupler
+    from support.plants import INTERACTING_B, two_loop_pi_spec, write_interacting_2x2
+
+    plant = load_plant(write_interacting_2x2(tmp_path, u_half_range=0.6, span=1.0))
+    spec = ControllerSpec.model_validate(two_loop_pi_spec(kp=(4.0, 2.0), ki=(2.0, 1.5), anti_windup=anti_windup,
+                                                          decoupler=inverse_decoupler(INTERACTING_B)))
+    scenario = Scenario(duration_s=16.0, events=[
+        ScenarioEvent(time_s=1.0, signal="setpoint", channel="y0", value_n=plant.cvs[0].nominal_n + 0.2),
+        ScenarioEvent(time_s=8.0, signal="setpoint", channel="y1", value_n=plant.cvs[1].nominal_n + 0.1)])
+    case = _case(plant, spec, spec.theta_initial, scenario, EngineSettings(dt_control_s=0.05, rk4_substeps=4, jit=False))
+    saturated = np.abs(case.reference.u_cmd_n - case.reference.u_n) > 1e-9
+    assert saturated.sum() > 20, "the scenario must hold an MV at its limit for a while"
+    return case

@@ -12,7 +12,7 @@ import pytest
 from autoctl.cli import main
 from autoctl.evidence.record import load_trajectories
 from autoctl.export.c_code import write_c
-from cases import pid_case, saturating_case
+from cases import decoupled_case, pid_case, saturating_case
 from compiled import CompiledController, compile_export, undefined_symbols
 from loop_harness import max_relative_difference, run_closed_loop
 
@@ -73,6 +73,16 @@ def test_feedforward_and_active_anti_windup_reproduce_the_engine(gas_run, tmp_pa
     # The unsaturated command comes out too (here: of the last step).
     u_cmd_last = [m.normalization.denormalize(v) for m, v in zip(case.plant.mvs, case.reference.u_cmd_n[-1])]
     np.testing.assert_allclose(compiled.u_cmd, u_cmd_last, rtol=1e-12)
+
+
+@pytest.mark.parametrize("anti_windup", ["clamping", "back_calculation"])
+def test_a_static_decoupler_and_its_anti_windup_reproduce_the_engine(tmp_path, anti_windup):
+    case = decoupled_case(tmp_path, anti_windup)
+    compiled = CompiledController(compile_export(write_c(case.law, tmp_path / "c", name="dec"), tmp_path / "b"),
+                                  "dec", n_u=2)
+    y, u = _closed_loop(compiled, case)
+    assert max_relative_difference(y, case.reference.y) < 1e-12
+    assert max_relative_difference(u, case.reference.u) < 1e-12
 
 
 def test_a_non_finite_input_is_refused_and_changes_nothing(tmp_path):

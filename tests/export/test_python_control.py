@@ -78,3 +78,22 @@ def test_closed_loops_have_the_evidences_eigenvalues_and_track_set_points(gas_ru
     for name, continuous in systems.controllers.items():
         sampled = systems.controllers_sampled[name]
         assert continuous.isctime() and sampled.dt == systems.sample_time_s
+
+
+def test_a_decoupled_design_exports_d_times_the_loops(tmp_path):
+    from autoctl.export.python_control import control_systems
+    from cases import decoupled_case
+
+    case = decoupled_case(tmp_path)
+    spec, plant = case.law.spec, case.plant
+    systems = control_systems(plant, spec, case.law.theta, case.settings.dt_control_s)
+    M = systems.decoupler
+    np.testing.assert_array_equal(M, spec.input_mixing([m.name for m in plant.mvs]))
+    # The controller the plant sees is D times the loops' own controllers, at every frequency.
+    K, loops = systems.controller_sampled, list(systems.controllers_sampled.values())
+    z = np.exp(0.3j * case.settings.dt_control_s)
+    K_loops = np.diag([complex(np.asarray(k(z)).ravel()[0]) for k in loops])
+    np.testing.assert_allclose(np.asarray(K(z)), M @ K_loops, rtol=1e-12)
+    # Its closed loop has the robustness analysis's eigenvalues (the plant in loop with D K).
+    eig = np.sort_complex(np.linalg.eigvals(systems.closed_loop_sampled.A))
+    np.testing.assert_allclose(eig, np.sort_complex(np.asarray(systems.robustness().eigenvalues)), atol=1e-10)

@@ -119,3 +119,17 @@ def test_pid_start_state_is_the_engines(tmp_path):
     expected = initial_controller_state(case.law.spec, y_n, [c.name for c in case.plant.cvs], r_n)
     np.testing.assert_allclose(np.asarray(case.law.start(y, r)).ravel(), expected, rtol=1e-15, atol=1e-15)
     assert expected[-1] != 0.0
+
+
+def test_a_decoupled_controller_steps_as_the_engine_ran_it(tmp_path):
+    from cases import decoupled_case
+
+    case = decoupled_case(tmp_path, "back_calculation")
+    from autoctl.export import RuntimeController
+
+    ctrl = RuntimeController(case.law)
+    ref = case.reference
+    y, u = run_closed_loop(ctrl.step, case.plant, ref.t, ref.r, ref.d, dt_control_s=case.settings.dt_control_s,
+                           rk4_substeps=case.settings.rk4_substeps)
+    assert max_relative_difference(y, ref.y) < 1e-12
+    assert max_relative_difference(u, ref.u) < 1e-12

@@ -11,7 +11,7 @@ import pytest
 from autoctl.cli import main
 from autoctl.export.c_code import write_c
 from autoctl.export.structured_text import st_real, write_st
-from cases import pid_case, saturating_case
+from cases import decoupled_case, pid_case, saturating_case
 from compiled import CompiledController, compile_export
 from loop_harness import max_relative_difference, run_closed_loop
 from st_interpreter import FunctionBlockInstance
@@ -85,6 +85,17 @@ def test_saturating_feedforward_block_equals_the_c_step_bit_for_bit(gas_run, tmp
     compiled.reset()
     for k in range(len(ref.t)):
         np.testing.assert_array_equal(compiled.step(ref.y[k], ref.r[k], ref.d[k]), st.step(ref.y[k], ref.r[k], ref.d[k]))
+
+
+def test_decoupled_block_in_closed_loop_equals_the_engine(tmp_path):
+    case = decoupled_case(tmp_path, "clamping")
+    st = STController(FunctionBlockInstance(write_st(case.law, tmp_path / "st", name="dec").structured_text.read_text()),
+                      case.law)
+    ref = case.reference
+    y, u = run_closed_loop(st.step, case.plant, ref.t, ref.r, ref.d, dt_control_s=case.settings.dt_control_s,
+                           rk4_substeps=case.settings.rk4_substeps)
+    assert max_relative_difference(y, ref.y) < 1e-12
+    assert max_relative_difference(u, ref.u) < 1e-12
 
 
 def test_reset_and_a_non_finite_input(tmp_path):

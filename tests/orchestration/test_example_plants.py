@@ -1,7 +1,8 @@
 """Short end-to-end designs of the new example plants with the default preset (small budgets).
 
 Each must finish, pair as its docstring says, keep the linearized closed loop stable for baseline
-and best, and end every set-point segment within 1 % of the step.
+and best, and end every set-point segment within 1 % of the step; the plants whose paired relative
+gains are outside (0.5, 2) with a well-conditioned G(0) get the static decoupler, the others not.
 """
 
 import pytest
@@ -10,6 +11,7 @@ import autoctl
 from tests.support.plants import EXAMPLES
 
 CASES = [
+    ("blending_tank/blending_tank_model.py", {"level": "w2", "conc": "w1"}, False, "min"),
     ("cstr_unstable/cstr_model.py", {"C_A": "q", "T": "T_c"}, True, "min"),
     ("three_tank/three_tank_model.py", {"L1": "q1", "L2": "q2", "L3": "q3"}, False, "s"),
     ("wood_berry/wood_berry_model.py", {"x_D": "R", "x_B": "S"}, False, "min"),
@@ -32,3 +34,9 @@ def test_example_plant_designs_with_the_default_preset(tmp_path, model, pairing,
         assert analysis["closed_loop"][label]["stable"]
         assert analysis["setpoint_offsets"][label]["max"] <= 0.01
     assert result.best_metrics.objective <= result.baseline_metrics.objective
+    # Decoupled where the rule says so (analysis/decoupling.py): the blending tank (λ 2.27, κ 7.4) and
+    # Wood-Berry (λ 2.01, κ 7.5); not the CSTR (κ 34), the three tanks (κ 12.6) nor the NMP quadruple tank (λ 1.64).
+    decoupled = model.split("/")[0] in ("blending_tank", "wood_berry")
+    assert (result.controller_spec.decoupler is not None) is decoupled
+    if decoupled:
+        assert "static decoupler: paired relative gains" in result.controller_spec.rationale

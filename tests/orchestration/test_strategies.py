@@ -133,3 +133,14 @@ def test_strategies_that_do_not_fit_together_are_refused_before_any_work(tmp_pat
     with pytest.raises(UserInputError, match="expected a Strategy object"):
         autoctl.design(GAS_PREHEATER, out_dir=tmp_path / "o", strategies=["pairing"])
     assert not (tmp_path / "o").exists()
+
+
+def test_the_controller_spec_strategy_takes_a_decoupling_choice():
+    from autoctl.plant import load_plant
+    from autoctl.strategies import DesignOptions
+
+    plant = load_plant(GAS_PREHEATER)
+    assert ControllerSpecStrategy().task_values(plant, DesignOptions())["decoupling"] == "auto"
+    assert ControllerSpecStrategy(decoupling="off").task_values(plant, DesignOptions())["decoupling"] == "off"
+    with pytest.raises(UserInputError, match="decoupling"):
+        ControllerSpecStrategy(decoupling="dynamic")

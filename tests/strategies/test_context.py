@@ -39,3 +39,19 @@ def test_the_sandbox_context_gets_the_same_goals(plant):
 
     ctx = make_context({"description": describe_plant(plant), "dt_control_s": 0.05, "design_goals": GOALS})
     assert ctx.settling_window("y0")["max"] == 6.0
+
+
+def test_static_decoupler_and_auto_pi_on_the_decoupled_plant(tmp_path):
+    from tests.support.plants import write_interacting_2x2
+
+    ctx = StrategyContext.from_plant(load_plant(write_interacting_2x2(tmp_path)), dt_control_s=0.1)
+    pairs = [{"cv": "y0", "mv": "u0"}, {"cv": "y1", "mv": "u1"}]
+    out = ctx.static_decoupler(pairs)
+    assert out["chosen"] and out["spec"]["kind"] == "static" and len(out["spec"]["matrix"]) == 2
+    plain, decoupled = ctx.auto_pi(pairs), ctx.auto_pi(pairs, out["spec"])
+    # The rules fit the same first-order channel (G D has G's diagonal), but check the closed loop on the
+    # decoupled plant: there each loop is alone on 2 / (s + 1), so it decays faster than with the
+    # interaction, and its Ms is its own loop's.
+    assert [lp["kp"] for lp in decoupled["loops"]] == [lp["kp"] for lp in plain["loops"]]
+    assert decoupled["closed_loop"]["spectral_radius"] < plain["closed_loop"]["spectral_radius"] - 0.02
+    assert decoupled["loops"][0]["ms"] < plain["loops"][0]["ms"]

@@ -216,14 +216,14 @@ def controller(evidence: EvidenceRecord) -> list[Any]:
                                      for r in reasons)))
     decoupler = spec.decoupler if spec is not None else None
     if decoupler is not None:
-        names = [f"{lp.cv}<-{lp.mv}" for lp in spec.loops]
+        outputs = [f"v_{lp.cv}" for lp in spec.loops]
         blocks.append(Paragraph("**Static decoupler:** the loops' outputs `v` are mixed before the MVs, "
                                 "`u[MV of loop r] = u_ff + Σ_c D[r][c] · v_c` (normalized), then clipped; the loops "
                                 "are tuned and analysed on the decoupled plant `G · D`, and anti-windup acts through "
                                 f"`D`. {markdown_inline(decoupler.description)}"))
-        blocks.append(Table(("D", *names), tuple((name, *(f"{v:.4g}" for v in row))
-                                                 for name, row in zip(names, decoupler.matrix)),
-                            numeric=tuple(range(1, len(names) + 1))))
+        blocks.append(Table(("MV", *outputs), tuple((lp.mv, *(f"{v:.4g}" for v in row))
+                                                    for lp, row in zip(spec.loops, decoupler.matrix)),
+                            numeric=tuple(range(1, len(outputs) + 1))))
     ff = raw.get("feedforward") or []
     if ff:
         blocks.append(Paragraph("**Feedforward rules:**"))
