@@ -1,20 +1,22 @@
 """Static decoupler versus decentralized PI on strongly interacting 2x2 plants (issue 15, item 4).
 
-For each plant, two designs through ``autoctl.design`` with the template backend and the default
+For each plant, three designs through ``autoctl.design`` with the template backend and the default
 (``auto``) preset, same budget and seed:
 
 * ``decentralized``: the controller-spec strategy with ``decoupling="off"``;
-* ``decoupled``: the default controller-spec strategy, whose rule
-  (:mod:`autoctl.analysis.decoupling`) adds ``D = G0^-1 diag(G0)`` where the paired relative gains
-  are outside (0.5, 2) and G(0) is well conditioned; its PI gains come from the same rules, applied to
-  the decoupled plant ``G D``.
+* ``rule``: the default strategy, whose rule (:mod:`autoctl.analysis.decoupling`) adds
+  ``D = G0^-1 diag(G0)`` where the paired relative gains are outside (0.5, 2), G(0) is well
+  conditioned and the decoupled plant stays weakly interacting up to the Nyquist frequency;
+* ``static D forced``: ``decoupling="always"``, the static decoupler whatever the rule says.
 
+With a decoupler the PI gains come from the same rules, applied to the decoupled plant ``G D``.
 ``J`` is a mean over the scenario, so it compares only on one scenario: the generated scenario's
 segment length follows each design's measured settling time (a faster design gets a shorter
-scenario). The decoupled design is therefore tuned on the decentralized design's scenario, handed
+scenario). The other designs are therefore tuned on the decentralized design's scenario, handed
 over by a hand-written scenario strategy: same events, same horizon, same J.
 
-    PYTHONPATH=src .venv/bin/python bench/bench_decoupler.py [--budget 30] [--plants blending_tank wood_berry] [--out DIR]
+    PYTHONPATH=src .venv/bin/python bench/bench_decoupler.py [--budget 30] [--plants blending_tank wood_berry
+        interacting_tanks] [--out DIR]
 """
 
 from __future__ import annotations
@@ -62,14 +64,28 @@ def compare(name: str, model: Path, budget: int, out: Path) -> tuple[list[dict],
     base = autoctl.design(model, backend="template", out_dir=out / f"{name}_decentralized", budget=budget, seed=0,
                           resume=False, strategies=[ControllerSpecStrategy(decoupling="off")])
     rows.append(_row("decentralized", base, time.perf_counter() - t0))
-    t0 = time.perf_counter()
     scenario = base.scenario.model_dump(mode="json")
-    decoupled = autoctl.design(model, backend="template", out_dir=out / f"{name}_decoupled", budget=budget, seed=0,
-                               resume=False, strategies=[FixedScenario(scenario)])
-    rows.append(_row("decoupled" if decoupled.controller_spec.decoupler is not None else "rule: decentralized",
-                     decoupled, time.perf_counter() - t0))
-    return rows, decoupled.controller_spec.rationale.split("static decoupler: ")[-1] \
-        if decoupled.controller_spec.decoupler is not None else "the rule kept decentralized control"
+    reason = ""
+    for label, choice in (("rule", "auto"), ("static D forced", "always")):
+        t0 = time.perf_counter()
+        result = autoctl.design(model, backend="template", out_dir=out / f"{name}_{choice}", budget=budget, seed=0,
+                                resume=False, strategies=[ControllerSpecStrategy(decoupling=choice),
+                                                          FixedScenario(scenario)])
+        decoupled = result.controller_spec.decoupler is not None
+        rows.append(_row(f"{label}: {'decoupled' if decoupled else 'decentralized'}", result,
+                         time.perf_counter() - t0))
+        if choice == "auto":
+            reason = (result.controller_spec.rationale.split("static decoupler: ")[-1] if decoupled else
+                      _rule_reason(result))
+    return rows, reason
+
+
+def _rule_reason(result) -> str:
+    """Why the rule kept decentralized control (asked again of the context, as the template did)."""
+    from autoctl.strategies import StrategyContext
+
+    ctx = StrategyContext.from_plant(result.plant, dt_control_s=result.engine.settings.dt_control_s)
+    return ctx.static_decoupler([{"cv": p.cv, "mv": p.mv} for p in result.pairing.pairs])["reason"]
 
 
 def main(argv=None) -> int:

@@ -17,8 +17,15 @@ so the relative gain of the diagonal pairing is ``λ11 = 1 + R2 / R12``: the fee
 tank raises both levels, and a loop on h2 fights the loop on h1 whenever either moves. At the
 nominal point (q1 = q2 = 0.01 m³/s, h1 = 1.4 m, h2 = 1.0 m: R12 = 80, R2 = 100 s/m²) λ11 = 2.25,
 outside (0.5, 2), while G(0) is well conditioned (condition number 7.7 in the normalized
-coordinates): the plant a static decoupler is for (:mod:`autoctl.analysis.decoupling`).
+coordinates), so the rule of :mod:`autoctl.analysis.decoupling` chooses a static decoupler.
 Cross sections A1 = A2 = 0.1 m² give time constants of about 10 s.
+
+A counter-example to static decoupling (``bench/bench_decoupler.py``, docs/benchmarks.md): the
+decoupler cancels q1's effect on h2 with q2, which acts directly on tank 2, while q1 reaches tank 2
+only through tank 1. Above about 1 / (open-loop time constant) the cancellation arrives before what
+it cancels, and the decoupled plant interacts more than the plant itself; tuned loops are that fast,
+and the tuned decentralized PI ends with the better J. (The blending tank, whose rows share one lag,
+is decoupled at every frequency.)
 
 Expected pairing: h1 <-> q1 and h2 <-> q2 (λ11 = 2.25; the other pairing has λ12 = -1.25 < 0).
 """

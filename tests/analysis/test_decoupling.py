@@ -58,6 +58,41 @@ def plant(tmp_path_factory):
     return load_plant(write_interacting_2x2(tmp_path_factory.mktemp("ia")))
 
 
+def _lag_model(cross_lag: float) -> LinearModel:
+    """``G(s) = [[2, 1.5 / (T s + 1)], [1.5 / (T s + 1), 2]] / (s + 1)``: the cross channels pass one more
+    lag ``T`` (T = 0: :data:`INTERACTING_B`'s plant, whose rows share one lag)."""
+    if cross_lag == 0:
+        return LinearModel(-np.eye(2), np.array(INTERACTING_B), np.zeros((2, 0)), np.eye(2), np.zeros((2, 2)),
+                           np.zeros((2, 0)))
+    # states: direct lags x0 (u0), x1 (u1); cross paths: w0 = u1 -> y0 and w1 = u0 -> y1, each through
+    # the lag T, then the common 1 / (s + 1) (written as two lags in series, the second shared).
+    A = np.zeros((6, 6))
+    A[0, 0] = A[1, 1] = -1.0
+    A[2, 2] = A[3, 3] = -1.0 / cross_lag
+    A[4, 4] = A[5, 5] = -1.0
+    A[4, 2] = A[5, 3] = 1.0 / cross_lag
+    B = np.zeros((6, 2))
+    B[0, 0], B[1, 1], B[2, 1], B[3, 0] = 2.0, 2.0, 1.5, 1.5
+    C = np.zeros((2, 6))
+    C[0, 0] = C[0, 4] = C[1, 1] = C[1, 5] = 1.0
+    return LinearModel(A, B, np.zeros((6, 0)), C, np.zeros((2, 2)), np.zeros((2, 0)))
+
+
+def test_rule_three_keeps_decentralized_where_the_cross_channels_are_slower():
+    G0 = np.array(INTERACTING_B)
+    same = choose_decoupler(G0, *NAMES, PAIRS, linear=_lag_model(0.0), dt=0.1)
+    assert same.chosen and same.dynamic_relative_gain == pytest.approx(1.0, abs=1e-9)
+    slow_cross = _lag_model(2.0)
+    np.testing.assert_allclose(slow_cross.step_gain(200.0), G0, rtol=1e-9)  # the same G(0)
+    choice = choose_decoupler(G0, *NAMES, PAIRS, linear=slow_cross, dt=0.1)
+    assert not choice.chosen and "strongly interacting at" in choice.reason
+    assert not 0.5 < choice.dynamic_relative_gain < 2.0
+    forced = choose_decoupler(G0, *NAMES, PAIRS, linear=slow_cross, dt=0.1, force=True)
+    assert forced.chosen and forced.matrix == same.matrix and "forced" in forced.reason
+    # Forcing needs a decoupler to exist.
+    assert not choose_decoupler(G0, *NAMES, PAIRS, steady_state=False, force=True).chosen
+
+
 def test_the_analysis_sees_the_decoupled_loops_each_alone(plant):
     # G(s) = B / (s + 1): with D = B^-1 diag(B) each loop is 2 / (s + 1) under PI, alone, at every frequency.
     linear = linearize(plant)

@@ -34,9 +34,10 @@ def test_example_plant_designs_with_the_default_preset(tmp_path, model, pairing,
         assert analysis["closed_loop"][label]["stable"]
         assert analysis["setpoint_offsets"][label]["max"] <= 0.01
     assert result.best_metrics.objective <= result.baseline_metrics.objective
-    # Decoupled where the rule says so (analysis/decoupling.py): the blending tank (λ 2.27, κ 7.4) and
-    # Wood-Berry (λ 2.01, κ 7.5); not the CSTR (κ 34), the three tanks (κ 12.6) nor the NMP quadruple tank (λ 1.64).
-    decoupled = model.split("/")[0] in ("blending_tank", "wood_berry")
+    # Decoupled where the rule says so (analysis/decoupling.py): the blending tank (λ 2.27, κ 7.4, rows sharing
+    # their lags); not Wood-Berry (λ 2.01, κ 7.5, but its cross delays leave G D interacting, |λ| 2.05, below
+    # the Nyquist frequency), the CSTR (κ 34), the three tanks (κ 12.6) nor the NMP quadruple tank (λ 1.64).
+    decoupled = model.split("/")[0] == "blending_tank"
     assert (result.controller_spec.decoupler is not None) is decoupled
     if decoupled:
         assert "static decoupler: paired relative gains" in result.controller_spec.rationale

@@ -12,8 +12,9 @@ see :func:`autoctl.controller.laws.state_layout`), ``y_n``/``r_n``/``d_n`` the m
 same signature passes a manual MV signal through; it is how probes share the one simulation path.
 
 Each loop's law is the spec's :mod:`autoctl.controller.laws` object (``spec.laws``); this module only
-composes them: feedforward plus each law's output, saturation, and the anti-windup scheme, which
-modifies each law's integrand.
+composes them: feedforward plus each law's output (through the spec's static decoupler ``D`` where it
+has one: ``u = u_ff + D v``, :mod:`autoctl.controller.decoupler`), saturation, and the anti-windup
+scheme, which modifies each law's integrand (through ``D`` with a decoupler).
 """
 
 from __future__ import annotations

@@ -11,7 +11,9 @@ applied (saturated) MVs and ``u_cmd`` the unsaturated command, all in the plant'
 ``c`` is the controller state (one integrator per loop, then one derivative-filter state per PID
 loop) and ``t`` the time since the controller started, ``k * dt_control_s`` at the ``k``-th call.
 ``start`` gives the state of the first call: integrators at zero, each PID filter at its first
-``y - c_w r`` (what the engine starts from, so the derivative term starts at zero).
+``y - c_w r`` (what the engine starts from, so the derivative term starts at zero). A spec's static
+decoupler is part of that function (``u = u_ff + D v`` and its anti-windup), so every export carries
+``D`` exactly as the engine ran it.
 
 The runtime controller evaluates these functions, the C export code-generates them and the
 Structured Text export translates their instruction list: one law, one arithmetic, one order.

@@ -172,16 +172,19 @@ class StrategyContext:
         """
         return plain(linear_gain_matrices(self._linear_dynamics()))
 
-    def static_decoupler(self, pairs) -> dict:
+    def static_decoupler(self, pairs, force: bool = False) -> dict:
         """Whether the pairing ``pairs`` (``[{"cv", "mv"}]``, loop order) needs a static decoupler, from
-        the linearization's steady-state gains (:func:`autoctl.analysis.decoupling.choose_decoupler`):
-        ``{"chosen", "reason", "relative_gains", "condition_number", "matrix", "gain_matrix", "spec"}``,
-        ``spec`` the controller spec's ``decoupler`` entry (None when decentralized)."""
+        the linearization (:func:`autoctl.analysis.decoupling.choose_decoupler`; ``force``: wherever one
+        exists): ``{"chosen", "reason", "relative_gains", "condition_number", "dynamic_relative_gain",
+        "dynamic_frequency", "matrix", "gain_matrix", "spec"}``, ``spec`` the controller spec's
+        ``decoupler`` entry (None when decentralized)."""
         from ..analysis.decoupling import choose_decoupler
 
-        gains = linear_gain_matrices(self._linear_dynamics())
+        dyn = self._linear_dynamics()
+        gains = linear_gain_matrices(dyn)
         choice = choose_decoupler(gains["G_u"], self.cv_names, self.mv_names, [dict(p) for p in pairs],
-                                  steady_state=gains["method"] == "steady_state")
+                                  steady_state=gains["method"] == "steady_state", linear=dyn.linear, dt=self._dt,
+                                  force=bool(force))
         return plain({**choice.as_dict(), "spec": choice.spec_entry()})
 
     def _decoupled_linear(self, pairs, decoupler):

@@ -66,15 +66,17 @@ class ControllerSpecStrategy(Strategy):
     offline_template = "controller_spec.py.j2"
 
     #: "auto": the template adds a static decoupler where the plant needs one
-    #: (:mod:`autoctl.analysis.decoupling`); "off": decentralized always.
+    #: (:mod:`autoctl.analysis.decoupling`); "off": decentralized always; "always": the static
+    #: decoupler wherever G(0) has one, whatever the rule says (for comparisons).
     decoupling: str = "auto"
 
     def __init__(self, *, reads: tuple[str, ...] | None = None, decoupling: str = "auto") -> None:
-        if decoupling not in ("auto", "off"):
+        if decoupling not in ("auto", "off", "always"):
             from ..errors import UserInputError
 
             raise UserInputError("ControllerSpecStrategy(decoupling=...)", f"unknown choice {decoupling!r}.",
-                                 "use 'auto' (a static decoupler where the RGA and G(0) call for one) or 'off'.")
+                                 "use 'auto' (a static decoupler where the RGA and G(0) call for one), 'off' or "
+                                 "'always'.")
         self.decoupling = decoupling
         if reads is not None:
             if "pairing" not in reads:
