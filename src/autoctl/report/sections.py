@@ -192,8 +192,11 @@ def controller(evidence: EvidenceRecord) -> list[Any]:
     spec = _read_spec(raw)
     blocks: list[Any] = [Heading(2, "Controller structure")]
     kind = spec.kind if spec is not None else raw.get("kind", "decentralized")
-    blocks.append(Paragraph(f"Kind `{kind}` (one control law per loop), in normalized coordinates: PI loops "
-                             "`u = u_ff + sign · (Kp · e + Ki · ∫e dt)`, clipped to the actuator bounds."))
+    mixed = spec is not None and spec.decoupler is not None
+    blocks.append(Paragraph(f"Kind `{kind}` (one control law per loop" + (", their outputs mixed by a static "
+                            "decoupler" if mixed else "") + "), in normalized coordinates: PI loops "
+                            "`u = u_ff + sign · (Kp · e + Ki · ∫e dt)`" + (" (through `D`, below)" if mixed else "")
+                            + ", clipped to the actuator bounds."))
     if spec is not None and "pid" in spec.structures:
         blocks.append(Paragraph("PID loops (ISA form): `u = u_ff + sign · (Kp · (r_b − y) + Ki · ∫e dt − Kd · D)`, "
                                  "`r_b = r_nom + b · (r − r_nom)`, `D` the derivative of `y − c · r` through the "
