@@ -82,6 +82,17 @@ def test_controller_spec_rules_carry_the_preset_and_the_feedforward_names(reques
     assert "SIMC PI gains fitted from the probe responses (ctx.simc_pi)" in simc["controller_spec"].user_prompt
 
 
+def test_controller_spec_rules_describe_the_decoupler_as_the_design_asks(design):
+    auto = prompts.task_prompt(CONTROLLER_SPEC, context_for(design, CONTROLLER_SPEC))
+    assert '"decoupler" (optional, default none: decentralized)' in auto
+    assert "ctx.auto_pi(pairs, decoupler)" in auto and "says whether the pairing needs one" in auto
+    off = prompts.task_prompt(CONTROLLER_SPEC, context_for(design, CONTROLLER_SPEC, decoupling="off"))
+    assert 'leave "decoupler"' in off and "says whether the pairing needs one" not in off
+    always = prompts.task_prompt(CONTROLLER_SPEC, context_for(design, CONTROLLER_SPEC, decoupling="always"))
+    assert "force=True" in always
+    assert "ctx.static_decoupler(pairs, force: bool = False)" in prompts.api_reference()
+
+
 def test_scenario_rules(requests):
     prompt = requests["scenario"].user_prompt
     assert "ctx.settling_time(controller_spec, cv, step_n=0.1" in prompt
