@@ -14,12 +14,12 @@ pairing it was given. A static decoupler ``D = G0^-1 diag(G0)``
 2. **The inverse is trustworthy**: ``κ(G0) <=`` :data:`MAX_CONDITION_NUMBER` (10), the 2-norm
    condition number in the normalized coordinates the controller works in. The decoupled plant
    built from a gain matrix in error ``δ`` is ``(G0 + δ) D = diag(G0) + δ G0^-1 diag(G0)``; its
-   residual coupling relative to the diagonal is at most ``κ ε`` for a relative gain error
-   ``ε = |δ| / |G0|``. For two loops with residual couplings ``c1, c2 <= κ ε`` the decoupled plant's
+   residual coupling relative to the diagonal is at most about ``κ ε`` for a relative gain error
+   ``ε = |δ| / |G0|`` (``|δ| |G0^-1|``, with diagonal gains of the size of ``|G0|``). For two loops with residual couplings ``c1, c2 <= κ ε`` the decoupled plant's
    relative gain is ``1 / (1 - c1 c2) <= 1 / (1 - (κ ε)^2)``, inside the band of rule 1 (``<= 2``)
    while ``κ ε <= 1 / sqrt(2)``: with ``κ <= 10`` the decoupler keeps the loops inside the band for
-   gain errors up to 7 % (:data:`ASSUMED_GAIN_ERROR`). An ill-conditioned plant (the LV distillation column, ``κ = 145``,
-   ``λ = 36``) keeps decentralized control: its inverse would amplify model error, the textbook
+   gain errors up to 7 % (:data:`ASSUMED_GAIN_ERROR`). An ill-conditioned plant (the LV distillation
+   column, ``κ = 145``, ``λ = 36``) keeps decentralized control: its inverse would amplify model error, the textbook
    warning against inverse-based control of such plants (Skogestad & Postlethwaite,
    *Multivariable Feedback Control*, 2nd ed., section 3.7.2).
 3. **It decouples where the loops act**: ``D`` is exact at ``ω = 0`` only. The decoupled plant's
@@ -29,8 +29,8 @@ pairing it was given. A static decoupler ``D = G0^-1 diag(G0)``
    that interacts strongly somewhere is not what rule 1 asked for. Where each CV's response to
    every MV shares one lag (a blending tank: ``G(s) = diag(lags) G0``), ``G D`` is diagonal at every
    frequency and rule 3 holds; where an MV reaches a CV more slowly through the other channel than
-   the compensating MV acts (interacting tanks in series, the Wood-Berry column's cross delays), the
-   compensation arrives first and the decoupled plant interacts strongly at high frequency (both
+   the compensating MV acts (interacting tanks in series; the Wood-Berry column, where R reaches x_B
+   after 7 min and S, which compensates it, after 3 min), the compensation arrives first and the decoupled plant interacts strongly at high frequency (both
    example plants: ``|λ|`` 2.25 and 2.05 below Nyquist): decentralized.
 
 A plant without a steady-state gain (an integrating mode: ``G0`` is infinite) or with one loop keeps
