@@ -217,6 +217,8 @@ def _design(args) -> int:
         return EXIT_GOALS_UNMET if goals_unmet else EXIT_OK
     print(result.summary_table())
     pairs = ", ".join(f"{p.cv}<->{p.mv}" for p in result.pairing.pairs)
+    if result.controller_spec.decoupler is not None:
+        pairs += " through a static decoupler"
     print(f"pairing: {pairs}; evaluations: {len(result.tuning.records)}; evidence: {result.out_dir / 'evidence.json'}")
     if result.goal_verdicts is not None:
         _print_goals(result)
