@@ -192,8 +192,11 @@ def controller(evidence: EvidenceRecord) -> list[Any]:
     spec = _read_spec(raw)
     blocks: list[Any] = [Heading(2, "Controller structure")]
     kind = spec.kind if spec is not None else raw.get("kind", "decentralized")
-    blocks.append(Paragraph(f"Kind `{kind}` (one control law per loop), in normalized coordinates: PI loops "
-                             "`u = u_ff + sign · (Kp · e + Ki · ∫e dt)`, clipped to the actuator bounds."))
+    mixed = spec is not None and spec.decoupler is not None
+    blocks.append(Paragraph(f"Kind `{kind}` (one control law per loop" + (", their outputs mixed by a static "
+                            "decoupler" if mixed else "") + "), in normalized coordinates: PI loops "
+                            "`u = u_ff + sign · (Kp · e + Ki · ∫e dt)`" + (" (through `D`, below)" if mixed else "")
+                            + ", clipped to the actuator bounds."))
     if spec is not None and "pid" in spec.structures:
         blocks.append(Paragraph("PID loops (ISA form): `u = u_ff + sign · (Kp · (r_b − y) + Ki · ∫e dt − Kd · D)`, "
                                  "`r_b = r_nom + b · (r − r_nom)`, `D` the derivative of `y − c · r` through the "
@@ -214,6 +217,16 @@ def controller(evidence: EvidenceRecord) -> list[Any]:
         blocks.append(Bullets(tuple(f"{r.get('cv', '?')}: {str(r.get('structure', 'pi')).upper()}: "
                                      f"{markdown_inline(r.get('reason', ''))}"
                                      for r in reasons)))
+    decoupler = spec.decoupler if spec is not None else None
+    if decoupler is not None:
+        outputs = [f"v_{lp.cv}" for lp in spec.loops]
+        blocks.append(Paragraph("**Static decoupler:** the loops' outputs `v` are mixed before the MVs, "
+                                "`u[MV of loop r] = u_ff + Σ_c D[r][c] · v_c` (normalized), then clipped; the loops "
+                                "are tuned and analysed on the decoupled plant `G · D`, and anti-windup acts through "
+                                f"`D`. {markdown_inline(decoupler.description)}"))
+        blocks.append(Table(("MV", *outputs), tuple((lp.mv, *(f"{v:.4g}" for v in row))
+                                                    for lp, row in zip(spec.loops, decoupler.matrix)),
+                            numeric=tuple(range(1, len(outputs) + 1))))
     ff = raw.get("feedforward") or []
     if ff:
         blocks.append(Paragraph("**Feedforward rules:**"))
