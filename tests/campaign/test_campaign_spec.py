@@ -28,11 +28,10 @@ def test_the_product_of_the_factors_gives_one_task_per_combination(tmp_path):
 
 def test_a_scalar_is_one_level_and_a_glob_finds_every_example(tmp_path):
     tasks = Campaign(out=str(tmp_path), plants=str(EXAMPLES / "*" / "*_model.py"), seeds=3).expand()
-    assert sorted(t.plant_name for t in tasks) == ["conserved_tanks", "cstr_unstable", "distillation_column_levels",
-                                                   "distillation_column_lv", "gas_preheater",
-                                                   "quadruple_tank", "quadruple_tank_nmp", "reactor_four_inputs",
-                                                   "reactor_monitored", "surge_tank_rate", "three_tank",
-                                                   "van_de_vusse", "wood_berry"]
+    files = sorted(EXAMPLES.glob("*/*_model.py"))
+    assert len(tasks) == len(files) >= 13  # one task per model file the glob finds, however many examples grow
+    assert {"gas_preheater", "quadruple_tank", "wood_berry", "cstr_unstable", "van_de_vusse",
+            "distillation_column_lv"} <= {t.plant_name for t in tasks}
     assert {t.seed for t in tasks} == {3}
 
 
