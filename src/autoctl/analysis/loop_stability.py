@@ -74,16 +74,34 @@ def discretize(lin: LinearModel, dt: float) -> tuple[np.ndarray, np.ndarray]:
     return E[:nx, :nx], E[:nx, nx:]
 
 
-def closed_loop_matrix(lin: LinearModel, loops, kp, ki, dt: float, *, cv_index, mv_index) -> np.ndarray:
-    """``M`` of the module docstring; ``loops`` are ``(cv, mv, sign)`` triples, gains one per loop."""
-    from ..controller.laws import PILaw, decentralized_feedback
+@dataclass(frozen=True)
+class SampledLoop:
+    """The sampled loop of the module docstring with its signals, state ``ξ = [x; c; u_prev]``::
 
+        ξ[k+1] = M ξ[k] + N r[k] + Bv v[k]      e[k] = H ξ[k] + r[k]      u_c[k] = Cu ξ[k] + Dk r[k]
+
+    ``r``: the set-points (one per CV, deviations, normalized); ``v``: a signal added to every MV at the
+    plant input (where a loop is broken for its margins); ``u_c``: the controller's MV outputs, so the
+    plant's MVs are ``u = u_c + v``. ``Dk`` is the controller's feedthrough (MVs x CVs).
+    """
+
+    M: np.ndarray
+    N: np.ndarray
+    H: np.ndarray
+    Bv: np.ndarray
+    Cu: np.ndarray
+    Dk: np.ndarray
+
+
+def sampled_loop(lin: LinearModel, feedback, dt: float, *, zoh: tuple[np.ndarray, np.ndarray] | None = None) -> SampledLoop:
+    """:class:`SampledLoop` of ``lin`` under the decentralized controller ``feedback`` (the
+    :class:`~autoctl.controller.laws.Matrices` of ``decentralized_feedback``, error in, sampled at ``dt``);
+    ``zoh``: ``discretize(lin, dt)`` where the caller has it already."""
     nx, nu = lin.B.shape
     ny = lin.C.shape[0]
-    Phi, Gam = discretize(lin, dt)
-    # The PI laws as the engine runs them: u = Ck c + Dk e, c+ = Ak c + Bk e, e = -(C x + D u_prev).
-    K = decentralized_feedback([(PILaw(int(sign)), {"kp": float(p), "ki": float(q)}, cv_index[cv], mv_index[mv])
-                                for (cv, mv, sign), p, q in zip(loops, kp, ki)], ny, nu, dt)
+    Phi, Gam = zoh if zoh is not None else discretize(lin, dt)
+    K = feedback
+    # The laws as the engine runs them: u = Ck c + Dk e, c+ = Ak c + Bk e, e = r - (C x + D u_prev).
     nl = K.A.shape[0]
     C, D = lin.C, lin.D
     Ux, Uc, Uu = -K.D @ C, K.C, -K.D @ D
@@ -98,7 +116,43 @@ def closed_loop_matrix(lin: LinearModel, loops, kp, ki, dt: float, *, cv_index, 
     M[nx + nl:, :nx] = Ux
     M[nx + nl:, nx:nx + nl] = Uc
     M[nx + nl:, nx + nl:] = Uu
-    return M
+    N = np.vstack([Gam @ K.D, K.B, K.D])
+    H = np.hstack([-C, np.zeros((ny, nl)), -D])
+    Bv = np.vstack([Gam, np.zeros((nl, nu)), np.eye(nu)])
+    Cu = np.hstack([Ux, Uc, Uu])
+    return SampledLoop(M, N, H, Bv, Cu, np.array(K.D, float))
+
+
+def setpoint_step_error(loop: SampledLoop, cv: int, n_steps: int, *, block: int = 4096) -> np.ndarray:
+    """The errors ``e[k]`` (every CV, ``k = 0 .. n_steps``) after a unit step in CV ``cv``'s set-point at
+    ``k = 0``, from the loop's steady state: ``e[k] = H Mᵏ ξ̃0``, ``ξ̃0 = -(I - M)⁻¹ N[:, cv]`` (the state's
+    distance from its new steady state; needs a stable ``M``): one matrix-vector product per interval,
+    kept ``block`` intervals at a time."""
+    n = loop.M.shape[0]
+    xi = -np.linalg.solve(np.eye(n) - loop.M, loop.N[:, cv])
+    out = np.empty((n_steps + 1, loop.H.shape[0]))
+    k = 0
+    while k <= n_steps:
+        m = min(block, n_steps + 1 - k)
+        X = np.empty((n, m))
+        X[:, 0] = xi
+        for j in range(1, m):
+            X[:, j] = loop.M @ X[:, j - 1]
+        out[k:k + m] = (loop.H @ X).T
+        xi = loop.M @ X[:, -1]
+        k += m
+    return out
+
+
+def closed_loop_matrix(lin: LinearModel, loops, kp, ki, dt: float, *, cv_index, mv_index) -> np.ndarray:
+    """``M`` of the module docstring; ``loops`` are ``(cv, mv, sign)`` triples, gains one per loop."""
+    from ..controller.laws import PILaw, decentralized_feedback
+
+    nu = lin.B.shape[1]
+    ny = lin.C.shape[0]
+    K = decentralized_feedback([(PILaw(int(sign)), {"kp": float(p), "ki": float(q)}, cv_index[cv], mv_index[mv])
+                                for (cv, mv, sign), p, q in zip(loops, kp, ki)], ny, nu, dt)
+    return sampled_loop(lin, K, dt).M
 
 
 def loop_census(lin: LinearModel, loops, *, cv_names, mv_names, state_names=None,

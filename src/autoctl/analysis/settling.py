@@ -135,6 +135,28 @@ def measure_settling_time(
     )
 
 
+def probe_windows(initial_horizon_s: float, max_horizon_s: float, predicted_s: float | None) -> list[float]:
+    """The windows :func:`measure_settling_time` runs when the response settles at ``predicted_s``.
+
+    Its doubling sequence from ``initial_horizon_s`` (capped at ``max_horizon_s``), less the windows a
+    prediction shows too short: a window ``W`` confirms a settling time up to ``W / 2``, so ``W`` is left
+    out while ``2 W <= predicted_s`` (the response would have to settle four times faster than
+    predicted for it to serve), and the sequence ends at the first window that confirms ``predicted_s``.
+    ``predicted_s`` None: the first window only (nothing is known). The windows stay on the doubling
+    grid, so a probe started at the first of them measures what the full sequence would.
+    """
+    h = float(initial_horizon_s)
+    if predicted_s is None:
+        return [h]
+    while 2 * h <= predicted_s and h < max_horizon_s:
+        h = min(2 * h, max_horizon_s)
+    out = [h]
+    while predicted_s > h / 2 and h < max_horizon_s:
+        h = min(2 * h, max_horizon_s)
+        out.append(h)
+    return out
+
+
 def _measure_against_setpoint(probe, step, *, channel, band_fraction, initial_horizon_s, max_horizon_s, start,
                               time_unit, raise_hint) -> SettlingEvent:
     target = start + step
