@@ -39,3 +39,54 @@ def test_the_sandbox_context_gets_the_same_goals(plant):
 
     ctx = make_context({"description": describe_plant(plant), "dt_control_s": 0.05, "design_goals": GOALS})
     assert ctx.settling_window("y0")["max"] == 6.0
+
+
+# ---------------------------------------------------------------- initial design and probe windows from the closed loop
+def test_auto_pi_keeps_the_rules_where_they_serve(plant):
+    out = StrategyContext.from_plant(plant, dt_control_s=0.05).auto_pi([{"cv": "y0", "mv": "u0"}])
+    assert out["method"] == "rules" and "structured" not in out and "rules" not in out
+
+
+def test_the_linear_settling_prediction_matches_the_probe(plant):
+    ctx = StrategyContext.from_plant(plant, dt_control_s=0.05)
+    spec = _spec(ctx, kp=0.5, ki=1.0)
+    predicted = ctx.linear_settling_time(spec, "y0", step_n=0.1)
+    measured = ctx.settling_time(spec, "y0", step_n=0.1, initial_horizon_s=20.0, max_horizon_s=200.0, rule="setpoint")
+    assert predicted["settled_s"] == pytest.approx(measured["settled_s"], abs=0.051)  # within one interval
+    assert predicted["n_states"] == 1 and predicted["slowest_time_s"] > 0
+
+
+def test_probe_windows_skip_only_what_the_closed_loop_shows_too_short():
+    from autoctl.analysis.settling import probe_windows
+
+    assert probe_windows(50.0, 2000.0, None) == [50.0]
+    assert probe_windows(50.0, 2000.0, 20.0) == [50.0]  # confirmed by the first window
+    assert probe_windows(50.0, 2000.0, 130.0) == [100.0, 200.0, 400.0]  # 50 left out: 2 x 50 <= 130
+    assert probe_windows(50.0, 2000.0, 5000.0) == [2000.0]  # capped: the probe then reports it unsettled
+
+
+def _spec(ctx, kp, ki):
+    return {"loops": [{"cv": "y0", "mv": "u0", "sign": 1, "structure": "pi"}],
+            "parameters": [{"name": "Kp_y0", "loop": 0, "kind": "kp", "initial": kp, "lower": kp / 100, "upper": kp * 100},
+                           {"name": "Ki_y0", "loop": 0, "kind": "ki", "initial": ki, "lower": ki / 100, "upper": ki * 100}],
+            "feedforward": [], "anti_windup": {"kind": "clamping"}}
+
+
+def test_a_probe_too_slow_to_measure_is_refused_in_control_terms(plant):
+    from autoctl.errors import ScenarioError
+
+    ctx = StrategyContext.from_plant(plant, dt_control_s=0.05)
+    slow = _spec(ctx, kp=1e-3, ki=1e-5)  # a closed-loop time constant of ~1000 s on a 1 s lag
+    with pytest.raises(ScenarioError, match=r"settles y0 only after .*slowest closed-loop time constant .* state-steps "
+                                            r"of simulation .* more than the 10,000,000 .* faster initial gains .* "
+                                            r"longer control interval"):
+        ctx.settling_probe_plan(slow, {"y0": 0.1}, initial_horizon_s=2.0, max_horizon_s=5e6)
+
+
+def test_the_probe_from_the_planned_window_measures_what_the_doubling_would(plant):
+    ctx = StrategyContext.from_plant(plant, dt_control_s=0.05)
+    spec = _spec(ctx, kp=0.1, ki=0.1)  # settles in ~19 s: windows 2, 4 and 8 are too short to confirm it
+    plan = ctx.settling_probe_plan(spec, {"y0": 0.1}, initial_horizon_s=2.0, max_horizon_s=400.0)["y0"]
+    assert plan["windows_s"] == [16.0, 32.0, 64.0] and plan["initial_horizon_s"] == 16.0
+    kw = dict(step_n=0.1, max_horizon_s=400.0, rule="setpoint")
+    assert ctx.settling_time(spec, "y0", initial_horizon_s=16.0, **kw) == ctx.settling_time(spec, "y0", initial_horizon_s=2.0, **kw)

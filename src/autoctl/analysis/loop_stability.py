@@ -123,25 +123,20 @@ def sampled_loop(lin: LinearModel, feedback, dt: float, *, zoh: tuple[np.ndarray
     return SampledLoop(M, N, H, Bv, Cu, np.array(K.D, float))
 
 
-def setpoint_step_error(loop: SampledLoop, cv: int, n_steps: int, *, block: int = 4096) -> np.ndarray:
-    """The errors ``e[k]`` (every CV, ``k = 0 .. n_steps``) after a unit step in CV ``cv``'s set-point at
-    ``k = 0``, from the loop's steady state: ``e[k] = H Mᵏ ξ̃0``, ``ξ̃0 = -(I - M)⁻¹ N[:, cv]`` (the state's
-    distance from its new steady state; needs a stable ``M``): one matrix-vector product per interval,
-    kept ``block`` intervals at a time."""
+def setpoint_step_error(loop: SampledLoop, cv: int, n_steps: int, *, stride: int = 1) -> np.ndarray:
+    """The errors ``e[k]`` (every CV) at ``k = 0, stride, 2 stride, ... <= n_steps`` after a unit step in CV
+    ``cv``'s set-point at ``k = 0``, from the loop's steady state: ``e[k] = H Mᵏ ξ̃0``, ``ξ̃0 = -(I - M)⁻¹ N[:, cv]``
+    (the state's distance from its new steady state; needs a stable ``M``). One matrix-vector product
+    per sample (``M^stride`` once), so a long response can be read coarsely at a bounded cost."""
     n = loop.M.shape[0]
     xi = -np.linalg.solve(np.eye(n) - loop.M, loop.N[:, cv])
-    out = np.empty((n_steps + 1, loop.H.shape[0]))
-    k = 0
-    while k <= n_steps:
-        m = min(block, n_steps + 1 - k)
-        X = np.empty((n, m))
-        X[:, 0] = xi
-        for j in range(1, m):
-            X[:, j] = loop.M @ X[:, j - 1]
-        out[k:k + m] = (loop.H @ X).T
-        xi = loop.M @ X[:, -1]
-        k += m
-    return out
+    step = np.linalg.matrix_power(loop.M, int(stride)) if stride > 1 else loop.M
+    count = n_steps // int(stride) + 1
+    X = np.empty((n, count))
+    X[:, 0] = xi
+    for j in range(1, count):
+        X[:, j] = step @ X[:, j - 1]
+    return (loop.H @ X).T
 
 
 def closed_loop_matrix(lin: LinearModel, loops, kp, ki, dt: float, *, cv_index, mv_index) -> np.ndarray:

@@ -46,6 +46,9 @@ __all__ = ["StrategyContext", "make_context"]
 #: The linear set-point response (:meth:`StrategyContext.linear_settling_time`) is read over this many
 #: slowest closed-loop time constants: a mode of unit weight has decayed to 0.7 % there, inside the 2 % band.
 LINEAR_SETTLING_HORIZON = 5.0
+#: At most this many samples of that response (beyond it, every ``stride``-th interval: the settling
+#: time is then known to a few stride intervals, enough to choose the probe's doubling windows).
+LINEAR_SETTLING_SAMPLES = 20_000
 
 
 class StrategyContext:
@@ -443,9 +446,10 @@ class StrategyContext:
         horizon = LINEAR_SETTLING_HORIZON * slowest
         horizon = min(horizon, max_horizon_s) if max_horizon_s else horizon
         n = max(int(np.ceil(horizon / self._dt)), 1)
+        stride = max(1, -(-n // LINEAR_SETTLING_SAMPLES))  # a long response is read coarsely: bounded cost
         i = self.cv_names.index(cv)
-        e = setpoint_step_error(loop, i, n)
-        t = np.arange(n + 1) * self._dt
+        e = setpoint_step_error(loop, i, n, stride=stride)
+        t = np.arange(e.shape[0]) * stride * self._dt
         ev = setpoint_settling_time(t, step_n * (1.0 - e[:, i]), step_n, step_n, band_fraction=band_fraction)
         out.update(settled_s=ev.settled_s, slowest_time_s=float(slowest), horizon_s=float(n * self._dt))
         return out
@@ -484,7 +488,8 @@ class StrategyContext:
                 f"interval needs windows of {', '.join(f'{w:.4g}' for w in out[cv]['windows_s'])} {unit} for {cv} alone, "
                 f"about {int(total):,} state-steps of simulation ({p['n_states']} states), more than the "
                 f"{MAX_STATE_STEPS_PER_WINDOW:,} a design's settling probes may use. The initial gains are too slow "
-                "for this plant (loop interaction leaves a slow closed-loop mode): give faster initial gains (a "
+                "for this plant (a slow closed-loop mode; with several loops, often their interaction): give faster "
+                "initial gains (a "
                 f"controller spec of your own), a longer control interval ({override_hint('dt_control')}), or a "
                 f"shorter settling window ({override_hint('settling_max_horizon')}).")
         return plain(out)
