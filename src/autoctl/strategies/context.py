@@ -212,9 +212,10 @@ class StrategyContext:
         """
         from ..analysis.loop_stability import loop_census
         from ..analysis.robustness import PILoop, analyze_robustness
-        from ..analysis.structured_design import rules_underserve, structured_design
+        from ..analysis.structured_design import UNDERSERVED_SLOW_FACTOR, rules_underserve, structured_design
 
-        if not rules_underserve(rules["closed_loop"]["eigenvalues_s"], rules["loops"]):
+        eigenvalues = (rules.get("closed_loop") or {}).get("eigenvalues_s")  # the PID placement reports a verdict only
+        if eigenvalues is None or not rules_underserve(eigenvalues, rules["loops"]):
             return rules
         cvs, mvs = self.cv_names, self.mv_names
         census = loop_census(dyn.linear, [(p["cv"], p["mv"]) for p in pairs], cv_names=cvs, mv_names=mvs,
@@ -233,36 +234,31 @@ class StrategyContext:
             check = analyze_robustness(dyn.linear, loops, sample_time_s=self._dt, mimo=False, census=census)
         adopted = check is not None and check.meets_requirements
         summary["adopted"] = adopted
-        summary["why"] = ("the rules' closed loop has a mode more than "
-                          "10x slower than their slowest integral time (loop interaction)"
+        summary["why"] = (f"the rules' closed loop has a mode more than {UNDERSERVED_SLOW_FACTOR:g}x slower than their "
+                          "slowest integral time (loop interaction)"
                           + ("" if adopted else "; kept the rules: " + (
                               "the search found no better design within the constraints" if check is None
                               else check.verdict)))
         if not adopted:
             return rules | {"structured": summary}
-        stab = self._spec_free_stability(dyn.linear, design.loops, census)
-        loops = [lp | {"ms": float(m.sensitivity_peak), "pm_deg": float(m.phase_margin_deg),
-                       "gm": float(m.gain_margin)} for lp, m in zip(design.loops, check.loops)]
+        if any("kd" in lp for lp in design.loops):  # PID filters: the robustness check's (judged) eigenvalues
+            from ..analysis.loop_stability import LoopStability
+
+            stab = LoopStability(np.asarray(check.eigenvalues, complex), float(self._dt), census.fixed)
+        else:
+            from ..analysis.loop_stability import loop_stability
+
+            stab = loop_stability(dyn.linear, [(lp["cv"], lp["mv"], lp["sign"]) for lp in design.loops],
+                                  [lp["kp"] for lp in design.loops], [lp["ki"] for lp in design.loops], self._dt,
+                                  cv_names=cvs, mv_names=mvs, census=census)
+        def finite(v):  # no crossover: inf, which JSON has no word for
+            return float(v) if np.isfinite(v) else None
+
+        loops = [lp | {"ms": float(m.sensitivity_peak), "pm_deg": finite(m.phase_margin_deg), "gm": finite(m.gain_margin)}
+                 for lp, m in zip(design.loops, check.loops)]
         return rules | {"method": "structured", "loops": loops, "closed_loop": stab.as_dict(), "structured": summary,
                         "rules": {"method": rules["method"], "closed_loop_slowest_time": _slowest(rules["closed_loop"]),
                                   "loops": rules["loops"]}}
-
-    def _spec_free_stability(self, linear, loops, census):
-        """:func:`~autoctl.analysis.loop_stability.loop_stability` of PI loops given as dicts."""
-        from ..analysis.loop_stability import loop_stability
-
-        if any("kd" in lp for lp in loops):  # PID filters: the robustness check's eigenvalues decide
-            from ..analysis.loop_stability import LoopStability
-            from ..analysis.robustness import PILoop, analyze_robustness
-
-            pl = [PILoop(cv_index=self.cv_names.index(lp["cv"]), mv_index=self.mv_names.index(lp["mv"]),
-                         sign=int(lp["sign"]), kp=lp["kp"], ki=lp["ki"], kd=lp.get("kd", 0.0),
-                         derivative_filter_s=lp.get("derivative_filter_s")) for lp in loops]
-            res = analyze_robustness(linear, pl, sample_time_s=self._dt, mimo=False, census=census)
-            return LoopStability(np.asarray(res.eigenvalues, complex), float(self._dt), census.fixed)
-        return loop_stability(linear, [(lp["cv"], lp["mv"], lp["sign"]) for lp in loops], [lp["kp"] for lp in loops],
-                              [lp["ki"] for lp in loops], self._dt, cv_names=self.cv_names, mv_names=self.mv_names,
-                              census=census)
 
     def _auto_pid(self, linear, pairs, refusal: DesignError) -> dict:
         """PID by the placement rule on the channels with two unstable poles, PI by the rules on the rest

@@ -27,6 +27,11 @@ SCENARIO = TaskSpec(
 #: or the goals' segment factor x a settling goal).
 SEGMENTS_PER_CHANNEL = 4
 SEGMENT_HORIZONS = 2.5
+#: Bounded work per evaluation: the scenario holds at most this many state-steps (control intervals x
+#: plant states), as much as SEGMENTS_PER_CHANNEL of the plan's bounded settling windows
+#: (:data:`autoctl.analysis.timescales.MAX_STATE_STEPS_PER_WINDOW`). Past it, every one of the tuner's
+#: evaluations would run for minutes: segments that long come from a slow initial controller.
+MAX_STATE_STEPS_PER_EVALUATION = SEGMENTS_PER_CHANNEL * 10_000_000
 
 
 def max_scenario_duration_s(plant, options: DesignOptions) -> float:
@@ -47,6 +52,16 @@ def check_scenario(scenario: Scenario, plant, *, dt_control_s: float = 0.25, max
             "semantics", f"duration_s is {scenario.duration_s:g} s, more than the {max_duration_s:g} s this design "
             f"simulates at most ({SEGMENTS_PER_CHANNEL} segments per channel, each at most {SEGMENT_HORIZONS:g} x "
             "settling_max_horizon_s); shorten the segments, or raise settling_max_horizon_s.")
+    work = scenario.duration_s / dt_control_s * max(plant.n_states, 1)
+    if work > MAX_STATE_STEPS_PER_EVALUATION:
+        unit = getattr(plant, "time_unit", "s")
+        raise ArtifactRejected(
+            "semantics", f"duration_s is {scenario.duration_s:g} {unit}: {scenario.duration_s / dt_control_s:,.0f} control "
+            f"intervals of the {plant.n_states}-state plant per evaluation ({work:,.0f} state-steps, more than the "
+            f"{MAX_STATE_STEPS_PER_EVALUATION:,} an evaluation may simulate). The segments"
+            + (f" (T_block {scenario.t_block_s:g} {unit})" if scenario.t_block_s else "")
+            + " follow the initial controller's slowest settling time: faster initial gains shorten them, a longer "
+            "control interval (design(dt_control_s=...), --dt) makes fewer steps of each.")
     try:
         scenario.check_against(plant, dt_control_s)
     except AutoctlError as exc:
