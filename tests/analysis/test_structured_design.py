@@ -139,3 +139,16 @@ def test_the_search_budget_is_bounded_per_gain(lv_rules):
                             max_evaluations=30)
     assert out.evaluations <= 30 and out.max_evaluations == 30
     assert min(MAX_EVALUATIONS, MAX_EVALUATIONS_PER_GAIN * 4) == 240  # the default for two PI loops
+
+
+def test_the_columns_rules_design_is_replaced_and_kept_as_the_explanation(lv_rules):
+    from autoctl.analysis.structured_design import improve_rules_design
+
+    plant, lin, cvs, mvs, rules = lv_rules
+    room = [min(m.nominal_n - m.bounds_n[0], m.bounds_n[1] - m.nominal_n) for m in plant.mvs]
+    out = improve_rules_design(lin, [{"cv": "xD", "mv": "L"}, {"cv": "xB", "mv": "V"}], rules, dt=DT, cv_names=cvs,
+                               mv_names=mvs, slow_time=194.0, mv_room=room)
+    assert out["method"] == "structured" and out["structured"]["adopted"]
+    assert out["rules"]["loops"] == rules["loops"] and out["rules"]["closed_loop_slowest_time"] > 2000.0
+    assert out["closed_loop"]["stable"] and all(lp["ms"] <= 2.0 and lp["pm_deg"] >= 30.0 for lp in out["loops"])
+    assert [lp["model"] for lp in out["loops"]] == [lp["model"] for lp in rules["loops"]]  # the fits stay

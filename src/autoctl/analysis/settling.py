@@ -157,6 +157,78 @@ def probe_windows(initial_horizon_s: float, max_horizon_s: float, predicted_s: f
     return out
 
 
+#: The linear set-point response (:func:`linear_setpoint_settling`) is read over this many slowest
+#: closed-loop time constants: a mode of unit weight has decayed to 0.7 % there, inside the 2 % band.
+LINEAR_SETTLING_HORIZON = 5.0
+#: At most this many samples of that response (beyond it, every ``stride``-th interval: the settling
+#: time is then known to a few stride intervals, enough to choose the probe's doubling windows).
+LINEAR_SETTLING_SAMPLES = 20_000
+
+
+def linear_setpoint_settling(loop, n_states: int, cv_index: int, step_n: float, *, dt: float,
+                             band_fraction: float = 0.02, max_horizon_s: float | None = None) -> dict:
+    """The set-point rule (:func:`setpoint_settling_time`) on the *linear* sampled loop ``loop``
+    (:class:`~.loop_stability.SampledLoop`) after a ``step_n`` step of CV ``cv_index``'s set-point.
+
+    ``{"settled_s", "slowest_time_s", "horizon_s", "n_states"}`` (model time unit; ``n_states`` the plant's,
+    passed through for work estimates); ``settled_s`` None when the loop is not stable or has not settled
+    within ``LINEAR_SETTLING_HORIZON`` slowest closed-loop time constants (at most ``max_horizon_s``).
+    """
+    from .loop_stability import setpoint_step_error
+
+    rho = float(np.max(np.abs(np.linalg.eigvals(loop.M)), initial=0.0))
+    out = {"settled_s": None, "slowest_time_s": None, "horizon_s": None, "n_states": int(n_states)}
+    if not rho < 1.0:
+        return out
+    slowest = -dt / np.log(rho) if rho > 0 else dt
+    horizon = LINEAR_SETTLING_HORIZON * slowest
+    horizon = min(horizon, max_horizon_s) if max_horizon_s else horizon
+    n = max(int(np.ceil(horizon / dt)), 1)
+    stride = max(1, -(-n // LINEAR_SETTLING_SAMPLES))  # a long response is read coarsely: bounded cost
+    e = setpoint_step_error(loop, cv_index, n, stride=stride)
+    t = np.arange(e.shape[0]) * stride * dt
+    ev = setpoint_settling_time(t, step_n * (1.0 - e[:, cv_index]), step_n, step_n, band_fraction=band_fraction)
+    out.update(settled_s=ev.settled_s, slowest_time_s=float(slowest), horizon_s=float(n * dt))
+    return out
+
+
+def settling_probe_plan(loop, n_states: int, steps: dict, *, dt: float, band_fraction: float = 0.02,
+                        initial_horizon_s: float = 50.0, max_horizon_s: float = 2000.0, time_unit: str = "s") -> dict:
+    """Per CV (``steps``: ``{cv index: (name, set-point step)}``), the windows the settling probe needs:
+    ``{name: {"predicted": linear_setpoint_settling(...), "windows_s": probe_windows(...), "initial_horizon_s"}}``.
+
+    Raises:
+        ScenarioError: the windows of all CVs together would simulate more than
+            :data:`~.timescales.MAX_STATE_STEPS_PER_WINDOW` state-steps; the message names the settling
+            time, the slowest closed-loop mode, the windows and the work, and what to change.
+    """
+    from .timescales import MAX_STATE_STEPS_PER_WINDOW, override_hint
+
+    out = {}
+    for i, (cv, step) in steps.items():
+        predicted = linear_setpoint_settling(loop, n_states, i, step, dt=dt, band_fraction=band_fraction,
+                                             max_horizon_s=max_horizon_s)
+        windows = probe_windows(initial_horizon_s, max_horizon_s, predicted["settled_s"])
+        out[cv] = {"predicted": predicted, "windows_s": windows, "initial_horizon_s": windows[0]}
+    work = {cv: sum(p["windows_s"]) / dt * n_states for cv, p in out.items()}
+    total = sum(work.values())
+    if total <= MAX_STATE_STEPS_PER_WINDOW:
+        return out
+    cv = max(work, key=work.get)
+    p = out[cv]["predicted"]
+    settles = (f"does not settle {cv} within {p['horizon_s']:.4g} {time_unit}" if p["settled_s"] is None
+               else f"settles {cv} only after {p['settled_s']:.4g} {time_unit}")
+    slowest = "" if p["slowest_time_s"] is None else f" (slowest closed-loop time constant {p['slowest_time_s']:.4g} {time_unit})"
+    raise ScenarioError(
+        f"the initial controller's linearized closed loop {settles}{slowest}; measuring every CV's settling at the "
+        f"{dt:g} {time_unit} control interval needs windows of {', '.join(f'{w:.4g}' for w in out[cv]['windows_s'])} "
+        f"{time_unit} for {cv} alone, about {int(total):,} state-steps of simulation ({n_states} states), more than the "
+        f"{MAX_STATE_STEPS_PER_WINDOW:,} a design's settling probes may use. The initial gains are too slow for this "
+        "plant (a slow closed-loop mode; with several loops, often their interaction): give faster initial gains (a "
+        f"controller spec of your own), a longer control interval ({override_hint('dt_control')}), or a shorter "
+        f"settling window ({override_hint('settling_max_horizon')}).")
+
+
 def _measure_against_setpoint(probe, step, *, channel, band_fraction, initial_horizon_s, max_horizon_s, start,
                               time_unit, raise_hint) -> SettlingEvent:
     target = start + step

@@ -31,17 +31,23 @@ MV's normalized distance to its nearer bound, ``step_n`` the scenario's step. Wi
 linear cost buys speed with MV moves the plant clips (the column's optimum asks for a reflux kick
 three times the reflux's room), which no linear figure then describes.
 
-Search: Nelder-Mead (SciPy) on the logarithms of the gain magnitudes, from the rules' gains (the
-explanation the report keeps), with the constraints as an exact penalty: a point that breaks one
-ranks behind every point that does not, graded by how far it is out, so an unstable or fragile start
-is walked back in. Deterministic (no random numbers, a fixed initial simplex) and bounded: at most
-:data:`MAX_EVALUATIONS_PER_GAIN` evaluations per free gain (at most :data:`MAX_EVALUATIONS`); one
+Search: Nelder-Mead (SciPy, with bounds) from the rules' gains (the explanation the report keeps), on
+each loop's ``log Kp`` and its other gains' logarithms relative to ``Kp`` (``log Ki/Kp = -log Ti``,
+``log Kd/Kp = log Td``: one coordinate scales a loop, the others shape it; on the raw logarithms the
+search slid into integral-only loops, a far worse local minimum on the column), each within
+:data:`GAIN_RANGE` of its start, restarted from the best point with a fresh simplex while that still
+helps (:data:`MAX_RESTARTS`). The constraints are an exact penalty: a point that breaks one ranks
+behind every point that does not, graded by how far it is out, so an unstable or fragile start is
+walked back in. Deterministic (no random numbers, fixed simplices) and bounded: at most
+:data:`MAX_EVALUATIONS_PER_GAIN` evaluations per free gain, at most :data:`MAX_EVALUATIONS` in all; one
 evaluation is an eigen-decomposition and a Lyapunov solve of the ``n_x + n_loops + n_mv`` closed-loop
-state (about 2 ms for the 43-state column with four loops).
+state (5-10 ms for the 43-state column with four loops on the loaded 2-core machine: 480 evaluations,
+3-5 s; 240 and about 1.5 s for the 41-state LV column).
 
 The result is the *candidate*; :func:`autoctl.strategies.context.StrategyContext.auto_pi` adopts it
 only where the rules' design has not served (:func:`rules_underserve`) and the candidate is better,
-checked by the existing tests (:func:`.loop_stability.loop_stability`, the loop-at-a-time Ms).
+checked by the existing tests (:func:`.loop_stability.loop_stability`, and the loop-at-a-time margins
+of :func:`.robustness.analyze_robustness` against :class:`.robustness.MarginRequirements`).
 """
 
 from __future__ import annotations
@@ -347,3 +353,58 @@ def rules_underserve(closed_loop_eigenvalues_s, loops) -> bool:
     if not integral_times:
         return False
     return -1.0 / re > UNDERSERVED_SLOW_FACTOR * max(integral_times)
+
+
+def improve_rules_design(linear: LinearModel, pairs, rules: dict, *, dt: float, cv_names, mv_names, state_names=None,
+                         disturbance_names=None, slow_time: float | None = None, mv_room=None,
+                         step_n: float = 0.1) -> dict:
+    """The rules' design (``rules``: :func:`.pi_rules.auto_pi_gains` or :func:`.pid_rules.mixed_pid_gains`),
+    or, where it has not served (:func:`rules_underserve`), the structured design started from it when that
+    is better: stable on the sampled loop with every loop closed (:func:`.loop_stability.loop_stability`),
+    every loop within :class:`.robustness.MarginRequirements` (:func:`.robustness.analyze_robustness`), and
+    a lower linear set-point cost. Then ``"method": "structured"``, each loop's ``ms``, ``pm_deg``, ``gm``,
+    the rules' loops under ``"rules"`` (the explanation) and the search under ``"structured"``; a
+    candidate not adopted is recorded under ``"structured"`` with the reason, the rules' gains kept.
+    """
+    from .loop_stability import LoopStability, loop_census, loop_stability
+    from .robustness import PILoop, analyze_robustness
+
+    eigenvalues = (rules.get("closed_loop") or {}).get("eigenvalues_s")  # the PID placement reports a verdict only
+    if eigenvalues is None or not rules_underserve(eigenvalues, rules["loops"]):
+        return rules
+    cvs, mvs = list(cv_names), list(mv_names)
+    census = loop_census(linear, [(p["cv"], p["mv"]) for p in pairs], cv_names=cvs, mv_names=mvs,
+                         state_names=state_names, disturbance_names=disturbance_names)
+    design = structured_design(linear, rules["loops"], dt=dt, cv_names=cvs, mv_names=mvs, slow_time=slow_time,
+                               census=census if census.judged_apart else None, mv_room=mv_room, step_n=step_n)
+    summary = design.as_dict()
+    check = None
+    if design.feasible and design.cost < design.cost_start:
+        loops = [PILoop(cv_index=cvs.index(lp["cv"]), mv_index=mvs.index(lp["mv"]), sign=int(lp["sign"]), kp=lp["kp"],
+                        ki=lp["ki"], kd=lp.get("kd", 0.0), name=f"{lp['cv']}<-{lp['mv']}",
+                        derivative_filter_s=lp.get("derivative_filter_s")) for lp in design.loops]
+        check = analyze_robustness(linear, loops, sample_time_s=dt, mimo=False, census=census)
+    adopted = check is not None and check.meets_requirements
+    summary["adopted"] = adopted
+    summary["why"] = (f"the rules' closed loop has a mode more than {UNDERSERVED_SLOW_FACTOR:g}x slower than their "
+                      "slowest integral time (loop interaction)" + ("" if adopted else "; kept the rules: " + (
+                          "the search found no better design within the constraints" if check is None
+                          else check.verdict)))
+    if not adopted:
+        return rules | {"structured": summary}
+    if any("kd" in lp for lp in design.loops):  # PID filters: the robustness check's (judged) eigenvalues
+        stab = LoopStability(np.asarray(check.eigenvalues, complex), float(dt), census.fixed)
+    else:
+        stab = loop_stability(linear, [(lp["cv"], lp["mv"], lp["sign"]) for lp in design.loops],
+                              [lp["kp"] for lp in design.loops], [lp["ki"] for lp in design.loops], dt,
+                              cv_names=cvs, mv_names=mvs, census=census)
+
+    def finite(v):  # no crossover: inf, which JSON has no word for
+        return float(v) if math.isfinite(v) else None
+
+    loops = [lp | {"ms": float(m.sensitivity_peak), "pm_deg": finite(m.phase_margin_deg), "gm": finite(m.gain_margin)}
+             for lp, m in zip(design.loops, check.loops)]
+    slowest_rate = float(np.asarray(eigenvalues, float).reshape(-1, 2)[:, 0].max())
+    return rules | {"method": "structured", "loops": loops, "closed_loop": stab.as_dict(), "structured": summary,
+                    "rules": {"method": rules["method"], "loops": rules["loops"],
+                              "closed_loop_slowest_time": -1.0 / slowest_rate if slowest_rate < 0 else None}}

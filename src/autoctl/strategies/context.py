@@ -43,13 +43,6 @@ from ..simulation.scenario import step_test_scenario
 
 __all__ = ["StrategyContext", "make_context"]
 
-#: The linear set-point response (:meth:`StrategyContext.linear_settling_time`) is read over this many
-#: slowest closed-loop time constants: a mode of unit weight has decayed to 0.7 % there, inside the 2 % band.
-LINEAR_SETTLING_HORIZON = 5.0
-#: At most this many samples of that response (beyond it, every ``stride``-th interval: the settling
-#: time is then known to a few stride intervals, enough to choose the probe's doubling windows).
-LINEAR_SETTLING_SAMPLES = 20_000
-
 
 class StrategyContext:
     """What a strategy sees of the plant, and the tools it may call (see the module docstring)."""
@@ -204,61 +197,15 @@ class StrategyContext:
         return jsonable(self._structured(dyn, pairs, out, step_n))
 
     def _structured(self, dyn, pairs, rules: dict, step_n: float) -> dict:
-        """The rules' design, or where it has not served (:func:`~autoctl.analysis.structured_design.rules_underserve`)
-        the structured design on the whole linearization started from it, when that is better: stable on
-        the sampled loop with every loop closed (:func:`~autoctl.analysis.loop_stability.loop_stability`'s
-        census), every loop within the margins of :class:`~autoctl.analysis.robustness.MarginRequirements`,
-        and a lower linear set-point cost. The rules' loops stay in the result (``"rules"``) as the explanation.
-        """
-        from ..analysis.loop_stability import loop_census
-        from ..analysis.robustness import PILoop, analyze_robustness
-        from ..analysis.structured_design import UNDERSERVED_SLOW_FACTOR, rules_underserve, structured_design
+        """:func:`autoctl.analysis.structured_design.improve_rules_design` for this plant."""
+        from ..analysis.structured_design import improve_rules_design
 
-        eigenvalues = (rules.get("closed_loop") or {}).get("eigenvalues_s")  # the PID placement reports a verdict only
-        if eigenvalues is None or not rules_underserve(eigenvalues, rules["loops"]):
-            return rules
-        cvs, mvs = self.cv_names, self.mv_names
-        census = loop_census(dyn.linear, [(p["cv"], p["mv"]) for p in pairs], cv_names=cvs, mv_names=mvs,
-                             state_names=[x.name for x in self._plant.states], disturbance_names=self.disturbance_names)
         steps = (getattr(self._plant, "control", None) or {}).get("setpoint_steps") or {}
-        step = max([float(step_n)] + [abs(float(v)) for v in steps.values()])
-        design = structured_design(dyn.linear, rules["loops"], dt=self._dt, cv_names=cvs, mv_names=mvs,
-                                   slow_time=dyn.slow_time, census=census if census.judged_apart else None,
-                                   mv_room=self.mv_room(), step_n=step)
-        summary = design.as_dict()
-        check = None
-        if design.feasible and design.cost < design.cost_start:
-            loops = [PILoop(cv_index=cvs.index(lp["cv"]), mv_index=mvs.index(lp["mv"]), sign=int(lp["sign"]),
-                            kp=lp["kp"], ki=lp["ki"], kd=lp.get("kd", 0.0), name=f"{lp['cv']}<-{lp['mv']}",
-                            derivative_filter_s=lp.get("derivative_filter_s")) for lp in design.loops]
-            check = analyze_robustness(dyn.linear, loops, sample_time_s=self._dt, mimo=False, census=census)
-        adopted = check is not None and check.meets_requirements
-        summary["adopted"] = adopted
-        summary["why"] = (f"the rules' closed loop has a mode more than {UNDERSERVED_SLOW_FACTOR:g}x slower than their "
-                          "slowest integral time (loop interaction)"
-                          + ("" if adopted else "; kept the rules: " + (
-                              "the search found no better design within the constraints" if check is None
-                              else check.verdict)))
-        if not adopted:
-            return rules | {"structured": summary}
-        if any("kd" in lp for lp in design.loops):  # PID filters: the robustness check's (judged) eigenvalues
-            from ..analysis.loop_stability import LoopStability
-
-            stab = LoopStability(np.asarray(check.eigenvalues, complex), float(self._dt), census.fixed)
-        else:
-            from ..analysis.loop_stability import loop_stability
-
-            stab = loop_stability(dyn.linear, [(lp["cv"], lp["mv"], lp["sign"]) for lp in design.loops],
-                                  [lp["kp"] for lp in design.loops], [lp["ki"] for lp in design.loops], self._dt,
-                                  cv_names=cvs, mv_names=mvs, census=census)
-        def finite(v):  # no crossover: inf, which JSON has no word for
-            return float(v) if np.isfinite(v) else None
-
-        loops = [lp | {"ms": float(m.sensitivity_peak), "pm_deg": finite(m.phase_margin_deg), "gm": finite(m.gain_margin)}
-                 for lp, m in zip(design.loops, check.loops)]
-        return rules | {"method": "structured", "loops": loops, "closed_loop": stab.as_dict(), "structured": summary,
-                        "rules": {"method": rules["method"], "closed_loop_slowest_time": _slowest(rules["closed_loop"]),
-                                  "loops": rules["loops"]}}
+        return improve_rules_design(dyn.linear, pairs, rules, dt=self._dt, cv_names=self.cv_names,
+                                    mv_names=self.mv_names, state_names=[x.name for x in self._plant.states],
+                                    disturbance_names=self.disturbance_names, slow_time=dyn.slow_time,
+                                    mv_room=self.mv_room(),
+                                    step_n=max([float(step_n)] + [abs(float(v)) for v in steps.values()]))
 
     def _auto_pid(self, linear, pairs, refusal: DesignError) -> dict:
         """PID by the placement rule on the channels with two unstable poles, PI by the rules on the rest
@@ -405,13 +352,17 @@ class StrategyContext:
         """Settling of ``cv`` after a ``step_n`` set-point step on the *linearized* sampled loop under ``spec``
         (every loop closed, as the engine runs it): what the settling probe should expect, at no simulation cost.
 
-        The response is read over ``LINEAR_SETTLING_HORIZON`` slowest judged closed-loop time constants
-        (at most ``max_horizon_s``) and judged by the set-point rule (:func:`autoctl.analysis.settling.setpoint_settling_time`).
+        The response is read over ``settling.LINEAR_SETTLING_HORIZON`` slowest judged closed-loop time constants
+        (at most ``max_horizon_s``) and judged by the set-point rule (:func:`autoctl.analysis.settling.linear_setpoint_settling`).
         Returns ``{"settled_s", "slowest_time_s", "horizon_s", "n_states"}``; ``settled_s`` is None when the
         linear loop is unstable or has not settled within the horizon. The set-point enters as the
         error (the laws' error feedback): exact for PI, without the set-point weights for a PID.
         """
-        return plain(self._linear_settling(self._spec_loop(spec), cv, step_n, band_fraction, max_horizon_s))
+        from ..analysis.settling import linear_setpoint_settling
+
+        loop, n_states = self._spec_loop(spec)
+        return plain(linear_setpoint_settling(loop, n_states, self.cv_names.index(cv), step_n, dt=self._dt,
+                                              band_fraction=band_fraction, max_horizon_s=max_horizon_s))
 
     def _spec_loop(self, spec):
         """The sampled linear loop of ``spec`` (:func:`~autoctl.analysis.loop_stability.sampled_loop`) on what
@@ -429,66 +380,22 @@ class StrategyContext:
                                    part.C.shape[0], part.B.shape[1], self._dt)
         return sampled_loop(part, K, self._dt), int(lin.A.shape[0])
 
-    def _linear_settling(self, spec_loop, cv: str, step_n: float, band_fraction: float, max_horizon_s) -> dict:
-        from ..analysis.loop_stability import setpoint_step_error
-        from ..analysis.settling import setpoint_settling_time
-
-        loop, n_states = spec_loop
-        rho = float(np.max(np.abs(np.linalg.eigvals(loop.M)), initial=0.0))
-        out = {"settled_s": None, "slowest_time_s": None, "horizon_s": None, "n_states": n_states}
-        if not rho < 1.0:
-            return out
-        slowest = -self._dt / np.log(rho) if rho > 0 else self._dt
-        horizon = LINEAR_SETTLING_HORIZON * slowest
-        horizon = min(horizon, max_horizon_s) if max_horizon_s else horizon
-        n = max(int(np.ceil(horizon / self._dt)), 1)
-        stride = max(1, -(-n // LINEAR_SETTLING_SAMPLES))  # a long response is read coarsely: bounded cost
-        i = self.cv_names.index(cv)
-        e = setpoint_step_error(loop, i, n, stride=stride)
-        t = np.arange(e.shape[0]) * stride * self._dt
-        ev = setpoint_settling_time(t, step_n * (1.0 - e[:, i]), step_n, step_n, band_fraction=band_fraction)
-        out.update(settled_s=ev.settled_s, slowest_time_s=float(slowest), horizon_s=float(n * self._dt))
-        return out
-
     def settling_probe_plan(self, spec, steps_n: dict, band_fraction: float = 0.02, initial_horizon_s: float = 50.0,
                             max_horizon_s: float = 2000.0) -> dict:
         """Per CV (``steps_n``: ``{cv: set-point step}``), the settling probe's windows from the initial closed
-        loop: ``{cv: {"predicted": linear_settling_time(...), "windows_s": [...], "initial_horizon_s"}}``
-        (:func:`autoctl.analysis.settling.probe_windows`: the probe's doubling windows, less those the
-        linearized loop shows too short; pass ``initial_horizon_s`` on to :meth:`settling_time`).
-
-        Raises ScenarioError, in control terms, when the windows of all CVs together would simulate more than
-        ``MAX_STATE_STEPS_PER_WINDOW`` state-steps (:mod:`autoctl.analysis.timescales`): an initial
-        controller that slow cannot be measured in the time a sandboxed strategy has.
+        loop (:func:`autoctl.analysis.settling.settling_probe_plan`): ``{cv: {"predicted":
+        linear_settling_time(...), "windows_s": [...], "initial_horizon_s"}}``; pass ``initial_horizon_s`` on
+        to :meth:`settling_time`. Raises ScenarioError, in control terms, when the windows of all CVs
+        together would simulate more than ``MAX_STATE_STEPS_PER_WINDOW`` state-steps
+        (:mod:`autoctl.analysis.timescales`): an initial controller that slow cannot be measured.
         """
-        from ..analysis.settling import probe_windows
-        from ..analysis.timescales import MAX_STATE_STEPS_PER_WINDOW, override_hint
-        from ..errors import ScenarioError
+        from ..analysis.settling import settling_probe_plan
 
-        out = {}
-        spec_loop = self._spec_loop(spec)
-        for cv, step in steps_n.items():
-            predicted = self._linear_settling(spec_loop, cv, float(step), band_fraction, max_horizon_s)
-            windows = probe_windows(initial_horizon_s, max_horizon_s, predicted["settled_s"])
-            out[cv] = {"predicted": predicted, "windows_s": windows, "initial_horizon_s": windows[0]}
-        work = {cv: sum(p["windows_s"]) / self._dt * p["predicted"]["n_states"] for cv, p in out.items()}
-        total = sum(work.values())
-        if total > MAX_STATE_STEPS_PER_WINDOW:
-            cv = max(work, key=work.get)
-            p, unit = out[cv]["predicted"], self.time_unit
-            settles = ("does not settle within " + f"{p['horizon_s']:.4g} {unit}" if p["settled_s"] is None
-                       else f"settles {cv} only after {p['settled_s']:.4g} {unit}")
-            raise ScenarioError(
-                f"the initial controller's linearized closed loop {settles} (slowest closed-loop time constant "
-                f"{p['slowest_time_s']:.4g} {unit}); measuring every CV's settling at the {self._dt:g} {unit} control "
-                f"interval needs windows of {', '.join(f'{w:.4g}' for w in out[cv]['windows_s'])} {unit} for {cv} alone, "
-                f"about {int(total):,} state-steps of simulation ({p['n_states']} states), more than the "
-                f"{MAX_STATE_STEPS_PER_WINDOW:,} a design's settling probes may use. The initial gains are too slow "
-                "for this plant (a slow closed-loop mode; with several loops, often their interaction): give faster "
-                "initial gains (a "
-                f"controller spec of your own), a longer control interval ({override_hint('dt_control')}), or a "
-                f"shorter settling window ({override_hint('settling_max_horizon')}).")
-        return plain(out)
+        loop, n_states = self._spec_loop(spec)
+        return plain(settling_probe_plan(loop, n_states, {self.cv_names.index(cv): (cv, float(step)) for cv, step in
+                                                          steps_n.items()},
+                                         dt=self._dt, band_fraction=band_fraction, initial_horizon_s=initial_horizon_s,
+                                         max_horizon_s=max_horizon_s, time_unit=self.time_unit))
 
     def step_test_scenario(self, t_block_s: float, step_n: float = 0.1, settling_times_s: dict | None = None,
                            offsets_n: dict | None = None) -> dict:
@@ -518,13 +425,6 @@ class StrategyContext:
                 raise DesignError(f"{entry['notice']}. Set a step the plant can hold (MODEL_METADATA.control."
                                   f"setpoint_steps.{cv}), or move the nominal operating point away from the extremum.")
         return plain(out)
-
-
-def _slowest(closed_loop: dict) -> float | None:
-    """The slowest time constant ``-1 / max Re(s)`` of a ``LoopStability.as_dict()`` (None: not stable)."""
-    ev = np.asarray(closed_loop.get("eigenvalues_s") or [], float).reshape(-1, 2)
-    re = float(ev[:, 0].max()) if ev.size else -np.inf
-    return float(-1.0 / re) if re < 0 else None
 
 
 def make_context(plant: Mapping[str, Any] | None) -> Any:
