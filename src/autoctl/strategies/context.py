@@ -13,9 +13,12 @@ data (floats, lists, dicts) so that strategy code stays small and needs no NumPy
 * ``linear_gains()``: steady-state (or, for integrating plants, finite-horizon) gains of the linearization;
 * ``auto_pi(pairs)``: initial gains from the plant (SIMC / unstable rule, multi-loop detuning, PID
   for a channel with two unstable poles), with each loop's closed-loop time constant taken from its
-  settling goal where the design has one;
+  settling goal where the design has one, tuned on the whole linearization where loop interaction
+  leaves the rules' closed loop far slower than its loops were designed for;
 * ``design_goals`` and ``settling_window(cv)``: the design's goals (:mod:`autoctl.goals`), as data;
 * ``closed_loop_step_probe(spec, cv, step_n, horizon_s)`` and ``settling_time(spec, cv, ...)``;
+* ``linear_settling_time(spec, cv, ...)`` and ``settling_probe_plan(spec, steps_n, ...)``: the settling the
+  linearized closed loop predicts, and the settling probe's windows from it (work bounded);
 * ``step_test_scenario(t_block_s, ...)``: the paper's scenario as a dict.
 
 Inside the sandbox the context is built by :func:`make_context` from the plant description the
