@@ -225,7 +225,7 @@ class _Problem:
         x = np.asarray(x, float)
         log_kp = {i: v for (i, kind), v in zip(self.slots, x) if kind == "kp"}
         for (i, kind), v in zip(self.slots, x):
-            out[i][kind] = float(math.exp(v if kind == "kp" else v + log_kp[i]))
+            out[i][kind] = float(math.exp(min(v if kind == "kp" else v + log_kp[i], 700.0)))  # no overflow
         return out
 
     def closed(self, x):
