@@ -90,3 +90,16 @@ def test_the_probe_from_the_planned_window_measures_what_the_doubling_would(plan
     assert plan["windows_s"] == [16.0, 32.0, 64.0] and plan["initial_horizon_s"] == 16.0
     kw = dict(step_n=0.1, max_horizon_s=400.0, rule="setpoint")
     assert ctx.settling_time(spec, "y0", initial_horizon_s=16.0, **kw) == ctx.settling_time(spec, "y0", initial_horizon_s=2.0, **kw)
+
+
+def test_the_columns_initial_gains_come_from_the_whole_model_unless_goals_set_them():
+    from pathlib import Path
+
+    lv = load_plant(Path(__file__).resolve().parents[2] / "examples" / "plantwide" / "distillation_lv_model.py")
+    pairs = [{"cv": "xD", "mv": "L"}, {"cv": "xB", "mv": "V"}]
+    out = StrategyContext.from_plant(lv, dt_control_s=0.1).auto_pi(pairs)
+    assert out["method"] == "structured" and out["rules"]["method"] == "rules"
+    assert all(lp["kp"] * 0.1 <= room + 1e-9 for lp, room in zip(out["loops"], StrategyContext.from_plant(lv).mv_room()))
+    goals = {"cvs": {"xD": {"settling_time_max": 600.0}}}
+    with_goals = StrategyContext.from_plant(lv, dt_control_s=0.1, design_goals=goals).auto_pi(pairs)
+    assert with_goals["method"] == "rules" and "structured" not in with_goals

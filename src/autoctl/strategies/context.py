@@ -200,8 +200,13 @@ class StrategyContext:
         return jsonable(self._structured(dyn, pairs, out, step_n))
 
     def _structured(self, dyn, pairs, rules: dict, step_n: float) -> dict:
-        """:func:`autoctl.analysis.structured_design.improve_rules_design` for this plant."""
+        """:func:`autoctl.analysis.structured_design.improve_rules_design` for this plant; not where the design
+        has settling goals: they set the loops' closed-loop time constants, which the structured cost (the
+        fastest response within the margins) has no place for."""
         from ..analysis.structured_design import improve_rules_design
+
+        if self._settling_windows():
+            return rules
 
         steps = (getattr(self._plant, "control", None) or {}).get("setpoint_steps") or {}
         return improve_rules_design(dyn.linear, pairs, rules, dt=self._dt, cv_names=self.cv_names,
