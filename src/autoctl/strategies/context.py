@@ -11,13 +11,17 @@ data (floats, lists, dicts) so that strategy code stays small and needs no NumPy
 * ``static_feedforward(G_u, G_d, pairs)``: steady-state inversion rules ``u_ff = u_nom - G_u^-1 G_d (d - d_nom)``;
 * ``simc_pi(cv, mv, ...)``: SIMC PI gains fitted from the probe response of one pair;
 * ``linear_gains()``: steady-state (or, for integrating plants, finite-horizon) gains of the linearization;
-* ``auto_pi(pairs, decoupler=None)``: initial gains from the plant (SIMC / unstable rule, multi-loop
-  detuning, PID for a channel with two unstable poles), with each loop's closed-loop time constant
-  taken from its settling goal where the design has one; with a decoupler, on the decoupled plant;
+* ``auto_pi(pairs, decoupler=None, step_n=0.1)``: initial gains from the plant (SIMC / unstable rule,
+  multi-loop detuning, PID for a channel with two unstable poles), with each loop's closed-loop time
+  constant taken from its settling goal where the design has one; with a decoupler, on the decoupled
+  plant; tuned on the whole linearization where loop interaction leaves the rules' closed loop far
+  slower than its loops were designed for;
 * ``static_decoupler(pairs)``: whether the pairing needs a static decoupler and which
   (:mod:`autoctl.analysis.decoupling`);
 * ``design_goals`` and ``settling_window(cv)``: the design's goals (:mod:`autoctl.goals`), as data;
 * ``closed_loop_step_probe(spec, cv, step_n, horizon_s)`` and ``settling_time(spec, cv, ...)``;
+* ``linear_settling_time(spec, cv, ...)`` and ``settling_probe_plan(spec, steps_n, ...)``: the settling the
+  linearized closed loop predicts, and the settling probe's windows from it (work bounded);
 * ``step_test_scenario(t_block_s, ...)``: the paper's scenario as a dict.
 
 Inside the sandbox the context is built by :func:`make_context` from the plant description the
@@ -197,11 +201,16 @@ class StrategyContext:
         dec = decoupler if isinstance(decoupler, StaticDecoupler) else StaticDecoupler.model_validate(dict(decoupler))
         return linear.with_input_mixing(input_mixing(dec, [p["mv"] for p in pairs], self.mv_names))
 
-    def auto_pi(self, pairs, decoupler=None) -> dict:
+    def auto_pi(self, pairs, decoupler=None, step_n: float = 0.1) -> dict:
         """Initial PI gains from the plant for the pairing ``pairs`` (``[{"cv", "mv"}]``), detuned until the
         linearized loop with all loops closed is stable (see :mod:`autoctl.analysis.pi_rules`). With a
         ``decoupler`` (the spec's entry, e.g. ``static_decoupler(pairs)["spec"]``) the rules see the
         decoupled plant ``G D``, whose channels the loops then close.
+
+        Where the rules' design has not served (loop interaction: a closed-loop mode an order of magnitude
+        slower than the rules' integral times), the gains are tuned on the whole linearization
+        (:mod:`autoctl.analysis.structured_design`, ``step_n`` the scenario's set-point step, which bounds the
+        MV moves) and adopted when better: ``"method": "structured"``, the rules' design under ``"rules"``.
 
         Returns ``{"loops": [{"cv", "mv", "sign", "kp", "ki", "tau_c", "model"}], "detune_factor", "closed_loop"}``.
         Raises DesignError when no decentralized PI from the rules stabilizes the plant.
@@ -219,7 +228,25 @@ class StrategyContext:
                 raise
             # PI cannot; where some loops' channels need derivative action, PID on those can.
             out = self._auto_pid(linear, pairs, refusal)
-        return jsonable(out)
+        if decoupler:  # the rules designed the loops on the decoupled plant G D, whose channels they close
+            return jsonable(out)
+        return jsonable(self._structured(dyn, pairs, out, step_n))
+
+    def _structured(self, dyn, pairs, rules: dict, step_n: float) -> dict:
+        """:func:`autoctl.analysis.structured_design.improve_rules_design` for this plant; not where the design
+        has settling goals: they set the loops' closed-loop time constants, which the structured cost (the
+        fastest response within the margins) has no place for."""
+        from ..analysis.structured_design import improve_rules_design
+
+        if self._settling_windows():
+            return rules
+
+        steps = (getattr(self._plant, "control", None) or {}).get("setpoint_steps") or {}
+        return improve_rules_design(dyn.linear, pairs, rules, dt=self._dt, cv_names=self.cv_names,
+                                    mv_names=self.mv_names, state_names=[x.name for x in self._plant.states],
+                                    disturbance_names=self.disturbance_names, slow_time=dyn.slow_time,
+                                    mv_room=self.mv_room(),
+                                    step_n=max([float(step_n)] + [abs(float(v)) for v in steps.values()]))
 
     def _auto_pid(self, linear, pairs, refusal: DesignError) -> dict:
         """PID by the placement rule on the channels with two unstable poles, PI by the rules on the rest
@@ -360,6 +387,56 @@ class StrategyContext:
                                    raise_hint="design(max_horizon=...), --max-horizon or MODEL_METADATA.control.max_horizon")
         return {"departed_s": ev.departed_s, "settled_s": ev.settled_s, "band": ev.band,
                 "horizon_s": ev.horizon_s, "final_level_n": ev.final_level, "rule": rule}
+
+    def linear_settling_time(self, spec, cv: str, step_n: float = 0.1, band_fraction: float = 0.02,
+                             max_horizon_s: float | None = None) -> dict:
+        """Settling of ``cv`` after a ``step_n`` set-point step on the *linearized* sampled loop under ``spec``
+        (every loop closed, as the engine runs it): what the settling probe should expect, at no simulation cost.
+
+        The response is read over ``settling.LINEAR_SETTLING_HORIZON`` slowest judged closed-loop time constants
+        (at most ``max_horizon_s``) and judged by the set-point rule (:func:`autoctl.analysis.settling.linear_setpoint_settling`).
+        Returns ``{"settled_s", "slowest_time_s", "horizon_s", "n_states"}``; ``settled_s`` is None when the
+        linear loop is unstable or has not settled within the horizon. The set-point enters as the
+        error (the laws' error feedback): exact for PI, without the set-point weights for a PID.
+        """
+        from ..analysis.settling import linear_setpoint_settling
+
+        loop, n_states = self._spec_loop(spec)
+        return plain(linear_setpoint_settling(loop, n_states, self.cv_names.index(cv), step_n, dt=self._dt,
+                                              band_fraction=band_fraction, max_horizon_s=max_horizon_s))
+
+    def _spec_loop(self, spec):
+        """The sampled linear loop of ``spec`` (:func:`~autoctl.analysis.loop_stability.sampled_loop`) on what
+        the loops act on, and the plant's number of states."""
+        from ..analysis.loop_stability import loop_census, sampled_loop
+        from ..analysis.robustness import pi_loops_from_spec
+        from ..controller.laws import decentralized_feedback
+
+        s = spec if isinstance(spec, ControllerSpec) else ControllerSpec.model_validate(spec)
+        lin = self._linear_dynamics().linear
+        census = loop_census(lin, [(lp.cv, lp.mv) for lp in s.loops], cv_names=self.cv_names, mv_names=self.mv_names)
+        part = census.minimal if census.judged_apart else lin
+        loops = pi_loops_from_spec(s, self._plant)
+        K = decentralized_feedback([(lp.law, lp.gains, lp.cv_index, lp.mv_index) for lp in loops],
+                                   part.C.shape[0], part.B.shape[1], self._dt)
+        return sampled_loop(part, K, self._dt), int(lin.A.shape[0])
+
+    def settling_probe_plan(self, spec, steps_n: dict, band_fraction: float = 0.02, initial_horizon_s: float = 50.0,
+                            max_horizon_s: float = 2000.0) -> dict:
+        """Per CV (``steps_n``: ``{cv: set-point step}``), the settling probe's windows from the initial closed
+        loop (:func:`autoctl.analysis.settling.settling_probe_plan`): ``{cv: {"predicted":
+        linear_settling_time(...), "windows_s": [...], "initial_horizon_s"}}``; pass ``initial_horizon_s`` on
+        to :meth:`settling_time`. Raises ScenarioError, in control terms, when the windows of all CVs
+        together would simulate more than ``MAX_STATE_STEPS_PER_WINDOW`` state-steps
+        (:mod:`autoctl.analysis.timescales`): an initial controller that slow cannot be measured.
+        """
+        from ..analysis.settling import settling_probe_plan
+
+        loop, n_states = self._spec_loop(spec)
+        return plain(settling_probe_plan(loop, n_states, {self.cv_names.index(cv): (cv, float(step)) for cv, step in
+                                                          steps_n.items()},
+                                         dt=self._dt, band_fraction=band_fraction, initial_horizon_s=initial_horizon_s,
+                                         max_horizon_s=max_horizon_s, time_unit=self.time_unit))
 
     def step_test_scenario(self, t_block_s: float, step_n: float = 0.1, settling_times_s: dict | None = None,
                            offsets_n: dict | None = None) -> dict:
