@@ -3,7 +3,7 @@
 Given the linearization of the normalized plant at its nominal point (:class:`LinearModel`, from
 :func:`autoctl.analysis.linear.linearize`) and the PI gains of each loop, this module computes
 (python-control builds the systems, the interconnections and the discretization; crossovers come
-from the exact frequency response, see :func:`_loop_margins` for why):
+from the exact frequency response, see :func:`autoctl.analysis.crossovers.single_loop_margins` for why):
 
 * the closed-loop eigenvalues with every loop closed (plant states plus one integrator per loop);
 * loop-at-a-time gain and phase margins: loop ``i`` broken at its MV with all other loops closed;
@@ -40,9 +40,10 @@ Two domains:
     show that. Frequencies are in rad per model time unit either way.
 
 Public API (also used by design goals that need margins; everything returns typed results):
-    :class:`PILoop`, :class:`MarginRequirements`, :class:`LoopMargins`,
-    :class:`RobustnessResult`, :func:`analyze_robustness`, :func:`pi_loops_from_spec`,
-    :func:`loop_systems`, and :class:`MarginCheck` (screen tuning candidates of a spec).
+    :class:`MarginRequirements`, :class:`RobustnessResult`, :func:`analyze_robustness`,
+    :func:`loop_systems`, and :class:`MarginCheck` (screen tuning candidates of a spec); re-exported
+    from their homes: :class:`PILoop` and :func:`pi_loops_from_spec` (:mod:`.spec_loops`, a spec's
+    loops as analysis inputs) and :class:`LoopMargins` (:mod:`.crossovers`, one loop's crossovers).
 
 Example (a first-order-plus-integrator plant ``1 / (s (s + 1))`` under P control, whose phase
 margin is the textbook 51.8 deg at ``Kp = 1``):
@@ -67,10 +68,12 @@ from typing import Any, Literal
 
 import numpy as np
 
-from ..controller.laws import ControlLaw, PIDLaw, PILaw, decentralized_feedback
+from ..controller.laws import decentralized_feedback
 from ..errors import UserInputError
 from .fixed_modes import judged_eigenvalues, mode_census
+from .crossovers import LoopMargins, disk_to_gain_phase, frequency_response, single_loop_margins
 from .linear import LinearModel
+from .spec_loops import PILoop, pi_loops_from_spec, spec_input_mixing
 
 __all__ = [
     "LoopMargins", "MarginCheck", "MarginRequirements", "PILoop", "RobustnessResult", "analyze_robustness", "loop_systems",
@@ -79,74 +82,6 @@ __all__ = [
 
 #: Points of the frequency grid used for sensitivity peaks and disk margins.
 N_FREQUENCIES = 600
-
-#: A "phase crossover" where ``|L|`` is beyond this factor from 1 is the numerical limit of an
-#: integrating loop at w -> 0 (or of a roll-off at w -> inf), not a gain the loop could reach.
-CROSSOVER_GAIN_LIMIT = 1e6
-
-
-@dataclass(frozen=True)
-class PILoop:
-    """One PI loop in normalized coordinates.
-
-    Attributes:
-        cv_index: row of the CV in the linear model's ``C`` (the plant's CV order).
-        mv_index: column of the MV in the linear model's ``B`` (the plant's MV order).
-        sign: +1 or -1, the sign of the steady-state gain from the MV to the CV.
-        kp: proportional gain (dimensionless, normalized MV per normalized CV), >= 0.
-        ki: integral gain, 1 / model time unit, >= 0 (0 gives a P-only loop).
-        name: a label for reports, e.g. ``"T_out<-F_fuel"``.
-        kd: derivative gain, normalized MV x time unit per normalized CV, >= 0 (0: a PI loop).
-        derivative_filter_s: the derivative filter's time constant ``Tf`` (model time unit), > 0;
-            required when ``kd > 0``.
-    """
-
-    cv_index: int
-    mv_index: int
-    sign: int
-    kp: float
-    ki: float
-    name: str = ""
-    kd: float = 0.0
-    derivative_filter_s: float | None = None
-    #: the spec's own law and gains where the loop is neither PI nor PID (:func:`pi_loops_from_spec`)
-    control_law: ControlLaw | None = None
-    law_gains: dict | None = None
-
-    def __post_init__(self) -> None:
-        if self.sign not in (1, -1):
-            raise UserInputError("PILoop.sign", f"must be +1 or -1, got {self.sign!r}.")
-        for label, value in (("kp", self.kp), ("ki", self.ki), ("kd", self.kd)):
-            if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
-                raise UserInputError(f"PILoop.{label}", f"must be a finite number >= 0, got {value!r}.",
-                                     "gains are magnitudes; the loop sign carries the direction.")
-        if self.kd > 0:
-            tf = self.derivative_filter_s
-            if not (isinstance(tf, (int, float)) and math.isfinite(tf) and tf > 0):
-                raise UserInputError("PILoop.derivative_filter_s", f"must be a positive number when kd > 0, got {tf!r}.",
-                                     "give the derivative filter's time constant Tf (e.g. Td / 10).")
-
-    @property
-    def has_derivative(self) -> bool:
-        return self.kd > 0
-
-    @property
-    def law(self) -> ControlLaw:
-        """The loop's law (:mod:`autoctl.controller.laws`): PID with its filter where ``kd > 0``, else PI.
-        The set-point weights do not enter here (margins and eigenvalues act on the error)."""
-        if self.control_law is not None:
-            return self.control_law
-        if self.has_derivative:
-            return PIDLaw(self.sign, float(self.derivative_filter_s))
-        return PILaw(self.sign)
-
-    @property
-    def gains(self) -> dict[str, float]:
-        if self.law_gains is not None:
-            return dict(self.law_gains)
-        gains = {"kp": self.kp, "ki": self.ki}
-        return {**gains, "kd": self.kd} if self.has_derivative else gains
-
 
 @dataclass(frozen=True)
 class MarginRequirements:
@@ -172,34 +107,6 @@ class MarginRequirements:
             if not number or not low <= value <= high:
                 raise UserInputError(f"MarginRequirements.{name}", f"must be a finite number in [{low}, {high}], "
                                      f"got {value!r}.")
-
-
-@dataclass(frozen=True)
-class LoopMargins:
-    """Margins of one loop broken at its MV, with every other loop closed.
-
-    Attributes:
-        name: the loop's label.
-        gain_margin: the factor by which this loop's gain can be raised *or lowered* before the
-            closed loop becomes unstable: the minimum of ``max(g, 1/g)`` over the phase crossovers
-            (``g`` = python-control's gain margin there). ``inf``: no phase crossover.
-        phase_margin_deg: smallest phase margin over the gain crossovers, degrees (``inf``: none).
-        sensitivity_peak: ``Ms = 1 / min |1 + L(jw)|`` (python-control's stability margin, and the
-            frequency grid for peaks at its ends), at least 1.
-        phase_crossover_rad: frequency of the deciding phase crossover (rad / time unit), or None.
-        gain_crossover_rad: frequency of the deciding gain crossover (rad / time unit), or None.
-        open_loop_unstable_poles: poles of the broken loop ``L`` outside the stability region
-            (from the plant or from the other loops); with any, the Nyquist figures need care and
-            the closed-loop eigenvalues decide stability.
-    """
-
-    name: str
-    gain_margin: float
-    phase_margin_deg: float
-    sensitivity_peak: float
-    phase_crossover_rad: float | None
-    gain_crossover_rad: float | None
-    open_loop_unstable_poles: int
 
 
 @dataclass(frozen=True)
@@ -273,43 +180,6 @@ def _finite_or_none(value):
     if isinstance(value, float) and not math.isfinite(value):
         return None
     return value
-
-
-def pi_loops_from_spec(spec, plant, theta: Sequence[float] | None = None) -> tuple[PILoop, ...]:
-    """The :class:`PILoop` list of a :class:`~autoctl.controller.spec.ControllerSpec` at ``theta``.
-
-    Args:
-        spec: the controller spec (loops, signs, parameter layout).
-        plant: the :class:`~autoctl.plant.contract.PlantContract` (for the CV/MV order).
-        theta: parameters in the spec's layout; default the spec's initial values.
-    """
-    theta_arr = spec.theta_initial if theta is None else np.asarray(theta, float).reshape(-1)
-    if theta_arr.shape != (spec.n_parameters,):
-        raise UserInputError("theta", f"has {theta_arr.size} entries, the controller has {spec.n_parameters}.")
-    cv_index = {c.name: j for j, c in enumerate(plant.cvs)}
-    mv_index = {m.name: j for j, m in enumerate(plant.mvs)}
-    pid = set(getattr(spec, "pid_loops", ()))
-
-    def derivative(i: int, lp) -> dict:
-        if i in pid:
-            return {"kd": float(theta_arr[spec.parameter_index(i, "kd")]), "derivative_filter_s": lp.derivative_filter_s}
-        if lp.structure != "pi":  # another law: analysed through its own error feedback
-            return {"control_law": lp.law(), "law_gains": spec.loop_gains(theta_arr, i)}
-        return {}
-
-    return tuple(
-        PILoop(cv_index=cv_index[lp.cv], mv_index=mv_index[lp.mv], sign=int(lp.sign),
-               kp=float(theta_arr[spec.parameter_index(i, "kp")]), ki=float(theta_arr[spec.parameter_index(i, "ki")]),
-               name=f"{lp.cv}<-{lp.mv}", **derivative(i, lp))
-        for i, lp in enumerate(spec.loops)
-    )
-
-
-def spec_input_mixing(spec, plant) -> np.ndarray | None:
-    """A spec's decoupler as the plant-input map ``M`` the analyses take (``decoupler=``), None for a
-    decentralized spec (:meth:`~autoctl.controller.spec.ControllerSpec.input_mixing`)."""
-    mixing = getattr(spec, "input_mixing", None)
-    return None if mixing is None else mixing([m.name for m in plant.mvs])
 
 
 def pid_loop_score(linear: LinearModel, cv_index: int, mv_index: int, sample_time_s: float | None):
@@ -394,12 +264,6 @@ def _single_loop_controller(lp: PILoop, dt: float | None):
     return control.ss(m.A, m.B, m.C, m.D) if dt is None else control.ss(m.A, m.B, m.C, m.D, dt)
 
 
-def _unstable(poles: np.ndarray, discrete: bool) -> np.ndarray:
-    # A pole on the boundary (the PI integrator) counts as stable for the open loop's census.
-    tol = 1e-9
-    return np.abs(poles) > 1 + tol if discrete else poles.real > tol
-
-
 def _continuous_rates(eig: np.ndarray, dt: float | None) -> np.ndarray:
     if dt is None:
         return eig.real
@@ -434,94 +298,6 @@ def _frequency_grid(P, K, loops: Sequence[PILoop], dt: float | None) -> np.ndarr
         low = min(low, high / 1e6)
     decades = math.log10(high / low)
     return np.logspace(math.log10(low), math.log10(high), int(min(max(N_FREQUENCIES, 150 * decades), 4000)))
-
-
-def _frequency_response(sys, omega: np.ndarray) -> np.ndarray:
-    """``n_w x n_out x n_in`` response of a state-space ``sys`` at ``omega`` (rad / time unit).
-
-    One batched solve instead of python-control's per-frequency loop (which dominates the cost
-    of a margin check made for every tuning candidate).
-    """
-    points = np.exp(1j * omega * sys.dt) if sys.isdtime(strict=True) else 1j * omega
-    n = sys.nstates
-    D = np.broadcast_to(np.asarray(sys.D, complex), (omega.size, *np.shape(sys.D)))
-    if n == 0:
-        return np.array(D)
-    M = points[:, None, None] * np.eye(n) - np.asarray(sys.A)
-    X = np.linalg.solve(M, np.broadcast_to(np.asarray(sys.B, complex), (omega.size, *np.shape(sys.B))))
-    return np.asarray(sys.C) @ X + D
-
-
-def _refine_roots(f, omega: np.ndarray, values: np.ndarray) -> list[float]:
-    """Frequencies where ``f`` changes sign between grid points, refined with Brent's method."""
-    from scipy.optimize import brentq
-
-    roots = []
-    for k in np.flatnonzero(np.sign(values[:-1]) * np.sign(values[1:]) < 0):
-        lo, hi = math.log(omega[k]), math.log(omega[k + 1])
-        roots.append(math.exp(brentq(lambda lw: f(math.exp(lw)), lo, hi, xtol=1e-14, rtol=1e-12)))
-    return roots
-
-
-def _loop_margins(L, name: str, discrete: bool, omega: np.ndarray) -> LoopMargins:
-    """Crossovers of ``L`` found on the grid and refined to machine precision.
-
-    python-control's ``stability_margins`` solves polynomial equations; on loops with two poles at
-    (or within rounding of) the stability boundary -- an integrating plant under PI control -- it
-    reports crossovers that are not there (a "phase margin" of -128 deg on a loop with 80 deg).
-    Sign changes on a dense grid of the exact frequency response, refined with Brent's method,
-    do not; the tests check the two agree wherever python-control is well conditioned.
-    """
-    def response(w: float) -> complex:
-        return complex(_frequency_response(L, np.array([w])).reshape(-1)[0])
-
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        H = _frequency_response(L, omega).reshape(-1)
-    finite = np.isfinite(H)
-    omega, H = omega[finite], H[finite]
-
-    crossings = []  # (python-control style gain margin 1 / |L|, frequency)
-    for w in _refine_roots(lambda w: response(w).imag, omega, H.imag):
-        value = response(w)
-        if value.real < 0:
-            crossings.append((1.0 / abs(value), w))
-    if discrete:
-        # A sampled loop's response at the Nyquist frequency (z = -1) is real: negative, it is a
-        # phase crossover that no sign change of Im L shows.
-        at_nyquist = complex(np.asarray(L(-1.0)).reshape(-1)[0])
-        if np.isfinite(at_nyquist) and at_nyquist.real < 0 and abs(at_nyquist.imag) <= 1e-9 * abs(at_nyquist):
-            crossings.append((1.0 / abs(at_nyquist), math.pi / L.dt))
-    gm_factor, wpc_best = math.inf, None
-    for g, w in crossings:
-        factor = max(g, 1.0 / g)
-        if factor < min(gm_factor, CROSSOVER_GAIN_LIMIT):
-            gm_factor, wpc_best = factor, w
-
-    pm_min, wgc_best = math.inf, None
-    with np.errstate(divide="ignore"):
-        log_mag = np.log(np.abs(H))
-    for w in _refine_roots(lambda w: math.log(abs(response(w))), omega, log_mag):
-        pm = 180.0 + math.degrees(np.angle(response(w)))
-        pm = pm - 360.0 if pm > 180.0 else pm
-        if pm < pm_min:
-            pm_min, wgc_best = pm, w
-
-    distance = np.abs(1.0 + H)
-    k = int(np.argmin(distance))
-    sm_min = float(distance[k])
-    if 0 < k < omega.size - 1:
-        from scipy.optimize import minimize_scalar
-
-        best = minimize_scalar(lambda lw: abs(1.0 + response(math.exp(lw))), method="bounded",
-                               bounds=(math.log(omega[k - 1]), math.log(omega[k + 1])), options={"xatol": 1e-10})
-        sm_min = min(sm_min, float(best.fun))
-    # A proper loop's |S| tends to 1 at high frequency, so Ms >= 1 whatever the grid's end.
-    ms = max(1.0, 1.0 / sm_min) if sm_min > 0 else math.inf
-    n_unstable = int(np.count_nonzero(_unstable(np.atleast_1d(L.poles()), discrete)))
-    return LoopMargins(name=name, gain_margin=gm_factor, phase_margin_deg=pm_min, sensitivity_peak=ms,
-                       phase_crossover_rad=wpc_best, gain_crossover_rad=wgc_best,
-                       open_loop_unstable_poles=n_unstable)
 
 
 def _violations(result_loops: Sequence[LoopMargins], stable: bool, slowest: float,
@@ -604,13 +380,13 @@ def analyze_robustness(
         P_others = control.feedback(P, K_others)  # y from u with the other loops closed
         Pii = P_others[lp.cv_index, lp.mv_index]
         L = _single_loop_controller(lp, sample_time_s) * Pii
-        margins.append(_loop_margins(L, lp.name or f"loop {i}", discrete, omega))
+        margins.append(single_loop_margins(L, lp.name or f"loop {i}", discrete, omega))
 
     S_peak, dm = math.nan, math.nan
     if mimo:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            P_w, K_w = _frequency_response(P, omega), _frequency_response(K, omega)
+            P_w, K_w = frequency_response(P, omega), frequency_response(K, omega)
         L_out, L_in = P_w @ K_w, K_w @ P_w
         S_out = np.linalg.inv(np.eye(n_cv) + L_out)  # n_w x n_cv x n_cv
         S_peak = max(1.0, float(np.linalg.svd(S_out, compute_uv=False)[:, 0].max()))
@@ -621,7 +397,7 @@ def analyze_robustness(
             S_in = M @ S_in @ np.linalg.inv(M)
         peak = float(np.linalg.svd(S_in - 0.5 * np.eye(n_mv), compute_uv=False)[:, 0].max())
         dm = 1.0 / peak if peak > 0 else math.inf
-    disk_gain, disk_phase = _disk_to_gain_phase(dm)
+    disk_gain, disk_phase = disk_to_gain_phase(dm)
 
     violations = _violations(margins, stable, slowest, requirements, sample_time_s)
     if census.unstable:
@@ -639,19 +415,6 @@ def analyze_robustness(
         mimo_sensitivity_peak=S_peak, disk_margin=dm, disk_gain_margin=disk_gain, disk_phase_margin_deg=disk_phase,
         requirements=requirements, violations=tuple(violations), verdict=verdict,
     )
-
-
-def _disk_to_gain_phase(alpha: float) -> tuple[float, float]:
-    """Gain factor and phase (deg) guaranteed by a balanced disk margin ``alpha`` (Seiler et al.)."""
-    if math.isnan(alpha):
-        return math.nan, math.nan
-    if not math.isfinite(alpha):
-        return math.inf, 90.0
-    if alpha >= 2.0:
-        return math.inf, 90.0
-    gain = (2 + alpha) / (2 - alpha)
-    phase = math.degrees(2 * math.atan(alpha / 2))
-    return gain, phase
 
 
 class MarginCheck:

@@ -1,0 +1,121 @@
+"""A controller spec's loops as the analyses read them: :class:`PILoop` (one loop's law, gains, CV and MV).
+
+:func:`pi_loops_from_spec` reads a :class:`~autoctl.controller.spec.ControllerSpec` at a parameter
+vector into one :class:`PILoop` per loop (PI, PID with its filter, or any other law through its own
+error feedback); :func:`spec_input_mixing` gives its static decoupler as the plant-input map. The
+margins (:mod:`autoctl.analysis.robustness`), the goals and the exports close these loops around
+the linearized plant.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..controller.laws import ControlLaw, PIDLaw, PILaw
+from ..errors import UserInputError
+
+__all__ = ["PILoop", "pi_loops_from_spec", "spec_input_mixing"]
+
+
+@dataclass(frozen=True)
+class PILoop:
+    """One PI loop in normalized coordinates.
+
+    Attributes:
+        cv_index: row of the CV in the linear model's ``C`` (the plant's CV order).
+        mv_index: column of the MV in the linear model's ``B`` (the plant's MV order).
+        sign: +1 or -1, the sign of the steady-state gain from the MV to the CV.
+        kp: proportional gain (dimensionless, normalized MV per normalized CV), >= 0.
+        ki: integral gain, 1 / model time unit, >= 0 (0 gives a P-only loop).
+        name: a label for reports, e.g. ``"T_out<-F_fuel"``.
+        kd: derivative gain, normalized MV x time unit per normalized CV, >= 0 (0: a PI loop).
+        derivative_filter_s: the derivative filter's time constant ``Tf`` (model time unit), > 0;
+            required when ``kd > 0``.
+    """
+
+    cv_index: int
+    mv_index: int
+    sign: int
+    kp: float
+    ki: float
+    name: str = ""
+    kd: float = 0.0
+    derivative_filter_s: float | None = None
+    #: the spec's own law and gains where the loop is neither PI nor PID (:func:`pi_loops_from_spec`)
+    control_law: ControlLaw | None = None
+    law_gains: dict | None = None
+
+    def __post_init__(self) -> None:
+        if self.sign not in (1, -1):
+            raise UserInputError("PILoop.sign", f"must be +1 or -1, got {self.sign!r}.")
+        for label, value in (("kp", self.kp), ("ki", self.ki), ("kd", self.kd)):
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
+                raise UserInputError(f"PILoop.{label}", f"must be a finite number >= 0, got {value!r}.",
+                                     "gains are magnitudes; the loop sign carries the direction.")
+        if self.kd > 0:
+            tf = self.derivative_filter_s
+            if not (isinstance(tf, (int, float)) and math.isfinite(tf) and tf > 0):
+                raise UserInputError("PILoop.derivative_filter_s", f"must be a positive number when kd > 0, got {tf!r}.",
+                                     "give the derivative filter's time constant Tf (e.g. Td / 10).")
+
+    @property
+    def has_derivative(self) -> bool:
+        return self.kd > 0
+
+    @property
+    def law(self) -> ControlLaw:
+        """The loop's law (:mod:`autoctl.controller.laws`): PID with its filter where ``kd > 0``, else PI.
+        The set-point weights do not enter here (margins and eigenvalues act on the error)."""
+        if self.control_law is not None:
+            return self.control_law
+        if self.has_derivative:
+            return PIDLaw(self.sign, float(self.derivative_filter_s))
+        return PILaw(self.sign)
+
+    @property
+    def gains(self) -> dict[str, float]:
+        if self.law_gains is not None:
+            return dict(self.law_gains)
+        gains = {"kp": self.kp, "ki": self.ki}
+        return {**gains, "kd": self.kd} if self.has_derivative else gains
+
+
+def pi_loops_from_spec(spec, plant, theta: Sequence[float] | None = None) -> tuple[PILoop, ...]:
+    """The :class:`PILoop` list of a :class:`~autoctl.controller.spec.ControllerSpec` at ``theta``.
+
+    Args:
+        spec: the controller spec (loops, signs, parameter layout).
+        plant: the :class:`~autoctl.plant.contract.PlantContract` (for the CV/MV order).
+        theta: parameters in the spec's layout; default the spec's initial values.
+    """
+    theta_arr = spec.theta_initial if theta is None else np.asarray(theta, float).reshape(-1)
+    if theta_arr.shape != (spec.n_parameters,):
+        raise UserInputError("theta", f"has {theta_arr.size} entries, the controller has {spec.n_parameters}.")
+    cv_index = {c.name: j for j, c in enumerate(plant.cvs)}
+    mv_index = {m.name: j for j, m in enumerate(plant.mvs)}
+    pid = set(getattr(spec, "pid_loops", ()))
+
+    def derivative(i: int, lp) -> dict:
+        if i in pid:
+            return {"kd": float(theta_arr[spec.parameter_index(i, "kd")]), "derivative_filter_s": lp.derivative_filter_s}
+        if lp.structure != "pi":  # another law: analysed through its own error feedback
+            return {"control_law": lp.law(), "law_gains": spec.loop_gains(theta_arr, i)}
+        return {}
+
+    return tuple(
+        PILoop(cv_index=cv_index[lp.cv], mv_index=mv_index[lp.mv], sign=int(lp.sign),
+               kp=float(theta_arr[spec.parameter_index(i, "kp")]), ki=float(theta_arr[spec.parameter_index(i, "ki")]),
+               name=f"{lp.cv}<-{lp.mv}", **derivative(i, lp))
+        for i, lp in enumerate(spec.loops)
+    )
+
+
+def spec_input_mixing(spec, plant) -> np.ndarray | None:
+    """A spec's decoupler as the plant-input map ``M`` the analyses take (``decoupler=``), None for a
+    decentralized spec (:meth:`~autoctl.controller.spec.ControllerSpec.input_mixing`)."""
+    mixing = getattr(spec, "input_mixing", None)
+    return None if mixing is None else mixing([m.name for m in plant.mvs])
