@@ -59,33 +59,17 @@ COLUMNS = [
 
 
 def margins_of(result) -> dict:
-    """Stability and worst loop-at-a-time margins of the optimized controller (linearized, sampled)."""
+    """Stability and worst loop-at-a-time margins of the optimized controller on the sampled loop, from
+    analysis.robustness: the definitions the tuner's margin screen and the report use (fixed modes
+    judged apart, PID filters and a decoupler included; GM the factor up *or down*, 2026-12-25 on:
+    before, PI designs were read by loop_design's python-control ``stability_margins``, GM up only)."""
     from autoctl.analysis.linear import linearize
-    from autoctl.analysis.loop_design import frequency_grid, loop_margins
-    from autoctl.analysis.timescales import analyze_dynamics
-
-    plant, spec, theta = result.plant, result.controller_spec, result.best_theta
-    dt = result.engine.settings.dt_control_s
-    dyn = analyze_dynamics(plant, lin=linearize(plant))
-    cvs, mvs = [c.name for c in plant.cvs], [c.name for c in plant.mvs]
-    loops = [(cvs.index(lp.cv), mvs.index(lp.mv), lp.sign, float(theta[spec.parameter_index(i, "kp")]),
-              float(theta[spec.parameter_index(i, "ki")])) for i, lp in enumerate(spec.loops)]
-    slow = dyn.slow_time if np.isfinite(dyn.slow_time) else 1000 * dt
-    m = loop_margins(dyn.linear, dt, loops, frequency_grid(dt, slow))
-    stable = bool(result.evidence.plant_analysis["closed_loop"]["optimized"]["stable"])
-    return {"stable": stable, "pm_deg": min(x["pm_deg"] for x in m), "gm": min(x["gm"] for x in m),
-            "ms": max(x["ms"] for x in m)}
-
-
-def robust_margins_of(result) -> dict:
-    """PID loops or modes no loop reaches: the sampled loop's margins from analysis.robustness
-    (python-control interconnections; fixed modes judged apart, PID filters included)."""
-    from autoctl.analysis.linear import linearize
-    from autoctl.analysis.robustness import analyze_robustness, pi_loops_from_spec
+    from autoctl.analysis.robustness import analyze_robustness, pi_loops_from_spec, spec_input_mixing
 
     plant, spec, theta = result.plant, result.controller_spec, result.best_theta
     r = analyze_robustness(linearize(plant), pi_loops_from_spec(spec, plant, theta),
-                           sample_time_s=result.engine.settings.dt_control_s, mimo=False)
+                           sample_time_s=result.engine.settings.dt_control_s, mimo=False,
+                           decoupler=spec_input_mixing(spec, plant))
     return {"stable": bool(r.stable), "pm_deg": r.min_phase_margin_deg, "gm": r.min_gain_margin,
             "ms": r.max_sensitivity_peak}
 
@@ -129,8 +113,7 @@ def run_one(path: str, out_root: Path, **options) -> dict:
         initial_gains=(res.controller_spec.rationale or "")[-160:],
     )
     try:
-        row.update(margins_of(res) if not res.controller_spec.pid_loops and not (
-            pa["closed_loop"]["optimized"].get("fixed_modes")) else robust_margins_of(res))
+        row.update(margins_of(res))
     except Exception as exc:
         row.update(stable=bool(pa["closed_loop"]["optimized"]["stable"]), margin_error=str(exc)[:200])
     return row

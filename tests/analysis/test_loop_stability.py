@@ -6,7 +6,7 @@ import pytest
 
 from autoctl import load_plant
 from autoctl.analysis.linear import linearize
-from autoctl.analysis.loop_design import closed_channel, frequency_grid, loop_margins
+from autoctl.analysis.loop_design import closed_channel, frequency_grid
 from autoctl.analysis.loop_stability import loop_stability
 from tests.support.plants import write_state_space
 
@@ -36,21 +36,30 @@ def test_a_gain_beyond_the_sampling_limit_is_unstable(tmp_path):
 
 
 def test_margins_of_a_sampled_loop_match_python_control(tmp_path):
+    # One home for margins: analysis.robustness (the tuner's screen, the report, the benches); the
+    # rules' own Ms (loop_design.peak_sensitivity) must agree with it and with python-control.
+    from autoctl.analysis.loop_design import peak_sensitivity
+    from autoctl.analysis.robustness import PILoop, analyze_robustness
+
     plant = load_plant(write_state_space(tmp_path, [[-1.0, 0.0], [1.0, -1.0]], [[1.0], [0.0]], [[0.0, 1.0]]))
     lin = linearize(plant)
     dt, kp, ki = 0.05, 1.5, 0.8
     omega = frequency_grid(dt, 1.0, n=4000)
-    ours = loop_margins(lin, dt, [(0, 0, 1, kp, ki)], omega)[0]
+    ours = analyze_robustness(lin, [PILoop(cv_index=0, mv_index=0, sign=1, kp=kp, ki=ki)], sample_time_s=dt,
+                              mimo=False)
     g = control.c2d(control.ss(lin.A, lin.B, lin.C, lin.D), dt, method="zoh")
     z = control.tf("z")
     L = (kp + ki * dt / (z - 1)) * control.tf(g)
     gm, pm, *_ = control.stability_margins(L)
-    assert ours["stable"]
-    assert ours["gm"] == pytest.approx(gm, rel=1e-3)
-    assert ours["pm_deg"] == pytest.approx(pm, rel=1e-3)
+    assert ours.stable and gm > 1  # one phase crossover, above: both definitions of GM agree here
+    assert ours.loops[0].gain_margin == pytest.approx(gm, rel=1e-3)
+    assert ours.loops[0].phase_margin_deg == pytest.approx(pm, rel=1e-3)
     S = 1 / (1 + L)
     ms = max(abs(complex(S(np.exp(1j * w * dt)))) for w in omega)
-    assert ours["ms"] == pytest.approx(ms, rel=1e-6)
+    assert ours.loops[0].sensitivity_peak == pytest.approx(ms, rel=1e-6)
+    ch = closed_channel(lin, dt, [], 0, 0)
+    stable, rules_ms = peak_sensitivity(ch, ch.frequency_response(omega), omega, 1, kp, ki)
+    assert stable and rules_ms == pytest.approx(ms, rel=1e-6)
 
 
 def test_closed_channel_with_no_loops_is_the_zoh_plant(tmp_path):

@@ -124,24 +124,3 @@ def ms_constrained_pi(channel: Channel, omega: np.ndarray, *, ms_max: float = 1.
             if best is None or ki > best[2] * (1 + 1e-9):
                 best = (sign, float(kp), float(ki), ok(ki)[1])
     return best
-
-
-def loop_margins(lin: LinearModel, dt: float, loops, omega: np.ndarray) -> list[dict]:
-    """Loop-at-a-time margins of each loop with all the other loops closed, sampled as the engine runs.
-
-    ``loops`` = ``[(cv index, mv index, sign, kp, ki)]``. For each loop: whether its loop (with the
-    others closed) is stable, Ms, and python-control's gain and phase margins of the loop transfer
-    ``s C(e^{jωΔt}) G(e^{jωΔt})`` on ``omega`` (``control.frd`` + ``control.stability_margins``).
-    """
-    import control
-
-    out = []
-    for k, (i, j, sign, kp, ki) in enumerate(loops):
-        ch = closed_channel(lin, dt, [lp for m, lp in enumerate(loops) if m != k], i, j)
-        G = ch.frequency_response(omega)
-        stable, ms = peak_sensitivity(ch, G, omega, sign, kp, ki)
-        z = np.exp(1j * omega * dt)
-        L = PILaw(sign).sampled_response({"kp": kp, "ki": ki}, z, dt) * G
-        gm, pm, *_ = control.stability_margins(control.frd(L, omega))
-        out.append({"stable": bool(stable), "ms": float(ms), "gm": float(gm), "pm_deg": float(pm)})
-    return out
