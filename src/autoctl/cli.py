@@ -154,6 +154,7 @@ def _factor_pair(text: str) -> tuple[float, float]:
 
 
 def _design(args) -> int:
+    import gc
     import json
     import logging
 
@@ -200,6 +201,9 @@ def _design(args) -> int:
         result = design(args.model, args.backend, config=config)
         files = None
         if not args.no_report:
+            # A one-shot process: what the design left on the heap lives until exit, so the report's
+            # many short-lived figure objects need not make the collector scan it (~0.3 s).
+            gc.freeze()
             t0 = time.perf_counter()
             if sink is not None:
                 sink.stage_started("report", str(result.out_dir / "report"))

@@ -42,6 +42,13 @@ def test_gas_preheater_short_design_improves_and_pairs_physically(gas_run):
     assert "<table>" in gas_run._repr_html_()
 
 
+def test_the_design_leaves_the_collector_as_it_found_it(gas_run):
+    """The heap frozen after the design's imports (autoctl.tuning.preload) is thawed when it returns."""
+    import gc
+
+    assert gc.isenabled() and gc.get_freeze_count() == 0
+
+
 def test_evidence_validates_against_its_schema_and_matches_the_result(gas_run):
     raw = json.loads((gas_run.out_dir / "evidence.json").read_text())
     evidence = EvidenceRecord.model_validate(raw)

@@ -24,6 +24,7 @@ from ..plant.contract import PlantContract
 from ..errors import RunFolderError
 from ..progress import ProgressSink, as_sink
 from ..runfolder import RunFolderLock, clean_temporaries
+from ..tuning import preload
 from . import assessment
 from . import stages as st
 from .config import DesignConfig
@@ -80,6 +81,8 @@ def design(plant: str | Path | PlantContract, backend: str | Backend = "template
         except Exception as exc:
             progress.write_failure(exc)
             raise
+        finally:
+            preload.release_frozen()  # the heap frozen after the imports (see _stages) is the caller's again
 
 
 def _stages(loaded: st.Loaded, config: DesignConfig, stages: list[StageSummary], progress: DesignProgress,
@@ -90,6 +93,8 @@ def _stages(loaded: st.Loaded, config: DesignConfig, stages: list[StageSummary],
     try:
         progress.enter("linearize")
         linear, progress.linearization = assessment.linearize_plant(loaded.plant)
+        if worker is not None:  # the tuner's and the analysis' imports while the worker starts on another core
+            preload.import_while_waiting()  # (and the heap frozen: later collections skip the imported modules)
         progress.enter("generate")
         generation = st.generate(loaded, config, stages, on_attempt=progress.record_attempt,
                                  results=progress.artifacts, worker=worker)
