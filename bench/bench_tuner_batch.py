@@ -11,6 +11,9 @@ acceptable where its median J stays within that spread.
 Usage::
 
     PYTHONPATH=src python bench/bench_tuner_batch.py --seeds 0,1,2 --settings q1,q4k1,q4k2,q8k1
+    PYTHONPATH=src python bench/bench_tuner_batch.py --settings auto,it10 --variant 'it10={"acq_maxiter": 10}'
+
+``--variant NAME=JSON`` adds a setting: the auto preset's overrides updated with ``JSON``.
 """
 
 from __future__ import annotations
@@ -64,9 +67,18 @@ def main() -> None:
     ap.add_argument("--seeds", default="0,1,2")
     ap.add_argument("--settings", default="q1,auto")
     ap.add_argument("--plants", default=",".join(p.parent.name for p in sorted(REPO.glob("examples/*/*_model.py"))))
+    ap.add_argument("--variant", action="append", default=[], metavar="NAME=JSON",
+                    help="a setting of the auto preset's overrides updated with JSON (repeatable)")
     args = ap.parse_args()
+    import json
+
     from autoctl.tuning import TuningConfig, tune
     from autoctl.tuning.schedule import batch_settings
+
+    variants = {}
+    for item in args.variant:
+        name, _, text = item.partition("=")
+        variants[name] = json.loads(text)
 
     seeds = [int(s) for s in args.seeds.split(",")]
     names = args.settings.split(",")
@@ -77,20 +89,27 @@ def main() -> None:
         budget = base.total_evaluations(box.dim)
         print(f"\n{plant}: d = {box.dim}, {budget} evaluations")
         for name in names:
-            over = batch_settings(box.dim) if SETTINGS[name] is None else SETTINGS[name]
-            finals, halves, walls = [], [], []
+            if name in variants:
+                over = {**batch_settings(box.dim), **variants[name]}
+            else:
+                over = batch_settings(box.dim) if SETTINGS[name] is None else SETTINGS[name]
+            finals, halves, walls, cpus, fits, acqs = [], [], [], [], [], []
             for seed in seeds:
                 cfg = dataclasses.replace(TuningConfig(), seed=seed, **over)
-                t0 = time.perf_counter()
+                t0, c0 = time.perf_counter(), time.process_time()
                 res = tune(objective, box, cfg, trust_region=trust_region, global_bounds=bounds)
                 walls.append(time.perf_counter() - t0)
+                cpus.append(time.process_time() - c0)
+                fits.append(res.fit_time_s)
+                acqs.append(res.acquisition_time_s)
                 trace = res.incumbent_trace
                 finals.append(float(trace[-1]))
                 halves.append(float(trace[len(trace) // 2 - 1]))
             med = np.median(finals)
             print(f"  {name:6s} {over}  J@100% median {med:.4e} (seeds {' '.join(f'{v:.3e}' for v in finals)}; "
                   f"spread {max(finals) / min(finals):.2f}x)  J@50% median {np.median(halves):.4e}  "
-                  f"tuner wall median {np.median(walls):.1f} s", flush=True)
+                  f"tuner wall median {np.median(walls):.1f} s, CPU median {np.median(cpus):.1f} s "
+                  f"(fit {np.median(fits):.1f}, acquisition {np.median(acqs):.1f})", flush=True)
 
 
 if __name__ == "__main__":

@@ -442,20 +442,40 @@ def _design_goals(evidence):
 
 
 def write_figures(evidence, trajectories: dict[str, Any], out_dir: str | Path) -> FigureSet:
-    """Write the five figures (four without disturbances) into ``out_dir``; returns their paths."""
+    """Write the five figures (four without disturbances) into ``out_dir``; returns their paths.
+
+    Two of them (the CV and MV panels) are drawn in a forked child while this process draws the
+    others, where that is safe (:mod:`autoctl.report.forked`): the same files, in about half the time.
+    """
+    from .forked import run_split
+
     out_dir = Path(out_dir)
     plant, scenario = evidence.plant, evidence.scenario
     disturbance_path = out_dir / FIGURE_FILES["disturbance"]
-    written = disturbance_figure(trajectories, disturbance_path, plant=plant, scenario=scenario)
+
+    def drawn(make):  # a path as text: what a forked child can send back
+        def task():
+            path = make()
+            return None if path is None else str(path)
+        return task
+
+    paths = run_split(
+        in_child={
+            "cv_tracking": drawn(lambda: cv_tracking_figure(trajectories, out_dir / FIGURE_FILES["cv_tracking"],
+                                                            plant=plant, scenario=scenario,
+                                                            goals=_design_goals(evidence))),
+            "mv": drawn(lambda: mv_figure(trajectories, out_dir / FIGURE_FILES["mv"], plant=plant, scenario=scenario,
+                                          signals=evidence.signals)),
+        },
+        in_parent={
+            "disturbance": drawn(lambda: disturbance_figure(trajectories, disturbance_path, plant=plant,
+                                                            scenario=scenario)),
+            "objective": drawn(lambda: objective_trace_figure(evidence, out_dir / FIGURE_FILES["objective"])),
+            "tracking_error": drawn(lambda: tracking_error_figure(trajectories, out_dir / FIGURE_FILES["tracking_error"],
+                                                                  plant=plant, scenario=scenario)),
+        })
+    written = None if paths["disturbance"] is None else Path(paths["disturbance"])
     if written is None and disturbance_path.exists():
         disturbance_path.unlink()  # a stale figure from an earlier report would contradict this one
-    return FigureSet(
-        objective=objective_trace_figure(evidence, out_dir / FIGURE_FILES["objective"]),
-        cv_tracking=cv_tracking_figure(trajectories, out_dir / FIGURE_FILES["cv_tracking"], plant=plant,
-                                       scenario=scenario, goals=_design_goals(evidence)),
-        tracking_error=tracking_error_figure(trajectories, out_dir / FIGURE_FILES["tracking_error"], plant=plant,
-                                             scenario=scenario),
-        mv=mv_figure(trajectories, out_dir / FIGURE_FILES["mv"], plant=plant, scenario=scenario,
-                     signals=evidence.signals),
-        disturbance=written,
-    )
+    return FigureSet(objective=Path(paths["objective"]), cv_tracking=Path(paths["cv_tracking"]),
+                     tracking_error=Path(paths["tracking_error"]), mv=Path(paths["mv"]), disturbance=written)
