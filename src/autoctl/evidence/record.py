@@ -205,11 +205,25 @@ def save_trajectories(path: str | Path, runs: dict[str, Any]) -> Path:
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.stem}.tmp.npz")
     try:
-        np.savez_compressed(tmp, **arrays)
+        _savez_fast(tmp, arrays)
         os.replace(tmp, path)
     finally:
         tmp.unlink(missing_ok=True)
     return path
+
+
+def _savez_fast(path: Path, arrays: dict[str, np.ndarray]) -> None:
+    """:func:`numpy.savez_compressed`'s file, deflated at level 1 instead of zlib's default 6.
+
+    Trajectories are float columns that deflate to the same size either way (1.75 against 1.74 MB for
+    the gas preheater's replay), at a quarter of the time (60 against 270 ms); ``np.load`` reads both.
+    """
+    import zipfile
+
+    with zipfile.ZipFile(path, mode="w", compression=zipfile.ZIP_DEFLATED, compresslevel=1, allowZip64=True) as zf:
+        for name, value in arrays.items():
+            with zf.open(f"{name}.npy", "w", force_zip64=True) as member:
+                np.lib.format.write_array(member, np.asanyarray(value), allow_pickle=False)
 
 
 def load_trajectories(path: str | Path) -> dict[str, dict[str, Any]]:
