@@ -13,6 +13,10 @@ Cases (``--cases``, comma-separated; default all):
 * ``readme``: the README main job, ``autoctl design examples/gas_preheater/gas_preheater_model.py
   --backend template`` (default preset ``auto``, report written), run twice in the same folder's
   cache so the second run is warm (compiled loop, generated modules, OS file cache);
+* ``cli``: the same job as the README writes it, through the CLI (``python -m autoctl.cli design ...
+  --quiet``), each run into a fresh folder: cold (an empty compile cache of its own) then warm (that
+  cache filled by the cold run; the generated modules are generated again, as for a new user's
+  second design); stage times from the run's ``evidence.json``;
 * ``paper``: the same plant with ``--preset paper`` (its J sequence must not change);
 * ``goals``: the gas preheater with a settling goal on P (``bench_goals.MULTI_LOOP``);
 * ``example:<dir>`` for every other ``examples/<dir>/*_model.py`` (``examples`` expands to all);
@@ -98,6 +102,44 @@ def _child(spec: dict) -> dict:
     }
 
 
+def run_cli(spec: dict, src: Path, timeout_s: float, python: str = sys.executable) -> dict:
+    """The README command in a fresh interpreter: wall time, peak RSS (``wait4``) and the run's figures."""
+    out_dir = Path(spec["out_dir"])
+    env = {**os.environ, **THREAD_ENV, "PYTHONPATH": str(src), "AUTOCTL_COMPILE_CACHE": spec["compile_cache"]}
+    cmd = [python, "-m", "autoctl.cli", "design", spec["model"], "--backend", "template", "--out", str(out_dir),
+           "--quiet", *spec.get("cli_args", [])]
+    with tempfile.TemporaryFile() as log:  # a file, not a pipe: wait4 reads nothing while it waits
+        t0 = time.perf_counter()
+        proc = subprocess.Popen(cmd, env=env, stdout=log, stderr=subprocess.STDOUT)
+        try:
+            _, status, usage = os.wait4(proc.pid, 0)
+        except BaseException:
+            proc.kill()
+            raise
+        wall = time.perf_counter() - t0
+        proc.returncode = os.waitstatus_to_exitcode(status)
+        log.seek(0)
+        output = log.read().decode(errors="replace")
+    if proc.returncode != 0 or not (out_dir / "evidence.json").exists():
+        return {"error": output[-2000:] or f"exit {proc.returncode}", "wall_s": wall}
+    evidence = json.loads((out_dir / "evidence.json").read_text())
+    names = {"generate": "generate", "scenario": "scenario", "optimize": "tuning", "replay": "replay"}
+    stages = {names[s["name"]]: float(s["wall_time_s"]) for s in evidence["stages"] if s["name"] in names}
+    evaluations = evidence["tuning"]["evaluations"]
+    trace = [float(e["incumbent"]) for e in evaluations]
+    return {
+        "wall_s": wall, "import_s": float("nan"), "design_s": wall, "stages_s": stages,
+        "cpu_s": usage.ru_utime + usage.ru_stime,
+        "tuner_s": {"wall": float(evidence["tuning"]["wall_time_s"]), "fit": float(evidence["tuning"]["surrogate_fit_time_s"]),
+                    "acquisition": float("nan"), "objective": float("nan")},
+        "evaluations": len(evaluations), "replayed": 0,
+        "J_at": {f"{share:g}": trace[max(0, int(round(share * len(trace))) - 1)] for share in J_CHECKPOINTS},
+        "J_trace": trace, "best_J": float(evidence["tuning"]["best_objective"]),
+        "J_sequence": [float(e["objective"]) for e in evaluations], "goals_met": None,
+        "peak_rss_mib": usage.ru_maxrss / 1024.0, "self_rss_mib": usage.ru_maxrss / 1024.0, "sandbox_rss_mib": float("nan"),
+    }
+
+
 def _cut_log(path: Path, keep_from_end: int) -> None:
     """Drop the last ``keep_from_end`` records of a finished run's log, as a kill would have."""
     lines = path.read_text().splitlines(keepends=True)
@@ -148,6 +190,9 @@ def build_jobs(cases: list[str], seeds: list[int], workdir: Path, siso_classes: 
             base = {"case": case, "seed": seed, "options": {"seed": seed}}
             if case == "readme":
                 jobs.append({**base, "model": str(GAS_PREHEATER), "report": True, "repeat_warm": True})
+            elif case == "cli":
+                jobs.append({**base, "model": str(GAS_PREHEATER), "cli": True,
+                             "options": {"seed": seed}, "cli_args": ["--seed", str(seed)]})
             elif case == "paper":
                 jobs.append({**base, "model": str(GAS_PREHEATER), "options": {"seed": seed, "preset": "paper"}})
             elif case == "goals":
@@ -172,6 +217,17 @@ def run_job(job: dict, src: Path, label: str, workdir: Path, timeout_s: float, p
     """The rows of one job under one source tree (cold run, then the warm repeat or the resume)."""
     out_dir = workdir / label / f"{job['case'].replace(':', '_')}_s{job['seed']}"
     shutil.rmtree(out_dir, ignore_errors=True)
+    if job.get("cli"):
+        cache = workdir / label / f"compiled_s{job['seed']}"
+        shutil.rmtree(cache, ignore_errors=True)
+        rows = []
+        for run in ("cold", "warm"):
+            spec = {"model": job["model"], "out_dir": str(out_dir.with_name(f"{out_dir.name}_{run}")),
+                    "compile_cache": str(cache), "cli_args": job["cli_args"]}
+            shutil.rmtree(spec["out_dir"], ignore_errors=True)
+            rows.append({"case": job["case"], "seed": job["seed"], "tree": label, "run": run,
+                         **run_cli(spec, src, timeout_s, python)})
+        return rows
     spec = {"model": job["model"], "out_dir": str(out_dir), "options": job["options"], "report": job.get("report")}
     rows = [{"case": job["case"], "seed": job["seed"], "tree": label, "run": "cold", **run_child(spec, src, timeout_s, python)}]
     if job.get("repeat_warm"):  # the same design again into a fresh folder, sharing the first one's cache
@@ -201,33 +257,47 @@ def _fmt(row: dict) -> str:
     st = row["stages_s"]
     stages = " ".join(f"{k}={v:.1f}" for k, v in st.items())
     tu = row["tuner_s"]
-    return (f"wall {row['wall_s']:6.1f} s (import {row['import_s']:.1f}, design {row['design_s']:.1f})  "
+    cpu = f", CPU {row['cpu_s']:.1f}" if "cpu_s" in row else ""
+    return (f"wall {row['wall_s']:6.1f} s (import {row['import_s']:.1f}, design {row['design_s']:.1f}{cpu})  "
             f"[{stages}]  tuner fit {tu['fit']:.1f} acq {tu['acquisition']:.1f} obj {tu['objective']:.1f}  "
             f"evals {row['evaluations']} (replayed {row['replayed']})  J@50% {row['J_at']['0.5']:.4e} "
             f"J@100% {row['J_at']['1']:.4e}  RSS {row['peak_rss_mib']:.0f} MiB")
 
 
 def print_ratios(rows: list[dict]) -> None:
-    by_key = {}
+    """Ratios current / baseline of the medians over repeats (``--repeat``), per case, seed and run."""
+    import statistics
+
+    by_key: dict = {}
     for r in rows:
-        by_key.setdefault((r["case"], r["seed"], r["run"]), {})[r["tree"]] = r
-    print("\nratios current / baseline (same run, same machine):")
+        if "error" not in r:
+            by_key.setdefault((r["case"], r["seed"], r["run"]), {}).setdefault(r["tree"], []).append(r)
+    print("\nratios current / baseline (medians over repeats; same run, same machine):")
     for (case, seed, run), trees in by_key.items():
         cur, base = trees.get("current"), trees.get("baseline")
-        if not cur or not base or "error" in cur or "error" in base:
+        if not cur or not base:
             continue
-        parts = [f"wall {cur['wall_s'] / base['wall_s']:.2f}",
-                 f"tuning {cur['stages_s'].get('tuning', 0) / max(base['stages_s'].get('tuning', 1e-9), 1e-9):.2f}",
-                 f"RSS {cur['peak_rss_mib'] / base['peak_rss_mib']:.2f}",
-                 f"J@100% {cur['J_at']['1'] / base['J_at']['1']:.3f}",
-                 "J sequence identical" if cur["J_sequence"] == base["J_sequence"] else "J sequence differs"]
-        print(f"  {case:34s} seed {seed} {run:6s} " + "  ".join(parts))
+
+        def med(rs, get):
+            return statistics.median(get(r) for r in rs)
+
+        parts = [f"wall {med(cur, lambda r: r['wall_s']) / med(base, lambda r: r['wall_s']):.2f}"
+                 f" ({med(cur, lambda r: r['wall_s']):.1f} / {med(base, lambda r: r['wall_s']):.1f} s)"]
+        if all("cpu_s" in r for r in cur + base):
+            parts.append(f"CPU {med(cur, lambda r: r['cpu_s']) / med(base, lambda r: r['cpu_s']):.2f}")
+        parts += [f"tuning {med(cur, lambda r: r['stages_s'].get('tuning', 0)) / max(med(base, lambda r: r['stages_s'].get('tuning', 1e-9)), 1e-9):.2f}",
+                  f"RSS {med(cur, lambda r: r['peak_rss_mib']) / med(base, lambda r: r['peak_rss_mib']):.2f}",
+                  f"J@100% {cur[0]['J_at']['1'] / base[0]['J_at']['1']:.3f}",
+                  "J sequence identical" if all(r["J_sequence"] == base[0]["J_sequence"] for r in cur + base)
+                  else "J sequence differs"]
+        print(f"  {case:34s} seed {seed} {run:6s} n={len(cur)}/{len(base)} " + "  ".join(parts))
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--child", help=argparse.SUPPRESS)
     ap.add_argument("--cases", default="readme,paper,goals,examples,siso,resume")
+    ap.add_argument("--repeat", type=int, default=1, help="run every job this many times (interleaved), for medians")
     ap.add_argument("--seeds", default="0")
     ap.add_argument("--siso-classes", default=",".join(SISO_CLASSES))
     ap.add_argument("--baseline-ref", default=None, help="git revision to compare with (e.g. main, HEAD~3)")
@@ -258,7 +328,7 @@ def main() -> None:
           f"{os.cpu_count()} CPUs")
     rows = []
     try:
-        for job in jobs:
+        for job in [j for j in jobs for _ in range(args.repeat)]:
             for label, src, python in trees:  # interleaved: both trees see the same load
                 for row in run_job(job, src, label, workdir, args.timeout, python):
                     rows.append(row)

@@ -47,6 +47,9 @@ def test_auto_batches_the_bo_rounds_and_paper_keeps_its_schedule_unless_the_user
     assert DesignConfig().tuning_config(dim=4, constrained=True) == TuningConfig()  # goals: one at a time
     assert DesignConfig(tuning_options={"num_restarts": 3}).tuning_config(dim=12).num_restarts == 3
     assert DesignConfig().tuning_config(dim=12).num_restarts > auto.num_restarts  # sized to the dimension
+    # Fewer, shorter fits and acquisition optimizations than the paper's (docs/benchmarks.md, third session).
+    assert auto.refit_every > 1 and auto.fit_maxiter < paper.fit_maxiter and auto.acq_maxiter < paper.acq_maxiter
+    assert DesignConfig(tuning_options={"acq_maxiter": 30}).tuning_config(dim=4).acq_maxiter == 30  # the user's wins
 
 
 def test_the_budget_counts_the_design_points_the_schedule_really_has():

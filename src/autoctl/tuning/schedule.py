@@ -188,10 +188,15 @@ def design_points(box: ParameterBox, config: TuningConfig) -> Design:
     return Design(z, theta_arr, tuple(phases))
 
 
-#: The auto preset's batch: BO candidates per round, and rounds between two hyperparameter fits.
-#: Chosen by ``bench/bench_tuner_batch.py`` on every example plant (see docs/benchmarks.md).
+#: The auto preset's batch: BO candidates per round, rounds between two hyperparameter fits, and the
+#: L-BFGS-B iterations of a fit and of an acquisition optimization. Chosen by ``bench/bench_tuner_batch.py``
+#: on the example plants (see docs/benchmarks.md): with a fit every second round and 10 iterations
+#: each, J after the budget stays within the seed-to-seed spread of every fit each round with 20,
+#: at about half the tuner's own time.
 AUTO_BATCH_SIZE = 4
-AUTO_REFIT_EVERY = 1
+AUTO_REFIT_EVERY = 2
+AUTO_FIT_MAXITER = 10
+AUTO_ACQ_MAXITER = 10
 
 
 def batch_settings(dim: int) -> dict:
@@ -200,8 +205,12 @@ def batch_settings(dim: int) -> dict:
     An evaluation of these closed loops costs milliseconds, a BO round (a surrogate fit and an
     acquisition optimization) hundreds; so each round proposes ``AUTO_BATCH_SIZE`` candidates
     together (qLogEI), which cuts the rounds -- and the fits -- by that factor for the same number of
-    evaluations. The acquisition optimizer grows with the dimension: a restart per parameter (4 to 8)
-    from 64 raw samples per parameter (256 to 1024); for ``d = 4`` that is the default 4 / 256.
+    evaluations, and the hyperparameters are refitted every ``AUTO_REFIT_EVERY`` rounds (warm-started,
+    ``AUTO_FIT_MAXITER`` iterations; the rounds between condition the previous fit on the new data).
+    The acquisition optimizer grows with the dimension: a restart per parameter (4 to 8) from 64 raw
+    samples per parameter (256 to 1024), ``AUTO_ACQ_MAXITER`` iterations each; for ``d = 4`` that is
+    the default 4 / 256.
     """
-    return {"q": AUTO_BATCH_SIZE, "refit_every": AUTO_REFIT_EVERY, "num_restarts": int(min(8, max(4, dim))),
+    return {"q": AUTO_BATCH_SIZE, "refit_every": AUTO_REFIT_EVERY, "fit_maxiter": AUTO_FIT_MAXITER,
+            "acq_maxiter": AUTO_ACQ_MAXITER, "num_restarts": int(min(8, max(4, dim))),
             "raw_samples": int(min(1024, max(256, 64 * dim)))}
