@@ -199,11 +199,12 @@ def _design(args) -> int:
         if sink is not None:
             print(f"autoctl: designing a controller for {args.model} with the {args.backend} backend", file=sys.stderr)
         result = design(args.model, args.backend, config=config)
+        # A one-shot process: what the design left on the heap (torch, BoTorch, ...) lives until exit.
+        # Frozen, neither the report's collections nor the interpreter's shutdown scan it again
+        # (README job: ~0.3 s in the report, 1.4-2.4 s at exit; docs/benchmarks.md).
+        gc.freeze()
         files = None
         if not args.no_report:
-            # A one-shot process: what the design left on the heap lives until exit, so the report's
-            # many short-lived figure objects need not make the collector scan it (~0.3 s).
-            gc.freeze()
             t0 = time.perf_counter()
             if sink is not None:
                 sink.stage_started("report", str(result.out_dir / "report"))
