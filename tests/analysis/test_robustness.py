@@ -162,7 +162,8 @@ def test_bad_loops_are_refused():
         PILoop(0, 0, 1, kp=-1.0, ki=0.1)
 
 
-def test_loops_from_a_controller_spec(tmp_path):
+def _gas_preheater_pi(initial):
+    """The gas preheater and a two-loop PI spec with ``initial`` gains (Kp_P, Ki_P, Kp_T, Ki_T)."""
     from autoctl.controller.spec import ControllerSpec
     from autoctl.plant.adapter import load_plant
 
@@ -170,9 +171,14 @@ def test_loops_from_a_controller_spec(tmp_path):
     spec = ControllerSpec(
         loops=[{"cv": "P", "mv": "m_out", "sign": -1}, {"cv": "T", "mv": "Q", "sign": 1}],
         parameters=[{"name": n, "loop": i, "kind": k, "initial": v, "lower": 0.0, "upper": 10.0}
-                    for n, i, k, v in (("Kp_P", 0, "kp", 1.0), ("Ki_P", 0, "ki", 0.001),
-                                       ("Kp_T", 1, "kp", 2.0), ("Ki_T", 1, "ki", 0.002))],
+                    for (n, i, k), v in zip((("Kp_P", 0, "kp"), ("Ki_P", 0, "ki"), ("Kp_T", 1, "kp"),
+                                             ("Ki_T", 1, "ki")), initial)],
     )
+    return plant, spec
+
+
+def test_loops_from_a_controller_spec(tmp_path):
+    plant, spec = _gas_preheater_pi([1.0, 0.001, 2.0, 0.002])
     loops = pi_loops_from_spec(spec, plant, [1.0, 0.001, 2.0, 0.002])
     cvs, mvs = [c.name for c in plant.cvs], [m.name for m in plant.mvs]
     assert [(cvs[lp.cv_index], mvs[lp.mv_index], lp.sign, lp.kp, lp.ki) for lp in loops] == [
@@ -188,3 +194,17 @@ def test_a_fast_crossover_of_an_integrating_loop_is_found():
     res = analyze_robustness(lin, [PILoop(0, 0, 1, kp=1.0, ki=1e-3)])
     assert res.loops[0].gain_crossover_rad == pytest.approx(50.0, rel=1e-6)
     assert res.loops[0].phase_margin_deg == pytest.approx(90 - math.degrees(math.atan(1e-3 / 50.0)), abs=1e-6)
+
+
+def test_the_margin_check_with_its_kept_plant_system_is_the_full_analysis():
+    """MarginCheck builds the sampled plant once; each check must equal analyze_robustness from scratch."""
+    from autoctl.analysis.linear import linearize
+    from autoctl.analysis.robustness import MarginCheck
+
+    plant, spec = _gas_preheater_pi([0.08, 0.002, 0.27, 0.06])
+    linear, dt = linearize(plant), 0.25
+    screen = MarginCheck(linear, spec, plant, sample_time_s=dt)
+    rng = np.random.default_rng(1)
+    for theta in spec.theta_initial * np.exp(rng.uniform(-1.5, 1.5, (6, 4))):
+        fresh = analyze_robustness(linear, pi_loops_from_spec(spec, plant, theta), sample_time_s=dt, mimo=False)
+        assert screen.check(theta) == fresh

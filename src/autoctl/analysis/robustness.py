@@ -329,7 +329,7 @@ def _check_loops(linear: LinearModel, loops: Sequence[PILoop]) -> None:
             raise UserInputError("loops", f"two loops share a {attr.split('_')[0].upper()}; pairing must be one-to-one.")
 
 
-def loop_systems(linear: LinearModel, loops: Sequence[PILoop], *, sample_time_s: float | None = None):
+def loop_systems(linear: LinearModel, loops: Sequence[PILoop], *, sample_time_s: float | None = None, plant=None):
     """The plant ``P`` (CVs x MVs) and the decentralized controller ``K`` (MVs x CVs, error in).
 
     Both are python-control ``StateSpace`` objects, continuous or (with ``sample_time_s``)
@@ -338,7 +338,8 @@ def loop_systems(linear: LinearModel, loops: Sequence[PILoop], *, sample_time_s:
     ``K`` is each loop's law (:mod:`autoctl.controller.laws`, ``error_feedback``) in its MV's row
     and its CV's column; integrator states only for loops with integral action (a P-only loop's
     integrator would be an unobservable pole at the stability boundary and spoil the eigenvalue
-    census).
+    census). ``plant``: ``P`` already built from ``linear`` and ``sample_time_s`` (:class:`MarginCheck`
+    screens many gains on one plant; the discretization is about half the cost of a check).
     """
     import control
 
@@ -351,7 +352,7 @@ def loop_systems(linear: LinearModel, loops: Sequence[PILoop], *, sample_time_s:
     k = decentralized_feedback([(lp.law, lp.gains, lp.cv_index, lp.mv_index) for lp in loops], n_cv, n_mv,
                                sample_time_s, minimal=True)
     K = control.ss(k.A, k.B, k.C, k.D) if sample_time_s is None else control.ss(k.A, k.B, k.C, k.D, float(sample_time_s))
-    return _plant_system(linear, sample_time_s), K
+    return (_plant_system(linear, sample_time_s) if plant is None else plant), K
 
 
 def _plant_system(linear: LinearModel, sample_time_s: float | None):
@@ -532,6 +533,7 @@ def analyze_robustness(
     requirements: MarginRequirements = MarginRequirements(),
     mimo: bool = True,
     census=None,
+    plant=None,
 ) -> RobustnessResult:
     """Closed-loop eigenvalues, loop-at-a-time margins, Ms, disk margin and a verdict.
 
@@ -546,6 +548,8 @@ def analyze_robustness(
         census: the loops' :class:`~.fixed_modes.ModeCensus` (computed when None); modes the loops
             cannot act on are left out of the eigenvalues and the stability verdict, an unstable one
             makes the loop unstable.
+        plant: the plant system of :func:`loop_systems` for ``linear`` (reduced by ``census``) and
+            ``sample_time_s``, when the caller keeps it (:class:`MarginCheck`); built here when None.
 
     Returns:
         a :class:`RobustnessResult`.
@@ -558,7 +562,7 @@ def analyze_robustness(
     _check_loops(linear, loops)  # bad loops are refused before anything indexes with them
     census = census if census is not None else mode_census(linear, [(lp.cv_index, lp.mv_index) for lp in loops])
     linear = census.minimal if census.judged_apart else linear
-    P, K = loop_systems(linear, loops, sample_time_s=sample_time_s)
+    P, K = loop_systems(linear, loops, sample_time_s=sample_time_s, plant=plant)
     discrete = sample_time_s is not None
     n_cv, n_mv = P.noutputs, P.ninputs
 
@@ -652,6 +656,7 @@ class MarginCheck:
         self.sample_time_s, self.requirements = sample_time_s, requirements
         self._cache: dict[bytes, RobustnessResult] = {}
         self._census = None  # the loops' fixed modes do not depend on theta: computed once
+        self._plant = None  # nor does the (sampled) plant system: built once, about half the cost of a check
 
     def check(self, theta: Sequence[float]) -> RobustnessResult:
         theta_arr = np.asarray(theta, float).reshape(-1)
@@ -660,9 +665,11 @@ class MarginCheck:
             loops = pi_loops_from_spec(self.spec, self.plant, theta_arr)
             if self._census is None:
                 self._census = mode_census(self.linear, [(lp.cv_index, lp.mv_index) for lp in loops])
+                reduced = self._census.minimal if self._census.judged_apart else self.linear
+                self._plant = _plant_system(reduced, self.sample_time_s)
             self._cache[key] = analyze_robustness(
                 self.linear, loops, sample_time_s=self.sample_time_s, requirements=self.requirements, mimo=False,
-                census=self._census)
+                census=self._census, plant=self._plant)
         return self._cache[key]
 
     def failure_reason(self, theta: Sequence[float]) -> str | None:
