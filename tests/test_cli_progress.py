@@ -46,6 +46,26 @@ def test_a_non_terminal_gets_plain_lines_and_a_terminal_the_live_display():
     assert "\x1b[" in shown and "done" in shown and "generate in" in shown and "1/14" in shown  # redrawn in place
 
 
+def test_a_closed_live_display_leaves_no_thread_and_still_prints():
+    """The CLI closes it before the report, whose figures fork only where no other thread runs."""
+    import threading
+
+    class Terminal(io.StringIO):
+        def isatty(self):
+            return True
+
+    before = threading.active_count()
+    live = make_progress(Terminal())
+    assert threading.active_count() == before + 1  # rich's refresh thread
+    live.stage_started("report", "out/report")
+    live.close()
+    assert threading.active_count() == before
+    live.stage_finished("report", 0.9)
+    live.close()  # the CLI closes it again at the end
+    shown = live.console.file.getvalue()
+    assert "report in" in shown and shown.index("report in") > shown.index("report (out/report)")
+
+
 def test_a_long_backend_request_is_not_silent():
     import time
 

@@ -208,6 +208,7 @@ def _design(args) -> int:
             t0 = time.perf_counter()
             if sink is not None:
                 sink.stage_started("report", str(result.out_dir / "report"))
+                sink.close()  # no display thread while the report forks its figure child (report/forked.py)
             files = result.write_report()
             if sink is not None:
                 sink.stage_finished("report", time.perf_counter() - t0)

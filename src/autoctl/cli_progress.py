@@ -130,7 +130,12 @@ class LiveProgress(ProgressSink):
         self.console.print(f"[yellow]note:[/yellow] {rich_text(text)}")
 
     def close(self) -> None:
+        refresher = getattr(self.progress.live, "_refresh_thread", None)  # rich's; its stop() does not join it
         self.progress.stop()
+        if refresher is not None:
+            # Gone before the report draws its figures, which fork only where no other thread runs
+            # (autoctl.report.forked).
+            refresher.join(timeout=1.0)
 
 
 def make_progress(stream: IO[str] | None = None) -> PlainProgress | LiveProgress:
