@@ -214,9 +214,10 @@ def _check_loops(linear: LinearModel, loops: Sequence[PILoop]) -> None:
 
 
 def loop_systems(linear: LinearModel, loops: Sequence[PILoop], *, sample_time_s: float | None = None,
-                 decoupler: np.ndarray | None = None):
+                 decoupler: np.ndarray | None = None, plant=None):
     """The plant ``P`` (CVs x MVs) and the controller ``K`` (MVs x CVs, error in): decentralized, or
-    ``M K`` with a decoupler's plant-input map ``M`` (``decoupler``, MVs x MVs).
+    ``M K`` with a decoupler's plant-input map ``M`` (``decoupler``, MVs x MVs). ``plant``: ``P`` for
+    ``linear`` and ``sample_time_s`` when the caller keeps it (built here when None).
 
     Both are python-control ``StateSpace`` objects, continuous or (with ``sample_time_s``)
     discrete. ``K`` maps the error ``e = r - y`` to MV moves, loop signs included, so the loop
@@ -224,7 +225,8 @@ def loop_systems(linear: LinearModel, loops: Sequence[PILoop], *, sample_time_s:
     ``K`` is each loop's law (:mod:`autoctl.controller.laws`, ``error_feedback``) in its MV's row
     and its CV's column; integrator states only for loops with integral action (a P-only loop's
     integrator would be an unobservable pole at the stability boundary and spoil the eigenvalue
-    census).
+    census). ``plant``: ``P`` already built from ``linear`` and ``sample_time_s`` (:class:`MarginCheck`
+    screens many gains on one plant; the discretization is about half the cost of a check).
     """
     import control
 
@@ -238,7 +240,7 @@ def loop_systems(linear: LinearModel, loops: Sequence[PILoop], *, sample_time_s:
                                sample_time_s, minimal=True)
     C, D = (k.C, k.D) if decoupler is None else (np.asarray(decoupler, float) @ k.C, np.asarray(decoupler, float) @ k.D)
     K = control.ss(k.A, k.B, C, D) if sample_time_s is None else control.ss(k.A, k.B, C, D, float(sample_time_s))
-    return _plant_system(linear, sample_time_s), K
+    return (_plant_system(linear, sample_time_s) if plant is None else plant), K
 
 
 def _plant_system(linear: LinearModel, sample_time_s: float | None):
@@ -326,6 +328,7 @@ def analyze_robustness(
     mimo: bool = True,
     census=None,
     decoupler: np.ndarray | None = None,
+    plant=None,
 ) -> RobustnessResult:
     """Closed-loop eigenvalues, loop-at-a-time margins, Ms, disk margin and a verdict.
 
@@ -342,6 +345,9 @@ def analyze_robustness(
             makes the loop unstable. With a decoupler, the census of the decoupled plant.
         decoupler: a static decoupler's plant-input map ``M`` (MVs x MVs; module docstring), or None
             for a decentralized controller.
+        plant: the plant system of :func:`loop_systems` for ``linear`` (the decoupled plant with a
+            decoupler, reduced by ``census``) and ``sample_time_s``, when the caller keeps it
+            (:class:`MarginCheck`); built here when None.
 
     Returns:
         a :class:`RobustnessResult`.
@@ -357,7 +363,7 @@ def analyze_robustness(
     linear = linear.with_input_mixing(decoupler)
     census = census if census is not None else mode_census(linear, [(lp.cv_index, lp.mv_index) for lp in loops])
     linear = census.minimal if census.judged_apart else linear
-    P, K = loop_systems(linear, loops, sample_time_s=sample_time_s)
+    P, K = loop_systems(linear, loops, sample_time_s=sample_time_s, plant=plant)
     discrete = sample_time_s is not None
     n_cv, n_mv = P.noutputs, P.ninputs
 
@@ -443,6 +449,7 @@ class MarginCheck:
         self.sample_time_s, self.requirements = sample_time_s, requirements
         self._cache: dict[bytes, RobustnessResult] = {}
         self._census = None  # the loops' fixed modes do not depend on theta: computed once
+        self._plant = None  # nor does the (sampled) plant system: built once, about half the cost of a check
 
     def check(self, theta: Sequence[float]) -> RobustnessResult:
         theta_arr = np.asarray(theta, float).reshape(-1)
@@ -450,11 +457,13 @@ class MarginCheck:
         if key not in self._cache:
             loops = pi_loops_from_spec(self.spec, self.plant, theta_arr)
             if self._census is None:
-                self._census = mode_census(self.linear.with_input_mixing(self.decoupler),
-                                           [(lp.cv_index, lp.mv_index) for lp in loops])
+                decoupled = self.linear.with_input_mixing(self.decoupler)
+                self._census = mode_census(decoupled, [(lp.cv_index, lp.mv_index) for lp in loops])
+                reduced = self._census.minimal if self._census.judged_apart else decoupled
+                self._plant = _plant_system(reduced, self.sample_time_s)
             self._cache[key] = analyze_robustness(
                 self.linear, loops, sample_time_s=self.sample_time_s, requirements=self.requirements, mimo=False,
-                census=self._census, decoupler=self.decoupler)
+                census=self._census, decoupler=self.decoupler, plant=self._plant)
         return self._cache[key]
 
     def failure_reason(self, theta: Sequence[float]) -> str | None:
