@@ -62,3 +62,32 @@ def test_closed_channel_with_no_loops_is_the_zoh_plant(tmp_path):
     # The engine measures with last interval's MV, so its channel is the ZOH plant (D = 0 here).
     expected = [complex(control.tf(g)(np.exp(1j * w * 0.1))) for w in omega]
     np.testing.assert_allclose(ch.frequency_response(omega), expected, rtol=1e-9)
+
+
+def test_mid_ranging_eigenvalues_are_those_of_the_engines_closed_loop():
+    # The trim heater (examples/): T <- trim heater, a VPC returning it to mid-range with the steam valve.
+    # The linear sampled loop with the VPC closed predicts the engine's small set-point step response.
+    from pathlib import Path
+
+    from autoctl.analysis.loop_stability import sampled_loop, setpoint_step_error, spec_stability
+    from autoctl.analysis.spec_loops import spec_feedback
+    from autoctl.controller import ControllerSpec
+    from autoctl.simulation.engine import ClosedLoopEngine, EngineSettings
+    from autoctl.simulation.scenario import Scenario, ScenarioEvent
+    from tests.controller.test_valve_position import mid_ranging_spec
+
+    plant = load_plant(Path(__file__).resolve().parents[2] / "examples" / "trim_heater" / "trim_heater_model.py")
+    spec = ControllerSpec.model_validate(mid_ranging_spec(kp_v=0.02, ki_v=0.004))
+    dt, lin = 0.1, linearize(plant)
+    stab = spec_stability(plant, spec, spec.theta_initial, dt, lin=lin)
+    assert stab.stable and len(stab.eigenvalues_z) == lin.A.shape[0] + 2 + plant.n_mvs  # x, both integrators, u_prev
+    loop = sampled_loop(lin, spec_feedback(spec, plant, None, dt), dt)
+    np.testing.assert_allclose(np.sort_complex(np.linalg.eigvals(loop.M)), np.sort_complex(stab.eigenvalues_z))
+    step_n, n = 0.02, 600
+    scenario = Scenario(duration_s=n * dt, events=[ScenarioEvent(time_s=0.0, signal="setpoint", channel="T_tank",
+                                                                 value_n=0.5 + step_n)])
+    sim = ClosedLoopEngine(plant, spec, scenario, EngineSettings(dt_control_s=dt, rk4_substeps=8)).simulate()
+    predicted = step_n * setpoint_step_error(loop, 0, n - 1)[:, 0]
+    np.testing.assert_allclose(sim.e_n[:, 0], predicted, atol=1e-6 * step_n / 0.02)
+    # Without the VPC the slow MV would stay put; with it, the fast MV returns towards mid-range.
+    assert abs(sim.u_n[-1, 0] - 0.5) < 0.5 * abs(sim.u_n[:, 0] - 0.5).max()

@@ -23,3 +23,25 @@ def test_bad_loops_name_the_field(fields, field):
     with pytest.raises(UserInputError) as info:
         PILoop(**{"cv_index": 0, "mv_index": 0, "sign": 1, "kp": 1.0, "ki": 0.1, **fields})
     assert info.value.field == field
+
+
+def test_margins_refuse_a_mid_ranging_spec_by_name_and_the_whole_controller_has_the_vpc():
+    from pathlib import Path
+
+    import numpy as np
+
+    from autoctl import load_plant
+    from autoctl.analysis.spec_loops import pi_loops_from_spec, spec_feedback
+    from autoctl.controller import ControllerSpec
+    from tests.controller.test_valve_position import mid_ranging_spec
+
+    plant = load_plant(Path(__file__).resolve().parents[2] / "examples" / "trim_heater" / "trim_heater_model.py")
+    spec = ControllerSpec.model_validate(mid_ranging_spec())
+    with pytest.raises(UserInputError, match="valve-position") as info:
+        pi_loops_from_spec(spec, plant)
+    assert info.value.field == "controller_spec.valve_position"
+    K = spec_feedback(spec, plant, None, None)  # continuous: u_steam = -(-1)(Kp_v + Ki_v/s)(Kp + Ki/s) e
+    assert K.A.shape == (2, 2) and np.allclose(K.D, [[3.0], [0.05 * 3.0]])
+    plain = ControllerSpec.model_validate({k: v for k, v in mid_ranging_spec().items() if k != "valve_position"}
+                                          | {"parameters": mid_ranging_spec()["parameters"][:2]})
+    assert len(pi_loops_from_spec(plain, plant)) == 1 and spec_feedback(plain, plant, None, 0.1).A.shape == (1, 1)

@@ -175,6 +175,13 @@ def spec_stability(plant, spec, theta, dt: float, lin: LinearModel | None = None
     lin = lin if lin is not None else linearize(plant)
     theta = np.asarray(theta, float)
     cv_names, mv_names = [c.name for c in plant.cvs], [c.name for c in plant.mvs]
+    if getattr(spec, "valve_position", None) is not None:
+        # Mid-ranging: the loops and the VPC (one more state) closed on the whole linearization, as the
+        # engine runs them. Judged on every mode: the fixed-mode census is one of loops, one MV per CV,
+        # and the VPC's spare MV would leave its own modes out of the loops' minimal part.
+        from .spec_loops import spec_feedback
+
+        return LoopStability(np.linalg.eigvals(sampled_loop(lin, spec_feedback(spec, plant, theta, dt), dt).M), float(dt))
     # A decoupled spec's loops are decentralized on the decoupled plant P D: same closed loop as D K on P.
     lin = lin.with_input_mixing(spec.input_mixing(mv_names) if hasattr(spec, "input_mixing") else None)
     census = loop_census(lin, [(lp.cv, lp.mv) for lp in spec.loops], cv_names=cv_names, mv_names=mv_names,

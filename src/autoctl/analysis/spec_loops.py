@@ -5,6 +5,12 @@ vector into one :class:`PILoop` per loop (PI, PID with its filter, or any other 
 error feedback); :func:`spec_input_mixing` gives its static decoupler as the plant-input map. The
 margins (:mod:`autoctl.analysis.robustness`), the goals and the exports close these loops around
 the linearized plant.
+
+A spec with valve-position control (:mod:`autoctl.controller.valve_position`) is not a set of loops
+one MV each: :func:`pi_loops_from_spec` refuses it (loop-at-a-time margins, the MIMO disk margin,
+the goals' frequency-domain figures and the python-control export do not analyse the VPC yet), and
+:func:`spec_feedback` gives its whole controller (the loops, the VPC in series after the fast MV's
+row, one extra state) for the closed-loop eigenvalues and linear responses.
 """
 
 from __future__ import annotations
@@ -18,7 +24,7 @@ import numpy as np
 from ..controller.laws import ControlLaw, PIDLaw, PILaw
 from ..errors import UserInputError
 
-__all__ = ["PILoop", "pi_loops_from_spec", "spec_input_mixing"]
+__all__ = ["PILoop", "pi_loops_from_spec", "spec_feedback", "spec_input_mixing"]
 
 
 @dataclass(frozen=True)
@@ -95,6 +101,14 @@ def pi_loops_from_spec(spec, plant, theta: Sequence[float] | None = None) -> tup
     theta_arr = spec.theta_initial if theta is None else np.asarray(theta, float).reshape(-1)
     if theta_arr.shape != (spec.n_parameters,):
         raise UserInputError("theta", f"has {theta_arr.size} entries, the controller has {spec.n_parameters}.")
+    if getattr(spec, "valve_position", None) is not None:
+        raise UserInputError(
+            "controller_spec.valve_position",
+            "loop-at-a-time margins, the MIMO disk margin, the goals' frequency-domain figures and the "
+            "python-control export do not analyse a valve-position (mid-ranging) loop yet: its VPC drives the "
+            f"spare MV {spec.valve_position.slow_mv!r} from the fast MV's command, not from a CV.",
+            "judge it by its closed-loop eigenvalues (analysis.loop_stability.spec_stability) and simulation, "
+            "or drop valve_position.")
     cv_index = {c.name: j for j, c in enumerate(plant.cvs)}
     mv_index = {m.name: j for j, m in enumerate(plant.mvs)}
     pid = set(getattr(spec, "pid_loops", ()))
@@ -119,3 +133,24 @@ def spec_input_mixing(spec, plant) -> np.ndarray | None:
     decentralized spec (:meth:`~autoctl.controller.spec.ControllerSpec.input_mixing`)."""
     mixing = getattr(spec, "input_mixing", None)
     return None if mixing is None else mixing([m.name for m in plant.mvs])
+
+
+def spec_feedback(spec, plant, theta: Sequence[float] | None, dt: float | None):
+    """The whole controller of ``spec`` at ``theta`` (error ``e = r - y`` of every CV in, every MV out;
+    :class:`~autoctl.controller.laws.Matrices`, sampled at ``dt`` or continuous with ``None``): the
+    loops' laws (:func:`~autoctl.controller.laws.decentralized_feedback`) and, with valve-position
+    control, the VPC in series after the fast MV (:func:`~autoctl.controller.valve_position.with_valve_position`).
+    A decoupler is not applied here (the analyses close ``P M`` instead, :func:`spec_input_mixing`)."""
+    from ..controller.laws import decentralized_feedback
+    from ..controller.valve_position import with_valve_position
+
+    theta_arr = spec.theta_initial if theta is None else np.asarray(theta, float).reshape(-1)
+    cv_names, mv_names = [c.name for c in plant.cvs], [m.name for m in plant.mvs]
+    laws = spec.laws
+    K = decentralized_feedback([(law, spec.loop_gains(theta_arr, i), cv_names.index(lp.cv), mv_names.index(lp.mv))
+                                for i, (lp, law) in enumerate(zip(spec.loops, laws))], len(cv_names), len(mv_names), dt)
+    vp = getattr(spec, "valve_position", None)
+    if vp is None:
+        return K
+    vpc = vp.law().error_feedback(spec.valve_position_gains(theta_arr), dt)
+    return with_valve_position(K, vpc, mv_names.index(vp.fast_mv), mv_names.index(vp.slow_mv))

@@ -13,8 +13,10 @@ same signature passes a manual MV signal through; it is how probes share the one
 
 Each loop's law is the spec's :mod:`autoctl.controller.laws` object (``spec.laws``); this module only
 composes them: feedforward plus each law's output (through the spec's static decoupler ``D`` where it
-has one: ``u = u_ff + D v``, :mod:`autoctl.controller.decoupler`), saturation, and the anti-windup
-scheme, which modifies each law's integrand (through ``D`` with a decoupler).
+has one: ``u = u_ff + D v``, :mod:`autoctl.controller.decoupler`), the valve-position loop on a spare
+MV where it has one (:mod:`autoctl.controller.valve_position`: the PI law on the fast MV's command,
+its integrator the last state), saturation, and the anti-windup scheme, which modifies each law's
+integrand (through ``D`` with a decoupler; the VPC's as a loop on the slow MV).
 """
 
 from __future__ import annotations
@@ -55,7 +57,7 @@ def build_controller_step(spec: ControllerSpec, nplant: NormalizedPlant, dt_cont
     laws = spec.laws
     layout = state_layout(laws)
     position = {slot: k for k, slot in enumerate(layout)}
-    theta, c = ca.SX.sym("theta", n_theta), ca.SX.sym("c", len(layout))
+    theta, c = ca.SX.sym("theta", n_theta), ca.SX.sym("c", spec.n_controller_states)
     y_n, r_n = ca.SX.sym("y_n", p.n_cvs), ca.SX.sym("r_n", p.n_cvs)
     d_n, t = ca.SX.sym("d_n", p.n_disturbances), ca.SX.sym("t")
     mv_index = {m.name: j for j, m in enumerate(p.mvs)}
@@ -84,20 +86,29 @@ def build_controller_step(spec: ControllerSpec, nplant: NormalizedPlant, dt_cont
         j = mv_index[lp.mv]
         if decoupler is None:
             u_cmd[j] = u_ff[j] + step.u
-        steps.append((i, j, step, gains))
+        steps.append((i, j, step, gains, lp.sign))
     if decoupler is not None:
         # u[mv of loop r] = u_ff + sum_c D[r, c] v_c (controller/decoupler.py); zero entries add nothing.
-        for r, (_, j, _, _) in enumerate(steps):
-            mixed = [float(decoupler[r, c]) * step.u for c, (_, _, step, _) in enumerate(steps) if decoupler[r, c] != 0]
+        for r, (_, j, _, _, _) in enumerate(steps):
+            mixed = [float(decoupler[r, c]) * step.u for c, (_, _, step, _, _) in enumerate(steps) if decoupler[r, c] != 0]
             u_cmd[j] = u_ff[j] + ca.sum1(ca.vertcat(*mixed)) if mixed else u_ff[j]
+    vp = spec.valve_position
+    if vp is not None:
+        # The VPC: the PI law with y = the fast MV's command, r = its resting value, on the slow MV.
+        fast, slow = mv_index[vp.fast_mv], mv_index[vp.slow_mv]
+        rest = float(nplant.u_nominal_n[fast]) if vp.resting_value_n is None else float(vp.resting_value_n)
+        gains = _vpc_gains(spec, theta)
+        step = vp.law().casadi_step(gains, [c[len(layout)]], LoopSignals(u_cmd[fast], ca.SX(rest), rest), dt_control_s)
+        u_cmd[slow] = u_ff[slow] + step.u
+        steps.append((len(spec.loops), slow, step, gains, vp.sign))
 
     u_cmd_vec = ca.vertcat(*u_cmd)
     u_sat = ca.fmin(ca.fmax(u_cmd_vec, ca.DM(lower_n)), ca.DM(upper_n))
-    integrand = _anti_windup(spec, steps, decoupler, u_cmd_vec, u_sat, lower_n, upper_n)
-    c_next = [None] * len(layout)
-    for c_loop, (i, _, step, _) in enumerate(steps):
+    integrand = _anti_windup(spec, steps, decoupler, u_cmd_vec, u_sat, lower_n, upper_n, dt_control_s)
+    c_next = [None] * spec.n_controller_states
+    for c_loop, (i, _, step, _, _) in enumerate(steps):
         for slot, value in enumerate(step.next_state(integrand(c_loop))):
-            c_next[position[(i, slot)]] = value
+            c_next[len(layout) if i == len(spec.loops) else position[(i, slot)]] = value
 
     return ca.Function(
         "controller_step",
@@ -108,21 +119,22 @@ def build_controller_step(spec: ControllerSpec, nplant: NormalizedPlant, dt_cont
     )
 
 
-def _anti_windup(spec: ControllerSpec, steps, decoupler, u_cmd_vec, u_sat, lower_n, upper_n):
+def _anti_windup(spec: ControllerSpec, steps, decoupler, u_cmd_vec, u_sat, lower_n, upper_n, dt_control_s: float):
     """``integrand(c)``: loop ``c``'s integrand after the spec's anti-windup scheme (``steps``: ``(loop,
-    mv index, law step, gains)`` in loop order); with a ``decoupler`` ``D`` the rules of :mod:`.decoupler`.
+    mv index, law step, gains, sign)`` in loop order, the valve-position loop last, as a loop on its slow
+    MV); with a ``decoupler`` ``D`` the rules of :mod:`.decoupler` (never together with a VPC).
     (Built loop by loop, interleaved with each law's next state, so a decentralized spec's CasADi
     function is the same graph, node for node, as before decouplers existed.)"""
     aw = spec.anti_windup
     excess_v = None
     if decoupler is not None and aw.kind == "back_calculation":
         # The saturation excess of the paired MVs, carried back to the loops' outputs through D^-1.
-        excess = ca.vertcat(*[u_sat[j] - u_cmd_vec[j] for _, j, _, _ in steps])
+        excess = ca.vertcat(*[u_sat[j] - u_cmd_vec[j] for _, j, _, _, _ in steps])
         excess_v = ca.mtimes(ca.DM(np.linalg.inv(decoupler)), excess)
 
     def integrand(c: int):
-        i, j, step, gains = steps[c]
-        sign, e = spec.loops[i].sign, step.integrand
+        i, j, step, gains, sign = steps[c]
+        e = step.integrand
         if aw.kind == "none":
             return e
         if aw.kind == "clamping":
@@ -142,11 +154,22 @@ def _anti_windup(spec: ControllerSpec, steps, decoupler, u_cmd_vec, u_sat, lower
         # With Tt = Ti = Kp/Ki the correction gain 1/(Ki*Tt) is 1/Kp (guarded for Kp -> 0).
         if aw.tracking_time_s is not None:
             gain = 1.0 / ca.fmax(gains["ki"] * aw.tracking_time_s, 1e-12)
+        elif i == len(spec.loops):
+            # The VPC may be integral-only (Kp = 0): track in Tt = max(Ti, one control interval).
+            gain = 1.0 / ca.fmax(ca.fmax(gains["kp"], gains["ki"] * dt_control_s), 1e-12)
         else:
             gain = 1.0 / ca.fmax(gains["kp"], 1e-12)
         return e + sign * gain * (u_sat[j] - u_cmd_vec[j] if excess_v is None else excess_v[c])
 
     return integrand
+
+
+def _vpc_gains(spec: ControllerSpec, theta) -> dict:
+    """The VPC's gains as θ's symbols (``kp`` 0.0 for an integral-only VPC)."""
+    index = len(spec.loops)
+    kinds = {p.kind for p in spec.parameters if p.loop == index}
+    return {"kp": theta[spec.parameter_index(index, "kp")] if "kp" in kinds else 0.0,
+            "ki": theta[spec.parameter_index(index, "ki")]}
 
 
 def _push(sign: int, e, weight: float | None):
@@ -185,11 +208,12 @@ def initial_controller_state(spec: ControllerSpec | None, y0_n=None, cv_names=No
     laws = spec.laws
     layout = state_layout(laws)
     if not any(law.starts_from_measurement for law in laws):
-        return np.zeros(len(layout))
+        return np.zeros(spec.n_controller_states)  # the valve-position integrator, too, starts at zero
     if y0_n is None or cv_names is None:
         raise ValueError("initial_controller_state: a PID spec needs the first measurement y0_n and cv_names")
     y0 = np.asarray(y0_n, float).ravel()
     r0 = y0 if r0_n is None else np.asarray(r0_n, float).ravel()
     index = list(cv_names).index
     starts = [law.initial_state(y0[index(lp.cv)], r0[index(lp.cv)]) for lp, law in zip(spec.loops, laws)]
-    return np.array([starts[i][slot] for i, slot in layout], float)
+    vpc = [0.0] if spec.valve_position is not None else []
+    return np.array([starts[i][slot] for i, slot in layout] + vpc, float)

@@ -12,7 +12,10 @@ It fixes:
 * the feedforward rules (safe expressions, see :mod:`autoctl.controller.expressions`),
 * the anti-windup scheme,
 * optionally a static decoupler between the loops' outputs and the MVs (``decoupler``,
-  :mod:`autoctl.controller.decoupler`; ``None``, the default, is the decentralized controller).
+  :mod:`autoctl.controller.decoupler`; ``None``, the default, is the decentralized controller),
+* optionally valve-position (mid-ranging) control of a spare MV (``valve_position``,
+  :mod:`autoctl.controller.valve_position`; its gains are the parameters with ``loop ==
+  len(loops)``, its integrator the last controller state).
 
 The laws themselves (what ``u`` a loop computes) are documented in their modules:
 :mod:`autoctl.controller.laws.pi` (``u = u_ff + sign * (Kp * e + Ki * I)``, ``Kp`` dimensionless,
@@ -38,6 +41,7 @@ from ..errors import SpecError
 from .decoupler import StaticDecoupler, input_mixing
 from .expressions import parse_expression
 from .laws import LAWS, ControlLaw, LoopSpec, state_layout
+from .valve_position import ValvePositionControl
 
 SCHEMA_VERSION = 2
 
@@ -141,15 +145,19 @@ class ControllerSpec(_Model):
     anti_windup: AntiWindup = AntiWindup()
     #: None: decentralized (each loop moves its own MV only); else D mixes the loops' outputs.
     decoupler: StaticDecoupler | None = None
+    #: None: no mid-ranging; else a VPC moves a spare MV so that a loop's fast MV returns to rest.
+    valve_position: ValvePositionControl | None = None
     rationale: str = ""
 
     @model_serializer(mode="wrap")
-    def _without_absent_decoupler(self, handler):
-        """A decentralized spec is written as before the decoupler existed (no ``decoupler`` key), so
-        its evidence, hashes and caches stay what they were."""
+    def _without_absent_structures(self, handler):
+        """A decentralized spec is written as before the decoupler and mid-ranging existed (no
+        ``decoupler`` or ``valve_position`` key), so its evidence, hashes and caches stay what they were."""
         data = handler(self)
-        if isinstance(data, dict) and data.get("decoupler", 0) is None:
-            data.pop("decoupler")
+        if isinstance(data, dict):
+            for key in ("decoupler", "valve_position"):
+                if data.get(key, 0) is None:
+                    data.pop(key)
         return data
 
     @model_validator(mode="before")
@@ -181,9 +189,12 @@ class ControllerSpec(_Model):
             if dup:
                 raise ValueError(f"loops: {label} {dup} used by more than one loop; pairing must be one-to-one")
         seen = set()
+        n_gain_owners = len(self.loops) + (self.valve_position is not None)
         for p in self.parameters:
-            if p.loop >= len(self.loops):
-                raise ValueError(f"parameter {p.name}: loop {p.loop} does not exist ({len(self.loops)} loops)")
+            if p.loop >= n_gain_owners:
+                raise ValueError(f"parameter {p.name}: loop {p.loop} does not exist ({len(self.loops)} loops"
+                                 + (", and the valve-position loop at index " f"{len(self.loops)})"
+                                    if self.valve_position is not None else ")"))
             if (p.loop, p.kind) in seen:
                 raise ValueError(f"parameter {p.name}: loop {p.loop} already has a {p.kind}")
             seen.add((p.loop, p.kind))
@@ -211,7 +222,28 @@ class ControllerSpec(_Model):
         ff_mvs = [r.mv for r in self.feedforward]
         if len(set(ff_mvs)) != len(ff_mvs):
             raise ValueError("feedforward: at most one rule per MV")
+        if self.valve_position is not None:
+            self._check_valve_position(mvs, seen)
         return self
+
+    def _check_valve_position(self, loop_mvs: list[str], seen: set) -> None:
+        vp, index = self.valve_position, len(self.loops)
+        if vp.fast_mv not in loop_mvs:
+            raise ValueError(f"valve_position.fast_mv: {vp.fast_mv!r} is no loop's MV ({loop_mvs}); the fast MV is "
+                             "the one a CV loop moves")
+        if vp.slow_mv in loop_mvs:
+            raise ValueError(f"valve_position.slow_mv: {vp.slow_mv!r} is already a loop's MV; the VPC moves a spare "
+                             "MV (one no loop uses)")
+        if self.decoupler is not None:
+            raise ValueError("valve_position: mid-ranging together with a static decoupler is not supported yet; "
+                             "drop one of decoupler or valve_position")
+        if (index, "ki") not in seen:
+            raise ValueError(f"parameters: the valve-position loop needs its integral gain (kind 'ki', loop {index}); "
+                             "the VPC must integrate to bring the fast MV back to rest")
+        for p in self.parameters:
+            if p.loop == index and p.kind not in ("kp", "ki"):
+                raise ValueError(f"parameter {p.name}: the valve-position loop is PI (kp, ki) or I only (ki), "
+                                 f"not {p.kind!r}")
 
     # --------------------------------------------------------------- layout helpers
     @property
@@ -257,14 +289,22 @@ class ControllerSpec(_Model):
 
     @property
     def n_controller_states(self) -> int:
-        """Every law's states: one integrator per loop, then one derivative-filter state per PID loop."""
-        return len(state_layout(self.laws))
+        """Every law's states: one integrator per loop, then one derivative-filter state per PID loop;
+        then the valve-position loop's integrator, where the spec has one."""
+        return len(state_layout(self.laws)) + (self.valve_position is not None)
 
     @property
     def controller_state_names(self) -> list[str]:
-        """One error integrator per loop (normalized error × s), then each PID loop's filter state."""
+        """One error integrator per loop (normalized error × s), then each PID loop's filter state, then
+        the valve-position integrator (``I_vp_<slow mv>``) where there is one."""
         laws = self.laws
-        return [laws[i].state_names[slot] for i, slot in state_layout(laws)]
+        names = [laws[i].state_names[slot] for i, slot in state_layout(laws)]
+        return names + ([self.valve_position.state_name] if self.valve_position is not None else [])
+
+    def valve_position_gains(self, theta) -> dict[str, float]:
+        """The VPC's ``{"kp", "ki"}`` at ``theta`` (``kp`` 0 for an integral-only VPC); needs ``valve_position``."""
+        gains = self.loop_gains(theta, len(self.loops))
+        return {"kp": gains.get("kp", 0.0), "ki": gains["ki"]}
 
     def input_mixing(self, mv_names) -> np.ndarray | None:
         """The decoupler as a plant-input map (MVs x MVs, ``mv_names`` order), None when decentralized
@@ -295,6 +335,9 @@ class ControllerSpec(_Model):
                 raise SpecError(f"loops[{i}].mv", f"{lp.mv!r} is not an MV of {plant.name}.", f"use one of {mv_names}.")
         for i, lp in enumerate(self.loops):
             lp.check_against(plant, i)
+        if self.valve_position is not None and self.valve_position.slow_mv not in mv_names:
+            raise SpecError("valve_position.slow_mv", f"{self.valve_position.slow_mv!r} is not an MV of {plant.name}.",
+                            f"use one of {mv_names}.")
         missing = sorted(set(cv_names) - {lp.cv for lp in self.loops})
         if missing:
             raise SpecError("loops", f"CVs {missing} have no loop.", "pair every CV with one MV.")

@@ -158,4 +158,5 @@ def _start_state(spec: ControllerSpec, plant: PlantContract, y_n, r_n):
     laws = spec.laws
     index = [c.name for c in plant.cvs].index
     starts = [law.initial_state(y_n[index(lp.cv)], r_n[index(lp.cv)]) for lp, law in zip(spec.loops, laws)]
-    return ca.vertcat(*[ca.SX(starts[i][slot]) for i, slot in state_layout(laws)])
+    vpc = [ca.SX(0.0)] if spec.valve_position is not None else []  # the valve-position integrator starts at zero
+    return ca.vertcat(*[ca.SX(starts[i][slot]) for i, slot in state_layout(laws)], *vpc)

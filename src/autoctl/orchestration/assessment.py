@@ -100,6 +100,9 @@ def robustness_record(linear, spec, plant, thetas: Mapping[str, Any], *, sample_
 
     Returns the JSON-ready evidence entry and the typed results by label.
     """
+    if getattr(spec, "valve_position", None) is not None:
+        return _valve_position_record(linear, spec, plant, thetas, sample_time_s=sample_time_s,
+                                      requirements=requirements, penalized=penalized), {}
     decoupler = spec_input_mixing(spec, plant)
     results = {label: analyze_robustness(linear, pi_loops_from_spec(spec, plant, theta), sample_time_s=sample_time_s,
                                          requirements=requirements, decoupler=decoupler)
@@ -117,6 +120,24 @@ def robustness_record(linear, spec, plant, thetas: Mapping[str, Any], *, sample_
     return entry, results
 
 
+
+
+def _valve_position_record(linear, spec, plant, thetas, *, sample_time_s, requirements, penalized) -> dict[str, Any]:
+    """A mid-ranging spec's entry: the closed-loop eigenvalues of each controller, and the margins' refusal
+    (:func:`~autoctl.analysis.spec_loops.pi_loops_from_spec` names what is not analysed yet)."""
+    from ..analysis.loop_stability import spec_stability
+    from ..errors import UserInputError
+
+    try:
+        pi_loops_from_spec(spec, plant)
+    except UserInputError as refusal:
+        reason = str(refusal)
+    return {"analysis": "linearized normalized plant at nominal, the loops and the valve-position loop closed, "
+                        "sampled at the control interval (zero-order hold): eigenvalues only",
+            "margins_not_analysed": reason, "sample_time_s": sample_time_s,
+            "requirements": dataclasses.asdict(requirements), "candidates_penalized": penalized,
+            "closed_loop": {label: spec_stability(plant, spec, theta, sample_time_s, lin=linear).as_dict()
+                            for label, theta in thetas.items()}}
 
 
 def linearize_plant(plant) -> tuple[Any, dict[str, Any]]:
