@@ -67,16 +67,14 @@ def test_closed_channel_with_no_loops_is_the_zoh_plant(tmp_path):
 def test_mid_ranging_eigenvalues_are_those_of_the_engines_closed_loop():
     # The trim heater (examples/): T <- trim heater, a VPC returning it to mid-range with the steam valve.
     # The linear sampled loop with the VPC closed predicts the engine's small set-point step response.
-    from pathlib import Path
-
     from autoctl.analysis.loop_stability import sampled_loop, setpoint_step_error, spec_stability
     from autoctl.analysis.spec_loops import spec_feedback
     from autoctl.controller import ControllerSpec
     from autoctl.simulation.engine import ClosedLoopEngine, EngineSettings
     from autoctl.simulation.scenario import Scenario, ScenarioEvent
-    from tests.controller.test_valve_position import mid_ranging_spec
+    from tests.support.plants import TRIM_HEATER, mid_ranging_spec
 
-    plant = load_plant(Path(__file__).resolve().parents[2] / "examples" / "trim_heater" / "trim_heater_model.py")
+    plant = load_plant(TRIM_HEATER)
     spec = ControllerSpec.model_validate(mid_ranging_spec(kp_v=0.02, ki_v=0.004))
     dt, lin = 0.1, linearize(plant)
     stab = spec_stability(plant, spec, spec.theta_initial, dt, lin=lin)

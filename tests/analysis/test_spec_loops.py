@@ -26,16 +26,14 @@ def test_bad_loops_name_the_field(fields, field):
 
 
 def test_margins_refuse_a_mid_ranging_spec_by_name_and_the_whole_controller_has_the_vpc():
-    from pathlib import Path
-
     import numpy as np
 
     from autoctl import load_plant
     from autoctl.analysis.spec_loops import pi_loops_from_spec, spec_feedback
     from autoctl.controller import ControllerSpec
-    from tests.controller.test_valve_position import mid_ranging_spec
+    from tests.support.plants import TRIM_HEATER, mid_ranging_spec
 
-    plant = load_plant(Path(__file__).resolve().parents[2] / "examples" / "trim_heater" / "trim_heater_model.py")
+    plant = load_plant(TRIM_HEATER)
     spec = ControllerSpec.model_validate(mid_ranging_spec())
     with pytest.raises(UserInputError, match="valve-position") as info:
         pi_loops_from_spec(spec, plant)

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
 import pytest
 from pydantic import ValidationError
@@ -14,21 +12,10 @@ from autoctl.controller.pi import build_controller_step, initial_controller_stat
 from autoctl.controller.valve_position import vpc_sign, with_valve_position
 from autoctl.plant import load_plant
 from autoctl.plant.normalized import NormalizedPlant
-from support.plants import gas_preheater_spec_dict
+from support.plants import TRIM_HEATER, gas_preheater_spec_dict, mid_ranging_spec
 
-MODEL = Path(__file__).resolve().parents[2] / "examples" / "trim_heater" / "trim_heater_model.py"
+MODEL = TRIM_HEATER
 DT = 0.1
-
-
-def mid_ranging_spec(*, kp_v: float | None = 0.05, ki_v: float = 0.01, anti_windup: str = "clamping", **vp) -> dict:
-    params = [{"name": "Kp_T_tank", "loop": 0, "kind": "kp", "initial": 3.0, "lower": 0.0, "upper": 100.0},
-              {"name": "Ki_T_tank", "loop": 0, "kind": "ki", "initial": 3.0, "lower": 0.0, "upper": 100.0},
-              {"name": "Ki_vp", "loop": 1, "kind": "ki", "initial": ki_v, "lower": 0.0, "upper": 1.0}]
-    if kp_v is not None:
-        params.append({"name": "Kp_vp", "loop": 1, "kind": "kp", "initial": kp_v, "lower": 0.0, "upper": 1.0})
-    return {"loops": [{"structure": "pi", "cv": "T_tank", "mv": "Q_trim", "sign": 1}], "parameters": params,
-            "anti_windup": {"kind": anti_windup},
-            "valve_position": {"fast_mv": "Q_trim", "slow_mv": "u_steam", "sign": -1, **vp}}
 
 
 @pytest.fixture(scope="module")

@@ -90,3 +90,23 @@ def decoupled_case(tmp_path, anti_windup: str = "clamping") -> Case:
     saturated = np.abs(case.reference.u_cmd_n - case.reference.u_n) > 1e-9
     assert saturated.sum() > 20, "the scenario must hold an MV at its limit for a while"
     return case
+
+
+def mid_ranging_case(anti_windup: str = "clamping") -> Case:
+    """The trim heater (examples/trim_heater) under mid-ranging: T <- trim heater, a VPC on the steam valve.
+
+    A 3 K set-point step asks for more than the trim heater's range (about +-1.7 K), so it saturates
+    (the loop's anti-windup acts) until the VPC has opened the steam valve enough; 400 control intervals.
+    """
+    from support.plants import TRIM_HEATER, mid_ranging_spec
+
+    plant = load_plant(TRIM_HEATER)
+    spec = ControllerSpec.model_validate(mid_ranging_spec(kp_v=0.05, ki_v=0.01, anti_windup=anti_windup))
+    scenario = Scenario(duration_s=40.0, events=[
+        ScenarioEvent(time_s=1.0, signal="setpoint", channel="T_tank", value_n=plant.cvs[0].nominal_n + 0.3),
+        ScenarioEvent(time_s=25.0, signal="disturbance", channel="T_in", value_n=plant.disturbances[0].nominal_n - 0.1)])
+    case = _case(plant, spec, spec.theta_initial, scenario, EngineSettings(dt_control_s=0.1, rk4_substeps=4, jit=False))
+    saturated = np.abs(case.reference.u_cmd_n - case.reference.u_n) > 1e-9
+    assert saturated[:, 0].sum() > 10, "the scenario must hold the fast MV at its limit for a while"
+    assert np.ptp(case.reference.u_n[:, 1]) > 0.01, "the VPC must move the slow MV"
+    return case

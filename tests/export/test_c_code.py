@@ -95,3 +95,15 @@ def test_a_non_finite_input_is_refused_and_changes_nothing(tmp_path):
     code = compiled._step(compiled.state, y.ctypes.data_as(ptr), r.ctypes.data_as(ptr), None, u.ctypes.data_as(ptr),
                           None)
     assert code == 2 and bytes(compiled.state) == before
+
+
+@pytest.mark.parametrize("anti_windup", ["clamping", "back_calculation"])
+def test_mid_ranging_and_its_anti_windup_reproduce_the_engine(tmp_path, anti_windup):
+    from cases import mid_ranging_case
+
+    case = mid_ranging_case(anti_windup)
+    compiled = CompiledController(compile_export(write_c(case.law, tmp_path / "c", name="vpc"), tmp_path / "b"),
+                                  "vpc", n_u=2)
+    y, u = _closed_loop(compiled, case)
+    assert max_relative_difference(y, case.reference.y) < 1e-12
+    assert max_relative_difference(u, case.reference.u) < 1e-12

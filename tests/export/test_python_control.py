@@ -97,3 +97,14 @@ def test_a_decoupled_design_exports_d_times_the_loops(tmp_path):
     # Its closed loop has the robustness analysis's eigenvalues (the plant in loop with D K).
     eig = np.sort_complex(np.linalg.eigvals(systems.closed_loop_sampled.A))
     np.testing.assert_allclose(eig, np.sort_complex(np.asarray(systems.robustness().eigenvalues)), atol=1e-10)
+
+
+def test_a_mid_ranging_design_is_refused_naming_what_is_missing():
+    from autoctl.errors import UserInputError
+    from autoctl.export.python_control import control_systems
+    from cases import mid_ranging_case
+
+    case = mid_ranging_case()
+    with pytest.raises(UserInputError, match="python-control export do not analyse a valve-position") as info:
+        control_systems(case.plant, case.law.spec, case.law.theta, case.settings.dt_control_s)
+    assert info.value.field == "controller_spec.valve_position"

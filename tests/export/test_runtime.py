@@ -133,3 +133,18 @@ def test_a_decoupled_controller_steps_as_the_engine_ran_it(tmp_path):
                            rk4_substeps=case.settings.rk4_substeps)
     assert max_relative_difference(y, ref.y) < 1e-12
     assert max_relative_difference(u, ref.u) < 1e-12
+
+
+def test_a_mid_ranging_controller_steps_as_the_engine_ran_it():
+    from cases import mid_ranging_case
+
+    from autoctl.export import RuntimeController
+
+    case = mid_ranging_case("back_calculation")
+    ctrl = RuntimeController(case.law)
+    assert ctrl.law.state_names[-1] == "I_vp_u_steam"
+    ref = case.reference
+    y, u = run_closed_loop(ctrl.step, case.plant, ref.t, ref.r, ref.d, dt_control_s=case.settings.dt_control_s,
+                           rk4_substeps=case.settings.rk4_substeps)
+    assert max_relative_difference(y, ref.y) < 1e-12
+    assert max_relative_difference(u, ref.u) < 1e-12

@@ -113,3 +113,16 @@ def test_reset_and_a_non_finite_input(tmp_path):
                                          (1 / 3, "0.3333333333333333")])
 def test_lreal_literals_read_back_exactly(value, text):
     assert st_real(value) == text and float(text) == value
+
+
+def test_mid_ranging_block_in_closed_loop_equals_the_engine(tmp_path):
+    from cases import mid_ranging_case
+
+    case = mid_ranging_case("clamping")
+    st = STController(FunctionBlockInstance(write_st(case.law, tmp_path / "st", name="vpc").structured_text.read_text()),
+                      case.law)
+    ref = case.reference
+    y, u = run_closed_loop(st.step, case.plant, ref.t, ref.r, ref.d, dt_control_s=case.settings.dt_control_s,
+                           rk4_substeps=case.settings.rk4_substeps)
+    assert max_relative_difference(y, ref.y) < 1e-12
+    assert max_relative_difference(u, ref.u) < 1e-12

@@ -276,3 +276,18 @@ def two_loop_pi_spec(kp=(0.5, 0.5), ki=(0.4, 0.4), *, decoupler=None, anti_windu
     if decoupler is not None:
         spec["decoupler"] = {"kind": "static", "matrix": [list(map(float, row)) for row in decoupler]}
     return spec
+
+
+#: The trim heater example (1 CV, a fast small trim heater and a slow steam valve): mid-ranging's plant.
+TRIM_HEATER = Path(__file__).resolve().parents[2] / "examples" / "trim_heater" / "trim_heater_model.py"
+
+
+def mid_ranging_spec(*, kp_v: float | None = 0.05, ki_v: float = 0.01, anti_windup: str = "clamping", **vp) -> dict:
+    params = [{"name": "Kp_T_tank", "loop": 0, "kind": "kp", "initial": 3.0, "lower": 0.0, "upper": 100.0},
+              {"name": "Ki_T_tank", "loop": 0, "kind": "ki", "initial": 3.0, "lower": 0.0, "upper": 100.0},
+              {"name": "Ki_vp", "loop": 1, "kind": "ki", "initial": ki_v, "lower": 0.0, "upper": 1.0}]
+    if kp_v is not None:
+        params.append({"name": "Kp_vp", "loop": 1, "kind": "kp", "initial": kp_v, "lower": 0.0, "upper": 1.0})
+    return {"loops": [{"structure": "pi", "cv": "T_tank", "mv": "Q_trim", "sign": 1}], "parameters": params,
+            "anti_windup": {"kind": anti_windup},
+            "valve_position": {"fast_mv": "Q_trim", "slow_mv": "u_steam", "sign": -1, **vp}}
