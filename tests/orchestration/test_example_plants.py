@@ -41,3 +41,23 @@ def test_example_plant_designs_with_the_default_preset(tmp_path, model, pairing,
     assert (result.controller_spec.decoupler is not None) is decoupled
     if decoupled:
         assert "static decoupler: paired relative gains" in result.controller_spec.rationale
+
+
+def test_the_trim_heater_designs_with_mid_ranging_chosen_by_the_template(tmp_path):
+    # 1 CV, a fast trim heater with a tenth of the duty and a slow steam valve: the rule
+    # (analysis/mid_ranging.py) moves the loop to the trim heater and adds the VPC on the steam valve.
+    from autoctl.strategies import ControllerSpecStrategy
+
+    model = EXAMPLES / "trim_heater" / "trim_heater_model.py"
+    result = autoctl.design(model, "template", out_dir=tmp_path / "run", budget=16, resume=False)
+    spec = result.controller_spec
+    assert [(lp.cv, lp.mv) for lp in spec.loops] == [("T_tank", "Q_trim")]
+    assert spec.valve_position.slow_mv == "u_steam" and "valve-position control" in spec.rationale
+    assert spec.parameter_names[-2:] == ["Kp_vp_u_steam", "Ki_vp_u_steam"]
+    closed = result.evidence.robustness["closed_loop"]
+    assert closed["baseline"]["stable"] and closed["optimized"]["stable"]
+    assert "valve-position" in result.evidence.robustness["margins_not_analysed"]
+    assert not result.best.failed and result.best_metrics.objective <= result.baseline_metrics.objective
+    off = autoctl.design(model, "template", out_dir=tmp_path / "off", budget=16, resume=False,
+                         strategies=[ControllerSpecStrategy(mid_ranging="off")])
+    assert off.controller_spec.valve_position is None and [lp.mv for lp in off.controller_spec.loops] == ["u_steam"]

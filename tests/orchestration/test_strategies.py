@@ -144,3 +144,14 @@ def test_the_controller_spec_strategy_takes_a_decoupling_choice():
     assert ControllerSpecStrategy(decoupling="off").task_values(plant, DesignOptions())["decoupling"] == "off"
     with pytest.raises(UserInputError, match="decoupling"):
         ControllerSpecStrategy(decoupling="dynamic")
+
+
+def test_the_controller_spec_strategy_takes_a_mid_ranging_choice():
+    from autoctl.plant import load_plant
+    from autoctl.strategies import DesignOptions
+
+    plant = load_plant(GAS_PREHEATER)
+    assert ControllerSpecStrategy().task_values(plant, DesignOptions())["mid_ranging"] == "auto"
+    assert ControllerSpecStrategy(mid_ranging="off").task_values(plant, DesignOptions())["mid_ranging"] == "off"
+    with pytest.raises(UserInputError, match="mid_ranging"):
+        ControllerSpecStrategy(mid_ranging="sometimes")

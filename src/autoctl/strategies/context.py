@@ -191,6 +191,20 @@ class StrategyContext:
                                   force=bool(force))
         return plain({**choice.as_dict(), "spec": choice.spec_entry()})
 
+    def mid_ranging(self, pairs, force: bool = False) -> dict:
+        """Whether a loop of ``pairs`` (``[{"cv", "mv"}]``) should instead move a fast, short-ranged MV with a
+        valve-position loop returning it to mid-range through a spare, slow MV with the range
+        (:func:`autoctl.analysis.mid_ranging.choose_mid_ranging`; ``force``: the best candidate whatever the
+        ratios): ``{"chosen", "reason", "pairs", "valve_position", "gains", "candidates"}``; ``pairs`` the
+        loops to build (the CV on its fast MV where chosen), ``valve_position`` the spec's entry and
+        ``gains`` the VPC's initial ``{"kp", "ki"}`` (its parameters: ``loop`` = the number of loops)."""
+        from ..analysis.mid_ranging import choose_mid_ranging
+
+        mvs = self._plant.mvs
+        bounds = ([m.normalization.normalize(m.lower) for m in mvs], [m.normalization.normalize(m.upper) for m in mvs])
+        return plain(choose_mid_ranging(self._linear_dynamics().linear, [dict(p) for p in pairs], self.cv_names,
+                                        self.mv_names, bounds, dt=self._dt, force=bool(force)))
+
     def _decoupled_linear(self, pairs, decoupler):
         """The linearization seen by the loops through ``decoupler`` (a spec ``decoupler`` entry or None)."""
         from ..controller.decoupler import StaticDecoupler, input_mixing

@@ -38,9 +38,12 @@ def check_controller_spec(spec: ControllerSpec, plant, pairing: PairingResult) -
     except AutoctlError as exc:
         raise ArtifactRejected("semantics", str(exc)) from None
     cvs, mvs = [c.name for c in plant.cvs], [c.name for c in plant.mvs]
+    vp = spec.valve_position
     for i, lp in enumerate(spec.loops):
         expected = pairing.mv_for(lp.cv)
-        if lp.mv != expected:
+        if vp is not None and lp.mv == vp.fast_mv and expected == vp.slow_mv:
+            pass  # mid-ranging: the paired MV is the VPC's slow MV, the loop moves the fast one
+        elif lp.mv != expected:
             raise ArtifactRejected("semantics", f"loops[{i}]: {lp.cv} is paired with {expected}, not {lp.mv}.")
         gain = pairing.gain_matrix[cvs.index(lp.cv)][mvs.index(lp.mv)]
         # An unstable channel's stabilizing sign can be opposite to its steady-state gain (an odd number of
@@ -49,6 +52,14 @@ def check_controller_spec(spec: ControllerSpec, plant, pairing: PairingResult) -
             raise ArtifactRejected(
                 "semantics", f"loops[{i}].sign is {lp.sign} but the probed gain {lp.cv}/{lp.mv} is {gain:.4g}."
             )
+    if vp is not None:
+        cv = next(lp.cv for lp in spec.loops if lp.mv == vp.fast_mv)
+        g_fast, g_slow = (pairing.gain_matrix[cvs.index(cv)][mvs.index(m)] for m in (vp.fast_mv, vp.slow_mv))
+        expected_sign = -int(np.sign(g_fast)) * int(np.sign(g_slow))
+        if vp.sign != expected_sign:
+            raise ArtifactRejected("semantics", f"valve_position.sign is {vp.sign} but the probed gains {cv}/{vp.fast_mv} "
+                                   f"({g_fast:.4g}) and {cv}/{vp.slow_mv} ({g_slow:.4g}) give -sign(g_fast) sign(g_slow) "
+                                   f"= {expected_sign}.")
     return spec
 
 
@@ -69,15 +80,24 @@ class ControllerSpecStrategy(Strategy):
     #: (:mod:`autoctl.analysis.decoupling`); "off": decentralized always; "always": the static
     #: decoupler wherever G(0) has one, whatever the rule says (for comparisons).
     decoupling: str = "auto"
+    #: "auto": valve-position control of a spare MV where a loop's CV has a fast, short-ranged MV and a
+    #: slow one with the range (:mod:`autoctl.analysis.mid_ranging`); "off": never; "always": the best
+    #: candidate whatever the ratios (for comparisons).
+    mid_ranging: str = "auto"
 
-    def __init__(self, *, reads: tuple[str, ...] | None = None, decoupling: str = "auto") -> None:
+    def __init__(self, *, reads: tuple[str, ...] | None = None, decoupling: str = "auto",
+                 mid_ranging: str = "auto") -> None:
+        from ..errors import UserInputError
+
         if decoupling not in ("auto", "off", "always"):
-            from ..errors import UserInputError
-
             raise UserInputError("ControllerSpecStrategy(decoupling=...)", f"unknown choice {decoupling!r}.",
                                  "use 'auto' (a static decoupler where the RGA and G(0) call for one), 'off' or "
                                  "'always'.")
-        self.decoupling = decoupling
+        if mid_ranging not in ("auto", "off", "always"):
+            raise UserInputError("ControllerSpecStrategy(mid_ranging=...)", f"unknown choice {mid_ranging!r}.",
+                                 "use 'auto' (valve-position control where a CV has a fast short-ranged MV and a "
+                                 "slow spare one with the range), 'off' or 'always'.")
+        self.decoupling, self.mid_ranging = decoupling, mid_ranging
         if reads is not None:
             if "pairing" not in reads:
                 from ..errors import UserInputError
@@ -96,7 +116,8 @@ class ControllerSpecStrategy(Strategy):
                     "linearized loop with all loops closed is stable (ctx.auto_pi)",
         }[options.preset]
         return {**super().task_values(plant, options), "paper_kp": PAPER_KP, "paper_ki": PAPER_KI,
-                "preset_text": preset_text, "decoupling": self.decoupling}
+                "preset_text": preset_text, "decoupling": self.decoupling,
+                "mid_ranging": self.mid_ranging}
 
     def check(self, result, plant, upstream: dict[str, Any], options: DesignOptions):
         return check_controller_spec(result, plant, upstream["pairing"])
