@@ -51,7 +51,7 @@ def test_the_spec_field_is_validated_and_absent_from_specs_without_it():
     assert plain.valve_position is None and "valve_position" not in plain.model_dump_json()
 
 
-def test_the_vpc_is_the_pi_law_on_the_fast_mvs_command(plant):
+def test_the_vpc_is_the_pi_law_on_the_fast_mvs_position(plant):
     spec = ControllerSpec.model_validate(mid_ranging_spec(anti_windup="none", resting_value_n=0.45))
     c, y, r = np.array([0.02, 0.3]), 0.47, 0.5
     u, c_next, u_cmd = step(spec, plant, c, y, r)
@@ -60,6 +60,10 @@ def test_the_vpc_is_the_pi_law_on_the_fast_mvs_command(plant):
     e_v = 0.45 - fast
     np.testing.assert_allclose(u_cmd, [fast, plant.u_nominal_n[1] - (0.05 * e_v + 0.01 * c[1])], rtol=0, atol=1e-15)
     np.testing.assert_allclose(c_next, [c[0] + DT * e, c[1] + DT * e_v], rtol=0, atol=1e-15)
+    # Past its limit the fast MV's position, not its command, is what the VPC sees.
+    _, c_sat, u_cmd_sat = step(spec, plant, np.array([0.5, 0.3]), y, r)
+    assert u_cmd_sat[0] > 1.0
+    np.testing.assert_allclose(c_sat[1], 0.3 + DT * (0.45 - 1.0), rtol=0, atol=1e-15)
     assert vpc_sign(1, 1) == -1 and vpc_sign(1, -1) == 1
     np.testing.assert_array_equal(initial_controller_state(spec, [0.5], ["T_tank"]), [0.0, 0.0])
 

@@ -204,3 +204,19 @@ def spec_stability(plant, spec, theta, dt: float, lin: LinearModel | None = None
     kp = [theta[spec.parameter_index(i, "kp")] for i in range(len(loops))]
     ki = [theta[spec.parameter_index(i, "ki")] for i in range(len(loops))]
     return loop_stability(lin, loops, kp, ki, dt, cv_names=cv_names, mv_names=mv_names, census=census)
+
+
+class StabilityScreen:
+    """Screens tuning candidates of a spec the margins do not analyse yet (valve-position control,
+    :func:`~autoctl.analysis.spec_loops.pi_loops_from_spec`) by the closed-loop eigenvalues alone:
+    ``failure_reason(theta)`` is None for a candidate whose sampled, linearized closed loop
+    (:func:`spec_stability`) is stable, else a sentence an evaluation record can carry."""
+
+    def __init__(self, linear: LinearModel, spec, plant, *, sample_time_s: float) -> None:
+        self.linear, self.spec, self.plant, self.sample_time_s = linear, spec, plant, float(sample_time_s)
+
+    def failure_reason(self, theta) -> str | None:
+        stab = spec_stability(self.plant, self.spec, theta, self.sample_time_s, lin=self.linear)
+        if stab.stable:
+            return None
+        return f"fragile: the linearized closed loop is unstable (spectral radius {stab.spectral_radius:.4g})"

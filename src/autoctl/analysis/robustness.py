@@ -458,16 +458,6 @@ class MarginCheck:
         return self._cache[key]
 
     def failure_reason(self, theta: Sequence[float]) -> str | None:
-        if getattr(self.spec, "valve_position", None) is not None:
-            # Mid-ranging: no loop margins yet (pi_loops_from_spec says why); screened by the closed-loop
-            # eigenvalues with the VPC closed, at the engine's control interval.
-            from .loop_stability import spec_stability
-
-            stab = spec_stability(self.plant, self.spec, theta, self.sample_time_s or 0.0, lin=self.linear) \
-                if self.sample_time_s else None
-            if stab is None or stab.stable:
-                return None
-            return f"fragile: the closed loop with the valve-position loop is unstable (spectral radius {stab.spectral_radius:.4g})"
         result = self.check(theta)
         if result.meets_requirements:
             return None

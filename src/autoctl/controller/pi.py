@@ -98,7 +98,10 @@ def build_controller_step(spec: ControllerSpec, nplant: NormalizedPlant, dt_cont
         fast, slow = mv_index[vp.fast_mv], mv_index[vp.slow_mv]
         rest = float(nplant.u_nominal_n[fast]) if vp.resting_value_n is None else float(vp.resting_value_n)
         gains = _vpc_gains(spec, theta)
-        step = vp.law().casadi_step(gains, [c[len(layout)]], LoopSignals(u_cmd[fast], ca.SX(rest), rest), dt_control_s)
+        # The fast MV's position: its command clipped to its bounds (a command past a limit is a number
+        # no valve reaches; a tight fast loop's is many times the range and would throw the VPC about).
+        fast_position = ca.fmin(ca.fmax(u_cmd[fast], float(lower_n[fast])), float(upper_n[fast]))
+        step = vp.law().casadi_step(gains, [c[len(layout)]], LoopSignals(fast_position, ca.SX(rest), rest), dt_control_s)
         u_cmd[slow] = u_ff[slow] + step.u
         steps.append((len(spec.loops), slow, step, gains, vp.sign))
 

@@ -11,11 +11,15 @@ Shinskey, *Process Control Systems*, 4th ed., 1996, sec. 8; Allison & Isaksson, 
 * a slow valve-position controller (VPC) moves the slow MV so that the fast MV returns to its
   resting value ``r_v`` (normalized) in steady state::
 
-      e_v      = r_v - u_cmd[fast]                        (the fast MV's command, before clipping)
+      e_v      = r_v - clip(u_cmd[fast])                  (the fast MV's position: its command, clipped)
       u[slow]  = u_ff[slow] + sign_v * (Kp_v * e_v + Ki_v * I_v),   I_v += dt * e_v
 
-  the PI law of :mod:`autoctl.controller.laws.pi` (one home for its arithmetic) with ``y = u_cmd[fast]``
-  and ``r = r_v``; ``Kp_v`` may be absent (integral-only VPC, ``Kp_v = 0``).
+  the PI law of :mod:`autoctl.controller.laws.pi` (one home for its arithmetic) with ``y`` the fast
+  MV's position and ``r = r_v``; ``Kp_v`` may be absent (integral-only VPC, ``Kp_v = 0``). The
+  position, not the unclipped command: a command past a limit is a number no valve reaches, and a
+  tight fast loop's is many times the MV's range, which drove the VPC into a limit cycle on the trim
+  heater (J 0.097 with the rule's initial gains, against 0.0489 for the fast loop alone). In the
+  linear range both are the same, so the analyses are unchanged.
 
 The VPC's sign is ``-sign(g_fast) * sign(g_slow)`` (:func:`vpc_sign`): the fast loop holds the CV, so
 a step ``du_s`` of the slow MV moves the fast MV by ``-(g_s / g_f) du_s`` at steady state; the VPC

@@ -89,8 +89,13 @@ def linearization_summary(linear) -> dict[str, Any]:
     }
 
 
-def margin_screen(linear, spec, plant, *, sample_time_s: float, requirements: MarginRequirements) -> MarginCheck:
-    """The check the objective runs on each candidate before simulating it."""
+def margin_screen(linear, spec, plant, *, sample_time_s: float, requirements: MarginRequirements):
+    """The check the objective runs on each candidate before simulating it (the closed-loop eigenvalues
+    alone for a valve-position spec, whose margins are not analysed yet)."""
+    if getattr(spec, "valve_position", None) is not None:
+        from ..analysis.loop_stability import StabilityScreen
+
+        return StabilityScreen(linear, spec, plant, sample_time_s=sample_time_s)
     return MarginCheck(linear, spec, plant, sample_time_s=sample_time_s, requirements=requirements)
 
 
