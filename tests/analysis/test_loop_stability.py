@@ -89,3 +89,18 @@ def test_mid_ranging_eigenvalues_are_those_of_the_engines_closed_loop():
     np.testing.assert_allclose(sim.e_n[:, 0], predicted, atol=1e-6 * step_n / 0.02)
     # Without the VPC the slow MV would stay put; with it, the fast MV returns towards mid-range.
     assert abs(sim.u_n[-1, 0] - 0.5) < 0.5 * abs(sim.u_n[:, 0] - 0.5).max()
+
+
+def test_a_mid_ranging_candidate_is_screened_by_its_eigenvalues():
+    from autoctl.analysis.loop_stability import StabilityScreen
+    from autoctl.controller import ControllerSpec
+    from tests.support.plants import TRIM_HEATER, mid_ranging_spec
+
+    plant = load_plant(TRIM_HEATER)
+    spec = ControllerSpec.model_validate(mid_ranging_spec(kp_v=0.02, ki_v=0.004))
+    screen = StabilityScreen(linearize(plant), spec, plant, sample_time_s=0.1)
+    assert screen.failure_reason(spec.theta_initial) is None
+    # A VPC 50x more aggressive (Kp_v 1, Ki_v 0.2) destabilizes the loop the fast heater holds.
+    theta = spec.theta_initial.copy()
+    theta[spec.parameter_names.index("Kp_vp")], theta[spec.parameter_names.index("Ki_vp")] = 1.0, 0.2
+    assert screen.failure_reason(theta).startswith("fragile: the linearized closed loop is unstable")

@@ -63,6 +63,7 @@ from .time_plan import TimePlan, plan_time_scales, plant_analysis
 
 if TYPE_CHECKING:
     from ..analysis.linear import LinearModel
+    from ..analysis.loop_stability import StabilityScreen
     from ..analysis.robustness import MarginCheck
     from ..tuning import ParameterBox, TuningConfig, TuningResult
     from ..tuning.trust_region import TrustRegionConfig
@@ -89,7 +90,8 @@ class Configured:
     configuration: dict[str, Any]
     configuration_sha256: str
     trust_region: TrustRegionConfig | None = None  # None: the fixed box (the paper preset)
-    margin_screen: MarginCheck | None = None  # set: candidates below the minimum margins are penalized
+    # set: candidates below the minimum margins (a valve-position spec: unstable ones) are penalized
+    margin_screen: MarginCheck | StabilityScreen | None = None
 
 
 @dataclass(frozen=True)
