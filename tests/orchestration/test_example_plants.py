@@ -61,3 +61,12 @@ def test_the_trim_heater_designs_with_mid_ranging_chosen_by_the_template(tmp_pat
     off = autoctl.design(model, "template", out_dir=tmp_path / "off", budget=16, resume=False,
                          strategies=[ControllerSpecStrategy(mid_ranging="off")])
     assert off.controller_spec.valve_position is None and [lp.mv for lp in off.controller_spec.loops] == ["u_steam"]
+
+
+def test_margin_goals_on_a_mid_ranging_design_are_refused_by_name(tmp_path):
+    from autoctl.errors import UserInputError
+
+    with pytest.raises(UserInputError, match="mid_ranging='off'") as info:
+        autoctl.design(EXAMPLES / "trim_heater" / "trim_heater_model.py", "template", out_dir=tmp_path / "run",
+                       budget=20, resume=False, goals={"cvs": {"T_tank": {"phase_margin_min_deg": 45.0}}})
+    assert info.value.field == "controller_spec.valve_position"

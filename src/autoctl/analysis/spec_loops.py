@@ -106,9 +106,10 @@ def pi_loops_from_spec(spec, plant, theta: Sequence[float] | None = None) -> tup
             "controller_spec.valve_position",
             "loop-at-a-time margins, the MIMO disk margin, the goals' frequency-domain figures and the "
             "python-control export do not analyse a valve-position (mid-ranging) loop yet: its VPC drives the "
-            f"spare MV {spec.valve_position.slow_mv!r} from the fast MV's command, not from a CV.",
+            f"spare MV {spec.valve_position.slow_mv!r} from the fast MV's position, not from a CV.",
             "judge it by its closed-loop eigenvalues (analysis.loop_stability.spec_stability) and simulation, "
-            "or drop valve_position.")
+            "or drop valve_position (in a design: ControllerSpecStrategy(mid_ranging='off') when margin goals "
+            "are asked for).")
     cv_index = {c.name: j for j, c in enumerate(plant.cvs)}
     mv_index = {m.name: j for j, m in enumerate(plant.mvs)}
     pid = set(getattr(spec, "pid_loops", ()))
