@@ -175,6 +175,13 @@ def spec_stability(plant, spec, theta, dt: float, lin: LinearModel | None = None
     lin = lin if lin is not None else linearize(plant)
     theta = np.asarray(theta, float)
     cv_names, mv_names = [c.name for c in plant.cvs], [c.name for c in plant.mvs]
+    if getattr(spec, "valve_position", None) is not None:
+        # Mid-ranging: the loops and the VPC (one more state) closed on the whole linearization, as the
+        # engine runs them. Judged on every mode: the fixed-mode census is one of loops, one MV per CV,
+        # and the VPC's spare MV would leave its own modes out of the loops' minimal part.
+        from .spec_loops import spec_feedback
+
+        return LoopStability(np.linalg.eigvals(sampled_loop(lin, spec_feedback(spec, plant, theta, dt), dt).M), float(dt))
     # A decoupled spec's loops are decentralized on the decoupled plant P D: same closed loop as D K on P.
     lin = lin.with_input_mixing(spec.input_mixing(mv_names) if hasattr(spec, "input_mixing") else None)
     census = loop_census(lin, [(lp.cv, lp.mv) for lp in spec.loops], cv_names=cv_names, mv_names=mv_names,
@@ -197,3 +204,19 @@ def spec_stability(plant, spec, theta, dt: float, lin: LinearModel | None = None
     kp = [theta[spec.parameter_index(i, "kp")] for i in range(len(loops))]
     ki = [theta[spec.parameter_index(i, "ki")] for i in range(len(loops))]
     return loop_stability(lin, loops, kp, ki, dt, cv_names=cv_names, mv_names=mv_names, census=census)
+
+
+class StabilityScreen:
+    """Screens tuning candidates of a spec the margins do not analyse yet (valve-position control,
+    :func:`~autoctl.analysis.spec_loops.pi_loops_from_spec`) by the closed-loop eigenvalues alone:
+    ``failure_reason(theta)`` is None for a candidate whose sampled, linearized closed loop
+    (:func:`spec_stability`) is stable, else a sentence an evaluation record can carry."""
+
+    def __init__(self, linear: LinearModel, spec, plant, *, sample_time_s: float) -> None:
+        self.linear, self.spec, self.plant, self.sample_time_s = linear, spec, plant, float(sample_time_s)
+
+    def failure_reason(self, theta) -> str | None:
+        stab = spec_stability(self.plant, self.spec, theta, self.sample_time_s, lin=self.linear)
+        if stab.stable:
+            return None
+        return f"fragile: the linearized closed loop is unstable (spectral radius {stab.spectral_radius:.4g})"
