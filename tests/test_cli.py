@@ -257,3 +257,20 @@ def test_a_budget_too_small_reads_as_the_quickstart_says(tmp_path, capsys):
     assert main(["design", str(GAS_PREHEATER), "--out", str(tmp_path / "o"), "--budget", "5", "--quiet"]) == 2
     (line,) = [ln for ln in capsys.readouterr().err.splitlines() if "budget" in ln]
     assert f"`{line}`" in (REPO / "docs" / "quickstart.md").read_text(), line  # "for 0 parameters" no more
+
+
+def test_main_called_from_python_leaves_the_heap_collectable(monkeypatch, tmp_path):
+    """The design freezes the heap for a one-shot process; main(argv) from Python code undoes it
+    (a frozen heap is never collected: an embedding program, or the next test, would inherit it)."""
+    import gc
+
+    import autoctl.cli as cli
+
+    def frozen_run(args, started):
+        gc.freeze()
+        return cli.EXIT_OK
+
+    monkeypatch.setattr(cli, "_run", frozen_run)
+    assert gc.get_freeze_count() == 0
+    assert cli.main(["report", str(tmp_path)]) == cli.EXIT_OK
+    assert gc.get_freeze_count() == 0

@@ -18,6 +18,7 @@ only with ``--debug``.
 from __future__ import annotations
 
 import argparse
+import gc
 import sys
 import time
 
@@ -103,6 +104,10 @@ def _parser() -> argparse.ArgumentParser:
                    help="move the tuning box when the best gains lie on a face (default: on, except --preset paper)")
     d.add_argument("--penalize-fragile", action=argparse.BooleanOptionalAction, default=None,
                    help="penalize candidates below the minimum margins like failed runs (default: on for --preset auto)")
+    d.add_argument("--penalize-validation-failures", action=argparse.BooleanOptionalAction, default=None,
+                   help="penalize candidates that oscillate or go unstable on a validation step (3x the scenario's "
+                        "set-point steps, both ways) that the initial controller settles (default: on for --preset "
+                        "auto without goals)")
     d.add_argument("--min-phase-margin", type=float, default=None, metavar="DEG",
                    help="minimum phase margin per loop, degrees (default 30)")
     d.add_argument("--min-gain-margin", type=float, default=None, metavar="FACTOR",
@@ -154,7 +159,6 @@ def _factor_pair(text: str) -> tuple[float, float]:
 
 
 def _design(args) -> int:
-    import gc
     import json
     import logging
 
@@ -182,6 +186,8 @@ def _design(args) -> int:
         options["trust_region"] = args.trust_region
     if args.penalize_fragile is not None:
         options["penalize_fragile"] = args.penalize_fragile
+    if args.penalize_validation_failures is not None:
+        options["penalize_validation_failures"] = args.penalize_validation_failures
     requirements = {name: value for name, value in (("min_phase_margin_deg", args.min_phase_margin),
                                                     ("min_gain_margin", args.min_gain_margin),
                                                     ("max_sensitivity_peak", args.max_ms)) if value is not None}
@@ -362,10 +368,16 @@ def main(argv: list[str] | None = None) -> int:
         _parser().print_help()
         return EXIT_USER_ERROR
     started = time.time() - 1.0  # file times may be rounded down to the second
+    frozen_before = gc.get_freeze_count()
     try:
         return _run(args, started)
     except BrokenPipeError:
         return _stdout_closed()
+    finally:
+        # A design freezes the heap for the rest of a one-shot process (the console script: argv None).
+        # Called from Python code, main() leaves the heap as it found it, collectable again.
+        if argv is not None and frozen_before == 0:
+            gc.unfreeze()
 
 
 def _run(args, started: float) -> int:
