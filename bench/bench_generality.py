@@ -42,13 +42,15 @@ EXAMPLES = [
     "examples/wood_berry/wood_berry_model.py",
 ]
 #: Textbook plants of the plantwide classes (examples/plantwide, each documented with its source):
-#: a conserved total, a double integrator, spare MVs, a monitored CV, a reactor near a yield maximum.
+#: a conserved total, a double integrator, spare MVs, a monitored CV, a reactor near a yield maximum,
+#: a buffered pH tank whose gain triples a pH unit away (the validation steps beyond the scenario).
 PLANTWIDE = [
     "examples/plantwide/conserved_tanks_model.py",
     "examples/plantwide/surge_tank_rate_model.py",
     "examples/plantwide/reactor_four_inputs_model.py",
     "examples/plantwide/reactor_monitored_model.py",
     "examples/plantwide/van_de_vusse_model.py",
+    "examples/plantwide/ph_buffer_model.py",
 ]
 #: The large ones, run apart (minutes each): Skogestad's column A in LV configuration (41 states,
 #: RGA 40) and with free condenser and reboiler holdups (43 states, 4x4, two level integrators).
@@ -78,6 +80,16 @@ def gains_on_faces(result) -> int:
     box = result.evidence.tuning
     lo, hi, th = np.array(box.box_lower), np.array(box.box_upper), np.array(box.best_theta)
     return int(np.sum(np.isclose(th, lo, rtol=1e-6) | np.isclose(th, hi, rtol=1e-6)))
+
+
+def _validation(checked) -> str:
+    """'passed/steps' of the optimized controller on the validation steps beyond the scenario, with what failed."""
+    if not checked or not checked.get("steps"):
+        return "—"
+    steps = checked["steps"]
+    passed = sum(row["optimized"]["verdict"] == "passed" for row in steps)
+    flagged = "; ".join(checked.get("optimized_flagged") or [])
+    return f"{passed}/{len(steps)}" + (f" ({flagged})" if flagged else "")
 
 
 def run_one(path: str, out_root: Path, **options) -> dict:
@@ -111,6 +123,7 @@ def run_one(path: str, out_root: Path, **options) -> dict:
         gains_on_faces=gains_on_faces(res), n_gains=len(res.best_theta),
         mae_change_percent=per_cv,
         initial_gains=(res.controller_spec.rationale or "")[-160:],
+        validation=_validation(ev.validation),
     )
     try:
         row.update(margins_of(res))
@@ -125,18 +138,18 @@ def _fmt(v, spec=".3g"):
 
 def examples_table(rows) -> str:
     head = ("| plant | ok | wall [s] | pairing | T_block | J0 → J* | offset [% step] | stable | PM [°] | GM | Ms | "
-            "on faces | MAE change per CV [%] |\n|" + " --- |" * 13)
+            "on faces | MAE change per CV [%] | validation steps passed |\n|" + " --- |" * 14)
     lines = [head]
     for r in rows:
         if not r["success"]:
-            lines.append(f"| {r['plant']} | **no** | {r['wall_time_s']:.1f} | {r.get('error', '')[:120]} |" + " |" * 9)
+            lines.append(f"| {r['plant']} | **no** | {r['wall_time_s']:.1f} | {r.get('error', '')[:120]} |" + " |" * 10)
             continue
         mae = ", ".join(f"{k} {v:+.1f}" for k, v in r["mae_change_percent"].items())
         lines.append(
             f"| {r['plant']} | yes | {r['wall_time_s']:.1f} | {r['pairing']} | {r['t_block']:.4g} {r['time_unit']} | "
             f"{r['J0']:.3e} → {r['J']:.3e} | {r['offset_percent']:.2f} | {'yes' if r.get('stable') else 'NO'} | "
             f"{_fmt(r.get('pm_deg'), '.0f')} | {_fmt(r.get('gm'), '.2f')} | {_fmt(r.get('ms'), '.2f')} | "
-            f"{r['gains_on_faces']}/{r['n_gains']} | {mae} |")
+            f"{r['gains_on_faces']}/{r['n_gains']} | {mae} | {r.get('validation', '—')} |")
     return "\n".join(lines)
 
 

@@ -261,6 +261,8 @@ def _summary(result, files) -> dict:
                       "change_percent": result.improvement_percent},
         "theta": {"baseline": result.evidence.comparison.baseline.theta,
                   "optimized": result.evidence.comparison.optimized.theta},
+        "validation_flagged": None if result.evidence.validation is None
+        else list(result.evidence.validation["optimized_flagged"]),
     }
 
 

@@ -176,6 +176,8 @@ class EvidenceRecord(_Model):
     time_unit: str = Field("s", description="unit of every time in the record and the trajectories")
     signals: list[SignalInfo] = Field(default_factory=list, description="every channel, for the report")
     goals: dict[str, Any] | None = Field(None, description="design goals and per-goal verdicts, if any")
+    validation: dict[str, Any] | None = Field(
+        None, description="both controllers on set-point steps beyond the scenario (orchestration.validation)")
 
     def signal(self, name: str) -> SignalInfo | None:
         """The stored description of channel ``name`` (``None`` in records written before it was stored)."""

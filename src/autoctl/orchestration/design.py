@@ -109,7 +109,8 @@ def _stages(loaded: st.Loaded, config: DesignConfig, stages: list[StageSummary],
     progress.enter("optimize")
     tuned = st.tune(loaded, configured, engine, config, stages)
     progress.enter("replay")
-    replayed = st.replay(loaded, generation, engine, tuned, stages, sink)
+    replayed = st.replay(loaded, generation, engine, tuned, stages, sink,
+                         penalize_validation=configured.penalize_validation)
     assessed = assessment.assess(
         linear, progress.linearization, generation.controller_spec, loaded.plant,
         theta_baseline=generation.controller_spec.theta_initial, theta_best=tuned.result.best_theta,

@@ -127,6 +127,13 @@ class DesignResult:
                 rows.append((f"margins ({label})", "stable" if res.stable else "UNSTABLE",
                              f"PM {res.min_phase_margin_deg:.0f} deg, GM {res.min_gain_margin:.3g}, "
                              f"Ms {res.max_sensitivity_peak:.2f}", "ok" if res.meets_requirements else "BELOW MIN"))
+        checked = self.evidence.validation
+        if checked and checked.get("steps"):
+            steps = checked["steps"]
+            passed = {k: sum(row[k]["verdict"] == "passed" for row in steps) for k in ("initial", "optimized")}
+            rows.append((f"validation ({checked['step_factor']:g}x steps)", f"{passed['initial']}/{len(steps)} passed",
+                         f"{passed['optimized']}/{len(steps)} passed",
+                         "ok" if passed["optimized"] >= passed["initial"] else "FLAGGED"))
         return rows
 
     def summary_table(self) -> str:

@@ -57,7 +57,7 @@ from ..strategies.base import DesignOptions, merge_strategies
 from ..progress import ProgressSink, as_sink
 from ..runfolder import EvaluationLog, check_out_dir
 from ..tuning.box import PAPER_KI_FACTORS, PAPER_KP_FACTORS
-from . import assessment, folder, resume
+from . import assessment, folder, resume, validation
 from .config import DesignConfig, check_work_size
 from .time_plan import TimePlan, plan_time_scales, plant_analysis
 
@@ -92,6 +92,8 @@ class Configured:
     trust_region: TrustRegionConfig | None = None  # None: the fixed box (the paper preset)
     # set: candidates below the minimum margins (a valve-position spec: unstable ones) are penalized
     margin_screen: MarginCheck | StabilityScreen | None = None
+    # candidates unstable or oscillating on a validation step the initial controller settles are penalized
+    penalize_validation: bool = False
 
 
 @dataclass(frozen=True)
@@ -102,6 +104,7 @@ class Tuned:
     records: list[EvaluationRecord]
     resumed_from: int
     goals: Any = None  # goals.design_stage.GoalRun when the design has goals
+    validator: validation.Validator | None = None  # the validation steps beyond the scenario (None: nothing to validate)
 
 
 @dataclass(frozen=True)
@@ -113,6 +116,7 @@ class Replayed:
     baseline_metrics: Metrics
     best_metrics: Metrics
     comparison: Comparison
+    validation: dict[str, Any] | None = None  # both controllers on the validation steps (evidence section)
 
 
 def record_stage(stages: list[StageSummary], out_dir: Path, name: str, t0: float, summary: dict) -> None:
@@ -369,13 +373,34 @@ def configure(loaded: Loaded, generation: GenerationOutcome, config: DesignConfi
         "plant_sha256": loaded.plant.source_sha256,
         "autoctl_version": __version__,
     }
+    penalize_validation = resolve_penalize_validation(config, loaded.goals is not None)
+    if penalize_validation:  # only then: it changes the tuner's objective; a judged-only validation does not
+        configuration["validation"] = {"penalize": True, "step_factor": validation.VALIDATION_STEP_FACTOR,
+                                       "oscillation_crossings": validation.OSCILLATION_CROSSINGS}
     if loaded.goals is not None:  # only then, so a design without goals keeps its configuration hash
         configuration["goals"] = loaded.goals.model_dump(mode="json", exclude_defaults=True)
     config_hash = hashlib.sha256(json.dumps(configuration, sort_keys=True).encode()).hexdigest()
     record_stage(stages, loaded.out_dir, "configure", t0,
                  {"configuration_sha256": config_hash, "evaluations": configuration["budget"]})
     folder.refuse_changed_modules(loaded.out_dir, configuration, config_hash)
-    return Configured(engine_settings, tuning, box, configuration, config_hash, trust_region, screen)
+    return Configured(engine_settings, tuning, box, configuration, config_hash, trust_region, screen,
+                      penalize_validation)
+
+
+def resolve_penalize_validation(config: DesignConfig, has_goals: bool) -> bool:
+    """``design(penalize_validation_failures=...)``: None means on for the ``auto`` preset without goals."""
+    option = config.penalize_validation_failures
+    if option is None:
+        return config.preset == "auto" and not has_goals
+    return bool(option) and not has_goals  # a design to goals tunes on its own constrained objective
+
+
+def validator(loaded: Loaded, engine: ClosedLoopEngine) -> validation.Validator | None:
+    """The validation steps of this design on its engine (None where the scenario steps no looped set-point)."""
+    spec = engine.controller
+    return validation.Validator.build(engine, loaded.plant, engine.scenario,
+                                      [{"cv": loop.cv, "mv": loop.mv} for loop in spec.loops],
+                                      spec.theta_initial, band_fraction=loaded.plan.settling_band)
 
 
 def scenario(loaded: Loaded, generation: GenerationOutcome, configured: Configured,
@@ -397,12 +422,18 @@ def scenario(loaded: Loaded, generation: GenerationOutcome, configured: Configur
     return engine
 
 
-def screened_evaluations(engine: ClosedLoopEngine, screen, thetas: np.ndarray) -> list[Evaluation]:
+def screened_evaluations(engine: ClosedLoopEngine, screen, thetas: np.ndarray,
+                         checker: validation.Validator | None = None) -> list[Evaluation]:
     """The engine's evaluation of each row of ``thetas``, one batch; a candidate the margin ``screen``
-    refuses is penalized like a failed run, unsimulated (the tuning objective's evaluations)."""
+    refuses is penalized like a failed run, unsimulated, and so is one that fails the ``checker``'s
+    validation steps (the tuning objective's evaluations)."""
     reasons = [None if screen is None else screen.failure_reason(th) for th in thetas]
     keep = [i for i, why in enumerate(reasons) if why is None]
     evaluations = dict(zip(keep, engine.evaluate_batch(thetas[keep]) if keep else []))
+    if checker is not None:
+        ran = [i for i in keep if not evaluations[i].failed]
+        for i, why in zip(ran, checker.failure_reasons(thetas[ran]) if ran else []):
+            reasons[i] = why
     for i, why in enumerate(reasons):
         if why is not None:
             evaluations[i] = Evaluation(FAILURE_PENALTY, float("nan"), float("nan"), True, why)
@@ -424,8 +455,11 @@ def tune(loaded: Loaded, configured: Configured, engine: ClosedLoopEngine, confi
         goal_run = goal_stage.GoalRun.start(loaded.goals, engine, config.frequency_analyzer, _stage_note(stages))
         details = goal_run.evaluations  # the goal evaluator simulates each θ; its summaries complete the records
 
+    checker = validator(loaded, engine)
+    penalized = checker if configured.penalize_validation else None
+
     def objective(thetas: np.ndarray) -> np.ndarray:
-        evaluations = screened_evaluations(engine, screen, thetas)
+        evaluations = screened_evaluations(engine, screen, thetas, penalized)
         for th, evaluation in zip(thetas, evaluations):
             details[np.asarray(th, float).tobytes()] = evaluation
         return np.array([e.objective for e in evaluations])
@@ -479,7 +513,7 @@ def tune(loaded: Loaded, configured: Configured, engine: ClosedLoopEngine, confi
         **({} if goal_run is None else goal_run.stage_summary()),
     })
     sink.stage_finished("tuning", stages[-1].wall_time_s, f"best J {result.best_J:.4e}")
-    return Tuned(result, records, len(history), goal_run)
+    return Tuned(result, records, len(history), goal_run, checker)
 
 
 def _stage_note(stages: list[StageSummary]) -> str:
@@ -488,8 +522,10 @@ def _stage_note(stages: list[StageSummary]) -> str:
 
 
 def replay(loaded: Loaded, generation: GenerationOutcome, engine: ClosedLoopEngine, tuned: Tuned,
-           stages: list[StageSummary], sink: ProgressSink | None = None) -> Replayed:
-    """The initial and the best controller on the identical scenario; trajectories to ``.npz``."""
+           stages: list[StageSummary], sink: ProgressSink | None = None, *,
+           penalize_validation: bool = False) -> Replayed:
+    """The initial and the best controller on the identical scenario; trajectories to ``.npz``; both
+    judged on the validation steps beyond it (``penalize_validation``: the tuner held candidates to them)."""
     t0 = time.perf_counter()
     sink = sink or ProgressSink()
     sink.stage_started("replay", "baseline and best")
@@ -507,11 +543,17 @@ def replay(loaded: Loaded, generation: GenerationOutcome, engine: ClosedLoopEngi
                                 metrics=jsonable(m_best.as_dict())),
         objective_change_percent=float(change),
     )
+    checked = None if tuned.validator is None else tuned.validator.record(
+        tuned.result.best_theta, penalized=penalize_validation)
     record_stage(stages, loaded.out_dir, "replay", t0, {
         "baseline_objective": m_base.objective, "optimized_objective": m_best.objective,
-        "objective_change_percent": change})
+        "objective_change_percent": change,
+        **({} if checked is None else {"validation_steps": len(checked["steps"]),
+                                       "validation_flagged": checked["optimized_flagged"]})})
     sink.stage_finished("replay", stages[-1].wall_time_s, f"J {change:+.2f} %")
-    return Replayed(baseline, best, m_base, m_best, comparison)
+    for flagged in ([] if checked is None else checked["optimized_flagged"]):
+        sink.notice(f"validation beyond the scenario: the optimized controller {flagged} (see the report)")
+    return Replayed(baseline, best, m_base, m_best, comparison, checked)
 
 
 def signal_info(plant: PlantContract) -> list[SignalInfo]:
@@ -571,6 +613,7 @@ def report(loaded: Loaded, generation: GenerationOutcome, configured: Configured
                                       step_n=design_options(config, loaded).scenario_step_n),
         **({} if assessed is None else assessed.evidence_fields()),
         goals=None if tuned.goals is None else tuned.goals.evidence(replayed, generation.controller_spec.theta_initial),
+        validation=replayed.validation,
     )
     evidence.write(loaded.out_dir)
     return evidence

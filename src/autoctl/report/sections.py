@@ -368,6 +368,35 @@ def control_quality_section(evidence: EvidenceRecord, trajectories: dict[str, An
     return blocks
 
 
+def validation(evidence: EvidenceRecord) -> list[Any]:
+    """Both controllers on the set-point steps beyond the tuning scenario (:mod:`autoctl.orchestration.validation`)."""
+    v = evidence.validation
+    if not v:
+        return []
+    blocks: list[Any] = [Heading(2, "Validation beyond the tuning scenario")]
+    band = 100 * float(v.get("band_fraction", 0.02))
+    penalized = ("The tuner penalized every candidate that was unstable or oscillated on a step the baseline "
+                 "settles, like a fragile one." if v.get("tuner_penalizes") else
+                 "The tuner did not see these steps (only the auto preset without goals holds candidates to them).")
+    blocks.append(Paragraph(
+        f"Each looped set-point stepped {float(v.get('step_factor', 3)):g}x the tuning scenario's largest step, up "
+        f"and down, each held for {_model_time(evidence, v.get('segment_length'))}. Verdicts: passed (within "
+        f"{band:g} % of the step by the segment's end), not settled, oscillates (an unsettled loop crossing the "
+        f"band back and forth in the segment's second half), unstable (the run fails). {penalized}"))
+    rows = tuple((markdown_inline(str(row.get("cv", ""))), f"{float(row.get('step_n', 0.0)):+.3g}",
+                  *(f"{row[k].get('verdict', '')}" + (f" ({_model_time(evidence, row[k].get('settling_time'))})"
+                                                      if row[k].get("settling_time") is not None else "")
+                    for k in ("initial", "optimized")),
+                  markdown_inline(str(row["optimized"].get("detail") or row["initial"].get("detail") or "")))
+                 for row in v.get("steps") or [])
+    if rows:
+        blocks.append(Table(("CV", "Step (normalized)", "Baseline", "Optimized", "Detail"), rows, numeric=(1,)))
+    notices = [markdown_inline(str(n)) for n in v.get("notices") or []]
+    if notices:
+        blocks.append(Bullets(tuple(notices)))
+    return blocks
+
+
 def failures(evidence: EvidenceRecord) -> list[Any]:
     groups = control_quality.failure_groups(evidence.tuning.evaluations)
     if not groups:

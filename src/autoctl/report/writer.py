@@ -153,6 +153,7 @@ def _build_blocks(evidence: EvidenceRecord, figures: dict[str, Path], skipped: d
     blocks.append(RawTable(tables.to_markdown(rows_i), tables.to_html(rows_i)))
     if trajectories:
         blocks += sections.control_quality_section(evidence, trajectories)
+    blocks += sections.validation(evidence)
     rows_ii = tables.parameter_table(evidence)
     blocks += [
         Heading(2, "Table II — Controller parameters"),

@@ -153,6 +153,21 @@ class ClosedLoopEngine:
             raise UserInputError("jit", "JIT needs a traceable model; this plant uses a NumPy callback.", "set jit=False.")
         self._batch_cache: dict[tuple[str, int], ca.Function] = {}
 
+    def with_scenario(self, scenario: Scenario) -> "ClosedLoopEngine":
+        """This loop (plant, controller, settings) on another scenario.
+
+        The compiled functions take the exogenous signals as an input, so a scenario of the same
+        length that starts from the same state runs on this engine's functions as they are (no
+        second compilation); any other scenario gets its own.
+        """
+        other = ClosedLoopEngine(self.nplant, self.controller, scenario, self.settings)
+        if other.n_steps == self.n_steps and np.array_equal(other._z0, self._z0):
+            for name in ("step_function", "horizon_function", "summary_function"):
+                if name in self.__dict__:
+                    other.__dict__[name] = self.__dict__[name]
+            other._batch_cache = self._batch_cache  # keyed by (function name, batch size): the same functions
+        return other
+
     # ----------------------------------------------------------------- compilation
     @cached_property
     def step_function(self) -> ca.Function:

@@ -1,0 +1,255 @@
+"""Validation beyond the tuning scenario: larger set-point steps, both directions, judged per step.
+
+The tuner sees only the evaluation scenario's small steps (±0.1 normalized by default). A gain that
+is good there can limit-cycle on a larger step where the plant's gain is higher (a titration
+curve), or lose stability once an MV saturates. After tuning, and during tuning in the ``auto``
+preset, each controller is therefore also simulated on a *validation scenario*: every paired CV's
+set-point stepped ``VALIDATION_STEP_FACTOR`` times the tuning scenario's largest step of that CV, up
+and then down (each held one segment, back to nominal in between), where the plant can hold it at
+steady state (:func:`autoctl.analysis.reachability.reachable_offsets`) and inside the CV's range.
+
+The validation scenario has the tuning scenario's length, so it runs on the tuning engine's
+compiled functions (:meth:`ClosedLoopEngine.with_scenario`): no second compilation.
+
+Each step gets one verdict (:class:`StepVerdict`):
+
+* ``unstable``: the run failed (non-finite values, a state left its domain);
+* ``oscillates``: not settled at the segment's end and the error crossed the settling band from one
+  side to the other at least ``OSCILLATION_CROSSINGS`` times in the segment's second half (any loop:
+  the stepped CV or another one, which a large step can set cycling through the interaction);
+* ``not settled``: the stepped CV is outside the run's settling band at the segment's end
+  (slow, saturated, or levelling off with an offset), without oscillating;
+* ``passed``.
+
+The tuner's criterion (``auto`` preset, no goals): a candidate that is unstable on, or oscillates
+on, a step that the *initial* controller passes is penalized like a fragile or failed run. Steps the
+initial controller fails are reported and not held against the candidates; ``not settled`` is
+reported, never penalized (a slow response is already costly in J).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any, Sequence
+
+import numpy as np
+
+from ..analysis.reachability import reachable_offsets
+from ..analysis.settling import setpoint_settling_time
+from ..simulation.scenario import Scenario, ScenarioSegment, step_test_scenario
+
+VALIDATION_STEP_FACTOR = 3.0
+"""Validation steps are this many times the tuning scenario's largest step of each CV."""
+
+OSCILLATION_CROSSINGS = 4
+"""Band-to-band crossings in a segment's second half that make an unsettled response oscillating
+(two full periods: a decaying oscillation that is still this lively at the end is not acceptable)."""
+
+RANGE_MARGIN = 0.05
+"""A validation set-point stays this fraction of the CV's normalized range inside its limits."""
+
+PENALIZED = ("unstable", "oscillates")
+
+
+@dataclass(frozen=True)
+class ValidationStep:
+    """One set-point step of the validation scenario: ``cv`` stepped by ``step_n`` (normalized)."""
+
+    cv: str
+    step_n: float
+    start: int  # first sample of the step's segment
+    stop: int   # one past its last sample
+
+
+@dataclass(frozen=True)
+class StepVerdict:
+    verdict: str            # passed | not settled | oscillates | unstable
+    detail: str
+    settling_time: float | None  # model time unit, from the step; None when not settled
+
+    def as_dict(self) -> dict[str, Any]:
+        return {"verdict": self.verdict, "detail": self.detail, "settling_time": self.settling_time}
+
+
+def largest_tuning_steps(scenario: Scenario, nominal_n: dict[str, float]) -> dict[str, float]:
+    """Per CV (``nominal_n``: its normalized nominal set-point), the largest set-point step of the tuning
+    scenario, normalized (absent: never stepped)."""
+    levels = dict(nominal_n)
+    largest: dict[str, float] = {}
+    for e in sorted((e for e in scenario.events if e.signal == "setpoint"), key=lambda ev: ev.time_s):
+        if e.channel not in levels:
+            continue
+        jump = abs(e.value_n - levels[e.channel])
+        levels[e.channel] = e.value_n
+        if jump > 0:
+            largest[e.channel] = max(largest.get(e.channel, 0.0), jump)
+    return largest
+
+
+def validation_scenario(plant, tuning: Scenario, pairs: Sequence[dict], dt_control_s: float, *,
+                        factor: float = VALIDATION_STEP_FACTOR) -> tuple[Scenario | None, list[str]]:
+    """The validation scenario (tuning length, on the control grid) and its notices.
+
+    ``None`` when no paired CV has a step to enlarge (the tuning scenario steps no set-point).
+    """
+    cvs = {c.name: c for c in plant.cvs}
+    base = largest_tuning_steps(tuning, {name: c.nominal_n for name, c in cvs.items()})
+    notices: list[str] = []
+    chosen = [dict(p) for p in pairs if p["cv"] in base]
+    if not chosen:
+        return None, ["the tuning scenario steps no paired set-point; nothing to validate beyond it"]
+    sizes = {p["cv"]: factor * base[p["cv"]] for p in chosen}
+    reach = reachable_offsets(plant, chosen, 0.0, steps=sizes)
+    offsets: dict[str, tuple[float, float]] = {}
+    for p in chosen:
+        cv = p["cv"]
+        entry = reach[cv]
+        if entry["offsets"] is None:
+            notices.append(f"{cv}: no {factor:g}x step either way can be held at steady state; not validated")
+            continue
+        if entry["notice"]:
+            notices.append(entry["notice"])
+        c = cvs[cv]
+        lo, hi = c.bounds_n if c.bounds_n is not None else (0.0, 1.0)
+        room = RANGE_MARGIN * (hi - lo)
+        kept = []
+        for offset in entry["offsets"]:
+            limit = (hi - room - c.nominal_n) if offset > 0 else (lo + room - c.nominal_n)
+            clipped = offset if abs(offset) <= abs(limit) else limit
+            if abs(clipped) < abs(offset):
+                notices.append(f"{cv}: the {offset:+.3g} validation step is cut to {clipped:+.3g} to stay inside "
+                               f"the CV's range")
+            kept.append(float(clipped))
+        if all(abs(k) <= base[cv] for k in kept):
+            notices.append(f"{cv}: no step larger than the tuning scenario's fits the CV's range; not validated")
+            continue
+        offsets[cv] = (kept[0], kept[1])
+    if not offsets:
+        return None, notices
+    stepped = [c for c in plant.cvs if c.name in offsets]
+    n_segments = 4 * len(stepped)
+    steps_total = int(round(tuning.duration_s / dt_control_s))
+    block_steps = max(1, math.floor(steps_total / n_segments))
+    natural = (tuning.t_block_s or tuning.duration_s / max(1, len(tuning.segments))) / dt_control_s
+    block_steps = min(block_steps, max(1, math.ceil(natural - 1e-9)))
+    sc = step_test_scenario(_Stepped(plant, stepped), block_steps * dt_control_s, include_disturbances=False,
+                            dt_control_s=dt_control_s, offsets_n=offsets, name="validation")
+    # The tuning scenario's length, so the tuning engine's compiled functions run it: the last
+    # (back-to-nominal) segment is held to the end.
+    segments = list(sc.segments)
+    segments[-1] = ScenarioSegment(**{**segments[-1].model_dump(), "end_s": tuning.duration_s})
+    return sc.model_copy(update={"duration_s": tuning.duration_s, "segments": segments}), notices
+
+
+class _Stepped:
+    """A plant seen with only some CVs (the ones the validation scenario steps) and no disturbances."""
+
+    def __init__(self, plant, cvs) -> None:
+        self.cvs, self.disturbances = cvs, []
+
+
+def steps_of(scenario: Scenario, dt_control_s: float) -> list[ValidationStep]:
+    """The set-point steps of a validation scenario (the back-to-nominal segments are not judged)."""
+    out = []
+    n = int(round(scenario.duration_s / dt_control_s))
+    for seg in scenario.segments:
+        if seg.offset_n == 0 or seg.channel is None:
+            continue
+        start = int(math.ceil(seg.start_s / dt_control_s - 1e-9))
+        stop = min(n, int(math.ceil(seg.end_s / dt_control_s - 1e-9)))
+        out.append(ValidationStep(seg.channel, float(seg.offset_n), start, stop))
+    return out
+
+
+def _band_crossings(err: np.ndarray, band: float) -> int:
+    """How often ``err`` goes from beyond +band to beyond -band or back (hysteresis: noise inside the band counts not)."""
+    side = np.where(err > band, 1, np.where(err < -band, -1, 0))
+    side = side[side != 0]
+    return int(np.count_nonzero(side[1:] != side[:-1]))
+
+
+def judge(sim, step: ValidationStep, band_fraction: float) -> StepVerdict:
+    """One controller's verdict on one validation step, from its simulation of the validation scenario."""
+    k0, k1 = step.start, step.stop
+    j = list(sim.cv_names).index(step.cv)
+    t = sim.t[k0:k1] - sim.t[k0]
+    y, r = sim.y_n[k0:k1], sim.r_n[k0:k1]
+    if sim.failed and (sim.failure_time_s is None or sim.failure_time_s < sim.t[k1 - 1] + sim.dt_control_s):
+        return StepVerdict("unstable", f"the run fails: {sim.failure_reason}", None)
+    if not np.all(np.isfinite(y)):
+        return StepVerdict("unstable", "non-finite CV values", None)
+    band = band_fraction * abs(step.step_n)
+    settled = setpoint_settling_time(t, y[:, j], float(r[-1, j]), step.step_n, band_fraction=band_fraction).settled_s
+    half = slice(len(t) // 2, None)
+    for i, name in enumerate(sim.cv_names):
+        err = y[half, i] - r[half, i]
+        crossings = _band_crossings(err, band)
+        if crossings >= OSCILLATION_CROSSINGS and np.max(np.abs(err[-max(2, len(err) // 4):])) > band:
+            amplitude = float(np.ptp(err[-max(2, len(err) // 4):])) / 2 / abs(step.step_n) * 100
+            return StepVerdict("oscillates", (
+                f"{name} crosses the ±{100 * band_fraction:g} % band {crossings} times in the second half of the "
+                f"segment, amplitude {amplitude:.3g} % of the step at its end"), None)
+    if settled is None:
+        offset = abs(float(y[-1, j] - r[-1, j])) / abs(step.step_n) * 100
+        return StepVerdict("not settled", f"{step.cv} is {offset:.3g} % of the step off its set-point at the "
+                                          "segment's end", None)
+    return StepVerdict("passed", "", float(settled))
+
+
+class Validator:
+    """The validation scenario on the tuning engine's compiled loop, and the initial controller's verdicts.
+
+    ``failure_reasons(thetas)`` is the tuner's check (a reason for each candidate that is unstable
+    or oscillates on a step the initial controller passes, else None); ``record(...)`` the evidence.
+    """
+
+    def __init__(self, engine, scenario: Scenario, notices: list[str], theta_initial, *, band_fraction: float,
+                 factor: float = VALIDATION_STEP_FACTOR) -> None:
+        self.engine = engine.with_scenario(scenario)
+        self.scenario, self.notices, self.band_fraction, self.factor = scenario, notices, band_fraction, factor
+        self.steps = steps_of(scenario, engine.settings.dt_control_s)
+        self.initial = self.verdicts_of(self.engine.simulate(theta_initial))
+        self.criterion = [i for i, v in enumerate(self.initial) if v.verdict == "passed"]
+
+    @classmethod
+    def build(cls, engine, plant, tuning: Scenario, pairs, theta_initial, *, band_fraction: float) -> "Validator | None":
+        scenario, notices = validation_scenario(plant, tuning, pairs, engine.settings.dt_control_s)
+        return None if scenario is None else cls(engine, scenario, notices, theta_initial, band_fraction=band_fraction)
+
+    def verdicts_of(self, sim) -> list[StepVerdict]:
+        return [judge(sim, step, self.band_fraction) for step in self.steps]
+
+    def _label(self, step: ValidationStep) -> str:
+        return f"{step.cv} {step.step_n:+.3g}"
+
+    def failure_reasons(self, thetas: np.ndarray) -> list[str | None]:
+        """Per row of ``thetas``: why the candidate fails validation where the initial controller passes, or None."""
+        out: list[str | None] = []
+        if not self.criterion or len(thetas) == 0:
+            return [None] * len(thetas)
+        for sim in self.engine.iter_simulations(np.asarray(thetas, float)):
+            reason = None
+            for i in self.criterion:
+                v = judge(sim, self.steps[i], self.band_fraction)
+                if v.verdict in PENALIZED:
+                    reason = (f"validation: {v.verdict} on the {self._label(self.steps[i])} set-point step "
+                              f"(normalized; {v.detail}), which the initial controller settles")
+                    break
+            out.append(reason)
+        return out
+
+    def record(self, theta_best, *, penalized: bool) -> dict[str, Any]:
+        """The evidence's ``validation`` section: each step with both controllers' verdicts."""
+        best = self.verdicts_of(self.engine.simulate(theta_best))
+        rows = [{"cv": s.cv, "step_n": s.step_n, "initial": a.as_dict(), "optimized": b.as_dict()}
+                for s, a, b in zip(self.steps, self.initial, best)]
+        return {
+            "step_factor": self.factor, "band_fraction": self.band_fraction,
+            "segment_length": (self.steps[0].stop - self.steps[0].start) * self.engine.settings.dt_control_s
+            if self.steps else None,
+            "tuner_penalizes": penalized, "steps": rows, "notices": list(self.notices),
+            "optimized_passed": sum(b.verdict == "passed" for b in best),
+            "optimized_flagged": [f"{self._label(s)}: {b.verdict}" for s, b in zip(self.steps, best)
+                                  if b.verdict != "passed"],
+        }

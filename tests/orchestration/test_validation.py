@@ -1,0 +1,137 @@
+"""Validation beyond the tuning scenario: the verdict of one step, the validation scenario, the
+shared compiled loop, and the buffered pH tank whose tuned gain limit-cycles on a 1 pH step."""
+
+from __future__ import annotations
+
+import importlib.util
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+import autoctl
+from autoctl.orchestration import validation
+from autoctl.plant import load_plant
+from autoctl.simulation.engine import ClosedLoopEngine, EngineSettings
+from autoctl.simulation.scenario import step_test_scenario
+from tests.support.plants import EXAMPLES, GAS_PREHEATER
+
+PH_TANK = EXAMPLES / "plantwide" / "ph_buffer_model.py"
+STEP = validation.ValidationStep(cv="y", step_n=0.3, start=0, stop=400)
+
+
+def _sim(y, *, failed=False, failure_time_s=None):
+    """A one-CV simulation of a +0.3 set-point step held over 400 samples of 0.1 time units."""
+    t = np.arange(400) * 0.1
+    return SimpleNamespace(t=t, y_n=np.asarray(y, float)[:, None], r_n=np.full((400, 1), 0.8), cv_names=("y",),
+                           failed=failed, failure_time_s=failure_time_s, failure_reason="non-finite state at t = 3",
+                           dt_control_s=0.1)
+
+
+def test_a_decaying_response_passes_and_says_when_it_settled():
+    t = np.arange(400) * 0.1
+    verdict = validation.judge(_sim(0.8 - 0.3 * np.exp(-t / 2) * np.cos(t)), STEP, 0.02)
+    assert verdict.verdict == "passed" and 0 < verdict.settling_time < 40
+
+
+def test_a_sustained_oscillation_is_flagged_with_its_crossings_and_amplitude():
+    t = np.arange(400) * 0.1
+    verdict = validation.judge(_sim(0.8 + 0.1 * np.sin(2 * t)), STEP, 0.02)
+    assert verdict.verdict == "oscillates"
+    assert "crosses the ±2 % band" in verdict.detail and "33.3 % of the step" in verdict.detail
+
+
+def test_an_offset_is_not_settled_and_a_failed_run_is_unstable():
+    t = np.arange(400) * 0.1
+    offset = validation.judge(_sim(0.8 - 0.3 * np.exp(-t) + 0.03), STEP, 0.02)
+    assert offset.verdict == "not settled" and "10 % of the step" in offset.detail
+    failed = validation.judge(_sim(np.full(400, 0.5), failed=True, failure_time_s=3.0), STEP, 0.02)
+    assert failed.verdict == "unstable" and "non-finite state" in failed.detail
+
+
+def test_a_failure_after_the_step_leaves_its_verdict_alone():
+    t = np.arange(400) * 0.1
+    later = validation.judge(_sim(0.8 - 0.3 * np.exp(-t), failed=True, failure_time_s=100.0), STEP, 0.02)
+    assert later.verdict == "passed"
+
+
+def _gas_engine():
+    """The gas preheater under the paper's initial PI on a short step-test scenario (no JIT)."""
+    module_spec = importlib.util.spec_from_file_location("validation_paper_controller",
+                                                         EXAMPLES / "gas_preheater" / "paper_controller.py")
+    module = importlib.util.module_from_spec(module_spec)
+    module_spec.loader.exec_module(module)
+    plant = load_plant(GAS_PREHEATER)
+    scenario = step_test_scenario(plant, 20.0, dt_control_s=0.25)
+    spec = module.paper_controller_spec()
+    return plant, scenario, ClosedLoopEngine(plant, spec, scenario, EngineSettings(dt_control_s=0.25, jit=False))
+
+
+def test_the_validation_scenario_has_the_tuning_length_and_three_times_its_steps_both_ways():
+    plant, scenario, _ = _gas_engine()
+    pairs = [{"cv": "P", "mv": "m_out"}, {"cv": "T", "mv": "Q"}]
+    checked, notices = validation.validation_scenario(plant, scenario, pairs, 0.25)
+    assert checked.duration_s == scenario.duration_s and notices == []
+    steps = validation.steps_of(checked, 0.25)
+    assert [(s.cv, round(s.step_n, 12)) for s in steps] == [("P", 0.3), ("P", -0.3), ("T", 0.3), ("T", -0.3)]
+    assert all(s.stop - s.start == round(scenario.t_block_s / 0.25) for s in steps)
+    assert checked.segments[-1].end_s == scenario.duration_s  # the last segment held to the end
+
+
+def test_the_validation_engine_shares_the_compiled_loop_and_simulates_like_a_fresh_one():
+    plant, scenario, engine = _gas_engine()
+    theta = engine.controller.theta_initial
+    engine.simulate(theta)
+    checked, _ = validation.validation_scenario(plant, scenario, [{"cv": "P", "mv": "m_out"}], 0.25)
+    shared = engine.with_scenario(checked)
+    assert shared.horizon_function is engine.horizon_function
+    fresh = ClosedLoopEngine(plant, engine.controller, checked, engine.settings)
+    np.testing.assert_array_equal(shared.simulate(theta).y_n, fresh.simulate(theta).y_n)
+    assert not np.array_equal(shared.simulate(theta).r_n, engine.simulate(theta).r_n)
+
+
+def test_a_step_larger_than_the_cv_range_allows_is_cut_and_said():
+    plant, scenario, _ = _gas_engine()
+    checked, notices = validation.validation_scenario(plant, scenario, [{"cv": "T", "mv": "Q"}], 0.25, factor=6.0)
+    assert [round(s.step_n, 12) for s in validation.steps_of(checked, 0.25)] == [0.45, -0.45]
+    assert any("cut to +0.45" in n for n in notices) and any("cut to -0.45" in n for n in notices)
+
+
+@pytest.fixture(scope="module")
+def ph_design(tmp_path_factory):
+    out = tmp_path_factory.mktemp("ph") / "run"
+    return autoctl.design(PH_TANK, "template", out_dir=out, budget=12, resume=False)
+
+
+def test_the_ph_tank_gain_that_limit_cycles_on_a_one_ph_step_is_penalized(ph_design):
+    checker = validation.Validator.build(ph_design.engine, ph_design.plant, ph_design.scenario,
+                                         [{"cv": "pH", "mv": "F_b"}], ph_design.controller_spec.theta_initial,
+                                         band_fraction=0.02)
+    assert [v.verdict for v in checker.initial] == ["passed", "passed"]
+    # The gains an unpenalized auto design of this tank ends at (GM 3.1, PM 51 deg: 'ok' margins).
+    aggressive, initial = np.array([[2.008, 0.232]]), np.asarray(ph_design.controller_spec.theta_initial)[None, :]
+    [reason] = checker.failure_reasons(aggressive)
+    assert reason.startswith("validation: oscillates on the pH +0.3 set-point step")
+    assert "which the initial controller settles" in reason
+    assert checker.failure_reasons(initial) == [None]
+
+
+def test_a_design_records_both_controllers_on_the_validation_steps_and_the_report_shows_them(ph_design):
+    checked = ph_design.evidence.validation
+    assert checked["tuner_penalizes"] is True and [row["cv"] for row in checked["steps"]] == ["pH", "pH"]
+    assert ph_design.evidence.configuration["validation"]["penalize"] is True
+    assert any(row[0].startswith("validation (3x steps)") for row in ph_design.summary_rows())
+    autoctl.write_report(ph_design.out_dir, formats=("md",))
+    text = (ph_design.out_dir / "report" / "report.md").read_text()
+    assert "## Validation beyond the tuning scenario" in text and "| pH | +0.3 |" in text
+
+
+def test_the_paper_preset_is_judged_but_its_tuner_and_configuration_are_unchanged():
+    from autoctl.orchestration.config import DesignConfig
+    from autoctl.orchestration.stages import resolve_penalize_validation
+
+    assert not resolve_penalize_validation(DesignConfig.from_options({"preset": "paper"}), has_goals=False)
+    assert resolve_penalize_validation(DesignConfig.from_options({}), has_goals=False)
+    assert not resolve_penalize_validation(DesignConfig.from_options({}), has_goals=True)
+    assert not resolve_penalize_validation(DesignConfig.from_options({"penalize_validation_failures": False}),
+                                           has_goals=False)
