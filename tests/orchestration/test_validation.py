@@ -135,3 +135,39 @@ def test_the_paper_preset_is_judged_but_its_tuner_and_configuration_are_unchange
     assert not resolve_penalize_validation(DesignConfig.from_options({}), has_goals=True)
     assert not resolve_penalize_validation(DesignConfig.from_options({"penalize_validation_failures": False}),
                                            has_goals=False)
+
+
+class _ScreenOnly(validation.Validator):
+    """The screen's rule alone: candidates whose θ[0] is negative fail validation; every check is counted."""
+
+    def __init__(self):
+        self.checked = []
+        self.continue_after([])
+
+    def failure_reasons(self, thetas):
+        self.checked += [float(t[0]) for t in thetas]
+        return ["validation: oscillates" if t[0] < 0 else None for t in thetas]
+
+
+def test_the_screen_validates_only_would_be_incumbents_in_order_and_resumes_from_the_records():
+    screen = _ScreenOnly()
+    # J in order: 5 (new best, passes), 7 (worse: not checked), 3 (would be best, fails), 4 (best: passes)
+    thetas = np.array([[1.0], [2.0], [-3.0], [4.0]])
+    assert screen.screen(thetas, [5.0, 7.0, 3.0, 4.0]) == [None, None, "validation: oscillates", None]
+    assert screen._incumbent == 4.0
+    # Candidates above the incumbent, and failed runs, are never simulated again for validation.
+    screen.checked.clear()
+    assert screen.screen(np.array([[5.0], [-6.0], [-8.0]]), [None, 3.5, 6.0]) == [None, "validation: oscillates", None]
+    assert screen.checked == [-6.0]
+
+    # The same evaluations in one batch (a resume's re-simulation) give the same penalties ...
+    again = _ScreenOnly()
+    all_thetas = np.array([[1.0], [2.0], [-3.0], [4.0], [5.0], [-6.0], [-8.0]])
+    assert again.screen(all_thetas, [5.0, 7.0, 3.0, 4.0, None, 3.5, 6.0]) == [
+        None, None, "validation: oscillates", None, None, "validation: oscillates", None]
+    # ... and a screen started from the records goes on where the run stood.
+    records = [SimpleNamespace(objective=J, failed=failed) for J, failed in
+               [(5.0, False), (7.0, False), (1000.0, True), (4.0, False)]]
+    resumed = _ScreenOnly()
+    resumed.continue_after(records)
+    assert resumed._incumbent == 4.0

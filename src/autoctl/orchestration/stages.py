@@ -425,15 +425,16 @@ def scenario(loaded: Loaded, generation: GenerationOutcome, configured: Configur
 def screened_evaluations(engine: ClosedLoopEngine, screen, thetas: np.ndarray,
                          checker: validation.Validator | None = None) -> list[Evaluation]:
     """The engine's evaluation of each row of ``thetas``, one batch; a candidate the margin ``screen``
-    refuses is penalized like a failed run, unsimulated, and so is one that fails the ``checker``'s
-    validation steps (the tuning objective's evaluations)."""
+    refuses is penalized like a failed run, unsimulated, and so is one that would become the
+    incumbent but fails the ``checker``'s validation steps (the tuning objective's evaluations)."""
     reasons = [None if screen is None else screen.failure_reason(th) for th in thetas]
     keep = [i for i, why in enumerate(reasons) if why is None]
     evaluations = dict(zip(keep, engine.evaluate_batch(thetas[keep]) if keep else []))
     if checker is not None:
-        ran = [i for i in keep if not evaluations[i].failed]
-        for i, why in zip(ran, checker.failure_reasons(thetas[ran]) if ran else []):
-            reasons[i] = why
+        objectives = [None if i not in evaluations or evaluations[i].failed else evaluations[i].objective
+                      for i in range(len(thetas))]
+        for i, why in enumerate(checker.screen(thetas, objectives)):
+            reasons[i] = reasons[i] or why
     for i, why in enumerate(reasons):
         if why is not None:
             evaluations[i] = Evaluation(FAILURE_PENALTY, float("nan"), float("nan"), True, why)
@@ -475,6 +476,8 @@ def tune(loaded: Loaded, configured: Configured, engine: ClosedLoopEngine, confi
 
     history, notices = folder.verified_history(loaded.out_dir, configured.configuration_sha256, resimulate, sink,
                                                penalty_threshold=configured.tuning.penalty_threshold)
+    if penalized is not None:  # re-simulating the log moved its screen; the accepted history is where it goes on
+        penalized.continue_after(history)
     folder.write_run_file(loaded.out_dir, folder.run_options(config, loaded.plant.source_sha256, loaded.backend.name),
                           configured.configuration, configured.configuration_sha256)
     log = EvaluationLog(loaded.out_dir / "evaluations.jsonl")

@@ -21,10 +21,11 @@ Each step gets one verdict (:class:`StepVerdict`):
   (slow, saturated, or levelling off with an offset), without oscillating;
 * ``passed``.
 
-The tuner's criterion (``auto`` preset, no goals): a candidate that is unstable on, or oscillates
-on, a step that the *initial* controller passes is penalized like a fragile or failed run. Steps the
-initial controller fails are reported and not held against the candidates; ``not settled`` is
-reported, never penalized (a slow response is already costly in J).
+The tuner's criterion (``auto`` preset, no goals): a candidate that would become the incumbent and
+is unstable on, or oscillates on, a step that the *initial* controller passes is penalized like a
+fragile or failed run (:meth:`Validator.screen`; only would-be incumbents are simulated, since only
+they can end as the result). Steps the initial controller fails are reported and not held against
+the candidates; ``not settled`` is reported, never penalized (a slow response is already costly in J).
 """
 
 from __future__ import annotations
@@ -211,6 +212,7 @@ class Validator:
         self.steps = steps_of(scenario, engine.settings.dt_control_s)
         self.initial = self.verdicts_of(self.engine.simulate(theta_initial))
         self.criterion = [i for i, v in enumerate(self.initial) if v.verdict == "passed"]
+        self._incumbent = math.inf  # the best objective so far of a candidate the screen let through
 
     @classmethod
     def build(cls, engine, plant, tuning: Scenario, pairs, theta_initial, *, band_fraction: float) -> "Validator | None":
@@ -237,6 +239,40 @@ class Validator:
                               f"(normalized; {v.detail}), which the initial controller settles")
                     break
             out.append(reason)
+        return out
+
+    def continue_after(self, history) -> None:
+        """Start the screen after the recorded evaluations ``history`` (a resume, or none: a fresh run).
+
+        The screen's only state is the incumbent: the lowest objective of the evaluations so far
+        that did not fail (a validated candidate that passed became it; one that failed is a
+        failed run; one not validated was above it), so it follows from the records alone.
+        """
+        self._incumbent = min((float(r.objective) for r in history if not r.failed), default=math.inf)
+
+    def screen(self, thetas: np.ndarray, objectives: Sequence[float | None]) -> list[str | None]:
+        """The tuner's check of the next evaluations, in order: a reason for each candidate to penalize.
+
+        Only a candidate that would become the incumbent (its ``objective`` below every earlier
+        candidate's that was not penalized; ``None``: a failed run) is validated: only those can
+        end as the design's result, and a validation simulation costs about one evaluation (on a
+        long scenario, twice its time). The rule reads the evaluations in order only, so a resume
+        that re-simulates the recorded ones in one batch penalizes exactly the candidates the
+        interrupted run did.
+        """
+        thetas = np.asarray(thetas, float)
+        # Every candidate the rule can validate lies below the incumbent as this batch starts (the
+        # incumbent only falls): simulated together, then the rule applied one candidate at a time.
+        below = [i for i, J in enumerate(objectives) if J is not None and J < self._incumbent]
+        reasons = dict(zip(below, self.failure_reasons(thetas[below]) if below else []))
+        out: list[str | None] = []
+        for i, J in enumerate(objectives):
+            why = None
+            if J is not None and J < self._incumbent:
+                why = reasons[i]
+                if why is None:
+                    self._incumbent = J
+            out.append(why)
         return out
 
     def record(self, theta_best, *, penalized: bool) -> dict[str, Any]:
