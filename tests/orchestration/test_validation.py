@@ -171,3 +171,28 @@ def test_the_screen_validates_only_would_be_incumbents_in_order_and_resumes_from
     resumed = _ScreenOnly()
     resumed.continue_after(records)
     assert resumed._incumbent == 4.0
+
+
+@pytest.mark.parametrize("interrupt_after", [10, 19])
+def test_a_resumed_design_penalizes_the_same_candidates(tmp_path, interrupt_after):
+    """Budget 20 on the pH tank: the tuner's last candidate (#20) would be the incumbent and limit-cycles.
+    Interrupted before it, the resume's screen goes on from the records; interrupted after it, the
+    resume re-simulates the penalized record and must find the same penalty (else the log is refused)."""
+    from autoctl.runfolder import EvaluationLog
+
+    reference = autoctl.design(PH_TANK, "template", out_dir=tmp_path / "ref", budget=20, resume=False)
+    sequence = [(e.objective, e.failure_reason) for e in reference.evidence.tuning.evaluations]
+    assert sequence[19][1].startswith("validation: oscillates")
+
+    def interrupt(record, total):
+        if record.index == interrupt_after:
+            raise KeyboardInterrupt
+
+    out = tmp_path / "interrupted"
+    with pytest.raises(KeyboardInterrupt):
+        autoctl.design(PH_TANK, "template", out_dir=out, budget=20, progress=interrupt)
+    assert len(EvaluationLog(out / "evaluations.jsonl").read()) == interrupt_after + 1
+    resumed = autoctl.design(PH_TANK, "template", out_dir=out, budget=20)
+    optimize = next(s for s in resumed.evidence.stages if s.name == "optimize")
+    assert optimize.summary["resumed_from"] == interrupt_after + 1 and not optimize.summary["log_notices"]
+    assert [(e.objective, e.failure_reason) for e in resumed.evidence.tuning.evaluations] == sequence
