@@ -48,6 +48,18 @@ def test_a_first_order_step_settles_on_time_with_no_offset_or_overshoot():
     assert up.settling_time_s == pytest.approx(math.ceil(TAU * math.log(50) / DT) * DT)
 
 
+def test_the_table_judges_settling_with_the_runs_band():
+    runs = {"baseline": synthetic_run(), "optimized": synthetic_run()}
+    evidence = SimpleNamespace(configuration={"settling_band": 0.1})
+    band = cq.run_settling_band(evidence)
+    assert band == 0.1 and cq.run_settling_band(SimpleNamespace(configuration={})) == cq.SETTLING_BAND_FRACTION
+    (_, wide), _ = cq.step_table(SCENARIO, runs, band_fraction=band)
+    (_, narrow), _ = cq.step_table(SCENARIO, runs)
+    # within 10 % from tau * ln(10) = 9.2 s on, within 2 % from 15.6 s
+    assert wide.settling_time_s == pytest.approx(math.ceil(TAU * math.log(10) / DT) * DT)
+    assert narrow.settling_time_s == pytest.approx(math.ceil(TAU * math.log(50) / DT) * DT)
+
+
 def test_an_offset_is_measured_per_segment_and_blocks_settling():
     up, down = cq.setpoint_steps(SCENARIO, synthetic_run(offset=0.15), ["A"])
     assert up.end_offset_percent == pytest.approx(15.0, abs=0.01)

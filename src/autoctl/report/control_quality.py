@@ -6,8 +6,9 @@ each step is invisible there. This module judges each set-point step on its own 
 
 * **end offset**: ``|r − y|`` at the segment's last sample, as a percentage of the step;
 * **overshoot**: how far ``y`` passed ``r`` in the step's direction, as a percentage of the step;
-* **settling time**: from the step until ``|r − y|`` stays within ``band`` (2 % of the step) to the
-  end of the segment; ``None`` (shown as "not settled") when the last sample is outside the band.
+* **settling time**: from the step until ``|r − y|`` stays within ``band`` (the run's settling band,
+  2 % of the step by default) to the end of the segment; ``None`` (shown as "not settled") when the
+  last sample is outside the band.
 
 Everything is computed on the normalized trajectories (``r_n``, ``y_n``), so percentages do not
 depend on units. Segment numbers are 1-based, as everywhere a person reads them.
@@ -24,7 +25,17 @@ from typing import Any, Sequence
 import numpy as np
 
 SETTLING_BAND_FRACTION = 0.02
-"""Settling band as a fraction of the step (the scenario's default settling band)."""
+"""Settling band as a fraction of the step where the evidence names none (the plan's default)."""
+
+
+def run_settling_band(evidence) -> float:
+    """The settling band the run judged with (``configuration.settling_band``; the default for older records)."""
+    band = (getattr(evidence, "configuration", None) or {}).get("settling_band")
+    try:
+        band = float(band)
+    except (TypeError, ValueError):
+        return SETTLING_BAND_FRACTION
+    return band if 0 < band < 1 else SETTLING_BAND_FRACTION
 
 
 @dataclass(frozen=True)
@@ -80,11 +91,13 @@ def setpoint_steps(scenario: dict[str, Any], run: dict[str, Any], cv_names: Sequ
     return out
 
 
-def step_table(scenario: dict[str, Any], trajectories: dict[str, Any]) -> list[tuple[StepQuality, StepQuality]]:
+def step_table(scenario: dict[str, Any], trajectories: dict[str, Any], *,
+               band_fraction: float = SETTLING_BAND_FRACTION) -> list[tuple[StepQuality, StepQuality]]:
     """Pairs (baseline, optimized) for every set-point step, in scenario order."""
     names = (trajectories["optimized"].get("names") or {}).get("cv") or []
-    base = {(q.segment, q.cv): q for q in setpoint_steps(scenario, trajectories["baseline"], names)}
-    opt = setpoint_steps(scenario, trajectories["optimized"], names)
+    base = {(q.segment, q.cv): q for q in setpoint_steps(scenario, trajectories["baseline"], names,
+                                                         band_fraction=band_fraction)}
+    opt = setpoint_steps(scenario, trajectories["optimized"], names, band_fraction=band_fraction)
     return [(base[(q.segment, q.cv)], q) for q in opt if (q.segment, q.cv) in base]
 
 

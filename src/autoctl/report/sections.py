@@ -337,11 +337,12 @@ def attempts(evidence: EvidenceRecord) -> list[Any]:
 
 def control_quality_section(evidence: EvidenceRecord, trajectories: dict[str, Any]) -> list[Any]:
     """Per set-point step: end offset and overshoot (% of the step), settling time; MV movement."""
-    pairs = control_quality.step_table(evidence.scenario or {}, trajectories)
+    band_fraction = control_quality.run_settling_band(evidence)
+    pairs = control_quality.step_table(evidence.scenario or {}, trajectories, band_fraction=band_fraction)
     blocks: list[Any] = [Heading(2, "Control quality per set-point step")]
     if not pairs:
         return blocks + [Paragraph("The scenario has no set-point step.")]
-    band = control_quality.SETTLING_BAND_FRACTION * 100
+    band = band_fraction * 100
     blocks.append(Paragraph(
         "Each set-point step judged on its own segment (baseline / optimized). End offset: |r − y| at the "
         f"segment's end, % of the step. Overshoot: past the set-point in the step's direction, % of the step. "

@@ -148,7 +148,9 @@ def _build_blocks(evidence: EvidenceRecord, figures: dict[str, Path], skipped: d
                    "nominal; the worst end offset judges each set-point step on its own segment (next section)."),
     ]
     rows_i = tables.error_metrics_table(evidence)
-    pairs = control_quality.step_table(evidence.scenario or {}, trajectories) if trajectories else []
+    pairs = (control_quality.step_table(evidence.scenario or {}, trajectories,
+                                        band_fraction=control_quality.run_settling_band(evidence))
+             if trajectories else [])
     rows_i = tables.with_worst_end_offsets(rows_i, control_quality.worst_end_offsets(pairs))
     blocks.append(RawTable(tables.to_markdown(rows_i), tables.to_html(rows_i)))
     if trajectories:
