@@ -92,6 +92,14 @@ def _validation(checked) -> str:
     return f"{passed}/{len(steps)}" + (f" ({flagged})" if flagged else "")
 
 
+def _all_passed(validation: str | None) -> bool:
+    """A :func:`_validation` cell whose steps all passed ('4/4'); a design with nothing to validate counts."""
+    if not validation or validation == "—":
+        return True
+    passed, _, total = validation.split(" ")[0].partition("/")
+    return passed == total
+
+
 def run_one(path: str, out_root: Path, **options) -> dict:
     import autoctl
 
@@ -192,13 +200,16 @@ def main(argv=None) -> int:
             print(json.dumps({k: row.get(k) for k in ("plant", "success", "stable", "offset_percent", "wall_time_s",
                                                        "error")}, default=float), file=sys.stderr, flush=True)
         (results_dir / f"generality_siso_n{args.n}.json").write_text(json.dumps(rows, indent=1, default=float))
-        print("| class | plants | finished | stable, offset ≤ 1 % | rate | median wall [s] |\n| --- | ---: | ---: | ---: | ---: | ---: |")
+        print("| class | plants | finished | stable, offset ≤ 1 % | rate | and every validation step passed | rate | "
+              "median wall [s] |\n| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: |")
         for cls in classes:
             rs = [r for r in rows if r["class"] == cls]
             done = [r for r in rs if r.get("success")]
             good = [r for r in done if r.get("stable") and r.get("offset_percent", 100) <= 1.0]
+            validated = [r for r in good if _all_passed(r.get("validation"))]
             wall = np.median([r["wall_time_s"] for r in rs if "wall_time_s" in r]) if rs else float("nan")
-            print(f"| {cls} | {len(rs)} | {len(done)} | {len(good)} | {100 * len(good) / max(len(rs), 1):.0f} % | {wall:.1f} |")
+            print(f"| {cls} | {len(rs)} | {len(done)} | {len(good)} | {100 * len(good) / max(len(rs), 1):.0f} % | "
+                  f"{len(validated)} | {100 * len(validated) / max(len(rs), 1):.0f} % | {wall:.1f} |")
     return 0
 
 

@@ -98,7 +98,7 @@ class DesignConfig(BaseModel):
         None, description="penalize candidates below the minimum margins like failed runs (None: the auto preset only)")
     penalize_validation_failures: StrictBool | None = Field(
         None, description="penalize candidates that are unstable or oscillate on a validation step (a set-point "
-        "step 3x the scenario's, both ways) that the initial controller settles, like failed runs (None: the auto "
+        "step 3x the scenario's, both ways) on which the initial controller does not, like failed runs (None: the auto "
         "preset without goals); every design is judged on those steps either way")
     goals: Any = Field(
         None, description="design goals: a DesignGoals, a dict or a .toml/.json path (default: MODEL_METADATA "

@@ -22,10 +22,11 @@ Each step gets one verdict (:class:`StepVerdict`):
 * ``passed``.
 
 The tuner's criterion (``auto`` preset, no goals): a candidate that would become the incumbent and
-is unstable on, or oscillates on, a step that the *initial* controller passes is penalized like a
-fragile or failed run (:meth:`Validator.screen`; only would-be incumbents are simulated, since only
-they can end as the result). Steps the initial controller fails are reported and not held against
-the candidates; ``not settled`` is reported, never penalized (a slow response is already costly in J).
+is unstable on, or oscillates on, a step on which the *initial* controller does neither (it passes,
+or is merely slow) is penalized like a fragile or failed run (:meth:`Validator.screen`; only
+would-be incumbents are simulated, since only they can end as the result). Steps the initial
+controller oscillates on or loses are reported and not held against the candidates; ``not
+settled`` is reported, never penalized (a slow response is already costly in J).
 """
 
 from __future__ import annotations
@@ -164,7 +165,8 @@ def steps_of(scenario: Scenario, dt_control_s: float) -> list[ValidationStep]:
 
 
 def _band_crossings(err: np.ndarray, band: float) -> int:
-    """How often ``err`` goes from beyond +band to beyond -band or back (hysteresis: noise inside the band counts not)."""
+    """How often ``err`` goes from beyond +band to beyond -band or back (with hysteresis: noise inside
+    the band does not count)."""
     side = np.where(err > band, 1, np.where(err < -band, -1, 0))
     side = side[side != 0]
     return int(np.count_nonzero(side[1:] != side[:-1]))
@@ -202,7 +204,8 @@ class Validator:
     """The validation scenario on the tuning engine's compiled loop, and the initial controller's verdicts.
 
     ``failure_reasons(thetas)`` is the tuner's check (a reason for each candidate that is unstable
-    or oscillates on a step the initial controller passes, else None); ``record(...)`` the evidence.
+    or oscillates on a step the initial controller does not oscillate on, else None); ``record(...)`` the
+    evidence.
     """
 
     def __init__(self, engine, scenario: Scenario, notices: list[str], theta_initial, *, band_fraction: float,
@@ -211,11 +214,14 @@ class Validator:
         self.scenario, self.notices, self.band_fraction, self.factor = scenario, notices, band_fraction, factor
         self.steps = steps_of(scenario, engine.settings.dt_control_s)
         self.initial = self.verdicts_of(self.engine.simulate(theta_initial))
-        self.criterion = [i for i, v in enumerate(self.initial) if v.verdict == "passed"]
+        # The steps the initial controller neither oscillates on nor loses: a candidate may be slower
+        # there (J says so), not worse in kind.
+        self.criterion = [i for i, v in enumerate(self.initial) if v.verdict not in PENALIZED]
         self._incumbent = math.inf  # the best objective so far of a candidate the screen let through
 
     @classmethod
-    def build(cls, engine, plant, tuning: Scenario, pairs, theta_initial, *, band_fraction: float) -> "Validator | None":
+    def build(cls, engine, plant, tuning: Scenario, pairs, theta_initial, *,
+              band_fraction: float) -> "Validator | None":
         scenario, notices = validation_scenario(plant, tuning, pairs, engine.settings.dt_control_s)
         return None if scenario is None else cls(engine, scenario, notices, theta_initial, band_fraction=band_fraction)
 
@@ -226,7 +232,8 @@ class Validator:
         return f"{step.cv} {step.step_n:+.3g}"
 
     def failure_reasons(self, thetas: np.ndarray) -> list[str | None]:
-        """Per row of ``thetas``: why the candidate fails validation where the initial controller passes, or None."""
+        """Per row of ``thetas``: why the candidate oscillates or is unstable where the initial controller is not
+        (None: it holds)."""
         out: list[str | None] = []
         if not self.criterion or len(thetas) == 0:
             return [None] * len(thetas)
@@ -235,8 +242,9 @@ class Validator:
             for i in self.criterion:
                 v = judge(sim, self.steps[i], self.band_fraction)
                 if v.verdict in PENALIZED:
+                    initial = "settles" if self.initial[i].verdict == "passed" else "does not oscillate on"
                     reason = (f"validation: {v.verdict} on the {self._label(self.steps[i])} set-point step "
-                              f"(normalized; {v.detail}), which the initial controller settles")
+                              f"(normalized; {v.detail}), which the initial controller {initial}")
                     break
             out.append(reason)
         return out

@@ -376,8 +376,9 @@ def validation(evidence: EvidenceRecord) -> list[Any]:
         return []
     blocks: list[Any] = [Heading(2, "Validation beyond the tuning scenario")]
     band = 100 * float(v.get("band_fraction", 0.02))
-    penalized = ("The tuner penalized every candidate that was unstable or oscillated on a step the baseline "
-                 "settles, like a fragile one." if v.get("tuner_penalizes") else
+    penalized = ("The tuner penalized, like a fragile one, every candidate that would have been the best so far "
+                 "but was unstable or oscillated on a step where the baseline does neither."
+                 if v.get("tuner_penalizes") else
                  "The tuner did not see these steps (only the auto preset without goals holds candidates to them).")
     blocks.append(Paragraph(
         f"Each looped set-point stepped {float(v.get('step_factor', 3)):g}x the tuning scenario's largest step, up "
