@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from types import SimpleNamespace
 from typing import Any, Sequence
 
 import numpy as np
@@ -135,20 +136,14 @@ def validation_scenario(plant, tuning: Scenario, pairs: Sequence[dict], dt_contr
     block_steps = max(1, math.floor(steps_total / n_segments))
     natural = (tuning.t_block_s or tuning.duration_s / max(1, len(tuning.segments))) / dt_control_s
     block_steps = min(block_steps, max(1, math.ceil(natural - 1e-9)))
-    sc = step_test_scenario(_Stepped(plant, stepped), block_steps * dt_control_s, include_disturbances=False,
-                            dt_control_s=dt_control_s, offsets_n=offsets, name="validation")
+    # The paper's step test over the validated CVs only (a view of the plant with just those, no disturbances).
+    sc = step_test_scenario(SimpleNamespace(cvs=stepped, disturbances=[]), block_steps * dt_control_s,
+                            include_disturbances=False, dt_control_s=dt_control_s, offsets_n=offsets, name="validation")
     # The tuning scenario's length, so the tuning engine's compiled functions run it: the last
     # (back-to-nominal) segment is held to the end.
     segments = list(sc.segments)
     segments[-1] = ScenarioSegment(**{**segments[-1].model_dump(), "end_s": tuning.duration_s})
     return sc.model_copy(update={"duration_s": tuning.duration_s, "segments": segments}), notices
-
-
-class _Stepped:
-    """A plant seen with only some CVs (the ones the validation scenario steps) and no disturbances."""
-
-    def __init__(self, plant, cvs) -> None:
-        self.cvs, self.disturbances = cvs, []
 
 
 def steps_of(scenario: Scenario, dt_control_s: float) -> list[ValidationStep]:
