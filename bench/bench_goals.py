@@ -97,13 +97,13 @@ def _timed_design(model: Path, out_dir: Path, seed: int, **options):
     return result, error, time.perf_counter() - t0, _cpu_s() - c0
 
 
-def design_task(klass: str, seed: int, workdir: Path) -> dict:
-    """One SISO task: generated, designed by ``autoctl.design``, judged by python-control."""
+def design_task(klass: str, seed: int, workdir: Path, **options) -> dict:
+    """One SISO task: generated, designed by ``autoctl.design`` (with ``options``), judged by python-control."""
     task = goal_suite.generate(klass, seed)
     model = goal_suite.write_model(task, workdir)
     row = {"task": task.name, "class": klass, "seed": seed, "goals": task.goals["cvs"]["y"],
            "met_python_control": False, "met_autoctl": None, "evaluations": 0, "structure": [], "error": None}
-    result, error, wall, cpu = _timed_design(model, workdir / task.name, seed)
+    result, error, wall, cpu = _timed_design(model, workdir / task.name, seed, **options)
     row.update(wall_time_s=wall, cpu_time_s=cpu, error=error)
     if result is None:
         row["missed"] = [f"design raised {error['class']}"]
@@ -115,6 +115,7 @@ def design_task(klass: str, seed: int, workdir: Path) -> dict:
     row.update(met_python_control=bool(check["met"]), missed=check["missed"], met_autoctl=result.goals_met,
                autoctl_missed=[v.describe() for v in result.goal_verdicts or [] if not v.met],
                evaluations=len(result.tuning.records), structure=structure, structure_reasons=reasons,
+               J_baseline=result.baseline_metrics.objective, J_best=result.best_metrics.objective,
                feasible_evaluations=(result.evidence.goals or {}).get("feasible_evaluations"),
                best_theta=[float(v) for v in result.best_theta], physical=controller._asdict(),
                figures={k: check.get(k) for k in ("settling_time", "phase_margin_deg", "overshoot_percent",
@@ -138,11 +139,11 @@ def _verified(task, controller, *, dt) -> dict:
         return {"met": False, "missed": [f"verify raised {type(exc).__name__}: {exc}"]}
 
 
-def design_multi_loop(name: str, workdir: Path, seed: int) -> dict:
+def design_multi_loop(name: str, workdir: Path, seed: int, **options) -> dict:
     """A multi-loop example through design(); verdicts are autoctl's own (time and frequency domain)."""
     model, goals = MULTI_LOOP[name]
     row = {"task": name, "met_autoctl": False, "evaluations": 0, "structure": []}
-    result, error, wall, cpu = _timed_design(REPO / model, workdir / name, seed, goals=goals)
+    result, error, wall, cpu = _timed_design(REPO / model, workdir / name, seed, goals=goals, **options)
     row.update(wall_time_s=wall, cpu_time_s=cpu, error=error)
     if result is None:
         return row
@@ -155,13 +156,14 @@ def design_multi_loop(name: str, workdir: Path, seed: int) -> dict:
 
 
 def run_job(job: tuple, workdir: str) -> dict:
-    """A worker's entry: one job (``("siso", class, seed)`` or ``("multi", name, seed)``) in its own folder."""
-    kind, name, seed = job
+    """A worker's entry: one job (``("siso", class, seed, options)`` or ``("multi", name, seed, options)``) in its
+    own folder; ``options`` are further ``design()`` options (``--design-option``)."""
+    kind, name, seed, options = job
     folder = Path(workdir) / (f"{name}_{seed}" if kind == "siso" else name)
     folder.mkdir(parents=True, exist_ok=True)
     if kind == "siso":
-        return design_task(name, seed, folder)
-    return design_multi_loop(name, folder, seed)
+        return design_task(name, seed, folder, **options)
+    return design_multi_loop(name, folder, seed, **options)
 
 
 def _init_worker() -> None:
@@ -208,7 +210,7 @@ def _run_pool(jobs, indices, workdir: Path, workers: int, rows: list, on_row, *,
 
 
 def _failed_row(job: tuple, exc: BaseException) -> dict:
-    kind, name, seed = job
+    kind, name, seed, _ = job
     return {"task": f"{name}_{seed}" if kind == "siso" else name, "class": name, "seed": seed,
             "met_python_control": False, "met_autoctl": False, "evaluations": 0, "structure": [],
             "wall_time_s": math.nan, "cpu_time_s": math.nan, "missed": ["job failed"],
@@ -289,6 +291,8 @@ def main() -> None:
     ap.add_argument("--json", default=None, help="write every task's result to this file")
     ap.add_argument("--multi-loop", default=",".join(MULTI_LOOP), help="multi-loop examples ('' for none)")
     ap.add_argument("--workers", type=int, default=1, help="designs run at once, each in its own process")
+    ap.add_argument("--design-option", action="append", default=[], metavar="KEY=JSON",
+                    help="a further design() option for every design, e.g. q=4 (repeatable)")
     ap.add_argument("--runs", default=None, help="keep every design's run folder under this folder "
                                                  "(default: a temporary folder, removed at the end)")
     args = ap.parse_args()
@@ -301,8 +305,17 @@ def main() -> None:
                  f"examples: {', '.join(MULTI_LOOP)}")
     if args.workers < 1:
         ap.error("--workers must be at least 1")
-    jobs = [("multi", name, args.seed0) for name in multi_names]
-    jobs += [("siso", klass, seed) for klass in classes for seed in range(args.seed0, args.seed0 + args.tasks)]
+    options = {}
+    for item in args.design_option:
+        key, sep, value = item.partition("=")
+        if not sep:
+            ap.error(f"--design-option {item!r}: expected KEY=JSON, e.g. q=4")
+        try:
+            options[key] = json.loads(value)
+        except json.JSONDecodeError as exc:
+            ap.error(f"--design-option {item!r}: the value is not JSON ({exc})")
+    jobs = [("multi", name, args.seed0, options) for name in multi_names]
+    jobs += [("siso", klass, seed, options) for klass in classes for seed in range(args.seed0, args.seed0 + args.tasks)]
     with tempfile.TemporaryDirectory() as tmp:
         workdir = Path(args.runs) if args.runs else Path(tmp)
         rows = run_jobs(jobs, workdir, args.workers, _print_row)

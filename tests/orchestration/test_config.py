@@ -44,7 +44,10 @@ def test_auto_batches_the_bo_rounds_and_paper_keeps_its_schedule_unless_the_user
     assert auto.q == AUTO_BATCH_SIZE > 1 and auto.total_evaluations(4) == paper.total_evaluations(4) == 55
     assert paper == TuningConfig()  # the paper's one-at-a-time schedule, every setting as it was
     assert DesignConfig(q=1).tuning_config(dim=4).q == 1
-    assert DesignConfig().tuning_config(dim=4, constrained=True) == TuningConfig()  # goals: one at a time
+    goals = DesignConfig().tuning_config(dim=4, constrained=True)  # goals: one at a time, the lighter rounds
+    assert goals.q == 1 and (goals.refit_every, goals.fit_maxiter, goals.acq_maxiter) == (
+        auto.refit_every, auto.fit_maxiter, auto.acq_maxiter)
+    assert DesignConfig(preset="paper").tuning_config(dim=4, constrained=True) == TuningConfig()
     assert DesignConfig(tuning_options={"num_restarts": 3}).tuning_config(dim=12).num_restarts == 3
     assert DesignConfig().tuning_config(dim=12).num_restarts > auto.num_restarts  # sized to the dimension
     # Fewer, shorter fits and acquisition optimizations than the paper's (docs/benchmarks.md, third session).

@@ -104,9 +104,7 @@ def ph_design(tmp_path_factory):
 
 
 def test_the_ph_tank_gain_that_limit_cycles_on_a_one_ph_step_is_penalized(ph_design):
-    checker = validation.Validator.build(ph_design.engine, ph_design.plant, ph_design.scenario,
-                                         [{"cv": "pH", "mv": "F_b"}], ph_design.controller_spec.theta_initial,
-                                         band_fraction=0.02)
+    checker = validation.Validator.for_engine(ph_design.engine, band_fraction=0.02)
     assert [v.verdict for v in checker.initial] == ["passed", "passed"]
     # The gains an unpenalized auto design of this tank ends at (GM 3.1, PM 51 deg: 'ok' margins).
     aggressive, initial = np.array([[2.008, 0.232]]), np.asarray(ph_design.controller_spec.theta_initial)[None, :]
@@ -126,15 +124,15 @@ def test_a_design_records_both_controllers_on_the_validation_steps_and_the_repor
     assert "## Validation beyond the tuning scenario" in text and "| pH | +0.3 |" in text
 
 
-def test_the_paper_preset_is_judged_but_its_tuner_and_configuration_are_unchanged():
-    from autoctl.orchestration.config import DesignConfig
-    from autoctl.orchestration.stages import resolve_penalize_validation
+def test_the_penalty_is_on_for_the_auto_preset_without_goals_only():
+    from autoctl.errors import UserInputError
+    from autoctl.orchestration.assessment import resolve_penalize_validation as resolve
 
-    assert not resolve_penalize_validation(DesignConfig.from_options({"preset": "paper"}), has_goals=False)
-    assert resolve_penalize_validation(DesignConfig.from_options({}), has_goals=False)
-    assert not resolve_penalize_validation(DesignConfig.from_options({}), has_goals=True)
-    assert not resolve_penalize_validation(DesignConfig.from_options({"penalize_validation_failures": False}),
-                                           has_goals=False)
+    assert resolve(None, "auto", has_goals=False) and not resolve(None, "paper", has_goals=False)
+    assert not resolve(None, "auto", has_goals=True) and not resolve(True, "auto", has_goals=True)
+    assert not resolve(False, "auto", has_goals=False) and resolve(True, "paper", has_goals=False)
+    with pytest.raises(UserInputError, match="penalize_validation_failures"):
+        resolve("yes", "auto", has_goals=False)
 
 
 class _ScreenOnly(validation.Validator):

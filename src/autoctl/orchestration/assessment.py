@@ -26,7 +26,7 @@ from ..simulation.metrics import CVChange, per_cv_changes
 from ..tuning.trust_region import TrustRegionConfig
 
 __all__ = ["Assessment", "assess", "linearization_summary", "linearize_plant", "margin_screen",
-           "resolve_margin_requirements", "resolve_penalize_fragile", "resolve_trust_region", "robustness_record"]
+           "resolve_margin_requirements", "resolve_penalize_fragile", "resolve_penalize_validation", "resolve_trust_region", "robustness_record"]
 
 #: Presets that keep the paper's fixed local box and schedule (Table II must reproduce).
 FIXED_BOX_PRESETS = ("paper",)
@@ -67,6 +67,16 @@ def resolve_trust_region(option: Any, preset: str) -> TrustRegionConfig | None:
 def resolve_margin_requirements(option: Any) -> MarginRequirements:
     """``design(margin_requirements=...)``: a :class:`MarginRequirements`, a dict of its fields or None."""
     return _settings(MarginRequirements, option, "margin_requirements")
+
+
+def resolve_penalize_validation(option: Any, preset: str, *, has_goals: bool) -> bool:
+    """``design(penalize_validation_failures=...)``: None means on for the ``auto`` preset without goals
+    (a design to goals tunes on its own constrained objective, which the validation steps do not enter)."""
+    if option is None:
+        return preset in MARGIN_SCREENED_PRESETS and not has_goals
+    if not isinstance(option, bool):
+        raise UserInputError("penalize_validation_failures", f"must be True, False or None, got {option!r}.")
+    return option and not has_goals
 
 
 def resolve_penalize_fragile(option: Any, preset: str) -> bool:

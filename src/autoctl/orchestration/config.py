@@ -178,10 +178,13 @@ class DesignConfig(BaseModel):
             raise UserInputError("tuning_options.n_bo_evaluations", "is set together with budget.",
                                  "set the budget (total evaluations) or n_bo_evaluations, not both.")
         # The auto preset proposes a batch per BO round (schedule.batch_settings); the paper preset keeps
-        # the paper's one-at-a-time schedule, and so does tuning to goals (``constrained``): there the
-        # one measured batch run found a 2.5x worse J (docs/benchmarks.md). A q or tuning option the
-        # user set wins either way.
-        batch = batch_settings(dim) if self.preset == "auto" and not constrained else {}
+        # the paper's one-at-a-time schedule. Tuning to goals (``constrained``) keeps one candidate per
+        # round too -- the one measured constrained batch found a 2.5x worse J, and q = 4 met fewer goals
+        # on the SISO goal suite -- with the batch settings' lighter fits and acquisition (goals met as
+        # often, J alike, 10 % less CPU; docs/benchmarks.md). A q or tuning option the user set wins.
+        batch = batch_settings(dim) if self.preset == "auto" else {}
+        if constrained and batch:
+            batch["q"] = 1
         q = self.q if "q" in self.model_fields_set else batch.pop("q", self.q)
         batch.pop("q", None)
         try:

@@ -373,7 +373,8 @@ def configure(loaded: Loaded, generation: GenerationOutcome, config: DesignConfi
         "plant_sha256": loaded.plant.source_sha256,
         "autoctl_version": __version__,
     }
-    penalize_validation = resolve_penalize_validation(config, loaded.goals is not None)
+    penalize_validation = assessment.resolve_penalize_validation(config.penalize_validation_failures, config.preset,
+                                                                 has_goals=loaded.goals is not None)
     if penalize_validation:  # only then: it changes the tuner's objective; a judged-only validation does not
         configuration["validation"] = {"penalize": True, "step_factor": validation.VALIDATION_STEP_FACTOR,
                                        "oscillation_crossings": validation.OSCILLATION_CROSSINGS}
@@ -386,21 +387,6 @@ def configure(loaded: Loaded, generation: GenerationOutcome, config: DesignConfi
     return Configured(engine_settings, tuning, box, configuration, config_hash, trust_region, screen,
                       penalize_validation)
 
-
-def resolve_penalize_validation(config: DesignConfig, has_goals: bool) -> bool:
-    """``design(penalize_validation_failures=...)``: None means on for the ``auto`` preset without goals."""
-    option = config.penalize_validation_failures
-    if option is None:
-        return config.preset == "auto" and not has_goals
-    return bool(option) and not has_goals  # a design to goals tunes on its own constrained objective
-
-
-def validator(loaded: Loaded, engine: ClosedLoopEngine) -> validation.Validator | None:
-    """The validation steps of this design on its engine (None where the scenario steps no looped set-point)."""
-    spec = engine.controller
-    return validation.Validator.build(engine, loaded.plant, engine.scenario,
-                                      [{"cv": loop.cv, "mv": loop.mv} for loop in spec.loops],
-                                      spec.theta_initial, band_fraction=loaded.plan.settling_band)
 
 
 def scenario(loaded: Loaded, generation: GenerationOutcome, configured: Configured,
@@ -456,7 +442,7 @@ def tune(loaded: Loaded, configured: Configured, engine: ClosedLoopEngine, confi
         goal_run = goal_stage.GoalRun.start(loaded.goals, engine, config.frequency_analyzer, _stage_note(stages))
         details = goal_run.evaluations  # the goal evaluator simulates each θ; its summaries complete the records
 
-    checker = validator(loaded, engine)
+    checker = validation.Validator.for_engine(engine, band_fraction=loaded.plan.settling_band)
     penalized = checker if configured.penalize_validation else None
 
     def objective(thetas: np.ndarray) -> np.ndarray:

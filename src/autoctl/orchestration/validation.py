@@ -220,6 +220,13 @@ class Validator:
         scenario, notices = validation_scenario(plant, tuning, pairs, engine.settings.dt_control_s)
         return None if scenario is None else cls(engine, scenario, notices, theta_initial, band_fraction=band_fraction)
 
+    @classmethod
+    def for_engine(cls, engine, *, band_fraction: float) -> "Validator | None":
+        """The validation of a design's tuning ``engine``: its plant, scenario and loops, the initial gains."""
+        spec = engine.controller
+        return cls.build(engine, engine.plant, engine.scenario, [{"cv": loop.cv, "mv": loop.mv} for loop in spec.loops],
+                         spec.theta_initial, band_fraction=band_fraction)
+
     def verdicts_of(self, sim) -> list[StepVerdict]:
         return [judge(sim, step, self.band_fraction) for step in self.steps]
 
