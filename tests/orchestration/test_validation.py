@@ -17,7 +17,7 @@ from autoctl.simulation.scenario import step_test_scenario
 from tests.support.plants import EXAMPLES, GAS_PREHEATER
 
 PH_TANK = EXAMPLES / "plantwide" / "ph_buffer_model.py"
-STEP = validation.ValidationStep(cv="y", step_n=0.3, start=0, stop=400)
+STEP = validation.ValidationStep(channel="y", signal="setpoint", step_n=0.3, start=0, stop=400)
 
 
 def _sim(y, *, failed=False, failure_time_s=None):
@@ -73,7 +73,10 @@ def test_the_validation_scenario_has_the_tuning_length_and_three_times_its_steps
     checked, notices = validation.validation_scenario(plant, scenario, pairs, 0.25)
     assert checked.duration_s == scenario.duration_s and notices == []
     steps = validation.steps_of(checked, 0.25)
-    assert [(s.cv, round(s.step_n, 12)) for s in steps] == [("P", 0.3), ("P", -0.3), ("T", 0.3), ("T", -0.3)]
+    assert [(s.channel, s.signal, round(s.step_n, 12)) for s in steps] == [
+        ("P", "setpoint", 0.3), ("P", "setpoint", -0.3), ("T", "setpoint", 0.3), ("T", "setpoint", -0.3),
+        ("m_in", "disturbance", 0.3), ("m_in", "disturbance", -0.3), ("T_in", "disturbance", 0.3),
+        ("T_in", "disturbance", -0.3)]
     assert all(s.stop - s.start == round(scenario.t_block_s / 0.25) for s in steps)
     assert checked.segments[-1].end_s == scenario.duration_s  # the last segment held to the end
 
@@ -93,8 +96,9 @@ def test_the_validation_engine_shares_the_compiled_loop_and_simulates_like_a_fre
 def test_a_step_larger_than_the_cv_range_allows_is_cut_and_said():
     plant, scenario, _ = _gas_engine()
     checked, notices = validation.validation_scenario(plant, scenario, [{"cv": "T", "mv": "Q"}], 0.25, factor=6.0)
-    assert [round(s.step_n, 12) for s in validation.steps_of(checked, 0.25)] == [0.45, -0.45]
-    assert any("cut to +0.45" in n for n in notices) and any("cut to -0.45" in n for n in notices)
+    assert [round(s.step_n, 12) for s in validation.steps_of(checked, 0.25)][:2] == [0.45, -0.45]
+    assert "T: the +0.6 validation step is cut to +0.45 to stay inside its range" in notices
+    assert "T_in: the -0.6 validation step is cut to -0.45 to stay inside its range" in notices
 
 
 @pytest.fixture(scope="module")
@@ -105,7 +109,7 @@ def ph_design(tmp_path_factory):
 
 def test_the_ph_tank_gain_that_limit_cycles_on_a_one_ph_step_is_penalized(ph_design):
     checker = validation.Validator.for_engine(ph_design.engine, band_fraction=0.02)
-    assert [v.verdict for v in checker.initial] == ["passed", "passed"]
+    assert [v.verdict for v in checker.initial] == ["passed"] * 4
     # The gains an unpenalized auto design of this tank ends at (GM 3.1, PM 51 deg: 'ok' margins).
     aggressive, initial = np.array([[2.008, 0.232]]), np.asarray(ph_design.controller_spec.theta_initial)[None, :]
     [reason] = checker.failure_reasons(aggressive)
@@ -116,12 +120,15 @@ def test_the_ph_tank_gain_that_limit_cycles_on_a_one_ph_step_is_penalized(ph_des
 
 def test_a_design_records_both_controllers_on_the_validation_steps_and_the_report_shows_them(ph_design):
     checked = ph_design.evidence.validation
-    assert checked["tuner_penalizes"] is True and [row["cv"] for row in checked["steps"]] == ["pH", "pH"]
+    assert checked["tuner_penalizes"] is True
+    assert [(row["channel"], row["signal"]) for row in checked["steps"]] == [
+        ("pH", "setpoint"), ("pH", "setpoint"), ("F_a", "disturbance"), ("F_a", "disturbance")]
     assert ph_design.evidence.configuration["validation"]["penalize"] is True
     assert any(row[0].startswith("validation (3x steps)") for row in ph_design.summary_rows())
     autoctl.write_report(ph_design.out_dir, formats=("md",))
     text = (ph_design.out_dir / "report" / "report.md").read_text()
-    assert "## Validation beyond the tuning scenario" in text and "| pH | +0.3 |" in text
+    assert "## Validation beyond the tuning scenario" in text and "| pH | set-point | +0.3 |" in text
+    assert "| F\\_a | disturbance | +0.3 |" in text or "| F_a | disturbance | +0.3 |" in text
 
 
 def test_the_penalty_is_on_for_the_auto_preset_without_goals_only():

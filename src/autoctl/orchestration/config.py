@@ -98,8 +98,8 @@ class DesignConfig(BaseModel):
         None, description="penalize candidates below the minimum margins like failed runs (None: the auto preset only)")
     penalize_validation_failures: StrictBool | None = Field(
         None, description="penalize candidates that are unstable or oscillate on a validation step (a set-point "
-        "step 3x the scenario's, both ways) on which the initial controller does not, like failed runs (None: the auto "
-        "preset without goals); every design is judged on those steps either way")
+        "or disturbance step 3x the scenario's, both ways) on which the initial controller does not, like failed "
+        "runs (None: the auto preset without goals); every design is judged on those steps either way")
     goals: Any = Field(
         None, description="design goals: a DesignGoals, a dict or a .toml/.json path (default: MODEL_METADATA "
         "goals); the tuner then minimizes J subject to every goal and the result has per-goal verdicts")

@@ -1,4 +1,4 @@
-"""Validation beyond the tuning scenario: larger set-point steps, both directions, judged per step.
+"""Validation beyond the tuning scenario: larger set-point and disturbance steps, both ways, judged per step.
 
 The tuner sees only the evaluation scenario's small steps (±0.1 normalized by default). A gain that
 is good there can limit-cycle on a larger step where the plant's gain is higher (a titration
@@ -6,19 +6,23 @@ curve), or lose stability once an MV saturates. After tuning, and during tuning 
 preset, each controller is therefore also simulated on a *validation scenario*: every paired CV's
 set-point stepped ``VALIDATION_STEP_FACTOR`` times the tuning scenario's largest step of that CV, up
 and then down (each held one segment, back to nominal in between), where the plant can hold it at
-steady state (:func:`autoctl.analysis.reachability.reachable_offsets`) and inside the CV's range.
+steady state (:func:`autoctl.analysis.reachability.reachable_offsets`) and inside the CV's range;
+then every measured disturbance the tuning scenario steps, the same way, inside its range. With as
+many segments per channel as the tuning scenario's step test, the segments are as long as its.
 
 The validation scenario has the tuning scenario's length, so it runs on the tuning engine's
 compiled functions (:meth:`ClosedLoopEngine.with_scenario`): no second compilation.
 
-Each step gets one verdict (:class:`StepVerdict`):
+Each step gets one verdict (:class:`StepVerdict`); the band is the run's settling band times the
+set-point step (after a disturbance step: times the largest validation set-point step, so a load
+change is judged on the scale the set-points are):
 
 * ``unstable``: the run failed (non-finite values, a state left its domain);
 * ``oscillates``: not settled at the segment's end and the error crossed the settling band from one
   side to the other at least ``OSCILLATION_CROSSINGS`` times in the segment's second half (any loop:
   the stepped CV or another one, which a large step can set cycling through the interaction);
-* ``not settled``: the stepped CV is outside the run's settling band at the segment's end
-  (slow, saturated, or levelling off with an offset), without oscillating;
+* ``not settled``: the stepped CV (after a disturbance step: any CV) is outside the run's settling
+  band at the segment's end (slow, saturated, or levelling off with an offset), without oscillating;
 * ``passed``.
 
 The tuner's criterion (``auto`` preset, no goals): a candidate that would become the incumbent and
@@ -43,26 +47,32 @@ from ..analysis.settling import setpoint_settling_time
 from ..simulation.scenario import Scenario, ScenarioSegment, step_test_scenario
 
 VALIDATION_STEP_FACTOR = 3.0
-"""Validation steps are this many times the tuning scenario's largest step of each CV."""
+"""Validation steps are this many times the tuning scenario's largest step of each CV and disturbance."""
 
 OSCILLATION_CROSSINGS = 4
 """Band-to-band crossings in a segment's second half that make an unsettled response oscillating
 (two full periods: a decaying oscillation that is still this lively at the end is not acceptable)."""
 
 RANGE_MARGIN = 0.05
-"""A validation set-point stays this fraction of the CV's normalized range inside its limits."""
+"""A validation set-point (or disturbance) stays this fraction of its normalized range inside its limits."""
 
 PENALIZED = ("unstable", "oscillates")
 
 
 @dataclass(frozen=True)
 class ValidationStep:
-    """One set-point step of the validation scenario: ``cv`` stepped by ``step_n`` (normalized)."""
+    """One step of the validation scenario: ``channel`` (a CV's set-point, or a disturbance) stepped by
+    ``step_n`` (normalized)."""
 
-    cv: str
+    channel: str
+    signal: str  # "setpoint" | "disturbance"
     step_n: float
     start: int  # first sample of the step's segment
     stop: int   # one past its last sample
+
+    @property
+    def label(self) -> str:
+        return f"{self.channel} {self.step_n:+.3g} " + ("set-point" if self.signal == "setpoint" else "disturbance")
 
 
 @dataclass(frozen=True)
@@ -75,12 +85,12 @@ class StepVerdict:
         return {"verdict": self.verdict, "detail": self.detail, "settling_time": self.settling_time}
 
 
-def largest_tuning_steps(scenario: Scenario, nominal_n: dict[str, float]) -> dict[str, float]:
-    """Per CV (``nominal_n``: its normalized nominal set-point), the largest set-point step of the tuning
+def largest_tuning_steps(scenario: Scenario, nominal_n: dict[str, float], signal: str = "setpoint") -> dict[str, float]:
+    """Per channel of ``signal`` (``nominal_n``: its normalized nominal), the largest step of the tuning
     scenario, normalized (absent: never stepped)."""
     levels = dict(nominal_n)
     largest: dict[str, float] = {}
-    for e in sorted((e for e in scenario.events if e.signal == "setpoint"), key=lambda ev: ev.time_s):
+    for e in sorted((e for e in scenario.events if e.signal == signal), key=lambda ev: ev.time_s):
         if e.channel not in levels:
             continue
         jump = abs(e.value_n - levels[e.channel])
@@ -90,55 +100,70 @@ def largest_tuning_steps(scenario: Scenario, nominal_n: dict[str, float]) -> dic
     return largest
 
 
+def _inside_range(c, offsets: Sequence[float], notices: list[str]) -> list[float]:
+    """``offsets`` (normalized, from the nominal) cut to stay ``RANGE_MARGIN`` inside channel ``c``'s range."""
+    lo, hi = c.bounds_n if c.bounds_n is not None else (0.0, 1.0)
+    room = RANGE_MARGIN * (hi - lo)
+    kept = []
+    for offset in offsets:
+        limit = (hi - room - c.nominal_n) if offset > 0 else (lo + room - c.nominal_n)
+        clipped = offset if abs(offset) <= abs(limit) else limit
+        if abs(clipped) < abs(offset):
+            notices.append(f"{c.name}: the {offset:+.3g} validation step is cut to {clipped:+.3g} to stay inside "
+                           f"its range")
+        kept.append(float(clipped))
+    return kept
+
+
 def validation_scenario(plant, tuning: Scenario, pairs: Sequence[dict], dt_control_s: float, *,
                         factor: float = VALIDATION_STEP_FACTOR) -> tuple[Scenario | None, list[str]]:
     """The validation scenario (tuning length, on the control grid) and its notices.
 
-    ``None`` when no paired CV has a step to enlarge (the tuning scenario steps no set-point).
+    ``None`` when no looped CV has a set-point step to enlarge (the tuning scenario steps none).
     """
     cvs = {c.name: c for c in plant.cvs}
     base = largest_tuning_steps(tuning, {name: c.nominal_n for name, c in cvs.items()})
     notices: list[str] = []
     chosen = [dict(p) for p in pairs if p["cv"] in base]
     if not chosen:
-        return None, ["the tuning scenario steps no paired set-point; nothing to validate beyond it"]
-    sizes = {p["cv"]: factor * base[p["cv"]] for p in chosen}
-    reach = reachable_offsets(plant, chosen, 0.0, steps=sizes)
+        return None, ["the tuning scenario steps no looped set-point; nothing to validate beyond it"]
+    reach = reachable_offsets(plant, chosen, 0.0, steps={p["cv"]: factor * base[p["cv"]] for p in chosen})
     offsets: dict[str, tuple[float, float]] = {}
     for p in chosen:
-        cv = p["cv"]
-        entry = reach[cv]
+        cv, entry = p["cv"], reach[p["cv"]]
         if entry["offsets"] is None:
             notices.append(f"{cv}: no {factor:g}x step either way can be held at steady state; not validated")
             continue
         if entry["notice"]:
             notices.append(entry["notice"])
-        c = cvs[cv]
-        lo, hi = c.bounds_n if c.bounds_n is not None else (0.0, 1.0)
-        room = RANGE_MARGIN * (hi - lo)
-        kept = []
-        for offset in entry["offsets"]:
-            limit = (hi - room - c.nominal_n) if offset > 0 else (lo + room - c.nominal_n)
-            clipped = offset if abs(offset) <= abs(limit) else limit
-            if abs(clipped) < abs(offset):
-                notices.append(f"{cv}: the {offset:+.3g} validation step is cut to {clipped:+.3g} to stay inside "
-                               f"the CV's range")
-            kept.append(float(clipped))
+        kept = _inside_range(cvs[cv], entry["offsets"], notices)
         if all(abs(k) <= base[cv] for k in kept):
             notices.append(f"{cv}: no step larger than the tuning scenario's fits the CV's range; not validated")
             continue
         offsets[cv] = (kept[0], kept[1])
     if not offsets:
         return None, notices
+    # Disturbances: the same enlargement, inside each one's range. Whether the MVs can reject it at
+    # steady state is not solved for: a load the MVs cannot take is "not settled", never penalized.
+    dists = {d.name: d for d in plant.disturbances}
+    base_d = largest_tuning_steps(tuning, {name: d.nominal_n for name, d in dists.items()}, "disturbance")
+    for name, size in base_d.items():
+        kept = _inside_range(dists[name], (factor * size, -factor * size), notices)
+        if all(abs(k) <= size for k in kept):
+            notices.append(f"{name}: no step larger than the tuning scenario's fits the disturbance's range; "
+                           "not validated")
+            continue
+        offsets[name] = (kept[0], kept[1])
     stepped = [c for c in plant.cvs if c.name in offsets]
-    n_segments = 4 * len(stepped)
+    stepped_d = [d for d in plant.disturbances if d.name in offsets]
+    n_segments = 4 * (len(stepped) + len(stepped_d))
     steps_total = int(round(tuning.duration_s / dt_control_s))
     block_steps = max(1, math.floor(steps_total / n_segments))
     natural = (tuning.t_block_s or tuning.duration_s / max(1, len(tuning.segments))) / dt_control_s
     block_steps = min(block_steps, max(1, math.ceil(natural - 1e-9)))
-    # The paper's step test over the validated CVs only (a view of the plant with just those, no disturbances).
-    sc = step_test_scenario(SimpleNamespace(cvs=stepped, disturbances=[]), block_steps * dt_control_s,
-                            include_disturbances=False, dt_control_s=dt_control_s, offsets_n=offsets, name="validation")
+    # The paper's step test over the validated channels only (a view of the plant with just those).
+    sc = step_test_scenario(SimpleNamespace(cvs=stepped, disturbances=stepped_d), block_steps * dt_control_s,
+                            dt_control_s=dt_control_s, offsets_n=offsets, name="validation")
     # The tuning scenario's length, so the tuning engine's compiled functions run it: the last
     # (back-to-nominal) segment is held to the end.
     segments = list(sc.segments)
@@ -147,7 +172,8 @@ def validation_scenario(plant, tuning: Scenario, pairs: Sequence[dict], dt_contr
 
 
 def steps_of(scenario: Scenario, dt_control_s: float) -> list[ValidationStep]:
-    """The set-point steps of a validation scenario (the back-to-nominal segments are not judged)."""
+    """The steps of a validation scenario (the back-to-nominal segments are not judged)."""
+    signals = {e.channel: e.signal for e in scenario.events}
     out = []
     n = int(round(scenario.duration_s / dt_control_s))
     for seg in scenario.segments:
@@ -155,7 +181,7 @@ def steps_of(scenario: Scenario, dt_control_s: float) -> list[ValidationStep]:
             continue
         start = int(math.ceil(seg.start_s / dt_control_s - 1e-9))
         stop = min(n, int(math.ceil(seg.end_s / dt_control_s - 1e-9)))
-        out.append(ValidationStep(seg.channel, float(seg.offset_n), start, stop))
+        out.append(ValidationStep(seg.channel, signals[seg.channel], float(seg.offset_n), start, stop))
     return out
 
 
@@ -167,32 +193,44 @@ def _band_crossings(err: np.ndarray, band: float) -> int:
     return int(np.count_nonzero(side[1:] != side[:-1]))
 
 
-def judge(sim, step: ValidationStep, band_fraction: float) -> StepVerdict:
-    """One controller's verdict on one validation step, from its simulation of the validation scenario."""
+def judge(sim, step: ValidationStep, band_fraction: float, reference_n: float | None = None) -> StepVerdict:
+    """One controller's verdict on one validation step, from its simulation of the validation scenario.
+
+    The band is ``band_fraction`` of the set-point step; after a disturbance step, of ``reference_n``
+    (the largest validation set-point step), since a load step has no CV step of its own.
+    """
     k0, k1 = step.start, step.stop
-    j = list(sim.cv_names).index(step.cv)
     t = sim.t[k0:k1] - sim.t[k0]
     y, r = sim.y_n[k0:k1], sim.r_n[k0:k1]
     if sim.failed and (sim.failure_time_s is None or sim.failure_time_s < sim.t[k1 - 1] + sim.dt_control_s):
         return StepVerdict("unstable", f"the run fails: {sim.failure_reason}", None)
     if not np.all(np.isfinite(y)):
         return StepVerdict("unstable", "non-finite CV values", None)
-    band = band_fraction * abs(step.step_n)
-    settled = setpoint_settling_time(t, y[:, j], float(r[-1, j]), step.step_n, band_fraction=band_fraction).settled_s
+    scale = abs(step.step_n) if step.signal == "setpoint" else abs(reference_n or step.step_n)
+    band = band_fraction * scale
     half = slice(len(t) // 2, None)
     for i, name in enumerate(sim.cv_names):
         err = y[half, i] - r[half, i]
         crossings = _band_crossings(err, band)
         if crossings >= OSCILLATION_CROSSINGS and np.max(np.abs(err[-max(2, len(err) // 4):])) > band:
-            amplitude = float(np.ptp(err[-max(2, len(err) // 4):])) / 2 / abs(step.step_n) * 100
+            amplitude = float(np.ptp(err[-max(2, len(err) // 4):])) / 2 / scale * 100
             return StepVerdict("oscillates", (
                 f"{name} crosses the ±{100 * band_fraction:g} % band {crossings} times in the second half of the "
                 f"segment, amplitude {amplitude:.3g} % of the step at its end"), None)
-    if settled is None:
-        offset = abs(float(y[-1, j] - r[-1, j])) / abs(step.step_n) * 100
-        return StepVerdict("not settled", f"{step.cv} is {offset:.3g} % of the step off its set-point at the "
-                                          "segment's end", None)
-    return StepVerdict("passed", "", float(settled))
+    if step.signal == "setpoint":
+        judged = [list(sim.cv_names).index(step.channel)]
+    else:  # a load change: every CV back to its set-point
+        judged = list(range(len(sim.cv_names)))
+    settled_at = []
+    for j in judged:
+        step_j = step.step_n if step.signal == "setpoint" else scale
+        event = setpoint_settling_time(t, y[:, j], float(r[-1, j]), step_j, band_fraction=band_fraction)
+        if event.settled_s is None:
+            offset = abs(float(y[-1, j] - r[-1, j])) / scale * 100
+            return StepVerdict("not settled", f"{sim.cv_names[j]} is {offset:.3g} % of the step off its set-point "
+                                              "at the segment's end", None)
+        settled_at.append(event.settled_s)
+    return StepVerdict("passed", "", float(max(settled_at)))
 
 
 class Validator:
@@ -208,6 +246,7 @@ class Validator:
         self.engine = engine.with_scenario(scenario)
         self.scenario, self.notices, self.band_fraction, self.factor = scenario, notices, band_fraction, factor
         self.steps = steps_of(scenario, engine.settings.dt_control_s)
+        self.reference_n = max((abs(st.step_n) for st in self.steps if st.signal == "setpoint"), default=None)
         self.initial = self.verdicts_of(self.engine.simulate(theta_initial))
         # The steps the initial controller neither oscillates on nor loses: a candidate may be slower
         # there (J says so), not worse in kind.
@@ -228,10 +267,7 @@ class Validator:
                          spec.theta_initial, band_fraction=band_fraction)
 
     def verdicts_of(self, sim) -> list[StepVerdict]:
-        return [judge(sim, step, self.band_fraction) for step in self.steps]
-
-    def _label(self, step: ValidationStep) -> str:
-        return f"{step.cv} {step.step_n:+.3g}"
+        return [judge(sim, step, self.band_fraction, self.reference_n) for step in self.steps]
 
     def failure_reasons(self, thetas: np.ndarray) -> list[str | None]:
         """Per row of ``thetas``: why the candidate oscillates or is unstable where the initial controller is not
@@ -242,10 +278,10 @@ class Validator:
         for sim in self.engine.iter_simulations(np.asarray(thetas, float)):
             reason = None
             for i in self.criterion:
-                v = judge(sim, self.steps[i], self.band_fraction)
+                v = judge(sim, self.steps[i], self.band_fraction, self.reference_n)
                 if v.verdict in PENALIZED:
                     initial = "settles" if self.initial[i].verdict == "passed" else "does not oscillate on"
-                    reason = (f"validation: {v.verdict} on the {self._label(self.steps[i])} set-point step "
+                    reason = (f"validation: {v.verdict} on the {self.steps[i].label} step "
                               f"(normalized; {v.detail}), which the initial controller {initial}")
                     break
             out.append(reason)
@@ -288,14 +324,14 @@ class Validator:
     def record(self, theta_best, *, penalized: bool) -> dict[str, Any]:
         """The evidence's ``validation`` section: each step with both controllers' verdicts."""
         best = self.verdicts_of(self.engine.simulate(theta_best))
-        rows = [{"cv": s.cv, "step_n": s.step_n, "initial": a.as_dict(), "optimized": b.as_dict()}
-                for s, a, b in zip(self.steps, self.initial, best)]
+        rows = [{"channel": s.channel, "signal": s.signal, "step_n": s.step_n, "initial": a.as_dict(),
+                 "optimized": b.as_dict()} for s, a, b in zip(self.steps, self.initial, best)]
         return {
             "step_factor": self.factor, "band_fraction": self.band_fraction,
             "segment_length": (self.steps[0].stop - self.steps[0].start) * self.engine.settings.dt_control_s
             if self.steps else None,
             "tuner_penalizes": penalized, "steps": rows, "notices": list(self.notices),
             "optimized_passed": sum(b.verdict == "passed" for b in best),
-            "optimized_flagged": [f"{self._label(s)}: {b.verdict}" for s, b in zip(self.steps, best)
+            "optimized_flagged": [f"{s.label}: {b.verdict}" for s, b in zip(self.steps, best)
                                   if b.verdict != "passed"],
         }

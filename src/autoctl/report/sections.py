@@ -370,7 +370,7 @@ def control_quality_section(evidence: EvidenceRecord, trajectories: dict[str, An
 
 
 def validation(evidence: EvidenceRecord) -> list[Any]:
-    """Both controllers on the set-point steps beyond the tuning scenario (:mod:`autoctl.orchestration.validation`)."""
+    """Both controllers on the steps beyond the tuning scenario (:mod:`autoctl.orchestration.validation`)."""
     v = evidence.validation
     if not v:
         return []
@@ -381,18 +381,25 @@ def validation(evidence: EvidenceRecord) -> list[Any]:
                  if v.get("tuner_penalizes") else
                  "The tuner did not see these steps (only the auto preset without goals holds candidates to them).")
     blocks.append(Paragraph(
-        f"Each looped set-point stepped {float(v.get('step_factor', 3)):g}x the tuning scenario's largest step, up "
-        f"and down, each held for {_model_time(evidence, v.get('segment_length'))}. Verdicts: passed (within "
-        f"{band:g} % of the step by the segment's end), not settled, oscillates (an unsettled loop crossing the "
-        f"band back and forth in the segment's second half), unstable (the run fails). {penalized}"))
-    rows = tuple((markdown_inline(str(row.get("cv", ""))), f"{float(row.get('step_n', 0.0)):+.3g}",
-                  *(f"{row[k].get('verdict', '')}" + (f" ({_model_time(evidence, row[k].get('settling_time'))})"
-                                                      if row[k].get("settling_time") is not None else "")
-                    for k in ("initial", "optimized")),
+        f"Each looped set-point, then each measured disturbance the scenario steps, stepped "
+        f"{float(v.get('step_factor', 3)):g}x the tuning scenario's largest step, up and down, each held for "
+        f"{_model_time(evidence, v.get('segment_length'))}. Verdicts: passed (within {band:g} % of the step by the "
+        "segment's end; after a disturbance step every CV, on the set-point steps' scale), not settled, oscillates "
+        f"(an unsettled loop crossing the band back and forth in the segment's second half), unstable (the run "
+        f"fails). {penalized}"))
+
+    def verdict(entry: dict) -> str:
+        when = entry.get("settling_time")
+        return str(entry.get("verdict", "")) + ("" if when is None else f" ({_model_time(evidence, when)})")
+
+    rows = tuple((markdown_inline(str(row.get("channel", row.get("cv", "")))),
+                  "disturbance" if row.get("signal") == "disturbance" else "set-point",
+                  f"{float(row.get('step_n', 0.0)):+.3g}", verdict(row["initial"]), verdict(row["optimized"]),
                   markdown_inline(str(row["optimized"].get("detail") or row["initial"].get("detail") or "")))
                  for row in v.get("steps") or [])
     if rows:
-        blocks.append(Table(("CV", "Step (normalized)", "Baseline", "Optimized", "Detail"), rows, numeric=(1,)))
+        blocks.append(Table(("Channel", "Step of", "Step (normalized)", "Baseline", "Optimized", "Detail"), rows,
+                            numeric=(2,)))
     notices = [markdown_inline(str(n)) for n in v.get("notices") or []]
     if notices:
         blocks.append(Bullets(tuple(notices)))
