@@ -106,8 +106,8 @@ def _parser() -> argparse.ArgumentParser:
                    help="penalize candidates below the minimum margins like failed runs (default: on for --preset auto)")
     d.add_argument("--penalize-validation-failures", action=argparse.BooleanOptionalAction, default=None,
                    help="penalize candidates that oscillate or go unstable on a validation step (3x the scenario's "
-                        "set-point and disturbance steps, both ways) on which the initial controller does not (default: on for --preset "
-                        "auto without goals)")
+                        "set-point and disturbance steps, both ways) on which the initial controller does not "
+                        "(default: on for --preset auto without goals)")
     d.add_argument("--min-phase-margin", type=float, default=None, metavar="DEG",
                    help="minimum phase margin per loop, degrees (default 30)")
     d.add_argument("--min-gain-margin", type=float, default=None, metavar="FACTOR",

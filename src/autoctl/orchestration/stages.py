@@ -92,7 +92,8 @@ class Configured:
     trust_region: TrustRegionConfig | None = None  # None: the fixed box (the paper preset)
     # set: candidates below the minimum margins (a valve-position spec: unstable ones) are penalized
     margin_screen: MarginCheck | StabilityScreen | None = None
-    # candidates unstable or oscillating on a validation step the initial controller settles are penalized
+    # set: a would-be incumbent unstable or oscillating on a validation step where the initial controller
+    # is neither is penalized (orchestration.validation)
     penalize_validation: bool = False
 
 
@@ -104,7 +105,7 @@ class Tuned:
     records: list[EvaluationRecord]
     resumed_from: int
     goals: Any = None  # goals.design_stage.GoalRun when the design has goals
-    validator: validation.Validator | None = None  # the validation steps beyond the scenario (None: nothing to validate)
+    validator: validation.Validator | None = None  # the steps beyond the scenario (None: nothing to validate)
 
 
 @dataclass(frozen=True)
@@ -386,7 +387,6 @@ def configure(loaded: Loaded, generation: GenerationOutcome, config: DesignConfi
     folder.refuse_changed_modules(loaded.out_dir, configuration, config_hash)
     return Configured(engine_settings, tuning, box, configuration, config_hash, trust_region, screen,
                       penalize_validation)
-
 
 
 def scenario(loaded: Loaded, generation: GenerationOutcome, configured: Configured,
