@@ -32,6 +32,8 @@ def _marker(task, status="completed", reduction=-20.0, **outcome):
     ("completed", {"J0": 2.0, "J_star": 1.0, "goals_met": False}, False),
     ("completed", {"J0": 2.0, "J_star": 1.0, "goals_met": True, "margins_ok": False}, False),
     ("completed", {"J0": 2.0, "J_star": 1.0, "goals_met": True, "margins_ok": True}, True),
+    ("completed", {"J0": 2.0, "J_star": 1.0, "margins_ok": True, "validation_worse": 1}, False),
+    ("completed", {"J0": 2.0, "J_star": 1.0, "margins_ok": True, "validation_worse": 0}, True),
     ("failed", {}, False),
 ])
 def test_success_needs_a_completed_design_that_did_not_get_worse(status, outcome, expected):

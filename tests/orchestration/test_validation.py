@@ -124,6 +124,9 @@ def test_a_design_records_both_controllers_on_the_validation_steps_and_the_repor
     assert [(row["channel"], row["signal"]) for row in checked["steps"]] == [
         ("pH", "setpoint"), ("pH", "setpoint"), ("F_a", "disturbance"), ("F_a", "disturbance")]
     assert ph_design.evidence.configuration["validation"]["penalize"] is True
+    from autoctl.campaign.results import outcome_from_evidence
+
+    assert checked["optimized_worse"] == 0 and outcome_from_evidence(ph_design.evidence)["validation_worse"] == 0
     assert any(row[0].startswith("validation (3x steps)") for row in ph_design.summary_rows())
     autoctl.write_report(ph_design.out_dir, formats=("md",))
     text = (ph_design.out_dir / "report" / "report.md").read_text()

@@ -122,7 +122,8 @@ def write_campaign_report(out_dir: Path, rows: list[dict[str, Any]], *, title: s
         f"# Campaign report: {title}", "",
         f"{len(rows)} designs: " + ", ".join(f"{n} {s}" for s, n in statuses.items() if n) + ". "
         "Reduction = J*/J0 − 1 in percent (negative is better), over completed designs; success = completed, "
-        "optimized replay without failure, J* ≤ J0, no goal missed and the loop margins met. Table: `campaign.csv`.", "",
+        "optimized replay without failure, J* ≤ J0, no goal missed, the loop margins met and no validation step "
+        "oscillating or lost where the initial controller held. Table: `campaign.csv`.", "",
         "## Per-factor summaries", "",
         *[_markdown_summary(rows, c) + "\n" for c in varied],
         "## Figures", "", f"![reduction per plant and preset]({BOX_PLOT})", "", f"![success plant x preset]({HEAT_MAP})", "",

@@ -11,7 +11,10 @@ Columns: ``design_id``, the factors (``plant``, ``operating_point``, ``preset``,
 ``evaluations``, ``failed_evaluations``, ``goals_met`` (the evidence's ``goals.all_met``; empty
 for a design without goals), the optimized controller's ``phase_margin_deg``, ``gain_margin``,
 ``sensitivity_peak`` (smallest / smallest / largest over the loops) and ``margins_ok`` (the
-evidence's ``robustness.optimized``; empty when the plant could not be linearized), ``wall_time_s``, ``rss_peak_mb`` (worker process at its peak during the design),
+evidence's ``robustness.optimized``; empty when the plant could not be linearized),
+``validation_worse`` (validation steps beyond the scenario that the optimized controller oscillates
+on or loses where the initial one does neither; empty for a record without them), ``wall_time_s``,
+``rss_peak_mb`` (worker process at its peak during the design),
 ``design_rss_increase_mb`` (that peak less the worker's size when the design started),
 ``sandbox_rss_peak_mb`` (the sandbox children together), ``worker``, ``error``.
 """
@@ -31,7 +34,8 @@ MARKER_NAME = "campaign-design.json"
 TABLE_NAME = "campaign.csv"
 FACTOR_COLUMNS = ("plant", "operating_point", "preset", "backend", "seed", "budget", "goals")
 OUTCOME_COLUMNS = ("status", "success", "J0", "J_star", "reduction_percent", "evaluations", "failed_evaluations",
-                   "goals_met", "phase_margin_deg", "gain_margin", "sensitivity_peak", "margins_ok")
+                   "goals_met", "phase_margin_deg", "gain_margin", "sensitivity_peak", "margins_ok",
+                   "validation_worse")
 RUN_COLUMNS = ("wall_time_s", "rss_peak_mb", "design_rss_increase_mb", "sandbox_rss_peak_mb", "worker", "error")
 
 
@@ -72,17 +76,20 @@ def outcome_from_evidence(evidence) -> dict[str, Any]:
         "gain_margin": margins.get("min_gain_margin"),
         "sensitivity_peak": margins.get("max_sensitivity_peak"),
         "margins_ok": margins.get("meets_requirements"),
+        "validation_worse": (raw.get("validation") or {}).get("optimized_worse"),
         "optimized_failed": bool(optimized.get("failed")),
     }
 
 
 def is_success(status: str, outcome: dict[str, Any]) -> bool:
-    """Completed, the optimized replay did not fail, J* did not get worse, no goal missed, margins met."""
+    """Completed, the optimized replay did not fail, J* did not get worse, no goal missed, margins met,
+    and no validation step beyond the scenario oscillating or lost where the initial controller held."""
     if status != "completed":
         return False
     j0, js = outcome.get("J0"), outcome.get("J_star")
     return (not outcome.get("optimized_failed") and j0 is not None and js is not None and js <= j0
-            and outcome.get("goals_met") is not False and outcome.get("margins_ok") is not False)
+            and outcome.get("goals_met") is not False and outcome.get("margins_ok") is not False
+            and not outcome.get("validation_worse"))
 
 
 def design_row(task: DesignTask, marker: dict[str, Any] | None, error: str | None = None) -> dict[str, Any]:

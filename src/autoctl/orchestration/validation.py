@@ -332,6 +332,9 @@ class Validator:
             if self.steps else None,
             "tuner_penalizes": penalized, "steps": rows, "notices": list(self.notices),
             "optimized_passed": sum(b.verdict == "passed" for b in best),
+            # steps the optimized controller oscillates on or loses where the initial one does neither
+            "optimized_worse": sum(b.verdict in PENALIZED and a.verdict not in PENALIZED
+                                   for a, b in zip(self.initial, best)),
             "optimized_flagged": [f"{s.label}: {b.verdict}" for s, b in zip(self.steps, best)
                                   if b.verdict != "passed"],
         }
