@@ -307,18 +307,24 @@ class Validator:
         interrupted run did.
         """
         thetas = np.asarray(thetas, float)
-        # Every candidate the rule can validate lies below the incumbent as this batch starts (the
-        # incumbent only falls): simulated together, then the rule applied one candidate at a time.
-        below = [i for i, J in enumerate(objectives) if J is not None and J < self._incumbent]
-        reasons = dict(zip(below, self.failure_reasons(thetas[below]) if below else []))
-        out: list[str | None] = []
+        reasons: dict[int, str | None] = {}
+        out: list[str | None] = [None] * len(objectives)
         for i, J in enumerate(objectives):
-            why = None
-            if J is not None and J < self._incumbent:
-                why = reasons[i]
-                if why is None:
-                    self._incumbent = J
-            out.append(why)
+            if J is None or J >= self._incumbent:
+                continue
+            if i not in reasons:
+                # Simulated together: this candidate and the later running minima below the incumbent,
+                # the ones validated next if none of them fails (a resume's whole log: a handful, not all).
+                batch, best = [], self._incumbent
+                for k in range(i, len(objectives)):
+                    Jk = objectives[k]
+                    if Jk is not None and Jk < best and k not in reasons:
+                        batch.append(k)
+                        best = Jk
+                reasons.update(zip(batch, self.failure_reasons(thetas[batch])))
+            out[i] = reasons[i]
+            if out[i] is None:
+                self._incumbent = J
         return out
 
     def record(self, theta_best, *, penalized: bool) -> dict[str, Any]:
