@@ -236,15 +236,14 @@ def judge(sim, step: ValidationStep, band_fraction: float, reference_n: float | 
 class Validator:
     """The validation scenario on the tuning engine's compiled loop, and the initial controller's verdicts.
 
-    ``failure_reasons(thetas)`` is the tuner's check (a reason for each candidate that is unstable
-    or oscillates on a step the initial controller does not oscillate on, else None); ``record(...)`` the
-    evidence.
+    ``screen(thetas, objectives)`` is the tuner's check (a reason for each would-be incumbent that is
+    unstable or oscillates on a step the initial controller holds, else None); ``record(...)`` the
+    evidence. Build one with :meth:`for_engine`.
     """
 
-    def __init__(self, engine, scenario: Scenario, notices: list[str], theta_initial, *, band_fraction: float,
-                 factor: float = VALIDATION_STEP_FACTOR) -> None:
+    def __init__(self, engine, scenario: Scenario, notices: list[str], theta_initial, *, band_fraction: float) -> None:
         self.engine = engine.with_scenario(scenario)
-        self.scenario, self.notices, self.band_fraction, self.factor = scenario, notices, band_fraction, factor
+        self.scenario, self.notices, self.band_fraction = scenario, notices, band_fraction
         self.steps = steps_of(scenario, engine.settings.dt_control_s)
         self.reference_n = max((abs(st.step_n) for st in self.steps if st.signal == "setpoint"), default=None)
         self.initial = self.verdicts_of(self.engine.simulate(theta_initial))
@@ -254,17 +253,16 @@ class Validator:
         self._incumbent = math.inf  # the best objective so far of a candidate the screen let through
 
     @classmethod
-    def build(cls, engine, plant, tuning: Scenario, pairs, theta_initial, *,
-              band_fraction: float) -> "Validator | None":
-        scenario, notices = validation_scenario(plant, tuning, pairs, engine.settings.dt_control_s)
-        return None if scenario is None else cls(engine, scenario, notices, theta_initial, band_fraction=band_fraction)
-
-    @classmethod
     def for_engine(cls, engine, *, band_fraction: float) -> "Validator | None":
-        """The validation of a design's tuning ``engine``: its plant, scenario and loops, the initial gains."""
+        """The validation of a design's tuning ``engine``: its plant, scenario and loops, the initial gains
+        (None where the scenario steps no looped set-point)."""
         spec = engine.controller
-        return cls.build(engine, engine.plant, engine.scenario, [{"cv": loop.cv, "mv": loop.mv} for loop in spec.loops],
-                         spec.theta_initial, band_fraction=band_fraction)
+        scenario, notices = validation_scenario(engine.plant, engine.scenario,
+                                                [{"cv": loop.cv, "mv": loop.mv} for loop in spec.loops],
+                                                engine.settings.dt_control_s)
+        if scenario is None:
+            return None
+        return cls(engine, scenario, notices, spec.theta_initial, band_fraction=band_fraction)
 
     def verdicts_of(self, sim) -> list[StepVerdict]:
         return [judge(sim, step, self.band_fraction, self.reference_n) for step in self.steps]
@@ -333,7 +331,7 @@ class Validator:
         rows = [{"channel": s.channel, "signal": s.signal, "step_n": s.step_n, "initial": a.as_dict(),
                  "optimized": b.as_dict()} for s, a, b in zip(self.steps, self.initial, best)]
         return {
-            "step_factor": self.factor, "band_fraction": self.band_fraction,
+            "step_factor": VALIDATION_STEP_FACTOR, "band_fraction": self.band_fraction,
             "segment_length": (self.steps[0].stop - self.steps[0].start) * self.engine.settings.dt_control_s
             if self.steps else None,
             "tuner_penalizes": penalized, "steps": rows, "notices": list(self.notices),
