@@ -38,6 +38,7 @@ from ..errors import DesignError
 from .linear import LinearModel
 from .loop_design import closed_channel, frequency_grid, ms_constrained_pi, peak_sensitivity
 from .loop_stability import loop_census, loop_stability
+from .robustness import MarginRequirements
 
 #: Multipliers of every loop's τc tried in turn until the closed loop is stable.
 DETUNE_FACTORS = (1.0, 1.5, 2.25, 3.4, 5.0, 7.5, 11.0, 0.67, 0.45)
@@ -49,8 +50,12 @@ SETTLING_PER_TAU_C = {"first_order": 3.9, "integrating": 10.8, "unstable_first_o
 #: With only a settling maximum, the target settling time is this fraction of it (room for the
 #: tuner and for what the low-order model leaves out).
 SETTLING_TARGET_FRACTION = 2.0 / 3.0
-#: Largest loop-at-a-time peak sensitivity (others closed) an initial design may have (GM >= 2, PM >= 29 deg).
-MS_ACCEPT = 2.0
+#: Largest loop-at-a-time peak sensitivity (others closed) an initial design may have: the margin
+#: requirement's own (:class:`.robustness.MarginRequirements`, default 2: GM >= 2, PM >= 29 deg).
+MS_ACCEPT = MarginRequirements().max_sensitivity_peak
+#: The sequential Ms-constrained design's bounds on each loop's peak sensitivity, tried in turn
+#: (1.6 guarantees PM >= 36 deg and GM >= 2.67: inside MS_ACCEPT, so the tuner starts with room).
+MS_DESIGN_BOUNDS = (1.6, 1.4)
 
 
 @dataclass(frozen=True)
@@ -310,7 +315,7 @@ def auto_pi_gains(lin: LinearModel, pairs, *, dt: float, cv_names, mv_names, des
                 return result("rules", loops, stab, peaks, factor, [tc * factor for tc in base_tc])
     n = len(idx)
     orders = list(itertools.permutations(range(n))) if n <= 3 else [tuple(range(n)), tuple(reversed(range(n)))]
-    for ms_max in (1.6, 1.4):
+    for ms_max in MS_DESIGN_BOUNDS:
         for order in orders:
             loops = _sequential_ms_design(lin, dt, idx, order, omega, ms_max)
             if loops is None:

@@ -61,11 +61,12 @@ from scipy.linalg import solve_discrete_lyapunov
 from .linear import LinearModel
 from .loop_design import frequency_grid
 from .loop_stability import discretize, sampled_loop
+from .pi_rules import MS_DESIGN_BOUNDS
 
 #: The design's bound on every loop's peak sensitivity: the Ms-constrained stage's first bound
-#: (:func:`.pi_rules.auto_pi_gains`), inside the tuner's margin screen (Ms <= 2, PM >= 30 deg,
+#: (:data:`.pi_rules.MS_DESIGN_BOUNDS`, 1.6), inside the tuner's margin screen (Ms <= 2, PM >= 30 deg,
 #: GM >= 2; Ms <= 1.6 guarantees PM >= 36 deg and GM >= 2.67), so the tuner starts with room.
-MS_MAX = 1.6
+MS_MAX = MS_DESIGN_BOUNDS[0]
 #: Pole bound: no judged closed-loop mode slower than this many times the plant's slowest stable
 #: open-loop mode (``1 / |Re λ|`` of ``A``): feedback is there to speed the plant up, and a mode the
 #: cost barely sees (a level loop's integral action, which no set-point error needs) must not drift
