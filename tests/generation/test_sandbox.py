@@ -470,6 +470,15 @@ def test_a_crashing_job_retires_the_worker_and_the_next_job_gets_a_fresh_one():
 
 
 @pytest.mark.skipif(not sandbox.isolation.host_support().full, reason="reuse needs a private PID namespace (bubblewrap)")
+def _view_under_tmp() -> list[str]:
+    """The top-level ``/tmp`` entries the child's view binds: a checkout or venv that lives under /tmp
+    (a clone in ``mktemp -d``) is a mount point there, which the worker's clean-up keeps by design."""
+    from autoctl.generation.mount_view import bound_paths
+
+    return sorted({Path(p).relative_to("/tmp").parts[0] for p in bound_paths()
+                   if Path(p).is_relative_to("/tmp") and Path(p) != Path("/tmp")})
+
+
 def test_a_job_cannot_leave_state_for_the_next_one():
     # Unrestricted code stands in for a policy bypass: it patches modules, leaves files, an
     # environment variable, a POSIX message queue and a daemon that would forge the next answer.
@@ -526,7 +535,8 @@ def f(ctx):
         report = shared._run_job(check, "check.py", "f", {}, unrestricted=True).result
         honest = shared.run(GOOD, entry="f", args={"k": 7})
         assert shared.workers_started == 1  # the same worker served all three
-    assert report == {"json": {"a": 1}, "sum": 3, "env": None, "tmp": [], "queue": -1, "processes": [1, 2]}
+    assert report == {"json": {"a": 1}, "sum": 3, "env": None, "tmp": _view_under_tmp(), "queue": -1,
+                      "processes": [1, 2]}
     assert honest.result == {"k": 7}
 
 
@@ -558,4 +568,5 @@ def f(ctx):
         subprocess.run(["rm", "-rf", folder], check=False)
     assert first["sees"] == second["sees"] == ["binaries"]
     top = folder.split("/")[2]
-    assert first["tmp"] == second["tmp"] == sorted(["a", "left-behind", top])  # nothing of the first job's
+    # nothing of the first job's is left for the second
+    assert first["tmp"] == second["tmp"] == sorted({"a", "left-behind", top, *_view_under_tmp()})
