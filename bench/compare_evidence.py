@@ -3,7 +3,8 @@
     .venv/bin/python bench/compare_evidence.py BEFORE_RUN_DIR AFTER_RUN_DIR [--ignore-generated-text]
         [--upgrade-controller-spec]
 
-Ignored always: timestamps, wall-clock durations, file paths. With ``--ignore-generated-text`` also
+Ignored always: timestamps, wall-clock durations, file paths, and the evaluation log's ``chain`` (each
+line's hash covers its record's wall time, so two runs' chains differ whenever their times do). With ``--ignore-generated-text`` also
 the generated modules' text and everything hashed from it or from the prompts (module and prompt
 hashes, the configuration hash, response texts, template and prompt versions): use it across a
 change that rewords prompts or templates on purpose; every number (pairing evidence, controller spec,
@@ -21,9 +22,9 @@ from pathlib import Path
 TIME_KEYS = {"created_utc", "wall_time_s", "generation_time_s", "validation_time_s", "surrogate_fit_time_s",
              "tuning_wall_time_s", "sandbox_startup_time_s", "sandbox_job_time_s"}
 PATH_KEYS = {"source_path", "module_path", "modules"}
+TIMED_HASH_KEYS = {"chain"}  # the resume log's sha256 chain: over the configuration hash and each timed record
 GENERATED_TEXT_KEYS = {"module_hashes", "configuration_sha256", "response_text", "response_sha256", "prompt_sha256",
-                       "task_prompt_sha256", "templates_sha256", "version", "model",
-                       "chain"}  # the resume log's sha256 chain starts from the configuration hash
+                       "task_prompt_sha256", "templates_sha256", "version", "model"}
 
 
 def _clean(value, ignored: set[str]):
@@ -69,7 +70,7 @@ def main(argv=None) -> int:
                              "compare across a spec schema change by content)")
     parser.add_argument("--show", type=int, default=20, help="differences to print")
     args = parser.parse_args(argv)
-    ignored = TIME_KEYS | PATH_KEYS | (GENERATED_TEXT_KEYS if args.ignore_generated_text else set())
+    ignored = TIME_KEYS | PATH_KEYS | TIMED_HASH_KEYS | (GENERATED_TEXT_KEYS if args.ignore_generated_text else set())
     before, after = load(args.before, ignored), load(args.after, ignored)
     if args.upgrade_controller_spec:
         from autoctl.controller.spec import ControllerSpec

@@ -138,11 +138,11 @@ def test_the_penalty_is_on_for_the_auto_preset_without_goals_only():
     from autoctl.errors import UserInputError
     from autoctl.orchestration.assessment import resolve_penalize_validation as resolve
 
-    assert resolve(None, "auto", has_goals=False) and not resolve(None, "paper", has_goals=False)
-    assert not resolve(None, "auto", has_goals=True) and not resolve(True, "auto", has_goals=True)
-    assert not resolve(False, "auto", has_goals=False) and resolve(True, "paper", has_goals=False)
+    assert resolve(None, "auto", constrained=False) and not resolve(None, "paper", constrained=False)
+    assert not resolve(None, "auto", constrained=True) and not resolve(True, "auto", constrained=True)
+    assert not resolve(False, "auto", constrained=False) and resolve(True, "paper", constrained=False)
     with pytest.raises(UserInputError, match="penalize_validation_failures"):
-        resolve("yes", "auto", has_goals=False)
+        resolve("yes", "auto", constrained=False)
 
 
 class _ScreenOnly(validation.Validator):

@@ -69,14 +69,15 @@ def resolve_margin_requirements(option: Any) -> MarginRequirements:
     return _settings(MarginRequirements, option, "margin_requirements")
 
 
-def resolve_penalize_validation(option: Any, preset: str, *, has_goals: bool) -> bool:
-    """``design(penalize_validation_failures=...)``: None means on for the ``auto`` preset without goals
-    (a design to goals tunes on its own constrained objective, which the validation steps do not enter)."""
+def resolve_penalize_validation(option: Any, preset: str, *, constrained: bool) -> bool:
+    """``design(penalize_validation_failures=...)``: None means on for the ``auto`` preset of a design
+    tuned on J alone; never for a design tuned to constraints (goals: the policy's ``constrained``), whose
+    constrained objective the validation steps do not enter."""
     if option is None:
-        return preset in MARGIN_SCREENED_PRESETS and not has_goals
+        return preset in MARGIN_SCREENED_PRESETS and not constrained
     if not isinstance(option, bool):
         raise UserInputError("penalize_validation_failures", f"must be True, False or None, got {option!r}.")
-    return option and not has_goals
+    return option and not constrained
 
 
 def resolve_penalize_fragile(option: Any, preset: str) -> bool:

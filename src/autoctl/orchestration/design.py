@@ -126,7 +126,6 @@ def _stages(loaded: st.Loaded, config: DesignConfig, stages: list[StageSummary],
         best=replayed.best, best_metrics=replayed.best_metrics, best_theta=np.asarray(tuned.result.best_theta, float),
         tuning=tuned.result, evidence=evidence, out_dir=loaded.out_dir, engine=engine,
         results=dict(generation.results), robustness=assessed.robustness, cv_changes=assessed.cv_changes,
-        goal_verdicts=None if tuned.goals is None else tuned.goals.verdicts(tuned.result.best_theta, replayed.best),
-        baseline_goal_verdicts=None if tuned.goals is None else tuned.goals.verdicts(
-            generation.controller_spec.theta_initial, replayed.baseline),
+        goal_verdicts=tuned.run.verdicts(tuned.result.best_theta, replayed.best),
+        baseline_goal_verdicts=tuned.run.verdicts(generation.controller_spec.theta_initial, replayed.baseline),
     )

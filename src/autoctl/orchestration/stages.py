@@ -45,7 +45,6 @@ from ..evidence.record import (
 from ..generation.pipeline import GenerationOutcome, run_design_generation, start_sandbox_worker
 from ..generation.prompts import PROMPT_VERSION, templates_hash
 from ..generation.sandbox import SandboxLimits
-from ..goals import design_stage as goal_stage
 from ..goals.loading import resolve_goals
 from ..plant.adapter import load_plant
 from ..plant.contract import PlantContract
@@ -59,6 +58,7 @@ from ..runfolder import EvaluationLog, check_out_dir
 from ..tuning.box import PAPER_KI_FACTORS, PAPER_KP_FACTORS
 from . import assessment, folder, resume, validation
 from .config import DesignConfig, check_work_size
+from .design_policy import DesignPolicy, TuningRun, design_policy
 from .time_plan import TimePlan, plan_time_scales, plant_analysis
 
 if TYPE_CHECKING:
@@ -77,7 +77,12 @@ class Loaded:
     backend: Backend
     out_dir: Path
     plan: TimePlan  # time scales, settling rule and box of the preset (from the plant, or the paper's)
-    goals: Any = None  # DesignGoals, or None for a design without goals
+    policy: DesignPolicy = DesignPolicy()  # what the design is asked for: J alone, or goals (.design_policy)
+
+    @property
+    def goals(self):
+        """The design's resolved goals (None: a design without goals)."""
+        return self.policy.goals
 
 
 @dataclass(frozen=True)
@@ -104,7 +109,7 @@ class Tuned:
     result: TuningResult
     records: list[EvaluationRecord]
     resumed_from: int
-    goals: Any = None  # goals.design_stage.GoalRun when the design has goals
+    run: TuningRun  # the policy's tuning run: its verdicts and evidence (goals) where it has any
     validator: validation.Validator | None = None  # the steps beyond the scenario (None: nothing to validate)
 
 
@@ -183,7 +188,7 @@ def load(plant: str | Path | PlantContract, backend: str | Backend, config: Desi
     backend_obj.preflight()
     sink.stage_finished("load", time.perf_counter() - t0, contract.name)
     plan = plan_time_scales(contract, config.preset, config.model_dump())
-    loaded = Loaded(contract, backend_obj, out_dir, plan=plan, goals=goals)
+    loaded = Loaded(contract, backend_obj, out_dir, plan=plan, policy=design_policy(goals))
     check_work_size(contract, plan, goals, control_interval(config, loaded))  # a ms/s slip refused, not run
     return loaded
 
@@ -218,9 +223,9 @@ def control_interval(config: DesignConfig, loaded: Loaded | None = None) -> floa
     if loaded is None:
         return config.dt_control_s if config.dt_control_s is not None else DesignOptions.dt_control_s
     base = float(loaded.plan.time_scales.dt_control)
-    if loaded.goals is None or "dt_control_s" in config.model_fields_set:
+    if "dt_control_s" in config.model_fields_set:
         return base
-    return goal_stage.control_interval(loaded.goals, loaded.plant, base)
+    return loaded.policy.control_interval(loaded.plant, base)
 
 
 def rk4_substeps(config: DesignConfig, loaded: Loaded) -> int:
@@ -243,7 +248,7 @@ def design_options(config: DesignConfig, loaded: Loaded | None = None) -> Design
     plan, ts = loaded.plan, loaded.plan.time_scales
     max_horizon = float(ts.settling_max_horizon)
     if config.max_horizon is None and "max_horizon" not in (getattr(loaded.plant, "control", None) or {}):
-        max_horizon = goal_stage.settling_probe_horizon(loaded.goals, loaded.plant, max_horizon)
+        max_horizon = loaded.policy.settling_probe_horizon(loaded.plant, max_horizon)
     dt = control_interval(config, loaded)
 
     def on_grid(window: float) -> float:  # the plan's windows, on a coarser goal control interval's grid
@@ -291,9 +296,7 @@ def generate(loaded: Loaded, config: DesignConfig, stages: list[StageSummary], *
         if on_attempt is not None:
             on_attempt(record)
 
-    metadata = plant_description(loaded.plant)
-    if loaded.goals is not None:  # an LLM sees the goals with the plant
-        metadata["design_goals"] = loaded.goals.model_dump(mode="json", exclude_defaults=True)
+    metadata = plant_description(loaded.plant) | loaded.policy.generation_metadata()  # an LLM sees the goals
     options = design_options(config, loaded)
     try:
         generation = run_design_generation(
@@ -307,15 +310,13 @@ def generate(loaded: Loaded, config: DesignConfig, stages: list[StageSummary], *
         folder.write_generation_record(loaded.out_dir, "failed", attempts, error=f"{type(exc).__name__}: {exc}")
         raise
     folder.write_generation_record(loaded.out_dir, "completed", attempts)
-    scenario, note = goal_stage.goal_scenario(loaded.goals, generation.scenario, loaded.plant, options.dt_control_s)
+    scenario, note = loaded.policy.scenario(generation.scenario, loaded.plant, options.dt_control_s)
     if note:
         generation = dataclasses.replace(generation, results={**generation.results, "scenario": scenario})
-    structure = None
-    if loaded.goals is not None:  # PI by default; PID where the channel needs it (goals.design_stage)
-        spec, structure = goal_stage.controller_structure(loaded.goals, generation.controller_spec, loaded.plant,
-                                                          options.dt_control_s)
-        if spec is not generation.controller_spec:
-            generation = dataclasses.replace(generation, results={**generation.results, "controller_spec": spec})
+    spec, structure = loaded.policy.controller_structure(generation.controller_spec, loaded.plant,
+                                                         options.dt_control_s)
+    if spec is not generation.controller_spec:
+        generation = dataclasses.replace(generation, results={**generation.results, "controller_spec": spec})
     record_stage(stages, loaded.out_dir, "generate", t0, {
         "backend": loaded.backend.name, "attempts": len(generation.attempts),
         "pairs": [p.model_dump() for p in generation.pairing.pairs], "t_block_s": generation.scenario.t_block_s,
@@ -340,13 +341,8 @@ def configure(loaded: Loaded, generation: GenerationOutcome, config: DesignConfi
     engine_settings = EngineSettings(dt_control_s=control_interval(config, loaded),
                                      rk4_substeps=rk4_substeps(config, loaded),
                                      jit=config.jit and loaded.plant.is_traceable)
-    tuning = config.tuning_config(spec.n_parameters, constrained=loaded.goals is not None)
-    kp_factors, ki_factors = plan.kp_factors, plan.ki_factors
-    if loaded.goals is not None:  # goals may need gains far from the initial ones (unless the user set a box)
-        if "kp_factors" not in config.model_fields_set:
-            kp_factors = goal_stage.GOAL_KP_FACTORS
-        if "ki_factors" not in config.model_fields_set:
-            ki_factors = goal_stage.GOAL_KI_FACTORS
+    tuning = config.tuning_config(spec.n_parameters, constrained=loaded.policy.constrained)
+    kp_factors, ki_factors = loaded.policy.box_factors(plan.kp_factors, plan.ki_factors, config.model_fields_set)
     box = tuning_box(spec, kp_factors=kp_factors, ki_factors=ki_factors)
     trust_region = assessment.resolve_trust_region(config.trust_region, config.preset)
     requirements = assessment.resolve_margin_requirements(config.margin_requirements)
@@ -375,12 +371,11 @@ def configure(loaded: Loaded, generation: GenerationOutcome, config: DesignConfi
         "autoctl_version": __version__,
     }
     penalize_validation = assessment.resolve_penalize_validation(config.penalize_validation_failures, config.preset,
-                                                                 has_goals=loaded.goals is not None)
+                                                                 constrained=loaded.policy.constrained)
     if penalize_validation:  # only then: it changes the tuner's objective; a judged-only validation does not
         configuration["validation"] = {"penalize": True, "step_factor": validation.VALIDATION_STEP_FACTOR,
                                        "oscillation_crossings": validation.OSCILLATION_CROSSINGS}
-    if loaded.goals is not None:  # only then, so a design without goals keeps its configuration hash
-        configuration["goals"] = loaded.goals.model_dump(mode="json", exclude_defaults=True)
+    configuration |= loaded.policy.configuration()  # the goals (a design without keeps its hash)
     config_hash = hashlib.sha256(json.dumps(configuration, sort_keys=True).encode()).hexdigest()
     record_stage(stages, loaded.out_dir, "configure", t0,
                  {"configuration_sha256": config_hash, "evaluations": configuration["budget"]})
@@ -430,17 +425,12 @@ def screened_evaluations(engine: ClosedLoopEngine, screen, thetas: np.ndarray,
 def tune(loaded: Loaded, configured: Configured, engine: ClosedLoopEngine, config: DesignConfig,
          stages: list[StageSummary]) -> Tuned:
     """BO tuning of the gains; every evaluation is appended to ``evaluations.jsonl`` as it happens."""
-    from ..tuning import tune as run_tuner
-
     t0 = time.perf_counter()
     sink = as_sink(config.progress)
     sink.stage_started("tuning", f"{configured.tuning.total_evaluations(configured.box.dim)} evaluations")
-    details: dict[bytes, Any] = {}  # the engine's evaluation of each θ, to complete the tuner's record
     screen = configured.margin_screen
-    goal_run = None
-    if loaded.goals is not None:
-        goal_run = goal_stage.GoalRun.start(loaded.goals, engine, config.frequency_analyzer, _stage_note(stages))
-        details = goal_run.evaluations  # the goal evaluator simulates each θ; its summaries complete the records
+    run = loaded.policy.start_tuning(engine, config.frequency_analyzer, _stage_note(stages))
+    details = run.evaluations  # the engine's evaluation of each θ, to complete the tuner's record
 
     checker = validation.Validator.for_engine(engine, band_fraction=loaded.plan.settling_band)
     penalized = checker if configured.penalize_validation else None
@@ -453,12 +443,7 @@ def tune(loaded: Loaded, configured: Configured, engine: ClosedLoopEngine, confi
 
     def resimulate(thetas: np.ndarray):
         """What the tuner's objective says of ``thetas`` (the resume's check of the log)."""
-        slacks = None
-        if goal_run is None:
-            J = objective(thetas)
-        else:
-            J, slacks = goal_run.evaluator.constrained_objective(thetas)
-        return J, [details[np.asarray(th, float).tobytes()] for th in thetas], slacks
+        return run.resimulate(objective, thetas)
 
     history, notices = folder.verified_history(loaded.out_dir, configured.configuration_sha256, resimulate, sink,
                                                penalty_threshold=configured.tuning.penalty_threshold)
@@ -481,14 +466,8 @@ def tune(loaded: Loaded, configured: Configured, engine: ClosedLoopEngine, confi
 
     spec = engine.controller
     bounds = (spec.theta_lower, spec.theta_upper)
-    if goal_run is None:
-        result = run_tuner(objective, configured.box, configured.tuning, history=history, on_evaluation=on_evaluation,
-                           trust_region=configured.trust_region, global_bounds=bounds, steps=steps,
-                           on_step=step_log.append)
-    else:
-        result = goal_run.tune(configured.box, configured.tuning, history=history, on_evaluation=on_evaluation,
-                               trust_region=configured.trust_region, global_bounds=bounds, steps=steps,
-                               on_step=step_log.append)
+    result = run.tune(objective, configured.box, configured.tuning, history=history, on_evaluation=on_evaluation,
+                      trust_region=configured.trust_region, global_bounds=bounds, steps=steps, on_step=step_log.append)
     if history:
         records[:len(history)], more = folder.reconcile_replayed(
             loaded.out_dir, configured.configuration_sha256, history, result.records[:len(history)], sink)
@@ -499,10 +478,10 @@ def tune(loaded: Loaded, configured: Configured, engine: ClosedLoopEngine, confi
         "tuning_wall_time_s": result.wall_time_s, "surrogate_fit_time_s": result.fit_time_s,
         "log_notices": notices,
         "box_moves": len(result.box_history) - 1, "best_interior": list(result.interior),
-        **({} if goal_run is None else goal_run.stage_summary()),
+        **run.stage_summary(),
     })
     sink.stage_finished("tuning", stages[-1].wall_time_s, f"best J {result.best_J:.4e}")
-    return Tuned(result, records, len(history), goal_run, checker)
+    return Tuned(result, records, len(history), run, checker)
 
 
 def _stage_note(stages: list[StageSummary]) -> str:
@@ -601,7 +580,7 @@ def report(loaded: Loaded, generation: GenerationOutcome, configured: Configured
                                       {"baseline": replayed.baseline, "optimized": replayed.best},
                                       step_n=design_options(config, loaded).scenario_step_n),
         **({} if assessed is None else assessed.evidence_fields()),
-        goals=None if tuned.goals is None else tuned.goals.evidence(replayed, generation.controller_spec.theta_initial),
+        goals=tuned.run.evidence(replayed, generation.controller_spec.theta_initial),
         validation=replayed.validation,
     )
     evidence.write(loaded.out_dir)
