@@ -58,3 +58,32 @@ def test_channel_realization_does_not_depend_on_the_basis(tau, theta):
         full = (C_ @ np.linalg.solve(s * np.eye(6) - A_, B_))[0, 0]
         small = (ch.C @ np.linalg.solve(s * np.eye(6) - ch.A, ch.B))[0, 0]
         assert small == pytest.approx(full, rel=1e-8)
+
+
+def test_a_plant_is_linearized_once_and_its_model_cannot_be_changed_in_place():
+    from autoctl.plant.normalized import NormalizedPlant
+
+    plant = example_plant("quadruple_tank")
+    first = linearize(plant)
+    assert linearize(plant) is first and linearize(NormalizedPlant(plant)) is first
+    with pytest.raises(ValueError, match="read-only"):
+        first.A[0, 0] = 0.0
+    # Another plant object (here a copy of the same contract) gets its own, equal, model.
+    import dataclasses
+
+    again = linearize(dataclasses.replace(plant))
+    assert again is not first and np.array_equal(again.A, first.A) and np.array_equal(again.B, first.B)
+
+
+def test_the_zero_order_hold_is_python_controls_and_exact_for_an_integrator():
+    lin = linearize(example_plant("quadruple_tank"))
+    Phi, Gam = lin.discretize(0.5)
+    reference = control.c2d(control.ss(lin.A, lin.B, lin.C, lin.D), 0.5, method="zoh")
+    assert np.allclose(Phi, reference.A, rtol=1e-12, atol=1e-14) and np.allclose(Gam, reference.B, rtol=1e-12,
+                                                                                   atol=1e-14)
+    from autoctl.analysis.linear import LinearModel
+
+    integrator = LinearModel(np.zeros((1, 1)), np.array([[2.0]]), np.zeros((1, 0)), np.eye(1), np.zeros((1, 1)),
+                             np.zeros((1, 0)))
+    Phi, Gam = integrator.discretize(0.25)
+    assert Phi[0, 0] == 1.0 and Gam[0, 0] == pytest.approx(0.5, rel=1e-15)

@@ -48,6 +48,17 @@ class LinearModel:
         M = np.asarray(M, float)
         return LinearModel(self.A, self.B @ M, self.Bd, self.C, self.D @ M, self.Dd)
 
+    def discretize(self, dt: float) -> tuple[np.ndarray, np.ndarray]:
+        """Zero-order-hold ``(Φ, Γ)`` of ``dx = A x + B u`` over ``dt`` (model time unit), as the engine
+        holds each MV over a control interval: ``Φ = e^{A dt}``, ``Γ = ∫_0^dt e^{A s} ds B``, from one
+        matrix exponential of ``[[A, B], [0, 0]] dt`` (exact for a singular ``A``). The one home of
+        the sampled plant: the loop analyses, the structured design and the margins all use it."""
+        nx, nu = self.B.shape
+        M = np.zeros((nx + nu, nx + nu))
+        M[:nx, :nx], M[:nx, nx:] = self.A, self.B
+        E = expm(M * dt)
+        return E[:nx, :nx], E[:nx, nx:]
+
     def channel(self, cv_index: int, mv_index: int) -> "LinearModel":
         """The minimal realization of one MV-to-CV channel (:func:`channel_realization`)."""
         return channel_realization(self, cv_index, mv_index)
@@ -59,9 +70,30 @@ class LinearModel:
         return control.ss(self.A, self.B, self.C, self.D)
 
 
+#: Where :func:`linearize` keeps a plant's linearization (in the frozen contract's ``__dict__``).
+_CACHED = "_autoctl_linearization"
+
+
 def linearize(plant) -> LinearModel:
-    """Jacobians of the normalized plant at the nominal point (CasADi automatic differentiation)."""
-    nplant = plant if isinstance(plant, NormalizedPlant) else NormalizedPlant(plant)
+    """Jacobians of the normalized plant at the nominal point (CasADi automatic differentiation).
+
+    Computed once per plant object: the design's stages, the goals, the margins and the export all
+    read the same model (its arrays are read-only). A plant is frozen, so a changed one (another
+    operating point, the controlled part of a plant with monitored CVs) is another object.
+    """
+    p = plant.plant if isinstance(plant, NormalizedPlant) else plant
+    cached = getattr(p, "__dict__", {}).get(_CACHED)
+    if cached is not None:
+        return cached
+    linear = _jacobians(plant if isinstance(plant, NormalizedPlant) else NormalizedPlant(p))
+    for m in (linear.A, linear.B, linear.Bd, linear.C, linear.D, linear.Dd):
+        m.setflags(write=False)
+    if hasattr(p, "__dict__"):
+        p.__dict__[_CACHED] = linear  # (a frozen dataclass forbids setattr, not its instance dict)
+    return linear
+
+
+def _jacobians(nplant: NormalizedPlant) -> LinearModel:
     p = nplant.plant
     t = ca.MX.sym("t")
     x, u, d = ca.MX.sym("x", p.n_states), ca.MX.sym("u", p.n_mvs), ca.MX.sym("d", p.n_disturbances)

@@ -22,7 +22,7 @@ import numpy as np
 
 from ..controller.laws import PILaw
 from .linear import LinearModel
-from .loop_stability import closed_loop_matrix, discretize
+from .loop_stability import closed_loop_matrix
 
 
 @dataclass(frozen=True)
@@ -62,7 +62,7 @@ def closed_channel(lin: LinearModel, dt: float, closed_loops, cv: int, mv: int) 
     """:class:`Channel` from MV ``mv`` to CV ``cv`` with ``closed_loops`` = ``[(cv, mv, sign, kp, ki)]`` closed."""
     nx, nu = lin.B.shape
     nl = len(closed_loops)
-    Phi, Gam = discretize(lin, dt)
+    Phi, Gam = lin.discretize(dt)
     index = {i: i for i in range(max(lin.C.shape[0], nu))}
     M = closed_loop_matrix(lin, [(i, j, sign) for i, j, sign, _, _ in closed_loops],
                            [p for *_, p, _ in closed_loops], [q for *_, q in closed_loops], dt,

@@ -21,7 +21,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.linalg import expm
 
 from .fixed_modes import ModeCensus, judged_eigenvalues, mode_census
 from .linear import LinearModel
@@ -65,15 +64,6 @@ class LoopStability:
         return out
 
 
-def discretize(lin: LinearModel, dt: float) -> tuple[np.ndarray, np.ndarray]:
-    """Zero-order-hold ``(Φ, Γ)`` of ``dx = A x + B u`` over ``dt``."""
-    nx, nu = lin.B.shape
-    M = np.zeros((nx + nu, nx + nu))
-    M[:nx, :nx], M[:nx, nx:] = lin.A, lin.B
-    E = expm(M * dt)
-    return E[:nx, :nx], E[:nx, nx:]
-
-
 @dataclass(frozen=True)
 class SampledLoop:
     """The sampled loop of the module docstring with its signals, state ``ξ = [x; c; u_prev]``::
@@ -96,10 +86,10 @@ class SampledLoop:
 def sampled_loop(lin: LinearModel, feedback, dt: float, *, zoh: tuple[np.ndarray, np.ndarray] | None = None) -> SampledLoop:
     """:class:`SampledLoop` of ``lin`` under the decentralized controller ``feedback`` (the
     :class:`~autoctl.controller.laws.Matrices` of ``decentralized_feedback``, error in, sampled at ``dt``);
-    ``zoh``: ``discretize(lin, dt)`` where the caller has it already."""
+    ``zoh``: ``lin.discretize(dt)`` where the caller has it already."""
     nx, nu = lin.B.shape
     ny = lin.C.shape[0]
-    Phi, Gam = zoh if zoh is not None else discretize(lin, dt)
+    Phi, Gam = zoh if zoh is not None else lin.discretize(dt)
     K = feedback
     # The laws as the engine runs them: u = Ck c + Dk e, c+ = Ak c + Bk e, e = r - (C x + D u_prev).
     nl = K.A.shape[0]

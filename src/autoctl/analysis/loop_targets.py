@@ -139,15 +139,10 @@ class Candidate:
 
 
 def _channel_system(lin: LinearModel, i: int, j: int, dt: float):
-    """ZOH discretization of the channel: ``(Ad, bd, c)``."""
-    from scipy.linalg import expm
-
-    A, b, c = np.asarray(lin.A, float), np.asarray(lin.B, float)[:, j], np.asarray(lin.C, float)[i, :]
-    n = A.shape[0]
-    M = np.zeros((n + 1, n + 1))
-    M[:n, :n], M[:n, n] = A * dt, b * dt
-    E = expm(M)
-    return E[:n, :n], E[:n, n], c
+    """ZOH discretization of the channel from MV ``j`` to CV ``i``: ``(Ad, bd, c)``."""
+    single = LinearModel(lin.A, lin.B[:, [j]], lin.Bd, lin.C[[i], :], lin.D[[i]][:, [j]], lin.Dd[[i], :])
+    Ad, bd = single.discretize(dt)
+    return Ad, bd[:, 0], np.asarray(lin.C, float)[i, :]
 
 
 def _step_figures(system, cand: Candidate, dt: float, horizon: float, band_percent: float) -> dict:

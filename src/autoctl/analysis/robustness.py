@@ -251,7 +251,8 @@ def _plant_system(linear: LinearModel, sample_time_s: float | None):
         return control.ss(linear.A, linear.B, linear.C, linear.D)
     dt = float(sample_time_s)
     n_cv, n_mv = linear.C.shape[0], linear.B.shape[1]
-    P = control.c2d(control.ss(linear.A, linear.B, linear.C, np.zeros_like(linear.D)), dt, method="zoh")
+    Phi, Gam = linear.discretize(dt)
+    P = control.ss(Phi, Gam, linear.C, np.zeros_like(linear.D), dt)
     if np.any(linear.D):
         # The engine measures y[k] = h(x[k], u[k-1]): feedthrough arrives one interval late.
         P = P + control.ss(np.zeros((n_mv, n_mv)), np.eye(n_mv), linear.D, np.zeros((n_cv, n_mv)), dt)

@@ -60,7 +60,7 @@ from scipy.linalg import solve_discrete_lyapunov
 
 from .linear import LinearModel
 from .loop_design import frequency_grid
-from .loop_stability import discretize, sampled_loop
+from .loop_stability import sampled_loop
 from .pi_rules import MS_DESIGN_BOUNDS
 
 #: The design's bound on every loop's peak sensitivity: the Ms-constrained stage's first bound
@@ -205,7 +205,7 @@ class _Problem:
         self.laws = _laws(self.loops)
         self.cv = [cv_index[lp["cv"]] for lp in self.loops]
         self.mv = [mv_index[lp["mv"]] for lp in self.loops]
-        self.zoh = discretize(self.lin, dt)
+        self.zoh = self.lin.discretize(dt)
         slow = slow_time if slow_time and math.isfinite(slow_time) else 1000.0 * dt
         self.omega = frequency_grid(dt, slow)
         lam = np.linalg.eigvals(self.lin.A) if self.lin.A.size else np.zeros(0)
