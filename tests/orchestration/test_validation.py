@@ -101,6 +101,19 @@ def test_a_step_larger_than_the_cv_range_allows_is_cut_and_said():
     assert "T_in: the -0.6 validation step is cut to -0.45 to stay inside its range" in notices
 
 
+def test_a_load_the_mvs_cannot_reject_at_steady_state_is_cut_and_said():
+    # The blending tank: 3x the diluent step (±0.225, inside its range) needs more concentrate than
+    # the feeds give; the simulation then ends with the level off its set-point, whatever the gains.
+    plant = load_plant(EXAMPLES / "blending_tank" / "blending_tank_model.py")
+    scenario = step_test_scenario(plant, 20.0, step_n=0.1, include_disturbances=True, dt_control_s=0.25)
+    pairs = [{"cv": "level", "mv": "w2"}, {"cv": "conc", "mv": "w1"}]
+    checked, notices = validation.validation_scenario(plant, scenario, pairs, 0.25)
+    loads = [round(s.step_n, 4) for s in validation.steps_of(checked, 0.25) if s.signal == "disturbance"]
+    assert loads == [0.1125, -0.1125]
+    assert any(n.startswith("w_w: +0.225 cannot be rejected at steady state within the MV bounds (an MV reaches "
+                            "its bound first); stepped +0.113 instead") for n in notices)
+
+
 @pytest.fixture(scope="module")
 def ph_design(tmp_path_factory):
     out = tmp_path_factory.mktemp("ph") / "run"

@@ -15,7 +15,12 @@ neither direction can take the full step is it halved (down to a quarter). The s
 steady-state gain to its MV is (near) zero at the operating point (an extremum, such as the maximum
 yield of a Van de Vusse reactor) is named as such: integral action cannot hold a set-point beyond it.
 
-Public API: :func:`reachable_offsets`.
+A load step is the same question with the roles turned: disturbance ``d_j`` moved by an offset, every
+paired CV held at its nominal value. Where the paired MVs cannot do that at steady state within their
+bounds, no controller rejects the load, and a validation step of that size would judge the plant,
+not the controller (:func:`rejectable_loads`).
+
+Public API: :func:`reachable_offsets`, :func:`rejectable_loads`.
 """
 
 from __future__ import annotations
@@ -34,14 +39,16 @@ SHRINK_FACTORS = (1.0, 0.5, 0.25)
 ZERO_GAIN_FRACTION = 1e-3
 
 
-def _solver(nplant: NormalizedPlant, cv_idx: list[int], mv_idx: list[int]):
+def _solver(nplant: NormalizedPlant, cv_idx: list[int], mv_idx: list[int], d_n=None):
+    """The steady-state residual and its Jacobian in ``z = [x; paired MVs]`` given the held CV values
+    ``r``, with the disturbances at ``d_n`` (normalized; default their nominal values)."""
     p = nplant.plant
     x, up = ca.MX.sym("x", p.n_states), ca.MX.sym("u", len(mv_idx))
     r = ca.MX.sym("r", len(cv_idx))
     u = ca.MX(nplant.u_nominal_n.reshape(-1, 1))
     for k, j in enumerate(mv_idx):
         u[j] = up[k]
-    d = ca.DM(nplant.d_nominal_n.reshape(-1, 1))
+    d = ca.DM((nplant.d_nominal_n if d_n is None else np.asarray(d_n, float)).reshape(-1, 1))
     f = nplant.rhs_function(0.0, x, u, d)
     y = nplant.output_function(0.0, x, u, d)
     res = ca.vertcat(f, ca.vertcat(*[y[i] for i in cv_idx]) - r)
@@ -81,6 +88,68 @@ def _solve(fun, z0, r, lower, upper, n_x: int) -> tuple[bool, str]:
                    f"normalized MV {', '.join(f'{v:.4g}' for v in u)}): the operating point is near an extremum")
 
 
+def _bounded_problem(nplant: NormalizedPlant, mv_idx: list[int]):
+    """``(lower, upper, z0)`` of the steady-state unknowns ``[x; paired MVs]``: the states' domains,
+    the MVs' normalized bounds, the nominal point clipped inside them."""
+    p = nplant.plant
+    lo_u, hi_u = nplant.u_bounds_n
+    x_lo = np.array([-np.inf if s.lower is None else s.lower / s.scale for s in p.states])
+    x_hi = np.array([np.inf if s.upper is None else s.upper / s.scale for s in p.states])
+    lower = np.concatenate([x_lo, lo_u[mv_idx]])
+    upper = np.concatenate([x_hi, hi_u[mv_idx]])
+    z0 = np.clip(np.concatenate([p.x_nominal, nplant.u_nominal_n[mv_idx]]), lower, upper)
+    return lower, upper, z0
+
+
+def rejectable_loads(plant, pairs, loads: dict[str, tuple[float, float]]) -> dict:
+    """Per disturbance of ``loads`` (``{name: (first, second)}`` normalized offsets from its nominal):
+    ``{"offsets": [first, second] or None, "notice": str | None}``, the offsets the paired MVs can
+    reject at steady state (every paired CV held at its nominal value, spare MVs at theirs).
+
+    An offset that cannot be rejected is cut to half, then a quarter, of itself; a direction with no
+    rejectable cut is dropped (the kept one is then stepped twice, the second time half as far); with
+    neither, ``offsets`` is None. A solve that fails numerically keeps the offset, as for set-points.
+    """
+    nplant = plant if isinstance(plant, NormalizedPlant) else NormalizedPlant(plant)
+    p = nplant.plant
+    cvs, mvs, dists = [c.name for c in p.cvs], [m.name for m in p.mvs], [d.name for d in p.disturbances]
+    cv_idx = [cvs.index(pr["cv"]) for pr in pairs]
+    mv_idx = [mvs.index(pr["mv"]) for pr in pairs]
+    lower, upper, z0 = _bounded_problem(nplant, mv_idx)
+    held = nplant.y_nominal_n[cv_idx]
+    out = {}
+    for name, requested in loads.items():
+        j = dists.index(name)
+        reasons: list[str] = []
+
+        def rejectable(offset, j=j):
+            d = nplant.d_nominal_n.copy()
+            d[j] += offset
+            ok, why_not = _solve(_solver(nplant, cv_idx, mv_idx, d), z0, held, lower, upper, p.n_states)
+            if not ok and why_not not in reasons:
+                reasons.append(why_not)
+            return ok
+
+        kept = [next((o * f for f in SHRINK_FACTORS if rejectable(o * f)), None) for o in map(float, requested)]
+        why = f" ({'; '.join(reasons)})" if reasons else ""
+        notes = [f"{o:+.3g} cannot be rejected at steady state within the MV bounds{why}; stepped {k:+.3g} instead"
+                 for o, k in zip(requested, kept) if k is not None and k != o]
+        if kept[0] is None and kept[1] is None:
+            out[name] = {"offsets": None, "notice": (
+                f"{name}: no load step of {', '.join(f'{o:+.3g}' for o in requested)} (nor a quarter of it) can be "
+                f"rejected at steady state within the MV bounds{why}")}
+            continue
+        if kept[0] is None or kept[1] is None:
+            lost = requested[0] if kept[0] is None else requested[1]
+            only = kept[1] if kept[0] is None else kept[0]
+            kept = [only, only / 2]
+            notes.append(f"no {lost:+.3g} load (nor a quarter of it) can be rejected at steady state within the MV "
+                         f"bounds{why}; both excursions go {'up' if only > 0 else 'down'} ({only:+.3g}, {only / 2:+.3g})")
+        out[name] = {"offsets": [float(kept[0]), float(kept[1])],
+                     "notice": (f"{name}: " + "; ".join(notes)) if notes else None}
+    return out
+
+
 def reachable_offsets(plant, pairs, step_n: float, *, steps: dict | None = None, gains=None) -> dict:
     """Per paired CV: ``{"offsets": [first, second], "requested": [+s, -s], "notice": str | None}``.
 
@@ -93,12 +162,7 @@ def reachable_offsets(plant, pairs, step_n: float, *, steps: dict | None = None,
     cv_idx = [cvs.index(pr["cv"]) for pr in pairs]
     mv_idx = [mvs.index(pr["mv"]) for pr in pairs]
     fun = _solver(nplant, cv_idx, mv_idx)
-    lo_u, hi_u = nplant.u_bounds_n
-    x_lo = np.array([-np.inf if s.lower is None else s.lower / s.scale for s in p.states])
-    x_hi = np.array([np.inf if s.upper is None else s.upper / s.scale for s in p.states])
-    lower = np.concatenate([x_lo, lo_u[mv_idx]])
-    upper = np.concatenate([x_hi, hi_u[mv_idx]])
-    z0 = np.clip(np.concatenate([p.x_nominal, nplant.u_nominal_n[mv_idx]]), lower, upper)
+    lower, upper, z0 = _bounded_problem(nplant, mv_idx)
     y0 = nplant.y_nominal_n[cv_idx]
     top = max((abs(g) for g in (gains or {}).values()), default=0.0)
     out = {}

@@ -7,7 +7,8 @@ preset, each controller is therefore also simulated on a *validation scenario*: 
 set-point stepped ``VALIDATION_STEP_FACTOR`` times the tuning scenario's largest step of that CV, up
 and then down (each held one segment, back to nominal in between), where the plant can hold it at
 steady state (:func:`autoctl.analysis.reachability.reachable_offsets`) and inside the CV's range;
-then every measured disturbance the tuning scenario steps, the same way, inside its range. With as
+then every measured disturbance the tuning scenario steps, the same way, inside its range and cut to
+what the paired MVs can reject at steady state (:func:`~autoctl.analysis.reachability.rejectable_loads`). With as
 many segments per channel as the tuning scenario's step test, the segments are as long as its.
 
 The validation scenario has the tuning scenario's length, so it runs on the tuning engine's
@@ -42,7 +43,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from ..analysis.reachability import reachable_offsets
+from ..analysis.reachability import reachable_offsets, rejectable_loads
 from ..analysis.settling import setpoint_settling_time
 from ..simulation.scenario import Scenario, ScenarioSegment, step_test_scenario
 
@@ -116,10 +117,13 @@ def _inside_range(c, offsets: Sequence[float], notices: list[str]) -> list[float
 
 
 def validation_scenario(plant, tuning: Scenario, pairs: Sequence[dict], dt_control_s: float, *,
-                        factor: float = VALIDATION_STEP_FACTOR) -> tuple[Scenario | None, list[str]]:
+                        factor: float = VALIDATION_STEP_FACTOR,
+                        load_pairs: Sequence[dict] | None = None) -> tuple[Scenario | None, list[str]]:
     """The validation scenario (tuning length, on the control grid) and its notices.
 
-    ``None`` when no looped CV has a set-point step to enlarge (the tuning scenario steps none).
+    ``load_pairs``: which MV takes each CV's load at steady state, where that is not its loop's
+    (default ``pairs``). ``None`` when no looped CV has a set-point step to enlarge (the tuning
+    scenario steps none).
     """
     cvs = {c.name: c for c in plant.cvs}
     base = largest_tuning_steps(tuning, {name: c.nominal_n for name, c in cvs.items()})
@@ -143,17 +147,24 @@ def validation_scenario(plant, tuning: Scenario, pairs: Sequence[dict], dt_contr
         offsets[cv] = (kept[0], kept[1])
     if not offsets:
         return None, notices
-    # Disturbances: the same enlargement, inside each one's range. Whether the MVs can reject it at
-    # steady state is not solved for: a load the MVs cannot take is "not settled", never penalized.
+    # Disturbances: the same enlargement, inside each one's range, then cut to what the paired MVs can
+    # reject at steady state (a load no controller can take would judge the plant, not the controller).
     dists = {d.name: d for d in plant.disturbances}
     base_d = largest_tuning_steps(tuning, {name: d.nominal_n for name, d in dists.items()}, "disturbance")
+    loads = {}
     for name, size in base_d.items():
         kept = _inside_range(dists[name], (factor * size, -factor * size), notices)
         if all(abs(k) <= size for k in kept):
             notices.append(f"{name}: no step larger than the tuning scenario's fits the disturbance's range; "
                            "not validated")
             continue
-        offsets[name] = (kept[0], kept[1])
+        loads[name] = (kept[0], kept[1])
+    checked = rejectable_loads(plant, [dict(p) for p in (load_pairs or pairs)], loads) if loads else {}
+    for name, entry in checked.items():
+        if entry["notice"]:
+            notices.append(entry["notice"] + ("; not validated" if entry["offsets"] is None else ""))
+        if entry["offsets"] is not None:
+            offsets[name] = (entry["offsets"][0], entry["offsets"][1])
     stepped = [c for c in plant.cvs if c.name in offsets]
     stepped_d = [d for d in plant.disturbances if d.name in offsets]
     n_segments = 4 * (len(stepped) + len(stepped_d))
@@ -257,9 +268,13 @@ class Validator:
         """The validation of a design's tuning ``engine``: its plant, scenario and loops, the initial gains
         (None where the scenario steps no looped set-point)."""
         spec = engine.controller
-        scenario, notices = validation_scenario(engine.plant, engine.scenario,
-                                                [{"cv": loop.cv, "mv": loop.mv} for loop in spec.loops],
-                                                engine.settings.dt_control_s)
+        pairs = [{"cv": loop.cv, "mv": loop.mv} for loop in spec.loops]
+        vp = spec.valve_position
+        # With a valve-position loop the slow MV takes a load at steady state, the fast one back at rest.
+        load_pairs = None if vp is None else [
+            {"cv": p["cv"], "mv": vp.slow_mv if p["mv"] == vp.fast_mv else p["mv"]} for p in pairs]
+        scenario, notices = validation_scenario(engine.plant, engine.scenario, pairs, engine.settings.dt_control_s,
+                                                load_pairs=load_pairs)
         if scenario is None:
             return None
         return cls(engine, scenario, notices, spec.theta_initial, band_fraction=band_fraction)
