@@ -87,4 +87,11 @@ MODEL_METADATA = {
     ],
     "constants": {"V": V, "CAf": CAF, "rho": RHO, "Cp": CP, "minus_dH": MINUS_DH, "E_over_R": E_OVER_R, "k0": K0,
                   "UA": UA},
+    # Where else the tuned controller must hold (validation only; the tuning stays at the nominal point):
+    # a feed 5 K hotter with the reactor 2 K hotter, and a leaner product (both unstable steady states too).
+    "control": {"operating_points": [
+        {"name": "hot feed", "setpoints": {"T": 352.0}, "disturbances": {"T_f": 355.0},
+         "description": "feed 5 K hotter, reactor run 2 K hotter"},
+        {"name": "lean", "setpoints": {"C_A": 0.46}, "description": "8 % less A left in the product"},
+    ]},
 }

@@ -114,6 +114,39 @@ def test_a_load_the_mvs_cannot_reject_at_steady_state_is_cut_and_said():
                             "its bound first); stepped +0.113 instead") for n in notices)
 
 
+def test_each_operating_point_the_plant_lists_is_moved_to_held_and_judged_or_named_when_it_cannot_be_held():
+    import dataclasses
+
+    plant = load_plant(EXAMPLES / "cstr_unstable" / "cstr_model.py")  # lists "hot feed" and "lean"
+    runaway = {"name": "runaway", "setpoints": {"T": 395.0}, "disturbances": {}, "description": ""}
+    plant = dataclasses.replace(plant, control=dict(plant.control) | {
+        "operating_points": [*plant.control["operating_points"], runaway]})
+    scenario = step_test_scenario(plant, 2.0, step_n=0.1, include_disturbances=True, dt_control_s=0.025)
+    pairs = [{"cv": "C_A", "mv": "q"}, {"cv": "T", "mv": "T_c"}]
+    checked, notices = validation.validation_scenario(plant, scenario, pairs, 0.025)
+    points = [s for s in validation.steps_of(checked, 0.025) if s.signal == "operating_point"]
+    assert [(s.channel, s.label) for s in points] == [("hot feed", "operating point hot feed"),
+                                                      ("lean", "operating point lean")]
+    # Judged on the point's largest set-point move (normalized), each segment as long as the tuning's.
+    assert points[0].step_n == pytest.approx((352.0 - plant.cvs[1].nominal) / 10.0)
+    assert all(s.stop - s.start == round(2.0 / 0.025) for s in points)
+    assert checked.duration_s > scenario.duration_s  # 16 segments against 12: compiled apart
+    moved = {(e.channel, round(e.value_n, 6)) for e in checked.events if e.time_s == points[0].start * 0.025}
+    assert moved == {("T", round(plant.cvs[1].normalization.normalize(352.0), 6)),
+                     ("T_f", round(plant.disturbances[0].normalization.normalize(355.0), 6))}
+    assert any(n.startswith("operating point runaway: the paired MVs cannot hold it at steady state") for n in notices)
+
+
+def test_an_operating_point_step_is_judged_on_every_cv():
+    t = np.arange(400) * 0.1
+    sim = SimpleNamespace(t=t, y_n=np.column_stack([0.8 - 0.3 * np.exp(-t), 0.5 + 0.05 * np.exp(-t / 50)]),
+                          r_n=np.column_stack([np.full(400, 0.8), np.full(400, 0.5)]), cv_names=("a", "b"),
+                          failed=False, failure_time_s=None, failure_reason="", dt_control_s=0.1)
+    step = validation.ValidationStep(channel="high", signal="operating_point", step_n=0.3, start=0, stop=400)
+    verdict = validation.judge(sim, step, 0.02)
+    assert verdict.verdict == "not settled" and verdict.detail.startswith("b is")
+
+
 @pytest.fixture(scope="module")
 def ph_design(tmp_path_factory):
     out = tmp_path_factory.mktemp("ph") / "run"
@@ -217,3 +250,14 @@ def test_a_resumed_design_penalizes_the_same_candidates(tmp_path, interrupt_afte
     optimize = next(s for s in resumed.evidence.stages if s.name == "optimize")
     assert optimize.summary["resumed_from"] == interrupt_after + 1 and not optimize.summary["log_notices"]
     assert [(e.objective, e.failure_reason) for e in resumed.evidence.tuning.evaluations] == sequence
+
+
+def test_a_design_validates_the_listed_operating_points_and_reports_them(tmp_path):
+    result = autoctl.design(EXAMPLES / "cstr_unstable" / "cstr_model.py", backend="template", out_dir=tmp_path / "run",
+                            seed=0, n_mesh=0, tuning_options={"n_bo_evaluations": 1}, jit=False)
+    steps = [s for s in result.evidence.validation["steps"] if s["signal"] == "operating_point"]
+    assert [s["channel"] for s in steps] == ["hot feed", "lean"]
+    assert all(s["initial"]["verdict"] == "passed" and s["optimized"]["verdict"] == "passed" for s in steps)
+    autoctl.write_report(result.out_dir, formats=("md",))
+    text = (result.out_dir / "report" / "report.md").read_text()
+    assert "| hot feed | operating point | +0.199 |" in text and "An operating point the plant lists" in text

@@ -280,3 +280,28 @@ def test_callback_and_traced_versions_of_a_model_agree(tmp_path):
     for x in ([0.0], [6.5], [12.0]):
         args = (0.0, x, [2.5], [0.3])
         assert float(callback.rhs_function(*args)) == pytest.approx(float(traced.rhs_function(*args)), rel=1e-14)
+
+
+# ---------------------------------------------------------------------- operating points
+@pytest.mark.parametrize("point, field, says", [
+    ({"name": "p", "setpoints": {"z": 7.5}}, "control.operating_points[0].setpoints.z", "'z' is not a CV"),
+    ({"name": "p", "disturbances": {"w": 9.0}}, "control.operating_points[0].disturbances.w", "outside w's range"),
+    ({"name": "p"}, "control.operating_points[0]", "moves nothing"),
+])
+def test_an_operating_point_names_real_channels_inside_their_ranges(tmp_path, point, field, says):
+    err = load_error(write_first_order(tmp_path, broken(control={"operating_points": [point]})))
+    assert isinstance(err, PlantContractError) and err.field == field and says in str(err)
+
+
+def test_two_operating_points_need_two_names(first_order):
+    points = [{"name": "a", "setpoints": {"y": 7.5}, "disturbances": {}, "description": ""}] * 2
+    with pytest.raises(PlantContractError) as info:
+        dataclasses.replace(first_order, control={"operating_points": points})
+    assert info.value.field == "control.operating_points[1].name"
+
+
+def test_an_operating_point_loads_with_its_defaults(tmp_path):
+    plant = load_plant(write_first_order(tmp_path, broken(control={"operating_points": [
+        {"name": "high", "setpoints": {"y": 7.5}}]})))
+    assert plant.control["operating_points"] == [{"name": "high", "setpoints": {"y": 7.5}, "disturbances": {},
+                                                 "description": ""}]

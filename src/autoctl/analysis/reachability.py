@@ -20,7 +20,7 @@ paired CV held at its nominal value. Where the paired MVs cannot do that at stea
 bounds, no controller rejects the load, and a validation step of that size would judge the plant,
 not the controller (:func:`rejectable_loads`).
 
-Public API: :func:`reachable_offsets`, :func:`rejectable_loads`.
+Public API: :func:`reachable_offsets`, :func:`rejectable_loads`, :func:`holdable_point`.
 """
 
 from __future__ import annotations
@@ -99,6 +99,25 @@ def _bounded_problem(nplant: NormalizedPlant, mv_idx: list[int]):
     upper = np.concatenate([x_hi, hi_u[mv_idx]])
     z0 = np.clip(np.concatenate([p.x_nominal, nplant.u_nominal_n[mv_idx]]), lower, upper)
     return lower, upper, z0
+
+
+def holdable_point(plant, pairs, setpoints_n: dict[str, float], disturbances_n: dict[str, float]) -> tuple[bool, str]:
+    """``(holdable, why not)``: whether the paired MVs can hold every paired CV at ``setpoints_n``
+    (normalized; a paired CV not named at its nominal) with the disturbances at ``disturbances_n``
+    (normalized; the others nominal), at steady state within the MV bounds (an operating point)."""
+    nplant = plant if isinstance(plant, NormalizedPlant) else NormalizedPlant(plant)
+    p = nplant.plant
+    cvs, mvs, dists = [c.name for c in p.cvs], [m.name for m in p.mvs], [d.name for d in p.disturbances]
+    cv_idx = [cvs.index(pr["cv"]) for pr in pairs]
+    mv_idx = [mvs.index(pr["mv"]) for pr in pairs]
+    d = nplant.d_nominal_n.copy()
+    for name, value in disturbances_n.items():
+        d[dists.index(name)] = value
+    r = nplant.y_nominal_n[cv_idx].copy()
+    for k, pr in enumerate(pairs):
+        r[k] = setpoints_n.get(pr["cv"], r[k])
+    lower, upper, z0 = _bounded_problem(nplant, mv_idx)
+    return _solve(_solver(nplant, cv_idx, mv_idx, d), z0, r, lower, upper, p.n_states)
 
 
 def rejectable_loads(plant, pairs, loads: dict[str, tuple[float, float]]) -> dict:

@@ -10,9 +10,16 @@ steady state (:func:`autoctl.analysis.reachability.reachable_offsets`) and insid
 then every measured disturbance the tuning scenario steps, the same way, inside its range and cut to
 what the paired MVs can reject at steady state (:func:`~autoctl.analysis.reachability.rejectable_loads`). With as
 many segments per channel as the tuning scenario's step test, the segments are as long as its.
+Last, each operating point ``MODEL_METADATA.control.operating_points`` lists (set-points and
+disturbances moved together from the nominal point) that the paired MVs can hold at steady state
+(:func:`~autoctl.analysis.reachability.holdable_point`): the move there, held one segment and
+judged like a load change (every CV to its set-point, on the scale of the point's largest set-point
+move), then back.
 
 The validation scenario has the tuning scenario's length, so it runs on the tuning engine's
-compiled functions (:meth:`ClosedLoopEngine.with_scenario`): no second compilation.
+compiled functions (:meth:`ClosedLoopEngine.with_scenario`): no second compilation. With
+operating points it is as long as its segments need (the tuning scenario's length each), and
+compiled apart where that is longer.
 
 Each step gets one verdict (:class:`StepVerdict`); the band is the run's settling band times the
 set-point step (after a disturbance step: times the largest validation set-point step, so a load
@@ -43,9 +50,9 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from ..analysis.reachability import reachable_offsets, rejectable_loads
+from ..analysis.reachability import holdable_point, reachable_offsets, rejectable_loads
 from ..analysis.settling import setpoint_settling_time
-from ..simulation.scenario import Scenario, ScenarioSegment, step_test_scenario
+from ..simulation.scenario import Scenario, ScenarioEvent, ScenarioSegment, step_test_scenario
 
 VALIDATION_STEP_FACTOR = 3.0
 """Validation steps are this many times the tuning scenario's largest step of each CV and disturbance."""
@@ -59,20 +66,26 @@ RANGE_MARGIN = 0.05
 
 PENALIZED = ("unstable", "oscillates")
 
+#: The segment channel of a move to an operating point: this prefix and the point's name.
+OPERATING_POINT = "operating_point:"
+
 
 @dataclass(frozen=True)
 class ValidationStep:
     """One step of the validation scenario: ``channel`` (a CV's set-point, or a disturbance) stepped by
-    ``step_n`` (normalized)."""
+    ``step_n`` (normalized); or, with ``signal`` ``"operating_point"``, the move to the operating point
+    named ``channel``, ``step_n`` the scale it is judged on (its largest set-point move)."""
 
     channel: str
-    signal: str  # "setpoint" | "disturbance"
+    signal: str  # "setpoint" | "disturbance" | "operating_point"
     step_n: float
     start: int  # first sample of the step's segment
     stop: int   # one past its last sample
 
     @property
     def label(self) -> str:
+        if self.signal == "operating_point":
+            return f"operating point {self.channel}"
         return f"{self.channel} {self.step_n:+.3g} " + ("set-point" if self.signal == "setpoint" else "disturbance")
 
 
@@ -119,7 +132,7 @@ def _inside_range(c, offsets: Sequence[float], notices: list[str]) -> list[float
 def validation_scenario(plant, tuning: Scenario, pairs: Sequence[dict], dt_control_s: float, *,
                         factor: float = VALIDATION_STEP_FACTOR,
                         load_pairs: Sequence[dict] | None = None) -> tuple[Scenario | None, list[str]]:
-    """The validation scenario (tuning length, on the control grid) and its notices.
+    """The validation scenario (the tuning scenario's length where it fits, on the control grid) and its notices.
 
     ``load_pairs``: which MV takes each CV's load at steady state, where that is not its loop's
     (default ``pairs``). ``None`` when no looped CV has a set-point step to enlarge (the tuning
@@ -145,8 +158,6 @@ def validation_scenario(plant, tuning: Scenario, pairs: Sequence[dict], dt_contr
             notices.append(f"{cv}: no step larger than the tuning scenario's fits the CV's range; not validated")
             continue
         offsets[cv] = (kept[0], kept[1])
-    if not offsets:
-        return None, notices
     # Disturbances: the same enlargement, inside each one's range, then cut to what the paired MVs can
     # reject at steady state (a load no controller can take would judge the plant, not the controller).
     dists = {d.name: d for d in plant.disturbances}
@@ -165,21 +176,40 @@ def validation_scenario(plant, tuning: Scenario, pairs: Sequence[dict], dt_contr
             notices.append(entry["notice"] + ("; not validated" if entry["offsets"] is None else ""))
         if entry["offsets"] is not None:
             offsets[name] = (entry["offsets"][0], entry["offsets"][1])
+    points = _operating_points(plant, load_pairs or pairs, [o for cv in cvs if cv in offsets for o in offsets[cv]],
+                               notices)
+    if not any(cv in offsets for cv in cvs) and not points:
+        return None, notices
     stepped = [c for c in plant.cvs if c.name in offsets]
     stepped_d = [d for d in plant.disturbances if d.name in offsets]
-    n_segments = 4 * (len(stepped) + len(stepped_d))
+    n_segments = 4 * (len(stepped) + len(stepped_d)) + 2 * len(points)
     steps_total = int(round(tuning.duration_s / dt_control_s))
-    block_steps = max(1, math.floor(steps_total / n_segments))
     natural = (tuning.t_block_s or tuning.duration_s / max(1, len(tuning.segments))) / dt_control_s
-    block_steps = min(block_steps, max(1, math.ceil(natural - 1e-9)))
+    block_steps = min(max(1, math.floor(steps_total / n_segments)), max(1, math.ceil(natural - 1e-9)))
+    if points:  # segments as long as the tuning scenario's; the scenario longer if need be (compiled apart)
+        block_steps = max(1, math.ceil(natural - 1e-9))
+    duration_s = max(tuning.duration_s, n_segments * block_steps * dt_control_s)
     # The paper's step test over the validated channels only (a view of the plant with just those).
-    sc = step_test_scenario(SimpleNamespace(cvs=stepped, disturbances=stepped_d), block_steps * dt_control_s,
-                            dt_control_s=dt_control_s, offsets_n=offsets, name="validation")
-    # The tuning scenario's length, so the tuning engine's compiled functions run it: the last
-    # (back-to-nominal) segment is held to the end.
-    segments = list(sc.segments)
-    segments[-1] = ScenarioSegment(**{**segments[-1].model_dump(), "end_s": tuning.duration_s})
-    return sc.model_copy(update={"duration_s": tuning.duration_s, "segments": segments}), notices
+    block_s = block_steps * dt_control_s
+    sc = step_test_scenario(SimpleNamespace(cvs=stepped, disturbances=stepped_d), block_s, dt_control_s=dt_control_s,
+                            offsets_n=offsets, name="validation") if stepped or stepped_d else \
+        Scenario(name="validation", duration_s=duration_s, t_block_s=block_s)
+    events, segments = list(sc.events), list(sc.segments)
+    for k, point in enumerate(points):
+        # To the operating point, held a segment (judged), and back, held a segment (not judged).
+        go = (4 * (len(stepped) + len(stepped_d)) + 2 * k) * block_s
+        back = go + block_s
+        for signal, name, value in point["moves"]:
+            events += [ScenarioEvent(time_s=go, signal=signal, channel=name, value_n=value),
+                       ScenarioEvent(time_s=back, signal=signal, channel=name, value_n=point["nominal"][name])]
+        segments += [ScenarioSegment(label=f"operating point {point['name']}", start_s=go, end_s=back,
+                                     channel=OPERATING_POINT + point["name"], offset_n=point["scale"]),
+                     ScenarioSegment(label=f"back from {point['name']}", start_s=back, end_s=back + block_s,
+                                     channel=OPERATING_POINT + point["name"], offset_n=0.0)]
+    # The tuning scenario's length where it fits, so the tuning engine's compiled functions run it: the
+    # last (back-to-nominal) segment is held to the end.
+    segments[-1] = ScenarioSegment(**{**segments[-1].model_dump(), "end_s": duration_s})
+    return sc.model_copy(update={"duration_s": duration_s, "events": events, "segments": segments}), notices
 
 
 def steps_of(scenario: Scenario, dt_control_s: float) -> list[ValidationStep]:
@@ -192,7 +222,44 @@ def steps_of(scenario: Scenario, dt_control_s: float) -> list[ValidationStep]:
             continue
         start = int(math.ceil(seg.start_s / dt_control_s - 1e-9))
         stop = min(n, int(math.ceil(seg.end_s / dt_control_s - 1e-9)))
-        out.append(ValidationStep(seg.channel, signals[seg.channel], float(seg.offset_n), start, stop))
+        if seg.channel.startswith(OPERATING_POINT):
+            channel, signal = seg.channel[len(OPERATING_POINT):], "operating_point"
+        else:
+            channel, signal = seg.channel, signals[seg.channel]
+        out.append(ValidationStep(channel, signal, float(seg.offset_n), start, stop))
+    return out
+
+
+def _operating_points(plant, pairs: Sequence[dict], setpoint_steps: Sequence[float], notices: list[str]) -> list[dict]:
+    """``MODEL_METADATA.control.operating_points`` the paired MVs can hold at steady state, normalized:
+    ``{"name", "moves": [(signal, channel, value_n)], "nominal": {channel: value_n}, "scale"}``; the
+    scale is the point's largest set-point move, else the largest validation set-point step
+    (``setpoint_steps``), else its largest disturbance move. The others are named in ``notices``."""
+    cvs = {c.name: c for c in plant.cvs}
+    dists = {d.name: d for d in plant.disturbances}
+    looped = {p["cv"] for p in pairs}
+    out = []
+    for point in (getattr(plant, "control", None) or {}).get("operating_points") or ():
+        name = point["name"]
+        r = {cv: float(cvs[cv].normalization.normalize(v)) for cv, v in point["setpoints"].items() if cv in looped}
+        d = {k: float(dists[k].normalization.normalize(v)) for k, v in point["disturbances"].items()}
+        ignored = sorted(set(point["setpoints"]) - looped)
+        if ignored:
+            notices.append(f"operating point {name}: {', '.join(ignored)} has no loop; its set-point is not moved")
+        ok, why = holdable_point(plant, pairs, r, d)
+        if not ok:
+            notices.append(f"operating point {name}: the paired MVs cannot hold it at steady state within their "
+                           f"bounds ({why}); not validated")
+            continue
+        moves = [("setpoint", cv, v) for cv, v in r.items()] + [("disturbance", k, v) for k, v in d.items()]
+        nominal = {cv: cvs[cv].nominal_n for cv in r} | {k: dists[k].nominal_n for k in d}
+        jumps = [abs(v - cvs[cv].nominal_n) for cv, v in r.items()]
+        scale = max(jumps, default=0.0) or max(map(abs, setpoint_steps), default=0.0) or max(
+            (abs(v - dists[k].nominal_n) for k, v in d.items()), default=0.0)
+        if scale <= 0:
+            notices.append(f"operating point {name}: it is the nominal point; not validated")
+            continue
+        out.append({"name": name, "moves": moves, "nominal": nominal, "scale": float(scale)})
     return out
 
 
@@ -217,7 +284,7 @@ def judge(sim, step: ValidationStep, band_fraction: float, reference_n: float | 
         return StepVerdict("unstable", f"the run fails: {sim.failure_reason}", None)
     if not np.all(np.isfinite(y)):
         return StepVerdict("unstable", "non-finite CV values", None)
-    scale = abs(step.step_n) if step.signal == "setpoint" else abs(reference_n or step.step_n)
+    scale = abs(step.step_n) if step.signal != "disturbance" else abs(reference_n or step.step_n)
     band = band_fraction * scale
     half = slice(len(t) // 2, None)
     for i, name in enumerate(sim.cv_names):
@@ -230,7 +297,7 @@ def judge(sim, step: ValidationStep, band_fraction: float, reference_n: float | 
                 f"segment, amplitude {amplitude:.3g} % of the step at its end"), None)
     if step.signal == "setpoint":
         judged = [list(sim.cv_names).index(step.channel)]
-    else:  # a load change: every CV back to its set-point
+    else:  # a load change, or a move to an operating point: every CV to its set-point
         judged = list(range(len(sim.cv_names)))
     settled_at = []
     for j in judged:

@@ -241,12 +241,40 @@ class PlantContract:
             if cv not in cvs or not (math.isfinite(step) and step != 0):
                 raise PlantContractError(f"control.setpoint_steps.{cv}", f"{cv!r}: {step!r} is not a CV with a "
                                          "finite non-zero step.", "give a CV name and a normalized step such as 0.1.")
+        self._check_operating_points()
         controlled = self.controlled_cvs
         if not controlled:
             raise PlantContractError("control.monitored_cvs", "every CV is monitored, so there is nothing to control.",
                                      "leave at least one CV controlled.")
         # More controlled CVs than MVs: a design chooses which to control (orchestration, from the
         # linearization), unless MODEL_METADATA.control.monitored_cvs says so.
+
+    def _check_operating_points(self) -> None:
+        """``control.operating_points``: named CVs and disturbances, values inside their ranges."""
+        # (A monitored CV's set-point is named here and left where it is: the validation says so.)
+        names = []
+        for i, point in enumerate(self.control.get("operating_points") or ()):
+            where = f"control.operating_points[{i}]"
+            if point["name"] in names:
+                raise PlantContractError(f"{where}.name", f"{point['name']!r} names two operating points.",
+                                         "give each operating point its own name.")
+            names.append(point["name"])
+            if not point["setpoints"] and not point["disturbances"]:
+                raise PlantContractError(where, "moves nothing from the nominal point.",
+                                         "give set-points (CV: value) or disturbances (name: value).")
+            for group, channels, entries in (("setpoints", self.cvs, point["setpoints"]),
+                                             ("disturbances", self.disturbances, point["disturbances"])):
+                known = {c.name: c for c in channels}
+                for name, value in entries.items():
+                    c = known.get(name)
+                    if c is None:
+                        raise PlantContractError(f"{where}.{group}.{name}", f"{name!r} is not a "
+                                                 f"{'CV' if group == 'setpoints' else 'disturbance'} of "
+                                                 f"{self.name}.", f"use one of {sorted(known)}.")
+                    lo, hi = (-math.inf if c.lower is None else c.lower), (math.inf if c.upper is None else c.upper)
+                    if not (math.isfinite(value) and lo <= value <= hi):
+                        raise PlantContractError(f"{where}.{group}.{name}", f"{value!r} is outside {name}'s range "
+                                                 f"[{c.lower}, {c.upper}] {c.unit}.", "give a value inside it.")
 
     def _check_states(self) -> None:
         for i, s in enumerate(self.states):

@@ -386,14 +386,19 @@ def validation(evidence: EvidenceRecord) -> list[Any]:
         f"{_model_time(evidence, v.get('segment_length'))}. Verdicts: passed (within {band:g} % of the step by the "
         "segment's end; after a disturbance step every CV, on the set-point steps' scale), not settled, oscillates "
         f"(an unsettled loop crossing the band back and forth in the segment's second half), unstable (the run "
-        f"fails). {penalized}"))
+        f"fails). {penalized}" + (" An operating point the plant lists is moved to from the nominal point (its "
+                                  "set-points and disturbances at once), held a segment and judged like a load change, "
+                                  "on the scale of its largest set-point move."
+                                  if any(row.get("signal") == "operating_point" for row in v.get("steps") or ())
+                                  else "")))
 
     def verdict(entry: dict) -> str:
         when = entry.get("settling_time")
         return str(entry.get("verdict", "")) + ("" if when is None else f" ({_model_time(evidence, when)})")
 
     rows = tuple((markdown_inline(str(row.get("channel", row.get("cv", "")))),
-                  "disturbance" if row.get("signal") == "disturbance" else "set-point",
+                  {"disturbance": "disturbance", "operating_point": "operating point"}.get(
+                      str(row.get("signal")), "set-point"),
                   f"{float(row.get('step_n', 0.0)):+.3g}", verdict(row["initial"]), verdict(row["optimized"]),
                   markdown_inline(str(row["optimized"].get("detail") or row["initial"].get("detail") or "")))
                  for row in v.get("steps") or [])
