@@ -47,12 +47,9 @@ import time
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(REPO / "bench"))
-from compare_evidence import PATH_KEYS, TIME_KEYS, _clean, differences  # noqa: E402
+from autoctl.evidence.comparison import comparable, differences  # noqa: E402
 
 MODEL = REPO / "examples" / "gas_preheater" / "gas_preheater_model.py"
-# What legitimately differs between a resumed run and an uninterrupted one: how it got there.
-RESUME_KEYS = {"cached", "resumed_from", "log_notices"}
 MODES = ("time", "log-write", "temp-file", "write")
 FAULT_POINTS = REPO / "bench" / "fault_points.py"
 
@@ -93,7 +90,8 @@ def evidence_of(run: Path) -> dict:
 
     evidence = json.loads((run / "evidence.json").read_text())
     records = [r.model_dump(mode="json") for r in EvaluationLog(run / "evaluations.jsonl").read()]
-    return _clean({"evidence": evidence, "evaluations": records}, TIME_KEYS | PATH_KEYS | RESUME_KEYS)
+    # What may differ between a resumed run and an uninterrupted one is how it got there (across_resume).
+    return comparable({"evidence": evidence, "evaluations": records}, across_resume=True)
 
 
 def temporaries(run: Path) -> list[Path]:

@@ -3,13 +3,14 @@
     .venv/bin/python bench/compare_evidence.py BEFORE_RUN_DIR AFTER_RUN_DIR [--ignore-generated-text]
         [--upgrade-controller-spec]
 
-Ignored always: timestamps, wall-clock durations, file paths, and the evaluation log's ``chain`` (each
-line's hash covers its record's wall time, so two runs' chains differ whenever their times do). With ``--ignore-generated-text`` also
+What may differ is :mod:`autoctl.evidence.comparison`'s, the one definition the campaign check
+uses too. Ignored always: timestamps, wall-clock durations, file paths, and the evaluation log's
+``chain`` (each line's hash covers its record's wall time). With ``--ignore-generated-text`` also
 the generated modules' text and everything hashed from it or from the prompts (module and prompt
 hashes, the configuration hash, response texts, template and prompt versions): use it across a
 change that rewords prompts or templates on purpose; every number (pairing evidence, controller spec,
 scenario, every evaluation's θ and J, the comparison) must still be identical. Floats are compared
-exactly (``==`` on the parsed JSON, so bit for bit). Exit status 0 when identical, 1 otherwise.
+exactly (bit for bit, types too). Exit status 0 when identical, 1 otherwise.
 """
 
 from __future__ import annotations
@@ -19,43 +20,15 @@ import json
 import sys
 from pathlib import Path
 
-TIME_KEYS = {"created_utc", "wall_time_s", "generation_time_s", "validation_time_s", "surrogate_fit_time_s",
-             "tuning_wall_time_s", "sandbox_startup_time_s", "sandbox_job_time_s"}
-PATH_KEYS = {"source_path", "module_path", "modules"}
-TIMED_HASH_KEYS = {"chain"}  # the resume log's sha256 chain: over the configuration hash and each timed record
-GENERATED_TEXT_KEYS = {"module_hashes", "configuration_sha256", "response_text", "response_sha256", "prompt_sha256",
-                       "task_prompt_sha256", "templates_sha256", "version", "model"}
+from autoctl.evidence.comparison import TIMING_SUFFIX, comparable, differences, dropped_keys
 
 
-def _clean(value, ignored: set[str]):
-    if isinstance(value, dict):
-        return {k: _clean(v, ignored) for k, v in value.items() if k not in ignored}
-    if isinstance(value, list):
-        return [_clean(v, ignored) for v in value]
-    return value
-
-
-def differences(a, b, path: str = "") -> list[str]:
-    """Human-readable paths where ``a`` and ``b`` differ (exact equality, floats included)."""
-    if isinstance(a, dict) and isinstance(b, dict):
-        out = []
-        for key in sorted(set(a) | set(b)):
-            if key not in a or key not in b:
-                out.append(f"{path}.{key}: only in {'after' if key not in a else 'before'}")
-            else:
-                out += differences(a[key], b[key], f"{path}.{key}")
-        return out
-    if isinstance(a, list) and isinstance(b, list):
-        if len(a) != len(b):
-            return [f"{path}: length {len(a)} != {len(b)}"]
-        return [d for i, (x, y) in enumerate(zip(a, b)) for d in differences(x, y, f"{path}[{i}]")]
-    return [] if a == b and type(a) is type(b) else [f"{path}: {a!r} != {b!r}"]
-
-
-def load(run_dir: Path, ignored: set[str]) -> dict:
+def load(run_dir: Path, *, generated_text: bool = False) -> dict:
+    """A run folder's evidence and evaluation log, without what may differ between two runs of one
+    design (:mod:`autoctl.evidence.comparison`)."""
     evidence = json.loads((run_dir / "evidence.json").read_text())
     evaluations = [json.loads(line) for line in (run_dir / "evaluations.jsonl").read_text().splitlines() if line]
-    return _clean({"evidence": evidence, "evaluations.jsonl": evaluations}, ignored)
+    return comparable({"evidence": evidence, "evaluations.jsonl": evaluations}, generated_text=generated_text)
 
 
 def main(argv=None) -> int:
@@ -70,8 +43,9 @@ def main(argv=None) -> int:
                              "compare across a spec schema change by content)")
     parser.add_argument("--show", type=int, default=20, help="differences to print")
     args = parser.parse_args(argv)
-    ignored = TIME_KEYS | PATH_KEYS | TIMED_HASH_KEYS | (GENERATED_TEXT_KEYS if args.ignore_generated_text else set())
-    before, after = load(args.before, ignored), load(args.after, ignored)
+    ignored = sorted(dropped_keys(generated_text=args.ignore_generated_text)) + [f"*{TIMING_SUFFIX}"]
+    before = load(args.before, generated_text=args.ignore_generated_text)
+    after = load(args.after, generated_text=args.ignore_generated_text)
     if args.upgrade_controller_spec:
         from autoctl.controller.spec import ControllerSpec
 
@@ -79,7 +53,7 @@ def main(argv=None) -> int:
             raw = side["evidence"].get("controller_spec")
             if raw is not None:
                 side["evidence"]["controller_spec"] = ControllerSpec.model_validate(raw).model_dump(mode="json")
-    diffs = differences(before, after)
+    diffs = differences(before, after, names=("before", "after"))
     if args.allow_added:
         added = [d for d in diffs if d.endswith(": only in after")]
         diffs = [d for d in diffs if d not in added]
@@ -90,7 +64,7 @@ def main(argv=None) -> int:
         print(f"{len(diffs)} difference(s):")
         print("\n".join(diffs[: args.show]))
         return 1
-    print(f"identical: evidence.json and {n_eval} evaluations (ignored keys: {', '.join(sorted(ignored))})")
+    print(f"identical: evidence.json and {n_eval} evaluations (ignored keys: {', '.join(ignored)})")
     return 0
 
 

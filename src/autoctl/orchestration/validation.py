@@ -158,24 +158,7 @@ def validation_scenario(plant, tuning: Scenario, pairs: Sequence[dict], dt_contr
             notices.append(f"{cv}: no step larger than the tuning scenario's fits the CV's range; not validated")
             continue
         offsets[cv] = (kept[0], kept[1])
-    # Disturbances: the same enlargement, inside each one's range, then cut to what the paired MVs can
-    # reject at steady state (a load no controller can take would judge the plant, not the controller).
-    dists = {d.name: d for d in plant.disturbances}
-    base_d = largest_tuning_steps(tuning, {name: d.nominal_n for name, d in dists.items()}, "disturbance")
-    loads = {}
-    for name, size in base_d.items():
-        kept = _inside_range(dists[name], (factor * size, -factor * size), notices)
-        if all(abs(k) <= size for k in kept):
-            notices.append(f"{name}: no step larger than the tuning scenario's fits the disturbance's range; "
-                           "not validated")
-            continue
-        loads[name] = (kept[0], kept[1])
-    checked = rejectable_loads(plant, [dict(p) for p in (load_pairs or pairs)], loads) if loads else {}
-    for name, entry in checked.items():
-        if entry["notice"]:
-            notices.append(entry["notice"] + ("; not validated" if entry["offsets"] is None else ""))
-        if entry["offsets"] is not None:
-            offsets[name] = (entry["offsets"][0], entry["offsets"][1])
+    offsets |= _load_steps(plant, tuning, load_pairs or pairs, factor, notices)
     points = _operating_points(plant, load_pairs or pairs, [o for cv in cvs if cv in offsets for o in offsets[cv]],
                                notices)
     if not any(cv in offsets for cv in cvs) and not points:
@@ -194,10 +177,42 @@ def validation_scenario(plant, tuning: Scenario, pairs: Sequence[dict], dt_contr
     sc = step_test_scenario(SimpleNamespace(cvs=stepped, disturbances=stepped_d), block_s, dt_control_s=dt_control_s,
                             offsets_n=offsets, name="validation") if stepped or stepped_d else \
         Scenario(name="validation", duration_s=duration_s, t_block_s=block_s)
-    events, segments = list(sc.events), list(sc.segments)
+    events, segments = _with_operating_points(sc, points, 4 * (len(stepped) + len(stepped_d)) * block_s, block_s)
+    # The tuning scenario's length where it fits, so the tuning engine's compiled functions run it: the
+    # last (back-to-nominal) segment is held to the end.
+    segments[-1] = ScenarioSegment(**{**segments[-1].model_dump(), "end_s": duration_s})
+    return sc.model_copy(update={"duration_s": duration_s, "events": events, "segments": segments}), notices
+
+
+def _load_steps(plant, tuning: Scenario, pairs: Sequence[dict], factor: float, notices: list[str]) -> dict:
+    """The validation's disturbance steps ``{name: (first, second)}``: ``factor`` x the tuning scenario's
+    largest, inside each one's range, then cut to what the paired MVs can reject at steady state (a load
+    no controller can take would judge the plant, not the controller)."""
+    dists = {d.name: d for d in plant.disturbances}
+    base_d = largest_tuning_steps(tuning, {name: d.nominal_n for name, d in dists.items()}, "disturbance")
+    loads = {}
+    for name, size in base_d.items():
+        kept = _inside_range(dists[name], (factor * size, -factor * size), notices)
+        if all(abs(k) <= size for k in kept):
+            notices.append(f"{name}: no step larger than the tuning scenario's fits the disturbance's range; "
+                           "not validated")
+            continue
+        loads[name] = (kept[0], kept[1])
+    out = {}
+    for name, entry in (rejectable_loads(plant, [dict(p) for p in pairs], loads) if loads else {}).items():
+        if entry["notice"]:
+            notices.append(entry["notice"] + ("; not validated" if entry["offsets"] is None else ""))
+        if entry["offsets"] is not None:
+            out[name] = (entry["offsets"][0], entry["offsets"][1])
+    return out
+
+
+def _with_operating_points(scenario: Scenario, points: list[dict], start_s: float, block_s: float):
+    """``scenario``'s events and segments, then for each operating point from ``start_s`` on: the move
+    there, held a segment (judged), and back, held a segment (not judged)."""
+    events, segments = list(scenario.events), list(scenario.segments)
     for k, point in enumerate(points):
-        # To the operating point, held a segment (judged), and back, held a segment (not judged).
-        go = (4 * (len(stepped) + len(stepped_d)) + 2 * k) * block_s
+        go = start_s + 2 * k * block_s
         back = go + block_s
         for signal, name, value in point["moves"]:
             events += [ScenarioEvent(time_s=go, signal=signal, channel=name, value_n=value),
@@ -206,10 +221,7 @@ def validation_scenario(plant, tuning: Scenario, pairs: Sequence[dict], dt_contr
                                      channel=OPERATING_POINT + point["name"], offset_n=point["scale"]),
                      ScenarioSegment(label=f"back from {point['name']}", start_s=back, end_s=back + block_s,
                                      channel=OPERATING_POINT + point["name"], offset_n=0.0)]
-    # The tuning scenario's length where it fits, so the tuning engine's compiled functions run it: the
-    # last (back-to-nominal) segment is held to the end.
-    segments[-1] = ScenarioSegment(**{**segments[-1].model_dump(), "end_s": duration_s})
-    return sc.model_copy(update={"duration_s": duration_s, "events": events, "segments": segments}), notices
+    return events, segments
 
 
 def steps_of(scenario: Scenario, dt_control_s: float) -> list[ValidationStep]:
