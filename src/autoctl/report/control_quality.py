@@ -24,6 +24,8 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from ..analysis.settling import setpoint_settling_time
+
 SETTLING_BAND_FRACTION = 0.02
 """Settling band as a fraction of the step where the evidence names none (the plan's default)."""
 
@@ -80,12 +82,8 @@ def setpoint_steps(scenario: dict[str, Any], run: dict[str, Any], cv_names: Sequ
             err = level - y[k0:k1, j]
             size = abs(step)
             overshoot = max(0.0, float(np.max(-np.sign(step) * err))) / size * 100.0
-            inside = np.abs(err) <= band_fraction * size
-            settle = None
-            if inside[-1]:
-                outside = np.flatnonzero(~inside)
-                first = 0 if outside.size == 0 else int(outside[-1]) + 1
-                settle = float(t[k0 + first] - t[k0])
+            settle = setpoint_settling_time(t[k0:k1] - t[k0], y[k0:k1, j], float(level), step,
+                                            band_fraction=band_fraction).settled_s
             out.append(StepQuality(number, str(seg.get("label", "")), cv, step, abs(float(err[-1])) / size * 100.0,
                                    overshoot, settle))
     return out
