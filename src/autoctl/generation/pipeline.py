@@ -29,6 +29,7 @@ from ..backends.base import Backend, GenerationRequest
 from ..errors import ArtifactRejected, BackendError, GenerationError, UserInputError
 from ..evidence.atomic import atomic_write_text
 from ..plant.description import describe_plant
+from ..plant.transport import PlantTransport
 from ..strategies import default_strategies
 from ..strategies.base import DesignOptions, Strategy, merge_strategies
 from ..text_safety import clean_text
@@ -175,11 +176,11 @@ def run_design_generation(
     if plant.source_path is None:
         raise UserInputError("plant", "generation needs a plant loaded from a source file.", "use load_plant(path).")
     limits = _effective_limits(backend, limits)
-    context_spec = {"plant_path": plant.source_path, "dt_control_s": options.dt_control_s,
-                    "rk4_substeps": options.rk4_substeps,
-                    "solve_steady_state": solve_steady_state, "plant_description": describe_plant(plant),
-                    # the goals reach the strategy code as ctx.design_goals (the prompt has them too)
-                    "design_goals": metadata.get("design_goals")}
+    context_spec = PlantTransport(plant_path=str(plant.source_path), dt_control_s=float(options.dt_control_s),
+                                  rk4_substeps=int(options.rk4_substeps), solve_steady_state=bool(solve_steady_state),
+                                  plant_description=describe_plant(plant),
+                                  # the goals reach the strategy code as ctx.design_goals (the prompt has them too)
+                                  design_goals=metadata.get("design_goals"))
     chosen = merge_strategies(default_strategies(), strategies)
     if worker is not None and worker.limits != limits:
         worker.close()  # started for other limits: not this run's
@@ -296,7 +297,7 @@ class _GenerationRun:
 
         ctx = StrategyContext.from_plant(self.plant, dt_control_s=self.options.dt_control_s,
                                         rk4_substeps=self.options.rk4_substeps,
-                                        design_goals=self.context_spec.get("design_goals"))
+                                        design_goals=self.context_spec.design_goals)
         upstream = self.upstream(strategy)
         raw = strategy.run(ctx, *[_as_json(upstream[name]) for name in strategy.reads])
         raw = json.loads(json.dumps(_as_json(raw), default=float))

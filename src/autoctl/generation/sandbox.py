@@ -95,8 +95,10 @@ def run_in_sandbox(
     Args:
         source: the generated module's text.
         entry: name of the top-level function to call.
-        context_spec: ``{}`` (no plant: an empty context) or ``{"plant_path", "plant_description",
-            "dt_control_s", "solve_steady_state", "design_goals"}`` (the goals as JSON data, optional). The parent sends the plant description
+        context_spec: ``{}`` (no plant: an empty context), or a
+            :class:`~autoctl.plant.transport.PlantTransport` or its fields (``plant_path`` required;
+            ``plant_description``, ``dt_control_s``, ``rk4_substeps``, ``solve_steady_state``,
+            ``design_goals``; a field spelt wrong is refused by name). The parent sends the plant description
             (:func:`autoctl.plant.description.describe_plant`) or, for a NumPy-only model, the
             text of the file it names; the child never opens a path of anyone's choosing.
         args: JSON-compatible keyword arguments for the entry function.
@@ -277,37 +279,15 @@ def _encode_job(source: str, filename: str, entry: str, args: dict[str, Any], li
         raise UserInputError("context_spec/args", f"must be finite JSON data to cross into the sandbox: {error}") from None
 
 
-def _plant_description(context_spec: Mapping[str, Any]) -> dict[str, Any] | None:
-    """What the child needs to rebuild the plant: the parent-read text of the file the parent names."""
-    spec = dict(context_spec)
-    if not spec:
+def _plant_description(context_spec: "PlantTransport | Mapping[str, Any]") -> dict[str, Any] | None:
+    """What the child needs to rebuild the plant (:class:`~autoctl.plant.transport.ChildPlant` as
+    JSON data), from the parent's :class:`~autoctl.plant.transport.PlantTransport` (or its fields);
+    ``None`` for an empty spec (a job without a plant)."""
+    from ..plant.transport import PlantTransport
+
+    if not isinstance(context_spec, PlantTransport) and not dict(context_spec):
         return None
-    unknown = sorted(set(spec) - {"plant_path", "plant_description", "dt_control_s", "rk4_substeps", "solve_steady_state",
-                                  "design_goals"})
-    if unknown or "plant_path" not in spec:
-        raise UserInputError("context_spec", f"unknown or missing keys: {unknown or ['plant_path']}",
-                             "pass {'plant_path', 'plant_description', 'dt_control_s', 'solve_steady_state', 'design_goals'}.")
-    try:
-        json.dumps(spec.get("design_goals"), allow_nan=False)
-    except (TypeError, ValueError) as error:
-        raise UserInputError("context_spec/design_goals", f"must be finite JSON data to cross into the sandbox: {error}") from None
-    if spec.get("plant_description") is not None:
-        # The contract as data (autoctl.plant.description): the model file is not executed again.
-        return {"description": spec["plant_description"], "dt_control_s": float(spec.get("dt_control_s", 0.25)),
-                "rk4_substeps": int(spec.get("rk4_substeps", 4)), "design_goals": spec.get("design_goals")}
-    path = Path(spec["plant_path"])
-    try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as error:
-        raise SandboxUnavailable(f"cannot read the plant file {path} for the sandbox: {error.strerror}") from None
-    return {
-        "source": text,
-        "filename": path.name,
-        "dt_control_s": float(spec.get("dt_control_s", 0.25)),
-        "rk4_substeps": int(spec.get("rk4_substeps", 4)),
-        "solve_steady_state": bool(spec.get("solve_steady_state", False)),
-        "design_goals": spec.get("design_goals"),
-    }
+    return PlantTransport.parse(context_spec).to_child().model_dump(mode="json", exclude_none=True)
 
 
 def _plant_folders(context_spec: Mapping[str, Any]) -> tuple[str, ...]:
@@ -316,7 +296,8 @@ def _plant_folders(context_spec: Mapping[str, Any]) -> tuple[str, ...]:
     They come from the parent's own plant description (:func:`autoctl.plant.description.describe_plant`),
     never from a backend; each must be an existing absolute folder without symlinks, and not ``/``.
     """
-    description = dict(context_spec).get("plant_description")
+    description = (context_spec.plant_description if hasattr(context_spec, "plant_description")
+                   else dict(context_spec).get("plant_description"))
     folders = (description.get("folders") or []) if isinstance(description, Mapping) else []
     for folder in folders:
         if not (isinstance(folder, str) and os.path.isabs(folder) and folder != "/" and os.path.isdir(folder)

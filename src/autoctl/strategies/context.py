@@ -499,14 +499,17 @@ def make_context(plant: Mapping[str, Any] | None) -> Any:
         from types import SimpleNamespace
 
         return SimpleNamespace()
-    if "description" in plant:
+    from ..plant.transport import ChildPlant
+
+    plant = ChildPlant.model_validate(plant, strict=False)  # JSON from the parent, checked field by field
+    if plant.description is not None:
         from ..plant.description import plant_from_description
 
-        contract = plant_from_description(plant["description"])
+        contract = plant_from_description(plant.description)
     else:
         from ..plant.adapter import load_plant_text
 
-        contract = load_plant_text(plant["source"], plant["filename"],
-                                   solve_steady_state=bool(plant.get("solve_steady_state", False))).controlled_part()
-    return StrategyContext(contract, dt_control_s=float(plant.get("dt_control_s", 0.25)),
-                           rk4_substeps=int(plant.get("rk4_substeps", 4)), design_goals=plant.get("design_goals"))
+        contract = load_plant_text(plant.source, plant.filename,
+                                   solve_steady_state=plant.solve_steady_state).controlled_part()
+    return StrategyContext(contract, dt_control_s=plant.dt_control_s, rk4_substeps=plant.rk4_substeps,
+                           design_goals=plant.design_goals)
