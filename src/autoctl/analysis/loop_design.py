@@ -26,7 +26,7 @@ from .loop_stability import closed_loop_matrix
 
 
 @dataclass(frozen=True)
-class Channel:
+class SampledChannel:
     """``ξ[k+1] = M ξ + b v``, ``y = c ξ``: one MV (``v`` added to it) to one CV, other loops closed."""
 
     M: np.ndarray
@@ -58,8 +58,8 @@ class Channel:
         return A
 
 
-def closed_channel(lin: LinearModel, dt: float, closed_loops, cv: int, mv: int) -> Channel:
-    """:class:`Channel` from MV ``mv`` to CV ``cv`` with ``closed_loops`` = ``[(cv, mv, sign, kp, ki)]`` closed."""
+def closed_channel(lin: LinearModel, dt: float, closed_loops, cv: int, mv: int) -> SampledChannel:
+    """:class:`SampledChannel` from MV ``mv`` to CV ``cv`` with ``closed_loops`` = ``[(cv, mv, sign, kp, ki)]`` closed."""
     nx, nu = lin.B.shape
     nl = len(closed_loops)
     Phi, Gam = lin.discretize(dt)
@@ -71,7 +71,7 @@ def closed_channel(lin: LinearModel, dt: float, closed_loops, cv: int, mv: int) 
     ej[mv] = 1.0
     b = np.concatenate([Gam @ ej, np.zeros(nl), ej])
     c = np.concatenate([lin.C[cv], np.zeros(nl), lin.D[cv]])
-    return Channel(M, b, c, float(dt))
+    return SampledChannel(M, b, c, float(dt))
 
 
 def frequency_grid(dt: float, slow_time: float, n: int = 400) -> np.ndarray:
@@ -80,7 +80,7 @@ def frequency_grid(dt: float, slow_time: float, n: int = 400) -> np.ndarray:
     return np.logspace(np.log10(w_lo), np.log10(np.pi / dt * 0.999), n)
 
 
-def peak_sensitivity(channel: Channel, G: np.ndarray, omega: np.ndarray, sign: int, kp: float, ki: float):
+def peak_sensitivity(channel: SampledChannel, G: np.ndarray, omega: np.ndarray, sign: int, kp: float, ki: float):
     """(stable, Ms) of the loop ``sign (Kp + Ki Δt/(z-1))`` on ``channel`` (``G`` its response on ``omega``)."""
     stable = float(np.max(np.abs(np.linalg.eigvals(channel.close(sign, kp, ki))))) < 1.0 - 1e-9
     if not stable:
@@ -90,7 +90,7 @@ def peak_sensitivity(channel: Channel, G: np.ndarray, omega: np.ndarray, sign: i
     return True, float(np.max(np.abs(1.0 / (1.0 + L))))
 
 
-def ms_constrained_pi(channel: Channel, omega: np.ndarray, *, ms_max: float = 1.6, signs=(1, -1)):
+def ms_constrained_pi(channel: SampledChannel, omega: np.ndarray, *, ms_max: float, signs=(1, -1)):
     """The largest-Ki PI with a stable loop and ``Ms <= ms_max`` (see module doc); None if none is found.
 
     Returns ``(sign, kp, ki, ms)``.
