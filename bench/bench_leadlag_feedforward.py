@@ -5,10 +5,15 @@ The plant (written to a temporary folder): ``y = x_u + x_d`` with ``x_u`` laggin
 gains, everything nominal-centered with span 1. The ideal feedforward ``-G_d / G_u`` is
 ``-(TAU_U s + 1) / (TAU_D s + 1)``: a static inversion (``u_ff = u_nom - (w - w_nom)``) arrives late.
 
-Two designs through ``autoctl.design`` with the template backend (same pairing, same generated
-scenario, same initial PI gains, same budget and seed), each with a hand-written controller spec:
-PI + the static rule, and the ``pi_leadlag`` law (controller/laws/pi_leadlag.py) with
-``T_lead = TAU_U``, ``T_lag = TAU_D`` and its gain ``Kff`` tuned with the PI gains.
+Two pairs of designs through ``autoctl.design`` with the template backend (same budget and seed):
+
+* the paper preset with a hand-written controller spec each (same pairing, scenario and initial PI
+  gains): PI + the static rule, and the ``pi_leadlag`` law (controller/laws/pi_leadlag.py) with
+  ``T_lead = TAU_U``, ``T_lag = TAU_D`` and its gain ``Kff`` tuned with the PI gains;
+* the ``auto`` preset with the template's own controller spec: its choice
+  (``ControllerSpecStrategy(feedforward="auto")``: the lead-lag, from the linearization's time
+  constants, analysis/feedforward.py) against the static rule it would otherwise write
+  (``feedforward="static"``).
 
     PYTHONPATH=src .venv/bin/python bench/bench_leadlag_feedforward.py [--budget 20] [--out DIR]
 """
@@ -24,15 +29,9 @@ import autoctl
 from autoctl.strategies import ControllerSpecStrategy
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
-from support.plants import write_model  # noqa: E402
+from support.plants import write_fast_disturbance  # noqa: E402
 
 TAU_U, TAU_D = 5.0, 1.0
-SPAN = {"normalization": {"kind": "nominal_centered", "span": 1.0}}
-METADATA = {"name": "fast_disturbance", "functions": {"rhs": "rhs", "outputs": "outputs"}, "time_unit": "s",
-            "states": [{"name": "x_u", "nominal": 0.0}, {"name": "x_d", "nominal": 0.0}],
-            "mvs": [{"name": "u", "nominal": 0.0, "bounds": [-10.0, 10.0], **SPAN}],
-            "cvs": [{"name": "y", "nominal": 0.0, **SPAN}],
-            "disturbances": [{"name": "w", "nominal": 0.0, "bounds": [-5.0, 5.0], **SPAN}]}
 PI = [{"name": "Kp_y", "loop": 0, "kind": "kp", "initial": 1.0, "lower": 0.01, "upper": 100.0},
       {"name": "Ki_y", "loop": 0, "kind": "ki", "initial": 0.3, "lower": 0.003, "upper": 30.0}]
 
@@ -63,16 +62,20 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     out = args.out or Path(tempfile.mkdtemp(prefix="leadlag_"))
     out.mkdir(parents=True, exist_ok=True)
-    model = write_model(out, METADATA, filename="fast_disturbance.py",
-                        rhs=f"return [(u[0] - x[0]) / {TAU_U}, (d[0] - x[1]) / {TAU_D}]", outputs="return [x[0] + x[1]]")
+    model = write_fast_disturbance(out, TAU_U, TAU_D)
     rows = []
-    for label, strategy in (("static", StaticFeedforward()), ("lead-lag", LeadLagFeedforward())):
-        result = autoctl.design(model, backend="template", out_dir=out / label.replace("-", ""), preset="paper",
-                                strategies=[strategy], budget=args.budget, seed=0, dt_control_s=0.1)
+    designs = (("paper, hand-written: static", "paper", StaticFeedforward()),
+               ("paper, hand-written: lead-lag", "paper", LeadLagFeedforward()),
+               ("auto, template: static forced", "auto", ControllerSpecStrategy(feedforward="static")),
+               ("auto, template: its choice", "auto", ControllerSpecStrategy()))
+    for k, (label, preset, strategy) in enumerate(designs):
+        options = {"dt_control_s": 0.1} if preset == "paper" else {}
+        result = autoctl.design(model, backend="template", out_dir=out / f"design{k}", preset=preset,
+                                strategies=[strategy], budget=args.budget, seed=0, **options)
         comparison, tuning = result.evidence.comparison, result.evidence.tuning
         rows.append((label, result.controller_spec.structures[0], comparison.baseline.metrics["objective"],
                      comparison.optimized.metrics["objective"], len(tuning.evaluations)))
-    print("| feedforward | structure | J initial | J best | evaluations |")
+    print("| design | structure | J initial | J best | evaluations |")
     print("|---|---|---|---|---|")
     for label, structure, j0, j1, n in rows:
         print(f"| {label} | {structure} | {j0:.4g} | {j1:.4g} | {n} |")

@@ -155,3 +155,41 @@ def test_the_controller_spec_strategy_takes_a_mid_ranging_choice():
     assert ControllerSpecStrategy(mid_ranging="off").task_values(plant, DesignOptions())["mid_ranging"] == "off"
     with pytest.raises(UserInputError, match="mid_ranging"):
         ControllerSpecStrategy(mid_ranging="sometimes")
+
+
+def test_the_controller_spec_strategy_takes_a_feedforward_choice():
+    from autoctl.plant import load_plant
+    from autoctl.strategies import DesignOptions
+
+    plant = load_plant(GAS_PREHEATER)
+    assert ControllerSpecStrategy().task_values(plant, DesignOptions())["feedforward"] == "auto"
+    assert ControllerSpecStrategy(feedforward="static").task_values(plant, DesignOptions())["feedforward"] == "static"
+    with pytest.raises(UserInputError, match="feedforward"):
+        ControllerSpecStrategy(feedforward="dynamic")
+
+
+@pytest.mark.parametrize("tau_d, structure", [(1.0, "pi_leadlag"), (4.0, "pi")])
+def test_the_template_writes_a_lead_lag_where_the_disturbance_acts_on_another_time_scale(tmp_path, tau_d, structure):
+    from autoctl.backends.template import TemplateBackend
+    from autoctl.generation.pipeline import run_design_generation
+    from autoctl.plant import load_plant
+    from autoctl.strategies import DesignOptions
+    from support.modules import prompt_metadata
+    from support.plants import write_fast_disturbance
+
+    plant = load_plant(write_fast_disturbance(tmp_path, tau_d=tau_d))
+    outcome = run_design_generation(plant, TemplateBackend(), workdir=tmp_path / "gen", metadata=prompt_metadata(plant),
+                                    options=DesignOptions(preset="auto", dt_control_s=0.1))
+    spec = outcome.controller_spec
+    assert spec.structures == [structure]
+    if structure == "pi_leadlag":
+        loop = spec.loops[0]
+        assert (loop.disturbance, loop.feedforward_sign, loop.lead_time_s, loop.lag_time_s) == ("w", -1, 5.0, 1.0)
+        assert spec.feedforward == [] and "kff" in [p.kind for p in spec.parameters]
+        assert "lead-lag feedforward from w" in spec.rationale
+    else:  # 5 s against 4 s: one time scale, the static inversion
+        assert [r.mv for r in spec.feedforward] == ["u"]
+    static = run_design_generation(plant, TemplateBackend(), workdir=tmp_path / "static", metadata=prompt_metadata(plant),
+                                   options=DesignOptions(preset="auto", dt_control_s=0.1),
+                                   strategies=[ControllerSpecStrategy(feedforward="static")])
+    assert static.controller_spec.structures == ["pi"] and len(static.controller_spec.feedforward) == 1

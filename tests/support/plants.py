@@ -117,6 +117,21 @@ def write_first_order(directory: Path, metadata: dict | None = None, **kwargs) -
     return write_model(directory, first_order_metadata() if metadata is None else metadata, **kwargs)
 
 
+# ---------------------------------------------------------------------- a disturbance faster than the MV
+def write_fast_disturbance(directory: Path, tau_u: float = 5.0, tau_d: float = 1.0) -> Path:
+    """``y = x_u + x_d``: ``x_u`` lags the MV ``u`` with ``tau_u``, ``x_d`` the measured disturbance ``w``
+    with ``tau_d`` (unit gains, everything nominal-centred with span 1, seconds). The ideal feedforward
+    is ``-(tau_u s + 1) / (tau_d s + 1)``: a lead-lag (controller/laws/pi_leadlag.py)."""
+    span = {"normalization": {"kind": "nominal_centered", "span": 1.0}}
+    meta = {"name": "fast_disturbance", "functions": {"rhs": "rhs", "outputs": "outputs"}, "time_unit": "s",
+            "states": [{"name": "x_u", "nominal": 0.0}, {"name": "x_d", "nominal": 0.0}],
+            "mvs": [{"name": "u", "nominal": 0.0, "bounds": [-10.0, 10.0], **span}],
+            "cvs": [{"name": "y", "nominal": 0.0, **span}],
+            "disturbances": [{"name": "w", "nominal": 0.0, "bounds": [-5.0, 5.0], **span}]}
+    return write_model(directory, meta, filename="fast_disturbance.py",
+                       rhs=f"return [(u[0] - x[0]) / {tau_u}, (d[0] - x[1]) / {tau_d}]", outputs="return [x[0] + x[1]]")
+
+
 # ---------------------------------------------------------------------- N x N linear plant
 def linear_plant_matrices(n: int = 3, coupling: float = 0.2) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``A`` (stable, diagonal ``-(i+1)`` plus ``coupling`` off the diagonal), ``u_nom`` and ``x_nom``.

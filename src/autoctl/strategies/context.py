@@ -9,6 +9,8 @@ data (floats, lists, dicts) so that strategy code stays small and needs no NumPy
 * ``held_step_response(channel, step_n, horizon_s)``: an open-loop response;
 * ``relative_gain_array(G)``, ``niederlinski_index(G, pairing)``, ``rga_pairing(G)``;
 * ``static_feedforward(G_u, G_d, pairs)``: steady-state inversion rules ``u_ff = u_nom - G_u^-1 G_d (d - d_nom)``;
+* ``dynamic_feedforward(pairs, auto)``: whether a single loop's one measured disturbance needs a
+  lead-lag feedforward instead (:mod:`autoctl.analysis.feedforward`), and its settings;
 * ``simc_pi(cv, mv, ...)``: SIMC PI gains fitted from the probe response of one pair;
 * ``linear_gains()``: steady-state (or, for integrating plants, finite-horizon) gains of the linearization;
 * ``auto_pi(pairs, decoupler=None, step_n=0.1)``: initial gains from the plant (SIMC / unstable rule,
@@ -316,6 +318,32 @@ class StrategyContext:
         return plain({"pairing": pairing, **evidence})
 
     # ------------------------------------------------------------------ controller design helpers
+    def dynamic_feedforward(self, pairs, auto: dict | None = None) -> dict | None:
+        """The lead-lag feedforward of a design with one loop and one measured disturbance that moves its
+        CV, where the two channels' time constants differ by ``LEADLAG_TIME_RATIO`` or more
+        (:func:`autoctl.analysis.feedforward.leadlag_feedforward`); ``auto`` (``auto_pi``'s result) keeps
+        a PID loop as it is. ``{"loop", "disturbance", "feedforward_sign", "lead_time_s", "lag_time_s",
+        "kff", "reason"}``, or None where the static feedforward stays (also with several loops, whose
+        static rule inverts the whole gain matrix, and several disturbances on the CV).
+        """
+        from ..analysis.feedforward import leadlag_feedforward
+
+        if len(pairs) != 1 or not self._plant.disturbances:
+            return None
+        if auto is not None and "kd" in auto["loops"][0]:
+            return None
+        dynamics = self._linear_dynamics()
+        i, j = self.cv_names.index(pairs[0]["cv"]), self.mv_names.index(pairs[0]["mv"])
+        G_d = np.asarray(linear_gain_matrices(dynamics)["G_d"], float)
+        top = float(np.max(np.abs(G_d), initial=0.0))
+        moving = [k for k in range(G_d.shape[1]) if top > 0 and abs(G_d[i, k]) > 1e-6 * top]
+        if len(moving) != 1:
+            return None
+        choice = leadlag_feedforward(dynamics.linear, i, j, moving[0], dt=self._dt)
+        if not choice.pop("chosen"):
+            return None
+        return plain({"loop": 0, "disturbance": self.disturbance_names[moving[0]], **choice})
+
     def static_feedforward(self, G_u, G_d, pairs) -> list[dict]:
         """Steady-state-inversion feedforward rules, one per MV, as normalized-coordinate expressions.
 

@@ -84,9 +84,13 @@ class ControllerSpecStrategy(Strategy):
     #: slow one with the range (:mod:`autoctl.analysis.mid_ranging`); "off": never; "always": the best
     #: candidate whatever the ratios (for comparisons).
     mid_ranging: str = "auto"
+    #: "auto": a lead-lag feedforward where a single loop's one measured disturbance moves its CV on
+    #: another time scale than the MV (:mod:`autoctl.analysis.feedforward`), else the static inversion;
+    #: "static": the static inversion always (for comparisons).
+    feedforward: str = "auto"
 
     def __init__(self, *, reads: tuple[str, ...] | None = None, decoupling: str = "auto",
-                 mid_ranging: str = "auto") -> None:
+                 mid_ranging: str = "auto", feedforward: str = "auto") -> None:
         from ..errors import UserInputError
 
         if decoupling not in ("auto", "off", "always"):
@@ -97,7 +101,11 @@ class ControllerSpecStrategy(Strategy):
             raise UserInputError("ControllerSpecStrategy(mid_ranging=...)", f"unknown choice {mid_ranging!r}.",
                                  "use 'auto' (valve-position control where a CV has a fast short-ranged MV and a "
                                  "slow spare one with the range), 'off' or 'always'.")
-        self.decoupling, self.mid_ranging = decoupling, mid_ranging
+        if feedforward not in ("auto", "static"):
+            raise UserInputError("ControllerSpecStrategy(feedforward=...)", f"unknown choice {feedforward!r}.",
+                                 "use 'auto' (lead-lag where a disturbance acts on another time scale than the MV) "
+                                 "or 'static'.")
+        self.decoupling, self.mid_ranging, self.feedforward = decoupling, mid_ranging, feedforward
         if reads is not None:
             if "pairing" not in reads:
                 from ..errors import UserInputError
@@ -117,7 +125,7 @@ class ControllerSpecStrategy(Strategy):
         }[options.preset]
         return {**super().task_values(plant, options), "paper_kp": PAPER_KP, "paper_ki": PAPER_KI,
                 "preset_text": preset_text, "decoupling": self.decoupling,
-                "mid_ranging": self.mid_ranging}
+                "mid_ranging": self.mid_ranging, "feedforward": self.feedforward}
 
     def check(self, result, plant, upstream: dict[str, Any], options: DesignOptions):
         return check_controller_spec(result, plant, upstream["pairing"])

@@ -13,7 +13,7 @@ from autoctl.errors import SpecError
 from autoctl.plant import load_plant
 from autoctl.simulation.engine import ClosedLoopEngine, EngineSettings
 from autoctl.simulation.scenario import Scenario, ScenarioEvent
-from support.plants import write_model
+from support.plants import write_fast_disturbance
 
 TAU_U, TAU_D = 5.0, 1.0  # the MV acts slowly, the disturbance fast: static feedforward arrives late
 GAINS = {"kp": 1.0, "ki": 0.3, "kff": 1.0}
@@ -50,16 +50,7 @@ def test_the_casadi_step_is_the_sampled_state_space():
 @pytest.fixture(scope="module")
 def plant(tmp_path_factory):
     """``y = x_u + x_d``: ``x_u`` lags ``u`` with TAU_U, ``x_d`` lags the measured ``w`` with TAU_D."""
-    span = {"normalization": {"kind": "nominal_centered", "span": 1.0}}
-    meta = {"name": "fast_disturbance", "functions": {"rhs": "rhs", "outputs": "outputs"}, "time_unit": "s",
-            "states": [{"name": "x_u", "nominal": 0.0}, {"name": "x_d", "nominal": 0.0}],
-            "mvs": [{"name": "u", "nominal": 0.0, "bounds": [-10.0, 10.0], **span}],
-            "cvs": [{"name": "y", "nominal": 0.0, **span}],
-            "disturbances": [{"name": "w", "nominal": 0.0, "bounds": [-5.0, 5.0], **span}]}
-    path = write_model(tmp_path_factory.mktemp("leadlag"), meta, filename="fast_disturbance.py",
-                       rhs=f"return [(u[0] - x[0]) / {TAU_U}, (d[0] - x[1]) / {TAU_D}]",
-                       outputs="return [x[0] + x[1]]")
-    return load_plant(path)
+    return load_plant(write_fast_disturbance(tmp_path_factory.mktemp("leadlag"), TAU_U, TAU_D))
 
 
 def spec(structure="pi_leadlag", lead=TAU_U, lag=TAU_D, **loop):
