@@ -305,3 +305,9 @@ def test_an_operating_point_loads_with_its_defaults(tmp_path):
         {"name": "high", "setpoints": {"y": 7.5}}]})))
     assert plant.control["operating_points"] == [{"name": "high", "setpoints": {"y": 7.5}, "disturbances": {},
                                                  "description": ""}]
+
+
+def test_operating_points_are_bounded_in_number(tmp_path):
+    points = [{"name": f"p{k}", "setpoints": {"y": 7.5}} for k in range(11)]
+    err = load_error(write_first_order(tmp_path, broken(control={"operating_points": points})))
+    assert err.field == "MODEL_METADATA.control.operating_points" and "at most 10" in str(err)

@@ -83,12 +83,17 @@ class FunctionNames(_Strict):
     outputs: str = Field(description="name of h(t, x, u, d) -> controlled variables, physical units")
 
 
+#: Each operating point adds two segments of the tuning scenario's length to every validation run
+#: (the tuner's screen runs it per would-be incumbent), so their number is bounded.
+MAX_OPERATING_POINTS = 10
+
+
 class OperatingPointSpec(_Strict):
     """Another operating point the design is validated at (physical values; what is not named stays nominal)."""
 
     model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
-    name: str = Field(min_length=1, description="a short name for the report ('high load')")
+    name: str = Field(min_length=1, max_length=80, description="a short name for the report ('high load')")
     setpoints: dict[str, float] = Field(default_factory=dict, description="set-point per controlled CV, physical")
     disturbances: dict[str, float] = Field(default_factory=dict, description="value per disturbance, physical")
     description: str = ""
@@ -113,8 +118,9 @@ class ControlSpec(_Strict):
     kp_box: tuple[float, float] | None = Field(default=None, description="tuning box of each Kp, factors of its initial value")
     ki_box: tuple[float, float] | None = Field(default=None, description="tuning box of each Ki, factors of its initial value")
     operating_points: list[OperatingPointSpec] | None = Field(
-        default=None, description="other operating points the tuned controller is validated at: moved to from the "
-        "nominal point, held, judged like a validation step")
+        default=None, max_length=MAX_OPERATING_POINTS,
+        description="other operating points the tuned controller is validated at: moved to from the nominal "
+        "point, held, judged like a validation step")
 
 
 class ModelMetadata(_Strict):
