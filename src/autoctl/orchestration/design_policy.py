@@ -12,7 +12,7 @@ settling probe horizon   the time plan's                            5x the large
 what generation sees     the plant                                  the plant and the goals (``design_goals``)
 scenario                 as generated                               segments 2.5x the largest settling goal
 loop structure           the strategy's                             PID where only a PID meets a loop's goals
-tuning box factors       the time plan's                            two decades (unless the user set them)
+tuning box factors       the time plan's                            Kp 0.1-10x, Ki 0.01-100x (unless user-set)
 configuration (hashed)   nothing added                              the goals
 tuner                    BO of ``J``                                constrained BO of ``J`` s.t. every goal
 evidence, verdicts       none                                       the ``goals`` section, per-goal verdicts
