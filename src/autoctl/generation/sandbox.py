@@ -36,14 +36,16 @@ import signal
 import time
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from ..errors import ArtifactRejected, SandboxUnavailable, UserInputError
 from ..text_safety import clean_text
 from . import isolation
 from .policy import check_policy
 from .sandbox_process import CHANNEL_SLACK_BYTES, SandboxLimits, WorkerProcess, _RawRun, describe_status
+
+if TYPE_CHECKING:
+    from ..plant.transport import PlantTransport
 
 __all__ = ["SandboxLimits", "SandboxOutcome", "SandboxUnavailable", "SandboxWorker", "outward_text", "run_in_sandbox"]
 
@@ -279,7 +281,7 @@ def _encode_job(source: str, filename: str, entry: str, args: dict[str, Any], li
         raise UserInputError("context_spec/args", f"must be finite JSON data to cross into the sandbox: {error}") from None
 
 
-def _plant_description(context_spec: "PlantTransport | Mapping[str, Any]") -> dict[str, Any] | None:
+def _plant_description(context_spec: PlantTransport | Mapping[str, Any]) -> dict[str, Any] | None:
     """What the child needs to rebuild the plant (:class:`~autoctl.plant.transport.ChildPlant` as
     JSON data), from the parent's :class:`~autoctl.plant.transport.PlantTransport` (or its fields);
     ``None`` for an empty spec (a job without a plant)."""
