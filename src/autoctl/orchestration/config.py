@@ -14,7 +14,6 @@ from typing import Any, Callable, Literal
 from pydantic import BaseModel, ConfigDict, Field, StrictBool, StrictFloat, StrictInt, ValidationError, field_validator
 
 from ..errors import UserInputError
-from ..simulation.engine import EngineSettings
 from ..strategies.base import DesignOptions
 from ..strategies.controller_spec import PAPER_KI, PAPER_KP
 from ..tuning.box import PAPER_KI_FACTORS, PAPER_KP_FACTORS
