@@ -17,7 +17,7 @@ from autoctl.generation.pipeline import run_design_generation
 from autoctl.strategies.base import DesignOptions
 from autoctl.plant import load_plant
 from autoctl.simulation import ClosedLoopEngine
-from autoctl.orchestration.stages import tuning_box
+from autoctl.orchestration.design_plan import tuning_box
 
 ROOT = Path(__file__).resolve().parents[1]
 MODEL = ROOT / "examples" / "gas_preheater" / "gas_preheater_model.py"

@@ -77,7 +77,7 @@ def test_unstable_second_order_plant_gets_pid_and_meets_its_goals(tmp_path):
     scenario = step_test_scenario(plant, 12.0, step_n=0.05, include_disturbances=False, dt_control_s=DT)
     engine = ClosedLoopEngine(plant, converted, scenario, EngineSettings(dt_control_s=DT, rk4_substeps=2, jit=False))
     run = design_stage.GoalRun.start(goals, engine)
-    from autoctl.orchestration.stages import tuning_box
+    from autoctl.orchestration.design_plan import tuning_box
 
     box = tuning_box(converted, kp_factors=design_stage.GOAL_KP_FACTORS, ki_factors=design_stage.GOAL_KI_FACTORS)
     assert box.log_scale[converted.parameter_index(0, "kd")]

@@ -10,7 +10,7 @@ import pytest
 
 from autoctl.goals import design_stage
 from autoctl.goals.loading import resolve_goals
-from autoctl.orchestration import stages
+from autoctl.orchestration import design_plan, stages
 from autoctl.orchestration.config import DesignConfig
 from autoctl.orchestration.design_policy import DesignPolicy, GoalPolicy, TuningRun, design_policy
 from autoctl.plant import load_plant
@@ -66,13 +66,13 @@ def test_load_resolves_the_policy_and_a_policy_of_ones_own_plugs_into_the_stages
             return base / 2
 
     mine = dataclasses.replace(plain, policy=HalfInterval())
-    base = stages.control_interval(config, plain)
-    assert stages.control_interval(config, mine) == base / 2
-    assert stages.design_options(config, mine).dt_control_s == base / 2
+    base = design_plan.control_interval(config, plain)
+    assert design_plan.control_interval(config, mine) == base / 2
+    assert design_plan.design_options(config, mine).dt_control_s == base / 2
     # A control interval the user set wins over any policy's.
     pinned = DesignConfig(out_dir=tmp_path / "c", budget=12, n_mesh=0, dt_control_s=0.125)
     loaded = dataclasses.replace(stages.load(path, "template", pinned), policy=HalfInterval())
-    assert stages.control_interval(pinned, loaded) == 0.125
+    assert design_plan.control_interval(pinned, loaded) == 0.125
 
 
 def test_the_stages_ask_the_policy_and_never_branch_on_goals():
