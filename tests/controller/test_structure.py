@@ -237,3 +237,41 @@ def test_a_double_integrator_gets_a_stabilizing_pid_with_the_reason():
     loop = out["loops"][0]
     assert loop["structure"] == "pid" and "2 pole(s) at the origin" in loop["reason"]
     assert out["closed_loop"]["stable"] and loop["model"]["kind"] == "integrating_second_order"
+
+
+def test_the_strategy_chooses_the_structure_once_and_the_scenario_is_sized_with_it(tmp_path):
+    import autoctl
+    from autoctl.strategies.context import StrategyContext
+
+    # A lightly damped pair (damping 0.1): PID for its goals, chosen by ctx.loop_structures in the template.
+    model = write_state_space(tmp_path, [[0.0, 1.0], [-1.0, -0.2]], [[0.0], [1.0]], [[1.0, 0.0]],
+                              u_half_range=5.0, name="light_design")
+    goals = {"cvs": {"y0": {"settling_time_max": 15.0, "phase_margin_min_deg": 45.0}}}
+    ctx = StrategyContext.from_plant(load_plant(model), dt_control_s=0.25, design_goals=goals)
+    pi = pi_spec("y0", "u0").model_dump(mode="json")
+    chosen = ctx.loop_structures({"loops": pi["loops"], "parameters": pi["parameters"], "decoupler": None})
+    assert [lp["structure"] for lp in chosen["loops"]] == ["pid"]
+    assert [p["kind"] for p in chosen["parameters"]] == ["kp", "ki", "kd"]
+    (choice,) = chosen["structure_choices"]
+    assert choice["structure"] == "pid" and "lightly damped pole pair" in choice["reason"]
+
+    result = autoctl.design(model, out_dir=tmp_path / "run", goals=goals, budget=8, n_mesh=0)
+    spec = result.controller_spec
+    # The generated, validated spec is the one tuned (no stage rewrites it) and carries its reasons.
+    assert spec.pid_loops == [0] and [c.structure for c in spec.structure_choices] == ["pid"]
+    generate = next(s for s in result.evidence.stages if s.name == "generate")
+    assert generate.summary["controller_structure"] == [c.model_dump() for c in spec.structure_choices]
+    assert "ctx.loop_structures" in (tmp_path / "run" / "generated" / "controller_strategy.py").read_text()
+    # The scenario strategy measured the settling of that PID loop, not of a PI later replaced:
+    # its segments follow the PID's settling time, well inside the 15 s goal.
+    assert result.scenario.settling_times_s["y0"] <= 15.0
+
+
+def test_structure_choices_must_follow_the_loops():
+    data = pi_spec("y0", "u0").model_dump(mode="json")
+    ok = ControllerSpec.model_validate({**data, "structure_choices": [{"cv": "y0", "mv": "u0", "structure": "pi",
+                                                                         "reason": "first order"}]})
+    assert ok.structure_choices[0].reason == "first order"
+    assert "structure_choices" not in pi_spec("y0", "u0").model_dump()  # absent when empty: hashes unchanged
+    with pytest.raises(ValueError, match="structure_choices: one entry per loop"):
+        ControllerSpec.model_validate({**data, "structure_choices": [{"cv": "y0", "mv": "u0", "structure": "pid"}]})

@@ -28,9 +28,9 @@ def test_without_goals_the_policy_changes_nothing(plant):
     policy = design_policy(None)
     assert type(policy) is DesignPolicy and policy.goals is None and not policy.constrained
     assert policy.control_interval(plant, 0.25) == 0.25 and policy.settling_probe_horizon(plant, 40.0) == 40.0
-    scenario, spec = object(), object()
+    scenario = object()
     assert policy.scenario(scenario, plant, 0.25) == (scenario, "")
-    assert policy.controller_structure(spec, plant, 0.25) == (spec, None)
+    assert not hasattr(policy, "controller_structure")  # the controller-spec strategy chooses the structures
     assert policy.box_factors((0.5, 2.0), (0.2, 5.0), {"kp_factors"}) == ((0.5, 2.0), (0.2, 5.0))
     assert policy.generation_metadata() == {} and policy.configuration() == {}
     run = policy.start_tuning(engine=None)

@@ -133,6 +133,16 @@ class AntiWindup(_Model):
     )
 
 
+class StructureChoice(_Model):
+    """Why one loop has the structure it has, as the controller-spec strategy chose it (the report's
+    "why each structure"; written by ``ctx.loop_structures`` where a design has goals)."""
+
+    cv: str
+    mv: str
+    structure: str = Field(description="the loop's structure, as in loops[i].structure")
+    reason: str = ""
+
+
 class ControllerSpec(_Model):
     """A multi-loop controller (one law per loop, optionally a static decoupler mixing their outputs)
     with feedforward, in normalized coordinates."""
@@ -148,16 +158,21 @@ class ControllerSpec(_Model):
     #: None: no mid-ranging; else a VPC moves a spare MV so that a loop's fast MV returns to rest.
     valve_position: ValvePositionControl | None = None
     rationale: str = ""
+    #: Per loop, in loop order, the structure chosen and why; empty where the strategy gave no reasons.
+    structure_choices: list[StructureChoice] = []
 
     @model_serializer(mode="wrap")
     def _without_absent_structures(self, handler):
-        """A decentralized spec is written as before the decoupler and mid-ranging existed (no
-        ``decoupler`` or ``valve_position`` key), so its evidence, hashes and caches stay what they were."""
+        """A decentralized spec is written as before the decoupler, mid-ranging and the recorded structure
+        choices existed (no ``decoupler``, ``valve_position`` or ``structure_choices`` key), so its
+        evidence, hashes and caches stay what they were."""
         data = handler(self)
         if isinstance(data, dict):
             for key in ("decoupler", "valve_position"):
                 if data.get(key, 0) is None:
                     data.pop(key)
+            if data.get("structure_choices", 0) == []:
+                data.pop("structure_choices")
         return data
 
     @model_validator(mode="before")
@@ -224,6 +239,10 @@ class ControllerSpec(_Model):
             raise ValueError("feedforward: at most one rule per MV")
         if self.valve_position is not None:
             self._check_valve_position(mvs, seen)
+        chosen = [(c.cv, c.mv, c.structure) for c in self.structure_choices]
+        if chosen and chosen != [(lp.cv, lp.mv, lp.structure) for lp in self.loops]:
+            raise ValueError("structure_choices: one entry per loop, in loop order, with the loop's cv, mv and "
+                             "structure; leave it empty or write it from the loops")
         return self
 
     def _check_valve_position(self, loop_mvs: list[str], seen: set) -> None:

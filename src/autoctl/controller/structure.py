@@ -34,7 +34,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from ..errors import DesignError
-from .spec import ControllerSpec, Loop, ParameterSpec
+from .spec import PARAMETER_KINDS, ControllerSpec, Loop, ParameterSpec
 
 #: A pole counts as unstable when its real part exceeds this (1 / model time unit), relative to the
 #: plant's fastest mode.
@@ -395,9 +395,11 @@ def as_pid_loop(loops: list, params: list, index: int, sign: int, kp: float, ki:
 
 
 def rebuilt(spec: ControllerSpec, loops: list, params: list, choices: list[LoopStructure]) -> ControllerSpec:
-    """``spec`` with new ``loops`` and ``params`` (sorted by loop), its rationale naming the PID loops."""
-    params = sorted(params, key=lambda p: (p.loop, ("kp", "ki", "kd").index(p.kind)))
+    """``spec`` with new ``loops`` and ``params`` (sorted by loop, then in the laws' kind order), its
+    rationale naming the PID loops; its feedforward, anti-windup, decoupler and valve-position loop kept."""
+    params = sorted(params, key=lambda p: (p.loop, PARAMETER_KINDS.index(p.kind)))
     rationale = (spec.rationale + "; " if spec.rationale else "") + "PID on " + ", ".join(
         c.cv for c in choices if c.structure == "pid") + " (controller/structure.py)"
     return ControllerSpec(loops=loops, parameters=params, feedforward=list(spec.feedforward),
-                          anti_windup=spec.anti_windup, decoupler=spec.decoupler, rationale=rationale)
+                          anti_windup=spec.anti_windup, decoupler=spec.decoupler,
+                          valve_position=spec.valve_position, rationale=rationale)

@@ -196,7 +196,7 @@ def controller_structure(goals: DesignGoals, spec, plant, dt_control_s: float, l
                                          score=score)
     loops, params, changed = list(converted.loops), list(converted.parameters), False
     for index, choice in enumerate(choices):
-        if choice.structure != "pi":
+        if choice.structure != "pi" or converted.loops[index].structure != "pi":  # a lead-lag loop stays one
             continue
         i, j = cv_names.index(choice.cv), mv_names.index(choice.mv)
         pid, reason = _goal_driven_structure(linear, i, j, dt_control_s, loop_targets(goals, choice.cv),

@@ -11,7 +11,6 @@ control interval         the time plan's                            fine enough 
 settling probe horizon   the time plan's                            5x the largest settling goal where longer
 what generation sees     the plant                                  the plant and the goals (``design_goals``)
 scenario                 as generated                               segments 2.5x the largest settling goal
-loop structure           the strategy's                             PID where only a PID meets a loop's goals
 tuning box factors       the time plan's                            Kp 0.1-10x, Ki 0.01-100x (unless user-set)
 configuration (hashed)   nothing added                              the goals
 tuner                    BO of ``J``                                constrained BO of ``J`` s.t. every goal
@@ -19,7 +18,9 @@ evidence, verdicts       none                                       the ``goals`
 =======================  =========================================  ==============================================
 
 The goal policy's rules and constants are :mod:`autoctl.goals.design_stage`'s; this module only
-says which apply. A design with another kind of request (say, a robustness target of its own) is a
+says which apply. Each loop's structure (PID where only a PID meets a loop's goals) is not a policy
+choice made after generation: the controller-spec strategy makes it once, through
+``ctx.loop_structures``, so the spec that is validated and cached is the one tuned. A design with another kind of request (say, a robustness target of its own) is a
 new :class:`DesignPolicy` subclass, not a branch in the stages.
 """
 
@@ -90,10 +91,6 @@ class DesignPolicy:
         """``(the scenario to tune on, a note on what changed or '')`` from the generated one."""
         return scenario, ""
 
-    def controller_structure(self, spec, plant, dt_control_s: float) -> tuple[Any, list[dict] | None]:
-        """``(the spec to tune, the per-loop structure record or None)`` from the generated spec."""
-        return spec, None
-
     def box_factors(self, kp_factors, ki_factors, user_set: frozenset[str] | set[str]):
         """The tuning box's ``(kp_factors, ki_factors)`` given the time plan's; ``user_set`` names the
         design options the user set (their values are already the plan's)."""
@@ -157,11 +154,6 @@ class GoalPolicy(DesignPolicy):
         from ..goals import design_stage
 
         return design_stage.goal_scenario(self.goals, scenario, plant, dt_control_s)
-
-    def controller_structure(self, spec, plant, dt_control_s):
-        from ..goals import design_stage
-
-        return design_stage.controller_structure(self.goals, spec, plant, dt_control_s)
 
     def box_factors(self, kp_factors, ki_factors, user_set):
         # Goals may need gains far from the initial ones: a wider box, unless the user set one.

@@ -246,17 +246,16 @@ def generate(loaded: Loaded, config: DesignConfig, stages: list[StageSummary], *
     scenario, note = loaded.policy.scenario(generation.scenario, loaded.plant, options.dt_control_s)
     if note:
         generation = dataclasses.replace(generation, results={**generation.results, "scenario": scenario})
-    spec, structure = loaded.policy.controller_structure(generation.controller_spec, loaded.plant,
-                                                         options.dt_control_s)
-    if spec is not generation.controller_spec:
-        generation = dataclasses.replace(generation, results={**generation.results, "controller_spec": spec})
+    # Each loop's structure was chosen inside the controller-spec strategy (ctx.loop_structures where the
+    # design has goals): the validated spec is the one tuned, its reasons recorded with the stage.
+    structure = [choice.model_dump() for choice in generation.controller_spec.structure_choices]
     record_stage(stages, loaded.out_dir, "generate", t0, {
         "backend": loaded.backend.name, "attempts": len(generation.attempts),
         "pairs": [p.model_dump() for p in generation.pairing.pairs], "t_block_s": generation.scenario.t_block_s,
         "time_unit": loaded.plant.time_unit, "open_loop_unstable": generation.pairing.open_loop_unstable,
         "cached": all(a.cached for a in generation.attempts if a.backend != "hand-written"),
         **({"goal_scenario_note": note} if note else {}),
-        **({"controller_structure": structure} if structure is not None else {}),
+        **({"controller_structure": structure} if structure else {}),
     })
     sink.stage_finished("generate", stages[-1].wall_time_s, f"{len(generation.attempts)} attempt(s)")
     return generation

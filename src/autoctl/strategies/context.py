@@ -18,6 +18,8 @@ data (floats, lists, dicts) so that strategy code stays small and needs no NumPy
   constant taken from its settling goal where the design has one; with a decoupler, on the decoupled
   plant; tuned on the whole linearization where loop interaction leaves the rules' closed loop far
   slower than its loops were designed for;
+* ``loop_structures(spec)``: each loop's structure for the design's goals (PID where only a PID meets
+  them), with the reasons, chosen once in the strategy;
 * ``static_decoupler(pairs)``: whether the pairing needs a static decoupler and which
   (:mod:`autoctl.analysis.decoupling`);
 * ``design_goals`` and ``settling_window(cv)``: the design's goals (:mod:`autoctl.goals`), as data;
@@ -318,6 +320,31 @@ class StrategyContext:
         return plain({"pairing": pairing, **evidence})
 
     # ------------------------------------------------------------------ controller design helpers
+    def loop_structures(self, spec) -> dict:
+        """Each loop's structure for the design's goals, chosen once, here in the strategy.
+
+        ``spec`` is the controller spec as built so far (``{"loops", "parameters"}``, optionally
+        ``"decoupler"``). A PI loop becomes PID where its channel has two unstable poles, where no PI
+        candidate meets its CV's goals on the sampled linearized channel while a PID does, or where
+        the channel has a lightly damped pole pair (:func:`autoctl.goals.design_stage.controller_structure`);
+        the PID candidate's gains become its initial gains. Returns ``{"loops", "parameters",
+        "structure_choices"}`` (one ``{"cv", "mv", "structure", "reason"}`` per loop, for the spec's
+        ``structure_choices``). Without goals only the channel rules apply (two unstable poles, a lightly
+        damped pair). A loop of another structure than PI (a lead-lag, a PID) is kept as it is.
+        """
+        from ..goals.design_stage import controller_structure
+        from ..goals.spec import DesignGoals
+
+        given = ControllerSpec.model_validate({key: spec[key] for key in ("loops", "parameters", "decoupler")
+                                               if spec.get(key) is not None})
+        goals = self._goals if self._goals is not None else DesignGoals()
+        chosen, record = controller_structure(goals, given, self._plant, self._dt,
+                                              linear=self._linear_dynamics().linear)
+        data = chosen.model_dump(mode="json")
+        return jsonable({"loops": data["loops"], "parameters": data["parameters"],
+                         "structure_choices": [{"cv": lp.cv, "mv": lp.mv, "structure": lp.structure, "reason": r["reason"]}
+                                               for lp, r in zip(chosen.loops, record)]})
+
     def dynamic_feedforward(self, pairs, auto: dict | None = None) -> dict | None:
         """The lead-lag feedforward of a design with one loop and one measured disturbance that moves its
         CV, where the two channels' time constants differ by ``LEADLAG_TIME_RATIO`` or more
