@@ -70,6 +70,7 @@ tell a tuning miss from a continuous-versus-sampled difference.
 from __future__ import annotations
 
 import math
+import re
 import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -333,6 +334,13 @@ def _generate_pid(klass: str, seed: int, rng: np.random.Generator) -> Task:
 
 
 # ------------------------------------------------------------------ the task as a source model
+def _plant_text(task: Task) -> str:
+    """The task's plant as one line of text, without python-control's automatic system name
+    (``sys[N]``, a process-wide counter), so a model file's text, and the design's plant hash, do not
+    depend on how many systems were built before it."""
+    return re.sub(r"sys\[\d+\]", "", f"{task.klass}: {task.plant}").replace("\n", " ")
+
+
 def write_model(task: Task, directory: Path) -> Path:
     """A source-model file of the task's plant: ``dx = A x + B u``, ``y = C x`` (nominal 0)."""
     if task.klass == "pade_canonical":  # the controller canonical form itself, whatever python-control picks
@@ -347,7 +355,7 @@ def write_model(task: Task, directory: Path) -> Path:
     n = A.shape[0]
     u_max = MV_RANGE_FACTOR * CV_SPAN / abs(task.gain)
     meta = {
-        "name": task.name, "description": f"{task.klass}: {task.plant}".replace("\n", " "),
+        "name": task.name, "description": _plant_text(task),
         "functions": {"rhs": "rhs", "outputs": "outputs"}, "time_unit": "s",
         "states": [{"name": f"x{i}", "nominal": 0.0} for i in range(n)],
         "mvs": [{"name": "u", "nominal": 0.0, "bounds": [-u_max, u_max]}],

@@ -107,6 +107,18 @@ def test_no_function_in_orchestration_is_over_80_lines(path):
     assert not long, long
 
 
+#: The most lines a module of the package may have (issue 15: "no module over ~500 lines"): past it,
+#: a module holds more than one idea; split it by concept, as bo.py / result.py and
+#: context.py / closed_loop_tools.py are.
+MAX_MODULE_LINES = 500
+
+
+def test_no_module_is_over_500_lines():
+    long = {str(path.relative_to(SRC)): n for path in sorted(SRC.rglob("*.py"))
+            if (n := len(path.read_text(encoding="utf-8").splitlines())) > MAX_MODULE_LINES}
+    assert not long, long
+
+
 def module_graph() -> nx.DiGraph:
     """Module -> module edges (``from .x import name`` resolves to the module ``x``), lazy imports included."""
     modules = {_module_name(path) for path in SRC.rglob("*.py")}

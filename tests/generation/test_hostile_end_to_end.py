@@ -22,6 +22,7 @@ import pytest
 
 import autoctl
 from autoctl.generation import isolation
+from autoctl.generation.isolation_facts import isolation_is_full
 from support.modules import template_module_text
 from support.plants import GAS_PREHEATER
 
@@ -88,4 +89,4 @@ def test_exfiltrating_pairing_leaks_nothing(tmp_path, monkeypatch, openai_server
         assert SECRET not in str(request.messages)
     attempts = result.evidence.generation_attempts
     isolation_facts = [a["isolation"] for a in attempts if a.get("ok")]
-    assert isolation_facts and all(isolation.isolation_is_full(facts) for facts in isolation_facts)
+    assert isolation_facts and all(isolation_is_full(facts) for facts in isolation_facts)

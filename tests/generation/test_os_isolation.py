@@ -31,7 +31,7 @@ from pathlib import Path
 import pytest
 
 from autoctl.errors import ArtifactRejected
-from autoctl.generation import isolation
+from autoctl.generation import isolation, isolation_facts
 from autoctl.generation.sandbox import SandboxLimits, run_in_sandbox, run_unrestricted_in_sandbox
 
 # AUTOCTL_TIER2_DEGRADED=1 runs the same attacks against the degraded launcher (no bubblewrap), to
@@ -102,7 +102,7 @@ def host_folder():
 
 def test_parent_measures_the_full_confinement():
     outcome = run_in_sandbox("def f(ctx):\n    return 1\n", entry="f", context_spec={}, limits=LIMITS)
-    assert isolation.isolation_is_full(outcome.isolation), outcome.isolation
+    assert isolation_facts.isolation_is_full(outcome.isolation), outcome.isolation
     assert any("uid 65534/65534/65534/65534" in fact for fact in outcome.isolation)
 
 

@@ -52,12 +52,12 @@ def test_a_monitored_cv_gets_no_loop(tmp_path):
 
 
 def test_more_cvs_than_mvs_without_a_mark_controls_the_cv_the_mv_moves_most(tmp_path):
-    from autoctl.orchestration.stages import _controlled
+    from autoctl.orchestration.plant_views import controlled_cvs_chosen
     from autoctl.plant import load_plant
 
     text = (PLANTWIDE / "reactor_monitored_model.py").read_text().replace(
         '    "control": {"monitored_cvs": ["T_out"]},\n', "")
     (tmp_path / "reactor_auto.py").write_text(text)
-    plant = _controlled(load_plant(tmp_path / "reactor_auto.py")).controlled_part()
+    plant = controlled_cvs_chosen(load_plant(tmp_path / "reactor_auto.py")).controlled_part()
     assert [c.name for c in plant.cvs] == ["T_out"] and plant.control["monitored"] == ["C_A_out"]
     assert "output selection" in plant.control["output_selection"]

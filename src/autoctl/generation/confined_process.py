@@ -23,7 +23,7 @@ from typing import Any
 
 from ..errors import SandboxUnavailable
 from ..text_safety import clean_text
-from . import isolation
+from . import isolation, isolation_facts
 
 __all__ = ["STDERR_TAIL_BYTES", "ConfinedChild", "StartedProcess", "Tail", "child_environment", "describe_status",
            "tail_chars", "wait_until"]
@@ -80,18 +80,18 @@ class ConfinedChild:
 
     def measure(self) -> tuple[str, ...]:
         if self.info is None:
-            self.info = isolation.read_info(self.launch.info_fd, timeout_s=2.0)
+            self.info = isolation_facts.read_info(self.launch.info_fd, timeout_s=2.0)
         pid = self.info.get("child-pid") if self.launch.info_fd is not None else self.process.pid
         if isinstance(pid, int) and self.launch.info_fd is not None:
-            pid = isolation.child_of(pid) or pid  # the worker itself, not bwrap's init
+            pid = isolation_facts.child_of(pid) or pid  # the worker itself, not bwrap's init
         if not isinstance(pid, int):
             return (f"launcher: {self.launch.mode}", "status: not measurable (no child pid from bubblewrap)")
-        return isolation.measure_child(pid, self.launch.mode, self.info)
+        return isolation_facts.measure_child(pid, self.launch.mode, self.info)
 
     def kill(self) -> None:
         """SIGKILL the confined PID 1 (its namespace dies with it) and the launcher's session."""
         if self.info is None and self.launch.info_fd is not None:
-            self.info = isolation.read_info(self.launch.info_fd, timeout_s=0.0)
+            self.info = isolation_facts.read_info(self.launch.info_fd, timeout_s=0.0)
         inner = (self.info or {}).get("child-pid")
         for kill, target in ((os.kill, inner), (os.killpg, self.process.pid)):
             if isinstance(target, int) and target > 1:

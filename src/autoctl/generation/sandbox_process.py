@@ -33,7 +33,7 @@ from typing import Any
 
 from ..errors import SandboxUnavailable, UserInputError
 from ..text_safety import clean_text
-from . import isolation
+from . import isolation, isolation_facts
 from .confined_process import STDERR_TAIL_BYTES, StartedProcess, Tail, describe_status, tail_chars, wait_until
 
 WORKER_MODULE = "autoctl.generation._sandbox_server"
@@ -64,7 +64,7 @@ class SandboxLimits:
         max_result_bytes: maximum size of the JSON-encoded result.
         stdout_tail_chars: how much of the module's stdout is kept in the outcome.
         require_full_isolation: refuse to run (``SandboxUnavailable``) unless the parent measured
-            the full confinement (see :func:`autoctl.generation.isolation.isolation_is_full`).
+            the full confinement (see :func:`autoctl.generation.isolation_facts.isolation_is_full`).
             The pipeline sets this for every backend but the template backend, unless the user
             opted into a weak sandbox (``allow_weak_sandbox``).
     """
@@ -192,7 +192,7 @@ class WorkerProcess:
         child = self._started.child
         assert child is not None
         self.facts = child.measure()
-        if self.limits.require_full_isolation and not isolation.isolation_is_full(self.facts):
+        if self.limits.require_full_isolation and not isolation_facts.isolation_is_full(self.facts):
             self.close()
             raise SandboxUnavailable(_weak_isolation_message(self.facts))
         namespaces = next((fact for fact in self.facts if fact.startswith("namespaces: private ")), "")

@@ -30,6 +30,7 @@ from . import stages as st
 from .config import DesignConfig
 from .failure import DesignProgress
 from .folder import claim_folder, run_options
+from .plant_views import plant_description
 from .result import DesignResult
 
 
@@ -72,7 +73,7 @@ def design(plant: str | Path | PlantContract, backend: str | Backend = "template
         claim_folder(loaded.out_dir, run_options(config, loaded.plant.source_sha256, loaded.backend.name),
                      config.resume, sink)
         progress = DesignProgress(out_dir=loaded.out_dir, stages=stages, plant={
-            **st.plant_description(loaded.plant), "source_path": loaded.plant.source_path,
+            **plant_description(loaded.plant), "source_path": loaded.plant.source_path,
             "source_sha256": loaded.plant.source_sha256}, signals=st.signal_info(loaded.plant))
         try:
             return _stages(loaded, config, stages, progress, sink)

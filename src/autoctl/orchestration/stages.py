@@ -38,7 +38,7 @@ from ..errors import AutoctlError, UserInputError
 from ..evidence.atomic import atomic_write_text
 from ..evidence.jsonable import jsonable
 from ..evidence.record import (
-    Comparison, ControllerRun, EvaluationRecord, EvidenceRecord, SignalInfo, StageSummary, TuningRecord,
+    Comparison, ControllerRun, EvaluationRecord, EvidenceRecord, StageSummary, TuningRecord,
     save_trajectories,
 )
 from ..generation.pipeline import GenerationOutcome, run_design_generation, start_sandbox_worker
@@ -57,6 +57,7 @@ from . import assessment, folder, resume, validation
 from .config import DesignConfig, check_work_size
 from .design_plan import control_interval, design_options, rk4_substeps, sandbox_limits, tuning_box
 from .design_policy import DesignPolicy, TuningRun, design_policy
+from .plant_views import controlled_cvs_chosen, plant_description, signal_info
 from .time_plan import TimePlan, plan_time_scales, plant_analysis
 
 if TYPE_CHECKING:
@@ -130,23 +131,6 @@ def record_stage(stages: list[StageSummary], out_dir: Path, name: str, t0: float
     atomic_write_text(out_dir / "stages" / f"{name}.json", stage.model_dump_json(indent=1))
 
 
-def plant_description(plant: PlantContract) -> dict:
-    """The plant as prompts and the evidence describe it (JSON data)."""
-    return {
-        "name": plant.name,
-        "description": plant.description,
-        "time_unit": plant.time_unit,
-        "states": [{"name": s.name, "unit": s.unit, "scale": s.scale, "nominal": s.nominal,
-                    "lower": s.lower, "upper": s.upper} for s in plant.states],
-        "channels": {c.name: {"role": c.role, "unit": c.unit, "nominal": c.nominal, "lower": c.lower,
-                              "upper": c.upper, "normalization": c.normalization.to_dict(),
-                              "description": c.description} for c in plant.channels},
-        "constants": dict(plant.constants),
-        # An FMU plant: its FMI version, GUID, model identifier, tool and side file (with its SHA-256).
-        **({"fmu": dict(plant.fmu_facts)} if getattr(plant, "fmu_facts", None) else {}),
-    }
-
-
 def load(plant: str | Path | PlantContract, backend: str | Backend, config: DesignConfig) -> Loaded:
     """Read the plant, resolve the backend and create the run folder; check the budget for its loops.
 
@@ -163,7 +147,7 @@ def load(plant: str | Path | PlantContract, backend: str | Backend, config: Desi
         contract = load_plant(plant, solve_steady_state=config.solve_steady_state)
     else:
         raise UserInputError("plant", f"expected a path or a PlantContract, got {type(plant).__name__}.")
-    contract = _controlled(contract).controlled_part()  # monitored CVs get no loop
+    contract = controlled_cvs_chosen(contract).controlled_part()  # monitored CVs get no loop
     # A PI loop per CV has two gains: a budget too small for them is refused before generation.
     config.tuning_config(dim=2 * len(contract.cvs))
     goals = resolve_goals(config.goals, contract)  # bad goals are refused before any work
@@ -175,30 +159,6 @@ def load(plant: str | Path | PlantContract, backend: str | Backend, config: Desi
     loaded = Loaded(contract, backend_obj, out_dir, plan=plan, policy=design_policy(goals))
     check_work_size(contract, plan, goals, control_interval(config, loaded))  # a ms/s slip refused, not run
     return loaded
-
-
-def _controlled(contract: PlantContract) -> PlantContract:
-    """With more controlled CVs than MVs and none marked monitored: choose the CVs to control from the
-    linearization (:func:`autoctl.analysis.input_selection.select_outputs`), the choice recorded."""
-
-    if len(contract.controlled_cvs) <= contract.n_mvs:
-        return contract
-    from ..analysis.input_selection import select_outputs
-    from ..analysis.timescales import analyze_dynamics, linear_gain_matrices
-    from ..errors import DesignError
-
-    cvs, mvs = list(contract.controlled_cvs), [m.name for m in contract.mvs]
-    rows = [k for k, c in enumerate(contract.cvs) if c.name in cvs]
-    try:
-        gains = linear_gain_matrices(analyze_dynamics(contract))["G_u"][rows, :]
-        choice = select_outputs(gains, cvs, mvs)
-    except (ValueError, DesignError) as exc:
-        raise UserInputError("cvs", f"{len(cvs)} controlled CVs but {len(mvs)} MVs, and no set of {len(mvs)} CVs "
-                             f"can be controlled independently ({exc}).",
-                             "list the CVs to leave uncontrolled in MODEL_METADATA.control.monitored_cvs.") from None
-    monitored = list(contract.control.get("monitored_cvs") or ()) + choice["monitored"]
-    control = dict(contract.control) | {"monitored_cvs": monitored, "output_selection": choice["reason"]}
-    return dataclasses.replace(contract, control=control)
 
 
 def start_sandbox(loaded: Loaded, config: DesignConfig):
@@ -454,18 +414,6 @@ def replay(loaded: Loaded, generation: GenerationOutcome, engine: ClosedLoopEngi
     for flagged in ([] if checked is None else checked["optimized_flagged"]):
         sink.notice(f"validation beyond the scenario: the optimized controller {flagged} (see the report)")
     return Replayed(baseline, best, m_base, m_best, comparison, checked)
-
-
-def signal_info(plant: PlantContract) -> list[SignalInfo]:
-    """Every channel's unit, description and normalized range, as the report shows them."""
-    out = []
-    for c in plant.channels:
-        lower_n = upper_n = None
-        if c.lower is not None and c.upper is not None:
-            lower_n, upper_n = sorted(float(c.normalization.normalize(v)) for v in (c.lower, c.upper))
-        out.append(SignalInfo(name=c.name, role=c.role, unit=c.unit, description=c.description,
-                              lower=c.lower, upper=c.upper, lower_n=lower_n, upper_n=upper_n))
-    return out
 
 
 def report(loaded: Loaded, generation: GenerationOutcome, configured: Configured, tuned: Tuned,

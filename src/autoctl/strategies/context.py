@@ -41,8 +41,7 @@ import numpy as np
 from ..analysis.interaction import niederlinski_index as _ni
 from ..analysis.interaction import relative_gain_array as _rga
 from ..analysis.interaction import rga_pairing as _rga_pairing
-from ..analysis.probes import ProbeSettings, closed_loop_step_probe, held_step_response, step_gain_matrix
-from ..analysis.settling import measure_settling_time
+from ..analysis.probes import ProbeSettings, held_step_response, step_gain_matrix
 from ..analysis.pi_rules import auto_pi_gains
 from ..analysis.simc import fit_step_response, simc_pi
 from ..analysis.timescales import analyze_dynamics, linear_gain_matrices
@@ -50,12 +49,14 @@ from ..controller.spec import ControllerSpec
 from ..errors import DesignError
 from ..evidence.jsonable import jsonable, plain
 from ..simulation.scenario import step_test_scenario
+from .closed_loop_tools import ClosedLoopTools
 
 __all__ = ["StrategyContext", "make_context"]
 
 
-class StrategyContext:
-    """What a strategy sees of the plant, and the tools it may call (see the module docstring)."""
+class StrategyContext(ClosedLoopTools):
+    """What a strategy sees of the plant, and the tools it may call (see the module docstring; the
+    closed-loop tools are :class:`~autoctl.strategies.closed_loop_tools.ClosedLoopTools`)."""
 
     def __init__(self, plant, *, dt_control_s: float = 0.25, rk4_substeps: int = 4,
                  design_goals: Mapping[str, Any] | None = None) -> None:
@@ -418,99 +419,7 @@ class StrategyContext:
         gains["model"] = {"kind": fit.kind, "gain": fit.gain, "time_constant_s": fit.time_constant_s, "dead_time_s": fit.dead_time_s}
         return gains
 
-    # ------------------------------------------------------------------ closed-loop analysis
-    def closed_loop_step_probe(self, spec, cv: str, step_n: float = 0.1, horizon_s: float = 200.0) -> dict:
-        """Closed-loop set-point step on ``cv`` under ``spec`` (dict): ``{"t", "y_n", "u_n", "failed"}``."""
-        s = spec if isinstance(spec, ControllerSpec) else ControllerSpec.model_validate(spec)
-        r = closed_loop_step_probe(self._plant, s, cv, step_n, horizon_s, dt_control_s=self._dt, rk4_substeps=self._rk4)
-        return {
-            "t": plain(r.t),
-            "y_n": {n: plain(r.y_n[:, i]) for i, n in enumerate(r.cv_names)},
-            "u_n": {n: plain(r.u_n[:, i]) for i, n in enumerate(r.mv_names)},
-            "failed": r.failed,
-            "failure_reason": r.failure_reason,
-        }
-
-    def settling_time(
-        self, spec, cv: str, step_n: float = 0.1, band_fraction: float = 0.02,
-        initial_horizon_s: float = 50.0, max_horizon_s: float = 2000.0, rule: str = "final_level",
-    ) -> dict:
-        """Settling probe of ``cv`` after a ``step_n`` set-point step under ``spec``.
-
-        ``rule="setpoint"``: settled once ``|y - r|`` stays within ``band_fraction`` of the step to the end
-        of the window; ``"final_level"``: the paper's departure-then-settle against the window's final level.
-        Raises ScenarioError if ``cv`` never settles within ``max_horizon_s`` or levels off at an offset.
-        """
-        s = spec if isinstance(spec, ControllerSpec) else ControllerSpec.model_validate(spec)
-        i = self.cv_names.index(cv)
-        start = self._plant.cvs[i].nominal_n
-
-        def probe(horizon_s):
-            r = closed_loop_step_probe(self._plant, s, cv, step_n, horizon_s, dt_control_s=self._dt,
-                                       rk4_substeps=self._rk4)
-            return r.t, r.y_n[:, i]
-
-        ev = measure_settling_time(probe, step_n, channel=cv, band_fraction=band_fraction,
-                                   initial_horizon_s=initial_horizon_s, max_horizon_s=max_horizon_s, rule=rule,
-                                   start=start, time_unit=self.time_unit,
-                                   raise_hint="design(max_horizon=...), --max-horizon or MODEL_METADATA.control.max_horizon")
-        return {"departed_s": ev.departed_s, "settled_s": ev.settled_s, "band": ev.band,
-                "horizon_s": ev.horizon_s, "final_level_n": ev.final_level, "rule": rule}
-
-    def linear_settling_time(self, spec, cv: str, step_n: float = 0.1, band_fraction: float = 0.02,
-                             max_horizon_s: float | None = None) -> dict:
-        """Settling of ``cv`` after a ``step_n`` set-point step on the *linearized* sampled loop under ``spec``
-        (every loop closed, as the engine runs it): what the settling probe should expect, at no simulation cost.
-
-        The response is read over ``settling.LINEAR_SETTLING_HORIZON`` slowest judged closed-loop time constants
-        (at most ``max_horizon_s``) and judged by the set-point rule (:func:`autoctl.analysis.settling.linear_setpoint_settling`).
-        Returns ``{"settled_s", "slowest_time_s", "horizon_s", "n_states"}``; ``settled_s`` is None when the
-        linear loop is unstable or has not settled within the horizon. The set-point enters as the
-        error (the laws' error feedback): exact for PI, without the set-point weights for a PID.
-        """
-        from ..analysis.settling import linear_setpoint_settling
-
-        loop, n_states = self._spec_loop(spec)
-        return plain(linear_setpoint_settling(loop, n_states, self.cv_names.index(cv), step_n, dt=self._dt,
-                                              band_fraction=band_fraction, max_horizon_s=max_horizon_s))
-
-    def _spec_loop(self, spec):
-        """The sampled linear loop of ``spec`` (:func:`~autoctl.analysis.loop_stability.sampled_loop`) on what
-        the loops act on, and the plant's number of states."""
-        from ..analysis.loop_stability import loop_census, sampled_loop
-        from ..analysis.robustness import pi_loops_from_spec
-        from ..controller.laws import decentralized_feedback
-
-        s = spec if isinstance(spec, ControllerSpec) else ControllerSpec.model_validate(spec)
-        lin = self._linear_dynamics().linear
-        if s.valve_position is not None:  # mid-ranging: the whole controller on every mode (spec_stability)
-            from ..analysis.spec_loops import spec_feedback
-
-            return sampled_loop(lin, spec_feedback(s, self._plant, None, self._dt), self._dt), int(lin.A.shape[0])
-        census = loop_census(lin, [(lp.cv, lp.mv) for lp in s.loops], cv_names=self.cv_names, mv_names=self.mv_names)
-        part = census.minimal if census.judged_apart else lin
-        loops = pi_loops_from_spec(s, self._plant)
-        K = decentralized_feedback([(lp.law, lp.gains, lp.cv_index, lp.mv_index) for lp in loops],
-                                   part.C.shape[0], part.B.shape[1], self._dt)
-        return sampled_loop(part, K, self._dt), int(lin.A.shape[0])
-
-    def settling_probe_plan(self, spec, steps_n: dict, band_fraction: float = 0.02, initial_horizon_s: float = 50.0,
-                            max_horizon_s: float = 2000.0) -> dict:
-        """Per CV (``steps_n``: ``{cv: set-point step}``), the settling probe's windows from the initial closed
-        loop (:func:`autoctl.analysis.settling.settling_probe_plan`): ``{cv: {"predicted":
-        linear_settling_time(...), "windows_s": [...], "initial_horizon_s"}}``; pass ``initial_horizon_s`` on
-        to :meth:`settling_time`. Raises ScenarioError, in control terms, when the windows of all CVs
-        together would simulate more than ``MAX_STATE_STEPS_PER_WINDOW`` state-steps
-        (:mod:`autoctl.analysis.timescales`): an initial controller that slow cannot be measured.
-        """
-        from ..analysis.settling import settling_probe_plan
-
-        loop, n_states = self._spec_loop(spec)
-        return plain(settling_probe_plan(loop, n_states, {self.cv_names.index(cv): (cv, float(step)) for cv, step in
-                                                          steps_n.items()},
-                                         dt=self._dt, band_fraction=band_fraction, initial_horizon_s=initial_horizon_s,
-                                         max_horizon_s=max_horizon_s, time_unit=self.time_unit))
-
+    # ------------------------------------------------------------------ scenario tools
     def step_test_scenario(self, t_block_s: float, step_n: float = 0.1, settling_times_s: dict | None = None,
                            offsets_n: dict | None = None) -> dict:
         """The paper's scenario (each set-point and disturbance +step, back, -step, back) as a dict;

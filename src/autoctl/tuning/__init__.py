@@ -11,9 +11,11 @@ The tuner sees an objective and a :class:`ParameterBox`, never the plant or the 
 torch and botorch are imported only when a tuning run starts, so importing this package is cheap.
 """
 
+from ..evidence.record import EvaluationRecord
 from .baselines import SearchResult, differential_evolution_reference, nelder_mead, random_search
-from .bo import EvaluationRecord, TuningResult, evaluate_objective, tune
+from .bo import tune
 from .box import ParameterBox, local_box
+from .result import TuningResult, evaluate_objective
 from .schedule import PHASES, Design, TuningConfig, design_points
 
 __all__ = [

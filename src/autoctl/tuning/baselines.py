@@ -27,7 +27,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import UserInputError
-from .bo import Objective, evaluate_objective
+from .result import Objective, evaluate_objective
 from .box import ParameterBox
 
 __all__ = ["SearchResult", "differential_evolution_reference", "nelder_mead", "random_search"]

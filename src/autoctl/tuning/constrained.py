@@ -28,8 +28,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import UserInputError
-from .bo import EvaluationRecord, TuningResult, _parse_history, _Run, _sanitized, _step_seed, _torch_threads
+from ..evidence.record import EvaluationRecord
+from .bo import _Run, _step_seed, _torch_threads
 from .box import ParameterBox
+from .result import TuningResult, parse_history, sanitized
 from .schedule import TuningConfig
 from .steps import TunerStep
 from .trust_region import BoxMove, TrustRegionConfig, face_positions, trust_region_step
@@ -83,7 +85,7 @@ class ConstrainedTuningResult:
 
 def choose_best(J: np.ndarray, slacks: np.ndarray) -> tuple[int, bool]:
     """Lowest J among rows with every slack <= 0; else the least total violation (ties: lower J)."""
-    J = _sanitized(np.asarray(J, float))
+    J = sanitized(np.asarray(J, float))
     S = np.nan_to_num(np.asarray(slacks, float), nan=SLACK_LIMIT)
     ok = np.all(S <= 0, axis=1) if S.size else np.ones(len(J), bool)
     if ok.any():
@@ -125,7 +127,7 @@ def tune_constrained(
         raise UserInputError("config", f"must be a TuningConfig, got {type(config).__name__}.")
     labels = tuple(labels)
     items = list(history)
-    past = _parse_history(items, box.dim)
+    past = parse_history(items, box.dim)
     past_slacks = []
     for i, item in enumerate(items):
         raw = item.get("constraints") if isinstance(item, Mapping) else getattr(item, "constraints", None)
