@@ -57,3 +57,21 @@ def test_lightly_damped_pair_is_detected(tmp_path):
     zeta, wn = lt.lightly_damped_pair(light, 0, 0)
     assert zeta == pytest.approx(0.1) and wn == pytest.approx(1.0)
     assert lt.lightly_damped_pair(damped, 0, 0) is None
+
+
+def test_where_no_rule_meets_the_targets_a_local_search_from_the_nearest_does(tmp_path):
+    # 1.6 / (0.907 s^3 + 3.845 s^2 + 3.505 s - 1): an unstable pole and two lags (a goal-suite task).
+    A = [[-4.23898102, -3.86455497, 1.10249155], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]]
+    lin = channel(tmp_path, A, [[1.0], [0.0], [0.0]], [[0.0, 0.0, 1.76372072]], "unstable_lags")
+    targets, dt = lt.LoopTargets(settling_time_max=225.0, phase_margin_min_deg=49.4), 0.25
+    rules, tried = lt.first_meeting(lin, 0, 0, dt, lt.pid_candidates(lin, 0, 0, dt, targets), targets)
+    assert rules is None and all(lt.target_violation(c, targets) > 0 for c in tried)
+    found, evaluations = lt.refined_meeting(lin, 0, 0, dt, tried, targets)
+    assert found is not None and found.meets and 0 < evaluations <= lt.REFINE_EVALUATIONS
+    assert found.figures["phase_margin_deg"] >= 49.4 and found.figures["settling_time"] <= 225.0
+    assert lt.target_violation(found, targets) == 0.0 and "refined on the linearization" in found.origin
+    # Targets no gain can meet (settle in a tenth of the unstable pole's time) leave it None, within the budget.
+    hopeless = lt.LoopTargets(settling_time_max=0.05, phase_margin_min_deg=80.0)
+    _, tried = lt.first_meeting(lin, 0, 0, dt, lt.pid_candidates(lin, 0, 0, dt, hopeless), hopeless)
+    found, evaluations = lt.refined_meeting(lin, 0, 0, dt, tried, hopeless, max_evaluations=20)
+    assert found is None and evaluations <= 21

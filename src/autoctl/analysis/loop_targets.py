@@ -33,7 +33,8 @@ This is a prediction on the linear channel, not a guarantee: interaction with th
 actuator limits are what the constrained tuner then sees on the one simulation path.
 
 Public API: :class:`LoopTargets`, :class:`Candidate`, :func:`measure_candidate`,
-:func:`pi_candidates`, :func:`pid_candidates`, :func:`first_meeting`, :func:`lightly_damped_pair`,
+:func:`pi_candidates`, :func:`pid_candidates`, :func:`first_meeting`, :func:`refined_meeting` (a local
+search from the nearest candidate where none meets), :func:`target_violation`, :func:`lightly_damped_pair`,
 :func:`least_damped_light_pair`.
 """
 
@@ -189,8 +190,10 @@ def _time_missed(fig: dict, targets: LoopTargets) -> list[str]:
 
 
 def measure_candidate(lin: LinearModel, i: int, j: int, dt: float, cand: Candidate, targets: LoopTargets,
-                      *, horizon: float, system=None) -> Candidate:
-    """Fill ``cand.figures`` and ``cand.missed`` (margins only when the time-domain targets are met)."""
+                      *, horizon: float, system=None, margins: str = "when_timely") -> Candidate:
+    """Fill ``cand.figures`` and ``cand.missed``; the margins only when the time-domain targets are met
+    (``margins="when_timely"``, what ranking the rules' candidates needs) or always (``"always"``, what
+    the local search of :func:`refined_meeting` needs to tell near from far)."""
     from .robustness import PILoop, analyze_robustness
 
     system = system if system is not None else _channel_system(lin, i, j, dt)
@@ -198,7 +201,7 @@ def measure_candidate(lin: LinearModel, i: int, j: int, dt: float, cand: Candida
     cand.missed = _time_missed(cand.figures, targets)
     wants_margins = any(v is not None for v in (targets.phase_margin_min_deg, targets.gain_margin_min_db,
                                                 targets.sensitivity_peak_max))
-    if cand.missed or not wants_margins:
+    if not wants_margins or (cand.missed and (margins != "always" or "stability" in cand.missed)):
         return cand
     loop = PILoop(cv_index=i, mv_index=j, sign=cand.sign, kp=cand.kp, ki=cand.ki, kd=cand.kd,
                   derivative_filter_s=cand.derivative_filter_s if cand.kd > 0 else None)
@@ -361,3 +364,83 @@ def least_damped_light_pair(poles) -> tuple[float, float] | None:
 def lightly_damped_pair(lin: LinearModel, i: int, j: int) -> tuple[float, float] | None:
     """:func:`least_damped_light_pair` of the channel's poles (CV ``i``, MV ``j``)."""
     return least_damped_light_pair(channel_poles_zeros(lin, i, j)[0])
+
+
+#: Evaluations of the local search :func:`refined_meeting` spends from its start, at most.
+REFINE_EVALUATIONS = 150
+
+
+def target_violation(cand: Candidate, targets: LoopTargets) -> float:
+    """How far a measured candidate is from meeting ``targets``: 0 when it meets them, else the sum of
+    each missed target's relative shortfall (``inf`` for an unstable loop). Margins count only where
+    they were measured (:func:`measure_candidate` with ``margins="always"``)."""
+    f = cand.figures
+    if not f.get("stable") or "stability" in cand.missed:
+        return math.inf
+    short = 0.0
+    for bound, value, kind in ((targets.settling_time_max, f["settling_time"], "max"),
+                               (targets.settling_time_min, f["settling_time"], "min"),
+                               (targets.rise_time_max, f["rise_time"], "max"),
+                               (targets.overshoot_max_percent, f["overshoot_percent"], "max"),
+                               (targets.phase_margin_min_deg, f.get("phase_margin_deg"), "min"),
+                               (targets.gain_margin_min_db, f.get("gain_margin_db"), "min"),
+                               (targets.sensitivity_peak_max, f.get("sensitivity_peak"), "max")):
+        if bound is None or value is None:
+            continue
+        scale = abs(bound) if bound != 0 else 1.0
+        gap = value - bound if kind == "max" else bound - value
+        short += max(0.0, gap / scale) if math.isfinite(gap) else math.inf
+    return short
+
+
+def refined_meeting(lin: LinearModel, i: int, j: int, dt: float, tried, targets: LoopTargets,
+                    *, max_evaluations: int = REFINE_EVALUATIONS):
+    """``(a candidate meeting every target or None, evaluations spent)``: a Nelder–Mead search on the
+    log gains from the stable candidate of ``tried`` nearest to meeting (:func:`target_violation`),
+    with its structure, sign, set-point weights and filter ratio ``Td / Tf`` kept. For when no rule's
+    candidate meets the targets: the rules' gains are starting points, not the only choices."""
+    from scipy.optimize import minimize
+
+    system, horizon = _channel_system(lin, i, j, dt), horizon_for(lin, i, j, targets, dt)
+    for cand in tried:  # the margins of every stable candidate, for the ranking
+        if cand.figures.get("stable") and "phase_margin_deg" not in cand.figures:
+            measure_candidate(lin, i, j, dt, cand, targets, horizon=horizon, system=system, margins="always")
+    ranked = sorted((c for c in tried if math.isfinite(target_violation(c, targets))),
+                    key=lambda c: target_violation(c, targets))
+    if not ranked:
+        return None, 0
+    start = ranked[0]
+    ratio = (start.kd / start.kp) / start.derivative_filter_s if start.kd > 0 else None  # N = Td / Tf
+    names = ("kp", "ki", "kd") if start.kd > 0 else ("kp", "ki")
+    found: list[Candidate] = []
+
+    def candidate(log_gains) -> Candidate:
+        gains = dict(zip(names, np.exp(log_gains)))
+        tf = None if ratio is None else max(gains["kd"] / gains["kp"] / ratio, dt / 2)
+        return Candidate(start.structure, start.sign, gains["kp"], gains["ki"], gains.get("kd", 0.0), tf,
+                         start.setpoint_weight_b, start.setpoint_weight_c,
+                         origin=f"{start.origin}, refined on the linearization")
+
+    def violation(log_gains) -> float:
+        cand = measure_candidate(lin, i, j, dt, candidate(log_gains), targets, horizon=horizon, system=system,
+                                 margins="always")
+        if cand.meets:
+            found.append(cand)
+            raise StopIteration
+        score = target_violation(cand, targets)
+        return score if math.isfinite(score) else 1e6
+
+    x0 = np.log([getattr(start, name) for name in names])
+    evaluations = [0]
+
+    def counted(log_gains):
+        evaluations[0] += 1
+        return violation(log_gains)
+
+    try:
+        minimize(counted, x0, method="Nelder-Mead",
+                 options={"maxfev": max_evaluations, "initial_simplex": x0 + np.vstack([np.zeros(len(x0)),
+                                                                                       0.3 * np.eye(len(x0))])})
+    except StopIteration:
+        pass
+    return (found[0] if found else None), evaluations[0]

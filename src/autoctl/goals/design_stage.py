@@ -242,18 +242,23 @@ def _goal_driven_structure(linear, i: int, j: int, dt: float, targets, time_unit
     if pi is not None:
         return None, f"a PI from the rules meets the loop's goals on the linearization ({pi.describe(time_unit)})"
     pid, pid_tried = lt.first_meeting(linear, i, j, dt, lt.pid_candidates(linear, i, j, dt, targets), targets)
+    refined = 0
+    if pid is None and not targets.is_empty:  # no rule's PID meets: search from the nearest one
+        pid, refined = lt.refined_meeting(linear, i, j, dt, pid_tried, targets)
+    tried = f"{len(pid_tried)} tried" + (f", then {refined} in a local search from the nearest" if refined else "")
     if damped is not None:
         why = f"the channel has a lightly damped pole pair (damping {damped[0]:.3g}, {damped[1]:.4g} rad/{time_unit})"
         if pid is None:
-            return None, why + f", but no PID candidate ({len(pid_tried)} tried) meets the goals on the linearization"
+            return None, why + f", but no PID candidate ({tried}) meets the goals on the linearization"
         return pid, f"{why}: PID, initial gains {pid.describe(time_unit)}"
     closest = min(pi_tried, key=lambda c: len(c.missed), default=None)
     missed = "" if closest is None else f" (closest: {closest.describe(time_unit)}, misses {', '.join(closest.missed)})"
     if pid is None:
-        return None, (f"neither a PI ({len(pi_tried)} tried) nor a PID ({len(pid_tried)} tried) meets the goals on "
+        return None, (f"neither a PI ({len(pi_tried)} tried) nor a PID ({tried}) meets the goals on "
                       f"the linearization{missed}: PI kept, the tuner reports what it cannot meet")
-    return pid, (f"no PI of {len(pi_tried)} tried meets the loop's goals on the linearization{missed}; a PID does: "
-                 f"{pid.describe(time_unit)}")
+    return pid, (f"no PI of {len(pi_tried)} tried meets the loop's goals on the linearization{missed}; a PID does"
+                 + (f" (after {refined} steps of a local search from the nearest of {len(pid_tried)})" if refined else "")
+                 + f": {pid.describe(time_unit)}")
 
 
 def tune_to_goals(evaluator: GoalEvaluator, box, config, *, history=(), on_evaluation=None, trust_region=None,
