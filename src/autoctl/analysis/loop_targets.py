@@ -370,6 +370,10 @@ def lightly_damped_pair(lin: LinearModel, i: int, j: int) -> tuple[float, float]
 REFINE_EVALUATIONS = 150
 
 
+class _Met(Exception):
+    """Raised inside the local search to end it at the first candidate that meets every target."""
+
+
 def target_violation(cand: Candidate, targets: LoopTargets) -> float:
     """How far a measured candidate is from meeting ``targets``: 0 when it meets them, else the sum of
     each missed target's relative shortfall (``inf`` for an unstable loop). Margins count only where
@@ -426,7 +430,7 @@ def refined_meeting(lin: LinearModel, i: int, j: int, dt: float, tried, targets:
                                  margins="always")
         if cand.meets:
             found.append(cand)
-            raise StopIteration
+            raise _Met
         score = target_violation(cand, targets)
         return score if math.isfinite(score) else 1e6
 
@@ -441,6 +445,6 @@ def refined_meeting(lin: LinearModel, i: int, j: int, dt: float, tried, targets:
         minimize(counted, x0, method="Nelder-Mead",
                  options={"maxfev": max_evaluations, "initial_simplex": x0 + np.vstack([np.zeros(len(x0)),
                                                                                        0.3 * np.eye(len(x0))])})
-    except StopIteration:
+    except _Met:
         pass
     return (found[0] if found else None), evaluations[0]
