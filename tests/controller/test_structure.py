@@ -275,3 +275,6 @@ def test_structure_choices_must_follow_the_loops():
     assert "structure_choices" not in pi_spec("y0", "u0").model_dump()  # absent when empty: hashes unchanged
     with pytest.raises(ValueError, match="structure_choices: one entry per loop"):
         ControllerSpec.model_validate({**data, "structure_choices": [{"cv": "y0", "mv": "u0", "structure": "pid"}]})
+    with pytest.raises(ValueError, match="at most 4000 characters"):  # backend text, bounded
+        ControllerSpec.model_validate({**data, "structure_choices": [{"cv": "y0", "mv": "u0", "structure": "pi",
+                                                                        "reason": "x" * 4001}]})

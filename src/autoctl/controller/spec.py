@@ -44,6 +44,8 @@ from .laws import LAWS, ControlLaw, LoopSpec, state_layout
 from .valve_position import ValvePositionControl
 
 SCHEMA_VERSION = 2
+#: The longest reason a structure choice may give (characters; the library's own are a few hundred).
+MAX_REASON_CHARS = 4000
 
 #: A spec's loop: one of the registered laws' loop models, by ``structure``.
 AnyLoop = Annotated[Union[tuple(law.loop_spec for law in LAWS.values())], Field(discriminator="structure")]
@@ -140,7 +142,8 @@ class StructureChoice(_Model):
     cv: str
     mv: str
     structure: str = Field(description="the loop's structure, as in loops[i].structure")
-    reason: str = ""
+    #: Text a backend may have written: bounded here, escaped where it is shown (report.md).
+    reason: str = Field("", max_length=MAX_REASON_CHARS)
 
 
 class ControllerSpec(_Model):
