@@ -194,15 +194,21 @@ def measure_candidate(lin: LinearModel, i: int, j: int, dt: float, cand: Candida
     """Fill ``cand.figures`` and ``cand.missed``; the margins only when the time-domain targets are met
     (``margins="when_timely"``, what ranking the rules' candidates needs) or always (``"always"``, what
     the local search of :func:`refined_meeting` needs to tell near from far)."""
-    from .robustness import PILoop, analyze_robustness
-
     system = system if system is not None else _channel_system(lin, i, j, dt)
     cand.figures = _step_figures(system, cand, dt, horizon, targets.settling_band_percent)
     cand.missed = _time_missed(cand.figures, targets)
-    wants_margins = any(v is not None for v in (targets.phase_margin_min_deg, targets.gain_margin_min_db,
-                                                targets.sensitivity_peak_max))
-    if not wants_margins or (cand.missed and (margins != "always" or "stability" in cand.missed)):
-        return cand
+    if not cand.missed or (margins == "always" and "stability" not in cand.missed):
+        _measure_margins(lin, i, j, dt, cand, targets)
+    return cand
+
+
+def _measure_margins(lin: LinearModel, i: int, j: int, dt: float, cand: Candidate, targets: LoopTargets) -> None:
+    """Add the margins to a candidate whose step was measured (where ``targets`` ask for margins)."""
+    from .robustness import PILoop, analyze_robustness
+
+    if all(v is None for v in (targets.phase_margin_min_deg, targets.gain_margin_min_db,
+                               targets.sensitivity_peak_max)):
+        return
     loop = PILoop(cv_index=i, mv_index=j, sign=cand.sign, kp=cand.kp, ki=cand.ki, kd=cand.kd,
                   derivative_filter_s=cand.derivative_filter_s if cand.kd > 0 else None)
     # A PID is read sampled and as its continuous design, the worse of the two counting (as the goal
@@ -221,7 +227,6 @@ def measure_candidate(lin: LinearModel, i: int, j: int, dt: float, cand: Candida
                                      ("sensitivity_peak_max", targets.sensitivity_peak_max, ms, "max")):
         if bound is not None and (value > bound if kind == "max" else value < bound):
             cand.missed.append(name)
-    return cand
 
 
 def pi_candidates(lin: LinearModel, i: int, j: int, dt: float, targets: LoopTargets) -> list[Candidate]:
@@ -406,9 +411,9 @@ def refined_meeting(lin: LinearModel, i: int, j: int, dt: float, tried, targets:
     from scipy.optimize import minimize
 
     system, horizon = _channel_system(lin, i, j, dt), horizon_for(lin, i, j, targets, dt)
-    for cand in tried:  # the margins of every stable candidate, for the ranking
+    for cand in tried:  # the margins of every stable candidate, for the ranking (their steps are measured)
         if cand.figures.get("stable") and "phase_margin_deg" not in cand.figures:
-            measure_candidate(lin, i, j, dt, cand, targets, horizon=horizon, system=system, margins="always")
+            _measure_margins(lin, i, j, dt, cand, targets)
     ranked = sorted((c for c in tried if math.isfinite(target_violation(c, targets))),
                     key=lambda c: target_violation(c, targets))
     if not ranked:
