@@ -29,7 +29,8 @@ import time
 from pathlib import Path
 
 import autoctl
-from autoctl.strategies import ControllerSpecStrategy, ScenarioStrategy
+from autoctl.strategies import ControllerSpecStrategy
+from fixed_scenario import FixedScenario
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 PLANTS = {
@@ -38,15 +39,6 @@ PLANTS = {
     "interacting_tanks": EXAMPLES / "interacting_tanks" / "interacting_tanks_model.py",
 }
 
-
-class FixedScenario(ScenarioStrategy):
-    """The scenario another design generated, handed over as it is (so both designs share J)."""
-
-    def __init__(self, scenario: dict) -> None:
-        self.scenario = scenario
-
-    def run(self, ctx, pairing, controller_spec):
-        return self.scenario
 
 
 def _row(label: str, result, seconds: float) -> dict:

@@ -30,7 +30,8 @@ from pathlib import Path
 import numpy as np
 
 import autoctl
-from autoctl.strategies import ControllerSpecStrategy, ScenarioStrategy
+from autoctl.strategies import ControllerSpecStrategy
+from fixed_scenario import FixedScenario
 
 MODEL = Path(__file__).resolve().parents[1] / "examples" / "trim_heater" / "trim_heater_model.py"
 BLOCK_MIN = 80.0
@@ -38,15 +39,6 @@ BLOCK_MIN = 80.0
 #: blocks are 3x longer, as the generated scenario's are.
 SETTLING_MIN = 26.6
 
-
-class FixedScenario(ScenarioStrategy):
-    """A scenario handed over as it is (so the three designs share J)."""
-
-    def __init__(self, scenario: dict) -> None:
-        self.scenario = scenario
-
-    def run(self, ctx, pairing, controller_spec):
-        return self.scenario
 
 
 def scenario() -> dict:

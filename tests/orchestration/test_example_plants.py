@@ -70,3 +70,27 @@ def test_margin_goals_on_a_mid_ranging_design_are_refused_by_name(tmp_path):
         autoctl.design(EXAMPLES / "trim_heater" / "trim_heater_model.py", "template", out_dir=tmp_path / "run",
                        budget=20, resume=False, goals={"cvs": {"T_tank": {"phase_margin_min_deg": 45.0}}})
     assert info.value.field == "controller_spec.valve_position"
+
+
+def test_the_jacketed_reactor_designs_with_a_cascade_chosen_by_the_template(tmp_path):
+    # 1 CV, its MV moves the jacket temperature (a monitored CV: a secondary measurement) ~9x faster and the
+    # unmeasured coolant temperature moves it: the rule (analysis/cascade.py) closes an inner loop on it.
+    from autoctl.strategies import ControllerSpecStrategy
+
+    model = EXAMPLES / "jacketed_reactor" / "jacketed_reactor_model.py"
+    result = autoctl.design(model, "template", out_dir=tmp_path / "run", budget=16, resume=False)
+    spec = result.controller_spec
+    assert spec.structures == ["cascade"] and spec.loops[0].secondary == "T_jacket"
+    assert spec.parameter_names == ["Kp_T_reactor", "Ki_T_reactor", "Kp_inner_T_reactor", "Ki_inner_T_reactor"]
+    # No feedforward from the unmeasured T_j0; the measured T_0's also moves the inner set-point.
+    assert "T_j0" not in spec.feedforward[0].expression and "T_0" in spec.feedforward[0].expression
+    assert list(spec.loops[0].secondary_disturbance_gains) == ["T_0"] and "cascade: T_reactor" in spec.rationale
+    closed = result.evidence.robustness["closed_loop"]
+    assert closed["baseline"]["stable"] and closed["optimized"]["stable"]
+    assert "cascade" in result.evidence.robustness["margins_not_analysed"]
+    assert not result.best.failed and result.best_metrics.objective <= result.baseline_metrics.objective
+    off = autoctl.design(model, "template", out_dir=tmp_path / "off", budget=12, resume=False,
+                         strategies=[ControllerSpecStrategy(cascade="off")])
+    assert off.controller_spec.structures == ["pi"]
+    with pytest.raises(autoctl.UserInputError, match="cascade"):
+        ControllerSpecStrategy(cascade="sometimes")

@@ -253,3 +253,30 @@ def test_cli_exits_non_zero_for_a_model_calling_sys_exit_0(tmp_path):
                           capture_output=True, text=True, timeout=120)
     assert done.returncode == 2, done.stderr
     assert "sys.exit(0)" in done.stderr
+
+
+def test_an_unmeasured_disturbance_moves_the_plant_but_no_feedforward_reads_it():
+    from pathlib import Path
+
+    from autoctl.controller import ControllerSpec
+    from autoctl.controller.spec import feedforward_names
+    from autoctl.errors import AutoctlError
+    from autoctl.plant.description import describe_plant, plant_from_description
+    from autoctl.strategies.context import StrategyContext
+
+    model = Path(__file__).parents[2] / "examples" / "jacketed_reactor" / "jacketed_reactor_model.py"
+    plant = load_plant(model).controlled_part()
+    assert [d.measured for d in plant.disturbances] == [False, True]
+    assert "T_j0" not in feedforward_names(plant) and "T_0" in feedforward_names(plant)
+    assert [d.measured for d in plant_from_description(describe_plant(plant)).disturbances] == [False, True]
+    ctx = StrategyContext.from_plant(plant, dt_control_s=0.05)
+    gains = ctx.linear_gains()
+    (rule,) = ctx.static_feedforward(gains["G_u"], gains["G_d"], [{"cv": "T_reactor", "mv": "F_j"}])
+    assert "T_j0" not in rule["expression"] and "T_0 - T_0_nom" in rule["expression"]
+    spec = ControllerSpec.model_validate({
+        "loops": [{"cv": "T_reactor", "mv": "F_j", "sign": -1}],
+        "parameters": [{"name": "Kp", "loop": 0, "kind": "kp", "initial": 1, "lower": 0.1, "upper": 10},
+                       {"name": "Ki", "loop": 0, "kind": "ki", "initial": 1, "lower": 0.1, "upper": 10}],
+        "feedforward": [{"mv": "F_j", "expression": "F_j_nom + 0.1 * (T_j0 - T_j0_nom)"}]})
+    with pytest.raises(AutoctlError, match="T_j0"):
+        spec.check_against(plant)

@@ -187,6 +187,19 @@ def test_non_square_system_loads_and_its_monitored_cvs_are_checked(tmp_path):
     part = load_plant(write_first_order(tmp_path, meta, outputs="return [x[0], x[0]]")).controlled_part()
     assert [c.name for c in part.cvs] == ["y"] and part.control["monitored"] == ["y2"]
     assert part.evaluate_outputs(part.x_nominal, part.u_nominal, part.d_nominal_source).shape == (1,)
+    # The monitored CV stays a secondary measurement (for inner cascade loops), in its own rows.
+    assert [m.name for m in part.measurements] == ["y2"] and part.n_measurements == 1
+    m = part.measurement_function(0.0, part.x_nominal, part.u_nominal, part.d_nominal_source)
+    assert float(m) == pytest.approx(FIRST_ORDER_X_NOM)
+    from autoctl.analysis.linear import linearize
+    from autoctl.plant.description import describe_plant, plant_from_description
+
+    lin = linearize(part)
+    assert lin.measured().C.shape == (2, 1) and np.array_equal(lin.measured().C[1], lin.Cm[0])
+    again = plant_from_description(describe_plant(part))
+    assert [c.name for c in again.measurements] == ["y2"] and np.array_equal(linearize(again).Cm, lin.Cm)
+    with pytest.raises(PlantContractError, match="measurement_outputs"):
+        dataclasses.replace(part, measurement_outputs=None)
     meta["control"] = {"monitored_cvs": ["nope"]}
     err = load_error(write_first_order(tmp_path, meta, outputs="return [x[0], x[0]]"))
     assert err.field == "control.monitored_cvs" and "'nope' is not a CV" in str(err)

@@ -20,7 +20,12 @@ from ..plant.normalized import NormalizedPlant
 
 @dataclass(frozen=True)
 class LinearModel:
-    """``dx = A dx + B du_n + Bd dd_n``, ``dy_n = C dx + D du_n + Dd dd_n`` around the nominal point."""
+    """``dx = A dx + B du_n + Bd dd_n``, ``dy_n = C dx + D du_n + Dd dd_n`` around the nominal point.
+
+    A plant with secondary measurements (``PlantContract.measurements``, which inner cascade loops
+    close on) also has their rows, ``dm_n = Cm dx + Dm du_n + Dmd dd_n`` (None without them);
+    :meth:`measured` stacks them under the CVs'.
+    """
 
     A: np.ndarray
     B: np.ndarray
@@ -28,6 +33,21 @@ class LinearModel:
     C: np.ndarray
     D: np.ndarray
     Dd: np.ndarray
+    Cm: np.ndarray | None = None
+    Dm: np.ndarray | None = None
+    Dmd: np.ndarray | None = None
+
+    @property
+    def n_measurements(self) -> int:
+        return 0 if self.Cm is None else self.Cm.shape[0]
+
+    def measured(self) -> "LinearModel":
+        """Every measured output: the CVs' rows, then the secondary measurements' (the outputs a cascade
+        spec's controller reads, :func:`autoctl.analysis.spec_loops.spec_feedback`); itself without any."""
+        if not self.n_measurements:
+            return self
+        return LinearModel(self.A, self.B, self.Bd, np.vstack([self.C, self.Cm]), np.vstack([self.D, self.Dm]),
+                           np.vstack([self.Dd, self.Dmd]))
 
     def step_gain(self, horizon_s: float, *, inputs: str = "mv") -> np.ndarray:
         """Output change at ``horizon_s`` per unit held step of each input (``n_cvs x n_inputs``)."""
@@ -46,7 +66,8 @@ class LinearModel:
         if M is None:
             return self
         M = np.asarray(M, float)
-        return LinearModel(self.A, self.B @ M, self.Bd, self.C, self.D @ M, self.Dd)
+        return LinearModel(self.A, self.B @ M, self.Bd, self.C, self.D @ M, self.Dd, self.Cm,
+                           None if self.Dm is None else self.Dm @ M, self.Dmd)
 
     def discretize(self, dt: float) -> tuple[np.ndarray, np.ndarray]:
         """Zero-order-hold ``(Φ, Γ)`` of ``dx = A x + B u`` over ``dt`` (model time unit), as the engine
@@ -86,8 +107,9 @@ def linearize(plant) -> LinearModel:
     if cached is not None:
         return cached
     linear = _jacobians(plant if isinstance(plant, NormalizedPlant) else NormalizedPlant(p))
-    for m in (linear.A, linear.B, linear.Bd, linear.C, linear.D, linear.Dd):
-        m.setflags(write=False)
+    for m in (linear.A, linear.B, linear.Bd, linear.C, linear.D, linear.Dd, linear.Cm, linear.Dm, linear.Dmd):
+        if m is not None:
+            m.setflags(write=False)
     if hasattr(p, "__dict__"):
         p.__dict__[_CACHED] = linear  # (a frozen dataclass forbids setattr, not its instance dict)
     return linear
@@ -103,7 +125,13 @@ def _jacobians(nplant: NormalizedPlant) -> LinearModel:
                                             ca.jacobian(h, x), ca.jacobian(h, u), ca.jacobian(h, d)])
     args = (0.0, p.x_nominal, nplant.u_nominal_n, nplant.d_nominal_n)
     A, B, Bd, C, D, Dd = (np.asarray(m, float).reshape(m.shape) for m in jac(*args))
-    return LinearModel(A, B, Bd, C, D, Dd)
+    if nplant.measurement_function is None:
+        return LinearModel(A, B, Bd, C, D, Dd)
+    mf = nplant.measurement_function(t, x, u, d)
+    rows = ca.Function("normalized_measurement_jacobians", [t, x, u, d],
+                       [ca.jacobian(mf, x), ca.jacobian(mf, u), ca.jacobian(mf, d)])
+    Cm, Dm, Dmd = (np.asarray(m, float).reshape(m.shape) for m in rows(*args))
+    return LinearModel(A, B, Bd, C, D, Dd, Cm, Dm, Dmd)
 
 
 #: Rank decisions of the decomposition: a direction counts when it is above this fraction of the

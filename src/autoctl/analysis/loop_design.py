@@ -90,8 +90,11 @@ def peak_sensitivity(channel: SampledChannel, G: np.ndarray, omega: np.ndarray, 
     return True, float(np.max(np.abs(1.0 / (1.0 + L))))
 
 
-def ms_constrained_pi(channel: SampledChannel, omega: np.ndarray, *, ms_max: float, signs=(1, -1)):
+def ms_constrained_pi(channel: SampledChannel, omega: np.ndarray, *, ms_max: float, signs=(1, -1),
+                      kp_max: float | None = None):
     """The largest-Ki PI with a stable loop and ``Ms <= ms_max`` (see module doc); None if none is found.
+    ``kp_max``: the largest proportional gain allowed (an input-usage limit: the MV's move on a set-point
+    step is ``Kp`` times the step); None: the grid's.
 
     Returns ``(sign, kp, ki, ms)``.
     """
@@ -102,7 +105,10 @@ def ms_constrained_pi(channel: SampledChannel, omega: np.ndarray, *, ms_max: flo
     dt = channel.dt
     best = None
     for sign in signs:
-        for kp in np.logspace(-3, 2.5, 45) / kg:
+        grid = np.logspace(-3, 2.5, 45) / kg
+        if kp_max is not None:
+            grid = np.append(grid[grid < kp_max], kp_max) if kp_max < grid[-1] else grid
+        for kp in grid:
             def ok(ki):
                 st, ms = peak_sensitivity(channel, G, omega, sign, kp, ki)
                 return st and ms <= ms_max, ms

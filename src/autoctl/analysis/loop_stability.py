@@ -165,13 +165,15 @@ def spec_stability(plant, spec, theta, dt: float, lin: LinearModel | None = None
     lin = lin if lin is not None else linearize(plant)
     theta = np.asarray(theta, float)
     cv_names, mv_names = [c.name for c in plant.cvs], [c.name for c in plant.mvs]
-    if getattr(spec, "valve_position", None) is not None:
-        # Mid-ranging: the loops and the VPC (one more state) closed on the whole linearization, as the
-        # engine runs them. Judged on every mode: the fixed-mode census is one of loops, one MV per CV,
-        # and the VPC's spare MV would leave its own modes out of the loops' minimal part.
-        from .spec_loops import spec_feedback
+    from .spec_loops import spec_feedback, spec_plant_outputs, whole_controller_only
 
-        return LoopStability(np.linalg.eigvals(sampled_loop(lin, spec_feedback(spec, plant, theta, dt), dt).M), float(dt))
+    if whole_controller_only(spec) is not None:
+        # Mid-ranging or cascade: the loops, the VPC and the inner loops (one more state each) closed on the
+        # whole linearization, as the engine runs them. Judged on every mode: the fixed-mode census is one
+        # of loops, one MV per CV, and the VPC's spare MV or an inner loop's measurement would leave their
+        # modes out of the loops' minimal part.
+        closed = sampled_loop(spec_plant_outputs(spec, lin), spec_feedback(spec, plant, theta, dt), dt)
+        return LoopStability(np.linalg.eigvals(closed.M), float(dt))
     # A decoupled spec's loops are decentralized on the decoupled plant P D: same closed loop as D K on P.
     lin = lin.with_input_mixing(spec.input_mixing(mv_names) if hasattr(spec, "input_mixing") else None)
     census = loop_census(lin, [(lp.cv, lp.mv) for lp in spec.loops], cv_names=cv_names, mv_names=mv_names,
@@ -197,8 +199,8 @@ def spec_stability(plant, spec, theta, dt: float, lin: LinearModel | None = None
 
 
 class StabilityScreen:
-    """Screens tuning candidates of a spec the margins do not analyse yet (valve-position control,
-    :func:`~autoctl.analysis.spec_loops.pi_loops_from_spec`) by the closed-loop eigenvalues alone:
+    """Screens tuning candidates of a spec the margins do not analyse yet (valve-position or cascade control,
+    :func:`~autoctl.analysis.spec_loops.whole_controller_only`) by the closed-loop eigenvalues alone:
     ``failure_reason(theta)`` is None for a candidate whose sampled, linearized closed loop
     (:func:`spec_stability`) is stable, else a sentence an evaluation record can carry."""
 

@@ -6,11 +6,13 @@ error feedback); :func:`spec_input_mixing` gives its static decoupler as the pla
 margins (:mod:`autoctl.analysis.robustness`), the goals and the exports close these loops around
 the linearized plant.
 
-A spec with valve-position control (:mod:`autoctl.controller.valve_position`) is not a set of loops
-one MV each: :func:`pi_loops_from_spec` refuses it (loop-at-a-time margins, the MIMO disk margin,
-the goals' frequency-domain figures and the python-control export do not analyse the VPC yet), and
-:func:`spec_feedback` gives its whole controller (the loops, the VPC in series after the fast MV's
-row, one extra state) for the closed-loop eigenvalues and linear responses.
+A spec with valve-position control (:mod:`autoctl.controller.valve_position`) or a cascade loop
+(:mod:`autoctl.controller.laws.cascade`) is not a set of loops, each from one CV's error to one MV:
+:func:`pi_loops_from_spec` refuses it (:func:`whole_controller_only` says why: loop-at-a-time
+margins, the MIMO disk margin, the goals' frequency-domain figures and the python-control export do
+not analyse the VPC or the inner loop yet), and :func:`spec_feedback` gives its whole controller (the
+loops; the VPC in series after the fast MV's row; a cascade's inner loop on its measurement's column)
+for the closed-loop eigenvalues and linear responses, closed on :func:`spec_plant_outputs`.
 """
 
 from __future__ import annotations
@@ -24,7 +26,8 @@ import numpy as np
 from ..controller.laws import ControlLaw, PIDLaw, PILaw
 from ..errors import UserInputError
 
-__all__ = ["PILoop", "pi_loops_from_spec", "spec_feedback", "spec_input_mixing"]
+__all__ = ["PILoop", "pi_loops_from_spec", "spec_feedback", "spec_input_mixing", "spec_plant_outputs",
+           "whole_controller_only"]
 
 
 @dataclass(frozen=True)
@@ -101,15 +104,9 @@ def pi_loops_from_spec(spec, plant, theta: Sequence[float] | None = None) -> tup
     theta_arr = spec.theta_initial if theta is None else np.asarray(theta, float).reshape(-1)
     if theta_arr.shape != (spec.n_parameters,):
         raise UserInputError("theta", f"has {theta_arr.size} entries, the controller has {spec.n_parameters}.")
-    if getattr(spec, "valve_position", None) is not None:
-        raise UserInputError(
-            "controller_spec.valve_position",
-            "loop-at-a-time margins, the MIMO disk margin, the goals' frequency-domain figures and the "
-            "python-control export do not analyse a valve-position (mid-ranging) loop yet: its VPC drives the "
-            f"spare MV {spec.valve_position.slow_mv!r} from the fast MV's position, not from a CV.",
-            "judge it by its closed-loop eigenvalues (analysis.loop_stability.spec_stability) and simulation, "
-            "or drop valve_position (in a design: ControllerSpecStrategy(mid_ranging='off') when margin goals "
-            "are asked for).")
+    refusal = whole_controller_only(spec)
+    if refusal is not None:
+        raise UserInputError(*refusal)
     cv_index = {c.name: j for j, c in enumerate(plant.cvs)}
     mv_index = {m.name: j for j, m in enumerate(plant.mvs)}
     pid = set(getattr(spec, "pid_loops", ()))
@@ -129,6 +126,39 @@ def pi_loops_from_spec(spec, plant, theta: Sequence[float] | None = None) -> tup
     )
 
 
+def whole_controller_only(spec) -> tuple[str, str, str] | None:
+    """Why ``spec`` is analysed only as a whole controller (closed-loop eigenvalues and simulation, no
+    loop-at-a-time margins): ``(field, problem, fix)`` for a :class:`~autoctl.errors.UserInputError`, or
+    None for a spec whose every loop runs from one CV's error to one MV."""
+    what = ("loop-at-a-time margins, the MIMO disk margin, the goals' frequency-domain figures and the "
+            "python-control export do not analyse")
+    judge = "judge it by its closed-loop eigenvalues (analysis.loop_stability.spec_stability) and simulation, "
+    if getattr(spec, "valve_position", None) is not None:
+        return ("controller_spec.valve_position",
+                f"{what} a valve-position (mid-ranging) loop yet: its VPC drives the spare MV "
+                f"{spec.valve_position.slow_mv!r} from the fast MV's position, not from a CV.",
+                judge + "or drop valve_position (in a design: ControllerSpecStrategy(mid_ranging='off') when margin "
+                "goals are asked for).")
+    for i, lp in enumerate(getattr(spec, "loops", ())):
+        if lp.structure == "cascade":
+            return (f"controller_spec.loops[{i}].structure",
+                    f"{what} a cascade yet: its inner loop closes on the secondary measurement {lp.secondary!r}, "
+                    "not on a CV.",
+                    judge + "or make the loop PI (in a design: ControllerSpecStrategy(cascade='off') when margin "
+                    "goals are asked for).")
+    return None
+
+
+def spec_plant_outputs(spec, linear):
+    """The plant outputs ``spec``'s controller (:func:`spec_feedback`) reads: ``linear`` itself, or with a
+    cascade loop its CVs and secondary measurements (``linear.measured()``)."""
+    return linear.measured() if _reads_measurements(spec) else linear
+
+
+def _reads_measurements(spec) -> bool:
+    return any(law.measurement_inputs for law in spec.laws)
+
+
 def spec_input_mixing(spec, plant) -> np.ndarray | None:
     """A spec's decoupler as the plant-input map ``M`` the analyses take (``decoupler=``), None for a
     decentralized spec (:meth:`~autoctl.controller.spec.ControllerSpec.input_mixing`)."""
@@ -141,6 +171,8 @@ def spec_feedback(spec, plant, theta: Sequence[float] | None, dt: float | None):
     :class:`~autoctl.controller.laws.Matrices`, sampled at ``dt`` or continuous with ``None``): the
     loops' laws (:func:`~autoctl.controller.laws.decentralized_feedback`) and, with valve-position
     control, the VPC in series after the fast MV (:func:`~autoctl.controller.valve_position.with_valve_position`).
+    With a cascade loop the controller also reads the plant's secondary measurements (one column each
+    after the CVs', error ``-m``): close it on :func:`spec_plant_outputs`.
     A decoupler is not applied here (the analyses close ``P M`` instead, :func:`spec_input_mixing`)."""
     from ..controller.laws import decentralized_feedback
     from ..controller.valve_position import with_valve_position
@@ -149,7 +181,8 @@ def spec_feedback(spec, plant, theta: Sequence[float] | None, dt: float | None):
     cv_names, mv_names = [c.name for c in plant.cvs], [m.name for m in plant.mvs]
     laws = spec.laws
     K = decentralized_feedback([(law, spec.loop_gains(theta_arr, i), cv_names.index(lp.cv), mv_names.index(lp.mv))
-                                for i, (lp, law) in enumerate(zip(spec.loops, laws))], len(cv_names), len(mv_names), dt)
+                                for i, (lp, law) in enumerate(zip(spec.loops, laws))], len(cv_names), len(mv_names), dt,
+                               measurement_names=[m.name for m in plant.measurements] if _reads_measurements(spec) else ())
     vp = getattr(spec, "valve_position", None)
     if vp is None:
         return K

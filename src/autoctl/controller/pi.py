@@ -6,8 +6,9 @@ The controller is called once per control interval by the closed-loop engine::
 
 ``theta`` is the parameter vector (layout from the spec), ``c`` the controller state (each loop
 law's states by slot: one error integrator per loop, then one derivative-filter state per PID loop,
-see :func:`autoctl.controller.laws.state_layout`), ``y_n``/``r_n``/``d_n`` the measured CVs, set-points and measured disturbances
-(normalized), ``t`` the time in the model's unit; ``u_n`` is the applied (saturated) MV vector and
+see :func:`autoctl.controller.laws.state_layout`), ``y_n``/``r_n``/``d_n`` the measurements (the CVs,
+then the plant's secondary measurements, which inner cascade loops close on), the CVs' set-points and
+the measured disturbances (normalized), ``t`` the time in the model's unit; ``u_n`` is the applied (saturated) MV vector and
 ``u_cmd_n`` the unsaturated command (used for saturation metrics). An *open-loop* controller with the
 same signature passes a manual MV signal through; it is how probes share the one simulation path.
 
@@ -58,7 +59,8 @@ def build_controller_step(spec: ControllerSpec, nplant: NormalizedPlant, dt_cont
     layout = state_layout(laws)
     position = {slot: k for k, slot in enumerate(layout)}
     theta, c = ca.SX.sym("theta", n_theta), ca.SX.sym("c", spec.n_controller_states)
-    y_n, r_n = ca.SX.sym("y_n", p.n_cvs), ca.SX.sym("r_n", p.n_cvs)
+    # y_n: the CVs, then the secondary measurements (which inner cascade loops close on).
+    y_n, r_n = ca.SX.sym("y_n", p.n_cvs + p.n_measurements), ca.SX.sym("r_n", p.n_cvs)
     d_n, t = ca.SX.sym("d_n", p.n_disturbances), ca.SX.sym("t")
     mv_index = {m.name: j for j, m in enumerate(p.mvs)}
     cv_index = {m.name: j for j, m in enumerate(p.cvs)}
@@ -76,17 +78,21 @@ def build_controller_step(spec: ControllerSpec, nplant: NormalizedPlant, dt_cont
     u_cmd = list(u_ff)
     disturbances = {dist.name: d_n[k] for k, dist in enumerate(p.disturbances)}
     disturbance_nominals = {dist.name: dist.nominal_n for dist in p.disturbances}
+    measurements = {m.name: y_n[p.n_cvs + k] for k, m in enumerate(p.measurements)}
+    measurement_nominals = {m.name: m.nominal_n for m in p.measurements}
     steps = []
     decoupler = None if spec.decoupler is None else spec.decoupler.array
     for i, (lp, law) in enumerate(zip(spec.loops, laws)):
         gains = {kind: theta[spec.parameter_index(i, kind)] for kind in law.parameter_kinds()}
         k = cv_index[lp.cv]
-        signals = LoopSignals(y_n[k], r_n[k], p.cvs[k].nominal_n, disturbances, disturbance_nominals)
-        step = law.casadi_step(gains, [c[position[(i, slot)]] for slot in range(law.n_states)], signals, dt_control_s)
         j = mv_index[lp.mv]
+        signals = LoopSignals(y_n[k], r_n[k], p.cvs[k].nominal_n, disturbances, disturbance_nominals,
+                              measurements, measurement_nominals, feedforward=u_ff[j] - float(nplant.u_nominal_n[j]))
+        step = law.casadi_step(gains, [c[position[(i, slot)]] for slot in range(law.n_states)], signals, dt_control_s)
         if decoupler is None:
             u_cmd[j] = u_ff[j] + step.u
-        steps.append((i, j, step, gains, lp.sign))
+        steps.append((i, j, step, gains if step.integrand_gains is None else step.integrand_gains,
+                      lp.sign if step.integrand_sign is None else step.integrand_sign))
     if decoupler is not None:
         # u[mv of loop r] = u_ff + sum_c D[r, c] v_c (controller/decoupler.py); zero entries add nothing.
         for r, (_, j, _, _, _) in enumerate(steps):
@@ -184,7 +190,7 @@ def build_open_loop_step(nplant: NormalizedPlant) -> ca.Function:
     """A 'controller' that applies the manual MV signal (clipped to the actuator bounds)."""
     p = nplant.plant
     theta, c = ca.SX.sym("theta", 0), ca.SX.sym("c", 0)
-    y_n, r_n = ca.SX.sym("y_n", p.n_cvs), ca.SX.sym("r_n", p.n_cvs)
+    y_n, r_n = ca.SX.sym("y_n", p.n_cvs + p.n_measurements), ca.SX.sym("r_n", p.n_cvs)
     d_n, t = ca.SX.sym("d_n", p.n_disturbances), ca.SX.sym("t")
     u_manual = ca.SX.sym("u_manual_n", p.n_mvs)
     lower_n, upper_n = nplant.u_bounds_n

@@ -373,10 +373,11 @@ class ControllerSpec(_Model):
 def feedforward_names(plant) -> list[str]:
     """Names a feedforward expression may use for ``plant``.
 
-    ``<disturbance>`` and ``<cv>`` are current measurements, ``<cv>_sp`` set-points, ``<channel>_nom``
-    nominal values of any channel, and the plant's named constants (physical units), plus ``t``.
+    ``<disturbance>`` (a measured one) and ``<cv>`` are current measurements, ``<cv>_sp`` set-points,
+    ``<channel>_nom`` nominal values of any channel, and the plant's named constants (physical units),
+    plus ``t``.
     """
-    names = [c.name for c in plant.disturbances] + [c.name for c in plant.cvs]
+    names = [c.name for c in plant.disturbances if c.measured] + [c.name for c in plant.cvs]
     names += [f"{c.name}_sp" for c in plant.cvs]
     names += [f"{c.name}_nom" for c in plant.channels]
     names += list(plant.constants) + ["t"]

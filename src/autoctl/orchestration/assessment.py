@@ -18,6 +18,7 @@ from typing import Any
 
 import numpy as np
 
+from ..analysis.spec_loops import whole_controller_only
 from ..analysis.robustness import (MarginCheck, MarginRequirements, RobustnessResult, analyze_robustness, pi_loops_from_spec,
                                    spec_input_mixing)
 from ..errors import UserInputError
@@ -102,8 +103,8 @@ def linearization_summary(linear) -> dict[str, Any]:
 
 def margin_screen(linear, spec, plant, *, sample_time_s: float, requirements: MarginRequirements):
     """The check the objective runs on each candidate before simulating it (the closed-loop eigenvalues
-    alone for a valve-position spec, whose margins are not analysed yet)."""
-    if getattr(spec, "valve_position", None) is not None:
+    alone for a valve-position or cascade spec, whose margins are not analysed yet)."""
+    if whole_controller_only(spec) is not None:
         from ..analysis.loop_stability import StabilityScreen
 
         return StabilityScreen(linear, spec, plant, sample_time_s=sample_time_s)
@@ -116,8 +117,8 @@ def robustness_record(linear, spec, plant, thetas: Mapping[str, Any], *, sample_
 
     Returns the JSON-ready evidence entry and the typed results by label.
     """
-    if getattr(spec, "valve_position", None) is not None:
-        return _valve_position_record(linear, spec, plant, thetas, sample_time_s=sample_time_s,
+    if whole_controller_only(spec) is not None:
+        return _whole_controller_record(linear, spec, plant, thetas, sample_time_s=sample_time_s,
                                       requirements=requirements, penalized=penalized), {}
     decoupler = spec_input_mixing(spec, plant)
     results = {label: analyze_robustness(linear, pi_loops_from_spec(spec, plant, theta), sample_time_s=sample_time_s,
@@ -138,17 +139,14 @@ def robustness_record(linear, spec, plant, thetas: Mapping[str, Any], *, sample_
 
 
 
-def _valve_position_record(linear, spec, plant, thetas, *, sample_time_s, requirements, penalized) -> dict[str, Any]:
-    """A mid-ranging spec's entry: the closed-loop eigenvalues of each controller, and the margins' refusal
-    (:func:`~autoctl.analysis.spec_loops.pi_loops_from_spec` names what is not analysed yet)."""
+def _whole_controller_record(linear, spec, plant, thetas, *, sample_time_s, requirements, penalized) -> dict[str, Any]:
+    """A mid-ranging or cascade spec's entry: the closed-loop eigenvalues of each controller, and the margins'
+    refusal (:func:`~autoctl.analysis.spec_loops.whole_controller_only` names what is not analysed yet)."""
     from ..analysis.loop_stability import spec_stability
-    from ..errors import UserInputError
 
-    try:
-        pi_loops_from_spec(spec, plant)
-    except UserInputError as refusal:
-        reason = str(refusal)
-    return {"analysis": "linearized normalized plant at nominal, the loops and the valve-position loop closed, "
+    reason = str(UserInputError(*whole_controller_only(spec)))
+    closed = "the valve-position loop" if getattr(spec, "valve_position", None) is not None else "the inner loops"
+    return {"analysis": f"linearized normalized plant at nominal, the loops and {closed} closed, "
                         "sampled at the control interval (zero-order hold): eigenvalues only",
             "margins_not_analysed": reason, "sample_time_s": sample_time_s,
             "requirements": dataclasses.asdict(requirements), "candidates_penalized": penalized,

@@ -52,8 +52,14 @@ def plant_description(plant: PlantContract) -> dict:
                     "lower": s.lower, "upper": s.upper} for s in plant.states],
         "channels": {c.name: {"role": c.role, "unit": c.unit, "nominal": c.nominal, "lower": c.lower,
                               "upper": c.upper, "normalization": c.normalization.to_dict(),
-                              "description": c.description} for c in plant.channels},
+                              "description": c.description} | ({} if c.measured else {"measured": False})
+                     for c in plant.channels},
         "constants": dict(plant.constants),
+        # Measured outputs with no loop of their own (monitored CVs), which an inner cascade loop may read.
+        **({"secondary_measurements": {m.name: {"unit": m.unit, "nominal": m.nominal,
+                                                "normalization": m.normalization.to_dict(),
+                                                "description": m.description} for m in plant.measurements}}
+           if plant.measurements else {}),
         # An FMU plant: its FMI version, GUID, model identifier, tool and side file (with its SHA-256).
         **({"fmu": dict(plant.fmu_facts)} if getattr(plant, "fmu_facts", None) else {}),
     }

@@ -246,7 +246,7 @@ def _disturbance(index: int, spec) -> Channel:
     else:
         lower = upper = None
     channel = _channel("disturbances", index, spec, "disturbance", lower, upper)
-    return replace(channel, source_map=source_map)
+    return replace(channel, source_map=source_map, measured=spec.measured)
 
 
 def _solve_steady_state(meta: ModelMetadata, states, cvs, rhs, outputs):

@@ -130,6 +130,9 @@ class Channel:
         normalization: the map to normalized coordinates.
         source_map: for disturbances, the map from the model's input coordinates to physical values.
         description: free text for reports and prompts.
+        measured: for disturbances, whether the controller may read it (feedforward); an unmeasured one
+            (a fouling, an upstream pressure no instrument reports) still moves the plant and is stepped
+            by the scenario, and only feedback (a cascade's inner loop first) corrects it.
     """
 
     name: str
@@ -141,6 +144,7 @@ class Channel:
     upper: float | None = None
     source_map: SourceMap = SourceMap()
     description: str = ""
+    measured: bool = True
 
     @property
     def nominal_n(self) -> float:

@@ -20,7 +20,6 @@ from __future__ import annotations
 import inspect
 import keyword
 import math
-import warnings
 from dataclasses import dataclass, field
 from typing import Any, Callable, Literal, Mapping
 
@@ -29,6 +28,7 @@ import numpy as np
 
 from ..errors import PlantContractError
 from .channels import Channel, StateInfo
+from .tracing import NumericCallback, trace_function
 
 #: Names the feedforward expression language reserves for its functions.
 RESERVED_NAMES = frozenset({"sqrt", "exp", "log", "sin", "cos", "tanh", "abs", "min", "max", "clip", "t"})
@@ -43,6 +43,11 @@ class PlantContract:
         states, mvs, cvs, disturbances: the channels, in the order the model's vectors use.
         rhs: ``f(t, x, u, d) -> dx/dt`` (model state basis per time unit).
         outputs: ``h(t, x, u, d) -> y`` (CVs, physical units).
+        measurements: secondary measurements: measured outputs with no loop or set-point of their own,
+            which an inner (cascade) loop may close on (:mod:`autoctl.controller.laws.cascade`). The
+            controlled part of a plant (:meth:`controlled_part`) keeps its monitored CVs here.
+        measurement_outputs: ``m(t, x, u, d) -> m`` (the measurements, physical units); needed when
+            ``measurements`` is not empty.
         constants: named plant constants (usable in feedforward expressions).
         time_unit: the model's time unit (``"s"``); all ``*_s`` quantities in autoctl use it.
         control: the set fields of ``MODEL_METADATA.control`` (overrides of derived design settings).
@@ -70,9 +75,13 @@ class PlantContract:
     rhs_name: str = "rhs"
     outputs_name: str = "outputs"
     goals: Mapping[str, Any] | None = field(default=None, compare=False)  # MODEL_METADATA["goals"], raw
+    measurements: tuple[Channel, ...] = ()
+    measurement_outputs: Callable[..., Any] | None = field(default=None, compare=False)
     # Derived in __post_init__: CasADi functions (t, x, u, d) -> dx/dt and -> y.
     rhs_function: ca.Function = field(init=False, repr=False, compare=False)
     output_function: ca.Function = field(init=False, repr=False, compare=False)
+    #: (t, x, u, d) -> m, physical; None without measurements
+    measurement_function: ca.Function | None = field(init=False, repr=False, compare=False, default=None)
     _callbacks: tuple = field(init=False, repr=False, compare=False, default=())
 
     # ------------------------------------------------------------------ sizes and nominal values
@@ -87,6 +96,10 @@ class PlantContract:
     @property
     def n_cvs(self) -> int:
         return len(self.cvs)
+
+    @property
+    def n_measurements(self) -> int:
+        return len(self.measurements)
 
     @property
     def n_disturbances(self) -> int:
@@ -163,6 +176,7 @@ class PlantContract:
         object.__setattr__(self, "mvs", tuple(self.mvs))
         object.__setattr__(self, "cvs", tuple(self.cvs))
         object.__setattr__(self, "disturbances", tuple(self.disturbances))
+        object.__setattr__(self, "measurements", tuple(self.measurements))
         object.__setattr__(self, "constants", dict(self.constants))
         self._check_names()
         self._check_dimensions()
@@ -174,7 +188,8 @@ class PlantContract:
 
     def _check_names(self) -> None:
         seen: dict[str, str] = {}
-        groups = [("states", self.states), ("mvs", self.mvs), ("cvs", self.cvs), ("disturbances", self.disturbances)]
+        groups = [("states", self.states), ("mvs", self.mvs), ("cvs", self.cvs), ("disturbances", self.disturbances),
+                  ("measurements", self.measurements)]
         entries = [(f"{g}[{i}].name", item.name) for g, items in groups for i, item in enumerate(items)]
         entries += [(f"constants.{k}", k) for k in self.constants]
         for where, name in entries:
@@ -200,10 +215,12 @@ class PlantContract:
 
     def controlled_part(self) -> "PlantContract":
         """This plant with only its controlled CVs: the monitored ones (``control.monitored_cvs``) are
-        removed from the outputs, and listed under ``control["monitored"]``; ``self`` when none is.
+        removed from the outputs, listed under ``control["monitored"]`` and kept as secondary
+        :attr:`measurements` (after any the plant had); ``self`` when none is.
 
         A design runs on this part: a monitored CV gets no loop, no set-point step and no share of
-        the objective (it would otherwise pull the tuning towards holding it at its nominal value).
+        the objective (it would otherwise pull the tuning towards holding it at its nominal value);
+        an inner (cascade) loop may still close on it.
         """
         import dataclasses
 
@@ -213,13 +230,22 @@ class PlantContract:
         keep = [k for k, c in enumerate(self.cvs) if c.name not in monitored]
         full_outputs = self.outputs
 
+        watched = [k for k, c in enumerate(self.cvs) if c.name in monitored]
+        full_measurements = self.measurement_outputs
+
         def controlled_outputs(t, x, u, d):
             y = full_outputs(t, x, u, d)
             return [y[k] for k in keep]
 
+        def measured_outputs(t, x, u, d):
+            y = full_outputs(t, x, u, d)
+            earlier = list(full_measurements(t, x, u, d)) if full_measurements is not None else []
+            return earlier[:len(self.measurements)] + [y[k] for k in watched]
+
         control = {k: v for k, v in self.control.items() if k != "monitored_cvs"} | {"monitored": monitored}
         return dataclasses.replace(self, cvs=tuple(self.cvs[k] for k in keep), outputs=controlled_outputs,
-                                   control=control)
+                                   control=control, measurements=self.measurements + tuple(self.cvs[k] for k in watched),
+                                   measurement_outputs=measured_outputs)
 
     def _check_dimensions(self) -> None:
         # Non-square plants are accepted: spare MVs stay at their nominal (the pairing strategy chooses
@@ -284,7 +310,8 @@ class PlantContract:
             _check_range(f"{where}", s.nominal, s.lower, s.upper, bounded=False)
 
     def _check_channels(self) -> None:
-        for group, items in (("mvs", self.mvs), ("cvs", self.cvs), ("disturbances", self.disturbances)):
+        for group, items in (("mvs", self.mvs), ("cvs", self.cvs), ("disturbances", self.disturbances),
+                             ("measurements", self.measurements)):
             for i, c in enumerate(items):
                 where = f"{group}[{i}] ({c.name})"
                 _check_range(where, c.nominal, c.lower, c.upper, bounded=group == "mvs")
@@ -292,6 +319,10 @@ class PlantContract:
                     raise PlantContractError(f"{where}.source_map.scale", "must be finite and non-zero.")
 
     def _check_callables(self) -> None:
+        if self.measurements and not callable(self.measurement_outputs):
+            raise PlantContractError("measurement_outputs", f"{len(self.measurements)} measurements are declared but "
+                                     "no function computes them.", "give measurement_outputs(t, x, u, d) -> m, or "
+                                     "declare the measurements as monitored CVs (control.monitored_cvs).")
         for label, fn in (("rhs", self.rhs), ("outputs", self.outputs)):
             name = self.rhs_name if label == "rhs" else self.outputs_name
             if not callable(fn):
@@ -333,17 +364,28 @@ class PlantContract:
         nx, nu, nd = self.n_states, self.n_mvs, self.n_disturbances
         if self.symbolic == "auto":
             t, x, u, d = ca.SX.sym("t"), ca.SX.sym("x", nx), ca.SX.sym("u", nu), ca.SX.sym("d", nd)
-            xdot = _trace("functions.rhs", self.rhs_name, self.rhs, t, x, u, d, nx)
-            y = _trace("functions.outputs", self.outputs_name, self.outputs, t, x, u, d, self.n_cvs)
+            xdot = trace_function("functions.rhs", self.rhs_name, self.rhs, t, x, u, d, nx)
+            y = trace_function("functions.outputs", self.outputs_name, self.outputs, t, x, u, d, self.n_cvs)
             rhs_fn = ca.Function("plant_rhs", [t, x, u, d], [xdot], ["t", "x", "u", "d"], ["xdot"])
             out_fn = ca.Function("plant_outputs", [t, x, u, d], [y], ["t", "x", "u", "d"], ["y"])
+            meas_fn = None
+            if self.measurements:
+                m = trace_function("measurement_outputs", "measurement_outputs", self.measurement_outputs, t, x, u, d,
+                           self.n_measurements)
+                meas_fn = ca.Function("plant_measurements", [t, x, u, d], [m], ["t", "x", "u", "d"], ["m"])
             callbacks: tuple = ()
         else:
-            rhs_cb = _NumericCallback("plant_rhs_cb", self.rhs, (nx, nu, nd), nx)
-            out_cb = _NumericCallback("plant_outputs_cb", self.outputs, (nx, nu, nd), self.n_cvs)
+            rhs_cb = NumericCallback("plant_rhs_cb", self.rhs, (nx, nu, nd), nx)
+            out_cb = NumericCallback("plant_outputs_cb", self.outputs, (nx, nu, nd), self.n_cvs)
             rhs_fn, out_fn, callbacks = rhs_cb, out_cb, (rhs_cb, out_cb)
+            meas_fn = None
+            if self.measurements:
+                meas_fn = NumericCallback("plant_measurements_cb", self.measurement_outputs, (nx, nu, nd),
+                                           self.n_measurements)
+                callbacks = (*callbacks, meas_fn)
         object.__setattr__(self, "rhs_function", rhs_fn)
         object.__setattr__(self, "output_function", out_fn)
+        object.__setattr__(self, "measurement_function", meas_fn)
         object.__setattr__(self, "_callbacks", callbacks)
         # The traced expressions must agree with the user's functions at the nominal point: CasADi
         # turns some untraceable code (in-place writes into float arrays, math.* or float() on a
@@ -421,53 +463,3 @@ def _evaluate_checked(field_name, fn_name, fn, x, u, d, expected: int, what: str
             "check the nominal values and the equations for divisions by zero or logs of negatives.",
         )
     return value
-
-
-def _trace(field_name, fn_name, fn, t, x, u, d, expected: int):
-    try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")  # CasADi's notice about NumPy ufuncs on symbols
-            raw = fn(t, x, u, d)
-        if isinstance(raw, (ca.SX, ca.MX)):
-            expr = ca.reshape(raw, -1, 1) if raw.numel() else raw
-        else:
-            expr = ca.vertcat(*[ca.SX(e) if not isinstance(e, ca.SX) else e for e in np.asarray(raw, dtype=object).ravel()])
-    except Exception as exc:
-        raise PlantContractError(
-            field_name,
-            f"{fn_name} cannot be traced with CasADi symbols ({type(exc).__name__}: {exc}).",
-            "write it with arithmetic, NumPy ufuncs or autoctl.plant.symbolic_math (no in-place array writes, "
-            "no Python 'if' on values), or set MODEL_METADATA['symbolic'] = 'callback' for a NumPy-only model.",
-        ) from None
-    if expr.shape != (expected, 1):
-        raise PlantContractError(field_name, f"{fn_name} traced to shape {expr.shape}, expected ({expected}, 1).")
-    return expr
-
-
-class _NumericCallback(ca.Callback):
-    """Wraps a NumPy-only model function ``fn(t, x, u, d)`` as a CasADi function (no derivatives)."""
-
-    def __init__(self, name: str, fn, sizes: tuple[int, int, int], n_out: int) -> None:
-        ca.Callback.__init__(self)
-        self._fn = fn
-        self._sizes = (1,) + tuple(sizes)
-        self._n_out = n_out
-        self.construct(name, {"enable_fd": True})
-
-    def get_n_in(self):
-        return 4
-
-    def get_n_out(self):
-        return 1
-
-    def get_sparsity_in(self, i):
-        return ca.Sparsity.dense(self._sizes[i], 1)
-
-    def get_sparsity_out(self, i):
-        return ca.Sparsity.dense(self._n_out, 1)
-
-    def eval(self, args):
-        t, x, u, d = (np.asarray(a, float).ravel() for a in args)
-        with np.errstate(all="ignore"):
-            out = np.asarray(self._fn(float(t[0]), x, u, d), dtype=float).reshape(-1)
-        return [ca.DM(out)]

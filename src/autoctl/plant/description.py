@@ -4,7 +4,8 @@ The sandbox must not execute the user's model file again (it may have side effec
 it is not the sandbox's business). For a traceable plant the parent sends
 :func:`describe_plant`'s dict instead, and the child rebuilds an equivalent contract with
 :func:`plant_from_description`: channels, states, constants and tolerances as numbers, ``rhs`` and
-``outputs`` as ``casadi.Function.serialize`` text (an FMU plant: its binding to the unzipped FMU,
+``outputs`` (and the secondary measurements' function, where the plant has them) as
+``casadi.Function.serialize`` text (an FMU plant: its binding to the unzipped FMU,
 which the child loads from a read-only folder). A NumPy-only model (``symbolic="callback"``) has
 no serializable form; :func:`describe_plant` returns ``None`` and the model text is used instead.
 """
@@ -53,7 +54,11 @@ def describe_plant(plant: PlantContract) -> dict[str, Any] | None:
     }
     if is_fmu:
         return data | fmu_description(plant)
-    return data | {"rhs": plant.rhs_function.serialize(), "outputs": plant.output_function.serialize()}
+    data |= {"rhs": plant.rhs_function.serialize(), "outputs": plant.output_function.serialize()}
+    if plant.measurements:  # (a plant without them is described as before they existed)
+        data |= {"measurements": [_channel(c) for c in plant.measurements],
+                 "measurement_outputs": plant.measurement_function.serialize()}
+    return data
 
 
 def plant_from_description(data: dict[str, Any]) -> PlantContract:
@@ -75,6 +80,10 @@ def plant_from_description(data: dict[str, Any]) -> PlantContract:
         return fmu_plant_from_description(data["fmu"], fields)
     rhs = _callable(ca.Function.deserialize(data["rhs"]), data["rhs_name"])
     outputs = _callable(ca.Function.deserialize(data["outputs"]), data["outputs_name"])
+    if data.get("measurements"):
+        fields |= {"measurements": tuple(_from_channel(c) for c in data["measurements"]),
+                   "measurement_outputs": _callable(ca.Function.deserialize(data["measurement_outputs"]),
+                                                    "measurement_outputs")}
     return PlantContract(rhs=rhs, outputs=outputs, symbolic="auto", **fields)
 
 
@@ -83,7 +92,7 @@ def _channel(channel: Channel) -> dict[str, Any]:
         "name": channel.name, "role": channel.role, "unit": channel.unit, "nominal": channel.nominal,
         "normalization": channel.normalization.to_dict(), "lower": channel.lower, "upper": channel.upper,
         "source_map": [channel.source_map.offset, channel.source_map.scale], "description": channel.description,
-    }
+    } | ({} if channel.measured else {"measured": False})
 
 
 def _from_channel(data: dict[str, Any]) -> Channel:
@@ -91,7 +100,7 @@ def _from_channel(data: dict[str, Any]) -> Channel:
     return Channel(
         name=data["name"], role=data["role"], unit=data["unit"], nominal=data["nominal"],
         normalization=NormalizationMap.from_dict(data["normalization"]), lower=data["lower"], upper=data["upper"],
-        source_map=SourceMap(offset, scale), description=data["description"],
+        source_map=SourceMap(offset, scale), description=data["description"], measured=bool(data.get("measured", True)),
     )
 
 

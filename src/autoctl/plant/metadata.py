@@ -64,6 +64,8 @@ class CVSpec(_Strict):
     nominal: Number
     normalization: NormalizationSpec
     description: str = ""
+    measured: bool = Field(True, description="whether the controller may read it (feedforward); an unmeasured "
+                                             "disturbance is still stepped by the scenario")
 
 
 class DisturbanceSpec(_Strict):
@@ -76,6 +78,8 @@ class DisturbanceSpec(_Strict):
     source_map: SourceMapSpec = SourceMapSpec()
     normalization: NormalizationSpec
     description: str = ""
+    measured: bool = Field(True, description="whether the controller may read it (feedforward); an unmeasured "
+                                             "disturbance is still stepped by the scenario")
 
 
 class FunctionNames(_Strict):

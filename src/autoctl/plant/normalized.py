@@ -31,6 +31,8 @@ class NormalizedPlant:
     plant: PlantContract
     rhs_function: ca.Function = field(init=False, repr=False)
     output_function: ca.Function = field(init=False, repr=False)
+    #: (t, x, u_n, d_n) -> m_n, the secondary measurements normalized; None without measurements
+    measurement_function: ca.Function | None = field(init=False, repr=False, default=None)
 
     def __post_init__(self) -> None:
         p = self.plant
@@ -45,6 +47,10 @@ class NormalizedPlant:
         object.__setattr__(
             self, "output_function", ca.Function("normalized_outputs", [t, x, u_n, d_n], [y_n], names, ["y_n"])
         )
+        if p.measurement_function is not None:
+            m_n = self._apply(p.measurements, p.measurement_function(t, x, u, d_src), inverse=False)
+            object.__setattr__(self, "measurement_function",
+                               ca.Function("normalized_measurements", [t, x, u_n, d_n], [m_n], names, ["m_n"]))
 
     # ----------------------------------------------------------------- channel maps (vectorized)
     def _apply(self, channels, value, inverse: bool):

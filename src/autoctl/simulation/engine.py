@@ -181,11 +181,14 @@ class ClosedLoopEngine:
         x, c, u_prev = z[:nx], z[nx : nx + self.n_loops], z[nx + self.n_loops :]
         t, r_n, d_n, u_manual = w[0], w[1 : 1 + ny], w[1 + ny : 1 + ny + nd], w[1 + ny + nd :]
         y_n = nplant.output_function(t, x, u_prev, d_n)
+        # The controller reads every measurement: the CVs, then any secondary ones (inner cascade loops').
+        measured = (y_n if nplant.measurement_function is None
+                    else ca.vertcat(y_n, nplant.measurement_function(t, x, u_prev, d_n)))
         if self.controller is None:
-            u_n, c_next, u_cmd = build_open_loop_step(nplant)(theta, c, y_n, r_n, d_n, t, u_manual)
+            u_n, c_next, u_cmd = build_open_loop_step(nplant)(theta, c, measured, r_n, d_n, t, u_manual)
         else:
             ctrl = build_controller_step(self.controller, nplant, s.dt_control_s)
-            u_n, c_next, u_cmd = ctrl(theta, c, y_n, r_n, d_n, t)
+            u_n, c_next, u_cmd = ctrl(theta, c, measured, r_n, d_n, t)
         x_next = rk4_step(nplant.rhs_function, t, x, u_n, d_n, s.dt_control_s, s.rk4_substeps)
         return ca.Function(
             "closed_loop_step",

@@ -85,10 +85,11 @@ class ClosedLoopTools:
 
         s = spec if isinstance(spec, ControllerSpec) else ControllerSpec.model_validate(spec)
         lin = self._linear_dynamics().linear
-        if s.valve_position is not None:  # mid-ranging: the whole controller on every mode (spec_stability)
-            from ..analysis.spec_loops import spec_feedback
+        from ..analysis.spec_loops import spec_feedback, spec_plant_outputs, whole_controller_only
 
-            return sampled_loop(lin, spec_feedback(s, self._plant, None, self._dt), self._dt), int(lin.A.shape[0])
+        if whole_controller_only(s) is not None:  # mid-ranging, cascade: the whole controller on every mode
+            return (sampled_loop(spec_plant_outputs(s, lin), spec_feedback(s, self._plant, None, self._dt), self._dt),
+                    int(lin.A.shape[0]))
         census = loop_census(lin, [(lp.cv, lp.mv) for lp in s.loops], cv_names=self.cv_names, mv_names=self.mv_names)
         part = census.minimal if census.judged_apart else lin
         loops = pi_loops_from_spec(s, self._plant)

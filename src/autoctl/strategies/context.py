@@ -21,7 +21,9 @@ data (floats, lists, dicts) so that strategy code stays small and needs no NumPy
 * ``loop_structures(spec)``: each loop's structure for the design's goals (PID where only a PID meets
   them), with the reasons, chosen once in the strategy;
 * ``static_decoupler(pairs)``: whether the pairing needs a static decoupler and which
-  (:mod:`autoctl.analysis.decoupling`);
+  (:mod:`autoctl.analysis.decoupling`); ``mid_ranging(pairs)``: whether a loop's fast MV needs a
+  valve-position loop on a spare, slow one; ``cascade(pairs, auto)``: whether a loop needs an inner
+  loop on a secondary measurement (:mod:`autoctl.analysis.cascade`);
 * ``design_goals`` and ``settling_window(cv)``: the design's goals (:mod:`autoctl.goals`), as data;
 * ``closed_loop_step_probe(spec, cv, step_n, horizon_s)`` and ``settling_time(spec, cv, ...)``;
 * ``linear_settling_time(spec, cv, ...)`` and ``settling_probe_plan(spec, steps_n, ...)``: the settling the
@@ -50,13 +52,15 @@ from ..errors import DesignError
 from ..evidence.jsonable import jsonable, plain
 from ..simulation.scenario import step_test_scenario
 from .closed_loop_tools import ClosedLoopTools
+from .structure_tools import StructureTools
 
 __all__ = ["StrategyContext", "make_context"]
 
 
-class StrategyContext(ClosedLoopTools):
+class StrategyContext(ClosedLoopTools, StructureTools):
     """What a strategy sees of the plant, and the tools it may call (see the module docstring; the
-    closed-loop tools are :class:`~autoctl.strategies.closed_loop_tools.ClosedLoopTools`)."""
+    closed-loop tools are :class:`~autoctl.strategies.closed_loop_tools.ClosedLoopTools`, the structure
+    rules :class:`~autoctl.strategies.structure_tools.StructureTools`)."""
 
     def __init__(self, plant, *, dt_control_s: float = 0.25, rk4_substeps: int = 4,
                  design_goals: Mapping[str, Any] | None = None) -> None:
@@ -180,35 +184,6 @@ class StrategyContext(ClosedLoopTools):
         (``method="finite_horizon"``, integrating plants).
         """
         return plain(linear_gain_matrices(self._linear_dynamics()))
-
-    def static_decoupler(self, pairs, force: bool = False) -> dict:
-        """Whether the pairing ``pairs`` (``[{"cv", "mv"}]``, loop order) needs a static decoupler, from
-        the linearization (:func:`autoctl.analysis.decoupling.choose_decoupler`; ``force``: wherever one
-        exists): ``{"chosen", "reason", "relative_gains", "condition_number", "dynamic_relative_gain",
-        "dynamic_frequency", "matrix", "gain_matrix", "spec"}``, ``spec`` the controller spec's
-        ``decoupler`` entry (None when decentralized)."""
-        from ..analysis.decoupling import choose_decoupler
-
-        dyn = self._linear_dynamics()
-        gains = linear_gain_matrices(dyn)
-        choice = choose_decoupler(gains["G_u"], self.cv_names, self.mv_names, [dict(p) for p in pairs],
-                                  steady_state=gains["method"] == "steady_state", linear=dyn.linear, dt=self._dt,
-                                  force=bool(force))
-        return plain({**choice.as_dict(), "spec": choice.spec_entry()})
-
-    def mid_ranging(self, pairs, force: bool = False) -> dict:
-        """Whether a loop of ``pairs`` (``[{"cv", "mv"}]``) should instead move a fast, short-ranged MV with a
-        valve-position loop returning it to mid-range through a spare, slow MV with the range
-        (:func:`autoctl.analysis.mid_ranging.choose_mid_ranging`; ``force``: the best candidate whatever the
-        ratios): ``{"chosen", "reason", "pairs", "valve_position", "gains", "candidates"}``; ``pairs`` the
-        loops to build (the CV on its fast MV where chosen), ``valve_position`` the spec's entry and
-        ``gains`` the VPC's initial ``{"kp", "ki"}`` (its parameters: ``loop`` = the number of loops)."""
-        from ..analysis.mid_ranging import choose_mid_ranging
-
-        mvs = self._plant.mvs
-        bounds = ([m.normalization.normalize(m.lower) for m in mvs], [m.normalization.normalize(m.upper) for m in mvs])
-        return plain(choose_mid_ranging(self._linear_dynamics().linear, [dict(p) for p in pairs], self.cv_names,
-                                        self.mv_names, bounds, dt=self._dt, force=bool(force)))
 
     def _decoupled_linear(self, pairs, decoupler):
         """The linearization seen by the loops through ``decoupler`` (a spec ``decoupler`` entry or None)."""
@@ -365,7 +340,7 @@ class StrategyContext(ClosedLoopTools):
         G_d = np.asarray(linear_gain_matrices(dynamics)["G_d"], float)
         top = float(np.max(np.abs(G_d), initial=0.0))
         moving = [k for k in range(G_d.shape[1]) if top > 0 and abs(G_d[i, k]) > 1e-6 * top]
-        if len(moving) != 1:
+        if len(moving) != 1 or not self._plant.disturbances[moving[0]].measured:
             return None
         choice = leadlag_feedforward(dynamics.linear, i, j, moving[0], dt=self._dt)
         if not choice.pop("chosen"):
@@ -381,6 +356,8 @@ class StrategyContext(ClosedLoopTools):
         if not self._plant.disturbances:
             return []
         G_u = np.asarray(G_u, float)
+        # An unmeasured disturbance has no signal to feed forward: its column is left out.
+        G_d = np.asarray(G_d, float) * np.array([1.0 if d.measured else 0.0 for d in self._plant.disturbances])
         mv_order = [p["mv"] for p in pairs]
         if G_u.shape[0] == G_u.shape[1]:
             F = -np.linalg.solve(G_u, np.asarray(G_d, float))

@@ -88,9 +88,13 @@ class ControllerSpecStrategy(Strategy):
     #: another time scale than the MV (:mod:`autoctl.analysis.feedforward`), else the static inversion;
     #: "static": the static inversion always (for comparisons).
     feedforward: str = "auto"
+    #: "auto": a cascade where a loop's MV moves a secondary measurement (a monitored CV) much faster
+    #: than its CV and a disturbance moves it (:mod:`autoctl.analysis.cascade`); "off": single loops
+    #: always; "always": the fastest inner channel whatever the ratios (for comparisons).
+    cascade: str = "auto"
 
     def __init__(self, *, reads: tuple[str, ...] | None = None, decoupling: str = "auto",
-                 mid_ranging: str = "auto", feedforward: str = "auto") -> None:
+                 mid_ranging: str = "auto", feedforward: str = "auto", cascade: str = "auto") -> None:
         from ..errors import UserInputError
 
         if decoupling not in ("auto", "off", "always"):
@@ -105,7 +109,12 @@ class ControllerSpecStrategy(Strategy):
             raise UserInputError("ControllerSpecStrategy(feedforward=...)", f"unknown choice {feedforward!r}.",
                                  "use 'auto' (lead-lag where a disturbance acts on another time scale than the MV) "
                                  "or 'static'.")
+        if cascade not in ("auto", "off", "always"):
+            raise UserInputError("ControllerSpecStrategy(cascade=...)", f"unknown choice {cascade!r}.",
+                                 "use 'auto' (an inner loop on a secondary measurement the MV moves much faster "
+                                 "than the CV), 'off' or 'always'.")
         self.decoupling, self.mid_ranging, self.feedforward = decoupling, mid_ranging, feedforward
+        self.cascade = cascade
         if reads is not None:
             if "pairing" not in reads:
                 from ..errors import UserInputError
@@ -125,7 +134,7 @@ class ControllerSpecStrategy(Strategy):
         }[options.preset]
         return {**super().task_values(plant, options), "paper_kp": PAPER_KP, "paper_ki": PAPER_KI,
                 "preset_text": preset_text, "decoupling": self.decoupling,
-                "mid_ranging": self.mid_ranging, "feedforward": self.feedforward}
+                "mid_ranging": self.mid_ranging, "feedforward": self.feedforward, "cascade": self.cascade}
 
     def check(self, result, plant, upstream: dict[str, Any], options: DesignOptions):
         return check_controller_spec(result, plant, upstream["pairing"])

@@ -28,14 +28,15 @@ from collections.abc import Sequence
 import numpy as np
 
 from .base import CasadiLawStep, ControlLaw, LawParameter, LoopSignals, LoopSpec, Matrices
+from .cascade import CascadeLaw, CascadeLoopSpec
 from .pi import PILaw, PILoopSpec
 from .pi_leadlag import PILeadLagLaw
 from .pid import PIDLaw, PIDLoopSpec
 
 #: Every loop law by its structure name (the spec's loop discriminator).
-LAWS: dict[str, type[ControlLaw]] = {law.structure: law for law in (PILaw, PIDLaw, PILeadLagLaw)}
+LAWS: dict[str, type[ControlLaw]] = {law.structure: law for law in (PILaw, PIDLaw, PILeadLagLaw, CascadeLaw)}
 
-__all__ = ["CasadiLawStep", "ControlLaw", "LAWS", "LawParameter", "LoopSignals", "LoopSpec", "Matrices", "PIDLaw",
+__all__ = ["CascadeLaw", "CascadeLoopSpec", "CasadiLawStep", "ControlLaw", "LAWS", "LawParameter", "LoopSignals", "LoopSpec", "Matrices", "PIDLaw",
            "PIDLoopSpec", "PILaw", "PILoopSpec",
            "decentralized_feedback", "law_class", "state_layout"]
 
@@ -56,23 +57,37 @@ def state_layout(laws: Sequence[ControlLaw]) -> list[tuple[int, int]]:
 
 
 def decentralized_feedback(loops: Sequence[tuple[ControlLaw, dict, int, int]], n_cv: int, n_mv: int,
-                           dt: float | None, *, minimal: bool = False) -> Matrices:
+                           dt: float | None, *, minimal: bool = False,
+                           measurement_names: Sequence[str] = ()) -> Matrices:
     """The decentralized controller ``K`` (MVs x CVs, error ``e = r - y`` in) of ``loops``.
 
     ``loops`` are ``(law, gains, cv index, mv index)``; each law's :meth:`ControlLaw.error_feedback`
     sits in the row of its MV and the column of its CV. States in :func:`state_layout` order (by
-    slot, then loop), ``minimal`` as in :meth:`ControlLaw.error_feedback`.
+    slot, then loop), ``minimal`` as in :meth:`ControlLaw.error_feedback`. A law with
+    :attr:`~ControlLaw.measurement_inputs` (a cascade) reads the plant's secondary measurements: given
+    their names (``measurement_names``, the plant's order) ``K`` has one more column per measurement,
+    after the CVs', which takes its error from a zero set-point ``-m`` (close it on
+    ``LinearModel.measured``).
     """
     parts = [law.error_feedback(gains, dt, minimal=minimal) for law, gains, _, _ in loops]
     order = sorted(((slot, i, row) for i, m in enumerate(parts) for row, slot in enumerate(m.state_slots)))
-    n = len(order)
-    A, B, C, D = np.zeros((n, n)), np.zeros((n, n_cv)), np.zeros((n_mv, n)), np.zeros((n_mv, n_cv))
+    n, n_in = len(order), n_cv + len(measurement_names)
+    A, B, C, D = np.zeros((n, n)), np.zeros((n, n_in)), np.zeros((n_mv, n)), np.zeros((n_mv, n_in))
     position = {(i, row): k for k, (_, i, row) in enumerate(order)}
-    for i, (m, (_, _, cv, mv)) in enumerate(zip(parts, loops)):
+    for i, (m, (law, _, cv, mv)) in enumerate(zip(parts, loops)):
+        columns = [cv] + [n_cv + _measurement_column(law, name, measurement_names) for name in law.measurement_inputs]
         rows = [position[(i, row)] for row in range(m.A.shape[0])]
         if rows:
             A[np.ix_(rows, rows)] = m.A
-            B[rows, cv] = m.B[:, 0]
+            B[np.ix_(rows, columns)] = m.B
             C[mv, rows] = m.C[0, :]
-        D[mv, cv] = m.D[0, 0]
+        D[mv, columns] = m.D[0, :]
     return Matrices(A, B, C, D)
+
+
+def _measurement_column(law: ControlLaw, name: str, measurement_names: Sequence[str]) -> int:
+    if name not in measurement_names:
+        raise ValueError(f"the {law.structure} loop on {law.cv} reads the secondary measurement {name!r}, which is "
+                         f"not among the measurements given ({list(measurement_names)}); pass the plant's "
+                         "measurement names and close the controller on LinearModel.measured()")
+    return list(measurement_names).index(name)

@@ -64,7 +64,11 @@ class LoopSignals:
 
     ``y``, ``r``: the loop's measured CV and set-point; ``r_nominal``: the CV's nominal (a float);
     ``disturbances``: every measured disturbance by name, ``disturbance_nominals`` their nominals
-    (floats), for laws that act on one (:attr:`ControlLaw.disturbance_inputs`).
+    (floats), for laws that act on one (:attr:`ControlLaw.disturbance_inputs`); ``measurements``,
+    ``measurement_nominals``: the plant's secondary measurements likewise, for laws that close an inner
+    loop on one (:attr:`ControlLaw.measurement_inputs`); ``feedforward``: the feedforward's move of the
+    loop's MV from its nominal, ``u_ff - u_nom`` (normalized; 0 without a rule), which the engine adds
+    to the law's output and a cascade also carries into its inner set-point.
     """
 
     y: Any
@@ -72,6 +76,9 @@ class LoopSignals:
     r_nominal: float
     disturbances: Mapping[str, Any] = field(default_factory=dict)
     disturbance_nominals: Mapping[str, float] = field(default_factory=dict)
+    measurements: Mapping[str, Any] = field(default_factory=dict)
+    measurement_nominals: Mapping[str, float] = field(default_factory=dict)
+    feedforward: Any = 0.0
 
 
 @dataclass(frozen=True)
@@ -81,12 +88,16 @@ class CasadiLawStep:
     ``u`` is the law's MV contribution (before feedforward and saturation); ``integrand`` the error
     the integrator integrates, which the engine's anti-windup may modify; ``next_state(integrand)``
     the law's states one control interval later given the (possibly modified) integrand, in
-    :attr:`ControlLaw.state_names` order.
+    :attr:`ControlLaw.state_names` order. ``integrand_sign`` and ``integrand_gains`` are the sign and
+    ``{"kp", "ki"}`` of the PI that integrand feeds into ``u``, which the anti-windup's back-calculation
+    reads, where they are not the loop's own (a cascade's inner loop); None: the loop's.
     """
 
     u: Any
     integrand: Any
     next_state: Callable[[Any], list]
+    integrand_sign: int | None = None
+    integrand_gains: Mapping[str, Any] | None = None
 
 
 @dataclass(frozen=True)
@@ -172,6 +183,12 @@ class ControlLaw(ABC):
         """Measured disturbances the law acts on (inputs after ``r``, ``y`` in :meth:`matrices`)."""
         return ()
 
+    @property
+    def measurement_inputs(self) -> tuple[str, ...]:
+        """Secondary measurements the law closes an inner loop on (inputs after the disturbances in
+        :meth:`matrices`, and after ``e`` in :meth:`error_feedback`, which reads each as ``0 - m``)."""
+        return ()
+
     @abstractmethod
     def casadi_step(self, gains: Mapping[str, Any], states: Sequence[Any], signals: LoopSignals,
                     dt: float) -> CasadiLawStep:
@@ -187,7 +204,8 @@ class ControlLaw(ABC):
 
     @abstractmethod
     def error_feedback(self, gains: Mapping[str, float], dt: float | None, *, minimal: bool = False) -> Matrices:
-        """The law's action on the error ``e = r - y`` alone (single input ``e``, output ``u``).
+        """The law's action on the error ``e = r - y`` alone (input ``e``, then one per
+        :attr:`measurement_inputs`, the measurement's error from a zero set-point ``-m``; output ``u``).
 
         ``minimal=True`` leaves out states without effect at these gains (an integrator at ``ki = 0``,
         whose pole on the stability boundary would spoil an eigenvalue census).
@@ -198,7 +216,8 @@ class ControlLaw(ABC):
         import control
 
         m = self.matrices(gains, dt)
-        names = dict(inputs=[f"{self.cv}_sp", self.cv, *self.disturbance_inputs], outputs=[self.mv], states=self.state_names,
+        names = dict(inputs=[f"{self.cv}_sp", self.cv, *self.disturbance_inputs, *self.measurement_inputs],
+                     outputs=[self.mv], states=self.state_names,
                      name=f"{self.structure}_{self.cv}")
         if dt is None:
             return control.ss(m.A, m.B, m.C, m.D, **names)

@@ -46,7 +46,7 @@ class PILeadLagLoopSpec(LoopSpec):
                             cv=self.cv, mv=self.mv)
 
     def check_against(self, plant, index: int) -> None:
-        names = [c.name for c in plant.disturbances]
+        names = [c.name for c in plant.disturbances if c.measured]
         if self.disturbance not in names:
             raise SpecError(f"loops[{index}].disturbance", f"{self.disturbance!r} is not a measured disturbance of "
                             f"{plant.name}.", f"use one of {names}." if names else "use a PI loop: it has none.")
