@@ -110,3 +110,28 @@ def mid_ranging_case(anti_windup: str = "clamping") -> Case:
     assert saturated[:, 0].sum() > 10, "the scenario must hold the fast MV at its limit for a while"
     assert np.ptp(case.reference.u_n[:, 1]) > 0.01, "the VPC must move the slow MV"
     return case
+
+
+def cascade_case(anti_windup: str = "clamping") -> Case:
+    """The jacketed reactor (examples/jacketed_reactor) under cascade control: T_reactor's PI sets the set-point
+    of an inner PI on the jacket temperature, which moves the coolant flow. A 2.5 K set-point step saturates
+    the coolant valve for a while (both integrators held), then the unmeasured coolant temperature rises."""
+    from support.plants import EXAMPLES
+
+    plant = load_plant(EXAMPLES / "jacketed_reactor" / "jacketed_reactor_model.py").controlled_part()
+    gains = {"kp": 3.0, "ki": 0.6, "kp_inner": 2.0, "ki_inner": 20.0}
+    spec = ControllerSpec.model_validate({
+        "loops": [{"cv": "T_reactor", "mv": "F_j", "sign": -1, "structure": "cascade", "secondary": "T_jacket",
+                   "inner_sign": -1, "secondary_gain": -3.5, "secondary_disturbance_gains": {"T_0": 1.0}}],
+        "parameters": [{"name": f"{k}_T", "loop": 0, "kind": k, "initial": v, "lower": v / 10, "upper": v * 10}
+                       for k, v in gains.items()],
+        "feedforward": [{"mv": "F_j", "expression": "F_j_nom + 1.3 * (T_0 - T_0_nom)", "coordinates": "normalized"}],
+        "anti_windup": {"kind": anti_windup}})
+    scenario = Scenario(duration_s=20.0, events=[
+        ScenarioEvent(time_s=0.5, signal="setpoint", channel="T_reactor", value_n=plant.cvs[0].nominal_n + 0.5),
+        ScenarioEvent(time_s=8.0, signal="disturbance", channel="T_j0", value_n=plant.disturbances[0].nominal_n + 0.1),
+        ScenarioEvent(time_s=14.0, signal="disturbance", channel="T_0", value_n=plant.disturbances[1].nominal_n - 0.1)])
+    case = _case(plant, spec, spec.theta_initial, scenario, EngineSettings(dt_control_s=0.05, rk4_substeps=4, jit=False))
+    saturated = np.abs(case.reference.u_cmd_n - case.reference.u_n) > 1e-9
+    assert saturated[:, 0].sum() > 10, "the scenario must hold the coolant valve at a limit for a while"
+    return case

@@ -16,27 +16,31 @@ from autoctl.plant.normalized import NormalizedPlant
 from autoctl.simulation.engine import rk4_step
 
 
-def plant_functions(plant, dt_control_s: float, rk4_substeps: int):
-    """``(advance(t, x, u, d) -> x_next, measure(t, x, u_prev, d) -> y)`` in physical MVs, CVs, disturbances."""
+def plant_functions(plant, dt_control_s: float, rk4_substeps: int, *, secondary: bool = False):
+    """``(advance(t, x, u, d) -> x_next, measure(t, x, u_prev, d) -> y)`` in physical MVs, CVs, disturbances;
+    ``secondary``: ``y`` also holds the secondary measurements, after the CVs (what a cascade reads)."""
     nplant = NormalizedPlant(plant)
     t, x = ca.SX.sym("t"), ca.SX.sym("x", plant.n_states)
     u, d = ca.SX.sym("u", plant.n_mvs), ca.SX.sym("d", plant.n_disturbances)
     u_n, d_n = nplant.normalize_u(u), nplant.normalize_d(d)
     x_next = rk4_step(nplant.rhs_function, t, x, u_n, d_n, dt_control_s, rk4_substeps)
     y = nplant.y_physical(nplant.output_function(t, x, u_n, d_n))
+    if secondary:
+        y = ca.vertcat(y, plant.measurement_function(t, x, u, nplant.d_source(d_n)))
     return ca.Function("advance", [t, x, u, d], [x_next]), ca.Function("measure", [t, x, u, d], [y])
 
 
-def run_closed_loop(step, plant, t, r, d, *, dt_control_s: float, rk4_substeps: int):
-    """``(y, u)`` trajectories of ``step`` on ``plant`` over the grid ``t`` with set-points ``r``, disturbances ``d``."""
-    advance, measure = plant_functions(plant, dt_control_s, rk4_substeps)
+def run_closed_loop(step, plant, t, r, d, *, dt_control_s: float, rk4_substeps: int, secondary: bool = False):
+    """``(y, u)`` trajectories of ``step`` on ``plant`` over the grid ``t`` with set-points ``r``, disturbances ``d``
+    (``secondary``: the controller also reads the secondary measurements; ``y`` holds the CVs only)."""
+    advance, measure = plant_functions(plant, dt_control_s, rk4_substeps, secondary=secondary)
     x, u_prev = plant.x_nominal.copy(), plant.u_nominal.copy()
     ys, us = [], []
     for k in range(len(t)):
         y = np.asarray(measure(t[k], x, u_prev, d[k]), float).ravel()
         u = np.asarray(step(y, r[k], d[k]), float).ravel()
         x = np.asarray(advance(t[k], x, u, d[k]), float).ravel()
-        ys.append(y)
+        ys.append(y[:plant.n_cvs])
         us.append(u)
         u_prev = u
     return np.array(ys), np.array(us)

@@ -107,3 +107,16 @@ def test_mid_ranging_and_its_anti_windup_reproduce_the_engine(tmp_path, anti_win
     y, u = _closed_loop(compiled, case)
     assert max_relative_difference(y, case.reference.y) < 1e-12
     assert max_relative_difference(u, case.reference.u) < 1e-12
+
+
+def test_a_cascade_reproduces_the_engine_in_c(tmp_path):
+    from cases import cascade_case
+
+    case = cascade_case("clamping")
+    compiled = CompiledController(compile_export(write_c(case.law, tmp_path / "c", name="cascade"), tmp_path / "b"),
+                                  "cascade", n_u=1)
+    ref = case.reference
+    y, u = run_closed_loop(compiled.step, case.plant, ref.t, ref.r, ref.d, dt_control_s=case.settings.dt_control_s,
+                           rk4_substeps=case.settings.rk4_substeps, secondary=True)
+    assert max_relative_difference(y, ref.y) < 1e-12
+    assert max_relative_difference(u, ref.u) < 1e-12

@@ -148,3 +148,18 @@ def test_a_mid_ranging_controller_steps_as_the_engine_ran_it():
                            rk4_substeps=case.settings.rk4_substeps)
     assert max_relative_difference(y, ref.y) < 1e-12
     assert max_relative_difference(u, ref.u) < 1e-12
+
+
+def test_a_cascade_controller_reads_its_secondary_measurement_and_steps_as_the_engine_ran_it():
+    from cases import cascade_case
+
+    from autoctl.export import RuntimeController
+
+    case = cascade_case("back_calculation")
+    ctrl = RuntimeController(case.law)
+    assert [p.name for p in case.law.measurements] == ["T_reactor", "T_jacket"]
+    ref = case.reference
+    y, u = run_closed_loop(ctrl.step, case.plant, ref.t, ref.r, ref.d, dt_control_s=case.settings.dt_control_s,
+                           rk4_substeps=case.settings.rk4_substeps, secondary=True)
+    assert max_relative_difference(y, ref.y) < 1e-12
+    assert max_relative_difference(u, ref.u) < 1e-12

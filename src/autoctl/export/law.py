@@ -43,7 +43,7 @@ class SignalPort:
     """One input or output channel of the exported controller (physical units)."""
 
     name: str
-    role: str  # "cv" (measurement), "setpoint", "disturbance", "mv"
+    role: str  # "cv" (measurement), "measurement" (a secondary one: a cascade's), "setpoint", "disturbance", "mv"
     unit: str
     lower: float | None = None
     upper: float | None = None
@@ -127,10 +127,16 @@ class ControllerLaw:
                               "pass the control interval the design tuned at.")
         normalized_step = build_controller_step(spec, nplant, dt)
         c = ca.SX.sym("c", spec.n_controller_states)
-        y, r = ca.SX.sym("y", p.n_cvs), ca.SX.sym("r", p.n_cvs)
+        # y: the CVs, then the secondary measurements where a loop reads them (a cascade); the controller
+        # function takes the plant's every measurement, and those no loop reads are held at their nominal.
+        secondary = p.measurements if any(law.measurement_inputs for law in spec.laws) else ()
+        y, r = ca.SX.sym("y", p.n_cvs + len(secondary)), ca.SX.sym("r", p.n_cvs)
         d, t = ca.SX.sym("d", p.n_disturbances), ca.SX.sym("t")
-        y_n, r_n, d_n = nplant.normalize_y(y), nplant.normalize_y(r), nplant.normalize_d(d)
-        u_n, c_next, u_cmd_n = normalized_step(ca.DM(theta_arr), c, y_n, r_n, d_n, t)
+        y_n, r_n, d_n = nplant.normalize_y(y[:p.n_cvs]), nplant.normalize_y(r), nplant.normalize_d(d)
+        measured_n = (nplant.normalize_m(y[p.n_cvs:]) if secondary
+                      else ca.DM([m.nominal_n for m in p.measurements]) if p.measurements else None)
+        u_n, c_next, u_cmd_n = normalized_step(ca.DM(theta_arr), c,
+                                               y_n if measured_n is None else ca.vertcat(y_n, measured_n), r_n, d_n, t)
         step = ca.Function(f"{ident}_law_step", [c, y, r, d, t],
                            [nplant.u_physical(u_n), c_next, nplant.u_physical(u_cmd_n)],
                            ["c", "y", "r", "d", "t"], ["u", "c_next", "u_cmd"])
@@ -139,7 +145,8 @@ class ControllerLaw:
         port = SignalPort
         return cls(
             name=p.name, spec=spec, theta=theta_arr, dt_control_s=dt, time_unit=p.time_unit,
-            measurements=tuple(port(ch.name, "cv", ch.unit, ch.lower, ch.upper) for ch in p.cvs),
+            measurements=tuple(port(ch.name, "cv", ch.unit, ch.lower, ch.upper) for ch in p.cvs)
+            + tuple(port(ch.name, "measurement", ch.unit, ch.lower, ch.upper) for ch in secondary),
             setpoints=tuple(port(f"{ch.name}_sp", "setpoint", ch.unit, ch.lower, ch.upper) for ch in p.cvs),
             disturbances=tuple(port(ch.name, "disturbance", ch.unit, ch.lower, ch.upper) for ch in p.disturbances),
             mvs=tuple(port(ch.name, "mv", ch.unit, ch.lower, ch.upper) for ch in p.mvs),

@@ -67,6 +67,10 @@ class NormalizedPlant:
             out[..., i] = fn(value[..., i])
         return out
 
+    def normalize_m(self, m):
+        """Physical secondary measurements -> normalized."""
+        return self._apply(self.plant.measurements, m, inverse=False)
+
     def normalize_u(self, u):
         """Physical MVs -> normalized (last axis = channels)."""
         return self._apply(self.plant.mvs, u, inverse=False)
