@@ -89,6 +89,9 @@ def test_the_jacketed_reactor_designs_with_a_cascade_chosen_by_the_template(tmp_
     assert closed["baseline"]["stable"] and closed["optimized"]["stable"]
     assert "cascade" in result.evidence.robustness["margins_not_analysed"]
     assert not result.best.failed and result.best_metrics.objective <= result.baseline_metrics.objective
+    report = result.write_report().markdown.read_text()
+    assert "cascade: PI on T_reactor sets the set-point of an inner PI on T_jacket" in report
+    assert "**Optimized:** the linearized closed loop" in report and "Loop-at-a-time margins: not analysed" in report
     off = autoctl.design(model, "template", out_dir=tmp_path / "off", budget=12, resume=False,
                          strategies=[ControllerSpecStrategy(cascade="off")])
     assert off.controller_spec.structures == ["pi"]

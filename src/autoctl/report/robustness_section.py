@@ -80,6 +80,28 @@ def summary_lines(evidence) -> list[str]:
     return lines
 
 
+def whole_controller_lines(evidence) -> list[str]:
+    """For a spec analysed only as a whole controller (valve-position or cascade control): each controller's
+    closed-loop stability, what was screened during tuning, and why no loop-at-a-time margins; [] otherwise."""
+    rob = evidence.robustness or {}
+    reason = rob.get("margins_not_analysed")
+    if not reason:
+        return []
+    unit = getattr(evidence, "time_unit", None) or "s"
+    lines = []
+    for label in CONTROLLERS:
+        closed = (rob.get("closed_loop") or {}).get(label)
+        if closed:
+            lines.append(f"**{label.capitalize()}:** the linearized closed loop (every loop closed, sampled at "
+                         f"{_num(rob.get('sample_time_s'))} {unit}) is {'stable' if closed.get('stable') else 'UNSTABLE'} "
+                         f"(spectral radius {_num(closed.get('spectral_radius'), 6)}).")
+    lines.append("Candidates whose linearized closed loop was unstable were "
+                 + ("penalized like failed runs during tuning." if rob.get("candidates_penalized")
+                    else "not penalized during tuning (reported only)."))
+    lines.append(f"Loop-at-a-time margins: not analysed. {reason}")
+    return lines
+
+
 def cv_change_rows(evidence) -> list[tuple[str, ...]]:
     """One row per CV (see :data:`CV_COLUMNS`); ``WORSE`` in the note where the MAE grew."""
     rows = []

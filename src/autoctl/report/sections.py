@@ -442,8 +442,11 @@ def figures(drawn: dict[str, Path], skipped: dict[str, str], out_dir: Path) -> l
 def robustness(evidence: EvidenceRecord) -> list[Any]:
     """Stability margins of both controllers, per-CV change and the tuning boxes."""
     blocks: list[Any] = [Heading(2, "Robustness and per-CV change")]
+    whole = robustness_tables.whole_controller_lines(evidence)
     lines = robustness_tables.summary_lines(evidence)
-    if lines:
+    if whole:  # valve-position or cascade control: the closed-loop eigenvalues, no loop-at-a-time margins
+        blocks.append(Bullets(tuple(whole)))
+    elif lines:
         blocks.append(Bullets(tuple(lines)))
         blocks.append(Table(robustness_tables.MARGIN_COLUMNS, tuple(robustness_tables.margin_rows(evidence)),
                              numeric=(2, 3, 4, 5)))
