@@ -7,6 +7,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from autoctl.analysis.cascade import SPEED_RATIO, choose_cascade
@@ -70,3 +71,28 @@ def test_no_cascade_without_a_disturbance_at_the_measurement_or_without_one_at_a
     assert _choice(monitored, [{"cv": "C_A_out", "mv": "T_c"}], force=True)["chosen"]
     plain = load_plant(EXAMPLES / "cstr_unstable" / "cstr_model.py").controlled_part()
     assert "no secondary measurement" in _choice(plain, [{"cv": plain.cvs[0].name, "mv": plain.mvs[0].name}])["reason"]
+
+
+def test_a_cascade_is_broken_at_its_mv_for_its_margins_and_the_python_control_export_refuses_it(reactor):
+    from autoctl.analysis.robustness import analyze_robustness, loop_systems, pi_loops_from_spec
+    from autoctl.errors import ExportError
+    from autoctl.export.python_control import control_systems
+
+    choice = _choice(reactor, [{"cv": "T_reactor", "mv": "F_j"}])
+    spec = _cascade_spec(choice)
+    loops = pi_loops_from_spec(spec, reactor)
+    assert loops[0].measurement_names == ("T_jacket",)
+    result = analyze_robustness(linearize(reactor), loops, sample_time_s=DT)
+    assert result.stable and result.meets_requirements
+    # The inner loop was designed for Ms <= 1.4; at the MV the whole loop (inner and outer) is what is read.
+    P, K = loop_systems(linearize(reactor), loops, sample_time_s=DT)
+    assert (P.noutputs, K.ninputs) == (2, 2)
+    # Reference: the phase of L = K P at its gain crossings on a dense grid (python-control's
+    # stability_margins reports spurious crossings on this loop, as robustness.py's docstring warns).
+    w = np.logspace(-4, np.log10(np.pi / DT * 0.9999), 20000)
+    L = np.asarray((K * P)(np.exp(1j * w * DT))).ravel()
+    crossings = np.nonzero(np.diff(np.sign(np.abs(L) - 1.0)))[0]
+    pm = min(180.0 + np.degrees(np.angle(L[k])) for k in crossings)
+    assert result.loops[0].phase_margin_deg == pytest.approx(pm, abs=0.5)
+    with pytest.raises(ExportError, match="loops\\[0\\].structure"):
+        control_systems(reactor, spec, spec.theta_initial, DT)

@@ -85,13 +85,14 @@ def test_the_jacketed_reactor_designs_with_a_cascade_chosen_by_the_template(tmp_
     # No feedforward from the unmeasured T_j0; the measured T_0's also moves the inner set-point.
     assert "T_j0" not in spec.feedforward[0].expression and "T_0" in spec.feedforward[0].expression
     assert list(spec.loops[0].secondary_disturbance_gains) == ["T_0"] and "cascade: T_reactor" in spec.rationale
-    closed = result.evidence.robustness["closed_loop"]
-    assert closed["baseline"]["stable"] and closed["optimized"]["stable"]
-    assert "cascade" in result.evidence.robustness["margins_not_analysed"]
+    # Margins with the loop broken at its MV (inner and outer loops together), screened during tuning.
+    for label in ("baseline", "optimized"):
+        assert result.robustness[label].stable and result.robustness[label].meets_requirements
+    assert result.evidence.robustness["candidates_penalized"]
     assert not result.best.failed and result.best_metrics.objective <= result.baseline_metrics.objective
     report = result.write_report().markdown.read_text()
     assert "cascade: PI on T_reactor sets the set-point of an inner PI on T_jacket" in report
-    assert "**Optimized:** the linearized closed loop" in report and "Loop-at-a-time margins: not analysed" in report
+    assert "| optimized | T_reactor&lt;-F_j |" in report
     off = autoctl.design(model, "template", out_dir=tmp_path / "off", budget=12, resume=False,
                          strategies=[ControllerSpecStrategy(cascade="off")])
     assert off.controller_spec.structures == ["pi"]

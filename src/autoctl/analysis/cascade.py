@@ -19,14 +19,16 @@ and a fit by its slowest lag would call it as slow as the outer one. A cascade i
   corrected before they affect the primary output").
 
 The gains are designed inner first, each by the Ms-constrained PI
-(:func:`autoctl.analysis.loop_design.ms_constrained_pi`, the largest integral gain with ``Ms <= 1.6``,
-the rules' bound ``MS_DESIGN_BOUNDS[0]``; it needs no low-order model): the inner PI on ``u -> m``,
-then the outer PI on the inner loop's set-point to ``y`` with the inner loop closed (the sampled loop
-of :func:`autoctl.analysis.loop_stability.sampled_loop`), its proportional gain bounded so that the
-MV's move on the scenario's set-point step (``Kp_inner Kp step``) stays inside the MV's room: the
-inner loop is fast enough that the linear margins alone would allow an outer loop that saturates
-the MV on every step. Both are halved together until the sampled closed loop with every loop closed
-is stable (the loops that stay PI keep the rules' gains).
+(:func:`autoctl.analysis.loop_design.ms_constrained_pi`, the largest integral gain within an Ms bound;
+it needs no low-order model): the inner PI on ``u -> m`` within the rules' tighter bound
+(``MS_DESIGN_BOUNDS[1]``, 1.4), because the margins read at the MV hold the inner loop and the outer one
+together, and the outer loop needs room inside the requirements' ``Ms <= 2`` on top of it; then the
+outer PI on the inner loop's set-point to ``y`` with the inner loop closed (the sampled loop of
+:func:`autoctl.analysis.loop_stability.sampled_loop`) within ``MS_DESIGN_BOUNDS[0]`` (1.6), its
+proportional gain bounded so that the MV's move on the scenario's set-point step (``Kp_inner Kp
+step``) stays inside the MV's room: the inner loop is fast enough that the linear margins alone would
+allow an outer loop that saturates the MV on every step. Both are halved together until the sampled
+closed loop with every loop closed is stable (the loops that stay PI keep the rules' gains).
 
 Public API: :func:`choose_cascade`.
 """
@@ -157,7 +159,8 @@ def _cascade_gains(lin, pick, pairs, cv_names, mv_names, measurement_names, othe
 
     measured, n_cv = lin.measured(), lin.C.shape[0]
     i, j, k = cv_names.index(pick["cv"]), mv_names.index(pick["mv"]), n_cv + pick["measurement_index"]
-    inner = ms_constrained_pi(closed_channel(measured, dt, [], k, j), omega, ms_max=MS_DESIGN_BOUNDS[0])
+    # The tighter bound: the margins at the MV read the inner and outer loops together (module docstring).
+    inner = ms_constrained_pi(closed_channel(measured, dt, [], k, j), omega, ms_max=MS_DESIGN_BOUNDS[1])
     if inner is None:
         return None
     inner_sign, kp2, ki2, _ = inner

@@ -165,9 +165,9 @@ def spec_stability(plant, spec, theta, dt: float, lin: LinearModel | None = None
     lin = lin if lin is not None else linearize(plant)
     theta = np.asarray(theta, float)
     cv_names, mv_names = [c.name for c in plant.cvs], [c.name for c in plant.mvs]
-    from .spec_loops import spec_feedback, spec_plant_outputs, whole_controller_only
+    from .spec_loops import eigenvalues_of_whole_controller, spec_feedback, spec_plant_outputs
 
-    if whole_controller_only(spec) is not None:
+    if eigenvalues_of_whole_controller(spec):
         # Mid-ranging or cascade: the loops, the VPC and the inner loops (one more state each) closed on the
         # whole linearization, as the engine runs them. Judged on every mode: the fixed-mode census is one
         # of loops, one MV per CV, and the VPC's spare MV or an inner loop's measurement would leave their
@@ -199,7 +199,7 @@ def spec_stability(plant, spec, theta, dt: float, lin: LinearModel | None = None
 
 
 class StabilityScreen:
-    """Screens tuning candidates of a spec the margins do not analyse yet (valve-position or cascade control,
+    """Screens tuning candidates of a spec the margins do not analyse yet (valve-position control,
     :func:`~autoctl.analysis.spec_loops.whole_controller_only`) by the closed-loop eigenvalues alone:
     ``failure_reason(theta)`` is None for a candidate whose sampled, linearized closed loop
     (:func:`spec_stability`) is stable, else a sentence an evaluation record can carry."""

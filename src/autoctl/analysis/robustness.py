@@ -217,7 +217,9 @@ def loop_systems(linear: LinearModel, loops: Sequence[PILoop], *, sample_time_s:
                  decoupler: np.ndarray | None = None, plant=None):
     """The plant ``P`` (CVs x MVs) and the controller ``K`` (MVs x CVs, error in): decentralized, or
     ``M K`` with a decoupler's plant-input map ``M`` (``decoupler``, MVs x MVs). ``plant``: ``P`` for
-    ``linear`` and ``sample_time_s`` when the caller keeps it (built here when None).
+    ``linear`` and ``sample_time_s`` when the caller keeps it (built here when None). Where a loop reads
+    a secondary measurement (a cascade, :func:`measured_outputs`), ``P`` has the measurements' rows after
+    the CVs' and ``K`` their columns (error ``-m``).
 
     Both are python-control ``StateSpace`` objects, continuous or (with ``sample_time_s``)
     discrete. ``K`` maps the error ``e = r - y`` to MV moves, loop signs included, so the loop
@@ -236,11 +238,25 @@ def loop_systems(linear: LinearModel, loops: Sequence[PILoop], *, sample_time_s:
         dt = float(sample_time_s)
         if not (math.isfinite(dt) and dt > 0):
             raise UserInputError("sample_time_s", f"must be a positive number, got {sample_time_s!r}.")
+    names = measured_outputs(loops)
     k = decentralized_feedback([(lp.law, lp.gains, lp.cv_index, lp.mv_index) for lp in loops], n_cv, n_mv,
-                               sample_time_s, minimal=True)
+                               sample_time_s, minimal=True, measurement_names=names)
+    linear = linear.measured() if names else linear
     C, D = (k.C, k.D) if decoupler is None else (np.asarray(decoupler, float) @ k.C, np.asarray(decoupler, float) @ k.D)
     K = control.ss(k.A, k.B, C, D) if sample_time_s is None else control.ss(k.A, k.B, C, D, float(sample_time_s))
     return (_plant_system(linear, sample_time_s) if plant is None else plant), K
+
+
+def _no_census(linear: LinearModel):
+    """A census with no fixed mode: every mode judged (the plant as it is)."""
+    from .fixed_modes import ModeCensus
+
+    return ModeCensus(fixed=(), minimal=linear)
+
+
+def measured_outputs(loops: Sequence[PILoop]) -> tuple[str, ...]:
+    """The secondary measurements ``loops`` read (the plant's, in order), or () where none does."""
+    return next((lp.measurement_names for lp in loops if lp.measurement_names), ())
 
 
 def _plant_system(linear: LinearModel, sample_time_s: float | None):
@@ -362,11 +378,15 @@ def analyze_robustness(
     # With a decoupler the loops are decentralized on the decoupled plant P M: everything below but the
     # input disk margin is read there.
     linear = linear.with_input_mixing(decoupler)
+    if measured_outputs(loops):
+        # A cascade reads a secondary measurement: judged on every mode (the census is one of CVs and MVs,
+        # and its minimal part would drop the measurements' rows).
+        census = _no_census(linear)
     census = census if census is not None else mode_census(linear, [(lp.cv_index, lp.mv_index) for lp in loops])
     linear = census.minimal if census.judged_apart else linear
     P, K = loop_systems(linear, loops, sample_time_s=sample_time_s, plant=plant)
     discrete = sample_time_s is not None
-    n_cv, n_mv = P.noutputs, P.ninputs
+    n_cv, n_mv = P.noutputs, P.ninputs  # (n_cv: every output the loops read, a cascade's measurements too)
 
     closed = control.feedback(P * K, np.eye(n_cv))
     eig = np.atleast_1d(np.linalg.eigvals(closed.A)) if closed.nstates else np.zeros(0, complex)
@@ -385,7 +405,9 @@ def analyze_robustness(
         K_others.C[lp.mv_index, :] = 0.0
         K_others.D[lp.mv_index, :] = 0.0
         P_others = control.feedback(P, K_others)  # y from u with the other loops closed
-        Pii = P_others[lp.cv_index, lp.mv_index]
+        # The loop's own outputs: its CV and, for a cascade, its secondary measurement (broken at the MV).
+        rows = [lp.cv_index] + [linear.C.shape[0] + lp.measurement_names.index(m) for m in lp.law.measurement_inputs]
+        Pii = P_others[rows, lp.mv_index] if len(rows) > 1 else P_others[lp.cv_index, lp.mv_index]
         L = _single_loop_controller(lp, sample_time_s) * Pii
         margins.append(single_loop_margins(L, lp.name or f"loop {i}", discrete, omega))
 
@@ -459,9 +481,13 @@ class MarginCheck:
             loops = pi_loops_from_spec(self.spec, self.plant, theta_arr)
             if self._census is None:
                 decoupled = self.linear.with_input_mixing(self.decoupler)
-                self._census = mode_census(decoupled, [(lp.cv_index, lp.mv_index) for lp in loops])
-                reduced = self._census.minimal if self._census.judged_apart else decoupled
-                self._plant = _plant_system(reduced, self.sample_time_s)
+                if measured_outputs(loops):  # a cascade: every mode, the measurements' rows too
+                    self._census = _no_census(decoupled)
+                    self._plant = _plant_system(decoupled.measured(), self.sample_time_s)
+                else:
+                    self._census = mode_census(decoupled, [(lp.cv_index, lp.mv_index) for lp in loops])
+                    reduced = self._census.minimal if self._census.judged_apart else decoupled
+                    self._plant = _plant_system(reduced, self.sample_time_s)
             self._cache[key] = analyze_robustness(
                 self.linear, loops, sample_time_s=self.sample_time_s, requirements=self.requirements, mimo=False,
                 census=self._census, decoupler=self.decoupler, plant=self._plant)

@@ -6,13 +6,18 @@ error feedback); :func:`spec_input_mixing` gives its static decoupler as the pla
 margins (:mod:`autoctl.analysis.robustness`), the goals and the exports close these loops around
 the linearized plant.
 
-A spec with valve-position control (:mod:`autoctl.controller.valve_position`) or a cascade loop
-(:mod:`autoctl.controller.laws.cascade`) is not a set of loops, each from one CV's error to one MV:
-:func:`pi_loops_from_spec` refuses it (:func:`whole_controller_only` says why: loop-at-a-time
-margins, the MIMO disk margin, the goals' frequency-domain figures and the python-control export do
-not analyse the VPC or the inner loop yet), and :func:`spec_feedback` gives its whole controller (the
-loops; the VPC in series after the fast MV's row; a cascade's inner loop on its measurement's column)
-for the closed-loop eigenvalues and linear responses, closed on :func:`spec_plant_outputs`.
+A cascade loop (:mod:`autoctl.controller.laws.cascade`) also reads a secondary measurement: its
+:class:`PILoop` names the plant's measurements (``measurement_names``), and the analyses close it on
+the plant's CVs and measurements together (``LinearModel.measured``), its margins read with the loop
+broken at its MV (the inner and outer loops together).
+
+A spec with valve-position control (:mod:`autoctl.controller.valve_position`) is not a set of loops
+one MV each: :func:`pi_loops_from_spec` refuses it (:func:`whole_controller_only` says why:
+loop-at-a-time margins, the MIMO disk margin, the goals' frequency-domain figures and the
+python-control export do not analyse the VPC yet), and :func:`spec_feedback` gives its whole
+controller (the loops; the VPC in series after the fast MV's row; a cascade's inner loop on its
+measurement's column) for the closed-loop eigenvalues and linear responses, closed on
+:func:`spec_plant_outputs`.
 """
 
 from __future__ import annotations
@@ -26,8 +31,8 @@ import numpy as np
 from ..controller.laws import ControlLaw, PIDLaw, PILaw
 from ..errors import UserInputError
 
-__all__ = ["PILoop", "pi_loops_from_spec", "spec_feedback", "spec_input_mixing", "spec_plant_outputs",
-           "whole_controller_only"]
+__all__ = ["PILoop", "eigenvalues_of_whole_controller", "pi_loops_from_spec", "spec_feedback", "spec_input_mixing",
+           "spec_plant_outputs", "whole_controller_only"]
 
 
 @dataclass(frozen=True)
@@ -57,6 +62,9 @@ class PILoop:
     #: the spec's own law and gains where the loop is neither PI nor PID (:func:`pi_loops_from_spec`)
     control_law: ControlLaw | None = None
     law_gains: dict | None = None
+    #: the plant's secondary measurements, in order, where the law reads one (a cascade): the analyses
+    #: then close the loops on the CVs and these (``LinearModel.measured``)
+    measurement_names: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
         if self.sign not in (1, -1):
@@ -115,7 +123,9 @@ def pi_loops_from_spec(spec, plant, theta: Sequence[float] | None = None) -> tup
         if i in pid:
             return {"kd": float(theta_arr[spec.parameter_index(i, "kd")]), "derivative_filter_s": lp.derivative_filter_s}
         if lp.structure != "pi":  # another law: analysed through its own error feedback
-            return {"control_law": lp.law(), "law_gains": spec.loop_gains(theta_arr, i)}
+            law = lp.law()
+            measured = tuple(m.name for m in plant.measurements) if law.measurement_inputs else ()
+            return {"control_law": law, "law_gains": spec.loop_gains(theta_arr, i), "measurement_names": measured}
         return {}
 
     return tuple(
@@ -139,14 +149,14 @@ def whole_controller_only(spec) -> tuple[str, str, str] | None:
                 f"{spec.valve_position.slow_mv!r} from the fast MV's position, not from a CV.",
                 judge + "or drop valve_position (in a design: ControllerSpecStrategy(mid_ranging='off') when margin "
                 "goals are asked for).")
-    for i, lp in enumerate(getattr(spec, "loops", ())):
-        if lp.structure == "cascade":
-            return (f"controller_spec.loops[{i}].structure",
-                    f"{what} a cascade yet: its inner loop closes on the secondary measurement {lp.secondary!r}, "
-                    "not on a CV.",
-                    judge + "or make the loop PI (in a design: ControllerSpecStrategy(cascade='off') when margin "
-                    "goals are asked for).")
     return None
+
+
+def eigenvalues_of_whole_controller(spec) -> bool:
+    """Whether ``spec``'s closed-loop eigenvalues come from its whole controller on every mode
+    (:func:`spec_feedback` on :func:`spec_plant_outputs`): valve-position control, and a loop that reads
+    a secondary measurement, whose modes the loops' fixed-mode census (one of CVs and MVs) cannot hold."""
+    return whole_controller_only(spec) is not None or _reads_measurements(spec)
 
 
 def spec_plant_outputs(spec, linear):

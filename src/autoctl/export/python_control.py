@@ -70,6 +70,14 @@ def control_systems(plant, spec, theta, sample_time_s: float) -> ControlSystems:
 
     linear = linearize(plant)
     loops = pi_loops_from_spec(spec, plant, theta)
+    for i, lp in enumerate(loops):
+        if lp.measurement_names:
+            from ..errors import ExportError
+
+            raise ExportError(f"controller_spec.loops[{i}].structure", "the python-control export builds the plant "
+                              "and controller on the CVs alone; a cascade also reads a secondary measurement.",
+                              "export the cascade as C, Structured Text or the runtime controller (which read it), "
+                              "or use analysis.robustness.loop_systems for its plant and controller.")
     decoupler = spec_input_mixing(spec, plant)
     cvs, mvs = [c.name for c in plant.cvs], [m.name for m in plant.mvs]
     errors = [f"e_{cv}" for cv in cvs]

@@ -103,7 +103,7 @@ def linearization_summary(linear) -> dict[str, Any]:
 
 def margin_screen(linear, spec, plant, *, sample_time_s: float, requirements: MarginRequirements):
     """The check the objective runs on each candidate before simulating it (the closed-loop eigenvalues
-    alone for a valve-position or cascade spec, whose margins are not analysed yet)."""
+    alone for a valve-position spec, whose margins are not analysed yet)."""
     if whole_controller_only(spec) is not None:
         from ..analysis.loop_stability import StabilityScreen
 
@@ -140,13 +140,12 @@ def robustness_record(linear, spec, plant, thetas: Mapping[str, Any], *, sample_
 
 
 def _whole_controller_record(linear, spec, plant, thetas, *, sample_time_s, requirements, penalized) -> dict[str, Any]:
-    """A mid-ranging or cascade spec's entry: the closed-loop eigenvalues of each controller, and the margins'
+    """A mid-ranging spec's entry: the closed-loop eigenvalues of each controller, and the margins'
     refusal (:func:`~autoctl.analysis.spec_loops.whole_controller_only` names what is not analysed yet)."""
     from ..analysis.loop_stability import spec_stability
 
     reason = str(UserInputError(*whole_controller_only(spec)))
-    closed = "the valve-position loop" if getattr(spec, "valve_position", None) is not None else "the inner loops"
-    return {"analysis": f"linearized normalized plant at nominal, the loops and {closed} closed, "
+    return {"analysis": "linearized normalized plant at nominal, the loops and the valve-position loop closed, "
                         "sampled at the control interval (zero-order hold): eigenvalues only",
             "margins_not_analysed": reason, "sample_time_s": sample_time_s,
             "requirements": dataclasses.asdict(requirements), "candidates_penalized": penalized,

@@ -243,13 +243,17 @@ def parameter_table(evidence) -> list[ParameterRow]:
     base = evidence.comparison.baseline.theta
     opt = evidence.comparison.optimized.theta
     names = list(dict.fromkeys([*tuning.parameter_names, *base, *opt]))
+    from ..controller.laws import LAWS
+
+    labels = {param.kind: param.label for law in LAWS.values() for param in law.parameters}  # kp -> Kp
     loops = (evidence.controller_spec or {}).get("loops", [])
     where: dict[str, str] = {}
     for p in (evidence.controller_spec or {}).get("parameters", []):
         try:
             lp = loops[int(p["loop"])]
-            kind = {"kp": "Kp", "ki": "Ki", "kd": "Kd"}.get(p.get("kind"), str(p.get("kind", "")))
-            where[p["name"]] = f"{lp['cv']} → {lp['mv']}, {kind}"
+            kind = labels.get(p.get("kind"), str(p.get("kind", "")))
+            inner = f" (on {lp['secondary']})" if str(p.get("kind", "")).endswith("_inner") and lp.get("secondary") else ""
+            where[p["name"]] = f"{lp['cv']} → {lp['mv']}, {kind}{inner}"
         except (KeyError, IndexError, TypeError, ValueError):
             continue
     rows = []

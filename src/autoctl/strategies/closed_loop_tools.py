@@ -85,9 +85,9 @@ class ClosedLoopTools:
 
         s = spec if isinstance(spec, ControllerSpec) else ControllerSpec.model_validate(spec)
         lin = self._linear_dynamics().linear
-        from ..analysis.spec_loops import spec_feedback, spec_plant_outputs, whole_controller_only
+        from ..analysis.spec_loops import eigenvalues_of_whole_controller, spec_feedback, spec_plant_outputs
 
-        if whole_controller_only(s) is not None:  # mid-ranging, cascade: the whole controller on every mode
+        if eigenvalues_of_whole_controller(s):  # mid-ranging, cascade: the whole controller on every mode
             return (sampled_loop(spec_plant_outputs(s, lin), spec_feedback(s, self._plant, None, self._dt), self._dt),
                     int(lin.A.shape[0]))
         census = loop_census(lin, [(lp.cv, lp.mv) for lp in s.loops], cv_names=self.cv_names, mv_names=self.mv_names)
