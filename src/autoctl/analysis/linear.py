@@ -9,7 +9,8 @@ python-control's ``StateSpace`` is returned for users who want the rest of its t
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import dataclasses
+from dataclasses import dataclass, field
 
 import casadi as ca
 import numpy as np
@@ -19,12 +20,31 @@ from ..plant.normalized import NormalizedPlant
 
 
 @dataclass(frozen=True)
+class SignalNames:
+    """The names of a linearization's signals (the plant's, in its order) and the time unit of its rates."""
+
+    states: tuple[str, ...]
+    mvs: tuple[str, ...]
+    cvs: tuple[str, ...]
+    disturbances: tuple[str, ...]
+    measurements: tuple[str, ...] = ()
+    time_unit: str = "s"
+
+    @classmethod
+    def of(cls, plant) -> "SignalNames":
+        return cls(tuple(s.name for s in plant.states), tuple(m.name for m in plant.mvs),
+                   tuple(c.name for c in plant.cvs), tuple(d.name for d in plant.disturbances),
+                   tuple(m.name for m in getattr(plant, "measurements", ())), plant.time_unit)
+
+
+@dataclass(frozen=True)
 class LinearModel:
     """``dx = A dx + B du_n + Bd dd_n``, ``dy_n = C dx + D du_n + Dd dd_n`` around the nominal point.
 
     A plant with secondary measurements (``PlantContract.measurements``, which inner cascade loops
     close on) also has their rows, ``dm_n = Cm dx + Dm du_n + Dmd dd_n`` (None without them);
-    :meth:`measured` stacks them under the CVs'.
+    :meth:`measured` stacks them under the CVs'. ``names``: the signals' names and the time unit
+    (:class:`SignalNames`; set by :func:`linearize`, None for a model built from bare matrices).
     """
 
     A: np.ndarray
@@ -36,6 +56,7 @@ class LinearModel:
     Cm: np.ndarray | None = None
     Dm: np.ndarray | None = None
     Dmd: np.ndarray | None = None
+    names: SignalNames | None = field(default=None, compare=False)
 
     @property
     def n_measurements(self) -> int:
@@ -47,7 +68,15 @@ class LinearModel:
         if not self.n_measurements:
             return self
         return LinearModel(self.A, self.B, self.Bd, np.vstack([self.C, self.Cm]), np.vstack([self.D, self.Dm]),
-                           np.vstack([self.Dd, self.Dmd]))
+                           np.vstack([self.Dd, self.Dmd]), names=self.names)
+
+    @property
+    def output_names(self) -> tuple[str, ...] | None:
+        """The rows of ``C``: the CVs, or the CVs and the measurements for :meth:`measured` (None unnamed)."""
+        if self.names is None:
+            return None
+        rows = self.names.cvs if self.C.shape[0] == len(self.names.cvs) else self.names.cvs + self.names.measurements
+        return rows if len(rows) == self.C.shape[0] else None
 
     def step_gain(self, horizon_s: float, *, inputs: str = "mv") -> np.ndarray:
         """Output change at ``horizon_s`` per unit held step of each input (``n_cvs x n_inputs``)."""
@@ -67,7 +96,7 @@ class LinearModel:
             return self
         M = np.asarray(M, float)
         return LinearModel(self.A, self.B @ M, self.Bd, self.C, self.D @ M, self.Dd, self.Cm,
-                           None if self.Dm is None else self.Dm @ M, self.Dmd)
+                           None if self.Dm is None else self.Dm @ M, self.Dmd)  # (inputs no longer the MVs: unnamed)
 
     def discretize(self, dt: float) -> tuple[np.ndarray, np.ndarray]:
         """Zero-order-hold ``(Φ, Γ)`` of ``dx = A x + B u`` over ``dt`` (model time unit), as the engine
@@ -85,10 +114,13 @@ class LinearModel:
         return channel_realization(self, cv_index, mv_index)
 
     def to_control(self):
-        """The MV channels as a python-control ``StateSpace``."""
+        """The MV channels as a python-control ``StateSpace`` (with the signals' names where the model has them)."""
         import control
 
-        return control.ss(self.A, self.B, self.C, self.D)
+        names = {}
+        if self.names is not None and self.output_names is not None and len(self.names.states) == self.A.shape[0]:
+            names = dict(states=list(self.names.states), inputs=list(self.names.mvs), outputs=list(self.output_names))
+        return control.ss(self.A, self.B, self.C, self.D, **names)
 
 
 #: Where :func:`linearize` keeps a plant's linearization (in the frozen contract's ``__dict__``).
@@ -107,6 +139,7 @@ def linearize(plant) -> LinearModel:
     if cached is not None:
         return cached
     linear = _jacobians(plant if isinstance(plant, NormalizedPlant) else NormalizedPlant(p))
+    linear = dataclasses.replace(linear, names=SignalNames.of(p))
     for m in (linear.A, linear.B, linear.Bd, linear.C, linear.D, linear.Dd, linear.Cm, linear.Dm, linear.Dmd):
         if m is not None:
             m.setflags(write=False)

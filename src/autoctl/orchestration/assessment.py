@@ -91,14 +91,23 @@ def resolve_penalize_fragile(option: Any, preset: str) -> bool:
 
 
 def linearization_summary(linear) -> dict[str, Any]:
-    """The linearization's matrices and open-loop eigenvalues, JSON-ready."""
+    """The linearization's matrices, the names of their rows and columns, and the open-loop eigenvalues,
+    JSON-ready (a plant with secondary measurements: their rows ``Cm``, ``Dm``, ``Dmd`` too)."""
     eig = np.linalg.eigvals(linear.A) if linear.A.size else np.zeros(0)
-    return {
+    out = {
         "coordinates": "normalized MVs/CVs/disturbances, physical states, model time unit",
         "A": linear.A.tolist(), "B": linear.B.tolist(), "C": linear.C.tolist(), "D": linear.D.tolist(),
         "Bd": linear.Bd.tolist(), "Dd": linear.Dd.tolist(),
         "eigenvalues": [[float(e.real), float(e.imag)] for e in eig],
     }
+    names = linear.names
+    if names is not None:
+        out["signals"] = {"states": list(names.states), "mvs": list(names.mvs), "cvs": list(names.cvs),
+                          "disturbances": list(names.disturbances), "time_unit": names.time_unit,
+                          **({"measurements": list(names.measurements)} if names.measurements else {})}
+    if linear.n_measurements:
+        out |= {"Cm": linear.Cm.tolist(), "Dm": linear.Dm.tolist(), "Dmd": linear.Dmd.tolist()}
+    return out
 
 
 def margin_screen(linear, spec, plant, *, sample_time_s: float, requirements: MarginRequirements):
