@@ -240,3 +240,22 @@ def test_refusals_name_the_field_and_the_fix(tmp_path, gas_fmu):
     with pytest.raises(PlantContractError, match="no side file") as info:
         autoctl.load_plant(fmu)
     assert info.value.field == "side_file"
+
+
+def test_a_monitored_cv_of_an_fmu_plant_stays_a_secondary_measurement(plants):
+    """The controlled part keeps a monitored CV as a measurement through the FMU too, as the engine reads it."""
+    import dataclasses
+
+    fmu, python = (dataclasses.replace(p, control={"monitored_cvs": ["T"]}).controlled_part() for p in plants)
+    assert [m.name for m in fmu.measurements] == ["T"] and fmu.measurement_function is not None
+    args = (0.0, fmu.x_nominal, fmu.u_nominal, fmu.d_nominal_source)
+    assert float(fmu.measurement_function(*args)) == pytest.approx(float(python.measurement_function(
+        0.0, python.x_nominal, python.u_nominal, python.d_nominal_source)), rel=1e-12)
+    spec = ControllerSpec.model_validate({
+        "loops": [{"cv": "P", "mv": "m_out", "sign": -1}],
+        "parameters": [{"name": "Kp_P", "loop": 0, "kind": "kp", "initial": 0.1, "lower": 0.0, "upper": 10.0},
+                       {"name": "Ki_P", "loop": 0, "kind": "ki", "initial": 0.01, "lower": 0.0, "upper": 10.0}]})
+    scenario = Scenario(duration_s=20.0, events=[ScenarioEvent(time_s=2.0, signal="setpoint", channel="P", value_n=0.6)])
+    settings = EngineSettings(dt_control_s=0.25, rk4_substeps=2, jit=False)
+    a, b = (ClosedLoopEngine(p, spec, scenario, settings).simulate(spec.theta_initial) for p in (fmu, python))
+    assert not a.failed and np.max(np.abs(a.y - b.y) / np.max(np.abs(b.y), axis=0)) < 1e-12

@@ -225,6 +225,8 @@ class FmuPlantContract(PlantContract):
         f = self.fmu_functions
         object.__setattr__(self, "rhs_function", f.rhs)
         object.__setattr__(self, "output_function", f.outputs_for([c.name for c in self.cvs]))
+        if self.measurements:  # the monitored CVs the controlled part keeps (the controller reads them after the CVs)
+            object.__setattr__(self, "measurement_function", f.outputs_for([m.name for m in self.measurements]))
         object.__setattr__(self, "_callbacks", (f,))  # not traceable as SX: the engine builds MX, no JIT
 
 
