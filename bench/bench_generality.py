@@ -16,6 +16,7 @@ Run from the repository root::
     .venv/bin/python bench/bench_generality.py columns              # the two distillation columns
     .venv/bin/python bench/bench_generality.py siso --n 20          # the SISO suite, 20 per class
     .venv/bin/python bench/bench_generality.py siso --n 20 --budget 12
+    .venv/bin/python bench/bench_generality.py variants --n 20 --budget 16  # drawn plantwide variants
 
 Results go to ``bench/results/generality_<what>.json`` and a Markdown table to stdout.
 """
@@ -163,7 +164,7 @@ def examples_table(rows) -> str:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("what", choices=("examples", "plantwide", "columns", "siso"))
+    ap.add_argument("what", choices=("examples", "plantwide", "columns", "siso", "variants"))
     ap.add_argument("--n", type=int, default=20, help="SISO plants per class")
     ap.add_argument("--budget", type=int, default=None, help="tuning evaluations (default: design()'s default)")
     ap.add_argument("--seed", type=int, default=0, help="SISO suite seed")
@@ -184,22 +185,30 @@ def main(argv=None) -> int:
             print(examples_table(rows))
             return 0
         sys.path.insert(0, str(ROOT / "bench"))
-        from siso_suite import CLASSES, write_suite
+        if args.what == "variants":
+            from plantwide_variants import CLASSES, write_variants
 
-        suite = write_suite(tmp / "models", n_per_class=args.n, seed=args.seed)
+            suite = [(cls, path) for cls, path, _ in write_variants(tmp / "models", n_per_class=args.n, seed=args.seed,
+                                                                    classes=args.classes)]
+            name = f"generality_variants_n{args.n}.json"
+        else:
+            from siso_suite import CLASSES, write_suite
+
+            suite = write_suite(tmp / "models", n_per_class=args.n, seed=args.seed)
+            name = f"generality_siso_n{args.n}.json"
         classes = args.classes or list(CLASSES)
         for cls, path in suite:
             if cls not in classes:
                 continue
             try:
-                row = run_one(str(path), tmp / "runs", jit=False, **options)
+                row = run_one(str(path), tmp / "runs", **({"jit": False} if args.what == "siso" else {}), **options)
             except Exception:
                 row = {"plant": path.stem, "success": False, "error": traceback.format_exc()[-300:]}
             row["class"] = cls
             rows.append(row)
             print(json.dumps({k: row.get(k) for k in ("plant", "success", "stable", "offset_percent", "wall_time_s",
                                                        "error")}, default=float), file=sys.stderr, flush=True)
-        (results_dir / f"generality_siso_n{args.n}.json").write_text(json.dumps(rows, indent=1, default=float))
+        (results_dir / name).write_text(json.dumps(rows, indent=1, default=float))
         print("| class | plants | finished | stable, offset ≤ 1 % | rate | and every validation step passed | rate | "
               "median wall [s] |\n| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: |")
         for cls in classes:

@@ -56,15 +56,17 @@ def choose_cascade(lin: LinearModel, pairs: Sequence[dict], cv_names: Sequence[s
     """Whether a loop of ``pairs`` (``[{"cv", "mv"}]``) should get an inner loop on a secondary measurement.
 
     ``other_gains``: each loop's initial PI ``{"sign", "kp", "ki"}`` (the rules' design), which the loops
-    that stay PI keep in the stability check. ``mv_room``: each MV's normalized room around its nominal and
-    ``step_n`` the scenario's set-point step, which bound the outer loop's proportional gain (its MV move
-    on the step, ``Kp_inner Kp step_n``, inside the room). Returns ``{"chosen", "reason", "loop", "secondary", "sign",
-    "inner_sign", "gains", "candidates"}``: ``sign`` the sign of d(cv)/d(mv), ``inner_sign`` that of
-    d(secondary)/d(mv), ``secondary_gain`` its steady-state value and ``secondary_disturbance_gains`` those of
-    d(secondary)/d(d) per disturbance (normalized; 0 and [] for a singular ``A``),
-    ``gains`` the cascade loop's ``{"kp", "ki", "kp_inner",
-    "ki_inner"}`` (None when not chosen), ``candidates`` the figures of every (loop, measurement) pair
-    looked at. ``force``: the fastest qualifying inner loop even where the ratios are not met.
+    that stay PI keep in the stability check. ``mv_room``: each MV's normalized room around its nominal, and
+    ``step_n``: the scenario's set-point step; together they bound the outer loop's proportional gain (the
+    MV's move on the step, ``Kp_inner Kp step_n``, stays inside the room). ``force``: the fastest inner
+    channel even where the ratios are not met.
+
+    Returns ``{"chosen", "reason", "loop", "secondary", "sign", "inner_sign", "secondary_gain",
+    "secondary_disturbance_gains", "gains", "candidates"}``: ``sign`` the sign of d(cv)/d(mv),
+    ``inner_sign`` that of d(secondary)/d(mv), ``secondary_gain`` its steady-state value and
+    ``secondary_disturbance_gains`` the steady-state d(secondary)/d(d) per disturbance (normalized; 0 and
+    [] for a singular ``A``), ``gains`` the loop's ``{"kp", "ki", "kp_inner", "ki_inner"}`` (None when not
+    chosen), ``candidates`` the figures of every (loop, measurement) pair looked at.
     """
     cv_names, mv_names, measurement_names = list(cv_names), list(mv_names), list(measurement_names)
     none = {"chosen": False, "loop": None, "secondary": None, "sign": None, "inner_sign": None,
@@ -74,7 +76,7 @@ def choose_cascade(lin: LinearModel, pairs: Sequence[dict], cv_names: Sequence[s
     measured = lin.measured()
     n_cv = lin.C.shape[0]
     omega = _grid(lin, dt)
-    G_d = _static_disturbance_gains(measured)
+    G_d = _static(measured, "disturbance")
     candidates = []
     for index, pair in enumerate(pairs):
         i, j = cv_names.index(pair["cv"]), mv_names.index(pair["mv"])
@@ -107,7 +109,7 @@ def choose_cascade(lin: LinearModel, pairs: Sequence[dict], cv_names: Sequence[s
                 "reason": f"{pick['cv']}: no Ms-constrained inner and outer PI on {pick['secondary']} gives a stable loop"}
     signs, gains = designed
     k = n_cv + pick["measurement_index"]
-    G_u = _static_gains(measured)
+    G_u = _static(measured, "mv")
     secondary_gain = float(G_u[k, mv_names.index(pick["mv"])]) if G_u is not None else 0.0
     disturbance_gains = [float(g) for g in G_d[k]] if G_d is not None else []
     reason = (f"{pick['cv']}: an inner loop on {pick['secondary']} ({pick['mv']} -> {pick['secondary']} "
@@ -137,16 +139,11 @@ def _ultimate_frequency(channel, omega: np.ndarray) -> float:
     return float(omega[below[0]] if below.size else omega[-1])
 
 
-def _static_disturbance_gains(lin: LinearModel) -> np.ndarray | None:
+def _static(lin: LinearModel, inputs: str) -> np.ndarray | None:
+    """Steady-state gains of every output of ``lin`` from its MVs or disturbances (None for a singular ``A``)."""
     from .timescales import steady_state_gains
 
-    return steady_state_gains(lin, inputs="disturbance")
-
-
-def _static_gains(lin: LinearModel) -> np.ndarray | None:
-    from .timescales import steady_state_gains
-
-    return steady_state_gains(lin, inputs="mv")
+    return steady_state_gains(lin, inputs=inputs)
 
 
 def _cascade_gains(lin, pick, pairs, cv_names, mv_names, measurement_names, other_gains, dt, omega, mv_room, step_n):
