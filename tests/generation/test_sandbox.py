@@ -87,6 +87,22 @@ def test_valid_module_runs_and_returns_json_data():
     assert any(fact.startswith("namespaces:") for fact in outcome.isolation)
 
 
+def test_an_interpreter_started_through_a_relative_path_still_runs_the_worker(monkeypatch):
+    # ``../.venv/bin/python script.py`` from a subfolder gives sys.executable a ``..`` through a folder the
+    # sandbox does not bind: the worker is started from the normalized path.
+    from autoctl.generation import mount_view
+
+    folder, name = os.path.split(sys.executable)
+    detour = os.path.join(folder, "..", os.path.basename(folder), name)
+    monkeypatch.setattr(sys, "executable", detour)
+    mount_view.interpreter_files.cache_clear()
+    try:
+        outcome = run(VALID_PAIRING, args=PAIRING_ARGS, filename="pairing.py")
+    finally:
+        mount_view.interpreter_files.cache_clear()
+    assert outcome.result["pairs"] == [["F", "L"], ["Q", "T"]] and mount_view.interpreter() == os.path.abspath(detour)
+
+
 def test_printing_a_lot_is_captured_truncated_and_not_an_error():
     outcome = run(
         """

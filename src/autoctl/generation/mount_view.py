@@ -109,10 +109,17 @@ def _links_and_file(path: str) -> tuple[list[tuple[str, str]], str]:
     return links, current
 
 
+def interpreter() -> str:
+    """The interpreter the worker runs, as an absolute path without ``..`` (``sys.executable`` holds one
+    where Python was started as ``../.venv/bin/python``; the sandbox binds only the paths it names, so a
+    ``..`` through a folder it does not bind would leave the worker nothing to execute)."""
+    return os.path.abspath(sys.executable)
+
+
 @lru_cache(maxsize=1)
 def interpreter_files() -> tuple[str, ...]:
     """The executable (and a venv's ``pyvenv.cfg``) the child interpreter starts from, as paths."""
-    files = [sys.executable]
+    files = [interpreter()]
     config = os.path.join(sys.prefix, "pyvenv.cfg")
     if os.path.isfile(config):
         files.append(config)

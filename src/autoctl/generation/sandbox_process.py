@@ -25,7 +25,6 @@ import json
 import math
 import os
 import selectors
-import sys
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -34,6 +33,7 @@ from typing import Any
 from ..errors import SandboxUnavailable, UserInputError
 from ..text_safety import clean_text
 from . import isolation, isolation_facts
+from .mount_view import interpreter
 from .confined_process import STDERR_TAIL_BYTES, StartedProcess, Tail, describe_status, tail_chars, wait_until
 
 WORKER_MODULE = "autoctl.generation._sandbox_server"
@@ -169,7 +169,7 @@ class WorkerProcess:
 
     def _command(self, result_fd: int) -> list[str]:
         # --reuse only where the launcher gives the worker a PID namespace of its own (bwrap).
-        return [sys.executable, "-I", "-B", "-m", WORKER_MODULE, "--result-fd", str(result_fd),
+        return [interpreter(), "-I", "-B", "-m", WORKER_MODULE, "--result-fd", str(result_fd),
                 *(["--reuse"] if self._full_mode else [])]
 
     # --- the life cycle -------------------------------------------------------------------------
