@@ -119,3 +119,25 @@ def test_the_columns_initial_gains_come_from_the_whole_model_unless_goals_set_th
     goals = {"cvs": {"xD": {"settling_time_max": 600.0}}}
     with_goals = StrategyContext.from_plant(lv, dt_control_s=0.1, design_goals=goals).auto_pi(pairs)
     assert with_goals["method"] == "rules" and "structured" not in with_goals
+
+
+def test_near_an_extremum_the_return_to_the_nominal_is_probed_and_is_the_slow_step():
+    # The van de Vusse reactor sits near its yield maximum: the step away (down) is quick, the return up to
+    # the nominal, where the gain vanishes, slow; the scenario's block is sized on the slower of the two.
+    from pathlib import Path
+
+    from autoctl.controller import ControllerSpec
+
+    model = Path(__file__).parents[2] / "examples" / "plantwide" / "van_de_vusse_model.py"
+    ctx = StrategyContext.from_plant(load_plant(model), dt_control_s=0.001)
+    pairs = [{"cv": "C_B_out", "mv": "D"}]
+    assert ctx.reachable_steps(pairs)["C_B_out"]["notice"]
+    loop = ctx.auto_pi(pairs)["loops"][0]
+    spec = ControllerSpec.model_validate({
+        "loops": [{"cv": "C_B_out", "mv": "D", "sign": loop["sign"]}],
+        "parameters": [{"name": n, "loop": 0, "kind": n, "initial": loop[n], "lower": loop[n] / 100,
+                        "upper": loop[n] * 100} for n in ("kp", "ki")]})
+    kw = dict(step_n=-0.1, initial_horizon_s=0.05, max_horizon_s=20.0, rule="setpoint")
+    away = ctx.settling_time(spec, "C_B_out", **kw)
+    both = ctx.settling_time(spec, "C_B_out", and_back=True, **kw)
+    assert both["settled_back_s"] > away["settled_s"] and both["settled_s"] == both["settled_back_s"]

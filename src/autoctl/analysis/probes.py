@@ -188,13 +188,19 @@ def closed_loop_step_probe(
     theta=None,
     dt_control_s: float = 0.25,
     rk4_substeps: int = 4,
+    back_at_s: float | None = None,
 ) -> SimulationResult:
-    """Closed-loop response to a set-point step of ``step_n`` on ``cv`` at t = 0 under ``spec``."""
+    """Closed-loop response to a set-point step of ``step_n`` on ``cv`` at t = 0 under ``spec``; with
+    ``back_at_s``, the set-point returns to its nominal at that time (the run then lasts ``back_at_s +
+    horizon_s``)."""
     c = plant.channel(cv)
+    events = [ScenarioEvent(time_s=0.0, signal="setpoint", channel=cv, value_n=c.nominal_n + step_n)]
+    if back_at_s is not None:
+        events.append(ScenarioEvent(time_s=float(back_at_s), signal="setpoint", channel=cv, value_n=c.nominal_n))
     scenario = Scenario(
         name=f"closed_loop_step_{cv}",
-        duration_s=horizon_s,
-        events=[ScenarioEvent(time_s=0.0, signal="setpoint", channel=cv, value_n=c.nominal_n + step_n)],
+        duration_s=horizon_s + (0.0 if back_at_s is None else float(back_at_s)),
+        events=events,
     )
     engine = ClosedLoopEngine(plant, spec, scenario, EngineSettings(dt_control_s=dt_control_s, rk4_substeps=rk4_substeps))
     return engine.simulate(spec.theta_initial if theta is None else theta)

@@ -10,6 +10,8 @@ substeps (``_rk4``), ``cv_names``, ``time_unit`` and cached linearization (``_li
 
 from __future__ import annotations
 
+import numpy as np
+
 from ..analysis.probes import closed_loop_step_probe
 from ..analysis.settling import measure_settling_time
 from ..controller.spec import ControllerSpec
@@ -36,11 +38,15 @@ class ClosedLoopTools:
     def settling_time(
         self, spec, cv: str, step_n: float = 0.1, band_fraction: float = 0.02,
         initial_horizon_s: float = 50.0, max_horizon_s: float = 2000.0, rule: str = "final_level",
+        and_back: bool = False,
     ) -> dict:
         """Settling probe of ``cv`` after a ``step_n`` set-point step under ``spec``.
 
         ``rule="setpoint"``: settled once ``|y - r|`` stays within ``band_fraction`` of the step to the end
         of the window; ``"final_level"``: the paper's departure-then-settle against the window's final level.
+        ``and_back``: also the return to the nominal once the step has settled (held twice its settling
+        time), and ``settled_s`` the slower of the two (``settled_back_s`` the return's): near an extremum
+        of the CV the return is the slow one, the loop gain vanishing at the nominal.
         Raises ScenarioError if ``cv`` never settles within ``max_horizon_s`` or levels off at an offset.
         """
         s = spec if isinstance(spec, ControllerSpec) else ControllerSpec.model_validate(spec)
@@ -52,12 +58,27 @@ class ClosedLoopTools:
                                        rk4_substeps=self._rk4)
             return r.t, r.y_n[:, i]
 
+        hint = "design(max_horizon=...), --max-horizon or MODEL_METADATA.control.max_horizon"
         ev = measure_settling_time(probe, step_n, channel=cv, band_fraction=band_fraction,
                                    initial_horizon_s=initial_horizon_s, max_horizon_s=max_horizon_s, rule=rule,
-                                   start=start, time_unit=self.time_unit,
-                                   raise_hint="design(max_horizon=...), --max-horizon or MODEL_METADATA.control.max_horizon")
-        return {"departed_s": ev.departed_s, "settled_s": ev.settled_s, "band": ev.band,
-                "horizon_s": ev.horizon_s, "final_level_n": ev.final_level, "rule": rule}
+                                   start=start, time_unit=self.time_unit, raise_hint=hint)
+        out = {"departed_s": ev.departed_s, "settled_s": ev.settled_s, "band": ev.band,
+               "horizon_s": ev.horizon_s, "final_level_n": ev.final_level, "rule": rule}
+        if not and_back:
+            return out
+        hold = 2.0 * float(ev.settled_s)
+
+        def probe_back(horizon_s):
+            r = closed_loop_step_probe(self._plant, s, cv, step_n, horizon_s, dt_control_s=self._dt,
+                                       rk4_substeps=self._rk4, back_at_s=hold)
+            k0 = int(np.searchsorted(r.t, hold - 1e-9 * max(hold, 1.0)))
+            return r.t[k0:] - r.t[k0], r.y_n[k0:, i]
+
+        back = measure_settling_time(probe_back, -step_n, channel=cv, band_fraction=band_fraction,
+                                     initial_horizon_s=max(initial_horizon_s, float(ev.settled_s)),
+                                     max_horizon_s=max_horizon_s, rule=rule, start=start + step_n,
+                                     time_unit=self.time_unit, raise_hint=hint)
+        return {**out, "settled_back_s": back.settled_s, "settled_s": max(float(ev.settled_s), float(back.settled_s))}
 
     def linear_settling_time(self, spec, cv: str, step_n: float = 0.1, band_fraction: float = 0.02,
                              max_horizon_s: float | None = None) -> dict:
