@@ -126,3 +126,17 @@ def test_mid_ranging_block_in_closed_loop_equals_the_engine(tmp_path):
                            rk4_substeps=case.settings.rk4_substeps)
     assert max_relative_difference(y, ref.y) < 1e-12
     assert max_relative_difference(u, ref.u) < 1e-12
+
+
+def test_a_cascade_block_reads_its_secondary_measurement_and_equals_the_engine(tmp_path):
+    from cases import cascade_case
+
+    case = cascade_case("clamping")
+    text = write_st(case.law, tmp_path / "st", name="cascade").structured_text.read_text()
+    assert "T_jacket" in text
+    st = STController(FunctionBlockInstance(text), case.law)
+    ref = case.reference
+    y, u = run_closed_loop(st.step, case.plant, ref.t, ref.r, ref.d, dt_control_s=case.settings.dt_control_s,
+                           rk4_substeps=case.settings.rk4_substeps, secondary=True)
+    assert max_relative_difference(y, ref.y) < 1e-12
+    assert max_relative_difference(u, ref.u) < 1e-12
