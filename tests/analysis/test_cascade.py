@@ -13,6 +13,7 @@ import pytest
 from autoctl.analysis.cascade import SPEED_RATIO, choose_cascade
 from autoctl.analysis.linear import linearize
 from autoctl.analysis.loop_stability import spec_stability
+from autoctl.analysis.timescales import analyze_dynamics
 from autoctl.controller import ControllerSpec
 from autoctl.plant import load_plant
 
@@ -24,7 +25,8 @@ def _choice(plant, pairs, **kw):
     lin = linearize(plant)
     others = [{"sign": -1, "kp": 0.5, "ki": 0.05} for _ in pairs]
     return choose_cascade(lin, pairs, [c.name for c in plant.cvs], [m.name for m in plant.mvs],
-                          [m.name for m in plant.measurements], others, dt=DT, mv_room=[0.5] * plant.n_mvs, **kw)
+                          [m.name for m in plant.measurements], others, dt=DT, slow_time=analyze_dynamics(plant).slow_time,
+                          mv_room=[0.5] * plant.n_mvs, **kw)
 
 
 @pytest.fixture(scope="module")

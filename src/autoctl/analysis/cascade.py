@@ -52,11 +52,13 @@ MAX_DETUNES = 8
 
 def choose_cascade(lin: LinearModel, pairs: Sequence[dict], cv_names: Sequence[str], mv_names: Sequence[str],
                    measurement_names: Sequence[str], other_gains: Sequence[dict], *, dt: float,
-                   mv_room: Sequence[float] | None = None, step_n: float = 0.1, force: bool = False) -> dict:
+                   slow_time: float | None = None, mv_room: Sequence[float] | None = None, step_n: float = 0.1,
+                   force: bool = False) -> dict:
     """Whether a loop of ``pairs`` (``[{"cv", "mv"}]``) should get an inner loop on a secondary measurement.
 
     ``other_gains``: each loop's initial PI ``{"sign", "kp", "ki"}`` (the rules' design), which the loops
-    that stay PI keep in the stability check. ``mv_room``: each MV's normalized room around its nominal, and
+    that stay PI keep in the stability check. ``slow_time``: the plant's slowest relevant time constant
+    (``LinearDynamics.slow_time``), which sets the low end of the frequency grid. ``mv_room``: each MV's normalized room around its nominal, and
     ``step_n``: the scenario's set-point step; together they bound the outer loop's proportional gain (the
     MV's move on the step, ``Kp_inner Kp step_n``, stays inside the room). ``force``: the fastest inner
     channel even where the ratios are not met.
@@ -75,7 +77,10 @@ def choose_cascade(lin: LinearModel, pairs: Sequence[dict], cv_names: Sequence[s
         return {**none, "reason": "the plant has no secondary measurement (list one under control.monitored_cvs)"}
     measured = lin.measured()
     n_cv = lin.C.shape[0]
-    omega = _grid(lin, dt)
+    from .loop_design import frequency_grid
+
+    # The frequency grid as the rules' Ms-constrained design reads it (analysis.pi_rules).
+    omega = frequency_grid(dt, slow_time if slow_time and np.isfinite(slow_time) else 1000.0 * dt)
     G_d = _static(measured, "disturbance")
     candidates = []
     for index, pair in enumerate(pairs):
@@ -120,14 +125,6 @@ def choose_cascade(lin: LinearModel, pairs: Sequence[dict], cv_names: Sequence[s
             "sign": signs[0], "inner_sign": signs[1], "secondary_gain": secondary_gain,
             "secondary_disturbance_gains": disturbance_gains, "gains": gains,
             "candidates": candidates}
-
-
-def _grid(lin: LinearModel, dt: float) -> np.ndarray:
-    from .loop_design import frequency_grid
-
-    rates = np.abs(np.linalg.eigvals(lin.A)) if lin.A.size else np.zeros(0)
-    rates = rates[rates > 1e-12]
-    return frequency_grid(dt, float(1.0 / rates.min()) if rates.size else 1.0 / dt)
 
 
 def _ultimate_frequency(channel, omega: np.ndarray) -> float:
@@ -184,7 +181,7 @@ def _cascade_gains(lin, pick, pairs, cv_names, mv_names, measurement_names, othe
 def _stable(lin, pick, signs, gains, pairs, cv_names, mv_names, measurement_names, other_gains, dt) -> bool:
     """Whether every loop closed (the cascade with ``gains``, the others PI) is stable, sampled at ``dt``."""
     from ..controller.laws import CascadeLaw, PILaw, decentralized_feedback
-    from .loop_stability import sampled_loop
+    from .loop_stability import LoopStability, sampled_loop
 
     loops = []
     for index, (pair, other) in enumerate(zip(pairs, other_gains)):
@@ -194,5 +191,4 @@ def _stable(lin, pick, signs, gains, pairs, cv_names, mv_names, measurement_name
         else:
             loops.append((PILaw(int(other["sign"])), {"kp": other["kp"], "ki": other["ki"]}, cv, mv))
     K = decentralized_feedback(loops, len(cv_names), len(mv_names), dt, measurement_names=measurement_names)
-    eig = np.linalg.eigvals(sampled_loop(lin.measured(), K, dt).M)
-    return bool(np.all(np.abs(eig) < 1.0 - 1e-9))
+    return LoopStability(np.linalg.eigvals(sampled_loop(lin.measured(), K, dt).M), float(dt)).stable

@@ -56,7 +56,8 @@ class StructureTools:
         steps = (getattr(self._plant, "control", None) or {}).get("setpoint_steps") or {}
         choice = plain(choose_cascade(self._linear_dynamics().linear, [dict(p) for p in pairs], self.cv_names,
                                     self.mv_names, [m.name for m in self._plant.measurements],
-                                    [dict(lp) for lp in auto["loops"]], dt=self._dt, mv_room=self.mv_room(),
+                                    [dict(lp) for lp in auto["loops"]], dt=self._dt,
+                                    slow_time=self._linear_dynamics().slow_time, mv_room=self.mv_room(),
                                     step_n=max([float(step_n)] + [abs(float(v)) for v in steps.values()]),
                                     force=bool(force)))
         gains = choice.pop("secondary_disturbance_gains") or []
